@@ -1,0 +1,35 @@
+# The two commands of the README: `make demo` and `make test`. Both do the whole set-up first (scripts/setup),
+# which skips what is already installed.
+VENV ?= $(CURDIR)/.venv
+PYTHON := $(VENV)/bin/python
+NPROCS ?= 2
+# Open MPI refuses root without these; vader's single-copy mode needs ptrace, which chroots and containers deny.
+export OMPI_ALLOW_RUN_AS_ROOT := 1
+export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
+export OMPI_MCA_btl_vader_single_copy_mechanism := none
+export OMP_NUM_THREADS := 1
+MPIRUN := mpirun -n $(NPROCS) --oversubscribe
+
+.PHONY: setup demo test test-serial test-mpi test-debian13 benchmark
+
+setup:
+	@VENV=$(VENV) scripts/setup
+
+demo: setup
+	$(PYTHON) -m liverfx.demos.insertion
+
+# pytest exits 5 when no test ran, so an empty selection fails here too.
+test: setup
+	$(MAKE) --no-print-directory test-serial test-mpi
+
+test-serial:
+	$(PYTHON) -m pytest
+
+test-mpi:
+	$(MPIRUN) $(PYTHON) -m pytest -m "not serial"
+
+test-debian13:
+	scripts/check-debian13
+
+benchmark: setup
+	$(PYTHON) benchmarks/materials.py

@@ -1,0 +1,7 @@
+"""liverfx: needle insertion into liver tissue with FEniCSx (dolfinx).
+
+Units throughout: mm, N, MPa (N/mm^2), s; names that cross a module boundary say their unit
+(``force_N``, ``depth_mm``, ``C10_Pa``). Parameters given in Pa are converted to MPa inside the laws.
+"""
+
+__version__ = "0.1.0"

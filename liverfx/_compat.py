@@ -1,0 +1,185 @@
+"""Every difference between the dolfinx versions liverfx supports, bridged in one place.
+
+Debian 12 ships dolfinx 0.5.2 (UFL 2022.2, PETSc 3.18); Debian 13 ships dolfinx 0.9.0 (UFL 2024.2, basix.ufl
+elements, PETSc 3.22). Each difference is detected once, by feature (``hasattr``/``try``), never by comparing
+version strings, so that a third version only needs the detection here to change. No other module of liverfx
+may branch on the dolfinx version; they call the functions below instead.
+"""
+
+from __future__ import annotations
+
+import inspect
+import typing
+
+import dolfinx
+import dolfinx.fem
+import dolfinx.fem.petsc
+import dolfinx.geometry
+import dolfinx.io
+import numpy as np
+import ufl
+from petsc4py import PETSc
+
+try:  # dolfinx >= 0.5 keeps the gmsh bridge in dolfinx.io.gmshio
+    from dolfinx.io import gmshio as _gmshio
+except ImportError as error:  # pragma: no cover - both supported versions have it
+    raise ImportError("liverfx needs dolfinx.io.gmshio (dolfinx >= 0.5)") from error
+
+try:  # basix.ufl elements replaced ufl.FiniteElement/VectorElement (dolfinx >= 0.7)
+    import basix.ufl as _basix_ufl
+except ImportError:
+    _basix_ufl = None
+
+DOLFINX_VERSION: str = dolfinx.__version__
+ScalarType = PETSc.ScalarType
+
+_HAS_FUNCTIONSPACE_FACTORY = hasattr(dolfinx.fem, "functionspace")
+_USE_BASIX_ELEMENTS = _basix_ufl is not None and not hasattr(ufl, "VectorElement")
+
+
+# --- function spaces ----------------------------------------------------------------------------------------------
+
+def _cell(mesh):
+    return mesh.ufl_domain().ufl_cell()
+
+
+def _element(mesh, family: str, degree: int, shape: tuple[int, ...] = ()):
+    """A UFL-ready element for ``mesh``; ``shape`` () is scalar, (n,) a vector, (m, n) a tensor."""
+    if _USE_BASIX_ELEMENTS:
+        if family == "Quadrature":
+            return _basix_ufl.quadrature_element(mesh.basix_cell(), value_shape=shape, degree=degree)
+        return _basix_ufl.element(family, mesh.basix_cell(), degree, shape=shape if shape else None)
+    cell = _cell(mesh)
+    extra = {"quad_scheme": "default"} if family == "Quadrature" else {}
+    if shape == ():
+        return ufl.FiniteElement(family, cell, degree, **extra)
+    if len(shape) == 1:
+        return ufl.VectorElement(family, cell, degree, dim=shape[0], **extra)
+    return ufl.TensorElement(family, cell, degree, shape=shape, **extra)
+
+
+def _space(mesh, element):
+    if _HAS_FUNCTIONSPACE_FACTORY:
+        return dolfinx.fem.functionspace(mesh, element)
+    return dolfinx.fem.FunctionSpace(mesh, element)
+
+
+def function_space(mesh, family: str, degree: int, shape: tuple[int, ...] = ()):
+    """Lagrange/DG space of ``degree`` with value ``shape`` on ``mesh``."""
+    return _space(mesh, _element(mesh, family, degree, shape))
+
+
+def vector_space(mesh, degree: int, family: str = "Lagrange"):
+    """Vector-valued space with one component per geometric dimension."""
+    return function_space(mesh, family, degree, (mesh.geometry.dim,))
+
+
+def mixed_space(mesh, parts: typing.Sequence[tuple[str, int, tuple[int, ...]]]):
+    """Mixed space from ``[(family, degree, shape), ...]`` (for example displacement-pressure)."""
+    elements = [_element(mesh, family, degree, shape) for family, degree, shape in parts]
+    if _USE_BASIX_ELEMENTS:
+        return _space(mesh, _basix_ufl.mixed_element(elements))
+    return _space(mesh, ufl.MixedElement(elements))
+
+
+def quadrature_space(mesh, degree: int, shape: tuple[int, ...] = ()):
+    """Space of values at the quadrature points of ``degree`` (internal variables of viscous laws)."""
+    return _space(mesh, _element(mesh, "Quadrature", degree, shape))
+
+
+def interpolation_points(space) -> np.ndarray:
+    """Reference points at which ``space`` interpolates (a method in 0.5, a property later)."""
+    points = space.element.interpolation_points
+    return points() if callable(points) else points
+
+
+# --- forms and the JIT ----------------------------------------------------------------------------------------------
+
+_FORM_PARAMETERS = inspect.signature(dolfinx.fem.form).parameters
+_JIT_KEYWORD = "jit_options" if "jit_options" in _FORM_PARAMETERS else "jit_params"
+_FFCX_KEYWORD = "form_compiler_options" if "form_compiler_options" in _FORM_PARAMETERS else "form_compiler_params"
+
+
+def form(ufl_form, *, form_compiler_options: dict | None = None, jit_options: dict | None = None):
+    """``dolfinx.fem.form`` with the option keywords of the installed version."""
+    kwargs = {_FFCX_KEYWORD: dict(form_compiler_options or {}), _JIT_KEYWORD: dict(jit_options or {})}
+    return dolfinx.fem.form(ufl_form, **kwargs)
+
+
+def expression(ufl_expression, points: np.ndarray, *, jit_options: dict | None = None):
+    """``dolfinx.fem.Expression`` with the JIT option keyword of the installed version."""
+    parameters = inspect.signature(dolfinx.fem.Expression).parameters
+    keyword = "jit_options" if "jit_options" in parameters else "jit_params"
+    return dolfinx.fem.Expression(ufl_expression, points, **{keyword: dict(jit_options or {})})
+
+
+# --- PETSc vectors and Dirichlet lifting --------------------------------------------------------------------------
+
+def petsc_vec(function) -> PETSc.Vec:
+    """The PETSc vector that shares memory with ``function``'s dof array."""
+    x = function.x
+    if hasattr(x, "petsc_vec"):
+        return x.petsc_vec
+    return function.vector
+
+
+_LIFTING_SCALE_KEYWORD = (
+    "alpha" if "alpha" in inspect.signature(dolfinx.fem.petsc.apply_lifting).parameters else "scale")
+
+
+def apply_lifting(b: PETSc.Vec, bilinear_forms: list, bcs: list, x0: list, scale: float) -> None:
+    """b -= scale * A (g - x0) for each Dirichlet condition (keyword ``scale`` in 0.5, ``alpha`` later)."""
+    dolfinx.fem.petsc.apply_lifting(b, bilinear_forms, bcs=bcs, x0=x0, **{_LIFTING_SCALE_KEYWORD: scale})
+
+
+def set_bc(b: PETSc.Vec, bcs: list, x0: PETSc.Vec | None, scale: float) -> None:
+    """b[bc dofs] = scale * (g - x0)."""
+    dolfinx.fem.petsc.set_bc(b, bcs, x0, scale)
+
+
+# --- meshes ------------------------------------------------------------------------------------------------------------
+
+def model_to_mesh(model, comm, rank: int, gdim: int):
+    """(mesh, cell_tags, facet_tags) from the gmsh model that lives on ``rank``."""
+    result = _gmshio.model_to_mesh(model, comm, rank, gdim=gdim)
+    if isinstance(result, tuple):
+        return result[0], result[1], result[2]
+    return result.mesh, result.cell_tags, result.facet_tags  # dolfinx >= 0.10 returns a MeshData
+
+
+def gmsh_is_initialized(gmsh) -> bool:
+    """gmsh >= 4.9 can tell; Debian 12's 4.8 cannot, and there liverfx assumes it owns the gmsh session."""
+    if hasattr(gmsh, "isInitialized"):
+        return bool(gmsh.isInitialized())
+    return False
+
+
+def colliding_cells(mesh, points: np.ndarray) -> list[int]:
+    """For each point (shape (n, 3)), a local cell containing it, or -1 when no local cell does."""
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    tdim = mesh.topology.dim
+    if hasattr(dolfinx.geometry, "bb_tree"):
+        tree = dolfinx.geometry.bb_tree(mesh, tdim)
+        candidates = dolfinx.geometry.compute_collisions_points(tree, points)
+    else:
+        tree = dolfinx.geometry.BoundingBoxTree(mesh, tdim)
+        candidates = dolfinx.geometry.compute_collisions(tree, points)
+    colliding = dolfinx.geometry.compute_colliding_cells(mesh, candidates, points)
+    num_owned = mesh.topology.index_map(tdim).size_local
+    cells = []
+    for i in range(points.shape[0]):
+        links = [c for c in colliding.links(i) if c < num_owned]
+        cells.append(int(links[0]) if links else -1)
+    return cells
+
+
+def write_function_xdmf(xdmf, function, time: float) -> None:
+    """XDMFFile.write_function; 0.9 accepts only the mesh's own degree, so higher degrees go through P1."""
+    try:
+        xdmf.write_function(function, time)
+    except RuntimeError:
+        mesh = function.function_space.mesh
+        shape = function.ufl_shape
+        linear = dolfinx.fem.Function(function_space(mesh, "Lagrange", 1, tuple(shape)), name=function.name)
+        linear.interpolate(function)
+        xdmf.write_function(linear, time)

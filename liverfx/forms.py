@@ -1,0 +1,86 @@
+"""Form compilation: every form in liverfx goes through :func:`compile_form`.
+
+Two reasons for one helper. First, UFL's estimated quadrature degree for hyperelastic forms with J^(-2/3) is
+huge (one Newton iteration was measured 100x slower), so every integral must carry a degree chosen on purpose:
+the helper sets it where the integral has none and refuses a form that ends up without one. Second, the JIT
+options (optimisation flags, cache folder) are set once here, and the time spent compiling is recorded so that
+benchmarks can report it apart from the solve.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import shlex
+import time
+from pathlib import Path
+
+import ufl
+
+from liverfx import _compat
+
+#: Seconds spent in dolfinx.fem.form (JIT compilation or a cache hit), summed over the process.
+compile_seconds: dict[str, float] = {"total": 0.0}
+
+
+def jit_options() -> dict:
+    """JIT options for every form: ``LIVERFX_JIT_CFLAGS`` and ``LIVERFX_JIT_CACHE`` override the defaults."""
+    flags = shlex.split(os.environ.get("LIVERFX_JIT_CFLAGS", "-O2 -g0"))
+    options = {"cffi_extra_compile_args": flags}
+    cache = os.environ.get("LIVERFX_JIT_CACHE")
+    if cache:
+        options["cache_dir"] = str(Path(cache).expanduser())
+    return options
+
+
+@contextlib.contextmanager
+def _quiet_compiler():
+    """cffi/setuptools log every compiler command at INFO on the root logger (which ffcx configures); a cache
+    miss should not flood a demo's output, so the root level is raised while compiling and then restored."""
+    root = logging.getLogger()
+    level = root.level
+    root.setLevel(max(level, logging.WARNING))
+    try:
+        yield
+    finally:
+        root.setLevel(level)
+
+
+def with_quadrature_degree(ufl_form: ufl.Form, quadrature_degree: int | None) -> ufl.Form:
+    """``ufl_form`` with ``quadrature_degree`` on every integral that does not set its own."""
+    integrals = []
+    for integral in ufl_form.integrals():
+        metadata = dict(integral.metadata())
+        if "quadrature_degree" not in metadata:
+            if quadrature_degree is None:
+                raise ValueError(
+                    f"an integral over {integral.integral_type()} (subdomain {integral.subdomain_id()}) has no "
+                    "quadrature degree: pass quadrature_degree= or build the measure with "
+                    "metadata={'quadrature_degree': q}")
+            metadata["quadrature_degree"] = int(quadrature_degree)
+        integrals.append(integral.reconstruct(metadata=metadata))
+    return ufl.Form(integrals)
+
+
+def compile_form(ufl_form: ufl.Form, *, quadrature_degree: int | None = None, label: str = "form"):
+    """Compile ``ufl_form`` with an explicit quadrature degree and liverfx's JIT options."""
+    if ufl_form is None or ufl_form.empty():
+        raise ValueError(f"{label}: the form is empty")
+    prepared = with_quadrature_degree(ufl_form, quadrature_degree)
+    start = time.perf_counter()
+    with _quiet_compiler():
+        compiled = _compat.form(prepared, jit_options=jit_options())
+    elapsed = time.perf_counter() - start
+    compile_seconds["total"] += elapsed
+    compile_seconds[label] = compile_seconds.get(label, 0.0) + elapsed
+    return compiled
+
+
+def compile_expression(ufl_expression, points):
+    """Compile an expression to evaluate at reference ``points`` with liverfx's JIT options."""
+    start = time.perf_counter()
+    with _quiet_compiler():
+        compiled = _compat.expression(ufl_expression, points, jit_options=jit_options())
+    compile_seconds["total"] += time.perf_counter() - start
+    return compiled

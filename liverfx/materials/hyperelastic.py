@@ -1,0 +1,167 @@
+"""Elastic laws as strain-energy functions of the 3x3 displacement gradient H (see :mod:`liverfx.kinematics`).
+
+Parameters are given in Pa (the papers' unit) and used in MPa (N/mm^2), liverfx's stress unit with mm lengths.
+Every law exposes ``strain_energy(H)`` (MPa) and ``stress(H)`` = dW/dH: the Cauchy stress in small strain, the
+first Piola-Kirchhoff stress in finite strain. The residual of any problem is then int P : grad v, whatever the
+dimension mode, so one law serves plane strain, plane stress and axisymmetry.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import ClassVar
+
+import ufl
+
+from liverfx.materials.base import Parameter, ParametrisedMaterial
+
+PA_TO_MPA = 1e-6
+
+VOLUMETRIC_FORMS = ("log_barrier", "quadratic")
+
+
+def _volumetric_energy(J, bulk_modulus_MPa: float, form: str):
+    """U(J). ``log_barrier`` = k/4 (J^2 - 1 - 2 ln J) grows without bound as J -> 0, unlike k/2 (J - 1)^2
+    (``quadratic``, the ANSYS/FEBio "uncoupled" default) which is a weak barrier against inverted elements."""
+    if form == "log_barrier":
+        return 0.25 * bulk_modulus_MPa * (J * J - 1.0 - 2.0 * ufl.ln(J))
+    if form == "quadratic":
+        return 0.5 * bulk_modulus_MPa * (J - 1.0) ** 2
+    raise ValueError(f"volumetric form {form!r} is not one of {VOLUMETRIC_FORMS}")
+
+
+class ElasticLaw(ParametrisedMaterial, abc.ABC):
+    """Base of the elastic laws: ``stress`` is the derivative of ``strain_energy``."""
+
+    finite_strain: ClassVar[bool] = True
+
+    @abc.abstractmethod
+    def strain_energy(self, H):
+        """W(H) in MPa."""
+
+    def stress(self, H):
+        H = ufl.variable(H)
+        return ufl.diff(self.strain_energy(H), H)
+
+    @property
+    @abc.abstractmethod
+    def shear_modulus_MPa(self) -> float:
+        """Initial (small-strain) shear modulus, for Prony scaling, penalties and time-step estimates."""
+
+    @property
+    @abc.abstractmethod
+    def bulk_modulus_MPa(self) -> float:
+        """Initial bulk modulus."""
+
+
+class LinearElastic(ElasticLaw):
+    """Small-strain isotropic linear elasticity, W = lambda/2 tr(eps)^2 + mu eps:eps."""
+
+    name = "linear_elastic"
+    finite_strain = False
+    parameters = (
+        Parameter("E_Pa", "Young's modulus", low=0.0, low_inclusive=False),
+        Parameter("poisson", "Poisson's ratio", low=-1.0, high=0.5, low_inclusive=False, high_inclusive=False),
+    )
+
+    @property
+    def shear_modulus_MPa(self) -> float:
+        return self.E_Pa * PA_TO_MPA / (2.0 * (1.0 + self.poisson))
+
+    @property
+    def bulk_modulus_MPa(self) -> float:
+        return self.E_Pa * PA_TO_MPA / (3.0 * (1.0 - 2.0 * self.poisson))
+
+    @property
+    def lame_lambda_MPa(self) -> float:
+        return self.bulk_modulus_MPa - 2.0 * self.shear_modulus_MPa / 3.0
+
+    def strain_energy(self, H):
+        eps = ufl.sym(H)
+        return 0.5 * self.lame_lambda_MPa * ufl.tr(eps) ** 2 + self.shear_modulus_MPa * ufl.inner(eps, eps)
+
+    def stress(self, H):
+        eps = ufl.sym(H)
+        return self.lame_lambda_MPa * ufl.tr(eps) * ufl.Identity(3) + 2.0 * self.shear_modulus_MPa * eps
+
+
+def _deviatoric_invariants(H):
+    F = ufl.Identity(3) + H
+    J = ufl.det(F)
+    C = F.T * F
+    I1 = ufl.tr(C)
+    I2 = 0.5 * (I1 * I1 - ufl.tr(C * C))
+    return J, J ** (-2.0 / 3.0) * I1, J ** (-4.0 / 3.0) * I2
+
+
+class _DecoupledLaw(ElasticLaw):
+    """An isochoric energy of (I1b, I2b) plus a volumetric U(J) with the bulk modulus ``bulk_modulus_Pa``."""
+
+    def __init__(self, volumetric: str = "log_barrier", **values):
+        if volumetric not in VOLUMETRIC_FORMS:
+            raise ValueError(f"{self.name}: volumetric {volumetric!r} is not one of {VOLUMETRIC_FORMS}")
+        self.volumetric = volumetric
+        super().__init__(**values)
+
+    @property
+    def bulk_modulus_MPa(self) -> float:
+        return self.bulk_modulus_Pa * PA_TO_MPA
+
+    @abc.abstractmethod
+    def isochoric_energy(self, I1b, I2b):
+        """The isochoric part of W in MPa."""
+
+    def strain_energy(self, H):
+        J, I1b, I2b = _deviatoric_invariants(H)
+        return self.isochoric_energy(I1b, I2b) + _volumetric_energy(J, self.bulk_modulus_MPa, self.volumetric)
+
+
+class MooneyRivlin5(_DecoupledLaw):
+    """Five-term Mooney-Rivlin (Gokgol 2012 eq. 5) in the deviatoric invariants, plus a volumetric term.
+
+    W = C10 (I1b-3) + C01 (I2b-3) + C20 (I1b-3)^2 + C11 (I1b-3)(I2b-3) + C02 (I2b-3)^2 + U(J).
+    The printed eq. (5) has C11 (I1-3) with the (I2-3) factor missing; we take the ANSYS 5-parameter form, which
+    has it (a second linear I1 term would merely add to C10). Initial shear modulus mu0 = 2 (C10 + C01).
+    """
+
+    name = "mooney_rivlin_5"
+    parameters = (
+        Parameter("C10_Pa", "coefficient of (I1b-3)"),
+        Parameter("C01_Pa", "coefficient of (I2b-3)"),
+        Parameter("C20_Pa", "coefficient of (I1b-3)^2", default=0.0),
+        Parameter("C11_Pa", "coefficient of (I1b-3)(I2b-3)", default=0.0),
+        Parameter("C02_Pa", "coefficient of (I2b-3)^2", default=0.0),
+        Parameter("bulk_modulus_Pa", "bulk modulus of the volumetric term", low=0.0, low_inclusive=False),
+    )
+
+    def validate(self) -> None:
+        if self.C10_Pa + self.C01_Pa <= 0.0:
+            raise ValueError(f"{self.name}: C10_Pa + C01_Pa = {self.C10_Pa + self.C01_Pa} must be positive "
+                             "(initial shear modulus 2(C10+C01))")
+
+    @property
+    def shear_modulus_MPa(self) -> float:
+        return 2.0 * (self.C10_Pa + self.C01_Pa) * PA_TO_MPA
+
+    def isochoric_energy(self, I1b, I2b):
+        a, b = I1b - 3.0, I2b - 3.0
+        c = {k: v * PA_TO_MPA for k, v in self.values.items()}
+        return (c["C10_Pa"] * a + c["C01_Pa"] * b + c["C20_Pa"] * a * a + c["C11_Pa"] * a * b
+                + c["C02_Pa"] * b * b)
+
+
+class NeoHookean(_DecoupledLaw):
+    """Compressible neo-Hookean, W = mu/2 (I1b - 3) + U(J)."""
+
+    name = "neo_hookean"
+    parameters = (
+        Parameter("shear_modulus_Pa", "initial shear modulus mu", low=0.0, low_inclusive=False),
+        Parameter("bulk_modulus_Pa", "bulk modulus of the volumetric term", low=0.0, low_inclusive=False),
+    )
+
+    @property
+    def shear_modulus_MPa(self) -> float:
+        return self.shear_modulus_Pa * PA_TO_MPA
+
+    def isochoric_energy(self, I1b, I2b):
+        return 0.5 * self.shear_modulus_MPa * (I1b - 3.0)

@@ -1,0 +1,164 @@
+"""One small class that owns the PETSc SNES callbacks of a nonlinear problem F(u; v) = 0.
+
+After dolfiny's ``snesproblem.py``: the residual and Jacobian forms are compiled once (through
+:func:`liverfx.forms.compile_form`), PETSc options go in under a prefix so that several solvers can live in one
+process and every option is overridable from the command line or ``PETSC_OPTIONS``, and the converged reason is
+checked after every solve: a failed solve raises :class:`SolverDivergedError` naming the step.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+
+import dolfinx.fem
+import dolfinx.fem.petsc
+import ufl
+from petsc4py import PETSc
+
+from liverfx import _compat
+from liverfx.forms import compile_form
+
+#: Defaults; anything given in ``options=`` or already present in the PETSc options database under the
+#: solver's prefix wins over them.
+DEFAULT_OPTIONS: dict[str, object] = {
+    "snes_type": "newtonls",
+    "snes_linesearch_type": "basic",
+    "snes_rtol": 1e-10,
+    "snes_atol": 1e-12,
+    "snes_stol": 0.0,
+    "snes_max_it": 25,
+    "ksp_type": "preonly",
+    "pc_type": "lu",
+    "pc_factor_mat_solver_type": "mumps",
+}
+
+_instance_counter = itertools.count()
+
+
+def _reason_name(reason: int) -> str:
+    for name, value in vars(PETSc.SNES.ConvergedReason).items():
+        if not name.startswith("_") and value == reason:
+            return name
+    return str(reason)
+
+
+class SolverDivergedError(RuntimeError):
+    """A nonlinear solve failed; ``label`` names the step, ``reason`` is the PETSc converged reason."""
+
+    def __init__(self, label: str, reason: int, iterations: int, residual_norm: float):
+        self.label = label
+        self.reason = reason
+        self.reason_name = _reason_name(reason)
+        self.iterations = iterations
+        self.residual_norm = residual_norm
+        super().__init__(
+            f"{label}: SNES did not converge ({self.reason_name}, reason {reason}) after {iterations} "
+            f"iteration(s), residual norm {residual_norm:.3e}")
+
+
+@dataclass
+class SolveTimings:
+    """Wall seconds per part of the solves so far (summed over calls)."""
+
+    residual_assembly: float = 0.0
+    jacobian_assembly: float = 0.0
+    total: float = 0.0
+    newton_iterations: int = 0
+    solves: int = 0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def linear_solve_and_overhead(self) -> float:
+        return self.total - self.residual_assembly - self.jacobian_assembly
+
+
+class SNESSolver:
+    """Newton solver for ``residual(u; v) = 0`` with Dirichlet conditions ``bcs``.
+
+    ``residual`` is a UFL form linear in a test function; the Jacobian is its Gateaux derivative in ``u``
+    unless given. ``prefix`` namespaces the PETSc options (``-{prefix}snes_rtol`` and so on).
+    """
+
+    def __init__(self, residual: ufl.Form, u: dolfinx.fem.Function, bcs: list | None = None, *,
+                 jacobian: ufl.Form | None = None, quadrature_degree: int | None = None,
+                 prefix: str | None = None, options: dict | None = None):
+        self.u = u
+        self.bcs = list(bcs or [])
+        if jacobian is None:
+            jacobian = ufl.derivative(residual, u, ufl.TrialFunction(u.function_space))
+        self.residual_form = compile_form(residual, quadrature_degree=quadrature_degree, label="residual")
+        self.jacobian_form = compile_form(jacobian, quadrature_degree=quadrature_degree, label="jacobian")
+        self.prefix = prefix if prefix is not None else f"liverfx_{next(_instance_counter)}_"
+        if not self.prefix.endswith("_"):
+            raise ValueError(f"PETSc option prefix {self.prefix!r} must end with '_'")
+
+        self._b = dolfinx.fem.petsc.create_vector(self.residual_form)
+        self._A = dolfinx.fem.petsc.create_matrix(self.jacobian_form)
+        self._x = self._b.duplicate()  # the iterate; copied into u inside the callbacks
+        self.timings = SolveTimings()
+
+        comm = u.function_space.mesh.comm
+        self.snes = PETSc.SNES().create(comm)
+        self.snes.setOptionsPrefix(self.prefix)
+        self._set_options(options or {})
+        self.snes.setFunction(self._assemble_residual, self._b)
+        self.snes.setJacobian(self._assemble_jacobian, self._A)
+        self.snes.setFromOptions()
+        self.snes.getKSP().setFromOptions()
+
+    def _set_options(self, options: dict) -> None:
+        database = PETSc.Options()
+        for key, value in {**DEFAULT_OPTIONS, **options}.items():
+            name = self.prefix + key
+            if key in options or not database.hasName(name):
+                database.setValue(name, value)
+
+    # -- callbacks -------------------------------------------------------------------------------------------
+    def _update_u(self, x: PETSc.Vec) -> None:
+        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        x.copy(_compat.petsc_vec(self.u))
+        self.u.x.scatter_forward()
+
+    def _assemble_residual(self, snes, x: PETSc.Vec, b: PETSc.Vec) -> None:
+        start = time.perf_counter()
+        self._update_u(x)
+        with b.localForm() as b_local:
+            b_local.set(0.0)
+        dolfinx.fem.petsc.assemble_vector(b, self.residual_form)
+        _compat.apply_lifting(b, [self.jacobian_form], [self.bcs], [x], -1.0)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        _compat.set_bc(b, self.bcs, x, -1.0)
+        self.timings.residual_assembly += time.perf_counter() - start
+
+    def _assemble_jacobian(self, snes, x: PETSc.Vec, A: PETSc.Mat, P: PETSc.Mat) -> None:
+        start = time.perf_counter()
+        A.zeroEntries()
+        dolfinx.fem.petsc.assemble_matrix(A, self.jacobian_form, self.bcs)
+        A.assemble()
+        self.timings.jacobian_assembly += time.perf_counter() - start
+
+    # -- solve -----------------------------------------------------------------------------------------------
+    def solve(self, label: str = "solve") -> int:
+        """Solve from the current ``u``; returns the Newton iterations, raises if SNES did not converge.
+
+        On failure ``u`` is left at the last iterate; callers that retry (the stepper) restore it themselves.
+        """
+        start = time.perf_counter()
+        _compat.petsc_vec(self.u).copy(self._x)
+        self.snes.solve(None, self._x)
+        reason = self.snes.getConvergedReason()
+        iterations = self.snes.getIterationNumber()
+        self.timings.total += time.perf_counter() - start
+        self.timings.newton_iterations += iterations
+        self.timings.solves += 1
+        if reason <= 0:
+            raise SolverDivergedError(label, reason, iterations, self.snes.getFunctionNorm())
+        self._update_u(self._x)
+        return iterations
+
+    def destroy(self) -> None:
+        """Free the PETSc objects now instead of at garbage collection (many solvers in one process)."""
+        for obj in (self.snes, self._A, self._b, self._x):
+            obj.destroy()

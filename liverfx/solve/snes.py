@@ -110,10 +110,15 @@ class SNESSolver:
 
     def _set_options(self, options: dict) -> None:
         database = PETSc.Options()
-        for key, value in {**DEFAULT_OPTIONS, **options}.items():
+        merged = {**DEFAULT_OPTIONS, **options}
+        if merged.get("pc_type") != "lu":  # the factor package means nothing (and PETSc warns) without LU
+            merged.pop("pc_factor_mat_solver_type", None)
+        self._options_set_here = []
+        for key, value in merged.items():
             name = self.prefix + key
             if key in options or not database.hasName(name):
                 database.setValue(name, value)
+                self._options_set_here.append(name)
 
     # -- callbacks -------------------------------------------------------------------------------------------
     def _update_u(self, x: PETSc.Vec) -> None:
@@ -162,3 +167,6 @@ class SNESSolver:
         """Free the PETSc objects now instead of at garbage collection (many solvers in one process)."""
         for obj in (self.snes, self._A, self._b, self._x):
             obj.destroy()
+        database = PETSc.Options()
+        for name in self._options_set_here:  # leave the options database as it was found
+            database.delValue(name)

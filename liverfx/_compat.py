@@ -93,6 +93,46 @@ def interpolation_points(space) -> np.ndarray:
     return points() if callable(points) else points
 
 
+def quadrature_points(mesh, degree: int) -> np.ndarray:
+    """Reference points of the default quadrature rule of ``degree``: those of a quadrature space of that degree
+    and of every ``dx`` integral with ``quadrature_degree`` = degree (0.5's quadrature elements have no basix
+    element to ask, so the rule is asked from basix directly in both versions)."""
+    import basix
+
+    cell = getattr(basix.CellType, mesh.topology.cell_type.name)
+    points, _ = basix.make_quadrature(cell, degree)
+    return np.asarray(points)
+
+
+def _cell_dofs(space) -> np.ndarray:
+    """(cells incl. ghosts, dofs per cell) array of the space's dofmap (an AdjacencyList in 0.5)."""
+    dof_list = space.dofmap.list
+    array = dof_list.array if hasattr(dof_list, "array") and not isinstance(dof_list, np.ndarray) else dof_list
+    array = np.asarray(array)
+    num_cells = space.mesh.topology.index_map(space.mesh.topology.dim).size_local + \
+        space.mesh.topology.index_map(space.mesh.topology.dim).num_ghosts
+    return array.reshape(num_cells, -1)
+
+
+def evaluate_into_quadrature(compiled_expression, function) -> None:
+    """Set a quadrature-space ``function`` to ``compiled_expression`` at its points, on owned and ghost cells.
+
+    0.5 cannot interpolate into quadrature spaces, so both versions evaluate the expression per cell and place
+    the values by the dofmap; ghost cells are evaluated too, from ghost-updated coefficients, so no scatter is
+    needed afterwards.
+    """
+    space = function.function_space
+    mesh = space.mesh
+    dofs = _cell_dofs(space)
+    cells = np.arange(dofs.shape[0], dtype=np.int32)
+    if "mesh" in inspect.signature(compiled_expression.eval).parameters:
+        values = compiled_expression.eval(mesh, cells)
+    else:
+        values = compiled_expression.eval(cells)
+    block = space.dofmap.index_map_bs
+    function.x.array.reshape(-1, block)[dofs.ravel()] = np.asarray(values).reshape(-1, block)
+
+
 # --- forms and the JIT ----------------------------------------------------------------------------------------------
 
 _FORM_PARAMETERS = inspect.signature(dolfinx.fem.form).parameters

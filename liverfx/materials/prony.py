@@ -1,0 +1,133 @@
+"""Prony-series (generalised Maxwell) viscoelasticity composed around any elastic law (Gokgol 2012 eq. 6).
+
+Convention (ANSYS's, which Gokgol used): the elastic base law gives the *instantaneous* response, and the
+relaxation function is g(t) = alpha_inf + sum_j alpha_j exp(-t/tau_j) with alpha_inf = 1 - sum_j alpha_j, so in
+small strain E_R(t) = E0 [1 - sum alpha_j] + E0 sum alpha_j exp(-t/tau_j) exactly as eq. (6).
+
+Finite strain works on the second Piola-Kirchhoff stress (objective): with S0 = F^-1 P0 the base law's stress,
+
+    S(t) = alpha_inf S0(t) + sum_j h_j(t),   h_j(t) = int_0^t alpha_j exp(-(t-s)/tau_j) dS0/ds ds,
+
+and the exact exponential recursion for S0 linear in time over a step of length dt,
+
+    h_j^{n+1} = a_j h_j^n + alpha_j g_j (S0^{n+1} - S0^n),  a_j = exp(-dt/tau_j),  g_j = (1 - a_j) tau_j / dt.
+
+P = F S. In small strain (a base law with finite_strain False) F = I and S = sigma, and the recursion is the exact
+convolution of eq. (6) for strains piecewise linear in time. The internal variables h_j and S0^n live at the
+quadrature points and are overwritten only by :meth:`PronyState.commit`, after a step has converged.
+"""
+
+from __future__ import annotations
+
+import math
+
+import dolfinx.fem
+import numpy as np
+import ufl
+
+from liverfx import _compat
+
+from liverfx.materials.hyperelastic import ElasticLaw
+
+
+def _tensor(field):
+    return ufl.as_matrix([[field[3 * i + j] for j in range(3)] for i in range(3)])
+
+
+class Prony:
+    """Prony series (``alpha`` relative moduli, ``tau_s`` times in s) around the elastic law ``base``."""
+
+    name = "prony"
+
+    def __init__(self, base: ElasticLaw, alpha, tau_s):
+        alpha, tau_s = [float(a) for a in alpha], [float(t) for t in tau_s]
+        if len(alpha) != len(tau_s) or not alpha:
+            raise ValueError(f"prony: alpha ({len(alpha)} values) and tau_s ({len(tau_s)} values) must be "
+                             "non-empty and of the same length")
+        for a in alpha:
+            if not (0.0 < a < 1.0):
+                raise ValueError(f"prony: relative modulus alpha = {a} must lie in (0, 1)")
+        if sum(alpha) >= 1.0:
+            raise ValueError(f"prony: sum(alpha) = {sum(alpha)} must be below 1 (positive long-term modulus)")
+        for t in tau_s:
+            if not (t > 0.0 and math.isfinite(t)):
+                raise ValueError(f"prony: time constant tau_s = {t} must be positive")
+        self.base, self.alpha, self.tau_s = base, alpha, tau_s
+        self.finite_strain = base.finite_strain
+
+    @property
+    def alpha_infinity(self) -> float:
+        return 1.0 - sum(self.alpha)
+
+    def relaxation_modulus_ratio(self, t_s):
+        """g(t) = E_R(t) / E0."""
+        t_s = np.asarray(t_s, dtype=float)
+        return self.alpha_infinity + sum(a * np.exp(-t_s / tau) for a, tau in zip(self.alpha, self.tau_s))
+
+    def bind(self, store, dt):
+        """Internal variables on ``store`` (a QuadratureStore); ``dt`` is the problem's time-step Constant."""
+        return PronyState(self, store, dt)
+
+    def __repr__(self) -> str:
+        return f"Prony({self.base!r}, alpha={self.alpha}, tau_s={self.tau_s})"
+
+
+class PronyState:
+    def __init__(self, law: Prony, store, dt):
+        self.law, self.store, self.dt = law, store, dt
+        self.previous_base_stress = store.field("prony_S0_previous", (9,))
+        self.arms = [store.field(f"prony_h{j}", (9,)) for j in range(len(law.alpha))]
+        self._scratch = [store.field(f"prony_h{j}_new", (9,)) for j in range(len(law.alpha))]
+        self._scratch_base = store.field("prony_S0_new", (9,))
+        self._commit_expressions = None
+        # 0 while a step is being solved, 1 once it is committed: stress() then returns the committed stress
+        # (alpha_inf S0 + sum h_j) instead of applying the step's recursion a second time, so outputs evaluated
+        # after a step (reaction forces, energies, fields) see the converged state.
+        self._committed = dolfinx.fem.Constant(store.mesh, _compat.ScalarType(0.0))
+
+    def _base_reference_stress(self, H):
+        P0 = self.law.base.stress(H)
+        if not self.law.finite_strain:
+            return P0
+        return ufl.inv(ufl.Identity(3) + H) * P0
+
+    def _arm_stresses(self, S0, after_commit=None):
+        S0_previous = _tensor(self.previous_base_stress)
+        arms = []
+        for alpha, tau, h in zip(self.law.alpha, self.law.tau_s, self.arms):
+            decay = ufl.exp(-self.dt / tau)
+            gain = (1.0 - decay) * tau / self.dt
+            updated = decay * _tensor(h) + alpha * gain * (S0 - S0_previous)
+            arms.append(updated if after_commit is None else
+                        (1.0 - after_commit) * updated + after_commit * _tensor(h))
+        return arms
+
+    def prepare(self, t_next_s: float) -> None:
+        self._committed.value = 0.0
+
+    def stress(self, H):
+        """P (finite strain) or sigma (small strain) at the end of the current step."""
+        self._H = H  # the displacement gradient the problem solves for; commit evaluates it once converged
+        S0 = self._base_reference_stress(H)
+        S = self.law.alpha_infinity * S0 + sum(self._arm_stresses(S0, after_commit=self._committed))
+        if not self.law.finite_strain:
+            return S
+        return (ufl.Identity(3) + H) * S
+
+    def commit(self, t_s: float) -> None:
+        """Store h_j^{n+1} and S0^{n+1} of the converged state at time ``t_s``."""
+        if self._commit_expressions is None:
+            H = self._H
+            S0 = self._base_reference_stress(H)
+            flat = lambda T: ufl.as_vector([T[i, j] for i in range(3) for j in range(3)])  # noqa: E731
+            self._commit_expressions = ([self.store.compile(flat(h)) for h in self._arm_stresses(S0)],
+                                        self.store.compile(flat(S0)))
+        arm_expressions, base_expression = self._commit_expressions
+        # Evaluate everything from the old state first: h_j^{n+1} depends on S0^n.
+        for expression, scratch in zip(arm_expressions, self._scratch):
+            self.store.evaluate(expression, scratch)
+        self.store.evaluate(base_expression, self._scratch_base)
+        for arm, scratch in zip(self.arms, self._scratch):
+            arm.x.array[:] = scratch.x.array
+        self.previous_base_stress.x.array[:] = self._scratch_base.x.array
+        self._committed.value = 1.0

@@ -1,0 +1,167 @@
+"""A 2-D solid problem: mesh with named tags, dimension mode, one constitutive law, loads in fem.Constant.
+
+The problem owns the unknown, the quadrature store of the law's internal variables and the residual; solving and
+time stepping are :mod:`liverfx.solve`'s business. Formulations:
+
+- ``displacement``: P``degree`` displacement (P2 by default: P1 locks for nearly incompressible tissue);
+- ``mixed``: Taylor-Hood P2 displacement / P1 pressure, from the perturbed-Lagrangian energy
+  W_iso(F) + p (J - 1) - p^2 / (2 kappa), for elastic laws that split into isochoric and volumetric parts.
+"""
+
+from __future__ import annotations
+
+import dolfinx.fem
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+from liverfx import _compat
+from liverfx.boundary import constant, fix_component
+from liverfx.forms import compile_form
+from liverfx.kinematics import Kinematics
+from liverfx.quadrature import QuadratureStore
+
+FORMULATIONS = ("displacement", "mixed")
+
+
+def default_quadrature_degree(degree: int, mode: str) -> int:
+    """Degree 2(p-1) integrates a linear-elastic stiffness exactly; nonlinear laws and the axisymmetric u_r/r
+    and 2 pi r factors need more: 2p is used, and tests/test_materials.py checks that results change by less than
+    1e-6 when it is raised."""
+    return 2 * degree if mode != "axisymmetric" else 2 * degree + 1
+
+
+class SolidProblem:
+    def __init__(self, tagged, mode: str, law, *, thickness_mm: float = 1.0, degree: int = 2,
+                 formulation: str = "displacement", quadrature_degree: int | None = None):
+        if formulation not in FORMULATIONS:
+            raise ValueError(f"formulation {formulation!r} is not one of {FORMULATIONS}")
+        self.tagged, self.mesh, self.law = tagged, tagged.mesh, law
+        self.kinematics = Kinematics(self.mesh, mode, thickness_mm)
+        self.degree, self.formulation = degree, formulation
+        self.quadrature_degree = quadrature_degree or default_quadrature_degree(degree, mode)
+        self.time = constant(self.mesh, 0.0)
+        self.dt = constant(self.mesh, 1.0)
+        self.store = QuadratureStore(self.mesh, self.quadrature_degree)
+        self.dx = ufl.Measure("dx", domain=self.mesh, subdomain_data=tagged.cell_tags,
+                              metadata={"quadrature_degree": self.quadrature_degree})
+        self.ds = ufl.Measure("ds", domain=self.mesh, subdomain_data=tagged.facet_tags,
+                              metadata={"quadrature_degree": self.quadrature_degree})
+
+        if formulation == "mixed":
+            if not hasattr(law, "isochoric_energy"):
+                raise ValueError(f"the mixed formulation needs a law with an isochoric/volumetric split; "
+                                 f"{type(law).__name__} has none")
+            if degree < 2:
+                raise ValueError("the mixed formulation is Taylor-Hood: degree must be at least 2")
+            self.space = _compat.mixed_space(self.mesh, [("Lagrange", degree, (2,)), ("Lagrange", degree - 1, ())])
+            self.unknown = dolfinx.fem.Function(self.space, name="state")
+            self.test = ufl.TestFunction(self.space)
+            self.displacement_ufl, self.pressure_ufl = ufl.split(self.unknown)
+            self.test_displacement, self.test_pressure = ufl.split(self.test)
+            self.displacement_space = self.space.sub(0)
+        else:
+            self.space = _compat.vector_space(self.mesh, degree)
+            self.unknown = dolfinx.fem.Function(self.space, name="displacement_mm")
+            self.test = ufl.TestFunction(self.space)
+            self.displacement_ufl, self.test_displacement = self.unknown, self.test
+            self.displacement_space = self.space
+        self.state = law.bind(self.store, self.dt) if hasattr(law, "bind") else None
+        self.bcs: list = []
+        self._external_work_terms = []
+
+    # -- kinematics of the unknown ---------------------------------------------------------------------------
+    def gradient(self, u):
+        kin = self.kinematics
+        if kin.needs_out_of_plane_unknown:
+            if not hasattr(self.law, "plane_stress_out_of_plane"):
+                raise ValueError(f"plane stress: {type(self.law).__name__} cannot condense the out-of-plane "
+                                 "strain; use plane_strain or axisymmetric")
+            in_plane = ufl.grad(u)
+            return kin.grad(u, out_of_plane=self.law.plane_stress_out_of_plane(in_plane[0, 0] + in_plane[1, 1]))
+        return kin.grad(u)
+
+    @property
+    def H(self):
+        return self.gradient(self.displacement_ufl)
+
+    def stress(self):
+        """P (finite strain) or sigma (small strain) of the current iterate."""
+        if self.state is not None:
+            return self.state.stress(self.H)
+        return self.law.stress(self.H)
+
+    # -- loads and constraints ---------------------------------------------------------------------------------
+    def fix(self, group: str, component: int, value=0.0):
+        """u[component] = value (mm; a float or a fem.Constant that the caller changes in time) on ``group``."""
+        bc = fix_component(self.displacement_space, self.tagged, group, component, value)
+        self.bcs.append(bc)
+        return bc
+
+    def add_traction(self, group: str, traction_MPa):
+        """Dead-load traction (a UFL 2-vector in MPa, e.g. built on fem.Constants) on facet group ``group``."""
+        term = ufl.dot(traction_MPa, self.test_displacement) * self.kinematics.weight * \
+            self.ds(self.tagged.facet_tag(group))
+        self._external_work_terms.append(term)
+
+    # -- forms ------------------------------------------------------------------------------------------------
+    def residual(self):
+        w = self.kinematics.weight
+        if self.formulation == "mixed":
+            energy = self._mixed_energy() * w * self.dx
+            internal = ufl.derivative(energy, self.unknown, self.test)
+        else:
+            internal = ufl.inner(self.stress(), self.gradient(self.test_displacement)) * w * self.dx
+        return internal - sum(self._external_work_terms) if self._external_work_terms else internal
+
+    def _mixed_energy(self):
+        F = ufl.Identity(3) + self.H
+        J = ufl.det(F)
+        C = F.T * F
+        I1 = ufl.tr(C)
+        I2 = 0.5 * (I1 * I1 - ufl.tr(C * C))
+        I1b, I2b = J ** (-2.0 / 3.0) * I1, J ** (-4.0 / 3.0) * I2
+        p = self.pressure_ufl
+        return self.law.isochoric_energy(I1b, I2b) + p * (J - 1.0) - p * p / (2.0 * self.law.bulk_modulus_MPa)
+
+    # -- outputs ------------------------------------------------------------------------------------------------
+    def reaction_force_N(self, group: str, component: int) -> float:
+        """Force (N) the constraint on ``group`` exerts on the body in direction ``component``: the internal
+        virtual work against a field that is 1 on the group's dofs of that component and 0 elsewhere."""
+        if not hasattr(self, "_reaction_forms"):
+            self._reaction_forms = {}
+        key = (group, component)
+        if key not in self._reaction_forms:
+            indicator = dolfinx.fem.Function(self.space)
+            if self.formulation == "mixed":
+                sub, _ = self.space.sub(0).sub(component).collapse()
+                dofs = dolfinx.fem.locate_dofs_topological(
+                    (self.space.sub(0).sub(component), sub), self.mesh.topology.dim - 1, self.tagged.facets(group))[0]
+            else:
+                dofs = dolfinx.fem.locate_dofs_topological(self.space.sub(component), self.mesh.topology.dim - 1,
+                                                           self.tagged.facets(group))
+            indicator.x.array[dofs] = 1.0
+            internal = ufl.replace(self.residual_internal_only(), {self.test: indicator})
+            self._reaction_forms[key] = compile_form(internal, label="reaction")
+        local = dolfinx.fem.assemble_scalar(self._reaction_forms[key])
+        return self.mesh.comm.allreduce(local, op=MPI.SUM)
+
+    def residual_internal_only(self):
+        w = self.kinematics.weight
+        if self.formulation == "mixed":
+            return ufl.derivative(self._mixed_energy() * w * self.dx, self.unknown, self.test)
+        return ufl.inner(self.stress(), self.gradient(self.test_displacement)) * w * self.dx
+
+    def integrate(self, integrand) -> float:
+        """Integral over the 3-D body (weighted by the mode's measure) with the problem's quadrature degree."""
+        form = compile_form(integrand * self.kinematics.weight * self.dx, label="functional")
+        return self.mesh.comm.allreduce(dolfinx.fem.assemble_scalar(form), op=MPI.SUM)
+
+    def minimum_jacobian(self) -> float:
+        """Smallest det F over all quadrature points (finite strain): <= 0 means an inverted element."""
+        if not hasattr(self, "_jacobian_probe"):
+            self._jacobian_field = self.store.field("detF", ())
+            self._jacobian_probe = self.store.compile(ufl.det(ufl.Identity(3) + self.H))
+        values = self.store.evaluate(self._jacobian_probe, self._jacobian_field)
+        local = float(values.min()) if values.size else np.inf
+        return self.mesh.comm.allreduce(local, op=MPI.MIN)

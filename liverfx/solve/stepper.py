@@ -1,0 +1,108 @@
+"""Time stepping: one SNES solve per step, cut-back on failure, internal variables committed after success.
+
+A step from t to t + dt sets the problem's ``time`` and ``dt`` Constants, calls ``update_loads(t + dt)`` (which
+sets the caller's load and displacement Constants) and the law's ``prepare``, and solves. A step fails when SNES
+diverges or, in finite strain, when an element inverts (det F <= 0 at a quadrature point: an energy written in C
+cannot see the inversion, so Newton may "converge" to a meaningless state). A failed step restores the unknown,
+halves dt and tries again, at most ``max_cutbacks`` times in a row; after a success dt grows back (doubling)
+toward the requested step. Only converged states are committed to the law's history.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass
+from typing import Callable
+
+from liverfx.solve.snes import SNESSolver, SolverDivergedError
+
+
+class StepFailedError(RuntimeError):
+    """A step could not be completed even after the allowed cut-backs."""
+
+    def __init__(self, step: int, time_s: float, dt_s: float, cause: str):
+        self.step, self.time_s, self.dt_s, self.cause = step, time_s, dt_s, cause
+        super().__init__(f"step {step} from t = {time_s:.6g} s failed with dt = {dt_s:.3g} s after the allowed "
+                         f"cut-backs: {cause}")
+
+
+@dataclass
+class StepRecord:
+    step: int
+    time_s: float
+    newton_iterations: int
+    substeps: int
+    cutbacks: int
+    wall_time_s: float
+
+
+class Stepper:
+    def __init__(self, problem, *, update_loads: Callable[[float], None] | None = None,
+                 solver_options: dict | None = None, max_cutbacks: int = 6, check_inversion: bool | None = None,
+                 prefix: str | None = None):
+        self.problem = problem
+        self.update_loads = update_loads or (lambda t_s: None)
+        self.solver = SNESSolver(problem.residual(), problem.unknown, problem.bcs,
+                                 quadrature_degree=problem.quadrature_degree, options=solver_options, prefix=prefix)
+        self.max_cutbacks = int(max_cutbacks)
+        finite = getattr(problem.law, "finite_strain", True)
+        self.check_inversion = finite if check_inversion is None else check_inversion
+        self.step_count = 0
+        self.records: list[StepRecord] = []
+
+    @property
+    def time_s(self) -> float:
+        return float(self.problem.time.value)
+
+    def _attempt(self, t_start: float, dt: float) -> int:
+        problem = self.problem
+        problem.dt.value = dt
+        problem.time.value = t_start + dt
+        self.update_loads(t_start + dt)
+        if problem.state is not None and hasattr(problem.state, "prepare"):
+            problem.state.prepare(t_start + dt)
+        label = f"step {self.step_count + 1} (t = {t_start:.6g} -> {t_start + dt:.6g} s)"
+        iterations = self.solver.solve(label=label)
+        if self.check_inversion:
+            jacobian = problem.minimum_jacobian()
+            if not jacobian > 0.0:
+                raise SolverDivergedError(f"{label}: inverted element, min det F = {jacobian:.3e}", 0,
+                                          iterations, float("nan"))
+        return iterations
+
+    def step_to(self, t_end_s: float) -> StepRecord:
+        """Advance from the current time to ``t_end_s``, cutting back as needed."""
+        start_wall = _time.perf_counter()
+        t = self.time_s
+        if not t_end_s > t:
+            raise ValueError(f"step_to: t_end_s = {t_end_s} must be after the current time {t}")
+        dt_target = t_end_s - t
+        dt = dt_target
+        iterations = substeps = cutbacks = consecutive = 0
+        unknown = self.problem.unknown
+        while t < t_end_s - 1e-12 * max(1.0, abs(t_end_s)):
+            dt = min(dt, t_end_s - t)
+            saved = unknown.x.array.copy()
+            try:
+                iterations += self._attempt(t, dt)
+            except SolverDivergedError as failure:
+                unknown.x.array[:] = saved
+                self.problem.time.value = t
+                cutbacks += 1
+                consecutive += 1
+                if consecutive > self.max_cutbacks:
+                    raise StepFailedError(self.step_count + 1, t, dt, str(failure)) from failure
+                dt *= 0.5
+                continue
+            t += dt
+            if self.problem.state is not None:
+                self.problem.state.commit(t)
+            substeps += 1
+            consecutive = 0
+            dt = min(2.0 * dt, dt_target)
+        self.problem.time.value = t_end_s
+        self.step_count += 1
+        record = StepRecord(self.step_count, t_end_s, iterations, substeps, cutbacks,
+                            _time.perf_counter() - start_wall)
+        self.records.append(record)
+        return record

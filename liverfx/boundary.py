@@ -29,3 +29,13 @@ def prescribe_function(space, tagged, groups: list[str], function: dolfinx.fem.F
     facets = np.unique(np.concatenate([tagged.facets(g) for g in groups]))
     dofs = dolfinx.fem.locate_dofs_topological(space, mesh.topology.dim - 1, facets)
     return dolfinx.fem.dirichletbc(function, dofs)
+
+
+def prescribe_component(space, tagged, group: str, component: int):
+    """u[component] = g on ``group``, with g a Function returned to the caller to set (and reset) in time."""
+    mesh = space.mesh
+    sub = space.sub(component)
+    collapsed, _ = sub.collapse()
+    values = dolfinx.fem.Function(collapsed)
+    dofs = dolfinx.fem.locate_dofs_topological((sub, collapsed), mesh.topology.dim - 1, tagged.facets(group))
+    return dolfinx.fem.dirichletbc(values, dofs, sub), values

@@ -16,7 +16,7 @@ import ufl
 from mpi4py import MPI
 
 from liverfx import _compat
-from liverfx.boundary import constant, fix_component
+from liverfx.boundary import constant, fix_component, prescribe_component
 from liverfx.forms import compile_form
 from liverfx.kinematics import Kinematics
 from liverfx.quadrature import QuadratureStore
@@ -98,11 +98,22 @@ class SolidProblem:
         self.bcs.append(bc)
         return bc
 
+    def prescribe(self, group: str, component: int):
+        """u[component] = g on ``group``; returns the Function g (on the component's space) to set in time."""
+        bc, values = prescribe_component(self.displacement_space, self.tagged, group, component)
+        self.bcs.append(bc)
+        return values
+
     def add_traction(self, group: str, traction_MPa):
         """Dead-load traction (a UFL 2-vector in MPa, e.g. built on fem.Constants) on facet group ``group``."""
         term = ufl.dot(traction_MPa, self.test_displacement) * self.kinematics.weight * \
             self.ds(self.tagged.facet_tag(group))
         self._external_work_terms.append(term)
+
+    def add_body_force(self, force_density_N_mm3):
+        """Dead body force per unit reference volume (a UFL 2-vector, N/mm^3)."""
+        self._external_work_terms.append(ufl.dot(force_density_N_mm3, self.test_displacement) *
+                                         self.kinematics.weight * self.dx)
 
     # -- forms ------------------------------------------------------------------------------------------------
     def residual(self):

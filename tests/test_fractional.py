@@ -112,3 +112,12 @@ def test_nonlinear_creep_matches_scalar_solution_virtual_force_path():
         0.0, 2.0, xtol=1e-15) for t in times]
     assert np.max(reference) > TABLE_1A["eps0"]
     assert np.max(np.abs(strains / np.array(reference) - 1)) < 1e-6
+
+
+def test_fast_history_matches_full_history_over_1000_steps():
+    times = np.round(np.arange(0.03, 30.0 + 0.015, 0.03), 10)
+    assert len(times) >= 1000
+    load = lambda t: 60.0 + 50.0 * math.sin(0.4 * t)  # noqa: E731  (crosses eps0: nonlinear regime too)
+    full = creep(TABLE_1A, load, times, "general", history="full")
+    fast = creep(TABLE_1A, load, times, "general", history="fast")
+    assert np.max(np.abs(fast - full) / np.max(np.abs(full))) < 1e-4

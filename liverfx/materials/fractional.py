@@ -27,6 +27,7 @@ is G = 400 Pa, exactly the linear-regime modulus Kobayashi reads off Fig. 3 for 
 from __future__ import annotations
 
 import math
+import time
 
 import dolfinx.fem
 import numpy as np
@@ -162,6 +163,8 @@ class FractionalState:
         self.history = law.make_history(store.values(self.previous_strain).shape[0])
         self._strain_expression = None
         self._pending = None
+        #: Wall seconds of each step's history work (prepare + commit), for benchmarks/materials.py.
+        self.history_seconds: list[float] = []
 
     def fractional_derivative(self, eps):
         step = self.local_coefficient * (_strain_vector(eps) - self.previous_strain) + self.memory
@@ -174,15 +177,18 @@ class FractionalState:
         return self.law.modulus_MPa(eps) * self.law.unit_stiffness(self.fractional_derivative(eps))
 
     def prepare(self, t_next_s: float) -> None:
+        start = time.perf_counter()
         coefficient, memory = self.history.coefficients(t_next_s)
         self.local_coefficient.value = coefficient
         self.store.values(self.memory)[:] = memory
         self._pending = (t_next_s, coefficient, memory)
         self._committed.value = 0.0
+        self._prepare_seconds = time.perf_counter() - start
 
     def commit(self, t_s: float) -> None:
         if self._pending is None or not math.isclose(self._pending[0], t_s, rel_tol=1e-12, abs_tol=1e-15):
             raise RuntimeError(f"fractional law: commit at t = {t_s} s without a prepared step to that time")
+        start = time.perf_counter()
         if self._strain_expression is None:
             self._strain_expression = self.store.compile(_strain_vector(self._eps))
         strain = self.store.evaluate(self._strain_expression, self._strain_scratch)
@@ -193,3 +199,4 @@ class FractionalState:
         previous[:] = strain
         self._committed.value = 1.0
         self._pending = None
+        self.history_seconds.append(self._prepare_seconds + time.perf_counter() - start)

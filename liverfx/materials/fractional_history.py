@@ -545,7 +545,7 @@ def fractional_integral_piecewise_linear(times_s: np.ndarray, values: np.ndarray
     if f.ndim == 0 or f.shape[0] != times.shape[0]:
         raise ValueError(f"values has shape {f.shape}, expected ({times.shape[0]}, ...) to match times_s")
     if times[0] != 0.0:
-        raise ValueError(f"times_s[0] = {times[0]!r} must be 0")
+        raise ValueError(f"times_s[0] = {float(times[0])!r} must be 0")
     if np.any(np.diff(times) <= 0.0) or not np.all(np.isfinite(times)):
         raise ValueError("times_s must be finite and strictly increasing")
     if not np.all(np.isfinite(f)):

@@ -76,6 +76,10 @@ class LinearElastic(ElasticLaw):
     def lame_lambda_MPa(self) -> float:
         return self.bulk_modulus_MPa - 2.0 * self.shear_modulus_MPa / 3.0
 
+    def plane_stress_out_of_plane(self, in_plane_trace):
+        """eps_zz for sigma_zz = 0."""
+        return -self.poisson / (1.0 - self.poisson) * in_plane_trace
+
     def strain_energy(self, H):
         eps = ufl.sym(H)
         return 0.5 * self.lame_lambda_MPa * ufl.tr(eps) ** 2 + self.shear_modulus_MPa * ufl.inner(eps, eps)

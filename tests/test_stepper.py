@@ -1,0 +1,57 @@
+"""The stepper: cut-back on divergence, a bounded number of retries, and an error naming the step."""
+
+import numpy as np
+import pytest
+import ufl
+
+from liverfx.geometry import rectangle
+from liverfx.materials.hyperelastic import LinearElastic, NeoHookean
+from liverfx.problem import SolidProblem
+from liverfx.solve.stepper import StepFailedError, Stepper
+
+
+def punch(max_it, max_cutbacks, depth_mm=3.0):
+    law = NeoHookean(shear_modulus_Pa=1000.0, bulk_modulus_Pa=50000.0)
+    problem = SolidProblem(rectangle(0.0, 0.0, 10.0, 10.0, 2.0), "axisymmetric", law, degree=2)
+    problem.fix("left", 0)
+    problem.fix("bottom", 0)
+    problem.fix("bottom", 1)
+    profile = problem.prescribe("top", 1)
+    stepper = Stepper(problem, max_cutbacks=max_cutbacks, solver_options={"snes_max_it": max_it},
+                      update_loads=lambda t: profile.interpolate(
+                          lambda x: -depth_mm * t * np.exp(-(x[0] / 3.0) ** 2)))
+    return problem, stepper
+
+
+def test_a_step_too_large_for_newton_is_cut_back_and_completed():
+    reference_problem, reference = punch(max_it=25, max_cutbacks=6)
+    for t in np.linspace(0.125, 1.0, 8):  # small steps: no cut-back needed
+        assert reference.step_to(t).cutbacks == 0
+    problem, stepper = punch(max_it=3, max_cutbacks=6)
+    record = stepper.step_to(1.0)
+    assert record.cutbacks >= 1 and record.substeps >= 2
+    assert problem.reaction_force_N("top", 1) == pytest.approx(reference_problem.reaction_force_N("top", 1),
+                                                               rel=1e-8)
+
+
+def test_bounded_cutbacks_then_a_clear_error():
+    problem, stepper = punch(max_it=1, max_cutbacks=2)
+    with pytest.raises(StepFailedError, match=r"step 1 from t = 0 s failed with dt = 0.25 s .*SNES did not "
+                                              r"converge \(DIVERGED_MAX_IT"):
+        stepper.step_to(1.0)
+    assert np.allclose(problem.unknown.x.array, 0.0)  # the failed attempts left no trace
+    assert stepper.time_s == 0.0
+
+
+def test_plane_stress_linear_elastic_uniaxial():
+    law = LinearElastic(E_Pa=2000.0, poisson=0.3)
+    problem = SolidProblem(rectangle(0.0, 0.0, 1.0, 1.0, 0.5), "plane_stress", law, degree=1, thickness_mm=20.0)
+    problem.fix("left", 0)
+    problem.fix("bottom", 1)
+    problem.fix("top", 1, 0.01)
+    Stepper(problem).step_to(1.0)
+    # uniaxial stress: force = E * strain * area (20 mm thick, 1 mm wide); lateral strain -nu * strain
+    assert problem.reaction_force_N("top", 1) == pytest.approx(2000e-6 * 0.01 * 20.0, rel=1e-10)
+    volume = problem.integrate(ufl.as_ufl(1.0))
+    assert problem.integrate(problem.H[0, 0]) / volume == pytest.approx(-0.3 * 0.01, rel=1e-10)
+    assert problem.integrate(problem.H[2, 2]) / volume == pytest.approx(-0.3 * 0.01, rel=1e-10)

@@ -19,6 +19,7 @@ from liverfx import _compat
 from liverfx.boundary import constant, fix_component, prescribe_component
 from liverfx.forms import compile_form
 from liverfx.kinematics import Kinematics
+from liverfx.materials.hyperelastic import deviatoric_invariants
 from liverfx.quadrature import QuadratureStore
 
 FORMULATIONS = ("displacement", "mixed")
@@ -117,21 +118,11 @@ class SolidProblem:
 
     # -- forms ------------------------------------------------------------------------------------------------
     def residual(self):
-        w = self.kinematics.weight
-        if self.formulation == "mixed":
-            energy = self._mixed_energy() * w * self.dx
-            internal = ufl.derivative(energy, self.unknown, self.test)
-        else:
-            internal = ufl.inner(self.stress(), self.gradient(self.test_displacement)) * w * self.dx
+        internal = self.residual_internal_only()
         return internal - sum(self._external_work_terms) if self._external_work_terms else internal
 
     def _mixed_energy(self):
-        F = ufl.Identity(3) + self.H
-        J = ufl.det(F)
-        C = F.T * F
-        I1 = ufl.tr(C)
-        I2 = 0.5 * (I1 * I1 - ufl.tr(C * C))
-        I1b, I2b = J ** (-2.0 / 3.0) * I1, J ** (-4.0 / 3.0) * I2
+        J, I1b, I2b = deviatoric_invariants(self.H)
         p = self.pressure_ufl
         return self.law.isochoric_energy(I1b, I2b) + p * (J - 1.0) - p * p / (2.0 * self.law.bulk_modulus_MPa)
 

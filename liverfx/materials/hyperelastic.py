@@ -89,7 +89,8 @@ class LinearElastic(ElasticLaw):
         return self.lame_lambda_MPa * ufl.tr(eps) * ufl.Identity(3) + 2.0 * self.shear_modulus_MPa * eps
 
 
-def _deviatoric_invariants(H):
+def deviatoric_invariants(H):
+    """(J, I1b, I2b) of F = I + H."""
     F = ufl.Identity(3) + H
     J = ufl.det(F)
     C = F.T * F
@@ -116,7 +117,7 @@ class _DecoupledLaw(ElasticLaw):
         """The isochoric part of W in MPa."""
 
     def strain_energy(self, H):
-        J, I1b, I2b = _deviatoric_invariants(H)
+        J, I1b, I2b = deviatoric_invariants(H)
         return self.isochoric_energy(I1b, I2b) + _volumetric_energy(J, self.bulk_modulus_MPa, self.volumetric)
 
 

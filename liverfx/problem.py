@@ -70,6 +70,7 @@ class SolidProblem:
         self.state = law.bind(self.store, self.dt) if hasattr(law, "bind") else None
         self.bcs: list = []
         self._external_work_terms = []
+        self._extra_residual_terms = []
 
     # -- kinematics of the unknown ---------------------------------------------------------------------------
     def gradient(self, u):
@@ -116,10 +117,19 @@ class SolidProblem:
         self._external_work_terms.append(ufl.dot(force_density_N_mm3, self.test_displacement) *
                                          self.kinematics.weight * self.dx)
 
+    def add_residual_term(self, term):
+        """A further residual term linear in ``self.test`` (contact tractions, penalties): added as is, so its
+        sign is that of internal virtual work (a force on the body enters with a minus sign)."""
+        self._extra_residual_terms.append(term)
+
     # -- forms ------------------------------------------------------------------------------------------------
     def residual(self):
-        internal = self.residual_internal_only()
-        return internal - sum(self._external_work_terms) if self._external_work_terms else internal
+        form = self.residual_internal_only()
+        for term in self._extra_residual_terms:
+            form = form + term
+        for term in self._external_work_terms:
+            form = form - term
+        return form
 
     def _mixed_energy(self):
         J, I1b, I2b = deviatoric_invariants(self.H)

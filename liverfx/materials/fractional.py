@@ -182,8 +182,14 @@ class FractionalState:
         self.local_coefficient.value = coefficient
         self.store.values(self.memory)[:] = memory
         self._pending = (t_next_s, coefficient, memory)
+        self._flag_before_prepare = float(self._committed.value)
         self._committed.value = 0.0
         self._prepare_seconds = time.perf_counter() - start
+
+    def rollback(self) -> None:
+        """Forget a prepared, unconverged (or rejected) step: outputs see the committed state again."""
+        self._committed.value = getattr(self, "_flag_before_prepare", float(self._committed.value))
+        self._pending = None
 
     def commit(self, t_s: float) -> None:
         if self._pending is None or not math.isclose(self._pending[0], t_s, rel_tol=1e-12, abs_tol=1e-15):

@@ -103,7 +103,12 @@ class PronyState:
         return arms
 
     def prepare(self, t_next_s: float) -> None:
+        self._flag_before_prepare = float(self._committed.value)
         self._committed.value = 0.0
+
+    def rollback(self) -> None:
+        """Forget a prepared, unconverged (or rejected) step: outputs see the committed state again."""
+        self._committed.value = getattr(self, "_flag_before_prepare", float(self._committed.value))
 
     def stress(self, H):
         """P (finite strain) or sigma (small strain) at the end of the current step."""

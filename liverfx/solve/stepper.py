@@ -39,9 +39,12 @@ class StepRecord:
 class Stepper:
     def __init__(self, problem, *, update_loads: Callable[[float], None] | None = None,
                  solver_options: dict | None = None, max_cutbacks: int = 6, check_inversion: bool | None = None,
-                 prefix: str | None = None):
+                 prefix: str | None = None, on_commit: list[Callable[[float], None]] | None = None):
         self.problem = problem
         self.update_loads = update_loads or (lambda t_s: None)
+        #: Called with the time after each converged (sub)step, after the law's own commit: contact slip
+        #: references and energy bookkeeping advance here, so cut-back substeps are accounted for too.
+        self.on_commit = list(on_commit or [])
         self.solver = SNESSolver(problem.residual(), problem.unknown, problem.bcs,
                                  quadrature_degree=problem.quadrature_degree, options=solver_options, prefix=prefix)
         self.max_cutbacks = int(max_cutbacks)
@@ -70,6 +73,43 @@ class Stepper:
                                           iterations, float("nan"))
         return iterations
 
+    def _commit(self, t_s: float) -> None:
+        if self.problem.state is not None:
+            self.problem.state.commit(t_s)
+        for hook in self.on_commit:
+            hook(t_s)
+
+    # -- trial solves (crack release): solve, then accept or roll back -------------------------------------
+    def trial(self, dt_s: float) -> tuple[int, object]:
+        """Solve one step of ``dt_s`` from the current time without committing it; returns (Newton iterations,
+        token for :meth:`reject`). Raises SolverDivergedError (after restoring everything) if it fails."""
+        t = self.time_s
+        token = (t, self.problem.unknown.x.array.copy())
+        try:
+            iterations = self._attempt(t, dt_s)
+        except SolverDivergedError:
+            self.reject(token)
+            raise
+        return iterations, token
+
+    def accept(self, token, *, newton_iterations: int = 0, wall_time_s: float = 0.0) -> StepRecord:
+        """Commit a trial solve as a step of its own."""
+        t = self.time_s
+        self._commit(t)
+        self.step_count += 1
+        record = StepRecord(self.step_count, t, newton_iterations, 1, 0, wall_time_s)
+        self.records.append(record)
+        return record
+
+    def reject(self, token) -> None:
+        """Undo a trial solve: the unknown, the time, and the law's view of its committed state."""
+        t, saved = token
+        self.problem.unknown.x.array[:] = saved
+        self.problem.time.value = t
+        if self.problem.state is not None and hasattr(self.problem.state, "rollback"):
+            self.problem.state.rollback()
+        self.update_loads(t)
+
     def step_to(self, t_end_s: float) -> StepRecord:
         """Advance from the current time to ``t_end_s``, cutting back as needed."""
         start_wall = _time.perf_counter()
@@ -88,6 +128,8 @@ class Stepper:
             except SolverDivergedError as failure:
                 unknown.x.array[:] = saved
                 self.problem.time.value = t
+                if self.problem.state is not None and hasattr(self.problem.state, "rollback"):
+                    self.problem.state.rollback()
                 cutbacks += 1
                 consecutive += 1
                 if consecutive > self.max_cutbacks:
@@ -95,8 +137,7 @@ class Stepper:
                 dt *= 0.5
                 continue
             t += dt
-            if self.problem.state is not None:
-                self.problem.state.commit(t)
+            self._commit(t)
             substeps += 1
             consecutive = 0
             dt = min(2.0 * dt, dt_target)

@@ -4,8 +4,9 @@ Every law in liverfx is a function of the 3x3 displacement gradient H = grad u (
 strain: F = I + H). This module builds H from the 2-D displacement for each mode:
 
 - ``plane_strain``: H33 = 0; out-of-plane thickness t (mm) scales the measure, so forces are totals in N.
-- ``plane_stress``: H33 is an extra unknown of the problem fixed by the zero out-of-plane stress condition; the
-  problem passes it in (see ``out_of_plane``), the measure is t dx.
+- ``plane_stress``: H33 is fixed by the zero out-of-plane stress condition and the problem passes it in (see
+  ``out_of_plane``): in closed form from the in-plane strain for the small-strain laws, otherwise as a further
+  unknown field with P33 = 0 imposed weakly (:mod:`liverfx.problem`); the measure is t dx.
 - ``axisymmetric``: x = (r, z), H33 = u_r / r (the hoop term), and the measure is 2 pi r dx, so integrals are
   over the full revolved body and forces are totals in N.
 

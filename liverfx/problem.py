@@ -6,6 +6,14 @@ time stepping are :mod:`liverfx.solve`'s business. Formulations:
 - ``displacement``: P``degree`` displacement (P2 by default: P1 locks for nearly incompressible tissue);
 - ``mixed``: Taylor-Hood P2 displacement / P1 pressure, from the perturbed-Lagrangian energy
   W_iso(F) + p (J - 1) - p^2 / (2 kappa), for elastic laws that split into isochoric and volumetric parts.
+
+Plane stress needs H33. A law with ``plane_stress_out_of_plane(trace)`` (the small-strain laws) gives it in
+closed form from the in-plane strain. Any other law (finite strain, Prony around one) gets H33 as a further
+unknown field in DG ``degree - 1``, the polynomial space of the in-plane gradient of P``degree``, discontinuous
+because P33 = 0 is a pointwise condition with no derivative of H33 in it. The residual's int P : grad v then
+contains int P33 dh33 t dx, the weak form of P33 = 0. The displacement formulation then has the mixed space
+[P``degree`` vector, DG scalar]; ``displacement_ufl``, ``test_displacement`` and ``displacement_space`` stay
+the displacement.
 """
 
 from __future__ import annotations
@@ -49,18 +57,27 @@ class SolidProblem:
         self.ds = ufl.Measure("ds", domain=self.mesh, subdomain_data=tagged.facet_tags,
                               metadata={"quadrature_degree": self.quadrature_degree})
 
+        if formulation == "mixed" and self.kinematics.needs_out_of_plane_unknown:
+            raise ValueError("plane_stress with formulation 'mixed' (u-p) is not supported, nor needed: in plane "
+                             "stress the free thickness change F33 takes up the incompressibility, so the "
+                             "displacement formulation does not lock; use formulation='displacement'")
+        # Plane stress without a closed-form H33: H33 joins the unknowns (see the module docstring).
+        self.out_of_plane_is_unknown = (self.kinematics.needs_out_of_plane_unknown
+                                        and not hasattr(law, "plane_stress_out_of_plane"))
+
         if formulation == "mixed":
             if not hasattr(law, "isochoric_energy"):
                 raise ValueError(f"the mixed formulation needs a law with an isochoric/volumetric split; "
                                  f"{type(law).__name__} has none")
             if degree < 2:
                 raise ValueError("the mixed formulation is Taylor-Hood: degree must be at least 2")
-            self.space = _compat.mixed_space(self.mesh, [("Lagrange", degree, (2,)), ("Lagrange", degree - 1, ())])
-            self.unknown = dolfinx.fem.Function(self.space, name="state")
-            self.test = ufl.TestFunction(self.space)
-            self.displacement_ufl, self.pressure_ufl = ufl.split(self.unknown)
-            self.test_displacement, self.test_pressure = ufl.split(self.test)
-            self.displacement_space = self.space.sub(0)
+            (self.displacement_ufl, self.pressure_ufl), (self.test_displacement, self.test_pressure) = \
+                self._displacement_and(("Lagrange", degree - 1, ()))
+        elif self.out_of_plane_is_unknown:
+            if degree < 1:
+                raise ValueError(f"degree must be at least 1, got {degree!r}")
+            (self.displacement_ufl, self.out_of_plane_ufl), (self.test_displacement, self.test_out_of_plane) = \
+                self._displacement_and(("DG", degree - 1, ()))
         else:
             self.space = _compat.vector_space(self.mesh, degree)
             self.unknown = dolfinx.fem.Function(self.space, name="displacement_mm")
@@ -72,16 +89,33 @@ class SolidProblem:
         self._external_work_terms = []
         self._extra_residual_terms = []
 
+    def _displacement_and(self, field):
+        """Mixed space [P``degree`` displacement, ``field``]; returns the split unknown and test function."""
+        self.space = _compat.mixed_space(self.mesh, [("Lagrange", self.degree, (2,)), field])
+        self.unknown = dolfinx.fem.Function(self.space, name="state")
+        self.test = ufl.TestFunction(self.space)
+        self.displacement_space = self.space.sub(0)
+        return ufl.split(self.unknown), ufl.split(self.test)
+
     # -- kinematics of the unknown ---------------------------------------------------------------------------
-    def gradient(self, u):
+    def gradient(self, u, out_of_plane=None):
+        """3x3 gradient of the 2-D field ``u``. In plane stress with H33 unknown, the displacement and the test
+        function take their own H33 (unknown, test) unless ``out_of_plane`` is given; other fields need it."""
         kin = self.kinematics
-        if kin.needs_out_of_plane_unknown:
-            if not hasattr(self.law, "plane_stress_out_of_plane"):
-                raise ValueError(f"plane stress: {type(self.law).__name__} cannot condense the out-of-plane "
-                                 "strain; use plane_strain or axisymmetric")
+        if not kin.needs_out_of_plane_unknown:
+            return kin.grad(u)
+        if not self.out_of_plane_is_unknown:
             in_plane = ufl.grad(u)
             return kin.grad(u, out_of_plane=self.law.plane_stress_out_of_plane(in_plane[0, 0] + in_plane[1, 1]))
-        return kin.grad(u)
+        if out_of_plane is None:
+            if u is self.displacement_ufl:
+                out_of_plane = self.out_of_plane_ufl
+            elif u is self.test_displacement:
+                out_of_plane = self.test_out_of_plane
+            else:
+                raise ValueError("plane stress with H33 as an unknown: gradient() of a field other than the "
+                                 "problem's displacement or test function needs out_of_plane= (its H33)")
+        return kin.grad(u, out_of_plane=out_of_plane)
 
     @property
     def H(self):
@@ -145,7 +179,7 @@ class SolidProblem:
         key = (group, component)
         if key not in self._reaction_forms:
             indicator = dolfinx.fem.Function(self.space)
-            if self.formulation == "mixed":
+            if self.displacement_space is not self.space:  # u-p or plane-stress [u, H33]: u is sub(0)
                 sub, _ = self.space.sub(0).sub(component).collapse()
                 dofs = dolfinx.fem.locate_dofs_topological(
                     (self.space.sub(0).sub(component), sub), self.mesh.topology.dim - 1, self.tagged.facets(group))[0]
@@ -162,12 +196,22 @@ class SolidProblem:
         w = self.kinematics.weight
         if self.formulation == "mixed":
             return ufl.derivative(self._mixed_energy() * w * self.dx, self.unknown, self.test)
+        # With H33 unknown the test gradient carries dh33 at (3, 3): this one integral also holds int P33 dh33.
         return ufl.inner(self.stress(), self.gradient(self.test_displacement)) * w * self.dx
 
     def integrate(self, integrand) -> float:
         """Integral over the 3-D body (weighted by the mode's measure) with the problem's quadrature degree."""
         form = compile_form(integrand * self.kinematics.weight * self.dx, label="functional")
         return self.mesh.comm.allreduce(dolfinx.fem.assemble_scalar(form), op=MPI.SUM)
+
+    def out_of_plane_gradient(self) -> dolfinx.fem.Function:
+        """H33 = F33 - 1 (a copy, on its DG space) in plane stress with H33 unknown: F33 is the thickness
+        stretch, so the current thickness is (1 + H33) thickness_mm."""
+        if not self.out_of_plane_is_unknown:
+            raise ValueError(f"out_of_plane_gradient: H33 is an unknown only in plane stress with a law without "
+                             f"plane_stress_out_of_plane; here mode is {self.kinematics.mode!r} and the law "
+                             f"{type(self.law).__name__}")
+        return self.unknown.sub(1).collapse()
 
     def minimum_jacobian(self) -> float:
         """Smallest det F over all quadrature points (finite strain): <= 0 means an inverted element."""

@@ -39,12 +39,16 @@ class StepRecord:
 class Stepper:
     def __init__(self, problem, *, update_loads: Callable[[float], None] | None = None,
                  solver_options: dict | None = None, max_cutbacks: int = 6, check_inversion: bool | None = None,
-                 prefix: str | None = None, on_commit: list[Callable[[float], None]] | None = None):
+                 prefix: str | None = None, on_commit: list[Callable[[float], None]] | None = None,
+                 states: list | None = None):
         self.problem = problem
         self.update_loads = update_loads or (lambda t_s: None)
         #: Called with the time after each converged (sub)step, after the law's own commit: contact slip
         #: references and energy bookkeeping advance here, so cut-back substeps are accounted for too.
         self.on_commit = list(on_commit or [])
+        #: Further internal-variable holders (contact slip references) with prepare(t) / commit(t) / rollback(),
+        #: treated exactly like the law's state.
+        self.states = ([problem.state] if problem.state is not None else []) + list(states or [])
         self.solver = SNESSolver(problem.residual(), problem.unknown, problem.bcs,
                                  quadrature_degree=problem.quadrature_degree, options=solver_options, prefix=prefix)
         self.max_cutbacks = int(max_cutbacks)
@@ -62,8 +66,9 @@ class Stepper:
         problem.dt.value = dt
         problem.time.value = t_start + dt
         self.update_loads(t_start + dt)
-        if problem.state is not None and hasattr(problem.state, "prepare"):
-            problem.state.prepare(t_start + dt)
+        for state in self.states:
+            if hasattr(state, "prepare"):
+                state.prepare(t_start + dt)
         label = f"step {self.step_count + 1} (t = {t_start:.6g} -> {t_start + dt:.6g} s)"
         iterations = self.solver.solve(label=label)
         if self.check_inversion:
@@ -74,8 +79,8 @@ class Stepper:
         return iterations
 
     def _commit(self, t_s: float) -> None:
-        if self.problem.state is not None:
-            self.problem.state.commit(t_s)
+        for state in self.states:
+            state.commit(t_s)
         for hook in self.on_commit:
             hook(t_s)
 
@@ -106,9 +111,13 @@ class Stepper:
         t, saved = token
         self.problem.unknown.x.array[:] = saved
         self.problem.time.value = t
-        if self.problem.state is not None and hasattr(self.problem.state, "rollback"):
-            self.problem.state.rollback()
+        self._rollback()
         self.update_loads(t)
+
+    def _rollback(self) -> None:
+        for state in self.states:
+            if hasattr(state, "rollback"):
+                state.rollback()
 
     def step_to(self, t_end_s: float) -> StepRecord:
         """Advance from the current time to ``t_end_s``, cutting back as needed."""
@@ -128,8 +137,7 @@ class Stepper:
             except SolverDivergedError as failure:
                 unknown.x.array[:] = saved
                 self.problem.time.value = t
-                if self.problem.state is not None and hasattr(self.problem.state, "rollback"):
-                    self.problem.state.rollback()
+                self._rollback()
                 cutbacks += 1
                 consecutive += 1
                 if consecutive > self.max_cutbacks:

@@ -1,0 +1,249 @@
+"""Rigid tool against the tissue boundary: penalty normal contact and regularised Coulomb friction, in UFL.
+
+The tool is a rigid analytic shape (:mod:`liverfx.geometry.tools`) given by its signed distance g(x) and outward
+unit normal n(x), evaluated at the *current* position x = X + u of every boundary point of the candidate facet
+groups (the free surface and the crack faces), relative to the tool's current placement (``offset_mm``, a
+2-vector fem.Constant the driver moves in time). With <a> = max(a, 0):
+
+- normal pressure   p = kappa <-g>               (penalty, N/mm^3 times mm = MPa)
+- friction traction t_T = -mu p s / sqrt(s^2 + eps^2) tau,  s = ((u - u_n) - (o - o_n)) . tau
+
+where tau is the tool's tangent, (u_n, o_n) the last committed state and eps the slip regularisation (mm): a
+slip much larger than eps gives mu p (Coulomb), a slip much smaller sticks elastically. The traction on the body
+is p n + t_T; its virtual work enters the residual. Everything is integrated on the reference boundary with the
+mode's weight (2 pi R or the thickness), so the force and energies are totals in N and N mm.
+
+Okamura's modified Karnopp law (eq. 4) is a *shaft* friction per unit contact length; it is offered as
+:class:`KarnoppShaftFriction`, a force model on the tool (not a traction in the form), for drivers that treat the
+shaft friction as an added force (liverfx.analysis.needle_force fits the same law to measured data).
+"""
+
+from __future__ import annotations
+
+import dolfinx.fem
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+from liverfx import _compat
+from liverfx.forms import compile_form
+
+
+def _positive_part(a):
+    return ufl.conditional(ufl.gt(a, 0.0), a, 0.0)
+
+
+class _UFLOps:
+    """The operations a tool's signed distance needs, on UFL expressions (tools.py has the numpy twin)."""
+
+    sqrt = staticmethod(ufl.sqrt)
+
+    @staticmethod
+    def where(condition, a, b):
+        return ufl.conditional(condition, a, b)
+
+    @staticmethod
+    def maximum(a, b):
+        return ufl.max_value(a, b)
+
+    @staticmethod
+    def minimum(a, b):
+        return ufl.min_value(a, b)
+
+    lt = staticmethod(ufl.lt)
+    gt = staticmethod(ufl.gt)
+    le = staticmethod(ufl.le)
+    ge = staticmethod(ufl.ge)
+
+
+class _NumpyOps:
+    sqrt = staticmethod(np.sqrt)
+    where = staticmethod(np.where)
+    maximum = staticmethod(np.maximum)
+    minimum = staticmethod(np.minimum)
+    lt, gt, le, ge = np.less, np.greater, np.less_equal, np.greater_equal
+
+
+def tool_ops(kind: str):
+    """The numpy or UFL operation namespace for :meth:`signed_distance` (from geometry.tools if present)."""
+    try:
+        from liverfx.geometry import tools
+        return tools.UFL_OPS if kind == "ufl" else tools.NUMPY_OPS
+    except (ImportError, AttributeError):
+        return _UFLOps if kind == "ufl" else _NumpyOps
+
+
+class RigidToolContact:
+    """Penalty contact with regularised Coulomb friction between ``tool`` and facet ``groups`` of ``problem``.
+
+    ``penalty_N_mm3`` is kappa; ``friction_coefficient`` mu (0: frictionless); ``slip_regularisation_mm`` eps.
+    Pass it to the Stepper's ``states``: slip is measured from the last committed state, and that reference
+    moves on only when the next step is prepared, so outputs evaluated after a step still see its friction.
+    """
+
+    def __init__(self, problem, tool, groups, *, penalty_N_mm3: float, friction_coefficient: float = 0.0,
+                 slip_regularisation_mm: float = 1e-3, tip_y_mm: float = 0.0):
+        for key, value, lower in (("penalty_N_mm3", penalty_N_mm3, 0.0),
+                                  ("slip_regularisation_mm", slip_regularisation_mm, 0.0)):
+            if not (np.isfinite(value) and value > lower):
+                raise ValueError(f"contact: {key} must be positive, got {float(value)}")
+        if not (np.isfinite(friction_coefficient) and friction_coefficient >= 0.0):
+            raise ValueError(f"contact: friction_coefficient must be >= 0, got {float(friction_coefficient)}")
+        self.problem, self.tool, self.groups = problem, tool, list(groups)
+        self.tip_y_mm = float(tip_y_mm)
+        mesh = problem.mesh
+        self.penalty = dolfinx.fem.Constant(mesh, _compat.ScalarType(penalty_N_mm3))
+        self.friction_coefficient = dolfinx.fem.Constant(mesh, _compat.ScalarType(friction_coefficient))
+        self.slip_regularisation_mm = float(slip_regularisation_mm)
+        self.offset_mm = dolfinx.fem.Constant(mesh, np.zeros(2, dtype=_compat.ScalarType))
+        self.offset_previous_mm = dolfinx.fem.Constant(mesh, np.zeros(2, dtype=_compat.ScalarType))
+        self.previous_state = dolfinx.fem.Function(problem.space, name="committed_state")
+
+        u, v = problem.displacement_ufl, problem.test_displacement
+        u_previous = self.previous_state if u is problem.unknown else ufl.split(self.previous_state)[0]
+        X = ufl.SpatialCoordinate(mesh)
+        relative = X + u - self.offset_mm
+        gap, nx, ny = tool.signed_distance(relative[0], relative[1], self.tip_y_mm, tool_ops("ufl"))
+        normal = ufl.as_vector([nx, ny])
+        tangent = ufl.as_vector([-ny, nx])
+        self.gap = gap
+        self.pressure = self.penalty * _positive_part(-gap)
+        slip = ufl.dot((u - u_previous) - (self.offset_mm - self.offset_previous_mm), tangent)
+        eps = self.slip_regularisation_mm
+        self.friction_traction = -self.friction_coefficient * self.pressure * slip / ufl.sqrt(slip * slip + eps * eps) \
+            * tangent
+        self.traction = self.pressure * normal + self.friction_traction
+        self.slip = slip
+
+        weight = problem.kinematics.weight
+        tags = [problem.tagged.facet_tag(g) for g in self.groups]
+        self.ds = problem.ds(tuple(tags)) if len(tags) > 1 else problem.ds(tags[0])
+        problem.add_residual_term(-ufl.dot(self.traction, v) * weight * self.ds)
+
+        self._force_forms = [compile_form(self.traction[i] * weight * self.ds, label="contact_force")
+                             for i in range(2)]
+        self._energy_form = compile_form(0.5 * self.penalty * _positive_part(-gap) ** 2 * weight * self.ds,
+                                         label="contact_energy")
+        self._friction_form = compile_form(-ufl.dot(self.friction_traction, tangent) * slip * weight * self.ds,
+                                           label="friction_dissipation")
+        self._normal_form = compile_form(self.pressure * weight * self.ds, label="contact_normal")
+        self._setup_sampler()
+
+    # -- state -----------------------------------------------------------------------------------------------
+    def move_to(self, offset_mm) -> None:
+        self.offset_mm.value[:] = np.asarray(offset_mm, dtype=float)
+
+    def commit(self, t_s: float | None = None) -> None:
+        self._committed = (self.problem.unknown.x.array.copy(), np.array(self.offset_mm.value, dtype=float))
+
+    def prepare(self, t_next_s: float | None = None) -> None:
+        committed = getattr(self, "_committed", None)
+        if committed is not None:
+            self._reference_before = (self.previous_state.x.array.copy(),
+                                      np.array(self.offset_previous_mm.value, dtype=float), committed)
+            self.previous_state.x.array[:] = committed[0]
+            self.offset_previous_mm.value[:] = committed[1]
+            self._committed = None
+
+    def rollback(self) -> None:
+        before = getattr(self, "_reference_before", None)
+        if before is not None and self._committed is None:
+            self.previous_state.x.array[:] = before[0]
+            self.offset_previous_mm.value[:] = before[1]
+            self._committed = before[2]
+        self._reference_before = None
+
+    # -- outputs (totals over the modelled body, N and N mm) -------------------------------------------------
+    def _sum(self, form) -> float:
+        return self.problem.mesh.comm.allreduce(dolfinx.fem.assemble_scalar(form), op=MPI.SUM)
+
+    def force_on_body_N(self) -> np.ndarray:
+        """Resultant of the contact tractions the tool exerts on the body (x, y)."""
+        return np.array([self._sum(f) for f in self._force_forms])
+
+    def normal_force_N(self) -> float:
+        """Integral of the contact pressure (the magnitude of the normal part, whatever its direction)."""
+        return self._sum(self._normal_form)
+
+    def penalty_energy_Nmm(self) -> float:
+        return self._sum(self._energy_form)
+
+    def friction_dissipation_increment_Nmm(self) -> float:
+        """Work dissipated by friction over the step since the last commit (>= 0)."""
+        return self._sum(self._friction_form)
+
+    def _setup_sampler(self) -> None:
+        problem = self.problem
+        fdim = problem.mesh.topology.dim - 1
+        facets = np.unique(np.concatenate([problem.tagged.facets(g) for g in self.groups]))
+        if problem.displacement_ufl is problem.unknown:
+            space = problem.space
+            self._value_map = None
+        else:
+            space, parent = problem.space.sub(0).collapse()
+            self._value_map = np.asarray(parent).reshape(-1, 2)
+        nodes = dolfinx.fem.locate_dofs_topological(space, fdim, facets)
+        self._sample_nodes = np.asarray(nodes, dtype=np.int64)
+        self._sample_coordinates = space.tabulate_dof_coordinates()[self._sample_nodes, :2]
+
+    def boundary_displacements_mm(self) -> tuple[np.ndarray, np.ndarray]:
+        """(reference coordinates, displacements) at the FE nodes of the contact groups on this rank."""
+        values = self.problem.unknown.x.array
+        if self._value_map is None:
+            u = values.reshape(-1, 2)[self._sample_nodes]
+        else:
+            u = values[self._value_map[self._sample_nodes]]
+        return self._sample_coordinates, u
+
+    def max_penetration_mm(self) -> float:
+        """Largest penetration of a boundary FE node into the tool (0 if none), over all ranks."""
+        X, u = self.boundary_displacements_mm()
+        offset = np.asarray(self.offset_mm.value, dtype=float)
+        if len(X):
+            position = X + u - offset
+            gap, _, _ = self.tool.signed_distance(position[:, 0], position[:, 1], self.tip_y_mm,
+                                                  tool_ops("numpy"))
+            local = float(max(0.0, -np.min(gap)))
+        else:
+            local = 0.0
+        return self.problem.mesh.comm.allreduce(local, op=MPI.MAX)
+
+
+class KarnoppShaftFriction:
+    """Okamura 2004 eq. (4): friction force per unit contact length as a function of the needle velocity.
+
+        f(v) = C_n + b_n |v|          for v <= -Delta_v/2
+             = max(D_n, F_a)         for -Delta_v/2 < v <= 0
+             = min(D_p, F_a)         for 0 < v < Delta_v/2
+             = C_p + b_p v            for v >= Delta_v/2
+
+    per unit length in N/mm, velocities in mm/s, C and D in N/mm, b in N s/mm^2 (Okamura Table I gives N/m and
+    N s/m^2: divide by 1000 and 10^6). F_a is the sum of the other (non-frictional) forces on the needle per unit
+    length, which the stick band balances. ``half_band_mm_s`` is Delta_v/2 (0.005 mm/s in the paper).
+
+    Sign reading: the printed negative branch is C_n sgn(v) + b_n v, but Table I gives C_n and b_n negative
+    (-11.96 N/m, -293.08 N s/m^2), so read literally the friction would be *positive* while the needle is
+    withdrawn and would fall with speed. liverfx takes the branch as C_n + b_n |v|: with Table I the friction
+    opposes withdrawal and grows with speed, mirroring the positive branch C_p + b_p v.
+    """
+
+    def __init__(self, *, C_n_N_mm: float, b_n_Ns_mm2: float, C_p_N_mm: float, b_p_Ns_mm2: float,
+                 D_n_N_mm: float, D_p_N_mm: float, half_band_mm_s: float):
+        if not half_band_mm_s > 0:
+            raise ValueError(f"karnopp: half_band_mm_s must be positive, got {half_band_mm_s}")
+        if not (D_n_N_mm <= 0 <= D_p_N_mm):
+            raise ValueError(f"karnopp: need D_n_N_mm <= 0 <= D_p_N_mm, got {D_n_N_mm}, {D_p_N_mm}")
+        self.C_n, self.b_n, self.C_p, self.b_p = C_n_N_mm, b_n_Ns_mm2, C_p_N_mm, b_p_Ns_mm2
+        self.D_n, self.D_p, self.half_band = D_n_N_mm, D_p_N_mm, half_band_mm_s
+
+    def per_length_N_mm(self, velocity_mm_s, applied_N_mm=0.0):
+        v = np.asarray(velocity_mm_s, dtype=float)
+        fa = np.broadcast_to(np.asarray(applied_N_mm, dtype=float), v.shape)
+        out = np.where(v <= -self.half_band, self.C_n + self.b_n * np.abs(v),
+                       np.where(v <= 0.0, np.maximum(self.D_n, fa),
+                                np.where(v < self.half_band, np.minimum(self.D_p, fa),
+                                         self.C_p + self.b_p * v)))
+        return out if out.ndim else float(out)
+
+    def force_N(self, velocity_mm_s, contact_length_mm, applied_N_mm=0.0):
+        return self.per_length_N_mm(velocity_mm_s, applied_N_mm) * np.asarray(contact_length_mm, dtype=float)

@@ -1,0 +1,137 @@
+"""Energy bookkeeping of a quasi-static run with a rigid tool, measured independently term by term.
+
+At every committed (sub)step n -> n+1, with the unknown's change d = x_{n+1} - x_n (all dofs):
+
+- tool work         W_tool += (F_n + F_{n+1}) / 2 * (depth_{n+1} - depth_n)           (contact force on the tool)
+- internal work     W_int  += (f_n + f_{n+1}) . d / 2,  f = assembled internal virtual work (stress power,
+                    trapezoidal): stored elastic energy plus viscous dissipation, Gokgol's "viscoelastic work"
+- constraint work   W_bc   += -(r_n + r_{n+1}) . d / 2,  r = the whole residual without boundary conditions, so
+                    -r is the force a Dirichlet condition exerts: zero on fixed dofs, the punch's work on
+                    prescribed dofs, and minus the energy a node release frees (the reaction relaxes from r to 0
+                    while the node moves: the virtual-crack-closure estimate of the release energy)
+- penalty energy    U_c (exact, at the current state), friction dissipation W_fric (sum of per-step integrals)
+
+Balance: W_tool + W_bc = W_int + U_c + W_fric. The two sides come from different integrals (boundary tractions
+times the tool's motion, volume stresses times the strain change, the penalty energy), so their mismatch measures
+the time-discretisation and solver error, and a missing or mis-signed term shows at once.
+
+All values are for the modelled body (a symmetric half counts once); ``symmetry_factor`` scales reported totals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import dolfinx.fem
+import dolfinx.fem.petsc
+from petsc4py import PETSc
+
+from liverfx import _compat
+from liverfx.forms import compile_form
+
+
+@dataclass
+class EnergyTotals:
+    tool_work_Nmm: float = 0.0
+    internal_work_Nmm: float = 0.0
+    constraint_work_Nmm: float = 0.0
+    penalty_energy_Nmm: float = 0.0
+    friction_work_Nmm: float = 0.0
+    release_energy_Nmm: float = 0.0  # energy freed by node releases (>= 0), part of -constraint_work
+    history: list = field(default_factory=list)
+
+    @property
+    def balance_error_Nmm(self) -> float:
+        return (self.tool_work_Nmm + self.constraint_work_Nmm - self.internal_work_Nmm - self.penalty_energy_Nmm -
+                self.friction_work_Nmm)
+
+
+class EnergyLedger:
+    """Keeps :class:`EnergyTotals` of ``problem`` driven by ``contact`` (or by Dirichlet data alone).
+
+    ``tool_force_N()`` and ``tool_depth_mm()`` are callables giving the reported tool force (positive into the
+    tissue) and depth; for a Dirichlet-driven punch pass ``None`` and the work shows up as constraint work.
+    Register :meth:`commit` in the Stepper's ``on_commit`` *before* the contact's own commit.
+    """
+
+    def __init__(self, problem, *, contact=None, tool_force_N=None, tool_depth_mm=None, symmetry_factor=1.0):
+        self.problem, self.contact = problem, contact
+        self.tool_force_N, self.tool_depth_mm = tool_force_N, tool_depth_mm
+        self.symmetry_factor = float(symmetry_factor)
+        self._internal_form = compile_form(problem.residual_internal_only(), label="internal_force")
+        self._residual_form = compile_form(problem.residual(), label="residual_vector")
+        self._internal = dolfinx.fem.petsc.create_vector(self._internal_form)
+        self._residual = self._internal.duplicate()
+        self._state = self._internal.duplicate()
+        self._change = self._internal.duplicate()
+        self.totals = EnergyTotals()
+        self._previous = None  # (internal vector, residual vector, state, tool force, depth)
+        self.snapshot()
+
+    def _assemble(self, form, vector: PETSc.Vec) -> PETSc.Vec:
+        with vector.localForm() as local:
+            local.set(0.0)
+        dolfinx.fem.petsc.assemble_vector(vector, form)
+        vector.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return vector
+
+    def _measure(self):
+        internal = self._assemble(self._internal_form, self._internal).copy()
+        residual = self._assemble(self._residual_form, self._residual).copy()
+        state = _compat.petsc_vec(self.problem.unknown).copy()
+        force = self.tool_force_N() if self.tool_force_N else 0.0
+        depth = self.tool_depth_mm() if self.tool_depth_mm else 0.0
+        return internal, residual, state, force, depth
+
+    def snapshot(self) -> None:
+        """Take the current (converged, committed) state as the reference of the next increment."""
+        if self._previous is not None:
+            for v in self._previous[:3]:
+                v.destroy()
+        self._previous = self._measure()
+
+    def increment(self) -> dict:
+        """Energy increments from the reference state to the current one (nothing is stored)."""
+        internal0, residual0, state0, force0, depth0 = self._previous
+        internal1, residual1, state1, force1, depth1 = self._measure()
+        change = state1.copy()
+        change.axpy(-1.0, state0)
+        internal_sum = internal0.copy()
+        internal_sum.axpy(1.0, internal1)
+        residual_sum = residual0.copy()
+        residual_sum.axpy(1.0, residual1)
+        result = {
+            "tool_work_Nmm": 0.5 * (force0 + force1) * (depth1 - depth0),
+            "internal_work_Nmm": 0.5 * internal_sum.dot(change),
+            "constraint_work_Nmm": -0.5 * residual_sum.dot(change),
+            "penalty_energy_Nmm": self.contact.penalty_energy_Nmm() if self.contact else 0.0,
+            "friction_work_Nmm": self.contact.friction_dissipation_increment_Nmm() if self.contact else 0.0,
+            "tool_force_N": force1,
+            "depth_mm": depth1,
+        }
+        for v in (internal1, residual1, state1, change, internal_sum, residual_sum):
+            v.destroy()
+        return result
+
+    def commit(self, t_s: float | None = None, *, release: bool = False) -> dict:
+        """Add the increment since the last commit to the totals and move the reference."""
+        step = self.increment()
+        totals = self.totals
+        totals.tool_work_Nmm += step["tool_work_Nmm"]
+        totals.internal_work_Nmm += step["internal_work_Nmm"]
+        totals.constraint_work_Nmm += step["constraint_work_Nmm"]
+        totals.penalty_energy_Nmm = step["penalty_energy_Nmm"]
+        totals.friction_work_Nmm += step["friction_work_Nmm"]
+        if release:
+            totals.release_energy_Nmm += -step["constraint_work_Nmm"]
+        totals.history.append({"time_s": t_s, **step})
+        self.snapshot()
+        return step
+
+    def scaled(self) -> dict:
+        """Totals for the whole body (N mm)."""
+        s, t = self.symmetry_factor, self.totals
+        return {"tool_work_Nmm": s * t.tool_work_Nmm, "internal_work_Nmm": s * t.internal_work_Nmm,
+                "constraint_work_Nmm": s * t.constraint_work_Nmm, "penalty_energy_Nmm": s * t.penalty_energy_Nmm,
+                "friction_work_Nmm": s * t.friction_work_Nmm, "release_energy_Nmm": s * t.release_energy_Nmm,
+                "balance_error_Nmm": s * t.balance_error_Nmm}

@@ -1,0 +1,150 @@
+"""Crack advance by node release along a straight path (Gokgol 2012 section 4), with energy-based decisions.
+
+The crack runs along a straight facet group (the symmetry line of a half slab, or the axis / channel wall of the
+axisymmetric block) from the tissue's front surface inwards. Until released, the dofs of that line are held by a
+symmetry condition (the normal displacement component is zero). The crack *front* is the outermost vertex still
+held; the crack length is the distance from the surface to it. Releasing the next node frees every dof between
+the current front and the next vertex (vertex and P2 mid-edge dofs alike) and moves the front there, which adds
+``area_per_length_mm`` x (vertex spacing) of crack area (thickness in the plane case, needle circumference pi d
+in axisymmetry).
+
+How the rule maps onto the paper. Gokgol writes W_f = J x (crack area) and W_v = (total work) - W_f and
+releases "when W_f exceeds W_v". Read literally that compares two works that are not energies of the same
+thing; what the rule expresses is Griffith's: a node goes when the energy that becomes available for fracture
+reaches the fracture energy its release costs. liverfx measures that energy directly: the release of the next
+node is solved as a trial; the energy it frees is the work its reaction does while relaxing to zero (the
+constraint work of :mod:`liverfx.energy`, the virtual-crack-closure value), and the energy available for
+fracture is that plus whatever earlier releases freed beyond their cost (the surplus since the last release).
+If available >= J x (added area) the release is accepted, the surplus carries on, and the next node is tried
+in the same step; otherwise the trial is rolled back and the step ends. Everything the tool did that did not
+go into fracture is the viscoelastic work W_v (stored + dissipated), the friction work and the penalty energy,
+all booked separately by the ledger.
+
+Decisions are global: the energies are reduced over ranks and every rank moves the same front, so owned and
+ghost dofs agree.
+"""
+
+from __future__ import annotations
+
+import dolfinx.fem
+import numpy as np
+
+from liverfx import _compat
+
+J_M2_TO_N_MM = 1e-3  # 1 J/m^2 = 1 N/m = 1e-3 N/mm
+
+
+class CrackPath:
+    """Node-release crack on facet group ``group`` (a straight line x = const, running in -y from the front).
+
+    ``component`` is the held displacement component (0: normal to a vertical line). ``area_per_length_mm`` is
+    the crack area per mm of crack length for the *whole* body (thickness, or pi d); ``symmetry_factor`` how many
+    copies of the modelled body make the whole one (2 for a half slab).
+    """
+
+    def __init__(self, problem, group: str, *, toughness_J_m2: float, area_per_length_mm: float,
+                 component: int = 0, symmetry_factor: float = 1.0, start_y_mm: float | None = None):
+        if not (np.isfinite(toughness_J_m2) and toughness_J_m2 >= 0):
+            raise ValueError(f"crack: toughness_J_m2 must be >= 0, got {float(toughness_J_m2)}")
+        if not (np.isfinite(area_per_length_mm) and area_per_length_mm > 0):
+            raise ValueError(f"crack: area_per_length_mm must be positive, got {float(area_per_length_mm)}")
+        self.problem, self.group, self.component = problem, group, component
+        self.toughness_J_m2 = float(toughness_J_m2)
+        self.area_per_length_mm = float(area_per_length_mm)
+        self.symmetry_factor = float(symmetry_factor)
+        mesh = problem.mesh
+        fdim = mesh.topology.dim - 1
+        facets = problem.tagged.facets(group)
+        self._sub = problem.displacement_space.sub(component)
+        collapsed, _ = self._sub.collapse()
+        parent, child = dolfinx.fem.locate_dofs_topological((self._sub, collapsed), fdim, facets)
+        self._parent_dofs, self._collapsed_dofs = np.asarray(parent), np.asarray(child)
+        self._dof_y = collapsed.tabulate_dof_coordinates()[self._collapsed_dofs, 1]
+        self._zero = dolfinx.fem.Function(collapsed)
+
+        vertex_space = _compat.function_space(mesh, "Lagrange", 1)
+        vertex_dofs = dolfinx.fem.locate_dofs_topological(vertex_space, fdim, facets)
+        local_y = vertex_space.tabulate_dof_coordinates()[vertex_dofs, 1]
+        all_y = np.concatenate(mesh.comm.allgather(local_y))
+        if all_y.size < 2:
+            raise ValueError(f"crack: facet group {group!r} has fewer than two vertices")
+        stations = np.unique(np.round(all_y, 9))[::-1]  # from the front (largest y) inwards
+        if start_y_mm is not None:
+            stations = stations[stations <= start_y_mm + 1e-9]
+        self.stations_y_mm = stations
+        self.front_index = 0
+        self.bc = self._make_bc()
+        problem.bcs.append(self.bc)
+        self.surplus_Nmm = 0.0  # energy freed beyond the fracture energy spent (whole body)
+        self.fracture_energy_Nmm = 0.0
+        self.releases: list[dict] = []
+        self._bc_lists = [problem.bcs]
+
+    # -- geometry of the crack -------------------------------------------------------------------------------
+    @property
+    def front_y_mm(self) -> float:
+        return float(self.stations_y_mm[self.front_index])
+
+    @property
+    def crack_length_mm(self) -> float:
+        return float(self.stations_y_mm[0] - self.front_y_mm)
+
+    @property
+    def released_nodes(self) -> int:
+        return self.front_index
+
+    @property
+    def exhausted(self) -> bool:
+        return self.front_index >= len(self.stations_y_mm) - 1
+
+    # -- the held condition ----------------------------------------------------------------------------------
+    def _make_bc(self):
+        held = self._dof_y <= self.front_y_mm + 1e-9
+        dofs = [self._parent_dofs[held], self._collapsed_dofs[held]]
+        return dolfinx.fem.dirichletbc(self._zero, dofs, self._sub)
+
+    def attach(self, bc_lists) -> None:
+        """Lists of boundary conditions (the problem's, the solver's) in which the held condition is swapped."""
+        self._bc_lists = list(bc_lists)
+
+    def _swap(self, new_bc) -> None:
+        for bcs in self._bc_lists:
+            for i, bc in enumerate(bcs):
+                if bc is self.bc:
+                    bcs[i] = new_bc
+        self.bc = new_bc
+
+    def release_next(self):
+        """Move the front one vertex inwards; returns a token for :meth:`undo`."""
+        if self.exhausted:
+            raise RuntimeError("crack: every node of the path is already released")
+        token = (self.front_index, self.bc)
+        self.front_index += 1
+        self._swap(self._make_bc())
+        return token
+
+    def undo(self, token) -> None:
+        self.front_index, bc = token
+        self._swap(bc)
+
+    # -- the decision ----------------------------------------------------------------------------------------
+    def trial_cost_Nmm(self) -> float:
+        """J x the area added by the release just tried (the front has moved one station inwards)."""
+        area = (float(self.stations_y_mm[self.front_index - 1]) - self.front_y_mm) * self.area_per_length_mm
+        return self.toughness_J_m2 * J_M2_TO_N_MM * area
+
+    def decide(self, freed_energy_Nmm: float) -> tuple[bool, float, float]:
+        """(accept, available, cost) for the trial release that freed ``freed_energy_Nmm`` (whole body)."""
+        available = self.surplus_Nmm + freed_energy_Nmm
+        cost = self.trial_cost_Nmm()
+        return available >= cost, available, cost
+
+    def record(self, *, freed: float, available: float, cost: float, time_s: float, depth_mm: float) -> None:
+        self.surplus_Nmm = available - cost
+        self.fracture_energy_Nmm += cost
+        self.releases.append({"time_s": time_s, "depth_mm": depth_mm, "front_y_mm": self.front_y_mm,
+                              "freed_Nmm": freed, "cost_Nmm": cost, "surplus_Nmm": self.surplus_Nmm})
+
+    @property
+    def crack_area_mm2(self) -> float:
+        return self.crack_length_mm * self.area_per_length_mm

@@ -1,0 +1,106 @@
+"""Penalty contact and friction against closed forms, and the energy ledger on a rigid-plate compression."""
+
+import numpy as np
+import pytest
+import ufl
+
+from liverfx.contact import KarnoppShaftFriction, RigidToolContact
+from liverfx.energy import EnergyLedger
+from liverfx.geometry.shapes import rectangle
+from liverfx.materials.hyperelastic import LinearElastic, NeoHookean
+from liverfx.problem import SolidProblem
+from liverfx.solve.stepper import Stepper
+
+
+class FlatPlate:
+    """A rigid half-plane y >= tip_y (its face at tip_y, outward normal -y): exact signed distance."""
+
+    def signed_distance(self, x, y, tip_y, ops):
+        return tip_y - y, 0.0 * x, 0.0 * x - 1.0
+
+
+def compressed_block(comm, law, penalty, friction=0.0, fix_bottom_x=False, slip_regularisation_mm=1e-4):
+    tagged = rectangle(0.0, 0.0, 10.0, 10.0, 2.0, comm=comm, structured_cells=(4, 4))
+    problem = SolidProblem(tagged, "plane_strain", law, thickness_mm=2.0, degree=2)
+    problem.fix("bottom", 1)
+    problem.fix("bottom" if fix_bottom_x else "left", 0)
+    contact = RigidToolContact(problem, FlatPlate(), ["top"], penalty_N_mm3=penalty,
+                               friction_coefficient=friction, slip_regularisation_mm=slip_regularisation_mm,
+                               tip_y_mm=10.0)
+    return problem, contact
+
+
+def test_frictionless_plate_matches_uniaxial_plane_strain_and_penetration_falls_with_penalty(comm):
+    E, nu, depth = 5000.0, 0.3, 0.05  # Pa, -, mm (small strain: linear elastic)
+    law = LinearElastic(E_Pa=E, poisson=nu)
+    modulus = E * 1e-6 / (1.0 - nu ** 2)  # plane strain, laterally free
+    penetrations = []
+    for penalty in (1e-2, 1e-1, 1.0):
+        problem, contact = compressed_block(comm, law, penalty)
+        contact.move_to([0.0, -depth])
+        Stepper(problem).step_to(1.0)
+        # Springs in series: the block (modulus/height per area) and the penalty kappa.
+        stress = depth / (10.0 / modulus + 1.0 / penalty)
+        force = -contact.force_on_body_N()[1]
+        assert force == pytest.approx(stress * 10.0 * 2.0, rel=1e-8)
+        assert contact.normal_force_N() == pytest.approx(force, rel=1e-10)
+        penetrations.append(contact.max_penetration_mm())
+        assert penetrations[-1] == pytest.approx(stress / penalty, rel=1e-8)
+    assert penetrations[0] > 5 * penetrations[1] > 25 * penetrations[2]
+
+
+def test_sliding_plate_recovers_mu_times_normal_force(comm):
+    law = LinearElastic(E_Pa=5000.0, poisson=0.3)
+    mu = 0.8
+    problem, contact = compressed_block(comm, law, 1.0, friction=mu, fix_bottom_x=True,
+                                        slip_regularisation_mm=1e-2)
+    # Press during 0 < t < 1, then slide 0.5 mm per unit time; the tool follows time so cut-backs can help.
+    path = lambda t: [0.5 * max(t - 1.0, 0.0), -0.1 * min(t, 1.0)]  # noqa: E731
+    stepper = Stepper(problem, update_loads=lambda t: contact.move_to(path(t)), states=[contact])
+    for t in np.arange(1.0, 5.0):  # slide well past the stick range (elastic shear of the block)
+        stepper.step_to(float(t))
+    fx, fy = contact.force_on_body_N()
+    # The plate drags the body along +x; friction on the body points along the plate's motion.
+    assert fx > 0
+    assert fx == pytest.approx(mu * contact.normal_force_N(), rel=1e-3)
+    assert -fy == pytest.approx(contact.normal_force_N(), rel=1e-6)
+
+
+def test_energy_ledger_closes_for_a_neo_hookean_compression(comm):
+    law = NeoHookean(shear_modulus_Pa=1700.0, bulk_modulus_Pa=170000.0)
+    problem, contact = compressed_block(comm, law, 0.05)
+    ledger = EnergyLedger(problem, contact=contact, tool_force_N=lambda: -contact.force_on_body_N()[1],
+                          tool_depth_mm=lambda: -float(contact.offset_mm.value[1]))
+    stepper = Stepper(problem, on_commit=[ledger.commit], states=[contact])
+    depths = np.linspace(0.0, 2.0, 11)[1:]  # 20 % compression: finite strain
+    for k, d in enumerate(depths, start=1):
+        contact.move_to([0.0, -d])
+        stepper.step_to(float(k))
+    t = ledger.totals
+    assert t.tool_work_Nmm > 0
+    assert abs(t.balance_error_Nmm) < 1e-3 * t.tool_work_Nmm
+    stored = problem.integrate(law.strain_energy(problem.H))
+    assert t.internal_work_Nmm == pytest.approx(stored, rel=2e-3)  # trapezoidal stress power vs W(F)
+    assert t.penalty_energy_Nmm > 0 and t.constraint_work_Nmm == pytest.approx(0.0, abs=1e-9 * t.tool_work_Nmm)
+
+
+def test_contact_rejects_bad_parameters(comm):
+    tagged = rectangle(0.0, 0.0, 1.0, 1.0, 0.5, comm=comm, structured_cells=(2, 2))
+    problem = SolidProblem(tagged, "plane_strain", LinearElastic(E_Pa=1.0, poisson=0.3), degree=1)
+    with pytest.raises(ValueError, match="penalty_N_mm3"):
+        RigidToolContact(problem, FlatPlate(), ["top"], penalty_N_mm3=0.0)
+    with pytest.raises(ValueError, match="friction_coefficient"):
+        RigidToolContact(problem, FlatPlate(), ["top"], penalty_N_mm3=1.0, friction_coefficient=-0.1)
+
+
+def test_karnopp_law_pieces():
+    law = KarnoppShaftFriction(C_n_N_mm=-0.01, b_n_Ns_mm2=-1e-4, C_p_N_mm=0.01, b_p_Ns_mm2=2e-4,
+                               D_n_N_mm=-0.018, D_p_N_mm=0.018, half_band_mm_s=0.005)
+    assert law.per_length_N_mm(10.0) == pytest.approx(0.01 + 2e-3)
+    assert law.per_length_N_mm(-10.0) == pytest.approx(-0.01 - 1e-3)  # opposes withdrawal, grows with speed
+    assert law.per_length_N_mm(0.001, applied_N_mm=0.05) == pytest.approx(0.018)  # stick band saturates at D_p
+    assert law.per_length_N_mm(-0.001, applied_N_mm=-0.01) == pytest.approx(-0.01)  # balances F_a
+    assert law.force_N(10.0, 20.0) == pytest.approx(20.0 * 0.012)
+    with pytest.raises(ValueError, match="half_band_mm_s"):
+        KarnoppShaftFriction(C_n_N_mm=0, b_n_Ns_mm2=0, C_p_N_mm=0, b_p_Ns_mm2=0, D_n_N_mm=0, D_p_N_mm=0,
+                             half_band_mm_s=0.0)

@@ -180,8 +180,16 @@ def set_bc(b: PETSc.Vec, bcs: list, x0: PETSc.Vec | None, scale: float) -> None:
 # --- meshes ------------------------------------------------------------------------------------------------------------
 
 def model_to_mesh(model, comm, rank: int, gdim: int):
-    """(mesh, cell_tags, facet_tags) from the gmsh model that lives on ``rank``."""
-    result = _gmshio.model_to_mesh(model, comm, rank, gdim=gdim)
+    """(mesh, cell_tags, facet_tags) from the gmsh model that lives on ``rank``.
+
+    The cells on the far side of every shared facet are ghosted in both versions (0.5's default; 0.9 ghosts
+    nothing unless asked), so that interior-facet integrals (``dS`` over an inclusion wall) are complete in
+    parallel.
+    """
+    kwargs = {}
+    if "partitioner" in inspect.signature(_gmshio.model_to_mesh).parameters and comm.size > 1:
+        kwargs["partitioner"] = dolfinx.mesh.create_cell_partitioner(dolfinx.mesh.GhostMode.shared_facet)
+    result = _gmshio.model_to_mesh(model, comm, rank, gdim=gdim, **kwargs)
     if isinstance(result, tuple):
         return result[0], result[1], result[2]
     return result.mesh, result.cell_tags, result.facet_tags  # dolfinx >= 0.10 returns a MeshData

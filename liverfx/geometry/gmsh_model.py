@@ -28,16 +28,31 @@ class TaggedMesh:
     cell_names: dict[str, int]
     facet_names: dict[str, int]
     info: dict = field(default_factory=dict)
+    #: names that stand for a union of facet groups, e.g. ``{"top": ("top_inner", "top_outer")}``
+    facet_aliases: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
-    def facet_tag(self, name: str) -> int:
+    def facet_tag(self, name: str) -> int | tuple[int, ...]:
+        """The tag of group ``name``; for an alias the tuple of its groups' tags (``ds`` accepts both)."""
+        if name in self.facet_aliases:
+            return tuple(self.facet_tag(part) for part in self.facet_aliases[name])
         try:
             return self.facet_names[name]
         except KeyError:
-            raise KeyError(f"no facet group {name!r}; this mesh has {sorted(self.facet_names)}") from None
+            known = sorted(self.facet_names) + sorted(self.facet_aliases)
+            raise KeyError(f"no facet group {name!r}; this mesh has {known}") from None
 
-    def facets(self, name: str) -> np.ndarray:
-        """Local indices of the facets in physical group ``name``."""
-        return self.facet_tags.find(self.facet_tag(name))
+    def facets(self, name) -> np.ndarray:
+        """Local indices of the facets in physical group ``name`` (an alias or a tuple of names: their union)."""
+        names = (name,) if isinstance(name, str) else tuple(name)
+        if not names:
+            raise KeyError("facets() needs at least one group name")
+        tags = []
+        for part in names:
+            tag = self.facet_tag(part)
+            tags.extend(tag if isinstance(tag, tuple) else (tag,))
+        if len(tags) == 1:
+            return self.facet_tags.find(tags[0])
+        return np.unique(np.concatenate([self.facet_tags.find(tag) for tag in tags])).astype(np.int32)
 
     def cells(self, name: str) -> np.ndarray:
         try:
@@ -72,6 +87,19 @@ def _physical_names(gmsh, dim: int) -> dict[str, int]:
             raise ValueError(f"gmsh physical group (dim {group_dim}, tag {tag}) has no name: name every group")
         names[name] = tag
     return names
+
+
+def write_msh(name: str, build: Callable, path) -> dict:
+    """Run ``build(gmsh)`` in this process and write the meshed model to ``path`` (.msh); returns its figures."""
+    with _gmsh_session() as gmsh:
+        gmsh.model.add(name)
+        try:
+            info = dict(build(gmsh) or {})
+            info.setdefault("gmsh_nodes", int(len(gmsh.model.mesh.getNodes()[0])))
+            gmsh.write(str(path))
+        finally:
+            gmsh.model.remove()
+    return info
 
 
 def build_with_gmsh(name: str, build: Callable, comm=MPI.COMM_WORLD, gdim: int = 2) -> TaggedMesh:

@@ -1,0 +1,115 @@
+"""Gokgol's axisymmetric region around the tool: the meridian half-plane x = r in [r0, R], y = z in [0, H] (mm).
+
+The base y = 0 is fixed, the tool enters the top y = H at the axis and moves in -y. ``channel_radius_mm`` = r0 > 0
+cuts a thin channel along the axis: a material point on the axis cannot open into a crack (its hoop stretch r/r0
+would be infinite), so the crack path is the channel wall x = r0 instead. Physical groups (cells; facets):
+
+- ``tissue``;
+- ``axis`` (x = r0: the symmetry axis when r0 = 0, the channel wall = crack path otherwise), ``base`` (y = 0),
+  ``outer`` (x = R), ``top`` (y = H); with ``tool_radius_mm`` = a the top is split at r = a into ``top_inner``
+  (r <= a) and ``top_outer``, and ``top`` remains available as an alias of both (``TaggedMesh.facets("top")``,
+  ``facet_tag("top")`` gives the tuple of both tags, which ``ds`` accepts).
+
+There is always a vertex at (r0, H) and, with a tool radius, at (a, H). With ``refine_size_mm`` the part of the
+axis line from y = H down to y = H - refine_depth is divided into equal segments of exactly ``refine_size_mm`` and
+the mesh grades from there (and from the tool's edge point (a, H), where a flat punch's stress is singular) to
+``mesh_size_mm``.
+"""
+
+from __future__ import annotations
+
+from mpi4py import MPI
+
+from liverfx.geometry import _grading
+from liverfx.geometry.gmsh_model import TaggedMesh, build_with_gmsh
+
+BUILDER = "axisymmetric_block"
+
+
+def axisymmetric_block_model(radius_mm: float, height_mm: float, mesh_size_mm: float,
+                             refine_size_mm: float | None = None, refine_depth_mm: float | None = None,
+                             channel_radius_mm: float = 0.0, tool_radius_mm: float | None = None,
+                             refine_band_mm: float | None = None):
+    """(name, build) for :func:`axisymmetric_block` after checking every parameter."""
+    radius = _grading.check_number(BUILDER, "radius_mm", radius_mm)
+    height = _grading.check_number(BUILDER, "height_mm", height_mm)
+    mesh_size = _grading.check_number(BUILDER, "mesh_size_mm", mesh_size_mm)
+    r0 = _grading.check_number(BUILDER, "channel_radius_mm", channel_radius_mm, allow_zero=True)
+    if r0 >= radius:
+        raise ValueError(f"{BUILDER}: channel_radius_mm {r0} must be smaller than radius_mm {radius}")
+    tool = None
+    if tool_radius_mm is not None:
+        tool = _grading.check_number(BUILDER, "tool_radius_mm", tool_radius_mm)
+        if not r0 < tool < radius:
+            raise ValueError(f"{BUILDER}: tool_radius_mm {tool} must lie between channel_radius_mm {r0} and "
+                             f"radius_mm {radius}")
+    path = _grading.refinement_plan(BUILDER, mesh_size, refine_size_mm, refine_depth_mm, height, refine_band_mm)
+    info = {"radius_mm": radius, "height_mm": height, "mesh_size_mm": mesh_size, "channel_radius_mm": r0,
+            "tool_radius_mm": tool, "load_point_mm": (r0, height)}
+    if path is not None:
+        info["refined_path"] = path.as_info(r0, height)
+
+    def build(gmsh):
+        occ = gmsh.model.occ
+        corners = [(r0, 0.0), (radius, 0.0), (radius, height)]
+        if tool is not None:
+            corners.append((tool, height))
+        corners.append((r0, height))
+        if path is not None and path.depth_mm < height:
+            corners.append((r0, height - path.depth_mm))
+        points = [occ.addPoint(x, y, 0) for x, y in corners]
+        lines = [occ.addLine(points[i], points[(i + 1) % len(points)]) for i in range(len(points))]
+        occ.addPlaneSurface([occ.addCurveLoop(lines)])
+        occ.synchronize()
+
+        tol = 1e-6 * max(radius, height)
+        facets = {"axis": [], "base": [], "outer": []}
+        facets.update({"top_inner": [], "top_outer": []} if tool is not None else {"top": []})
+        crack_curves = []
+        for _, curve in gmsh.model.getEntities(1):
+            xmin, ymin, xmax, ymax = _grading.curve_box(gmsh, curve)
+            if ymax < tol:
+                facets["base"].append(curve)
+            elif ymin > height - tol:
+                if tool is None:
+                    facets["top"].append(curve)
+                else:
+                    facets["top_inner" if xmax < tool + tol else "top_outer"].append(curve)
+            elif xmin > radius - tol:
+                facets["outer"].append(curve)
+            elif abs(xmin - r0) < tol and abs(xmax - r0) < tol:
+                facets["axis"].append(curve)
+                if path is not None and ymin > height - path.depth_mm - tol:
+                    crack_curves.append(curve)
+            else:
+                raise RuntimeError(f"curve {curve} (box {xmin}, {ymin}, {xmax}, {ymax}) is on no boundary")
+        _grading.name_groups(gmsh, 2, {"tissue": [tag for _, tag in gmsh.model.getEntities(2)]})
+        _grading.name_groups(gmsh, 1, facets)
+        if path is not None:
+            if len(crack_curves) != 1:
+                raise RuntimeError(f"expected one refined axis curve, found {crack_curves}")
+            gmsh.model.mesh.setTransfiniteCurve(crack_curves[0], path.segments + 1)
+        edge_points = [points[3]] if tool is not None else []
+        with _grading.mesh_options(gmsh, _grading.size_options(mesh_size)):
+            _grading.set_size_field(gmsh, mesh_size, path, crack_curves, edge_points if path is not None else [])
+            gmsh.model.mesh.generate(2)
+        return dict(info)
+
+    return BUILDER, build
+
+
+def axisymmetric_block(radius_mm: float, height_mm: float, mesh_size_mm: float,
+                       refine_size_mm: float | None = None, refine_depth_mm: float | None = None,
+                       channel_radius_mm: float = 0.0, tool_radius_mm: float | None = None,
+                       comm=MPI.COMM_WORLD, refine_band_mm: float | None = None) -> TaggedMesh:
+    """The r-z block (see the module docstring for the groups, the channel and the refined axis).
+
+    ``info`` has the load point (r0, H) and, when refined, ``refined_path`` (x = r0, top and bottom y, spacing
+    and vertex count; the depth is rounded to whole segments of ``refine_size_mm``).
+    """
+    name, build = axisymmetric_block_model(radius_mm, height_mm, mesh_size_mm, refine_size_mm, refine_depth_mm,
+                                           channel_radius_mm, tool_radius_mm, refine_band_mm)
+    mesh = build_with_gmsh(name, build, comm)
+    if tool_radius_mm is not None:
+        mesh.facet_aliases["top"] = ("top_inner", "top_outer")
+    return mesh

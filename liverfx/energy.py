@@ -5,8 +5,9 @@ At every committed (sub)step n -> n+1, with the unknown's change d = x_{n+1} - x
 - tool work         W_tool += (F_n + F_{n+1}) / 2 * (depth_{n+1} - depth_n)           (contact force on the tool)
 - internal work     W_int  += (f_n + f_{n+1}) . d / 2,  f = assembled internal virtual work (stress power,
                     trapezoidal): stored elastic energy plus viscous dissipation, Gokgol's "viscoelastic work"
-- constraint work   W_bc   += -(r_n + r_{n+1}) . d / 2,  r = the whole residual without boundary conditions, so
-                    -r is the force a Dirichlet condition exerts: zero on fixed dofs, the punch's work on
+- constraint work   W_bc   += (r_n + r_{n+1}) . d / 2,  r = the whole residual (internal minus external virtual
+                    work) without boundary conditions, so r is the force a Dirichlet condition exerts (it balances
+                    the residual at its dofs): zero work on fixed dofs, the punch's work on
                     prescribed dofs, and minus the energy a node release frees (the reaction relaxes from r to 0
                     while the node moves: the virtual-crack-closure estimate of the release energy)
 - penalty energy    U_c (exact, at the current state), friction dissipation W_fric (sum of per-step integrals)
@@ -66,6 +67,7 @@ class EnergyLedger:
         self._change = self._internal.duplicate()
         self.totals = EnergyTotals()
         self._previous = None  # (internal vector, residual vector, state, tool force, depth)
+        self._pending = None  # increments along an uncommitted path of solves (a crack release)
         self.snapshot()
 
     def _assemble(self, form, vector: PETSc.Vec) -> PETSc.Vec:
@@ -83,9 +85,13 @@ class EnergyLedger:
         depth = self.tool_depth_mm() if self.tool_depth_mm else 0.0
         return internal, residual, state, force, depth
 
+    def residual_at_reference(self) -> PETSc.Vec:
+        """The whole residual (no boundary conditions) at the reference state: r is what constraints exert."""
+        return self._previous[1]
+
     def snapshot(self) -> None:
         """Take the current (converged, committed) state as the reference of the next increment."""
-        if self._previous is not None:
+        if self._previous is not None:  # begin_path keeps its own copies
             for v in self._previous[:3]:
                 v.destroy()
         self._previous = self._measure()
@@ -103,7 +109,7 @@ class EnergyLedger:
         result = {
             "tool_work_Nmm": 0.5 * (force0 + force1) * (depth1 - depth0),
             "internal_work_Nmm": 0.5 * internal_sum.dot(change),
-            "constraint_work_Nmm": -0.5 * residual_sum.dot(change),
+            "constraint_work_Nmm": 0.5 * residual_sum.dot(change),
             "penalty_energy_Nmm": self.contact.penalty_energy_Nmm() if self.contact else 0.0,
             "friction_work_Nmm": self.contact.friction_dissipation_increment_Nmm() if self.contact else 0.0,
             "tool_force_N": force1,
@@ -113,17 +119,41 @@ class EnergyLedger:
             v.destroy()
         return result
 
-    def commit(self, t_s: float | None = None, *, release: bool = False) -> dict:
-        """Add the increment since the last commit to the totals and move the reference."""
+    # -- paths of uncommitted solves (crack release in substeps) ---------------------------------------------
+    def begin_path(self) -> None:
+        self._pending = {"start": [v.copy() for v in self._previous[:3]] + list(self._previous[3:]), "sum": {}}
+
+    def path_step(self) -> dict:
+        """Book the increment since the last path step as pending and move the reference to the current state."""
         step = self.increment()
+        total = self._pending["sum"]
+        for key in ("tool_work_Nmm", "internal_work_Nmm", "constraint_work_Nmm", "friction_work_Nmm"):
+            total[key] = total.get(key, 0.0) + step[key]
+        self.snapshot()
+        return dict(total)
+
+    def discard_path(self) -> None:
+        if self._pending is not None:
+            for v in self._previous[:3]:
+                v.destroy()
+            self._previous = tuple(self._pending["start"])
+            self._pending = None
+
+    def commit(self, t_s: float | None = None) -> dict:
+        """Add the increment since the last commit (and any pending path) to the totals; move the reference."""
+        step = self.increment()
+        if self._pending is not None:
+            for key, value in self._pending["sum"].items():
+                step[key] += value
+            for v in self._pending["start"][:3]:
+                v.destroy()
+            self._pending = None
         totals = self.totals
         totals.tool_work_Nmm += step["tool_work_Nmm"]
         totals.internal_work_Nmm += step["internal_work_Nmm"]
         totals.constraint_work_Nmm += step["constraint_work_Nmm"]
         totals.penalty_energy_Nmm = step["penalty_energy_Nmm"]
         totals.friction_work_Nmm += step["friction_work_Nmm"]
-        if release:
-            totals.release_energy_Nmm += -step["constraint_work_Nmm"]
         totals.history.append({"time_s": t_s, **step})
         self.snapshot()
         return step

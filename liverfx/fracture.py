@@ -78,6 +78,7 @@ class CrackPath:
         self.surplus_Nmm = 0.0  # energy freed beyond the fracture energy spent (whole body)
         self.fracture_energy_Nmm = 0.0
         self.releases: list[dict] = []
+        self.last_trial = {"freed_Nmm": 0.0, "available_Nmm": 0.0, "cost_Nmm": 0.0}
         self._bc_lists = [problem.bcs]
 
     # -- geometry of the crack -------------------------------------------------------------------------------
@@ -123,6 +124,12 @@ class CrackPath:
         self._swap(self._make_bc())
         return token
 
+    def dofs_released_since(self, token) -> np.ndarray:
+        """Local parent-space dofs (owned and ghost) held at ``token`` and free now."""
+        old_front = float(self.stations_y_mm[token[0]])
+        freed = (self._dof_y > self.front_y_mm + 1e-9) & (self._dof_y <= old_front + 1e-9)
+        return self._parent_dofs[freed]
+
     def undo(self, token) -> None:
         self.front_index, bc = token
         self._swap(bc)
@@ -137,6 +144,7 @@ class CrackPath:
         """(accept, available, cost) for the trial release that freed ``freed_energy_Nmm`` (whole body)."""
         available = self.surplus_Nmm + freed_energy_Nmm
         cost = self.trial_cost_Nmm()
+        self.last_trial = {"freed_Nmm": freed_energy_Nmm, "available_Nmm": available, "cost_Nmm": cost}
         return available >= cost, available, cost
 
     def record(self, *, freed: float, available: float, cost: float, time_s: float, depth_mm: float) -> None:

@@ -98,6 +98,9 @@ class SNESSolver:
         self._A = dolfinx.fem.petsc.create_matrix(self.jacobian_form)
         self._x = self._b.duplicate()  # the iterate; copied into u inside the callbacks
         self.timings = SolveTimings()
+        #: An assembled load vector (PETSc, owned entries) subtracted from the residual: nodal forces that are
+        #: not forms, e.g. a released constraint's reaction relaxed to zero during a crack release.
+        self.extra_load: PETSc.Vec | None = None
 
         comm = u.function_space.mesh.comm
         self.snes = PETSc.SNES().create(comm)
@@ -134,6 +137,8 @@ class SNESSolver:
         dolfinx.fem.petsc.assemble_vector(b, self.residual_form)
         _compat.apply_lifting(b, [self.jacobian_form], [self.bcs], [x], -1.0)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        if self.extra_load is not None:
+            b.axpy(-1.0, self.extra_load)
         _compat.set_bc(b, self.bcs, x, -1.0)
         self.timings.residual_assembly += time.perf_counter() - start
 

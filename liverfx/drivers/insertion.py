@@ -1,0 +1,263 @@
+"""A rigid tool pushed into the tissue along -y, with penalty contact, friction and node-release crack advance.
+
+This is the forward model the demos, the scenario runner and (later) the parameter fitting call. It takes plain
+data (a TaggedMesh, a law, a tool, numbers) and returns rows; it writes no file and prints nothing unless a
+``progress`` callable is given, so it can be re-run hundreds of times from Python.
+
+Each output time: the tool moves to its depth (one Stepper step, cut back as needed), then the crack loop tries
+to release the next node of the crack path and keeps every release whose freed energy (plus the surplus since
+the last release) pays J x the added area (see :mod:`liverfx.fracture`). The energy ledger books every
+(sub)step (see :mod:`liverfx.energy`).
+
+Sign conventions: depth_mm is the tool's displacement into the tissue (positive along -y) and force_N the force
+the tool exerts on the tissue along its motion (positive when it pushes in). Both refer to the whole body: a
+half model's forces and energies are multiplied by ``symmetry_factor``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from mpi4py import MPI
+
+import ufl
+
+from liverfx.quadrature import QuadratureStore
+
+from liverfx.contact import RigidToolContact
+from liverfx.energy import EnergyLedger
+from liverfx.fracture import CrackPath
+from liverfx.problem import SolidProblem
+from liverfx.solve.snes import SolverDivergedError
+from liverfx.solve.stepper import Stepper
+
+
+def reference_shear_modulus_MPa(law) -> float:
+    """Small-strain shear modulus of any liverfx law (for default penalty stiffnesses)."""
+    base = getattr(law, "base", law)
+    if hasattr(base, "shear_modulus_MPa"):
+        return float(base.shear_modulus_MPa)
+    if hasattr(base, "E0_Pa"):
+        return float(base.E0_Pa) * 1e-6 / (2.0 * (1.0 + float(base.poisson)))
+    raise ValueError(f"cannot tell the shear modulus of {type(law).__name__}")
+
+
+@dataclass(frozen=True)
+class ToolPath:
+    """Piecewise-linear depth (mm, into the tissue) in time (s)."""
+
+    time_s: tuple
+    depth_mm: tuple
+
+    def __post_init__(self):
+        t = np.asarray(self.time_s, dtype=float)
+        if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+            raise ValueError(f"tool path: time_s must be at least two increasing values, got {list(t)}")
+        if len(self.depth_mm) != t.size:
+            raise ValueError(f"tool path: {len(self.depth_mm)} depths for {t.size} times")
+
+    def depth_at(self, t_s: float) -> float:
+        return float(np.interp(t_s, self.time_s, self.depth_mm))
+
+    @property
+    def end_time_s(self) -> float:
+        return float(self.time_s[-1])
+
+
+@dataclass(frozen=True)
+class CrackSpec:
+    group: str
+    toughness_J_m2: float
+    area_per_length_mm: float  # whole body: thickness (plane) or pi d (axisymmetric)
+    component: int = 0
+
+
+class ContactInsertion:
+    """Tool ``tool`` (signed distance in the reference frame, tip at ``surface_y_mm`` at depth 0) pushed into
+    ``tagged`` along -y. ``fixed`` lists (facet group, component) held at zero; ``symmetry`` likewise for
+    symmetry lines that are not the crack path."""
+
+    def __init__(self, tagged, *, mode: str, law, tool, surface_y_mm: float, contact_groups, fixed,
+                 crack: CrackSpec | None = None, symmetry_factor: float = 1.0, thickness_mm: float = 1.0,
+                 degree: int = 2, formulation: str = "displacement", quadrature_degree: int | None = None,
+                 penalty_N_mm3: float | None = None, penalty_factor: float = 100.0,
+                 friction_coefficient: float = 0.0, slip_regularisation_mm: float | None = None,
+                 solver_options: dict | None = None, max_cutbacks: int = 8, release_fraction: float = 1e-3,
+                 release_substeps: int = 12,
+                 max_releases_per_step: int = 1000):
+        self.tagged, self.mode, self.law, self.tool = tagged, mode, law, tool
+        self.symmetry_factor = float(symmetry_factor)
+        self.problem = problem = SolidProblem(tagged, mode, law, thickness_mm=thickness_mm, degree=degree,
+                                              formulation=formulation, quadrature_degree=quadrature_degree)
+        for group, component in fixed:
+            problem.fix(group, component)
+        self.crack = None
+        if crack is not None:
+            self.crack = CrackPath(problem, crack.group, toughness_J_m2=crack.toughness_J_m2,
+                                   area_per_length_mm=crack.area_per_length_mm, component=crack.component,
+                                   symmetry_factor=symmetry_factor)
+        size = self.smallest_cell_size_mm()
+        if penalty_N_mm3 is None:
+            penalty_N_mm3 = penalty_factor * reference_shear_modulus_MPa(law) / size
+        self.penalty_N_mm3 = float(penalty_N_mm3)
+        self.contact = RigidToolContact(problem, tool, contact_groups, penalty_N_mm3=self.penalty_N_mm3,
+                                        friction_coefficient=friction_coefficient,
+                                        slip_regularisation_mm=slip_regularisation_mm or 1e-3 * size,
+                                        tip_y_mm=surface_y_mm)
+        self.ledger = EnergyLedger(problem, contact=self.contact, tool_force_N=self._model_force_N,
+                                   tool_depth_mm=self._depth_mm, symmetry_factor=symmetry_factor)
+        self.path: ToolPath | None = None
+        self.stepper = Stepper(problem, update_loads=self._move_tool, solver_options=solver_options,
+                               max_cutbacks=max_cutbacks, on_commit=[self.ledger.commit], states=[self.contact])
+        if self.crack is not None:
+            self.crack.attach([problem.bcs, self.stepper.solver.bcs])
+        self.release_fraction = float(release_fraction)
+        self.release_substeps = int(release_substeps)
+        self.failed_releases = 0
+        self.max_releases_per_step = int(max_releases_per_step)
+        self.rows: list[dict] = []
+        self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
+
+    # -- helpers ---------------------------------------------------------------------------------------------
+    def smallest_cell_size_mm(self) -> float:
+        mesh = self.problem.mesh
+        store = QuadratureStore(mesh, 1)  # one point per cell
+        sizes = store.evaluate(store.compile(ufl.CellDiameter(mesh)), store.field("cell_diameter"))
+        local = float(np.min(sizes)) if sizes.size else math.inf
+        return mesh.comm.allreduce(local, op=MPI.MIN)
+
+    def _depth_mm(self) -> float:
+        return -float(self.contact.offset_mm.value[1])
+
+    def _model_force_N(self) -> float:
+        return -float(self.contact.force_on_body_N()[1])
+
+    def _move_tool(self, t_s: float) -> None:
+        if self.path is not None:
+            self.contact.move_to([0.0, -self.path.depth_at(t_s)])
+
+    # -- running ---------------------------------------------------------------------------------------------
+    def row(self, t_s: float, newton_iterations: int) -> dict:
+        energies = self.ledger.scaled()
+        crack = self.crack
+        return {
+            "time_s": t_s,
+            "depth_mm": self._depth_mm(),
+            "force_N": self.symmetry_factor * self._model_force_N(),
+            "crack_length_mm": crack.crack_length_mm if crack else 0.0,
+            "released_nodes": crack.released_nodes if crack else 0,
+            "newton_iterations": newton_iterations,
+            "max_penetration_mm": self.contact.max_penetration_mm(),
+            **energies,
+            "fracture_energy_Nmm": crack.fracture_energy_Nmm if crack else 0.0,
+            "trial_release_ratio": (crack.last_trial["available_Nmm"] / crack.last_trial["cost_Nmm"]
+                                    if crack and crack.last_trial["cost_Nmm"] > 0 else 0.0),
+            # Relative to the tool's work, as the acceptance criterion states it.
+            "energy_balance_rel_error": abs(energies["balance_error_Nmm"]) / abs(energies["tool_work_Nmm"])
+            if energies["tool_work_Nmm"] != 0 else 0.0,
+        }
+
+    def _release(self, dt_release: float):
+        """Release the next node: its reaction relaxes to zero over substeps of one uncommitted solve path, so
+        the freed energy is integrated along the way. Returns (token, trial token, iterations) or None."""
+        crack, stepper, ledger, solver = self.crack, self.stepper, self.ledger, self.stepper.solver
+        reaction = ledger.residual_at_reference()
+        token_bc = crack.release_next()
+        load = reaction.duplicate()
+        load.zeroEntries()
+        owned = load.getLocalSize()
+        dofs = crack.dofs_released_since(token_bc)
+        dofs = dofs[dofs < owned]
+        load.array[dofs] = reaction.array[dofs]
+        t0 = stepper.time_s
+        saved = self.problem.unknown.x.array.copy()
+        ledger.begin_path()
+        iterations, fraction, step = 0, 0.0, 1.0 / self.release_substeps
+        halvings = 0
+        try:
+            while fraction < 1.0 - 1e-12:
+                trial_fraction = min(1.0, fraction + step)
+                good = self.problem.unknown.x.array.copy()
+                scaled = load.copy()
+                scaled.scale(1.0 - trial_fraction)
+                solver.extra_load = scaled
+                try:
+                    iterations += stepper._attempt(t0, trial_fraction * dt_release)
+                except SolverDivergedError:
+                    self.problem.unknown.x.array[:] = good
+                    halvings += 1
+                    if halvings > 8:
+                        raise
+                    step *= 0.5
+                    continue
+                finally:
+                    scaled.destroy()
+                fraction = trial_fraction
+                ledger.path_step()
+        except SolverDivergedError:
+            solver.extra_load = None
+            ledger.discard_path()
+            stepper.reject((t0, saved))
+            crack.undo(token_bc)
+            load.destroy()
+            return None
+        solver.extra_load = None
+        load.destroy()
+        return token_bc, (t0, saved), iterations
+
+    def _crack_loop(self, t_s: float) -> int:
+        """Release nodes while the energy pays for them; returns the Newton iterations spent."""
+        crack, stepper, ledger = self.crack, self.stepper, self.ledger
+        iterations = 0
+        dt_release = self.release_fraction * max(self._last_dt, 1e-12)
+        for _ in range(self.max_releases_per_step):
+            if crack.exhausted:
+                break
+            released = self._release(dt_release)
+            if released is None:
+                self.failed_releases += 1
+                break
+            token_bc, token, its = released
+            iterations += its
+            freed = -self.symmetry_factor * ledger._pending["sum"]["constraint_work_Nmm"]
+            accept, available, cost = crack.decide(freed)
+            if not accept:
+                ledger.discard_path()
+                stepper.reject(token)
+                crack.undo(token_bc)
+                break
+            stepper.accept(token, newton_iterations=its)
+            ledger.totals.release_energy_Nmm += freed / self.symmetry_factor
+            crack.record(freed=freed, available=available, cost=cost, time_s=stepper.time_s,
+                         depth_mm=self._depth_mm())
+        return iterations
+
+    def run(self, path: ToolPath, times_s, progress=None, first_interval_substeps: int = 8) -> list[dict]:
+        """Follow ``path`` through the output times ``times_s`` (increasing, after the current time).
+
+        The first interval is split into ``first_interval_substeps`` steps: contact starts there and the force
+        grows like depth^2 or faster, which the trapezoidal tool work would get wrong by tens of percent."""
+        self.path = path
+        for index, t in enumerate(times_s):
+            start = time.perf_counter()
+            t_previous = self.stepper.time_s
+            self._last_dt = float(t) - t_previous
+            iterations = 0
+            if index == 0 and not self.rows and first_interval_substeps > 1:
+                for t_sub in np.linspace(t_previous, float(t), first_interval_substeps + 1)[1:-1]:
+                    iterations += self.stepper.step_to(float(t_sub)).newton_iterations
+            record = self.stepper.step_to(float(t))
+            self.timings["steps_s"] += time.perf_counter() - start
+            iterations += record.newton_iterations
+            if self.crack is not None:
+                start = time.perf_counter()
+                iterations += self._crack_loop(float(t))
+                self.timings["crack_loop_s"] += time.perf_counter() - start
+            row = self.row(self.stepper.time_s, iterations)
+            self.rows.append(row)
+            if progress is not None:
+                progress(row)
+        return self.rows

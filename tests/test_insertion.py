@@ -1,0 +1,84 @@
+"""Needle insertion into a half slab with node-release crack advance: phases, energy, trends, ranks."""
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
+from liverfx.geometry.shapes import rectangle
+from liverfx.geometry.tools import Needle
+from liverfx.materials.hyperelastic import NeoHookean
+
+THICKNESS_MM = 20.0
+# Stiffer than liver so that rupture comes within a few mm on a coarse mesh (the physics is the same).
+LAW = dict(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2.0e6)
+
+
+def insertion(comm, toughness_J_m2, depth_mm=9.0, steps=18, needle_mm=2.0, size_mm=1.0):
+    width, height = 10.0, 16.0
+    tagged = rectangle(0.0, 0.0, width, height, size_mm, comm=comm,
+                       structured_cells=(int(width / size_mm), int(height / size_mm)))
+    run = ContactInsertion(tagged, mode="plane_strain", law=NeoHookean(**LAW), tool=Needle.gokgol(needle_mm),
+                           surface_y_mm=height, contact_groups=["top", "left"],
+                           fixed=[("bottom", 0), ("bottom", 1)],
+                           crack=CrackSpec("left", toughness_J_m2, THICKNESS_MM), symmetry_factor=2.0,
+                           thickness_mm=THICKNESS_MM, penalty_factor=1000.0,
+                           solver_options={"snes_linesearch_type": "bt"})
+    rows = run.run(ToolPath((0.0, depth_mm), (0.0, depth_mm)), np.linspace(0.0, depth_mm, steps + 1)[1:])
+    return run, rows
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {J: insertion(MPI.COMM_WORLD, J) for J in (110.0, 160.0)}
+
+
+def test_force_depth_shows_deformation_rupture_and_penetration(runs):
+    run, rows = runs[110.0]
+    force = np.array([r["force_N"] for r in rows])
+    released = np.array([r["released_nodes"] for r in rows])
+    first = int(np.argmax(released > 0))
+    assert first > 2, "the tissue must first deform without cutting"
+    assert np.all(np.diff(force[:first]) > 0), "force rises monotonically during deformation"
+    peak = force[first - 1]
+    assert force[first] < 0.8 * peak, "rupture comes with a force drop"
+    assert released[-1] > released[first], "the crack keeps advancing during penetration"
+    for row in rows:
+        assert row["max_penetration_mm"] < 0.1 * 1.0  # well below the needle radius
+
+
+def test_energy_is_accounted_for_and_fracture_energy_is_J_times_area(runs):
+    run, rows = runs[110.0]
+    last = rows[-1]
+    assert last["fracture_energy_Nmm"] == pytest.approx(110.0e-3 * THICKNESS_MM * last["crack_length_mm"],
+                                                        rel=1e-12)
+    # Released energy pays for fracture (with a non-negative surplus carried on).
+    assert -last["constraint_work_Nmm"] >= last["fracture_energy_Nmm"] * (1 - 1e-12)
+    assert run.crack.surplus_Nmm >= 0
+    before = [r for r in rows if r["released_nodes"] == 0]
+    for row in before[2:]:  # the trapezoidal tool work is first-order accurate in the very first steps
+        assert row["energy_balance_rel_error"] < 0.01
+
+
+def test_larger_toughness_delays_rupture_and_raises_the_peak(runs):
+    def rupture(rows):
+        released = np.array([r["released_nodes"] for r in rows])
+        first = int(np.argmax(released > 0))
+        return rows[first]["depth_mm"], max(r["force_N"] for r in rows[:first + 1])
+
+    depth_low, peak_low = rupture(runs[110.0][1])
+    depth_high, peak_high = rupture(runs[160.0][1])
+    assert depth_high > depth_low
+    assert peak_high > peak_low
+
+
+def test_two_ranks_give_the_serial_force_history():
+    comm = MPI.COMM_WORLD
+    if comm.size == 1:
+        pytest.skip("compares COMM_WORLD with COMM_SELF: run under mpirun -n 2")
+    _, parallel = insertion(comm, 110.0, depth_mm=5.0, steps=10)
+    _, serial = insertion(MPI.COMM_SELF, 110.0, depth_mm=5.0, steps=10)
+    f_par = np.array([r["force_N"] for r in parallel])
+    f_ser = np.array([r["force_N"] for r in serial])
+    assert [r["released_nodes"] for r in parallel] == [r["released_nodes"] for r in serial]
+    assert np.allclose(f_par, f_ser, rtol=1e-6, atol=1e-9)

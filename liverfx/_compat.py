@@ -231,3 +231,15 @@ def write_function_xdmf(xdmf, function, time: float) -> None:
         linear = dolfinx.fem.Function(function_space(mesh, "Lagrange", 1, tuple(shape)), name=function.name)
         linear.interpolate(function)
         xdmf.write_function(linear, time)
+
+
+# --- plotting ------------------------------------------------------------------------------------------------------
+
+def vtk_mesh(space_or_mesh):
+    """(topology, cell types, points) of the owned cells for ``pyvista.UnstructuredGrid``, from a Lagrange space
+    (points at its dofs) or a mesh (points at its geometry nodes): ``dolfinx.plot.vtk_mesh`` since 0.7,
+    ``create_vtk_mesh`` before."""
+    import dolfinx.plot
+
+    make = getattr(dolfinx.plot, "vtk_mesh", None) or dolfinx.plot.create_vtk_mesh
+    return make(space_or_mesh)

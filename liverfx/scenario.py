@@ -8,9 +8,10 @@ parameters in Pa as their names say. The parsed :class:`Scenario` is immutable; 
 its resolved content (defaults filled in, presets expanded) as JSON-able data for ``summary.json``, and
 ``Scenario.from_dict(s.to_dict())`` gives ``s`` back.
 
-Coordinates: a ``plane_slab`` has x in [-width/2, width/2] and y in [0, height], the fixed rear at y = 0 and
-the front at y = height, where the tool enters at x = 0 moving in -y. An ``axisymmetric_block`` has x = r in
-[0, radius] and y = z in [0, height], the fixed base at z = 0 and the tool entering the top face on the axis.
+Coordinates (those of liverfx.geometry): a ``plane_slab`` has x in [-width/2, width/2] (the half slab [0,
+width/2]) and y in [0, height], the fixed rear at y = 0 and the front at y = height, where the tool enters at
+x = 0 moving in -y. An ``axisymmetric_block`` has x = r in [channel radius, radius] and y = z in [0, height], the
+fixed base at z = 0 and the tool entering the top face on the axis.
 Displacement values and forces are positive into the tissue.
 
 Keys and defaults (``-`` means required; "Table 2" is Gokgol 2012 Table 2's average toughness per diameter, the
@@ -27,11 +28,19 @@ radius_mm               - (axisymmetric_block)       block radius, > 0
 width_mm, thickness_mm  - (plane_slab)               slab width and out-of-plane thickness, > 0
 height_mm               -                            block/slab height, > 0
 mesh_size_mm            2.0                          element size away from the tool, <= half the smallest side
-refine_size_mm          mesh_size_mm / 4             element size along the tool path, <= mesh_size_mm
-structured              false                        plane_slab only: a structured grid of mesh_size_mm squares
-                                                     cut into two triangles (Kobayashi's 121 nodes / 200
-                                                     triangles is 60 x 60 mm at 6 mm); then refine_size_mm =
-                                                     mesh_size_mm and both sides must be multiples of it
+refine_size_mm          mesh_size_mm / 4             element size along the tool path (equal segments of it,
+                                                     the crack path), <= mesh_size_mm; none on the grids below
+refine_depth_mm         the whole path               how far down from the entry point the path is refined
+refine_band_mm          the builder's                width of the refined band around the path
+channel_radius_mm       0                            axisymmetric_block only: a pre-cut channel r < r0 along the
+                                                     axis (the crack path is then the wall r = r0)
+structured              false                        plane_slab only: a regular grid of mesh_size_mm squares cut
+                                                     into two triangles each; both sides multiples of
+                                                     mesh_size_mm, an even number of columns
+coarse                  false                        plane_slab only: Kobayashi's own mesh, 10 x 10 squares (121
+                                                     nodes, 200 triangles); mesh_size_mm is then width / 10
+half                    false                        plane_slab only: the half slab x in [0, width/2] with a
+                                                     symmetry line at x = 0 (the plane crack model)
 inclusion_center_mm     none                         plane_slab only: [x, y] of an elliptic inclusion (the
 inclusion_semi_axes_mm  none                         vena cava) and its [a, b] semi-axes along x and y; both or
                                                      neither; the ellipse must lie inside the slab
@@ -106,8 +115,13 @@ SECTIONS = ("geometry", "material", "tool", "fracture", "loading", "output", "so
 TOP_LEVEL_STRINGS = ("title", "description")
 
 
-GEOMETRY_KEYS = ("kind", "mode", "radius_mm", "width_mm", "height_mm", "thickness_mm", "mesh_size_mm",
-                 "refine_size_mm", "structured", "inclusion_center_mm", "inclusion_semi_axes_mm")
+SLAB_ONLY_KEYS = ("width_mm", "thickness_mm", "structured", "coarse", "half", "inclusion_center_mm",
+                  "inclusion_semi_axes_mm")
+BLOCK_ONLY_KEYS = ("radius_mm", "channel_radius_mm")
+GEOMETRY_KEYS = ("kind", "mode", "height_mm", "mesh_size_mm", "refine_size_mm", "refine_depth_mm", "refine_band_mm",
+                 *BLOCK_ONLY_KEYS, *SLAB_ONLY_KEYS)
+#: Kobayashi's own mesh: 10 x 10 squares, two triangles each (121 nodes, 200 triangles).
+KOBAYASHI_COARSE_DIVISIONS = 10
 TOOL_KEYS = ("kind", "radius_mm", "diameter_mm", "tip_angle_deg", "friction_coefficient")
 FRACTURE_KEYS = ("enabled", "toughness_J_m2")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s")
@@ -277,11 +291,16 @@ class GeometrySpec:
     mode: str
     height_mm: float
     mesh_size_mm: float
-    refine_size_mm: float
+    refine_size_mm: float | None          # None on the structured grids (coarse, structured)
     radius_mm: float | None = None
     width_mm: float | None = None
     thickness_mm: float | None = None
     structured: bool = False
+    coarse: bool = False
+    half: bool = False
+    refine_depth_mm: float | None = None
+    refine_band_mm: float | None = None
+    channel_radius_mm: float = 0.0
     inclusion_center_mm: tuple[float, float] | None = None
     inclusion_semi_axes_mm: tuple[float, float] | None = None
 
@@ -297,8 +316,8 @@ class GeometrySpec:
     def x_range_mm(self) -> tuple[float, float]:
         """Extent of the reference domain in x (r for the axisymmetric block)."""
         if self.kind == "axisymmetric_block":
-            return 0.0, self.radius_mm
-        return -0.5 * self.width_mm, 0.5 * self.width_mm
+            return self.channel_radius_mm, self.radius_mm
+        return (0.0 if self.half else -0.5 * self.width_mm), 0.5 * self.width_mm
 
     @property
     def lateral_half_size_mm(self) -> float:
@@ -494,12 +513,17 @@ class Scenario:
     def to_dict(self) -> dict:
         """The resolved scenario as JSON-able data in the file's layout (``from_dict`` reads it back)."""
         g = self.geometry
-        geometry = {"kind": g.kind, "mode": g.mode, "height_mm": g.height_mm, "mesh_size_mm": g.mesh_size_mm,
-                    "refine_size_mm": g.refine_size_mm}
+        geometry = {"kind": g.kind, "mode": g.mode, "height_mm": g.height_mm}
+        if not g.coarse:
+            geometry["mesh_size_mm"] = g.mesh_size_mm
+        for key in ("refine_size_mm", "refine_depth_mm", "refine_band_mm"):
+            if getattr(g, key) is not None:
+                geometry[key] = getattr(g, key)
         if g.kind == "axisymmetric_block":
-            geometry["radius_mm"] = g.radius_mm
+            geometry.update(radius_mm=g.radius_mm, channel_radius_mm=g.channel_radius_mm)
         else:
-            geometry.update(width_mm=g.width_mm, thickness_mm=g.thickness_mm, structured=g.structured)
+            geometry.update(width_mm=g.width_mm, thickness_mm=g.thickness_mm, structured=g.structured,
+                            coarse=g.coarse, half=g.half)
             if g.has_inclusion:
                 geometry.update(inclusion_center_mm=list(g.inclusion_center_mm),
                                 inclusion_semi_axes_mm=list(g.inclusion_semi_axes_mm))
@@ -562,34 +586,51 @@ def _parse_geometry(sec: _Section) -> GeometrySpec:
         raise sec.error("mode", f"must be {' or '.join(modes)} for kind = {kind!r}", mode)
     height = sec.number("height_mm", required=True, low=0.0, low_open=True)
     if kind == "axisymmetric_block":
-        for key in ("width_mm", "thickness_mm", "structured", "inclusion_center_mm", "inclusion_semi_axes_mm"):
+        for key in SLAB_ONLY_KEYS:
             sec.forbid(key, "applies to kind = 'plane_slab' only")
         radius = sec.number("radius_mm", required=True, low=0.0, low_open=True)
+        channel = sec.number("channel_radius_mm", 0.0, low=0.0)
+        if channel >= radius:
+            raise sec.error("channel_radius_mm", f"must be smaller than radius_mm = {radius:g}", channel)
         width = thickness = None
         smallest = min(radius, height)
     else:
-        sec.forbid("radius_mm", "applies to kind = 'axisymmetric_block' only (a slab has width_mm)")
-        radius = None
+        for key in BLOCK_ONLY_KEYS:
+            sec.forbid(key, "applies to kind = 'axisymmetric_block' only")
+        radius, channel = None, 0.0
         width = sec.number("width_mm", required=True, low=0.0, low_open=True)
         thickness = sec.number("thickness_mm", required=True, low=0.0, low_open=True)
         smallest = min(width, height)
     structured = sec.boolean("structured", False)
-    mesh_size = sec.number("mesh_size_mm", 2.0, low=0.0, low_open=True)
+    coarse = sec.boolean("coarse", False)
+    half = sec.boolean("half", False)
+    if coarse and structured:
+        raise sec.error("structured", "and coarse = true are both given: coarse is the structured 10 x 10 grid", True)
+    if coarse:
+        sec.forbid("mesh_size_mm", "is fixed by coarse = true (Kobayashi's 10 x 10 squares): leave it out")
+        mesh_size = width / KOBAYASHI_COARSE_DIVISIONS
+    else:
+        mesh_size = sec.number("mesh_size_mm", 2.0, low=0.0, low_open=True)
     if mesh_size > 0.5 * smallest:
         raise sec.error("mesh_size_mm", f"must be at most half the smallest side ({0.5 * smallest:g} mm)", mesh_size)
     if structured:
-        refine_default = mesh_size
         for key, length in (("width_mm", width), ("height_mm", height)):
             cells = length / mesh_size
             if abs(cells - round(cells)) > 1e-6:
                 raise sec.error("mesh_size_mm", f"must divide {key} = {length:g} into whole squares when "
                                 "structured = true", mesh_size)
+        if round(width / mesh_size) % 2:
+            raise sec.error("mesh_size_mm", f"must give an even number of columns across width_mm = {width:g} when "
+                            "structured = true (a node at x = 0)", mesh_size)
+    if coarse or structured:
+        grid = "coarse" if coarse else "structured"
+        for key in ("refine_size_mm", "refine_depth_mm", "refine_band_mm"):
+            sec.forbid(key, f"does not apply to the regular grid of {grid} = true")
+        refine_size = refine_depth = refine_band = None
     else:
-        refine_default = 0.25 * mesh_size
-    refine_size = sec.number("refine_size_mm", refine_default, low=0.0, low_open=True, high=mesh_size)
-    if structured and refine_size != mesh_size:
-        raise sec.error("refine_size_mm", f"must equal mesh_size_mm = {mesh_size:g} (or be left out) when "
-                        "structured = true", refine_size)
+        refine_size = sec.number("refine_size_mm", 0.25 * mesh_size, low=0.0, low_open=True, high=mesh_size)
+        refine_depth = sec.number("refine_depth_mm", None, low=0.0, low_open=True, high=height)
+        refine_band = sec.number("refine_band_mm", None, low=0.0, low_open=True)
 
     center = sec.number_list("inclusion_center_mm", length=2)
     semi_axes = sec.number_list("inclusion_semi_axes_mm", length=2)
@@ -607,7 +648,8 @@ def _parse_geometry(sec: _Section) -> GeometrySpec:
     sec.finish()
     return GeometrySpec(kind=kind, mode=mode, height_mm=height, mesh_size_mm=mesh_size, refine_size_mm=refine_size,
                         radius_mm=radius, width_mm=width, thickness_mm=thickness, structured=structured,
-                        inclusion_center_mm=center, inclusion_semi_axes_mm=semi_axes)
+                        coarse=coarse, half=half, refine_depth_mm=refine_depth, refine_band_mm=refine_band,
+                        channel_radius_mm=channel, inclusion_center_mm=center, inclusion_semi_axes_mm=semi_axes)
 
 
 def _option_names(cls) -> set[str]:
@@ -737,6 +779,10 @@ def _parse_tool(sec: _Section, geometry: GeometrySpec) -> ToolSpec:
         what = "a needle needs diameter_mm" if kind == "needle" else f"a {kind} needs radius_mm or diameter_mm"
         raise sec.error(None, f"{what} (kind = {kind!r})", show_value=False)
     radius = radius if radius is not None else 0.5 * diameter
+    if radius <= geometry.channel_radius_mm:
+        key = "radius_mm" if sec.has("radius_mm") else "diameter_mm"
+        raise sec.error(key, f"makes the tool (radius {radius:g} mm) no wider than the pre-cut channel "
+                        f"([geometry] channel_radius_mm = {geometry.channel_radius_mm:g})", sec.data[key])
     half = geometry.lateral_half_size_mm
     if radius >= half:
         key = "radius_mm" if sec.has("radius_mm") else "diameter_mm"

@@ -178,7 +178,15 @@ def test_preset_overrides_and_viscous_switch():
 def test_structured_slab_and_fracture_switch():
     data = copy.deepcopy(SLAB)
     data["geometry"].update(structured=True, mesh_size_mm=6.0)
-    assert Scenario.from_dict(data).geometry.refine_size_mm == 6.0
+    assert Scenario.from_dict(data).geometry.refine_size_mm is None
+    data["geometry"] = {**SLAB["geometry"], "coarse": True, "half": True}
+    geometry = Scenario.from_dict(data).geometry
+    assert geometry.coarse and geometry.mesh_size_mm == 6.0 and geometry.x_range_mm == (0.0, 30.0)
+    block = copy.deepcopy(NEEDLE)
+    block["geometry"].update(channel_radius_mm=0.1, refine_depth_mm=25.0, refine_band_mm=1.0)
+    geometry = Scenario.from_dict(block).geometry
+    assert geometry.x_range_mm == (0.1, 30.0) and geometry.refine_depth_mm == 25.0
+    assert Scenario.from_dict(Scenario.from_dict(block).to_dict()) == Scenario.from_dict(block)
     data = copy.deepcopy(NEEDLE)
     data["tool"].update(diameter_mm=1.47, tip_angle_deg=20.0)
     data["fracture"] = {"enabled": False}
@@ -237,6 +245,23 @@ CASES = [
     ("missing thickness", _drop("geometry", "thickness_mm", SLAB), ["[geometry] thickness_mm", "required"]),
     ("structured misfit", _set("geometry", "structured", True, _set("geometry", "mesh_size_mm", 7.0, SLAB)),
      ["[geometry] mesh_size_mm", "whole squares", "got 7.0"]),
+    ("structured odd columns", _set("geometry", "structured", True, _set("geometry", "mesh_size_mm", 20.0, SLAB)),
+     ["[geometry] mesh_size_mm", "even number of columns", "got 20.0"]),
+    ("refine on a grid", _set("geometry", "refine_size_mm", 1.0, _set("geometry", "coarse", True, SLAB)),
+     ["[geometry] refine_size_mm", "coarse = true", "got 1.0"]),
+    ("coarse and mesh size", _set("geometry", "mesh_size_mm", 3.0, _set("geometry", "coarse", True, SLAB)),
+     ["[geometry] mesh_size_mm", "fixed by coarse", "got 3.0"]),
+    ("coarse and structured", _set("geometry", "structured", True, _set("geometry", "coarse", True, SLAB)),
+     ["[geometry] structured", "coarse", "got True"]),
+    ("refine deeper than the block", _set("geometry", "refine_depth_mm", 50.0),
+     ["[geometry] refine_depth_mm", "<= 40", "got 50.0"]),
+    ("channel on a slab", _set("geometry", "channel_radius_mm", 0.1, SLAB),
+     ["[geometry] channel_radius_mm", "axisymmetric_block", "got 0.1"]),
+    ("channel too wide", _set("geometry", "channel_radius_mm", 30.0), ["[geometry] channel_radius_mm", "got 30.0"]),
+    ("tool inside the channel", _set("geometry", "channel_radius_mm", 1.0),
+     ["[tool] diameter_mm", "channel", "got 2.0"]),
+    ("half slab track point", _set("output", "track_points_mm", [[-5.0, 30.0]], _set("geometry", "half", True, SLAB)),
+     ["[output] track_points_mm[0]", "x in [0, 30]", "got [-5.0, 30.0]"]),
     ("half an inclusion", _set("geometry", "inclusion_center_mm", [0.0, 30.0], SLAB),
      ["[geometry] inclusion_center_mm", "inclusion_semi_axes_mm", "got [0.0, 30.0]"]),
     ("inclusion outside", _set("geometry", "inclusion_semi_axes_mm", [10.0, 5.0],

@@ -140,6 +140,11 @@ class CrackPath:
         area = (float(self.stations_y_mm[self.front_index - 1]) - self.front_y_mm) * self.area_per_length_mm
         return self.toughness_J_m2 * J_M2_TO_N_MM * area
 
+    def cost_of_next_Nmm(self) -> float:
+        """J x the area releasing the next node would add (whole body)."""
+        area = (self.front_y_mm - float(self.stations_y_mm[self.front_index + 1])) * self.area_per_length_mm
+        return self.toughness_J_m2 * J_M2_TO_N_MM * area
+
     def decide(self, freed_energy_Nmm: float) -> tuple[bool, float, float]:
         """(accept, available, cost) for the trial release that freed ``freed_energy_Nmm`` (whole body)."""
         available = self.surplus_Nmm + freed_energy_Nmm

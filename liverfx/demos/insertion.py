@@ -1,61 +1,205 @@
-"""# liverfx main demo: needle insertion
+"""# liverfx main demo: needle insertion into liver (Gokgol 2012)
 
-Run with ``python -m liverfx.demos.insertion [--out DIR]`` (serially or under ``mpirun -n 2``).
+Run with ``python -m liverfx.demos.insertion [options]`` serially or under ``mpirun -n 2``.
 
-**Status.** The insertion model (contact, crack advance) is built in the insertion issue. Until it lands, this
-demo runs liverfx's *verified problem* instead and says so in its output: a thick-walled cylinder under internal
-pressure, solved in plane strain and in axisymmetry through the whole chain (gmsh mesh on rank 0, UFL form with
-an explicit quadrature degree, PETSc SNES through liverfx's solver) and compared with Lame's closed form.
+What it illustrates: Gokgol's axisymmetric model of a needle pushed 20 mm into bovine liver at 3 mm/s. The
+tissue is the 5-term Mooney-Rivlin + 2-term Prony law of animal #1 (Table 3), the needle a rigid shaft with a
+sharp conical tip (Fig. 4, Table 2) in penalty contact with the tissue surface and the crack faces, and the crack
+runs along the axis: nodes on the axis are held until the energy their release frees pays for J x (pi d) x (the
+length they add), with J from Table 2 for the needle's diameter.
+
+The axis is regularised by a thin pre-cut channel of radius ``--channel-radius-mm`` (r0): a material point on the
+axis cannot move off it without an infinite hoop strain. Opening a channel from r0 to the needle radius stores an
+energy that grows with R/r0, so r0 is a model parameter, not a numerical one: the summary reports it.
+
+Outputs in ``--out``: insertion.csv, summary.json, force_depth.png, fields.xdmf (+ .h5) for ParaView and
+deformed.png (pyvista, off-screen, coloured by von Mises stress, crack marked) when an off-screen renderer exists.
 """
+
+# %% [markdown]
+# ## Set-up
 
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
+import dolfinx.fem
+import numpy as np
+import ufl
 from mpi4py import MPI
 
 from liverfx import _compat
+from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
+from liverfx.geometry.axisymmetric import axisymmetric_block
+from liverfx.geometry.tools import GOKGOL_NEEDLES, Needle
 from liverfx.io import write_csv, write_json
-from liverfx.verification import thick_cylinder
+from liverfx.materials.presets import GOKGOL_TOUGHNESS_J_M2, preset
+
+COLUMNS = ["time_s", "depth_mm", "force_N", "crack_length_mm", "released_nodes", "newton_iterations",
+           "max_penetration_mm", "tool_work_Nmm", "internal_work_Nmm", "penalty_energy_Nmm", "friction_work_Nmm",
+           "fracture_energy_Nmm", "energy_balance_rel_error"]
 
 
 def parse_arguments(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m liverfx.demos.insertion", description=__doc__.split("\n")[0])
-    parser.add_argument("--out", type=Path, default=Path("results/insertion"), help="output folder")
-    parser.add_argument("--mesh-size-mm", type=float, default=1.0, help="target element size in mm")
-    parser.add_argument("--quick", action="store_true", help="coarse mesh (for tests)")
-    return parser.parse_args(argv)
+    parser = argparse.ArgumentParser(prog="python -m liverfx.demos.insertion",
+                                     description="Needle insertion into liver (Gokgol 2012, animal #1).")
+    parser.add_argument("--needle-diameter-mm", type=float, default=2.0, help="2, 3, 4 or 5 (Gokgol's needles)")
+    parser.add_argument("--depth-mm", type=float, default=20.0)
+    parser.add_argument("--rate-mm-s", type=float, default=3.0)
+    parser.add_argument("--toughness-J-m2", type=float, default=None, help="default: Gokgol Table 2")
+    parser.add_argument("--mesh-size-mm", type=float, default=0.5, help="element size along the needle path")
+    parser.add_argument("--channel-radius-mm", type=float, default=0.25, help="axis regularisation r0")
+    parser.add_argument("--friction", type=float, default=0.0, help="Coulomb coefficient (Gokgol: 0.8)")
+    parser.add_argument("--steps", type=int, default=40)
+    parser.add_argument("--all-needles", action="store_true", help="run the four needles one after another")
+    parser.add_argument("--out", type=Path, default=Path("results/insertion"))
+    parser.add_argument("--quick", action="store_true", help="coarse and short (for tests)")
+    args = parser.parse_args(argv)
+    for key in ("depth_mm", "rate_mm_s", "mesh_size_mm", "channel_radius_mm"):
+        if not getattr(args, key) > 0:
+            parser.error(f"--{key.replace('_', '-')} must be positive, got {getattr(args, key)}")
+    if args.needle_diameter_mm not in GOKGOL_NEEDLES:
+        parser.error(f"--needle-diameter-mm must be one of {sorted(GOKGOL_NEEDLES)}, got {args.needle_diameter_mm}")
+    if args.quick:
+        args.depth_mm, args.mesh_size_mm, args.steps = min(args.depth_mm, 6.0), 1.0, 12
+    return args
+
+
+# %% [markdown]
+# ## One insertion
+
+def von_mises_per_cell_kPa(problem) -> np.ndarray:
+    """Cell averages (owned cells) of the von Mises stress, from the law's quadrature points (the Prony
+    internal variables live there, so the stress cannot be evaluated anywhere else)."""
+    F = ufl.Identity(3) + problem.H
+    sigma = problem.stress() * F.T / ufl.det(F)
+    deviator = ufl.dev(sigma)
+    store = problem.store
+    values = store.evaluate(store.compile(ufl.sqrt(1.5 * ufl.inner(deviator, deviator))),
+                            store.field("von_mises_MPa"))
+    tdim = problem.mesh.topology.dim
+    index_map = problem.mesh.topology.index_map(tdim)
+    per_cell = values.reshape(index_map.size_local + index_map.num_ghosts, -1).mean(axis=1)
+    return 1e3 * per_cell[:index_map.size_local]
+
+
+def insert(args, diameter_mm: float, comm, say) -> dict:
+    needle = Needle.gokgol(diameter_mm)
+    toughness = args.toughness_J_m2 if args.toughness_J_m2 is not None else GOKGOL_TOUGHNESS_J_M2[diameter_mm]
+    radius_mm, height_mm = 20.0, 30.0
+    tagged = axisymmetric_block(radius_mm, height_mm, 4.0 * args.mesh_size_mm * (1.0 if args.quick else 2.0),
+                                refine_size_mm=args.mesh_size_mm,
+                                refine_depth_mm=min(height_mm - 2.0, args.depth_mm + 2.0),
+                                channel_radius_mm=args.channel_radius_mm, comm=comm)
+    law = preset("gokgol2012.animal1", viscous=True)
+    run = ContactInsertion(tagged, mode="axisymmetric", law=law, tool=needle, surface_y_mm=height_mm,
+                           contact_groups=["top", "axis"], fixed=[("base", 0), ("base", 1)],
+                           crack=CrackSpec("axis", toughness, math.pi * diameter_mm),
+                           friction_coefficient=args.friction, penalty_factor=1000.0,
+                           solver_options={"snes_linesearch_type": "bt"})
+    duration = args.depth_mm / args.rate_mm_s
+    times = np.linspace(0.0, duration, args.steps + 1)[1:]
+    say(f"\nneedle {diameter_mm:g} mm ({needle.tip_angle_deg:g} deg tip), J = {toughness:g} J/m^2, "
+        f"r0 = {args.channel_radius_mm:g} mm, {args.depth_mm:g} mm at {args.rate_mm_s:g} mm/s")
+    say(f"{'t (s)':>7}{'depth mm':>10}{'force N':>10}{'crack mm':>10}{'nodes':>7}{'Newton':>8}{'balance':>10}")
+
+    def progress(row):
+        say(f"{row['time_s']:7.3f}{row['depth_mm']:10.3f}{row['force_N']:10.4f}{row['crack_length_mm']:10.2f}"
+            f"{row['released_nodes']:7d}{row['newton_iterations']:8d}{row['energy_balance_rel_error']:10.2e}")
+
+    start = time.perf_counter()
+    rows = run.run(ToolPath((0.0, duration), (0.0, args.depth_mm)), times, progress=progress)
+    wall = time.perf_counter() - start
+    forces = np.array([r["force_N"] for r in rows])
+    released = np.array([r["released_nodes"] for r in rows])
+    first = int(np.argmax(released > 0)) if released.any() else None
+    dofs = run.problem.space.dofmap.index_map.size_global * run.problem.space.dofmap.index_map_bs
+    solver = run.stepper.solver.timings
+    summary = {
+        "needle_diameter_mm": diameter_mm, "tip_angle_deg": needle.tip_angle_deg, "toughness_J_m2": toughness,
+        "channel_radius_mm": args.channel_radius_mm, "mesh_size_mm": args.mesh_size_mm,
+        "peak_force_N": float(forces[:first + 1].max()) if first is not None else float(forces.max()),
+        "puncture_depth_mm": rows[first]["depth_mm"] if first is not None else None,
+        "force_at_max_depth_N": float(forces[-1]), "crack_length_mm": rows[-1]["crack_length_mm"],
+        # Over the steps where the tool has done at least 1 % of its final work: at first contact the work is
+        # a few nano-joules and any ratio to it is noise.
+        "energy_balance_max_rel_error": float(max(r["energy_balance_rel_error"] for r in rows
+                                                  if r["tool_work_Nmm"] >= 0.01 * rows[-1]["tool_work_Nmm"])),
+        "max_penetration_mm": float(max(r["max_penetration_mm"] for r in rows)),
+        "steps": len(rows), "newton_iterations": int(sum(r["newton_iterations"] for r in rows)),
+        "wall_time_s": wall, "dofs": int(dofs), "ranks": comm.size, "dolfinx_version": _compat.DOLFINX_VERSION,
+        "time_shares": {"assembly": (solver.residual_assembly + solver.jacobian_assembly) / wall,
+                        "linear_solve_and_overhead": solver.linear_solve_and_overhead / wall,
+                        "crack_loop": run.timings["crack_loop_s"] / wall},
+        "penalty_N_mm3": run.penalty_N_mm3,
+        "ruptured": first is not None,
+    }
+    return {"rows": rows, "summary": summary, "run": run}
+
+
+# %% [markdown]
+# ## Outputs
+
+def write_outputs(result, out: Path, comm, say) -> None:
+    from liverfx import viz
+
+    rows, summary, run = result["rows"], result["summary"], result["run"]
+    write_csv(out / "insertion.csv", COLUMNS, [[r[c] for c in COLUMNS] for r in rows], comm)
+    viz.plot_force_depth(rows, out / "force_depth.png",
+                         title=f"Needle {summary['needle_diameter_mm']:g} mm into liver (Gokgol animal #1)",
+                         comm=comm)
+    problem = run.problem
+    space = _compat.vector_space(problem.mesh, 1)
+    displacement = dolfinx.fem.Function(space, name="displacement_mm")
+    displacement.interpolate(problem.unknown)
+    _write_xdmf(out / "fields.xdmf", problem.mesh, displacement)
+    crack = run.crack
+    crack_points = np.array([[summary["channel_radius_mm"], y] for y in crack.stations_y_mm[:crack.front_index + 1]])
+    try:
+        viz.render_deformed(problem.mesh, problem.unknown, von_mises_per_cell_kPa(problem), out / "deformed.png",
+                            scalar_name="von Mises (kPa)", crack_points_mm=crack_points,
+                            title=f"depth {rows[-1]['depth_mm']:.1f} mm", comm=comm)
+        summary["picture"] = "deformed.png"
+    except viz.RenderUnavailable as missing:
+        summary["picture"] = f"not rendered: {missing}"
+        say(f"(no picture: {missing})")
+
+
+def _write_xdmf(path: Path, mesh, function) -> None:
+    import dolfinx.io
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".partial.xdmf")
+    with dolfinx.io.XDMFFile(mesh.comm, str(tmp), "w") as xdmf:
+        xdmf.write_mesh(mesh)
+        _compat.write_function_xdmf(xdmf, function, 0.0)
+    mesh.comm.barrier()
+    if mesh.comm.rank == 0:  # the .h5 keeps the partial name that the .xdmf refers to
+        tmp.replace(path)
 
 
 def main(argv=None) -> dict:
     args = parse_arguments(argv)
     comm = MPI.COMM_WORLD
     say = print if comm.rank == 0 else (lambda *a, **k: None)
-    mesh_size = 2.0 if args.quick else args.mesh_size_mm
-    start = time.perf_counter()
-    say("liverfx insertion demo -- NOTE: the insertion model is not built yet; running the verified problem")
-    say("(thick-walled cylinder under internal pressure vs. Lame's solution) through the same solver chain.\n")
-    say(f"{'mode':<14}{'dofs':>8}{'u_r(a) FE mm':>15}{'u_r(a) exact':>15}{'rel. L2 error':>15}{'Newton':>8}")
-    rows, cases = [], {}
-    for mode in ("plane_strain", "axisymmetric"):
-        result = thick_cylinder(mode, mesh_size_mm=mesh_size, comm=comm)
-        cases[mode] = result.as_dict()
-        rows.append([mode, result.dofs, result.inner_displacement_mm, result.inner_displacement_exact_mm,
-                     result.relative_l2_error, result.newton_iterations])
-        say(f"{mode:<14}{result.dofs:>8}{result.inner_displacement_mm:>15.6f}"
-            f"{result.inner_displacement_exact_mm:>15.6f}{result.relative_l2_error:>15.3e}"
-            f"{result.newton_iterations:>8}")
-    summary = {"demo": "verified problem (insertion model pending)", "cases": cases, "ranks": comm.size,
-               "dolfinx_version": _compat.DOLFINX_VERSION, "wall_time_s": time.perf_counter() - start}
-    write_csv(args.out / "verification.csv", ["mode", "dofs", "inner_displacement_mm",
-                                              "inner_displacement_exact_mm", "relative_l2_error",
-                                              "newton_iterations"], rows, comm)
-    write_json(args.out / "summary.json", summary, comm)
-    say(f"\nwrote {args.out}/verification.csv and {args.out}/summary.json ({summary['wall_time_s']:.1f} s, "
-        f"{comm.size} rank(s), dolfinx {_compat.DOLFINX_VERSION})")
-    return summary
+    say(__doc__.split("\n")[0].lstrip("# "))
+    diameters = sorted(GOKGOL_NEEDLES) if args.all_needles else [args.needle_diameter_mm]
+    summaries = {}
+    for diameter in diameters:
+        out = args.out / f"needle_{diameter:g}mm" if args.all_needles else args.out
+        result = insert(args, diameter, comm, say)
+        write_outputs(result, out, comm, say)
+        write_json(out / "summary.json", result["summary"], comm)
+        summaries[diameter] = result["summary"]
+        s = result["summary"]
+        say(f"peak {s['peak_force_N']:.4f} N, puncture at {s['puncture_depth_mm']} mm, force at max depth "
+            f"{s['force_at_max_depth_N']:.4f} N, crack {s['crack_length_mm']:.2f} mm, energy balance "
+            f"{s['energy_balance_max_rel_error']:.2e}, {s['wall_time_s']:.1f} s, {s['dofs']} dofs, "
+            f"{s['ranks']} rank(s) -> {out}")
+    return summaries if args.all_needles else summaries[diameters[0]]
 
 
 if __name__ == "__main__":

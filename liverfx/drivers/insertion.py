@@ -86,7 +86,7 @@ class ContactInsertion:
                  penalty_N_mm3: float | None = None, penalty_factor: float = 100.0,
                  friction_coefficient: float = 0.0, slip_regularisation_mm: float | None = None,
                  solver_options: dict | None = None, max_cutbacks: int = 8, release_fraction: float = 1e-3,
-                 release_substeps: int = 12,
+                 release_substeps: int = 12, release_prescreen: float = 0.5,
                  max_releases_per_step: int = 1000):
         self.tagged, self.mode, self.law, self.tool = tagged, mode, law, tool
         self.symmetry_factor = float(symmetry_factor)
@@ -116,6 +116,7 @@ class ContactInsertion:
             self.crack.attach([problem.bcs, self.stepper.solver.bcs])
         self.release_fraction = float(release_fraction)
         self.release_substeps = int(release_substeps)
+        self.release_prescreen = float(release_prescreen)
         self.failed_releases = 0
         self.max_releases_per_step = int(max_releases_per_step)
         self.rows: list[dict] = []
@@ -160,7 +161,7 @@ class ContactInsertion:
             if energies["tool_work_Nmm"] != 0 else 0.0,
         }
 
-    def _release(self, dt_release: float):
+    def _release(self, dt_release: float, substeps: int | None = None):
         """Release the next node: its reaction relaxes to zero over substeps of one uncommitted solve path, so
         the freed energy is integrated along the way. Returns (token, trial token, iterations) or None."""
         crack, stepper, ledger, solver = self.crack, self.stepper, self.ledger, self.stepper.solver
@@ -175,7 +176,7 @@ class ContactInsertion:
         t0 = stepper.time_s
         saved = self.problem.unknown.x.array.copy()
         ledger.begin_path()
-        iterations, fraction, step = 0, 0.0, 1.0 / self.release_substeps
+        iterations, fraction, step = 0, 0.0, 1.0 / (substeps or self.release_substeps)
         halvings = 0
         try:
             while fraction < 1.0 - 1e-12:
@@ -216,6 +217,22 @@ class ContactInsertion:
         for _ in range(self.max_releases_per_step):
             if crack.exhausted:
                 break
+            if self.release_prescreen > 0:
+                # One-substep estimate first (cheap); the full relaxation path only when it may pay.
+                released = self._release(dt_release, substeps=1)
+                if released is None:
+                    self.failed_releases += 1
+                    break
+                token_bc, token, its = released
+                iterations += its
+                estimate = -self.symmetry_factor * ledger._pending["sum"]["constraint_work_Nmm"]
+                ledger.discard_path()
+                stepper.reject(token)
+                crack.undo(token_bc)
+                crack.last_trial = {"freed_Nmm": estimate, "available_Nmm": estimate + crack.surplus_Nmm,
+                                    "cost_Nmm": crack.cost_of_next_Nmm()}
+                if estimate + crack.surplus_Nmm < self.release_prescreen * crack.cost_of_next_Nmm():
+                    break
             released = self._release(dt_release)
             if released is None:
                 self.failed_releases += 1
@@ -238,15 +255,17 @@ class ContactInsertion:
     def run(self, path: ToolPath, times_s, progress=None, first_interval_substeps: int = 8) -> list[dict]:
         """Follow ``path`` through the output times ``times_s`` (increasing, after the current time).
 
-        The first interval is split into ``first_interval_substeps`` steps: contact starts there and the force
-        grows like depth^2 or faster, which the trapezoidal tool work would get wrong by tens of percent."""
+        An interval that starts without contact is split into ``first_interval_substeps`` steps: contact may
+        start there and the force grows like depth^2 or faster, which the trapezoidal tool work would get wrong
+        by tens of percent."""
         self.path = path
         for index, t in enumerate(times_s):
             start = time.perf_counter()
             t_previous = self.stepper.time_s
             self._last_dt = float(t) - t_previous
             iterations = 0
-            if index == 0 and not self.rows and first_interval_substeps > 1:
+            untouched = not self.rows or abs(self.rows[-1]["force_N"]) < 1e-12
+            if untouched and first_interval_substeps > 1:
                 for t_sub in np.linspace(t_previous, float(t), first_interval_substeps + 1)[1:-1]:
                     iterations += self.stepper.step_to(float(t_sub)).newton_iterations
             record = self.stepper.step_to(float(t))

@@ -206,3 +206,39 @@ class FractionalState:
         self._committed.value = 1.0
         self._pending = None
         self.history_seconds.append(self._prepare_seconds + time.perf_counter() - start)
+
+    # -- checkpointing (liverfx.checkpoint) -------------------------------------------------------------------
+    def state(self) -> dict:
+        """What a restart needs beyond the store's quadrature fields (eps_{n-1}, m_n and the committed D^k eps are
+        fields, saved with the store): the history store, the step coefficient, the committed flag and a prepared
+        but uncommitted step if there is one. Only np.savez-able values (str, numbers, arrays, nested dicts)."""
+        state = {"kind": self.law.name, "history": self.history.state(),
+                 "local_coefficient": float(self.local_coefficient.value),
+                 "committed": float(self._committed.value)}
+        if self._pending is not None:
+            t_next_s, coefficient, memory = self._pending
+            state["pending"] = {"t_next_s": t_next_s, "coefficient": coefficient, "memory": memory.copy(),
+                                "flag_before_prepare": self._flag_before_prepare}
+        return state
+
+    def load_state(self, state: dict) -> None:
+        kind = str(np.asarray(state["kind"]))
+        if kind != self.law.name:
+            raise ValueError(f"fractional state: kind = {kind!r} does not match this law's {self.law.name!r}")
+        committed = float(np.asarray(state["committed"]))
+        if committed not in (0.0, 1.0):
+            raise ValueError(f"fractional state: committed = {committed!r} must be 0 or 1")
+        pending = None
+        if "pending" in state:
+            p = state["pending"]
+            memory = np.array(p["memory"], dtype=float)
+            if memory.shape != self.history.shape:
+                raise ValueError(f"fractional state: pending memory has shape {memory.shape}, expected "
+                                 f"{self.history.shape}")
+            pending = (float(np.asarray(p["t_next_s"])), float(np.asarray(p["coefficient"])), memory)
+        self.history.load_state(state["history"])  # validates before it changes anything
+        self.local_coefficient.value = float(np.asarray(state["local_coefficient"]))
+        self._committed.value = committed
+        self._pending = pending
+        if pending is not None:
+            self._flag_before_prepare = float(np.asarray(state["pending"]["flag_before_prepare"]))

@@ -136,3 +136,20 @@ class PronyState:
             arm.x.array[:] = scratch.x.array
         self.previous_base_stress.x.array[:] = self._scratch_base.x.array
         self._committed.value = 1.0
+
+    # -- checkpointing (liverfx.checkpoint) -------------------------------------------------------------------
+    def state(self) -> dict:
+        """What a restart needs beyond the store's quadrature fields: h_j and S0^n *are* quadrature fields, which
+        the checkpoint saves with the store, so this is the committed flag (outputs evaluated right after a
+        restart must see the committed stress, as they would have without one)."""
+        return {"kind": "prony", "num_arms": len(self.arms), "committed": float(self._committed.value)}
+
+    def load_state(self, state: dict) -> None:
+        kind, arms = str(np.asarray(state["kind"])), int(np.asarray(state["num_arms"]))
+        if kind != "prony" or arms != len(self.arms):
+            raise ValueError(f"prony state: kind = {kind!r} with num_arms = {arms} does not match this law's "
+                             f"'prony' with {len(self.arms)} arms")
+        committed = float(np.asarray(state["committed"]))
+        if committed not in (0.0, 1.0):
+            raise ValueError(f"prony state: committed = {committed!r} must be 0 or 1")
+        self._committed.value = committed

@@ -158,6 +158,10 @@ class SNESSolver:
         start = time.perf_counter()
         _compat.petsc_vec(self.u).copy(self._x)
         self.snes.solve(None, self._x)
+        # Everything (MUMPS options included) has been read by the first solve's set-up: give the options back,
+        # so that hundreds of solvers in one process (fitting, tests) do not fill PETSc's database (512 entries
+        # in PETSc 3.18).
+        self._release_options()
         reason = self.snes.getConvergedReason()
         iterations = self.snes.getIterationNumber()
         self.timings.total += time.perf_counter() - start
@@ -172,6 +176,10 @@ class SNESSolver:
         """Free the PETSc objects now instead of at garbage collection (many solvers in one process)."""
         for obj in (self.snes, self._A, self._b, self._x):
             obj.destroy()
+        self._release_options()
+
+    def _release_options(self) -> None:
         database = PETSc.Options()
         for name in self._options_set_here:  # leave the options database as it was found
             database.delValue(name)
+        self._options_set_here = []

@@ -82,7 +82,7 @@ class RigidToolContact:
     """
 
     def __init__(self, problem, tool, groups, *, penalty_N_mm3: float, friction_coefficient: float = 0.0,
-                 slip_regularisation_mm: float = 1e-3, tip_y_mm: float = 0.0):
+                 slip_regularisation_mm: float = 1e-3, tip_y_mm: float = 0.0, initial_offset_mm=(0.0, 0.0)):
         for key, value, lower in (("penalty_N_mm3", penalty_N_mm3, 0.0),
                                   ("slip_regularisation_mm", slip_regularisation_mm, 0.0)):
             if not (np.isfinite(value) and value > lower):
@@ -95,8 +95,9 @@ class RigidToolContact:
         self.penalty = dolfinx.fem.Constant(mesh, _compat.ScalarType(penalty_N_mm3))
         self.friction_coefficient = dolfinx.fem.Constant(mesh, _compat.ScalarType(friction_coefficient))
         self.slip_regularisation_mm = float(slip_regularisation_mm)
-        self.offset_mm = dolfinx.fem.Constant(mesh, np.zeros(2, dtype=_compat.ScalarType))
-        self.offset_previous_mm = dolfinx.fem.Constant(mesh, np.zeros(2, dtype=_compat.ScalarType))
+        start = np.asarray(initial_offset_mm, dtype=_compat.ScalarType)
+        self.offset_mm = dolfinx.fem.Constant(mesh, start.copy())
+        self.offset_previous_mm = dolfinx.fem.Constant(mesh, start.copy())
         self.previous_state = dolfinx.fem.Function(problem.space, name="committed_state")
 
         u, v = problem.displacement_ufl, problem.test_displacement

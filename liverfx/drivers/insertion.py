@@ -87,8 +87,9 @@ class ContactInsertion:
                  friction_coefficient: float = 0.0, slip_regularisation_mm: float | None = None,
                  solver_options: dict | None = None, max_cutbacks: int = 8, release_fraction: float = 1e-3,
                  release_substeps: int = 12, release_prescreen: float = 0.5,
-                 max_releases_per_step: int = 1000):
+                 max_releases_per_step: int = 1000, tool_axis_x_mm: float = 0.0):
         self.tagged, self.mode, self.law, self.tool = tagged, mode, law, tool
+        self.tool_axis_x_mm = float(tool_axis_x_mm)
         self.symmetry_factor = float(symmetry_factor)
         self.problem = problem = SolidProblem(tagged, mode, law, thickness_mm=thickness_mm, degree=degree,
                                               formulation=formulation, quadrature_degree=quadrature_degree)
@@ -104,6 +105,7 @@ class ContactInsertion:
             penalty_N_mm3 = penalty_factor * reference_shear_modulus_MPa(law) / size
         self.penalty_N_mm3 = float(penalty_N_mm3)
         self.contact = RigidToolContact(problem, tool, contact_groups, penalty_N_mm3=self.penalty_N_mm3,
+                                        initial_offset_mm=(self.tool_axis_x_mm, 0.0),
                                         friction_coefficient=friction_coefficient,
                                         slip_regularisation_mm=slip_regularisation_mm or 1e-3 * size,
                                         tip_y_mm=surface_y_mm)
@@ -138,7 +140,7 @@ class ContactInsertion:
 
     def _move_tool(self, t_s: float) -> None:
         if self.path is not None:
-            self.contact.move_to([0.0, -self.path.depth_at(t_s)])
+            self.contact.move_to([self.tool_axis_x_mm, -self.path.depth_at(t_s)])
 
     # -- running ---------------------------------------------------------------------------------------------
     def row(self, t_s: float, newton_iterations: int) -> dict:

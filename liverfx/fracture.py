@@ -43,7 +43,8 @@ class CrackPath:
     """
 
     def __init__(self, problem, group: str, *, toughness_J_m2: float, area_per_length_mm: float,
-                 component: int = 0, symmetry_factor: float = 1.0, start_y_mm: float | None = None):
+                 component: int = 0, symmetry_factor: float = 1.0, start_y_mm: float | None = None,
+                 increment_mm: float | None = None):
         if not (np.isfinite(toughness_J_m2) and toughness_J_m2 >= 0):
             raise ValueError(f"crack: toughness_J_m2 must be >= 0, got {float(toughness_J_m2)}")
         if not (np.isfinite(area_per_length_mm) and area_per_length_mm > 0):
@@ -73,6 +74,10 @@ class CrackPath:
             stations = stations[stations <= start_y_mm + 1e-9]
         self.stations_y_mm = stations
         self.front_index = 0
+        if increment_mm is not None and not (np.isfinite(increment_mm) and increment_mm > 0):
+            raise ValueError(f"crack: increment_mm must be positive, got {increment_mm!r}")
+        self.increment_mm = None if increment_mm is None else float(increment_mm)
+        self._token_front = 0
         self.bc = self._make_bc()
         problem.bcs.append(self.bc)
         self.surplus_Nmm = 0.0  # energy freed beyond the fracture energy spent (whole body)
@@ -98,6 +103,17 @@ class CrackPath:
     def exhausted(self) -> bool:
         return self.front_index >= len(self.stations_y_mm) - 1
 
+    def _next_index(self) -> int:
+        """Station of the front after the next release: the next vertex, or with ``increment_mm`` the first vertex
+        at least that far inwards. A fixed physical increment makes the decision independent of the mesh: a
+        single-node release costs J x h while the energy it frees under a sharp tip vanishes faster as h -> 0,
+        so initiation (the peak force) would otherwise grow without bound under refinement."""
+        if self.increment_mm is None:
+            return self.front_index + 1
+        target = self.front_y_mm - self.increment_mm + 1e-9
+        later = np.nonzero(self.stations_y_mm[self.front_index + 1:] <= target)[0]
+        return self.front_index + 1 + int(later[0]) if later.size else len(self.stations_y_mm) - 1
+
     # -- the held condition ----------------------------------------------------------------------------------
     def _make_bc(self):
         held = self._dof_y <= self.front_y_mm + 1e-9
@@ -120,7 +136,8 @@ class CrackPath:
         if self.exhausted:
             raise RuntimeError("crack: every node of the path is already released")
         token = (self.front_index, self.bc)
-        self.front_index += 1
+        self.front_index = self._next_index()
+        self._token_front = token[0]
         self._swap(self._make_bc())
         return token
 
@@ -137,12 +154,12 @@ class CrackPath:
     # -- the decision ----------------------------------------------------------------------------------------
     def trial_cost_Nmm(self) -> float:
         """J x the area added by the release just tried (the front has moved one station inwards)."""
-        area = (float(self.stations_y_mm[self.front_index - 1]) - self.front_y_mm) * self.area_per_length_mm
+        area = (float(self.stations_y_mm[self._token_front]) - self.front_y_mm) * self.area_per_length_mm
         return self.toughness_J_m2 * J_M2_TO_N_MM * area
 
     def cost_of_next_Nmm(self) -> float:
         """J x the area releasing the next node would add (whole body)."""
-        area = (self.front_y_mm - float(self.stations_y_mm[self.front_index + 1])) * self.area_per_length_mm
+        area = (self.front_y_mm - float(self.stations_y_mm[self._next_index()])) * self.area_per_length_mm
         return self.toughness_J_m2 * J_M2_TO_N_MM * area
 
     def decide(self, freed_energy_Nmm: float) -> tuple[bool, float, float]:

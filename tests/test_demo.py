@@ -22,7 +22,7 @@ def test_quick_demo_writes_its_outputs(tmp_path):
     assert written["ranks"] == MPI.COMM_WORLD.size
     with open(tmp_path / "insertion.csv") as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == summary["steps"] == 12
+    assert len(rows) == summary["steps"] >= 12  # extra rows where steps are split near rupture
     assert float(rows[-1]["depth_mm"]) == pytest.approx(6.0)
     assert float(rows[-1]["force_N"]) > 0
     assert summary["energy_balance_max_rel_error"] < 0.05

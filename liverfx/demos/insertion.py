@@ -52,13 +52,15 @@ def parse_arguments(argv=None):
     parser.add_argument("--toughness-J-m2", type=float, default=None, help="default: Gokgol Table 2")
     parser.add_argument("--mesh-size-mm", type=float, default=0.5, help="element size along the needle path")
     parser.add_argument("--channel-radius-mm", type=float, default=0.25, help="axis regularisation r0")
+    parser.add_argument("--crack-increment-mm", type=float, default=1.0,
+                        help="crack advance per release (a physical length: the decision is then mesh-independent)")
     parser.add_argument("--friction", type=float, default=0.0, help="Coulomb coefficient (Gokgol: 0.8)")
     parser.add_argument("--steps", type=int, default=40)
     parser.add_argument("--all-needles", action="store_true", help="run the four needles one after another")
     parser.add_argument("--out", type=Path, default=Path("results/insertion"))
     parser.add_argument("--quick", action="store_true", help="coarse and short (for tests)")
     args = parser.parse_args(argv)
-    for key in ("depth_mm", "rate_mm_s", "mesh_size_mm", "channel_radius_mm"):
+    for key in ("depth_mm", "rate_mm_s", "mesh_size_mm", "channel_radius_mm", "crack_increment_mm"):
         if not getattr(args, key) > 0:
             parser.error(f"--{key.replace('_', '-')} must be positive, got {getattr(args, key)}")
     if args.needle_diameter_mm not in GOKGOL_NEEDLES:
@@ -88,6 +90,9 @@ def von_mises_per_cell_kPa(problem) -> np.ndarray:
 
 def insert(args, diameter_mm: float, comm, say) -> dict:
     needle = Needle.gokgol(diameter_mm)
+    # The tip sits on the channel wall r = r0, like the wedge's tip on the plane crack path: a needle of radius
+    # R - r0 whose axis is shifted to r0 (same angle, same shaft radius R).
+    contact_needle = Needle(diameter_mm - 2.0 * args.channel_radius_mm, needle.tip_angle_deg)
     toughness = args.toughness_J_m2 if args.toughness_J_m2 is not None else GOKGOL_TOUGHNESS_J_M2[diameter_mm]
     radius_mm, height_mm = 20.0, 30.0
     tagged = axisymmetric_block(radius_mm, height_mm, 4.0 * args.mesh_size_mm * (1.0 if args.quick else 2.0),
@@ -95,9 +100,11 @@ def insert(args, diameter_mm: float, comm, say) -> dict:
                                 refine_depth_mm=min(height_mm - 2.0, args.depth_mm + 2.0),
                                 channel_radius_mm=args.channel_radius_mm, comm=comm)
     law = preset("gokgol2012.animal1", viscous=True)
-    run = ContactInsertion(tagged, mode="axisymmetric", law=law, tool=needle, surface_y_mm=height_mm,
+    run = ContactInsertion(tagged, mode="axisymmetric", law=law, tool=contact_needle, surface_y_mm=height_mm,
+                           tool_axis_x_mm=args.channel_radius_mm,
                            contact_groups=["top", "axis"], fixed=[("base", 0), ("base", 1)],
-                           crack=CrackSpec("axis", toughness, math.pi * diameter_mm),
+                           crack=CrackSpec("axis", toughness, math.pi * diameter_mm,
+                                           increment_mm=args.crack_increment_mm),
                            friction_coefficient=args.friction, penalty_factor=1000.0,
                            solver_options={"snes_linesearch_type": "bt"})
     duration = args.depth_mm / args.rate_mm_s
@@ -121,6 +128,7 @@ def insert(args, diameter_mm: float, comm, say) -> dict:
     summary = {
         "needle_diameter_mm": diameter_mm, "tip_angle_deg": needle.tip_angle_deg, "toughness_J_m2": toughness,
         "channel_radius_mm": args.channel_radius_mm, "mesh_size_mm": args.mesh_size_mm,
+        "crack_increment_mm": args.crack_increment_mm,
         "peak_force_N": float(forces[:first + 1].max()) if first is not None else float(forces.max()),
         "puncture_depth_mm": rows[first]["depth_mm"] if first is not None else None,
         "force_at_max_depth_N": float(forces[-1]), "crack_length_mm": rows[-1]["crack_length_mm"],

@@ -73,6 +73,7 @@ class CrackSpec:
     toughness_J_m2: float
     area_per_length_mm: float  # whole body: thickness (plane) or pi d (axisymmetric)
     component: int = 0
+    increment_mm: float | None = None  # crack advance per release (None: one vertex)
 
 
 class ContactInsertion:
@@ -87,7 +88,8 @@ class ContactInsertion:
                  friction_coefficient: float = 0.0, slip_regularisation_mm: float | None = None,
                  solver_options: dict | None = None, max_cutbacks: int = 8, release_fraction: float = 1e-3,
                  release_substeps: int = 12, release_prescreen: float = 0.5,
-                 max_releases_per_step: int = 1000, tool_axis_x_mm: float = 0.0):
+                 max_releases_per_step: int = 1000, tool_axis_x_mm: float = 0.0, ratio_step: float = 0.01,
+                 max_ratio_substeps: int = 16):
         self.tagged, self.mode, self.law, self.tool = tagged, mode, law, tool
         self.tool_axis_x_mm = float(tool_axis_x_mm)
         self.symmetry_factor = float(symmetry_factor)
@@ -99,7 +101,7 @@ class ContactInsertion:
         if crack is not None:
             self.crack = CrackPath(problem, crack.group, toughness_J_m2=crack.toughness_J_m2,
                                    area_per_length_mm=crack.area_per_length_mm, component=crack.component,
-                                   symmetry_factor=symmetry_factor)
+                                   symmetry_factor=symmetry_factor, increment_mm=crack.increment_mm)
         size = self.smallest_cell_size_mm()
         if penalty_N_mm3 is None:
             penalty_N_mm3 = penalty_factor * reference_shear_modulus_MPa(law) / size
@@ -123,6 +125,8 @@ class ContactInsertion:
         self.max_releases_per_step = int(max_releases_per_step)
         self.rows: list[dict] = []
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
+        self.ratio_step, self.max_ratio_substeps = float(ratio_step), int(max_ratio_substeps)
+        self._ratio_history: list[tuple[float, float]] = []
 
     # -- helpers ---------------------------------------------------------------------------------------------
     def smallest_cell_size_mm(self) -> float:
@@ -254,31 +258,58 @@ class ContactInsertion:
                          depth_mm=self._depth_mm())
         return iterations
 
+    def _ratio_substeps(self, t_end: float) -> int:
+        """How many substeps the next interval needs so that the release ratio (energy available / cost of the
+        next release) grows by at most ``ratio_step`` per substep: the first rupture, and so the peak force, is
+        then located to about that fraction instead of to one output step."""
+        if self.crack is None or self.crack.released_nodes > 0 or len(self._ratio_history) < 2:
+            return 1
+        (t0, r0), (t1, r1) = self._ratio_history[-2:]
+        if not (r1 > r0 and t1 > t0):
+            return 1
+        predicted = r1 + (r1 - r0) / (t1 - t0) * (t_end - t1)
+        if predicted < 1.0 - 2 * self.ratio_step:
+            return 1
+        return int(min(self.max_ratio_substeps, max(1, math.ceil((predicted - r1) / self.ratio_step))))
+
+    def _advance(self, t: float, progress) -> None:
+        start = time.perf_counter()
+        self._last_dt = float(t) - self.stepper.time_s
+        iterations = self.stepper.step_to(float(t)).newton_iterations
+        self.timings["steps_s"] += time.perf_counter() - start
+        if self.crack is not None:
+            start = time.perf_counter()
+            iterations += self._crack_loop(float(t))
+            self.timings["crack_loop_s"] += time.perf_counter() - start
+            trial = self.crack.last_trial
+            if trial["cost_Nmm"] > 0:
+                self._ratio_history.append((float(t), trial["available_Nmm"] / trial["cost_Nmm"]))
+        row = self.row(self.stepper.time_s, iterations)
+        self.rows.append(row)
+        if progress is not None:
+            progress(row)
+
     def run(self, path: ToolPath, times_s, progress=None, first_interval_substeps: int = 8) -> list[dict]:
-        """Follow ``path`` through the output times ``times_s`` (increasing, after the current time).
+        """Follow ``path`` through the output times ``times_s`` (increasing, after the current time); returns
+        one row per output time plus one per extra substep taken near rupture.
 
         An interval that starts without contact is split into ``first_interval_substeps`` steps: contact may
         start there and the force grows like depth^2 or faster, which the trapezoidal tool work would get wrong
-        by tens of percent."""
+        by tens of percent. Before the first rupture, intervals are split so that the release ratio grows by at
+        most ``ratio_step`` per substep (see :meth:`_ratio_substeps`)."""
         self.path = path
-        for index, t in enumerate(times_s):
-            start = time.perf_counter()
+        for t in times_s:
             t_previous = self.stepper.time_s
-            self._last_dt = float(t) - t_previous
-            iterations = 0
             untouched = not self.rows or abs(self.rows[-1]["force_N"]) < 1e-12
             if untouched and first_interval_substeps > 1:
-                for t_sub in np.linspace(t_previous, float(t), first_interval_substeps + 1)[1:-1]:
-                    iterations += self.stepper.step_to(float(t_sub)).newton_iterations
-            record = self.stepper.step_to(float(t))
-            self.timings["steps_s"] += time.perf_counter() - start
-            iterations += record.newton_iterations
-            if self.crack is not None:
                 start = time.perf_counter()
-                iterations += self._crack_loop(float(t))
-                self.timings["crack_loop_s"] += time.perf_counter() - start
-            row = self.row(self.stepper.time_s, iterations)
-            self.rows.append(row)
-            if progress is not None:
-                progress(row)
+                for t_sub in np.linspace(t_previous, float(t), first_interval_substeps + 1)[1:-1]:
+                    self.stepper.step_to(float(t_sub))
+                self.timings["steps_s"] += time.perf_counter() - start
+            pieces = self._ratio_substeps(float(t))
+            for t_sub in np.linspace(self.stepper.time_s, float(t), pieces + 1)[1:-1]:
+                self._advance(float(t_sub), progress)
+                if self.crack.released_nodes > 0:
+                    break
+            self._advance(float(t), progress)
         return self.rows

@@ -33,3 +33,4 @@ test-debian13:
 
 benchmark: setup
 	$(PYTHON) benchmarks/materials.py
+	$(PYTHON) benchmarks/insertion.py

@@ -82,7 +82,8 @@ class RigidToolContact:
     """
 
     def __init__(self, problem, tool, groups, *, penalty_N_mm3: float, friction_coefficient: float = 0.0,
-                 slip_regularisation_mm: float = 1e-3, tip_y_mm: float = 0.0, initial_offset_mm=(0.0, 0.0)):
+                 slip_regularisation_mm: float = 1e-3, tip_y_mm: float = 0.0, initial_offset_mm=(0.0, 0.0),
+                 friction_groups=None, friction_mask=None):
         for key, value, lower in (("penalty_N_mm3", penalty_N_mm3, 0.0),
                                   ("slip_regularisation_mm", slip_regularisation_mm, 0.0)):
             if not (np.isfinite(value) and value > lower):
@@ -111,22 +112,48 @@ class RigidToolContact:
         self.pressure = self.penalty * _positive_part(-gap)
         slip = ufl.dot((u - u_previous) - (self.offset_mm - self.offset_previous_mm), tangent)
         eps = self.slip_regularisation_mm
-        self.friction_traction = -self.friction_coefficient * self.pressure * slip / ufl.sqrt(slip * slip + eps * eps) \
-            * tangent
+        # ``friction_mask`` (a scalar Function, 0..1) switches friction off where it is 0: on a crack path, the
+        # part still held is intact tissue ahead of the tip, not a face sliding along the shaft.
+        mask = friction_mask if friction_mask is not None else 1.0
+        self.friction_traction = -mask * self.friction_coefficient * self.pressure * slip / \
+            ufl.sqrt(slip * slip + eps * eps) * tangent
         self.traction = self.pressure * normal + self.friction_traction
         self.slip = slip
 
         weight = problem.kinematics.weight
-        tags = [problem.tagged.facet_tag(g) for g in self.groups]
-        self.ds = problem.ds(tuple(tags)) if len(tags) > 1 else problem.ds(tags[0])
-        problem.add_residual_term(-ufl.dot(self.traction, v) * weight * self.ds)
 
-        self._force_forms = [compile_form(self.traction[i] * weight * self.ds, label="contact_force")
-                             for i in range(2)]
+        def measure(groups):
+            tags = []
+            for group in groups:
+                tag = problem.tagged.facet_tag(group)
+                tags.extend(tag if isinstance(tag, tuple) else [tag])
+            return problem.ds(tuple(tags)) if len(tags) > 1 else problem.ds(tags[0])
+
+        # Friction may act on a subset only (e.g. the crack faces along the shaft, not the free surface).
+        self.friction_groups = list(friction_groups) if friction_groups is not None else list(self.groups)
+        unknown_groups = sorted(set(self.friction_groups) - set(self.groups))
+        if unknown_groups:
+            raise ValueError(f"contact: friction_groups {unknown_groups} are not contact groups {self.groups}")
+        self.ds = measure(self.groups)
+        self.ds_friction = measure(self.friction_groups) if self.friction_groups else None
+        normal_traction = self.pressure * normal
+        terms = -ufl.dot(normal_traction, v) * weight * self.ds
+        if self.ds_friction is not None:
+            terms = terms - ufl.dot(self.friction_traction, v) * weight * self.ds_friction
+        problem.add_residual_term(terms)
+
+        def force_component(i):
+            form = normal_traction[i] * weight * self.ds
+            if self.ds_friction is not None:
+                form = form + self.friction_traction[i] * weight * self.ds_friction
+            return compile_form(form, label="contact_force")
+
+        self._force_forms = [force_component(i) for i in range(2)]
         self._energy_form = compile_form(0.5 * self.penalty * _positive_part(-gap) ** 2 * weight * self.ds,
                                          label="contact_energy")
-        self._friction_form = compile_form(-ufl.dot(self.friction_traction, tangent) * slip * weight * self.ds,
-                                           label="friction_dissipation")
+        friction_integrand = -ufl.dot(self.friction_traction, tangent) * slip * weight
+        self._friction_form = (compile_form(friction_integrand * self.ds_friction, label="friction_dissipation")
+                               if self.ds_friction is not None else None)
         self._normal_form = compile_form(self.pressure * weight * self.ds, label="contact_normal")
         self._setup_sampler()
 
@@ -171,7 +198,7 @@ class RigidToolContact:
 
     def friction_dissipation_increment_Nmm(self) -> float:
         """Work dissipated by friction over the step since the last commit (>= 0)."""
-        return self._sum(self._friction_form)
+        return self._sum(self._friction_form) if self._friction_form is not None else 0.0
 
     def _setup_sampler(self) -> None:
         problem = self.problem

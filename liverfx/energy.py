@@ -127,7 +127,9 @@ class EnergyLedger:
         """Book the increment since the last path step as pending and move the reference to the current state."""
         step = self.increment()
         total = self._pending["sum"]
-        for key in ("tool_work_Nmm", "internal_work_Nmm", "constraint_work_Nmm", "friction_work_Nmm"):
+        # Not friction: its integral is measured from the contact's slip reference (the last commit), so the
+        # value at commit time already covers the whole path.
+        for key in ("tool_work_Nmm", "internal_work_Nmm", "constraint_work_Nmm"):
             total[key] = total.get(key, 0.0) + step[key]
         self.snapshot()
         return dict(total)

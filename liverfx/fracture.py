@@ -62,6 +62,8 @@ class CrackPath:
         self._parent_dofs, self._collapsed_dofs = np.asarray(parent), np.asarray(child)
         self._dof_y = collapsed.tabulate_dof_coordinates()[self._collapsed_dofs, 1]
         self._zero = dolfinx.fem.Function(collapsed)
+        #: 1 on the released dofs of the path, 0 elsewhere (contact uses it to confine shaft friction to the faces)
+        self.released_indicator = dolfinx.fem.Function(collapsed, name="released")
 
         vertex_space = _compat.function_space(mesh, "Lagrange", 1)
         vertex_dofs = dolfinx.fem.locate_dofs_topological(vertex_space, fdim, facets)
@@ -124,12 +126,18 @@ class CrackPath:
         """Lists of boundary conditions (the problem's, the solver's) in which the held condition is swapped."""
         self._bc_lists = list(bc_lists)
 
+    def _update_indicator(self) -> None:
+        values = self.released_indicator.x.array
+        values[:] = 0.0
+        values[self._collapsed_dofs[self._dof_y > self.front_y_mm + 1e-9]] = 1.0
+
     def _swap(self, new_bc) -> None:
         for bcs in self._bc_lists:
             for i, bc in enumerate(bcs):
                 if bc is self.bc:
                     bcs[i] = new_bc
         self.bc = new_bc
+        self._update_indicator()
 
     def release_next(self):
         """Move the front one vertex inwards; returns a token for :meth:`undo`."""

@@ -60,7 +60,9 @@ class EnergyLedger:
         self.tool_force_N, self.tool_depth_mm = tool_force_N, tool_depth_mm
         self.symmetry_factor = float(symmetry_factor)
         self._internal_form = compile_form(problem.residual_internal_only(), label="internal_force")
-        self._residual_form = compile_form(problem.residual(), label="residual_vector")
+        # r = internal + boundary terms: only the (cheap) boundary part is assembled on top of the internal force.
+        boundary = problem.residual_boundary_terms()
+        self._boundary_form = compile_form(boundary, label="boundary_vector") if boundary is not None else None
         self._internal = dolfinx.fem.petsc.create_vector(self._internal_form)
         self._residual = self._internal.duplicate()
         self._state = self._internal.duplicate()
@@ -79,7 +81,9 @@ class EnergyLedger:
 
     def _measure(self):
         internal = self._assemble(self._internal_form, self._internal).copy()
-        residual = self._assemble(self._residual_form, self._residual).copy()
+        residual = internal.copy()
+        if self._boundary_form is not None:
+            residual.axpy(1.0, self._assemble(self._boundary_form, self._residual))
         state = _compat.petsc_vec(self.problem.unknown).copy()
         force = self.tool_force_N() if self.tool_force_N else 0.0
         depth = self.tool_depth_mm() if self.tool_depth_mm else 0.0

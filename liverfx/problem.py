@@ -157,6 +157,15 @@ class SolidProblem:
         self._extra_residual_terms.append(term)
 
     # -- forms ------------------------------------------------------------------------------------------------
+    def residual_boundary_terms(self):
+        """residual() - residual_internal_only(): the contact/penalty and external-load terms alone (or None)."""
+        form = None
+        for term in self._extra_residual_terms:
+            form = term if form is None else form + term
+        for term in self._external_work_terms:
+            form = -term if form is None else form - term
+        return form
+
     def residual(self):
         form = self.residual_internal_only()
         for term in self._extra_residual_terms:

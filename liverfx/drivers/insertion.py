@@ -130,6 +130,7 @@ class ContactInsertion:
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
         self.ratio_step, self.max_ratio_substeps = float(ratio_step), int(max_ratio_substeps)
         self._ratio_history: list[tuple[float, float]] = []
+        self._last_trial_seen, self._steps_since_trial = None, 0
 
     # -- helpers ---------------------------------------------------------------------------------------------
     def smallest_cell_size_mm(self) -> float:
@@ -218,6 +219,20 @@ class ContactInsertion:
         load.destroy()
         return token_bc, (t0, saved), iterations
 
+    def _skip_trial(self) -> bool:
+        """Before the first rupture, a trial release is solved only when the release ratio (available / cost)
+        may reach the prescreen threshold at this step, judged from its trend over the last two trials; every
+        fourth step is tried regardless, to keep the trend fresh. After rupture every step is tried."""
+        if self.crack.released_nodes > 0 or len(self._ratio_history) < 2:
+            return False
+        self._steps_since_trial += 1
+        if self._steps_since_trial >= 4:
+            return False
+        (t0, r0), (t1, r1) = self._ratio_history[-2:]
+        t = self.stepper.time_s
+        predicted = r1 + max(r1 - r0, 0.0) / max(t1 - t0, 1e-300) * (t - t1)
+        return predicted < 0.5 * self.release_prescreen
+
     def _crack_loop(self, t_s: float) -> int:
         """Release nodes while the energy pays for them; returns the Newton iterations spent."""
         crack, stepper, ledger = self.crack, self.stepper, self.ledger
@@ -225,6 +240,8 @@ class ContactInsertion:
         dt_release = self.release_fraction * max(self._last_dt, 1e-12)
         for _ in range(self.max_releases_per_step):
             if crack.exhausted:
+                break
+            if self._skip_trial():
                 break
             if self.release_prescreen > 0:
                 # One-substep estimate first (cheap); the full relaxation path only when it may pay.
@@ -285,8 +302,10 @@ class ContactInsertion:
             iterations += self._crack_loop(float(t))
             self.timings["crack_loop_s"] += time.perf_counter() - start
             trial = self.crack.last_trial
-            if trial["cost_Nmm"] > 0:
+            if trial["cost_Nmm"] > 0 and trial is not self._last_trial_seen:
                 self._ratio_history.append((float(t), trial["available_Nmm"] / trial["cost_Nmm"]))
+                self._last_trial_seen = trial
+                self._steps_since_trial = 0
         row = self.row(self.stepper.time_s, iterations)
         self.rows.append(row)
         if progress is not None:

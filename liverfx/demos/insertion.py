@@ -57,6 +57,8 @@ def parse_arguments(argv=None):
     parser.add_argument("--friction", type=float, default=0.0, help="Coulomb coefficient (Gokgol: 0.8)")
     parser.add_argument("--steps", type=int, default=40)
     parser.add_argument("--all-needles", action="store_true", help="run the four needles one after another")
+    parser.add_argument("--regularisation-study", action="store_true",
+                        help="also run with r0 halved and with the mesh halved; report the changes in summary.json")
     parser.add_argument("--out", type=Path, default=Path("results/insertion"))
     parser.add_argument("--quick", action="store_true", help="coarse and short (for tests)")
     args = parser.parse_args(argv)
@@ -176,6 +178,22 @@ def write_outputs(result, out: Path, comm, say) -> None:
         say(f"(no picture: {missing})")
 
 
+def regularisation_study(args, diameter_mm: float, base: dict, comm, say) -> dict:
+    """Peak force, force at the final depth and puncture depth with r0 halved and with the mesh halved."""
+    keys = ("peak_force_N", "force_at_max_depth_N", "puncture_depth_mm", "crack_length_mm", "dofs")
+    study = {"base": {k: base[k] for k in keys}}
+    for label, change in (("channel_radius_halved", {"channel_radius_mm": args.channel_radius_mm / 2}),
+                          ("mesh_halved", {"mesh_size_mm": args.mesh_size_mm / 2})):
+        variant = argparse.Namespace(**{**vars(args), **change})
+        say(f"\nregularisation study: {label} ({change})")
+        summary = insert(variant, diameter_mm, comm, say)["summary"]
+        study[label] = {k: summary[k] for k in keys}
+        study[label]["relative_change"] = {
+            k: (summary[k] / base[k] - 1.0) if base[k] not in (None, 0) and summary[k] is not None else None
+            for k in ("peak_force_N", "force_at_max_depth_N")}
+    return study
+
+
 def _write_xdmf(path: Path, mesh, function) -> None:
     import dolfinx.io
 
@@ -199,6 +217,8 @@ def main(argv=None) -> dict:
     for diameter in diameters:
         out = args.out / f"needle_{diameter:g}mm" if args.all_needles else args.out
         result = insert(args, diameter, comm, say)
+        if args.regularisation_study:
+            result["summary"]["regularisation"] = regularisation_study(args, diameter, result["summary"], comm, say)
         write_outputs(result, out, comm, say)
         write_json(out / "summary.json", result["summary"], comm)
         summaries[diameter] = result["summary"]

@@ -1,0 +1,562 @@
+"""The scenario runner behind ``liverfx run SCENARIO.toml``: one :class:`~liverfx.scenario.Scenario` in, files out.
+
+:func:`prepare_run` maps a scenario onto the pieces of liverfx (mesh, law, tool, boundary conditions, driver)
+without solving anything; :func:`run_scenario` runs it and writes, in the output folder,
+
+- ``history.csv``: ``time_s, displacement_mm, force_N``, then ``point<i>_ux_mm, point<i>_uy_mm`` for each tracked
+  point ``track_points_mm[i]`` (its displacement in mm), then ``crack_length_mm, released_nodes,
+  newton_iterations``;
+- ``summary.json``: the resolved scenario, ``status`` ("completed" or "failed" with ``error``), peak force, final
+  displacement, steps, Newton iterations, wall time, dofs, ranks, the dolfinx version and the driver's figures;
+- ``force_depth.png``: the force against the displacement.
+
+Signs: the displacement is positive into the tissue (along -y) and the force positive when the tool pushes into
+the tissue. Forces, areas and energies are for the whole body (a half slab's are doubled).
+
+How each part of a scenario is modelled:
+
+- geometry ``plane_slab``: the rear y = 0 is fixed, the tool acts on the front y = H at x = 0. With ``half`` the
+  line x = 0 is a symmetry line (held in x), and it is the crack path of a needle.
+  ``axisymmetric_block``: the base is fixed, the tool acts on the top at the axis. With ``channel_radius_mm`` =
+  r0 = 0 the axis is held in r; with r0 > 0 the wall of the pre-cut channel (x = r0) is the crack path of a
+  needle, and without a crack it is held in r too (a closed channel: the regularised axis).
+- ``needle`` and ``round_probe``: a rigid tool in penalty contact driven by
+  :class:`~liverfx.drivers.insertion.ContactInsertion`, with a crack for a needle when [fracture] is enabled.
+  A needle in a channel of radius r0 is the needle of diameter d - 2 r0 with its axis at x = r0, so that its tip
+  sits on the channel wall (the crack area is still pi d per mm of crack). These runs use a backtracking line
+  search unless [solver.snes] says otherwise (see :data:`CONTACT_SNES_DEFAULTS`).
+- ``flat_punch`` (axisymmetric block only: the block gets a vertex at the punch edge): the top nodes with
+  r <= radius are bonded to it, u = (0, -d(t)); the force is minus the reaction of that constraint in y.
+  ``smooth_punch``: every top (front) node has u_y = -d(t) exp(-(r/w)^2) at its reference radius r (|x| on the
+  slab) and is free in r; the force is minus the net axial reaction on the whole top face.
+- ``[loading] control = "force"`` (round probe only). Kobayashi (2009) loads one node of the front with the
+  force. liverfx spreads it as a uniform dead pressure over the probe's footprint, |x| <= radius on the front
+  (r <= radius on the top of a block), with pressure = F(t) / (footprint area); the footprint is integrated with a
+  quadrature of degree :data:`FOOTPRINT_QUADRATURE_DEGREE` and the same rule carries the load, so the applied
+  resultant is F(t) exactly even where the footprint's edge falls inside a facet. There is no contact and no tool
+  surface; the reported displacement is the tool point's: the mean of -u_y over the footprint (same weights).
+- an inclusion (the vena cava) carries ``material.build_inclusion()`` on its cells through
+  :class:`~liverfx.materials.cellwise.CellwiseLaw`.
+- tracked points: the displacement at each point, evaluated by the rank that owns a cell containing it and
+  shared with every rank.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import dolfinx.fem
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+from liverfx import _compat
+from liverfx.boundary import constant
+from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
+from liverfx.forms import compile_form
+from liverfx.geometry.tools import Needle, make_tool
+from liverfx.io import write_csv, write_json
+from liverfx.materials.cellwise import CellwiseLaw
+from liverfx.problem import SolidProblem
+from liverfx.scenario import Scenario, ScenarioError
+from liverfx.solve.snes import SolverDivergedError
+from liverfx.solve.stepper import StepFailedError, Stepper
+
+HISTORY_FILE, SUMMARY_FILE, PLOT_FILE = "history.csv", "summary.json", "force_depth.png"
+LEADING_COLUMNS = ["time_s", "displacement_mm", "force_N"]
+TRAILING_COLUMNS = ["crack_length_mm", "released_nodes", "newton_iterations"]
+
+#: Quadrature degree of the force-controlled footprint: the footprint's edge usually falls inside a facet, and the
+#: indicator |x| <= radius is sampled at this rule's points (11 Gauss points per facet).
+FOOTPRINT_QUADRATURE_DEGREE = 21
+
+#: PETSc options of the contact runs unless [solver.snes] sets them. A full Newton step can carry the surface
+#: nodes under a narrow probe past its tip, where the nearest face of the tool is its side and the penalty pushes
+#: them sideways: the tissue ends up above the tip, out of contact (measured on the in vivo slab with the 1.47 mm
+#: probe: the force fell to zero at 0.75 mm depth with the basic line search, and rose steadily with this one).
+CONTACT_SNES_DEFAULTS = {"snes_linesearch_type": "bt"}
+
+#: Cell group of the inclusion in plane_slab meshes.
+INCLUSION_GROUP = "vena_cava"
+
+
+def point_columns(index: int) -> list[str]:
+    return [f"point{index}_ux_mm", f"point{index}_uy_mm"]
+
+
+def history_columns(scenario: Scenario) -> list[str]:
+    """The columns of history.csv, in order."""
+    tracked = [c for i in range(len(scenario.output.track_points_mm)) for c in point_columns(i)]
+    return LEADING_COLUMNS + tracked + TRAILING_COLUMNS
+
+
+@dataclass
+class RunResult:
+    rows: list[dict]
+    summary: dict
+    columns: list[str] = field(default_factory=list)
+    out_dir: Path | None = None
+
+
+class RunFailedError(RuntimeError):
+    """A step failed; ``result`` holds what was computed (already written, with ``status`` = "failed")."""
+
+    def __init__(self, result: RunResult, cause: BaseException):
+        self.result, self.cause = result, cause
+        super().__init__(f"{result.summary.get('source', 'scenario')}: the run failed after "
+                         f"{len(result.rows)} step(s): {cause}")
+
+
+def _error(scenario: Scenario, where: str, message: str, value=None) -> ScenarioError:
+    shown = "" if value is None else f", got {value!r}"
+    return ScenarioError(f"{scenario.source}: {where} {message}{shown}")
+
+
+# --- geometry, law, tool -----------------------------------------------------------------------------------------
+
+def build_mesh(scenario: Scenario, comm=MPI.COMM_WORLD):
+    """The scenario's TaggedMesh (a builder's refusal becomes a ScenarioError naming [geometry])."""
+    from liverfx.geometry.axisymmetric import axisymmetric_block
+    from liverfx.geometry.slab import Inclusion, plane_slab
+
+    g = scenario.geometry
+    refine = dict(refine_size_mm=g.refine_size_mm, refine_depth_mm=g.refine_depth_mm,
+                  refine_band_mm=g.refine_band_mm)
+    try:
+        if g.kind == "axisymmetric_block":
+            tool_radius = scenario.tool.radius_mm if scenario.tool.kind == "flat_punch" else None
+            return axisymmetric_block(g.radius_mm, g.height_mm, g.mesh_size_mm, channel_radius_mm=g.channel_radius_mm,
+                                      tool_radius_mm=tool_radius, comm=comm, **refine)
+        inclusion = (Inclusion(tuple(g.inclusion_center_mm), tuple(g.inclusion_semi_axes_mm))
+                     if g.has_inclusion else None)
+        grid = g.coarse or g.structured
+        return plane_slab(g.width_mm, g.height_mm, g.mesh_size_mm, coarse=g.coarse, half=g.half,
+                          inclusion=inclusion, structured=g.structured, comm=comm,
+                          **({} if grid else refine))
+    except ValueError as error:
+        raise _error(scenario, "[geometry]", f"cannot be meshed: {error}") from None
+
+
+def build_law(scenario: Scenario, tagged):
+    """The tissue's law; with an inclusion a CellwiseLaw that gives the inclusion's cells their own."""
+    m = scenario.material
+    options = {}
+    if m.model == "kobayashi_fractional" and "history_max_time_s" not in m.options:
+        # the fast history's kernel is fitted up to this time: cover the whole load history
+        options["history_max_time_s"] = max(100.0, 1.01 * scenario.loading.end_time_s)
+    law = m.build(**options)
+    if not scenario.geometry.has_inclusion:
+        return law
+    return CellwiseLaw(tagged, INCLUSION_GROUP, m.build_inclusion(**options), law)
+
+
+# --- tracked points ------------------------------------------------------------------------------------------------
+
+class PointProbe:
+    """Displacements (mm) at fixed reference points, the same on every rank: each point is evaluated by one rank
+    (the lowest that owns a cell containing it) and summed over ranks."""
+
+    def __init__(self, problem, points_mm, what: str = "point"):
+        self.problem = problem
+        mesh = problem.mesh
+        self.comm = mesh.comm
+        self.points = np.zeros((len(points_mm), 3))
+        if len(points_mm):
+            self.points[:, :2] = np.asarray(points_mm, dtype=float)
+        cells = np.asarray(_compat.colliding_cells(mesh, self.points), dtype=np.int32) if len(points_mm) else \
+            np.zeros(0, dtype=np.int32)
+        rank_having = np.where(cells >= 0, self.comm.rank, self.comm.size).astype(np.int64)
+        owner = np.empty_like(rank_having)
+        self.comm.Allreduce(rank_having, owner, op=MPI.MIN)
+        missing = np.flatnonzero(owner == self.comm.size)
+        if missing.size:
+            i = int(missing[0])
+            raise ValueError(f"{what}[{i}] = {list(self.points[i, :2])} mm lies in no cell of the mesh")
+        self._mine = owner == self.comm.rank
+        self._cells = cells
+
+    def displacements_mm(self) -> np.ndarray:
+        """(points, 2) array of u."""
+        local = np.zeros((self.points.shape[0], 2))
+        if self._mine.any():
+            problem = self.problem
+            u = problem.unknown if problem.displacement_space is problem.space else problem.unknown.sub(0).collapse()
+            values = u.eval(self.points[self._mine], self._cells[self._mine])
+            local[self._mine] = np.asarray(values).reshape(-1, 2)
+        total = np.zeros_like(local)
+        self.comm.Allreduce(local, total, op=MPI.SUM)
+        return total
+
+
+# --- drivers --------------------------------------------------------------------------------------------------------
+
+def _sum_over_ranks(comm, compiled) -> float:
+    return comm.allreduce(dolfinx.fem.assemble_scalar(compiled), op=MPI.SUM)
+
+
+class _Layout:
+    """Where things are: the loaded surface, the fixed groups, the symmetry line, the weights of a half model."""
+
+    def __init__(self, scenario: Scenario):
+        g = scenario.geometry
+        self.block = g.kind == "axisymmetric_block"
+        self.surface = "top" if self.block else "front"
+        self.surface_y_mm = g.height_mm
+        self.thickness_mm = 1.0 if self.block else g.thickness_mm
+        self.symmetry_factor = 2.0 if (not self.block and g.half) else 1.0
+        # the line at the tool axis: the block's axis (or channel wall), the half slab's symmetry line
+        self.axis_line = "axis" if self.block else ("symmetry" if g.half else None)
+        self.fixed = [("base", 0), ("base", 1)] if self.block else [("rear", 0), ("rear", 1)]
+        self.channel_radius_mm = g.channel_radius_mm if self.block else 0.0
+
+
+class _ContactDriver:
+    """round_probe / needle: ContactInsertion along the load history (depth = the prescribed displacement)."""
+
+    kind = "contact"
+
+    def __init__(self, scenario: Scenario, tagged, law, layout: _Layout):
+        s, tool_spec = scenario, scenario.tool
+        self.scenario, self.layout = s, layout
+        r0 = layout.channel_radius_mm
+        axis_x = 0.0
+        if tool_spec.kind == "needle":
+            if r0 > 0.0:
+                tool = Needle(tool_spec.diameter_mm - 2.0 * r0, tool_spec.tip_angle_deg)
+                axis_x = r0
+            else:
+                tool = Needle(tool_spec.diameter_mm, tool_spec.tip_angle_deg)
+        else:
+            tool = make_tool("round_probe", diameter_mm=tool_spec.diameter_mm)
+        crack = None
+        if s.has_crack:
+            if layout.block:
+                area_per_length = math.pi * tool_spec.diameter_mm
+            else:
+                area_per_length = scenario.geometry.thickness_mm
+            crack = CrackSpec(layout.axis_line, s.fracture.toughness_J_m2, area_per_length)
+        fixed = list(layout.fixed)
+        if crack is None and layout.axis_line is not None:
+            fixed.append((layout.axis_line, 0))
+        contact_groups = [layout.surface] + ([layout.axis_line] if crack is not None else [])
+        c = s.solver.contact
+        self.insertion = ContactInsertion(
+            tagged, mode=s.geometry.mode, law=law, tool=tool, surface_y_mm=layout.surface_y_mm,
+            contact_groups=contact_groups, fixed=fixed, crack=crack, symmetry_factor=layout.symmetry_factor,
+            thickness_mm=layout.thickness_mm, degree=s.solver.degree, formulation=s.solver.formulation,
+            quadrature_degree=s.solver.quadrature_degree, penalty_factor=c.penalty_scale,
+            friction_coefficient=tool_spec.friction_coefficient, slip_regularisation_mm=c.friction_slip_mm,
+            solver_options={**CONTACT_SNES_DEFAULTS, **s.solver.snes}, max_cutbacks=s.solver.max_cutbacks,
+            tool_axis_x_mm=axis_x)
+        self.problem = self.insertion.problem
+        self.tool, self.tool_axis_x_mm, self.crack = tool, axis_x, crack
+
+    def run(self, times_s, on_row: Callable[[dict], None]) -> None:
+        ld = self.scenario.loading
+        path = ToolPath(tuple(ld.time_s), tuple(ld.value))
+
+        def convert(row):
+            on_row({**row, "displacement_mm": row["depth_mm"]})
+
+        self.insertion.run(path, times_s, progress=convert)
+
+    def summary(self, rows: list[dict]) -> dict:
+        c = self.scenario.solver.contact
+        work = [r["tool_work_Nmm"] for r in rows]
+        significant = [r["energy_balance_rel_error"] for r in rows if work and r["tool_work_Nmm"] >= 0.01 * work[-1]]
+        penetration = max((r["max_penetration_mm"] for r in rows), default=0.0)
+        return {
+            "tool": {"kind": self.tool.kind, "model_diameter_mm": self.tool.diameter_mm,
+                     "axis_x_mm": self.tool_axis_x_mm},
+            "penalty_N_mm3": self.insertion.penalty_N_mm3,
+            "max_penetration_mm": penetration,
+            "penetration_tolerance_mm": c.penetration_tolerance_mm,
+            "penetration_within_tolerance": penetration <= c.penetration_tolerance_mm,
+            "energy_balance_max_rel_error": max(significant, default=0.0),
+            "crack_path": None if self.crack is None else {
+                "group": self.crack.group, "toughness_J_m2": self.crack.toughness_J_m2,
+                "area_per_length_mm": self.crack.area_per_length_mm},
+            "failed_releases": self.insertion.failed_releases,
+            "time_shares_s": dict(self.insertion.timings),
+        }
+
+
+class _SteppedDriver:
+    """Common part of the drivers that own their problem and Stepper (punches, force control)."""
+
+    def __init__(self, scenario: Scenario, tagged, law, layout: _Layout):
+        s = scenario
+        self.scenario, self.layout = s, layout
+        self.problem = SolidProblem(tagged, s.geometry.mode, law, thickness_mm=layout.thickness_mm,
+                                    degree=s.solver.degree, formulation=s.solver.formulation,
+                                    quadrature_degree=s.solver.quadrature_degree)
+        for group, component in layout.fixed:
+            self.problem.fix(group, component)
+        if layout.axis_line is not None:
+            self.problem.fix(layout.axis_line, 0)
+        self.comm = self.problem.mesh.comm
+
+    def _make_stepper(self):
+        s = self.scenario
+        self.stepper = Stepper(self.problem, update_loads=self.update_loads, solver_options=dict(s.solver.snes),
+                               max_cutbacks=s.solver.max_cutbacks)
+
+    def run(self, times_s, on_row: Callable[[dict], None]) -> None:
+        for t in times_s:
+            record = self.stepper.step_to(float(t))
+            displacement, force = self.measure(float(t))
+            on_row({"time_s": float(t), "displacement_mm": displacement, "force_N": force,
+                    "crack_length_mm": 0.0, "released_nodes": 0, "newton_iterations": record.newton_iterations})
+
+    def summary(self, rows: list[dict]) -> dict:
+        return {}
+
+
+class _FlatPunchDriver(_SteppedDriver):
+    kind = "flat_punch"
+    GROUP = "top_inner"
+
+    def __init__(self, scenario, tagged, law, layout):
+        super().__init__(scenario, tagged, law, layout)
+        self.depth = constant(self.problem.mesh, 0.0)
+        self.problem.fix(self.GROUP, 0, 0.0)
+        self.problem.fix(self.GROUP, 1, self.depth)
+        self._make_stepper()
+
+    def update_loads(self, t_s: float) -> None:
+        self.depth.value = -self.scenario.loading.value_at(t_s)
+
+    def measure(self, t_s: float):
+        return -float(self.depth.value), -self.problem.reaction_force_N(self.GROUP, 1)
+
+
+class _SmoothPunchDriver(_SteppedDriver):
+    kind = "smooth_punch"
+
+    def __init__(self, scenario, tagged, law, layout):
+        super().__init__(scenario, tagged, law, layout)
+        self.tool = make_tool("smooth_punch", radius_mm=scenario.tool.radius_mm)
+        self.profile = self.problem.prescribe(layout.surface, 1)
+        r = np.abs(self.profile.function_space.tabulate_dof_coordinates()[:, 0])
+        self._unit_profile = self.tool.profile_displacement_mm(r, 1.0)  # u_y at unit depth (<= 0)
+        self._depth_mm = 0.0
+        self._make_stepper()
+
+    def update_loads(self, t_s: float) -> None:
+        self._depth_mm = self.scenario.loading.value_at(t_s)
+        self.profile.x.array[:] = self._depth_mm * self._unit_profile
+
+    def measure(self, t_s: float):
+        force = -self.layout.symmetry_factor * self.problem.reaction_force_N(self.layout.surface, 1)
+        return self._depth_mm, force
+
+
+class _ForceDriver(_SteppedDriver):
+    kind = "force_pressure"
+
+    def __init__(self, scenario, tagged, law, layout):
+        super().__init__(scenario, tagged, law, layout)
+        problem, mesh = self.problem, self.problem.mesh
+        radius = scenario.tool.radius_mm
+        x = ufl.SpatialCoordinate(mesh)
+        self.footprint = ufl.conditional(ufl.le(abs(x[0]), radius), 1.0, 0.0)
+        ds = ufl.Measure("ds", domain=mesh, subdomain_data=tagged.facet_tags,
+                         metadata={"quadrature_degree": FOOTPRINT_QUADRATURE_DEGREE})(tagged.facet_tag(layout.surface))
+        weight = problem.kinematics.weight
+        self.model_area_mm2 = _sum_over_ranks(self.comm, compile_form(self.footprint * weight * ds,
+                                                                      label="footprint_area"))
+        if not self.model_area_mm2 > 0.0:
+            raise _error(scenario, "[tool] radius_mm", f"gives a footprint |x| <= {radius:g} mm that no quadrature "
+                         f"point of the {layout.surface} facets falls into: refine the mesh there", radius)
+        self.pressure_MPa = constant(mesh, 0.0)
+        traction = ufl.as_vector([0.0, -self.pressure_MPa * self.footprint])
+        problem.add_residual_term(-ufl.dot(traction, problem.test_displacement) * weight * ds)
+        self._applied_form = compile_form(-traction[1] * weight * ds, label="applied_force")
+        self._displacement_form = compile_form(-self.footprint * problem.displacement_ufl[1] * weight * ds,
+                                               label="footprint_displacement")
+        self._make_stepper()
+
+    @property
+    def area_mm2(self) -> float:
+        """Footprint area of the whole body."""
+        return self.layout.symmetry_factor * self.model_area_mm2
+
+    def update_loads(self, t_s: float) -> None:
+        self.pressure_MPa.value = self.scenario.loading.value_at(t_s) / self.area_mm2
+
+    def measure(self, t_s: float):
+        force = self.layout.symmetry_factor * _sum_over_ranks(self.comm, self._applied_form)
+        displacement = _sum_over_ranks(self.comm, self._displacement_form) / self.model_area_mm2
+        return displacement, force
+
+    def summary(self, rows: list[dict]) -> dict:
+        exact = (math.pi if self.layout.block else 2.0 * self.layout.thickness_mm) * \
+            self.scenario.tool.radius_mm ** (2 if self.layout.block else 1)
+        return {"footprint_area_mm2": self.area_mm2, "footprint_exact_area_mm2": exact}
+
+
+# --- the run ----------------------------------------------------------------------------------------------------------
+
+class PreparedRun:
+    """Everything of a scenario built and ready to step (meshes, law, tool, boundary conditions, solver)."""
+
+    def __init__(self, scenario: Scenario, comm=MPI.COMM_WORLD):
+        self.scenario = scenario
+        self.comm = comm
+        s = scenario
+        self._check_supported()
+        self.tagged = build_mesh(s, comm)
+        self.law = build_law(s, self.tagged)
+        self.layout = layout = _Layout(s)
+        if s.loading.control == "force":
+            self.driver = _ForceDriver(s, self.tagged, self.law, layout)
+        elif s.tool.kind in ("needle", "round_probe"):
+            self.driver = _ContactDriver(s, self.tagged, self.law, layout)
+        elif s.tool.kind == "flat_punch":
+            self.driver = _FlatPunchDriver(s, self.tagged, self.law, layout)
+        else:
+            self.driver = _SmoothPunchDriver(s, self.tagged, self.law, layout)
+        self.problem = self.driver.problem
+        try:
+            self.probe = PointProbe(self.problem, s.output.track_points_mm, "[output] track_points_mm")
+        except ValueError as error:
+            raise ScenarioError(f"{s.source}: {error}") from None
+        self.columns = history_columns(s)
+        self.rows: list[dict] = []
+
+    def _check_supported(self) -> None:
+        s = self.scenario
+        if s.loading.control == "force" and s.tool.kind != "round_probe":
+            raise _error(s, "[loading] control = 'force'", "is modelled as a pressure over a round probe's footprint "
+                         f"(Kobayashi's load): [tool] kind must be 'round_probe', not {s.tool.kind!r}", "force")
+        if s.tool.kind == "flat_punch" and s.geometry.kind != "axisymmetric_block":
+            raise _error(s, "[tool] kind = 'flat_punch'", "needs [geometry] kind = 'axisymmetric_block' (the block is "
+                         "meshed with a vertex at the punch edge; the slab is not)", "flat_punch")
+        if s.has_crack and s.geometry.kind == "plane_slab" and not s.geometry.half:
+            raise _error(s, "[fracture] enabled", "needs a crack path, and the full plane_slab has none: set "
+                         "[geometry] half = true (the plane crack model) or [fracture] enabled = false", True)
+        if s.solver.contact.augmentations != 0:
+            raise _error(s, "[solver.contact] augmentations", "must be 0: the contact driver is a pure penalty "
+                         "method (no augmented Lagrangian updates yet)", s.solver.contact.augmentations)
+        if s.geometry.has_inclusion and s.solver.formulation == "mixed":
+            raise _error(s, "[solver] formulation", "'mixed' does not support an inclusion (the cellwise law has no "
+                         "isochoric/volumetric split)", "mixed")
+
+    @property
+    def dofs(self) -> int:
+        index_map = self.problem.space.dofmap.index_map
+        return int(index_map.size_global * self.problem.space.dofmap.index_map_bs)
+
+    def _on_row(self, row: dict, progress) -> None:
+        u = self.probe.displacements_mm()
+        for i in range(u.shape[0]):
+            ux, uy = point_columns(i)
+            row[ux], row[uy] = float(u[i, 0]), float(u[i, 1])
+        self.rows.append(row)
+        if progress is not None:
+            progress(row)
+
+    def run(self, progress: Callable[[dict], None] | None = None) -> list[dict]:
+        """Step through the load history; raises StepFailedError (``rows`` keeps the steps done)."""
+        times = self.scenario.loading.step_times_s()
+        self.driver.run(times, lambda row: self._on_row(row, progress))
+        return self.rows
+
+    def summary(self, *, status: str, wall_time_s: float, error: str | None = None) -> dict:
+        s, rows = self.scenario, self.rows
+        forces = [r["force_N"] for r in rows]
+        mesh = self.problem.mesh
+        tdim = mesh.topology.dim
+        summary = {
+            "source": s.source, "title": s.title, "status": status,
+            **({"error": error} if error is not None else {}),
+            "driver": self.driver.kind,
+            "peak_force_N": max(forces) if forces else None,
+            "final_force_N": forces[-1] if forces else None,
+            "final_displacement_mm": rows[-1]["displacement_mm"] if rows else None,
+            "final_crack_length_mm": rows[-1]["crack_length_mm"] if rows else None,
+            "final_time_s": rows[-1]["time_s"] if rows else None,
+            "steps": len(rows), "planned_steps": int(s.loading.num_steps),
+            "newton_iterations": int(sum(r["newton_iterations"] for r in rows)),
+            "wall_time_s": wall_time_s, "dofs": self.dofs, "ranks": self.comm.size,
+            "cells": int(mesh.topology.index_map(tdim).size_global),
+            "dolfinx_version": _compat.DOLFINX_VERSION,
+            "symmetry_factor": self.layout.symmetry_factor,
+            "columns": self.columns,
+            **self.driver.summary(rows),
+            "scenario": s.to_dict(),
+        }
+        if isinstance(self.law, CellwiseLaw):
+            summary["inclusion_cells"] = self.law.inner_cells
+        return summary
+
+
+def prepare_run(scenario: Scenario, *, comm=MPI.COMM_WORLD) -> PreparedRun:
+    """Build a scenario's model without solving (raises ScenarioError for what cannot be built)."""
+    return PreparedRun(scenario, comm)
+
+
+def write_outputs(prepared: PreparedRun, summary: dict, out: Path) -> None:
+    from liverfx import viz
+
+    comm = prepared.comm
+    rows = prepared.rows
+    write_csv(out / HISTORY_FILE, prepared.columns, [[r[c] for c in prepared.columns] for r in rows], comm)
+    if rows:
+        try:
+            viz.plot_force_depth(rows, out / PLOT_FILE, title=prepared.scenario.title or prepared.scenario.name,
+                                 comm=comm)
+            summary["plot"] = PLOT_FILE
+        except Exception as error:  # a missing plotting backend must not lose the results
+            summary["plot"] = f"not drawn: {error}"
+    write_json(out / SUMMARY_FILE, summary, comm)
+
+
+def run_scenario(scenario: Scenario, *, out_dir=None, comm=MPI.COMM_WORLD,
+                 progress: Callable[[dict], None] | None = None) -> RunResult:
+    """Run ``scenario`` and write history.csv, summary.json and force_depth.png to ``out_dir`` (default: the
+    scenario's [output] dir). A failed step still writes what was computed, with ``status`` = "failed", and then
+    raises :class:`RunFailedError`."""
+    start = time.perf_counter()
+    out = Path(comm.bcast(str(out_dir if out_dir is not None else scenario.output.dir), root=0))
+    prepared = prepare_run(scenario, comm=comm)
+    failure = None
+    try:
+        prepared.run(progress)
+    except (StepFailedError, SolverDivergedError) as error:
+        failure = error
+    status = "completed" if failure is None else "failed"
+    summary = prepared.summary(status=status, wall_time_s=time.perf_counter() - start,
+                               error=None if failure is None else str(failure))
+    summary["out_dir"] = str(out)
+    write_outputs(prepared, summary, out)
+    result = RunResult(rows=prepared.rows, summary=summary, columns=prepared.columns, out_dir=out)
+    if failure is not None:
+        raise RunFailedError(result, failure) from failure
+    return result
+
+
+def quick_variant(scenario: Scenario, *, time_fraction: float = 0.25, max_steps: int = 8,
+                  mesh_factor: float = 2.0) -> Scenario:
+    """A smoke-test version of ``scenario`` (``liverfx run --quick``): elements ``mesh_factor`` times larger away from
+    the tool path (within the geometry's limits; the refined path, which must resolve the tool, and the regular grids
+    are kept), the first ``time_fraction`` of the load history, and at most ``max_steps`` steps."""
+    data = scenario.to_dict()
+    g, s = data["geometry"], scenario.geometry
+    if not (s.coarse or s.structured):
+        smallest = min(s.lateral_half_size_mm * (1.0 if s.kind == "axisymmetric_block" else 2.0), s.height_mm)
+        size = min(mesh_factor * s.mesh_size_mm, 0.5 * smallest)
+        g["mesh_size_mm"] = max(size, s.refine_size_mm or 0.0)
+    ld = scenario.loading
+    end = time_fraction * ld.end_time_s
+    times = [t for t in ld.time_s if t < end] + [end]
+    values = [ld.value_at(t) for t in times]
+    steps_before = int(np.count_nonzero(ld.step_times_s() <= end * (1 + 1e-12)))
+    data["loading"].update(time_s=times, value=values, steps=max(1, min(max_steps, steps_before)))
+    data["loading"].pop("max_step_s", None)
+    data["title"] = (scenario.title + " (quick)").strip()
+    return Scenario.from_dict(data, source=scenario.source)

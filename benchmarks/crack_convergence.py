@@ -17,47 +17,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
-import numpy as np
 from mpi4py import MPI
 
-from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
-from liverfx.geometry.slab import plane_slab
-from liverfx.geometry.tools import Needle
 from liverfx.io import write_json
-from liverfx.materials.hyperelastic import NeoHookean
-
-THICKNESS_MM, TOUGHNESS_J_M2 = 20.0, 110.0
-
-
-def penetrate(size_mm: float, *, depth_mm: float, steps: int, increment_mm: float, comm=MPI.COMM_WORLD) -> dict:
-    tagged = plane_slab(20.0, 16.0, mesh_size_mm=2.0, refine_size_mm=size_mm, refine_depth_mm=14.0, half=True,
-                        comm=comm)
-    run = ContactInsertion(tagged, mode="plane_strain", law=NeoHookean(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2e6),
-                           tool=Needle.gokgol(2.0), surface_y_mm=16.0, contact_groups=["front", "symmetry"],
-                           fixed=[("rear", 0), ("rear", 1)],
-                           crack=CrackSpec("symmetry", TOUGHNESS_J_M2, THICKNESS_MM, increment_mm=increment_mm),
-                           symmetry_factor=2.0, thickness_mm=THICKNESS_MM, penalty_factor=1000.0,
-                           solver_options={"snes_linesearch_type": "bt"})
-    start = time.perf_counter()
-    rows = run.run(ToolPath((0.0, depth_mm), (0.0, depth_mm)), np.linspace(0.0, depth_mm, steps + 1)[1:])
-    wall = time.perf_counter() - start
-    force = np.array([r["force_N"] for r in rows])
-    depth = np.array([r["depth_mm"] for r in rows])
-    released = np.array([r["released_nodes"] for r in rows])
-    if not released.any():
-        raise RuntimeError(f"h = {size_mm} mm: no rupture within {depth_mm} mm")
-    first = int(np.argmax(released > 0))
-    steady = depth >= depth[first] + 2.0
-    return {"size_mm": size_mm,
-            "dofs": run.problem.space.dofmap.index_map.size_global * run.problem.space.dofmap.index_map_bs,
-            "peak_force_N": float(force[:first].max()), "rupture_depth_mm": float(depth[first - 1]),
-            "mean_penetration_force_N": float(force[steady].mean()),
-            "fracture_force_N": TOUGHNESS_J_M2 * 1e-3 * THICKNESS_MM,
-            "energy_balance_max_rel_error": float(max(r["energy_balance_rel_error"] for r in rows[1:])),
-            "crack_length_mm": rows[-1]["crack_length_mm"], "wall_time_s": wall, "rows": len(rows)}
-
+from liverfx.verification import plane_crack_penetration
 
 def main(argv=None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -74,7 +38,7 @@ def main(argv=None) -> list[dict]:
         f"{'wall s':>8}")
     results = []
     for size in args.sizes:
-        r = penetrate(size, depth_mm=args.depth_mm, steps=args.steps, increment_mm=args.increment_mm)
+        r = plane_crack_penetration(size, depth_mm=args.depth_mm, steps=args.steps, increment_mm=args.increment_mm)
         results.append(r)
         say(f"{size:6.3g}{r['dofs']:8d}{r['peak_force_N']:9.4f}{r['rupture_depth_mm']:11.3f}"
             f"{r['mean_penetration_force_N']:11.4f}{r['mean_penetration_force_N'] / r['fracture_force_N']:7.3f}"

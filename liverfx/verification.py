@@ -135,3 +135,46 @@ def patch_test(mode: str = "plane_strain", *, mesh_size_mm: float = 2.0, degree:
     solver.destroy()
     local = np.max(np.abs(u.x.array - imposed.x.array)) if u.x.array.size else 0.0
     return comm.allreduce(local, op=MPI.MAX)
+
+
+PLANE_CRACK_THICKNESS_MM, PLANE_CRACK_TOUGHNESS_J_M2 = 20.0, 110.0
+
+
+def plane_crack_penetration(size_mm: float, *, depth_mm: float = 12.0, steps: int = 48, increment_mm: float = 1.0,
+                            comm=MPI.COMM_WORLD) -> dict:
+    """A 2 mm Gokgol needle (a 12 degree wedge) pushed ``depth_mm`` into a half slab (20 x 16 mm, 20 mm thick,
+    plane strain, neo-Hookean 20 kPa, frictionless, J = 110 J/m^2) along its symmetry line, refined to
+    ``size_mm``. Frictionless and elastic, a steady penetration must cost J x thickness per unit advance, so the
+    mean penetration force is a closed-form check; the peak and the mean are the mesh-convergence figures."""
+    from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
+    from liverfx.geometry.slab import plane_slab
+    from liverfx.geometry.tools import Needle
+    from liverfx.materials.hyperelastic import NeoHookean
+
+    tagged = plane_slab(20.0, 16.0, mesh_size_mm=2.0, refine_size_mm=size_mm, refine_depth_mm=14.0, half=True,
+                        comm=comm)
+    law = NeoHookean(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2e6)
+    run = ContactInsertion(tagged, mode="plane_strain", law=law,
+                           tool=Needle.gokgol(2.0), surface_y_mm=16.0, contact_groups=["front", "symmetry"],
+                           fixed=[("rear", 0), ("rear", 1)],
+                           crack=CrackSpec("symmetry", PLANE_CRACK_TOUGHNESS_J_M2, PLANE_CRACK_THICKNESS_MM,
+                                           increment_mm=increment_mm),
+                           symmetry_factor=2.0, thickness_mm=PLANE_CRACK_THICKNESS_MM, penalty_factor=1000.0,
+                           solver_options={"snes_linesearch_type": "bt"})
+    start = time.perf_counter()
+    rows = run.run(ToolPath((0.0, depth_mm), (0.0, depth_mm)), np.linspace(0.0, depth_mm, steps + 1)[1:])
+    wall = time.perf_counter() - start
+    force = np.array([r["force_N"] for r in rows])
+    depth = np.array([r["depth_mm"] for r in rows])
+    released = np.array([r["released_nodes"] for r in rows])
+    if not released.any():
+        raise RuntimeError(f"h = {size_mm} mm: no rupture within {depth_mm} mm")
+    first = int(np.argmax(released > 0))
+    steady = depth >= depth[first] + 2.0
+    return {"size_mm": size_mm,
+            "dofs": run.problem.space.dofmap.index_map.size_global * run.problem.space.dofmap.index_map_bs,
+            "peak_force_N": float(force[:first].max()), "rupture_depth_mm": float(depth[first - 1]),
+            "mean_penetration_force_N": float(force[steady].mean()),
+            "fracture_force_N": PLANE_CRACK_TOUGHNESS_J_M2 * 1e-3 * PLANE_CRACK_THICKNESS_MM,
+            "energy_balance_max_rel_error": float(max(r["energy_balance_rel_error"] for r in rows[1:])),
+            "crack_length_mm": rows[-1]["crack_length_mm"], "wall_time_s": wall, "rows": len(rows)}

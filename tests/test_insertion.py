@@ -82,3 +82,12 @@ def test_two_ranks_give_the_serial_force_history():
     f_ser = np.array([r["force_N"] for r in serial])
     assert [r["released_nodes"] for r in parallel] == [r["released_nodes"] for r in serial]
     assert np.allclose(f_par, f_ser, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.serial
+def test_steady_frictionless_penetration_costs_J_times_thickness():
+    from liverfx.verification import plane_crack_penetration
+
+    result = plane_crack_penetration(1.0)
+    assert result["mean_penetration_force_N"] == pytest.approx(result["fracture_force_N"], rel=0.10)
+    assert result["energy_balance_max_rel_error"] < 0.01

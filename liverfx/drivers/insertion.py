@@ -117,6 +117,9 @@ class ContactInsertion:
         self.ledger = EnergyLedger(problem, contact=self.contact, tool_force_N=self._model_force_N,
                                    tool_depth_mm=self._depth_mm, symmetry_factor=symmetry_factor)
         self.path: ToolPath | None = None
+        # Backtracking by default: a full Newton step can carry surface nodes past a narrow tool's tip, where
+        # the penalty no longer sees them (measured on a 1.47 mm probe); "bt" keeps the iterate on the near side.
+        solver_options = {"snes_linesearch_type": "bt", **(solver_options or {})}
         self.stepper = Stepper(problem, update_loads=self._move_tool, solver_options=solver_options,
                                max_cutbacks=max_cutbacks, on_commit=[self.ledger.commit], states=[self.contact])
         if self.crack is not None:
@@ -125,12 +128,15 @@ class ContactInsertion:
         self.release_substeps = int(release_substeps)
         self.release_prescreen = float(release_prescreen)
         self.failed_releases = 0
+        #: Release paths that did not converge (time, front, solver message): reported, never silent.
+        self.release_failures: list[dict] = []
         self.max_releases_per_step = int(max_releases_per_step)
         self.rows: list[dict] = []
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
         self.ratio_step, self.max_ratio_substeps = float(ratio_step), int(max_ratio_substeps)
         self._ratio_history: list[tuple[float, float]] = []
         self._last_trial_seen, self._steps_since_trial = None, 0
+        self._pending_iterations = 0  # Newton iterations of substeps that have no row of their own
 
     # -- helpers ---------------------------------------------------------------------------------------------
     def smallest_cell_size_mm(self) -> float:
@@ -208,7 +214,8 @@ class ContactInsertion:
                     scaled.destroy()
                 fraction = trial_fraction
                 ledger.path_step()
-        except SolverDivergedError:
+        except SolverDivergedError as failure:
+            self.release_failures.append({"time_s": t0, "front_y_mm": crack.front_y_mm, "error": str(failure)})
             solver.extra_load = None
             ledger.discard_path()
             stepper.reject((t0, saved))
@@ -295,7 +302,8 @@ class ContactInsertion:
     def _advance(self, t: float, progress) -> None:
         start = time.perf_counter()
         self._last_dt = float(t) - self.stepper.time_s
-        iterations = self.stepper.step_to(float(t)).newton_iterations
+        iterations = self.stepper.step_to(float(t)).newton_iterations + self._pending_iterations
+        self._pending_iterations = 0
         self.timings["steps_s"] += time.perf_counter() - start
         if self.crack is not None:
             start = time.perf_counter()
@@ -326,7 +334,7 @@ class ContactInsertion:
             if untouched and first_interval_substeps > 1:
                 start = time.perf_counter()
                 for t_sub in np.linspace(t_previous, float(t), first_interval_substeps + 1)[1:-1]:
-                    self.stepper.step_to(float(t_sub))
+                    self._pending_iterations += self.stepper.step_to(float(t_sub)).newton_iterations
                 self.timings["steps_s"] += time.perf_counter() - start
             pieces = self._ratio_substeps(float(t))
             for t_sub in np.linspace(self.stepper.time_s, float(t), pieces + 1)[1:-1]:

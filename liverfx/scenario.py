@@ -123,7 +123,7 @@ GEOMETRY_KEYS = ("kind", "mode", "height_mm", "mesh_size_mm", "refine_size_mm", 
 #: Kobayashi's own mesh: 10 x 10 squares, two triangles each (121 nodes, 200 triangles).
 KOBAYASHI_COARSE_DIVISIONS = 10
 TOOL_KEYS = ("kind", "radius_mm", "diameter_mm", "tip_angle_deg", "friction_coefficient")
-FRACTURE_KEYS = ("enabled", "toughness_J_m2")
+FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s")
 OUTPUT_KEYS = ("dir", "track_points_mm")
 SOLVER_KEYS = ("formulation", "degree", "quadrature_degree", "max_cutbacks", "snes", "contact")
@@ -377,6 +377,7 @@ class ToolSpec:
 class FractureSpec:
     enabled: bool = True
     toughness_J_m2: float | None = None
+    increment_mm: float = 1.0  # crack advance per release decision (a physical length: mesh-independent)
 
 
 @dataclass(frozen=True)
@@ -821,8 +822,10 @@ def _parse_fracture(source: str, data, tool: ToolSpec) -> FractureSpec | None:
         if toughness is None:
             raise sec.error("toughness_J_m2", f"is required for a needle of diameter {tool.diameter_mm:g} mm (Gokgol "
                             "Table 2 has 2, 3, 4 and 5 mm)", show_value=False)
+    increment = sec.number("increment_mm", low=0.0, low_open=True)
     sec.finish()
-    return FractureSpec(enabled=enabled, toughness_J_m2=toughness)
+    return FractureSpec(enabled=enabled, toughness_J_m2=toughness,
+                        increment_mm=1.0 if increment is None else increment)
 
 
 def _parse_loading(sec: _Section, geometry: GeometrySpec) -> LoadingSpec:

@@ -238,7 +238,8 @@ class _ContactDriver:
                 area_per_length = math.pi * tool_spec.diameter_mm
             else:
                 area_per_length = scenario.geometry.thickness_mm
-            crack = CrackSpec(layout.axis_line, s.fracture.toughness_J_m2, area_per_length)
+            crack = CrackSpec(layout.axis_line, s.fracture.toughness_J_m2, area_per_length,
+                              increment_mm=s.fracture.increment_mm)
         fixed = list(layout.fixed)
         if crack is None and layout.axis_line is not None:
             fixed.append((layout.axis_line, 0))
@@ -251,7 +252,10 @@ class _ContactDriver:
             quadrature_degree=s.solver.quadrature_degree, penalty_factor=c.penalty_scale,
             friction_coefficient=tool_spec.friction_coefficient, slip_regularisation_mm=c.friction_slip_mm,
             solver_options={**CONTACT_SNES_DEFAULTS, **s.solver.snes}, max_cutbacks=s.solver.max_cutbacks,
-            tool_axis_x_mm=axis_x)
+            tool_axis_x_mm=axis_x,
+            # Shaft friction acts on the crack faces the needle slides along (released part only); on the free
+            # surface it would stick the tissue to the tip and keep the crack from opening.
+            friction_groups=[layout.axis_line] if crack is not None else None)
         self.problem = self.insertion.problem
         self.tool, self.tool_axis_x_mm, self.crack = tool, axis_x, crack
 

@@ -119,7 +119,9 @@ class ContactInsertion:
         self.path: ToolPath | None = None
         # Backtracking by default: a full Newton step can carry surface nodes past a narrow tool's tip, where
         # the penalty no longer sees them (measured on a 1.47 mm probe); "bt" keeps the iterate on the near side.
-        solver_options = {"snes_linesearch_type": "bt", **(solver_options or {})}
+        # Contact active-set changes (and a release's sudden opening) slow Newton down near the end; 50
+        # iterations instead of 25 let release paths on fine meshes finish (measured at h = 0.25 mm).
+        solver_options = {"snes_linesearch_type": "bt", "snes_max_it": 50, **(solver_options or {})}
         self.stepper = Stepper(problem, update_loads=self._move_tool, solver_options=solver_options,
                                max_cutbacks=max_cutbacks, on_commit=[self.ledger.commit], states=[self.contact])
         if self.crack is not None:

@@ -155,6 +155,15 @@ class RigidToolContact:
         self._friction_form = (compile_form(friction_integrand * self.ds_friction, label="friction_dissipation")
                                if self.ds_friction is not None else None)
         self._normal_form = compile_form(self.pressure * weight * self.ds, label="contact_normal")
+        # Friction tractions as an assembled nodal vector and as a resultant: the ledger integrates the friction
+        # dissipation with the same trapezoidal rule as every other work term.
+        if self.ds_friction is not None:
+            self.friction_vector_form = compile_form(ufl.dot(self.friction_traction, v) * weight *
+                                                     self.ds_friction, label="friction_vector")
+            self.friction_resultant_forms = [compile_form(self.friction_traction[i] * weight * self.ds_friction,
+                                                          label="friction_resultant") for i in range(2)]
+        else:
+            self.friction_vector_form, self.friction_resultant_forms = None, []
         self._setup_sampler()
 
     # -- state -----------------------------------------------------------------------------------------------
@@ -195,6 +204,10 @@ class RigidToolContact:
 
     def penalty_energy_Nmm(self) -> float:
         return self._sum(self._energy_form)
+
+    def friction_resultant_N(self) -> np.ndarray:
+        return np.array([self._sum(f) for f in self.friction_resultant_forms]) if self.friction_resultant_forms \
+            else np.zeros(2)
 
     def friction_dissipation_increment_Nmm(self) -> float:
         """Work dissipated by friction over the step since the last commit (>= 0)."""

@@ -10,7 +10,10 @@ At every committed (sub)step n -> n+1, with the unknown's change d = x_{n+1} - x
                     the residual at its dofs): zero work on fixed dofs, the punch's work on
                     prescribed dofs, and minus the energy a node release frees (the reaction relaxes from r to 0
                     while the node moves: the virtual-crack-closure estimate of the release energy)
-- penalty energy    U_c (exact, at the current state), friction dissipation W_fric (sum of per-step integrals)
+- penalty energy    U_c (exact, at the current state)
+- friction work     W_fric += -(q_n + q_{n+1}) . d / 2 + (Q_n + Q_{n+1}) . (o_{n+1} - o_n) / 2, q the assembled friction
+                    tractions on the body, Q their resultant, o the tool's position: the work friction takes from
+                    the tool minus what it gives to the body, trapezoidal like the rest
 
 Balance: W_tool + W_bc = W_int + U_c + W_fric. The two sides come from different integrals (boundary tractions
 times the tool's motion, volume stresses times the strain change, the penalty energy), so their mismatch measures
@@ -25,6 +28,7 @@ from dataclasses import dataclass, field
 
 import dolfinx.fem
 import dolfinx.fem.petsc
+import numpy as np
 from petsc4py import PETSc
 
 from liverfx import _compat
@@ -87,7 +91,12 @@ class EnergyLedger:
         state = _compat.petsc_vec(self.problem.unknown).copy()
         force = self.tool_force_N() if self.tool_force_N else 0.0
         depth = self.tool_depth_mm() if self.tool_depth_mm else 0.0
-        return internal, residual, state, force, depth
+        friction = None
+        if self.contact is not None and self.contact.friction_vector_form is not None:
+            vector = dolfinx.fem.petsc.create_vector(self.contact.friction_vector_form)
+            friction = (self._assemble(self.contact.friction_vector_form, vector),
+                        self.contact.friction_resultant_N(), np.array(self.contact.offset_mm.value, dtype=float))
+        return internal, residual, state, force, depth, friction
 
     def residual_at_reference(self) -> PETSc.Vec:
         """The whole residual (no boundary conditions) at the reference state: r is what constraints exert."""
@@ -102,8 +111,8 @@ class EnergyLedger:
 
     def increment(self) -> dict:
         """Energy increments from the reference state to the current one (nothing is stored)."""
-        internal0, residual0, state0, force0, depth0 = self._previous
-        internal1, residual1, state1, force1, depth1 = self._measure()
+        internal0, residual0, state0, force0, depth0, friction0 = self._previous
+        internal1, residual1, state1, force1, depth1, friction1 = self._measure()
         change = state1.copy()
         change.axpy(-1.0, state0)
         internal_sum = internal0.copy()
@@ -115,13 +124,26 @@ class EnergyLedger:
             "internal_work_Nmm": 0.5 * internal_sum.dot(change),
             "constraint_work_Nmm": 0.5 * residual_sum.dot(change),
             "penalty_energy_Nmm": self.contact.penalty_energy_Nmm() if self.contact else 0.0,
-            "friction_work_Nmm": self.contact.friction_dissipation_increment_Nmm() if self.contact else 0.0,
+            "friction_work_Nmm": self._friction_work(friction0, friction1, change),
             "tool_force_N": force1,
             "depth_mm": depth1,
         }
         for v in (internal1, residual1, state1, change, internal_sum, residual_sum):
             v.destroy()
+        if friction1 is not None:
+            friction1[0].destroy()
         return result
+
+    @staticmethod
+    def _friction_work(friction0, friction1, change) -> float:
+        if friction0 is None or friction1 is None:
+            return 0.0
+        (q0, Q0, o0), (q1, Q1, o1) = friction0, friction1
+        q = q0.copy()
+        q.axpy(1.0, q1)
+        body = 0.5 * q.dot(change)
+        q.destroy()
+        return float(-body + 0.5 * np.dot(Q0 + Q1, o1 - o0))
 
     # -- paths of uncommitted solves (crack release in substeps) ---------------------------------------------
     def begin_path(self) -> None:
@@ -131,9 +153,7 @@ class EnergyLedger:
         """Book the increment since the last path step as pending and move the reference to the current state."""
         step = self.increment()
         total = self._pending["sum"]
-        # Not friction: its integral is measured from the contact's slip reference (the last commit), so the
-        # value at commit time already covers the whole path.
-        for key in ("tool_work_Nmm", "internal_work_Nmm", "constraint_work_Nmm"):
+        for key in ("tool_work_Nmm", "internal_work_Nmm", "constraint_work_Nmm", "friction_work_Nmm"):
             total[key] = total.get(key, 0.0) + step[key]
         self.snapshot()
         return dict(total)

@@ -104,3 +104,25 @@ def test_karnopp_law_pieces():
     with pytest.raises(ValueError, match="half_band_mm_s"):
         KarnoppShaftFriction(C_n_N_mm=0, b_n_Ns_mm2=0, C_p_N_mm=0, b_p_Ns_mm2=0, D_n_N_mm=0, D_p_N_mm=0,
                              half_band_mm_s=0.0)
+
+
+def test_energy_ledger_closes_with_sliding_friction(comm):
+    law = LinearElastic(E_Pa=5000.0, poisson=0.3)
+    problem, contact = compressed_block(comm, law, 1.0, friction=0.8, fix_bottom_x=True,
+                                        slip_regularisation_mm=1e-2)
+    path = lambda t: [0.5 * max(t - 1.0, 0.0), -0.1 * min(t, 1.0)]  # noqa: E731
+    # The tool works in x (sliding) and y (pressing), so its work is summed here from the resultant; the ledger
+    # gets no tool force and its balance reduces to internal + penalty + friction.
+    ledger = EnergyLedger(problem, contact=contact)
+    stepper = Stepper(problem, update_loads=lambda t: contact.move_to(path(t)), on_commit=[ledger.commit],
+                      states=[contact])
+    work = 0.0
+    force_prev, offset_prev = np.zeros(2), np.array(path(0.0))
+    for t in np.linspace(0.125, 4.0, 32):
+        stepper.step_to(float(t))
+        force, offset = contact.force_on_body_N(), np.array(path(float(t)))
+        work += 0.5 * np.dot(force + force_prev, offset - offset_prev)  # the tool's force on the body x its motion
+        force_prev, offset_prev = force, offset
+    t = ledger.totals
+    assert t.friction_work_Nmm > 0.5 * work  # sliding dominates the work
+    assert work == pytest.approx(t.internal_work_Nmm + t.penalty_energy_Nmm + t.friction_work_Nmm, rel=1e-2)

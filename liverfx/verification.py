@@ -141,7 +141,7 @@ PLANE_CRACK_THICKNESS_MM, PLANE_CRACK_TOUGHNESS_J_M2 = 20.0, 110.0
 
 
 def plane_crack_penetration(size_mm: float, *, depth_mm: float = 12.0, steps: int = 48, increment_mm: float = 1.0,
-                            comm=MPI.COMM_WORLD) -> dict:
+                            tip_radius_mm: float = 0.0, comm=MPI.COMM_WORLD) -> dict:
     """A 2 mm Gokgol needle (a 12 degree wedge) pushed ``depth_mm`` into a half slab (20 x 16 mm, 20 mm thick,
     plane strain, neo-Hookean 20 kPa, frictionless, J = 110 J/m^2) along its symmetry line, refined to
     ``size_mm``. Frictionless and elastic, a steady penetration must cost J x thickness per unit advance, so the
@@ -155,7 +155,8 @@ def plane_crack_penetration(size_mm: float, *, depth_mm: float = 12.0, steps: in
                         comm=comm)
     law = NeoHookean(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2e6)
     run = ContactInsertion(tagged, mode="plane_strain", law=law,
-                           tool=Needle.gokgol(2.0), surface_y_mm=16.0, contact_groups=["front", "symmetry"],
+                           tool=Needle(2.0, 12.0, tip_radius_mm=tip_radius_mm), surface_y_mm=16.0,
+                           contact_groups=["front", "symmetry"],
                            fixed=[("rear", 0), ("rear", 1)],
                            crack=CrackSpec("symmetry", PLANE_CRACK_TOUGHNESS_J_M2, PLANE_CRACK_THICKNESS_MM,
                                            increment_mm=increment_mm),

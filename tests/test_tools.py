@@ -202,3 +202,26 @@ def test_make_tool_registry_and_errors():
         kind = params.pop("kind")
         with pytest.raises(ValueError, match=message):
             make_tool(kind, **params)
+
+
+def test_rounded_needle_tip_is_the_sharp_core_swept_by_a_disc():
+    import numpy as np
+
+    from liverfx.geometry.tools import Needle
+
+    sharp, rounded = Needle(2.0, 12.0), Needle(2.0, 12.0, tip_radius_mm=0.1)
+    x = np.array([0.0, 0.0, 1.2, 0.5])
+    y = np.array([0.0, -0.3, 20.0, 5.0])
+    gap, nx, ny = rounded.signed_distance(x, y, 0.0)
+    assert gap[0] == pytest.approx(0.0, abs=1e-12)  # the lowest point stays at tip_y
+    assert gap[1] == pytest.approx(0.3)
+    assert gap[2] == pytest.approx(0.2)  # the shaft radius stays d / 2
+    assert np.allclose(nx ** 2 + ny ** 2, 1.0)
+    # Around the tip the normal turns continuously (a sharp tip jumps from the axis to the face).
+    angles = np.linspace(-np.pi / 2, 0.0, 50)
+    px, py = 0.2 * np.cos(angles), 0.1 + 0.2 * np.sin(angles)
+    _, nx, ny = rounded.signed_distance(px, py, 0.0)
+    assert np.max(np.hypot(np.diff(nx), np.diff(ny))) < 0.1
+    assert sharp.signed_distance(x, y, 0.0)[0][0] == pytest.approx(0.0, abs=1e-6)
+    with pytest.raises(ValueError, match="tip_radius_mm"):
+        Needle(2.0, 12.0, tip_radius_mm=1.0)

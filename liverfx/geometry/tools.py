@@ -139,12 +139,18 @@ class Needle(_ContactTool):
 
     diameter_mm: float
     tip_angle_deg: float
+    #: Radius (mm) of a rounded tip: the sharp shape shrunk by it and swept by a disc of it, so the normal turns
+    #: smoothly at the tip (Newton's tangent stays consistent there); 0 is the ideal sharp tip.
+    tip_radius_mm: float = 0.0
     kind = "needle"
 
     def __post_init__(self):
         object.__setattr__(self, "diameter_mm", _number("Needle", "diameter_mm", self.diameter_mm))
         object.__setattr__(self, "tip_angle_deg",
                            _number("Needle", "tip_angle_deg", self.tip_angle_deg, 0.0, 180.0, "degrees"))
+        rho = self.tip_radius_mm
+        if not (isinstance(rho, (int, float)) and math.isfinite(rho) and 0.0 <= rho < 0.5 * self.diameter_mm):
+            raise ValueError(f"Needle: tip_radius_mm must be in [0, diameter_mm / 2), got {rho!r}")
 
     @classmethod
     def gokgol(cls, diameter_mm: float) -> "Needle":
@@ -163,6 +169,13 @@ class Needle(_ContactTool):
         return self.shaft_radius_mm / math.tan(self.half_angle_rad)
 
     def signed_distance(self, x, y, tip_y, ops=NUMPY_OPS):
+        rho = self.tip_radius_mm
+        if rho > 0.0:
+            # Offset of a convex shape (the shrunk sharp needle swept by a disc of radius rho): its distance minus
+            # rho. The lowest point, rho below the core's tip, is at tip_y; the shaft radius stays d / 2.
+            core = Needle(self.diameter_mm - 2.0 * rho, self.tip_angle_deg)
+            gap, nx, ny = core.signed_distance(x, y, tip_y + rho, ops)
+            return gap - rho, nx, ny
         radius, length = self.shaft_radius_mm, self.tip_length_mm
         s, c = math.sin(self.half_angle_rad), math.cos(self.half_angle_rad)
         generator = radius / s  # length of the cone's side, tip to edge

@@ -88,7 +88,7 @@ class ContactInsertion:
                  friction_coefficient: float = 0.0, slip_regularisation_mm: float | None = None,
                  friction_groups=None,
                  solver_options: dict | None = None, max_cutbacks: int = 8, release_fraction: float = 1e-3,
-                 release_substeps: int = 12, release_prescreen: float = 0.5,
+                 release_substeps: int = 16, release_prescreen: float = 0.5,
                  max_releases_per_step: int = 1000, tool_axis_x_mm: float = 0.0, ratio_step: float = 0.01,
                  max_ratio_substeps: int = 16):
         self.tagged, self.mode, self.law, self.tool = tagged, mode, law, tool

@@ -158,6 +158,10 @@ class EnergyLedger:
         self.snapshot()
         return dict(total)
 
+    def path_total(self, key: str) -> float:
+        """Sum of ``key`` (e.g. "constraint_work_Nmm") over the pending path's steps."""
+        return float(self._pending["sum"].get(key, 0.0)) if self._pending is not None else 0.0
+
     def discard_path(self) -> None:
         if self._pending is not None:
             for v in self._previous[:3]:

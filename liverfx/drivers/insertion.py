@@ -204,7 +204,7 @@ class ContactInsertion:
                 scaled.scale(1.0 - trial_fraction)
                 solver.extra_load = scaled
                 try:
-                    iterations += stepper._attempt(t0, trial_fraction * dt_release)
+                    iterations += stepper.attempt(t0, trial_fraction * dt_release)
                 except SolverDivergedError:
                     self.problem.unknown.x.array[:] = good
                     halvings += 1
@@ -260,7 +260,7 @@ class ContactInsertion:
                     break
                 token_bc, token, its = released
                 iterations += its
-                estimate = -self.symmetry_factor * ledger._pending["sum"]["constraint_work_Nmm"]
+                estimate = -self.symmetry_factor * ledger.path_total("constraint_work_Nmm")
                 ledger.discard_path()
                 stepper.reject(token)
                 crack.undo(token_bc)
@@ -274,7 +274,7 @@ class ContactInsertion:
                 break
             token_bc, token, its = released
             iterations += its
-            freed = -self.symmetry_factor * ledger._pending["sum"]["constraint_work_Nmm"]
+            freed = -self.symmetry_factor * ledger.path_total("constraint_work_Nmm")
             accept, available, cost = crack.decide(freed)
             if not accept:
                 ledger.discard_path()

@@ -46,7 +46,9 @@ class CellwiseLaw:
         space = _compat.function_space(mesh, "DG", 0)
         self._indicator = dolfinx.fem.Function(space, name=f"{cell_group}_indicator")
         cells = np.asarray(tagged.cells(cell_group), dtype=np.int32)
-        dofs = dolfinx.fem.locate_dofs_topological(space, mesh.topology.dim, cells)
+        tdim = mesh.topology.dim
+        mesh.topology.create_connectivity(tdim, tdim)  # dolfinx 0.9 needs cell-to-cell for locating cell dofs
+        dofs = dolfinx.fem.locate_dofs_topological(space, tdim, cells)
         self._indicator.x.array[dofs] = 1.0
         self._indicator.x.scatter_forward()  # ghost cells take their owner's value
         local = int(np.count_nonzero(self._indicator.x.array[:space.dofmap.index_map.size_local] > 0.5))

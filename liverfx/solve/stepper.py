@@ -85,6 +85,11 @@ class Stepper:
             hook(t_s)
 
     # -- trial solves (crack release): solve, then accept or roll back -------------------------------------
+    def attempt(self, t_start_s: float, dt_s: float) -> int:
+        """One solve from the last committed state at ``t_start_s`` over ``dt_s``, nothing committed; raises
+        SolverDivergedError (also for an inverted element). The caller restores on failure (see :meth:`reject`)."""
+        return self._attempt(t_start_s, dt_s)
+
     def trial(self, dt_s: float) -> tuple[int, object]:
         """Solve one step of ``dt_s`` from the current time without committing it; returns (Newton iterations,
         token for :meth:`reject`). Raises SolverDivergedError (after restoring everything) if it fails."""

@@ -30,6 +30,7 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--steps", type=int, default=48)
     parser.add_argument("--increment-mm", type=float, default=1.0)
     parser.add_argument("--tip-radius-mm", type=float, default=0.0, help="rounded needle tip (0: sharp)")
+    parser.add_argument("--penalty-smoothing-mm", type=float, default=0.02, help="C1 penalty over this penetration")
     parser.add_argument("--out", default=None, help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
     say = print if MPI.COMM_WORLD.rank == 0 else (lambda *a, **k: None)
@@ -40,7 +41,7 @@ def main(argv=None) -> list[dict]:
     results = []
     for size in args.sizes:
         r = plane_crack_penetration(size, depth_mm=args.depth_mm, steps=args.steps, increment_mm=args.increment_mm,
-                                    tip_radius_mm=args.tip_radius_mm)
+                                    tip_radius_mm=args.tip_radius_mm, penalty_smoothing_mm=args.penalty_smoothing_mm)
         results.append(r)
         say(f"{size:6.3g}{r['dofs']:8d}{r['peak_force_N']:9.4f}{r['rupture_depth_mm']:11.3f}"
             f"{r['mean_penetration_force_N']:11.4f}{r['mean_penetration_force_N'] / r['fracture_force_N']:7.3f}"

@@ -83,7 +83,7 @@ class RigidToolContact:
 
     def __init__(self, problem, tool, groups, *, penalty_N_mm3: float, friction_coefficient: float = 0.0,
                  slip_regularisation_mm: float = 1e-3, tip_y_mm: float = 0.0, initial_offset_mm=(0.0, 0.0),
-                 friction_groups=None, friction_mask=None):
+                 friction_groups=None, friction_mask=None, penalty_smoothing_mm: float = 0.0):
         for key, value, lower in (("penalty_N_mm3", penalty_N_mm3, 0.0),
                                   ("slip_regularisation_mm", slip_regularisation_mm, 0.0)):
             if not (np.isfinite(value) and value > lower):
@@ -109,7 +109,22 @@ class RigidToolContact:
         normal = ufl.as_vector([nx, ny])
         tangent = ufl.as_vector([-ny, nx])
         self.gap = gap
-        self.pressure = self.penalty * _positive_part(-gap)
+        # With a smoothing length delta > 0 the pressure rises quadratically over the first delta of penetration
+        # (C1 in the gap): the kink of the plain penalty at first touch otherwise stalls Newton's line search
+        # where many facets touch and leave a sharp tip at once.
+        penetration = _positive_part(-gap)
+        delta = float(penalty_smoothing_mm)
+        if delta < 0 or not np.isfinite(delta):
+            raise ValueError(f"contact: penalty_smoothing_mm must be >= 0, got {delta}")
+        if delta > 0:
+            shallow = ufl.lt(penetration, delta)
+            self.pressure = self.penalty * ufl.conditional(shallow, penetration ** 2 / (2 * delta),
+                                                           penetration - delta / 2)
+            energy_density = self.penalty * ufl.conditional(
+                shallow, penetration ** 3 / (6 * delta), penetration ** 2 / 2 - delta * penetration / 2 + delta ** 2 / 6)
+        else:
+            self.pressure = self.penalty * penetration
+            energy_density = 0.5 * self.penalty * penetration ** 2
         slip = ufl.dot((u - u_previous) - (self.offset_mm - self.offset_previous_mm), tangent)
         eps = self.slip_regularisation_mm
         # ``friction_mask`` (a scalar Function, 0..1) switches friction off where it is 0: on a crack path, the
@@ -149,8 +164,7 @@ class RigidToolContact:
             return compile_form(form, label="contact_force")
 
         self._force_forms = [force_component(i) for i in range(2)]
-        self._energy_form = compile_form(0.5 * self.penalty * _positive_part(-gap) ** 2 * weight * self.ds,
-                                         label="contact_energy")
+        self._energy_form = compile_form(energy_density * weight * self.ds, label="contact_energy")
         friction_integrand = -ufl.dot(self.friction_traction, tangent) * slip * weight
         self._friction_form = (compile_form(friction_integrand * self.ds_friction, label="friction_dissipation")
                                if self.ds_friction is not None else None)

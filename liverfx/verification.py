@@ -141,7 +141,8 @@ PLANE_CRACK_THICKNESS_MM, PLANE_CRACK_TOUGHNESS_J_M2 = 20.0, 110.0
 
 
 def plane_crack_penetration(size_mm: float, *, depth_mm: float = 12.0, steps: int = 48, increment_mm: float = 1.0,
-                            tip_radius_mm: float = 0.0, comm=MPI.COMM_WORLD) -> dict:
+                            tip_radius_mm: float = 0.0, penalty_smoothing_mm: float = 0.0,
+                            comm=MPI.COMM_WORLD) -> dict:
     """A 2 mm Gokgol needle (a 12 degree wedge) pushed ``depth_mm`` into a half slab (20 x 16 mm, 20 mm thick,
     plane strain, neo-Hookean 20 kPa, frictionless, J = 110 J/m^2) along its symmetry line, refined to
     ``size_mm``. Frictionless and elastic, a steady penetration must cost J x thickness per unit advance, so the
@@ -161,6 +162,7 @@ def plane_crack_penetration(size_mm: float, *, depth_mm: float = 12.0, steps: in
                            crack=CrackSpec("symmetry", PLANE_CRACK_TOUGHNESS_J_M2, PLANE_CRACK_THICKNESS_MM,
                                            increment_mm=increment_mm),
                            symmetry_factor=2.0, thickness_mm=PLANE_CRACK_THICKNESS_MM, penalty_factor=1000.0,
+                           penalty_smoothing_mm=penalty_smoothing_mm,
                            solver_options={"snes_linesearch_type": "bt"})
     start = time.perf_counter()
     rows = run.run(ToolPath((0.0, depth_mm), (0.0, depth_mm)), np.linspace(0.0, depth_mm, steps + 1)[1:])

@@ -19,14 +19,15 @@ class FlatPlate:
         return tip_y - y, 0.0 * x, 0.0 * x - 1.0
 
 
-def compressed_block(comm, law, penalty, friction=0.0, fix_bottom_x=False, slip_regularisation_mm=1e-4):
+def compressed_block(comm, law, penalty, friction=0.0, fix_bottom_x=False, slip_regularisation_mm=1e-4,
+                     penalty_smoothing_mm=0.0):
     tagged = rectangle(0.0, 0.0, 10.0, 10.0, 2.0, comm=comm, structured_cells=(4, 4))
     problem = SolidProblem(tagged, "plane_strain", law, thickness_mm=2.0, degree=2)
     problem.fix("bottom", 1)
     problem.fix("bottom" if fix_bottom_x else "left", 0)
     contact = RigidToolContact(problem, FlatPlate(), ["top"], penalty_N_mm3=penalty,
                                friction_coefficient=friction, slip_regularisation_mm=slip_regularisation_mm,
-                               tip_y_mm=10.0)
+                               tip_y_mm=10.0, penalty_smoothing_mm=penalty_smoothing_mm)
     return problem, contact
 
 
@@ -126,3 +127,19 @@ def test_energy_ledger_closes_with_sliding_friction(comm):
     t = ledger.totals
     assert t.friction_work_Nmm > 0.5 * work  # sliding dominates the work
     assert work == pytest.approx(t.internal_work_Nmm + t.penalty_energy_Nmm + t.friction_work_Nmm, rel=1e-2)
+
+
+def test_smoothed_penalty_shifts_the_penetration_by_half_the_smoothing_length(comm):
+    E, nu, depth, penalty, delta = 5000.0, 0.3, 0.05, 0.01, 0.002
+    law = LinearElastic(E_Pa=E, poisson=nu)
+    block = E * 1e-6 / (1.0 - nu ** 2) / 10.0  # N/mm^3: stress per mm of block compression
+    problem, contact = compressed_block(comm, law, penalty, penalty_smoothing_mm=delta)
+    contact.move_to([0.0, -depth])
+    Stepper(problem).step_to(1.0)
+    # Beyond delta the pressure is kappa (a - delta / 2); the block carries block * (depth - a).
+    a = (block * depth + penalty * delta / 2) / (block + penalty)
+    assert a > delta
+    assert contact.max_penetration_mm() == pytest.approx(a, rel=1e-8)
+    assert -contact.force_on_body_N()[1] == pytest.approx(block * (depth - a) * 10.0 * 2.0, rel=1e-8)
+    energy = penalty * (a ** 2 / 2 - delta * a / 2 + delta ** 2 / 6) * 10.0 * 2.0
+    assert contact.penalty_energy_Nmm() == pytest.approx(energy, rel=1e-8)

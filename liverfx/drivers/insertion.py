@@ -86,7 +86,7 @@ class ContactInsertion:
                  degree: int = 2, formulation: str = "displacement", quadrature_degree: int | None = None,
                  penalty_N_mm3: float | None = None, penalty_factor: float = 100.0,
                  friction_coefficient: float = 0.0, slip_regularisation_mm: float | None = None,
-                 friction_groups=None,
+                 friction_groups=None, penalty_smoothing_mm: float = 0.0,
                  solver_options: dict | None = None, max_cutbacks: int = 8, release_fraction: float = 1e-3,
                  release_substeps: int = 16, release_prescreen: float = 0.5,
                  max_releases_per_step: int = 1000, tool_axis_x_mm: float = 0.0, ratio_step: float = 0.01,
@@ -109,6 +109,7 @@ class ContactInsertion:
         self.penalty_N_mm3 = float(penalty_N_mm3)
         self.contact = RigidToolContact(problem, tool, contact_groups, penalty_N_mm3=self.penalty_N_mm3,
                                         initial_offset_mm=(self.tool_axis_x_mm, 0.0), friction_groups=friction_groups,
+                                        penalty_smoothing_mm=penalty_smoothing_mm,
                                         friction_mask=self.crack.released_indicator
                                         if (self.crack is not None and friction_groups == [crack.group]) else None,
                                         friction_coefficient=friction_coefficient,

@@ -17,7 +17,7 @@ def test_quick_demo_writes_its_outputs(tmp_path):
     written = json.loads((tmp_path / "summary.json").read_text())
     for key in ("peak_force_N", "puncture_depth_mm", "force_at_max_depth_N", "crack_length_mm",
                 "energy_balance_max_rel_error", "steps", "newton_iterations", "wall_time_s", "dofs", "ranks",
-                "dolfinx_version"):
+                "dolfinx_version", "release_failures", "form_compile_s"):
         assert key in written, key
     assert written["ranks"] == MPI.COMM_WORLD.size
     with open(tmp_path / "insertion.csv") as handle:

@@ -33,6 +33,7 @@ from mpi4py import MPI
 
 from liverfx import _compat
 from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
+from liverfx.forms import compile_seconds
 from liverfx.geometry.axisymmetric import axisymmetric_block
 from liverfx.geometry.tools import GOKGOL_NEEDLES, Needle
 from liverfx.io import write_csv, write_json
@@ -145,6 +146,9 @@ def insert(args, diameter_mm: float, comm, say) -> dict:
                         "linear_solve_and_overhead": solver.linear_solve_and_overhead / wall,
                         "crack_loop": run.timings["crack_loop_s"] / wall},
         "penalty_N_mm3": run.penalty_N_mm3,
+        # Release paths that did not converge are skipped (the crack then waits a step): say how many.
+        "release_failures": len(run.release_failures),
+        "form_compile_s": float(compile_seconds["total"]),  # in this process so far (0 with a warm cache)
         "ruptured": first is not None,
     }
     return {"rows": rows, "summary": summary, "run": run}

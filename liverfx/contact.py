@@ -27,50 +27,11 @@ from mpi4py import MPI
 
 from liverfx import _compat
 from liverfx.forms import compile_form
+from liverfx.geometry.tools import NUMPY_OPS, UFL_OPS
 
 
 def _positive_part(a):
     return ufl.conditional(ufl.gt(a, 0.0), a, 0.0)
-
-
-class _UFLOps:
-    """The operations a tool's signed distance needs, on UFL expressions (tools.py has the numpy twin)."""
-
-    sqrt = staticmethod(ufl.sqrt)
-
-    @staticmethod
-    def where(condition, a, b):
-        return ufl.conditional(condition, a, b)
-
-    @staticmethod
-    def maximum(a, b):
-        return ufl.max_value(a, b)
-
-    @staticmethod
-    def minimum(a, b):
-        return ufl.min_value(a, b)
-
-    lt = staticmethod(ufl.lt)
-    gt = staticmethod(ufl.gt)
-    le = staticmethod(ufl.le)
-    ge = staticmethod(ufl.ge)
-
-
-class _NumpyOps:
-    sqrt = staticmethod(np.sqrt)
-    where = staticmethod(np.where)
-    maximum = staticmethod(np.maximum)
-    minimum = staticmethod(np.minimum)
-    lt, gt, le, ge = np.less, np.greater, np.less_equal, np.greater_equal
-
-
-def tool_ops(kind: str):
-    """The numpy or UFL operation namespace for :meth:`signed_distance` (from geometry.tools if present)."""
-    try:
-        from liverfx.geometry import tools
-        return tools.UFL_OPS if kind == "ufl" else tools.NUMPY_OPS
-    except (ImportError, AttributeError):
-        return _UFLOps if kind == "ufl" else _NumpyOps
 
 
 class RigidToolContact:
@@ -105,7 +66,7 @@ class RigidToolContact:
         u_previous = self.previous_state if u is problem.unknown else ufl.split(self.previous_state)[0]
         X = ufl.SpatialCoordinate(mesh)
         relative = X + u - self.offset_mm
-        gap, nx, ny = tool.signed_distance(relative[0], relative[1], self.tip_y_mm, tool_ops("ufl"))
+        gap, nx, ny = tool.signed_distance(relative[0], relative[1], self.tip_y_mm, UFL_OPS)
         normal = ufl.as_vector([nx, ny])
         tangent = ufl.as_vector([-ny, nx])
         self.gap = gap
@@ -257,7 +218,7 @@ class RigidToolContact:
         if len(X):
             position = X + u - offset
             gap, _, _ = self.tool.signed_distance(position[:, 0], position[:, 1], self.tip_y_mm,
-                                                  tool_ops("numpy"))
+                                                  NUMPY_OPS)
             local = float(max(0.0, -np.min(gap)))
         else:
             local = 0.0

@@ -130,7 +130,6 @@ class ContactInsertion:
         self.release_fraction = float(release_fraction)
         self.release_substeps = int(release_substeps)
         self.release_prescreen = float(release_prescreen)
-        self.failed_releases = 0
         #: Release paths that did not converge (time, front, solver message): reported, never silent.
         self.release_failures: list[dict] = []
         self.max_releases_per_step = int(max_releases_per_step)
@@ -182,7 +181,8 @@ class ContactInsertion:
 
     def _release(self, dt_release: float, substeps: int | None = None):
         """Release the next node: its reaction relaxes to zero over substeps of one uncommitted solve path, so
-        the freed energy is integrated along the way. Returns (token, trial token, iterations) or None."""
+        the freed energy is integrated along the way. Returns (held-condition token, trial token, iterations,
+        freed energy of the whole body in N mm), or None if the path did not converge (recorded)."""
         crack, stepper, ledger, solver = self.crack, self.stepper, self.ledger, self.stepper.solver
         reaction = ledger.residual_at_reference()
         token_bc = crack.release_next()
@@ -220,14 +220,19 @@ class ContactInsertion:
         except SolverDivergedError as failure:
             self.release_failures.append({"time_s": t0, "front_y_mm": crack.front_y_mm, "error": str(failure)})
             solver.extra_load = None
-            ledger.discard_path()
-            stepper.reject((t0, saved))
-            crack.undo(token_bc)
             load.destroy()
+            self._undo_release(token_bc, (t0, saved))
             return None
         solver.extra_load = None
         load.destroy()
-        return token_bc, (t0, saved), iterations
+        freed = -self.symmetry_factor * ledger.path_total("constraint_work_Nmm")
+        return token_bc, (t0, saved), iterations, freed
+
+    def _undo_release(self, token_bc, token) -> None:
+        """Roll back a solved (uncommitted) release path: ledger, solution and law state, held condition."""
+        self.ledger.discard_path()
+        self.stepper.reject(token)
+        self.crack.undo(token_bc)
 
     def _skip_trial(self) -> bool:
         """Before the first rupture, a trial release is solved only when the release ratio (available / cost)
@@ -257,30 +262,22 @@ class ContactInsertion:
                 # One-substep estimate first (cheap); the full relaxation path only when it may pay.
                 released = self._release(dt_release, substeps=1)
                 if released is None:
-                    self.failed_releases += 1
                     break
-                token_bc, token, its = released
+                token_bc, token, its, estimate = released
                 iterations += its
-                estimate = -self.symmetry_factor * ledger.path_total("constraint_work_Nmm")
-                ledger.discard_path()
-                stepper.reject(token)
-                crack.undo(token_bc)
+                self._undo_release(token_bc, token)
                 crack.last_trial = {"freed_Nmm": estimate, "available_Nmm": estimate + crack.surplus_Nmm,
                                     "cost_Nmm": crack.cost_of_next_Nmm()}
                 if estimate + crack.surplus_Nmm < self.release_prescreen * crack.cost_of_next_Nmm():
                     break
             released = self._release(dt_release)
             if released is None:
-                self.failed_releases += 1
                 break
-            token_bc, token, its = released
+            token_bc, token, its, freed = released
             iterations += its
-            freed = -self.symmetry_factor * ledger.path_total("constraint_work_Nmm")
             accept, available, cost = crack.decide(freed)
             if not accept:
-                ledger.discard_path()
-                stepper.reject(token)
-                crack.undo(token_bc)
+                self._undo_release(token_bc, token)
                 break
             stepper.accept(token, newton_iterations=its)
             ledger.totals.release_energy_Nmm += freed / self.symmetry_factor

@@ -284,7 +284,7 @@ class _ContactDriver:
             "crack_path": None if self.crack is None else {
                 "group": self.crack.group, "toughness_J_m2": self.crack.toughness_J_m2,
                 "area_per_length_mm": self.crack.area_per_length_mm},
-            "failed_releases": self.insertion.failed_releases,
+            "failed_releases": len(self.insertion.release_failures),
             "time_shares_s": dict(self.insertion.timings),
         }
 

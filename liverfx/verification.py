@@ -5,6 +5,10 @@
   both ends, so eps_zz = 0 and the plane-strain solution holds).
 - :func:`patch_test`: an affine displacement imposed on the whole boundary of an unstructured mesh must be
   reproduced to round-off inside, in both modes.
+- :func:`plane_crack_penetration`: frictionless steady penetration of a wedge into the plane crack half slab
+  costs J x thickness per unit advance.
+- :func:`needle_size_penetration_slope`: with shaft friction, the penetration force slope of the same half slab
+  grows with the needle's width (the trend of Okamura 2004, Table II).
 """
 
 from __future__ import annotations
@@ -138,6 +142,52 @@ def patch_test(mode: str = "plane_strain", *, mesh_size_mm: float = 2.0, degree:
 
 
 PLANE_CRACK_THICKNESS_MM, PLANE_CRACK_TOUGHNESS_J_M2 = 20.0, 110.0
+#: The half slab of the plane crack problems: x in [0, 10] mm (the symmetry line x = 0 is the crack path).
+PLANE_CRACK_WIDTH_MM = 20.0
+
+
+def _half_slab_needle(needle, *, height_mm: float, size_mm: float, refine_depth_mm: float, increment_mm: float,
+                      fixed_side: bool = False, friction_coefficient: float = 0.0,
+                      penalty_smoothing_mm: float = 0.0, solver_options: dict | None = None, comm=MPI.COMM_WORLD,
+                      **insertion_options):
+    """The plane crack set-up shared by the verification problems: ``needle`` pushed along x = 0 into a half slab
+    (20 mm wide, ``height_mm`` tall, 20 mm thick, plane strain, neo-Hookean 20 kPa, J = 110 J/m^2), the rear
+    fixed, the crack a slit along the symmetry line. Friction, when on, acts on the released crack faces only.
+    Returns the (not yet run) ContactInsertion."""
+    from liverfx.drivers.insertion import ContactInsertion, CrackSpec
+    from liverfx.geometry.slab import plane_slab
+    from liverfx.materials.hyperelastic import NeoHookean
+
+    tagged = plane_slab(PLANE_CRACK_WIDTH_MM, height_mm, mesh_size_mm=2.0, refine_size_mm=size_mm,
+                        refine_depth_mm=refine_depth_mm, half=True, comm=comm)
+    law = NeoHookean(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2e6)
+    fixed = [("rear", 0), ("rear", 1)] + ([("side", 0)] if fixed_side else [])
+    return ContactInsertion(tagged, mode="plane_strain", law=law, tool=needle, surface_y_mm=height_mm,
+                            contact_groups=["front", "symmetry"], fixed=fixed,
+                            crack=CrackSpec("symmetry", PLANE_CRACK_TOUGHNESS_J_M2, PLANE_CRACK_THICKNESS_MM,
+                                            increment_mm=increment_mm),
+                            symmetry_factor=2.0, thickness_mm=PLANE_CRACK_THICKNESS_MM, penalty_factor=1000.0,
+                            penalty_smoothing_mm=penalty_smoothing_mm,
+                            friction_coefficient=friction_coefficient,
+                            # Friction on the front surface as well sticks the tissue to the tip and no rupture
+                            # comes (measured within 12 mm); the shaft friction acts on the opened crack faces.
+                            friction_groups=["symmetry"] if friction_coefficient > 0 else None,
+                            solver_options={"snes_linesearch_type": "bt", **(solver_options or {})},
+                            **insertion_options)
+
+
+def _insert(run, depth_mm: float, steps: int):
+    """Run ``run`` to ``depth_mm`` in ``steps`` equal steps; returns (rows, depth, force, index of the first row
+    with a released node) and raises if the crack never opened."""
+    from liverfx.drivers.insertion import ToolPath
+
+    rows = run.run(ToolPath((0.0, depth_mm), (0.0, depth_mm)), np.linspace(0.0, depth_mm, steps + 1)[1:])
+    force = np.array([r["force_N"] for r in rows])
+    depth = np.array([r["depth_mm"] for r in rows])
+    released = np.array([r["released_nodes"] for r in rows])
+    if not released.any():
+        raise RuntimeError(f"no rupture within {depth_mm} mm")
+    return rows, depth, force, int(np.argmax(released > 0))
 
 
 def plane_crack_penetration(size_mm: float, *, depth_mm: float = 12.0, steps: int = 48, increment_mm: float = 1.0,
@@ -147,32 +197,17 @@ def plane_crack_penetration(size_mm: float, *, depth_mm: float = 12.0, steps: in
     plane strain, neo-Hookean 20 kPa, frictionless, J = 110 J/m^2) along its symmetry line, refined to
     ``size_mm``. Frictionless and elastic, a steady penetration must cost J x thickness per unit advance, so the
     mean penetration force is a closed-form check; the peak and the mean are the mesh-convergence figures."""
-    from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
-    from liverfx.geometry.slab import plane_slab
     from liverfx.geometry.tools import Needle
-    from liverfx.materials.hyperelastic import NeoHookean
 
-    tagged = plane_slab(20.0, 16.0, mesh_size_mm=2.0, refine_size_mm=size_mm, refine_depth_mm=14.0, half=True,
-                        comm=comm)
-    law = NeoHookean(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2e6)
-    run = ContactInsertion(tagged, mode="plane_strain", law=law,
-                           tool=Needle(2.0, 12.0, tip_radius_mm=tip_radius_mm), surface_y_mm=16.0,
-                           contact_groups=["front", "symmetry"],
-                           fixed=[("rear", 0), ("rear", 1)],
-                           crack=CrackSpec("symmetry", PLANE_CRACK_TOUGHNESS_J_M2, PLANE_CRACK_THICKNESS_MM,
-                                           increment_mm=increment_mm),
-                           symmetry_factor=2.0, thickness_mm=PLANE_CRACK_THICKNESS_MM, penalty_factor=1000.0,
-                           penalty_smoothing_mm=penalty_smoothing_mm,
-                           solver_options={"snes_linesearch_type": "bt"})
+    run = _half_slab_needle(Needle(2.0, 12.0, tip_radius_mm=tip_radius_mm), height_mm=16.0, size_mm=size_mm,
+                            refine_depth_mm=14.0, increment_mm=increment_mm,
+                            penalty_smoothing_mm=penalty_smoothing_mm, comm=comm)
     start = time.perf_counter()
-    rows = run.run(ToolPath((0.0, depth_mm), (0.0, depth_mm)), np.linspace(0.0, depth_mm, steps + 1)[1:])
+    try:
+        rows, depth, force, first = _insert(run, depth_mm, steps)
+    except RuntimeError as error:
+        raise RuntimeError(f"h = {size_mm} mm: {error}") from None
     wall = time.perf_counter() - start
-    force = np.array([r["force_N"] for r in rows])
-    depth = np.array([r["depth_mm"] for r in rows])
-    released = np.array([r["released_nodes"] for r in rows])
-    if not released.any():
-        raise RuntimeError(f"h = {size_mm} mm: no rupture within {depth_mm} mm")
-    first = int(np.argmax(released > 0))
     steady = depth >= depth[first] + 2.0
     return {"size_mm": size_mm,
             "dofs": run.problem.space.dofmap.index_map.size_global * run.problem.space.dofmap.index_map_bs,
@@ -181,3 +216,96 @@ def plane_crack_penetration(size_mm: float, *, depth_mm: float = 12.0, steps: in
             "fracture_force_N": PLANE_CRACK_TOUGHNESS_J_M2 * 1e-3 * PLANE_CRACK_THICKNESS_MM,
             "energy_balance_max_rel_error": float(max(r["energy_balance_rel_error"] for r in rows[1:])),
             "crack_length_mm": rows[-1]["crack_length_mm"], "wall_time_s": wall, "rows": len(rows)}
+
+
+def needle_size_penetration_slope(diameter_mm: float, *, tip_angle_deg: float = 12.0, size_mm: float = 1.0,
+                                  height_mm: float = 30.0, depth_mm: float = 20.0, steps: int = 20,
+                                  friction_coefficient: float = 0.3, release_substeps: int = 8,
+                                  fit_start_after_rupture_mm: float = 2.0, comm=MPI.COMM_WORLD) -> dict:
+    """Okamura et al. (2004, Table II): after puncture the axial force grows linearly with depth, and the slope
+    grows with the needle diameter at a fixed tip type, because a wider needle compresses the tissue around it
+    more, which raises the normal force on the shaft and so the friction. Here: a needle of ``diameter_mm`` with
+    a wedge tip of ``tip_angle_deg`` (included angle) pushed ``depth_mm`` along the symmetry line of the plane
+    crack half slab (20 mm wide, ``height_mm`` tall, neo-Hookean 20 kPa, J = 110 J/m^2, crack increment 1 mm),
+    Coulomb friction ``friction_coefficient`` on the released crack faces; the penetration force slope is the
+    least-squares line through the force at the depths from ``fit_start_after_rupture_mm`` past the first release
+    to the end.
+
+    Choices, and why:
+
+    - A fixed tip angle, as Okamura compares diameters at a fixed tip type. 12 degrees (Gokgol's 2 mm needle) for
+      both needles of the trend test (2 and 4 mm): Gokgol's own 4 mm needle has a 24 degree tip, and with it the
+      crack stalls on the h = 1 mm mesh (measured with penalty factors 1000 and 100: the release paths diverge
+      after rupture, the crack stops 6-8 mm long and the force climbs to 39-53 N at 20 mm). At a fixed angle the two
+      tips coincide up to the smaller needle's shoulder (9.5 mm from the tip), so deformation and rupture are the
+      same and only the width behind differs: the 2 mm needle slides on its shaft, the 4 mm one keeps widening.
+    - The side x = 10 mm is held in x (a roller). Okamura's phantom is 100 mm across around a needle of about 1 mm:
+      the tissue around the needle is confined by the rest of the body. A 10 mm half slab with a free side only
+      shifts sideways, and the penetration force then does not rise (measured with the 2 mm needle: rupture at
+      13.7 mm, then a force oscillating between 4.2 and 5.7 N up to 20 mm).
+    - 30 mm tall and 20 mm deep: rupture comes at about 8 mm, leaving 12 mm of penetration (the 16 mm slab of
+      :func:`plane_crack_penetration` left about 3 mm with friction, too short for a slope).
+    - One step per mm (the crack increment) and 8 relaxation substeps per release instead of 16: half the time,
+      at the price of a larger energy balance error (measured 1.4 % after rupture; 0.13 % with 16 substeps and
+      0.5 mm steps, whose slopes differ from these by 12 % for 2 mm and 0.5 % for 4 mm).
+      Before rupture the release ratio is located to 5 % (``ratio_step``) rather than 1 %: the peak is not the
+      figure of interest here.
+
+    Friction carries most of the slope, as Okamura explains it: frictionless, the slopes are 0.014 (2 mm) and
+    0.082 N/mm (4 mm), against 0.30 and 0.63 N/mm with mu = 0.3 (benchmarks/results/needle-trend-2026-12-14.txt).
+
+    Returns diameter_mm, tip_angle_deg, peak_force_N, rupture_depth_mm, penetration_slope_N_per_mm, the fit's
+    intercept, r^2 and rms residual, the depths it covers, energy_balance_max_rel_error (every row after the
+    first) and over the fitted rows, friction_work_Nmm, max_penetration_mm (of the tissue into the tool),
+    release_failures (from the run, each a dict), newton
+    iterations, dofs, the rows (depth_mm, force_N, released_nodes) and wall_time_s (mesh, set-up and run)."""
+    from liverfx.geometry.tools import Needle
+
+    start = time.perf_counter()
+    for key, value in (("depth_mm", depth_mm), ("height_mm", height_mm)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(f"needle_size_penetration_slope: {key} must be a positive number of mm, got {value!r}")
+    if depth_mm > height_mm - 2.0:
+        raise ValueError(f"needle_size_penetration_slope: depth_mm={depth_mm} must leave at least 2 mm of tissue "
+                         f"under the tip (height_mm={height_mm})")
+    if not (isinstance(steps, int) and steps >= 2):
+        raise ValueError(f"needle_size_penetration_slope: steps must be an integer >= 2, got {steps!r}")
+    # MUMPS's set-up dominates the factorisation of these ~2000 dof systems; PETSc's own LU gives the same
+    # iterates (checked to the printed digits) about 20 % faster, but only on one rank.
+    solver_options = {"pc_factor_mat_solver_type": "petsc"} if comm.size == 1 else None
+    run = _half_slab_needle(Needle(diameter_mm, tip_angle_deg), height_mm=height_mm, size_mm=size_mm,
+                            refine_depth_mm=min(height_mm - 2.0, depth_mm + 4.0), increment_mm=1.0,
+                            fixed_side=True, friction_coefficient=friction_coefficient,
+                            solver_options=solver_options, release_substeps=release_substeps, ratio_step=0.05,
+                            comm=comm)
+    try:
+        rows, depth, force, first = _insert(run, depth_mm, steps)
+    except RuntimeError as error:
+        raise RuntimeError(f"needle_size_penetration_slope: {diameter_mm} mm needle: {error}") from None
+    fitted = depth >= depth[first] + fit_start_after_rupture_mm
+    if fitted.sum() < 3:
+        raise RuntimeError(f"needle_size_penetration_slope: {diameter_mm} mm needle: only {int(fitted.sum())} "
+                           f"rows after rupture ({depth[first]:.2f} mm) + {fit_start_after_rupture_mm} mm; "
+                           f"increase depth_mm={depth_mm} or steps={steps}")
+    slope, intercept = np.polyfit(depth[fitted], force[fitted], 1)
+    residual = force[fitted] - (slope * depth[fitted] + intercept)
+    spread = float(np.sum((force[fitted] - force[fitted].mean()) ** 2))
+    balance = np.array([r["energy_balance_rel_error"] for r in rows])
+    return {"diameter_mm": float(diameter_mm), "tip_angle_deg": float(tip_angle_deg), "size_mm": size_mm,
+            "friction_coefficient": friction_coefficient,
+            "dofs": run.problem.space.dofmap.index_map.size_global * run.problem.space.dofmap.index_map_bs,
+            "peak_force_N": float(force[:first].max()), "rupture_depth_mm": float(depth[first - 1]),
+            "penetration_slope_N_per_mm": float(slope), "penetration_intercept_N": float(intercept),
+            "fit_r2": 1.0 - float(np.sum(residual ** 2)) / spread if spread > 0 else 1.0,
+            "fit_rms_residual_N": float(np.sqrt(np.mean(residual ** 2))),
+            "fit_depths_mm": (float(depth[fitted][0]), float(depth[fitted][-1])), "fit_rows": int(fitted.sum()),
+            "energy_balance_max_rel_error": float(balance[1:].max()),
+            "energy_balance_fit_max_rel_error": float(balance[fitted].max()),
+            "friction_work_Nmm": float(rows[-1]["friction_work_Nmm"]),
+            "max_penetration_mm": float(max(r["max_penetration_mm"] for r in rows)),
+            "crack_length_mm": float(rows[-1]["crack_length_mm"]),
+            "release_failures": list(run.release_failures),
+            "newton_iterations": int(sum(r["newton_iterations"] for r in rows)),
+            "rows": [{"depth_mm": r["depth_mm"], "force_N": r["force_N"], "released_nodes": r["released_nodes"]}
+                     for r in rows],
+            "wall_time_s": time.perf_counter() - start}

@@ -186,3 +186,56 @@ class CrackPath:
     @property
     def crack_area_mm2(self) -> float:
         return self.crack_length_mm * self.area_per_length_mm
+
+
+# -- the axisymmetric regularisation -------------------------------------------------------------------------
+
+def channel_opening_energy_N(law, channel_radius_mm: float, needle_radius_mm: float) -> float:
+    """Strain energy per mm of crack (N mm / mm = N) stored by opening a channel of radius r0 to the needle radius
+    R in an infinite incompressible block (plane strain, the closed form of cavity expansion): a material ring of
+    reference radius rho goes to r = sqrt(rho^2 + R^2 - r0^2), with hoop stretch l = r / rho, and
+
+        E = int_r0^oo W(l, 1/l, 1) 2 pi rho d rho,     I1 = I2 = l^2 + 1/l^2 + 1.
+
+    This is the price of the axisymmetric crack model: a needle's crack in the real tissue does not open a
+    cylinder by stretching it (Gokgol's crack area is pi d per mm, the circumference), so E is energy the model
+    stores and the tissue does not. E grows like ln(R/r0) for the terms linear in the invariants and like
+    (R/r0)^2 for the quadratic ones (C20, C11, C02). ``law`` is any liverfx law with an ``isochoric_energy`` (a
+    viscous law's elastic base is used: its instantaneous moduli)."""
+    from scipy.integrate import quad
+
+    base = getattr(law, "base", law)
+    if not hasattr(base, "isochoric_energy"):
+        raise ValueError(f"channel_opening_energy_N: {type(base).__name__} has no isochoric_energy(I1b, I2b)")
+    r0, R = float(channel_radius_mm), float(needle_radius_mm)
+    if not (0.0 < r0 <= R):
+        raise ValueError(f"channel_opening_energy_N: need 0 < channel_radius_mm <= needle_radius_mm, "
+                         f"got {channel_radius_mm!r} and {needle_radius_mm!r}")
+    opened = R * R - r0 * r0
+
+    def density(s):  # substitution rho = r0 / s maps (r0, oo) onto (0, 1]: the tail ~ 1/rho^3 is integrable
+        rho = r0 / s
+        stretch2 = 1.0 + opened / (rho * rho)
+        invariant = stretch2 + 1.0 / stretch2 + 1.0
+        return float(base.isochoric_energy(invariant, invariant)) * 2.0 * np.pi * rho * r0 / (s * s)
+
+    energy, _ = quad(density, 0.0, 1.0, limit=200, epsabs=0.0, epsrel=1e-10)
+    return float(energy)
+
+
+def channel_radius_for_energy_fraction_mm(law, needle_diameter_mm: float, toughness_J_m2: float,
+                                          fraction: float = 0.1) -> float:
+    """The channel radius r0 at which opening the channel stores ``fraction`` of the fracture energy, i.e.
+    channel_opening_energy_N(r0, R) = fraction x J pi d (the channel energy only falls as r0 grows). Any smaller
+    r0 lets the model's own artefact take a larger share of the work the tool does per mm of penetration."""
+    from scipy.optimize import brentq
+
+    if not (0.0 < fraction < 1.0):
+        raise ValueError(f"channel_radius_for_energy_fraction_mm: fraction must be in (0, 1), got {fraction!r}")
+    if not (toughness_J_m2 > 0 and needle_diameter_mm > 0):
+        raise ValueError("channel_radius_for_energy_fraction_mm: needle_diameter_mm and toughness_J_m2 must be "
+                         f"positive, got {needle_diameter_mm!r} and {toughness_J_m2!r}")
+    R = 0.5 * float(needle_diameter_mm)
+    target = fraction * toughness_J_m2 * J_M2_TO_N_MM * np.pi * needle_diameter_mm
+    return float(brentq(lambda r0: channel_opening_energy_N(law, r0, R) - target, 1e-6 * R, R * (1 - 1e-12),
+                        xtol=1e-9 * R))

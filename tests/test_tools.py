@@ -12,8 +12,8 @@ from scipy.spatial import cKDTree
 
 from liverfx import _compat
 from liverfx.forms import compile_expression
-from liverfx.geometry.tools import (GOKGOL_NEEDLES, NUMPY_OPS, UFL_OPS, FlatPunch, Needle, RoundProbe, SmoothPunch,
-                                    make_tool)
+from liverfx.geometry.tools import (GOKGOL_NEEDLES, NUMPY_OPS, UFL_OPS, ChannelNeedle, FlatPunch, Needle, RoundProbe,
+                                    SmoothPunch, make_tool)
 
 
 def _sdf(tool, x, y, tip_y=0.0):
@@ -130,7 +130,7 @@ def test_ufl_signed_distance_equals_numpy_on_a_mesh():
                                          [23, 31])
     tip = dolfinx.fem.Constant(mesh, 0.37)
     x = ufl.SpatialCoordinate(mesh)
-    tools = [Needle.gokgol(4.0), RoundProbe(6.0)]
+    tools = [Needle.gokgol(4.0), RoundProbe(6.0), ChannelNeedle(Needle.gokgol(2.0), 0.25)]
     components = []
     for tool in tools:
         components.extend(tool.signed_distance(x[0], x[1], tip, UFL_OPS))

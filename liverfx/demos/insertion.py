@@ -8,9 +8,16 @@ sharp conical tip (Fig. 4, Table 2) in penalty contact with the tissue surface a
 runs along the axis: nodes on the axis are held until the energy their release frees pays for J x (pi d) x (the
 length they add), with J from Table 2 for the needle's diameter.
 
-The axis is regularised by a thin pre-cut channel of radius ``--channel-radius-mm`` (r0): a material point on the
-axis cannot move off it without an infinite hoop strain. Opening a channel from r0 to the needle radius stores an
-energy that grows with R/r0, so r0 is a model parameter, not a numerical one: the summary reports it.
+The axis needs a regularisation: a material point on it cannot move off it without an infinite hoop strain.
+liverfx uses a thin pre-cut channel of radius r0 whose wall is the crack path, with the needle's tip on the wall
+(:class:`~liverfx.geometry.tools.ChannelNeedle`). Opening the channel from r0 to the needle radius R stores an
+energy per mm, :func:`~liverfx.fracture.channel_opening_energy_N`, that the real tissue does not store (its crack
+is cut, not stretched open) and that grows like (R/r0)^2 with Gokgol's quadratic terms. r0 is therefore chosen
+by what it costs: by default the r0 at which that energy is 5 % of the fracture energy J pi d per mm
+(``--channel-energy-fraction``; 0.29 mm for the 2 mm needle, 1.5 mm for the 5 mm one). The alternative, ANSYS's
+implicit one (nodes on the axis, the element size as the regularisation), changes the model with every mesh
+refinement, so no mesh study could converge. summary.json reports r0 and the channel energy, and
+``--regularisation-study`` the changes with r0 halved, the mesh halved and the contact stiffness quadrupled.
 
 Outputs in ``--out``: insertion.csv, summary.json, force_depth.png, fields.xdmf (+ .h5) for ParaView and
 deformed.png (pyvista, off-screen, coloured by von Mises stress, crack marked) when an off-screen renderer exists.
@@ -34,8 +41,9 @@ from mpi4py import MPI
 from liverfx import _compat
 from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
 from liverfx.forms import compile_seconds
+from liverfx.fracture import channel_opening_energy_N, channel_radius_for_energy_fraction_mm
 from liverfx.geometry.axisymmetric import axisymmetric_block
-from liverfx.geometry.tools import GOKGOL_NEEDLES, Needle
+from liverfx.geometry.tools import GOKGOL_NEEDLES, ChannelNeedle, Needle
 from liverfx.io import write_csv, write_json
 from liverfx.materials.presets import GOKGOL_TOUGHNESS_J_M2, preset
 
@@ -52,10 +60,17 @@ def parse_arguments(argv=None):
     parser.add_argument("--rate-mm-s", type=float, default=3.0)
     parser.add_argument("--toughness-J-m2", type=float, default=None, help="default: Gokgol Table 2")
     parser.add_argument("--mesh-size-mm", type=float, default=0.5, help="element size along the needle path")
-    parser.add_argument("--channel-radius-mm", type=float, default=0.25, help="axis regularisation r0")
+    parser.add_argument("--channel-radius-mm", type=float, default=None,
+                        help="axis regularisation r0 (default: from --channel-energy-fraction)")
+    parser.add_argument("--channel-energy-fraction", type=float, default=0.05,
+                        help="choose r0 so that opening the channel stores this share of the fracture energy")
     parser.add_argument("--crack-increment-mm", type=float, default=1.0,
                         help="crack advance per release (a physical length: the decision is then mesh-independent)")
     parser.add_argument("--friction", type=float, default=0.0, help="Coulomb coefficient (Gokgol: 0.8)")
+    parser.add_argument("--penalty-factor", type=float, default=1000.0,
+                        help="contact stiffness in units of (shear modulus / element size)")
+    parser.add_argument("--penalty-smoothing-mm", type=float, default=0.0,
+                        help="penetration over which the contact pressure is C1-smoothed (0: plain penalty)")
     parser.add_argument("--steps", type=int, default=40)
     parser.add_argument("--all-needles", action="store_true", help="run the four needles one after another")
     parser.add_argument("--regularisation-study", action="store_true",
@@ -63,9 +78,13 @@ def parse_arguments(argv=None):
     parser.add_argument("--out", type=Path, default=Path("results/insertion"))
     parser.add_argument("--quick", action="store_true", help="coarse and short (for tests)")
     args = parser.parse_args(argv)
-    for key in ("depth_mm", "rate_mm_s", "mesh_size_mm", "channel_radius_mm", "crack_increment_mm"):
-        if not getattr(args, key) > 0:
-            parser.error(f"--{key.replace('_', '-')} must be positive, got {getattr(args, key)}")
+    for key in ("depth_mm", "rate_mm_s", "mesh_size_mm", "channel_radius_mm", "crack_increment_mm", "penalty_factor",
+                "channel_energy_fraction"):
+        value = getattr(args, key)
+        if value is not None and not value > 0:
+            parser.error(f"--{key.replace('_', '-')} must be positive, got {value}")
+    if not args.channel_energy_fraction < 1:
+        parser.error(f"--channel-energy-fraction must be below 1, got {args.channel_energy_fraction}")
     if args.needle_diameter_mm not in GOKGOL_NEEDLES:
         parser.error(f"--needle-diameter-mm must be one of {sorted(GOKGOL_NEEDLES)}, got {args.needle_diameter_mm}")
     if args.quick:
@@ -93,22 +112,30 @@ def von_mises_per_cell_kPa(problem) -> np.ndarray:
 
 def insert(args, diameter_mm: float, comm, say) -> dict:
     needle = Needle.gokgol(diameter_mm)
-    # The tip sits on the channel wall r = r0, like the wedge's tip on the plane crack path: a needle of radius
-    # R - r0 whose axis is shifted to r0 (same angle, same shaft radius R).
-    contact_needle = Needle(diameter_mm - 2.0 * args.channel_radius_mm, needle.tip_angle_deg)
     toughness = args.toughness_J_m2 if args.toughness_J_m2 is not None else GOKGOL_TOUGHNESS_J_M2[diameter_mm]
+    law = preset("gokgol2012.animal1", viscous=True)
+    r0 = args.channel_radius_mm
+    if r0 is None:
+        r0 = channel_radius_for_energy_fraction_mm(law, diameter_mm, toughness, args.channel_energy_fraction)
+    if not r0 < 0.5 * diameter_mm:
+        raise ValueError(f"--channel-radius-mm = {r0:g} must be below the needle radius {0.5 * diameter_mm:g} mm")
+    args = argparse.Namespace(**{**vars(args), "channel_radius_mm": r0})
+    channel_energy_N = channel_opening_energy_N(law, r0, 0.5 * diameter_mm)
+    # The tip sits on the channel wall r = r0, like the wedge's tip on the plane crack path, and touches the
+    # tissue from depth 0 (see ChannelNeedle).
+    contact_needle = ChannelNeedle(needle, r0)
     radius_mm, height_mm = 20.0, 30.0
     tagged = axisymmetric_block(radius_mm, height_mm, 4.0 * args.mesh_size_mm * (1.0 if args.quick else 2.0),
                                 refine_size_mm=args.mesh_size_mm,
                                 refine_depth_mm=min(height_mm - 2.0, args.depth_mm + 2.0),
                                 channel_radius_mm=args.channel_radius_mm, comm=comm)
-    law = preset("gokgol2012.animal1", viscous=True)
     run = ContactInsertion(tagged, mode="axisymmetric", law=law, tool=contact_needle, surface_y_mm=height_mm,
                            tool_axis_x_mm=args.channel_radius_mm,
                            contact_groups=["top", "axis"], fixed=[("base", 0), ("base", 1)],
                            crack=CrackSpec("axis", toughness, math.pi * diameter_mm,
                                            increment_mm=args.crack_increment_mm),
-                           friction_coefficient=args.friction, penalty_factor=1000.0,
+                           friction_coefficient=args.friction, penalty_factor=args.penalty_factor,
+                           penalty_smoothing_mm=args.penalty_smoothing_mm,
                            solver_options={"snes_linesearch_type": "bt"})
     duration = args.depth_mm / args.rate_mm_s
     times = np.linspace(0.0, duration, args.steps + 1)[1:]
@@ -145,7 +172,11 @@ def insert(args, diameter_mm: float, comm, say) -> dict:
         "time_shares": {"assembly": (solver.residual_assembly + solver.jacobian_assembly) / wall,
                         "linear_solve_and_overhead": solver.linear_solve_and_overhead / wall,
                         "crack_loop": run.timings["crack_loop_s"] / wall},
-        "penalty_N_mm3": run.penalty_N_mm3,
+        "penalty_N_mm3": run.penalty_N_mm3, "penalty_factor": args.penalty_factor,
+        # The model's own artefact: the energy per mm stored by opening the channel from r0 to R (closed form),
+        # against the fracture energy per mm J pi d that the crack pays.
+        "channel_opening_energy_N": channel_energy_N,
+        "channel_opening_energy_over_fracture_energy": channel_energy_N / (toughness * 1e-3 * math.pi * diameter_mm),
         # Release paths that did not converge are skipped (the crack then waits a step): say how many.
         "release_failures": len(run.release_failures),
         "form_compile_s": float(compile_seconds["total"]),  # in this process so far (0 with a warm cache)
@@ -183,11 +214,15 @@ def write_outputs(result, out: Path, comm, say) -> None:
 
 
 def regularisation_study(args, diameter_mm: float, base: dict, comm, say) -> dict:
-    """Peak force, force at the final depth and puncture depth with r0 halved and with the mesh halved."""
-    keys = ("peak_force_N", "force_at_max_depth_N", "puncture_depth_mm", "crack_length_mm", "dofs")
+    """Peak force, force at the final depth and puncture depth with r0 halved, with the mesh halved and with the
+    contact stiffness quadrupled (the sharp tip on the channel's rim carries a concentrated load, so the penalty is
+    a regularisation of its own)."""
+    keys = ("peak_force_N", "force_at_max_depth_N", "puncture_depth_mm", "crack_length_mm", "dofs",
+            "max_penetration_mm")
     study = {"base": {k: base[k] for k in keys}}
-    for label, change in (("channel_radius_halved", {"channel_radius_mm": args.channel_radius_mm / 2}),
-                          ("mesh_halved", {"mesh_size_mm": args.mesh_size_mm / 2})):
+    for label, change in (("channel_radius_halved", {"channel_radius_mm": base["channel_radius_mm"] / 2}),
+                          ("mesh_halved", {"mesh_size_mm": args.mesh_size_mm / 2}),
+                          ("penalty_quadrupled", {"penalty_factor": args.penalty_factor * 4})):
         variant = argparse.Namespace(**{**vars(args), **change})
         say(f"\nregularisation study: {label} ({change})")
         summary = insert(variant, diameter_mm, comm, say)["summary"]

@@ -35,6 +35,19 @@ from liverfx.solve.snes import SolverDivergedError
 from liverfx.solve.stepper import Stepper
 
 
+#: Once calibrated, a trial's full relaxation path is solved when the calibrated estimate reaches this share of
+#: the cost (the margin covers a path that frees more, relative to its estimate, than any before it).
+CALIBRATED_PRESCREEN = 0.9
+#: Trials solved both ways before the estimate's calibration is used.
+CALIBRATION_TRIALS = 3
+#: A release path is first solved with this many substeps; when it disagrees with the one-substep estimate by more
+#: than 15 x RELEASE_PATH_TOLERANCE x cost (its own error, by Richardson, above the tolerance) it is solved again
+#: with ``release_substeps``. Measured: the axisymmetric demo's estimate is within 1 % of the 16-substep path, the
+#: plane slit's 30-40 % above it (which keeps the plane case at 16).
+COARSE_RELEASE_SUBSTEPS = 4
+RELEASE_PATH_TOLERANCE = 2e-3
+
+
 def reference_shear_modulus_MPa(law) -> float:
     """Small-strain shear modulus of any liverfx law (for default penalty stiffnesses)."""
     base = getattr(law, "base", law)
@@ -135,6 +148,8 @@ class ContactInsertion:
         self.max_releases_per_step = int(max_releases_per_step)
         self.rows: list[dict] = []
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
+        #: every trial release: its one-substep estimate and, when the full path ran, the energy it freed (N mm)
+        self.trial_log: list[dict] = []
         self.ratio_step, self.max_ratio_substeps = float(ratio_step), int(max_ratio_substeps)
         self._ratio_history: list[tuple[float, float]] = []
         self._last_trial_seen, self._steps_since_trial = None, 0
@@ -266,15 +281,40 @@ class ContactInsertion:
                 token_bc, token, its, estimate = released
                 iterations += its
                 self._undo_release(token_bc, token)
-                crack.last_trial = {"freed_Nmm": estimate, "available_Nmm": estimate + crack.surplus_Nmm,
-                                    "cost_Nmm": crack.cost_of_next_Nmm()}
-                if estimate + crack.surplus_Nmm < self.release_prescreen * crack.cost_of_next_Nmm():
+                cost = crack.cost_of_next_Nmm()
+                calibration = self._estimate_calibration()
+                crack.last_trial = {"freed_Nmm": estimate,
+                                    "available_Nmm": (calibration or 1.0) * estimate + crack.surplus_Nmm,
+                                    "cost_Nmm": cost}
+                self.trial_log.append({"time_s": t_s, "estimate_Nmm": estimate, "freed_Nmm": None,
+                                       "cost_Nmm": cost})
+                if calibration is None:
+                    may_pay = estimate + crack.surplus_Nmm >= self.release_prescreen * cost
+                else:
+                    may_pay = calibration * estimate + crack.surplus_Nmm >= CALIBRATED_PRESCREEN * cost
+                if not may_pay:
                     break
-            released = self._release(dt_release)
+            substeps = self.release_substeps
+            if self.release_prescreen > 0 and COARSE_RELEASE_SUBSTEPS < substeps:
+                substeps = COARSE_RELEASE_SUBSTEPS
+            released = self._release(dt_release, substeps=substeps)
             if released is None:
                 break
             token_bc, token, its, freed = released
             iterations += its
+            if substeps < self.release_substeps and (abs(freed - estimate)
+                                                     > 15.0 * RELEASE_PATH_TOLERANCE * crack.cost_of_next_Nmm()):
+                # Richardson: the trapezoidal error of the 4-substep path is about |I4 - I1| / 15; too large,
+                # so the path is solved again with the full number of substeps.
+                self._undo_release(token_bc, token)
+                substeps = self.release_substeps
+                released = self._release(dt_release, substeps=substeps)
+                if released is None:
+                    break
+                token_bc, token, its, freed = released
+                iterations += its
+            if self.release_prescreen > 0:
+                self.trial_log[-1].update(freed_Nmm=freed, substeps=substeps)
             accept, available, cost = crack.decide(freed)
             if not accept:
                 self._undo_release(token_bc, token)
@@ -284,6 +324,16 @@ class ContactInsertion:
             crack.record(freed=freed, available=available, cost=cost, time_s=stepper.time_s,
                          depth_mm=self._depth_mm())
         return iterations
+
+    def _estimate_calibration(self) -> float | None:
+        """Largest ratio (path value / one-substep estimate) of the freed energy over the trials solved both ways,
+        or None before ``CALIBRATION_TRIALS`` of them. How good the estimate is depends on the problem (measured:
+        within 1 % for the axisymmetric demo, 30-40 % high for the plane slit), so it is calibrated as the run
+        goes; taking the largest ratio seen errs towards solving a path that does not pay rather than missing
+        one that would."""
+        ratios = [t["freed_Nmm"] / t["estimate_Nmm"] for t in self.trial_log
+                  if t["freed_Nmm"] is not None and t["estimate_Nmm"] > 0.05 * t["cost_Nmm"]]
+        return max(ratios) if len(ratios) >= CALIBRATION_TRIALS else None
 
     def _ratio_substeps(self, t_end: float) -> int:
         """How many substeps the next interval needs so that the release ratio (energy available / cost of the

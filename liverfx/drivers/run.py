@@ -22,8 +22,8 @@ How each part of a scenario is modelled:
   needle, and without a crack it is held in r too (a closed channel: the regularised axis).
 - ``needle`` and ``round_probe``: a rigid tool in penalty contact driven by
   :class:`~liverfx.drivers.insertion.ContactInsertion`, with a crack for a needle when [fracture] is enabled.
-  A needle in a channel of radius r0 is the needle of diameter d - 2 r0 with its axis at x = r0, so that its tip
-  sits on the channel wall (the crack area is still pi d per mm of crack). These runs use a backtracking line
+  A needle in a channel of radius r0 is a :class:`~liverfx.geometry.tools.ChannelNeedle`: the needle's cone moved
+  out by r0, its axis at x = r0, so that its tip sits on the channel wall (the crack area is still pi d per mm). These runs use a backtracking line
   search unless [solver.snes] says otherwise (see :data:`CONTACT_SNES_DEFAULTS`).
 - ``flat_punch`` (axisymmetric block only: the block gets a vertex at the punch edge): the top nodes with
   r <= radius are bonded to it, u = (0, -d(t)); the force is minus the reaction of that constraint in y.
@@ -58,7 +58,7 @@ from liverfx import _compat
 from liverfx.boundary import constant
 from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
 from liverfx.forms import compile_form
-from liverfx.geometry.tools import Needle, make_tool
+from liverfx.geometry.tools import ChannelNeedle, Needle, make_tool
 from liverfx.io import write_csv, write_json
 from liverfx.materials.cellwise import CellwiseLaw
 from liverfx.problem import SolidProblem
@@ -226,7 +226,7 @@ class _ContactDriver:
         axis_x = 0.0
         if tool_spec.kind == "needle":
             if r0 > 0.0:
-                tool = Needle(tool_spec.diameter_mm - 2.0 * r0, tool_spec.tip_angle_deg)
+                tool = ChannelNeedle(Needle(tool_spec.diameter_mm, tool_spec.tip_angle_deg), r0)
                 axis_x = r0
             else:
                 tool = Needle(tool_spec.diameter_mm, tool_spec.tip_angle_deg)
@@ -274,7 +274,8 @@ class _ContactDriver:
         significant = [r["energy_balance_rel_error"] for r in rows if work and r["tool_work_Nmm"] >= 0.01 * work[-1]]
         penetration = max((r["max_penetration_mm"] for r in rows), default=0.0)
         return {
-            "tool": {"kind": self.tool.kind, "model_diameter_mm": self.tool.diameter_mm,
+            # the contact shape's diameter: for a needle in a channel, its cone moved out by r0 (d - 2 r0)
+            "tool": {"kind": self.tool.kind, "model_diameter_mm": getattr(self.tool, "core", self.tool).diameter_mm,
                      "axis_x_mm": self.tool_axis_x_mm},
             "penalty_N_mm3": self.insertion.penalty_N_mm3,
             "max_penetration_mm": penetration,

@@ -201,6 +201,56 @@ class Needle(_ContactTool):
         return gap, nx, ny
 
 
+@dataclass(frozen=True)
+class ChannelNeedle(_ContactTool):
+    """A needle in a pre-cut channel of radius r0 (the axisymmetric crack path), placed with its axis on the
+    channel wall x = r0 so that its tip touches the tissue from depth 0 as the needle does the real (r0 = 0) tissue.
+
+    Its cone is the needle's cone moved outward by r0: the needle of diameter d - 2 r0 and the same angle (shaft
+    radius still R = d / 2 from the block's axis). It is seen from the tissue side only: a point inside the
+    channel (x < r0, i.e. x < 0 relative to the placement) is measured as if it were on the tool's axis. Mirroring
+    it across the axis instead, as a plain shifted Needle would, sends a released wall node that bulges into the
+    channel towards a phantom cone on the far side, and the Newton solves of the crack loop then end in line-search
+    failures (measured: every release path failed beyond 3.5 mm of the default demo).
+
+    ``diameter_mm`` is the real needle's (the crack area is pi d per mm of crack, Gokgol)."""
+
+    needle: Needle
+    channel_radius_mm: float
+    kind = "needle"
+
+    def __post_init__(self):
+        if not isinstance(self.needle, Needle):
+            raise ValueError(f"ChannelNeedle: needle must be a Needle, got {type(self.needle).__name__}")
+        r0 = self.channel_radius_mm
+        if not (isinstance(r0, (int, float)) and math.isfinite(r0)
+                and 0.0 <= r0 < self.needle.shaft_radius_mm - self.needle.tip_radius_mm):
+            raise ValueError(f"ChannelNeedle: channel_radius_mm must be in [0, needle radius - tip radius) = "
+                             f"[0, {self.needle.shaft_radius_mm - self.needle.tip_radius_mm:g}), got {r0!r}")
+
+    @property
+    def diameter_mm(self) -> float:
+        return self.needle.diameter_mm
+
+    @property
+    def tip_angle_deg(self) -> float:
+        return self.needle.tip_angle_deg
+
+    @property
+    def core(self) -> Needle:
+        """The shifted cone: the needle shrunk by the channel radius."""
+        return Needle(self.needle.diameter_mm - 2.0 * self.channel_radius_mm, self.needle.tip_angle_deg,
+                      tip_radius_mm=self.needle.tip_radius_mm)
+
+    @property
+    def tip_length_mm(self) -> float:
+        return self.core.tip_length_mm
+
+    def signed_distance(self, x, y, tip_y, ops=NUMPY_OPS):
+        """Distance of points (x relative to the channel wall) to the shifted cone; x < 0 counts as x = 0."""
+        return self.core.signed_distance(ops.max(x, 0.0), y, tip_y, ops)
+
+
 class _Punch:
     """Common part of the prescribed-displacement tools: a radius, no contact, no tip."""
 

@@ -26,3 +26,52 @@ def test_quick_demo_writes_its_outputs(tmp_path):
     assert float(rows[-1]["depth_mm"]) == pytest.approx(6.0)
     assert float(rows[-1]["force_N"]) > 0
     assert summary["energy_balance_max_rel_error"] < 0.05
+
+
+@pytest.mark.serial
+def test_default_demo_shows_deformation_rupture_and_penetration(tmp_path):
+    """The main job at its defaults (Gokgol animal #1 + Prony, 2 mm needle, 20 mm at 3 mm/s, axisymmetric, r0 from
+    the 5 % channel-energy rule). Measured: peak 2.10 N at 19.36 mm, drop to 0.73 N, then rising to 0.85 N."""
+    summary = insertion.main(["--out", str(tmp_path)])
+    with open(tmp_path / "insertion.csv") as handle:
+        rows = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+    force = [r["force_N"] for r in rows]
+    first = next(i for i, r in enumerate(rows) if r["released_nodes"] > 0)
+    # deformation: the force grows with depth until the first release
+    assert all(b > a for a, b in zip(force[1:first], force[2:first]))
+    assert summary["puncture_depth_mm"] == pytest.approx(rows[first]["depth_mm"]) and rows[first]["depth_mm"] < 20.0
+    # rupture: a drop of more than half the peak, and a crack that runs ahead of the tip
+    assert force[first] < 0.5 * summary["peak_force_N"]
+    assert rows[first]["crack_length_mm"] >= 2.0
+    # penetration: the needle goes on into the crack and the force rises again
+    assert len(rows) - first >= 3 and all(b > a for a, b in zip(force[first:], force[first + 1:]))
+    assert summary["energy_balance_max_rel_error"] < 0.01
+    assert summary["release_failures"] <= 2
+    assert summary["channel_opening_energy_over_fracture_energy"] == pytest.approx(0.05, rel=1e-6)
+    assert summary["channel_radius_mm"] == pytest.approx(0.2858, abs=1e-4)
+
+
+@pytest.mark.serial
+def test_regularisation_study_reports_each_variant(tmp_path):
+    args = insertion.parse_arguments(["--quick", "--depth-mm", "3", "--steps", "4"])
+    base = insertion.insert(args, 2.0, MPI.COMM_WORLD, lambda *a, **k: None)["summary"]
+    study = insertion.regularisation_study(args, 2.0, base, MPI.COMM_WORLD, lambda *a, **k: None)
+    assert set(study) == {"base", "channel_radius_halved", "mesh_halved", "penalty_quadrupled"}
+    assert study["mesh_halved"]["dofs"] > 2 * study["base"]["dofs"]
+    assert study["penalty_quadrupled"]["max_penetration_mm"] < study["base"]["max_penetration_mm"]
+    for label in ("channel_radius_halved", "mesh_halved", "penalty_quadrupled"):
+        change = study[label]["relative_change"]["force_at_max_depth_N"]
+        assert change is not None and abs(change) > 1e-6, label  # each variant is a different model
+
+
+def test_channel_radius_must_be_inside_the_needle():
+    args = insertion.parse_arguments(["--quick", "--channel-radius-mm", "1.0"])
+    with pytest.raises(ValueError, match="channel-radius-mm"):
+        insertion.insert(args, 2.0, MPI.COMM_WORLD, lambda *a, **k: None)
+
+
+@pytest.mark.parametrize("option", ["--channel-energy-fraction=1.5", "--penalty-factor=0", "--channel-radius-mm=-1"])
+def test_bad_demo_options_name_the_option(option, capsys):
+    with pytest.raises(SystemExit):
+        insertion.parse_arguments([option])
+    assert option.split("=")[0] in capsys.readouterr().err

@@ -78,3 +78,17 @@ def test_channel_radius_for_an_energy_fraction_inverts_the_opening_energy():
         channel_radius_for_energy_fraction_mm(law, 2.0, 110.83, fraction=1.5)
     with pytest.raises(ValueError, match="channel_radius_mm"):
         channel_opening_energy_N(law, 0.0, 1.0)
+
+
+@pytest.mark.parametrize("diameter_mm", [2, 3, 4, 5])
+def test_shipped_needle_scenarios_use_the_five_percent_channel(diameter_mm):
+    import tomllib
+    from pathlib import Path
+
+    from liverfx.materials.presets import GOKGOL_TOUGHNESS_J_M2
+
+    path = Path(__file__).parents[1] / "demos" / f"gokgol_needle_{diameter_mm}mm.toml"
+    scenario = tomllib.loads(path.read_text())
+    law = preset(scenario["material"]["preset"], viscous=True)
+    expected = channel_radius_for_energy_fraction_mm(law, diameter_mm, GOKGOL_TOUGHNESS_J_M2[diameter_mm], 0.05)
+    assert scenario["geometry"]["channel_radius_mm"] == pytest.approx(expected, abs=1e-3), path.name

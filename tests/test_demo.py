@@ -47,6 +47,9 @@ def test_default_demo_shows_deformation_rupture_and_penetration(tmp_path):
     assert len(rows) - first >= 3 and all(b > a for a, b in zip(force[first:], force[first + 1:]))
     assert summary["energy_balance_max_rel_error"] < 0.01
     assert summary["release_failures"] <= 2
+    trials = summary["release_trials"]  # the shortcuts were used: most trials are estimates, most paths coarse
+    assert trials["paths_4_substeps"] + trials["paths_16_substeps"] < trials["estimates"]
+    assert trials["paths_4_substeps"] > trials["paths_16_substeps"]
     assert summary["channel_opening_energy_over_fracture_energy"] == pytest.approx(0.05, rel=1e-6)
     assert summary["channel_radius_mm"] == pytest.approx(0.2858, abs=1e-4)
 

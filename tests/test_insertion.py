@@ -14,7 +14,7 @@ THICKNESS_MM = 20.0
 LAW = dict(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2.0e6)
 
 
-def insertion(comm, toughness_J_m2, depth_mm=9.0, steps=18, needle_mm=2.0, size_mm=1.0):
+def insertion(comm, toughness_J_m2, depth_mm=9.0, steps=18, needle_mm=2.0, size_mm=1.0, **options):
     width, height = 10.0, 16.0
     tagged = rectangle(0.0, 0.0, width, height, size_mm, comm=comm,
                        structured_cells=(int(width / size_mm), int(height / size_mm)))
@@ -23,7 +23,7 @@ def insertion(comm, toughness_J_m2, depth_mm=9.0, steps=18, needle_mm=2.0, size_
                            fixed=[("bottom", 0), ("bottom", 1)],
                            crack=CrackSpec("left", toughness_J_m2, THICKNESS_MM), symmetry_factor=2.0,
                            thickness_mm=THICKNESS_MM, penalty_factor=1000.0,
-                           solver_options={"snes_linesearch_type": "bt"})
+                           solver_options={"snes_linesearch_type": "bt"}, **options)
     rows = run.run(ToolPath((0.0, depth_mm), (0.0, depth_mm)), np.linspace(0.0, depth_mm, steps + 1)[1:])
     return run, rows
 
@@ -58,6 +58,30 @@ def test_energy_is_accounted_for_and_fracture_energy_is_J_times_area(runs):
     before = [r for r in rows if r["released_nodes"] == 0]
     for row in before[2:]:  # the trapezoidal tool work is first-order accurate in the very first steps
         assert row["energy_balance_rel_error"] < 0.01
+
+
+def test_the_crack_loop_shortcuts_change_no_decision(runs):
+    """The calibrated one-substep prescreen and the 4-substep paths only save work: without them (every trial
+    solved as a full 16-substep path) the same nodes are released at the same steps and the forces agree."""
+    from liverfx.drivers.insertion import COARSE_RELEASE_SUBSTEPS, RELEASE_PATH_TOLERANCE
+
+    run, rows = runs[110.0]
+    plain, plain_rows = insertion(MPI.COMM_WORLD, 110.0, release_prescreen=0.0)
+
+    def at_output_times(rows):
+        # The runs split different intervals near rupture (their ratios differ); an accepted release advances
+        # the time by release_fraction x dt, so an output row is within a few 1e-3 s of its 0.5 s mark.
+        return [r for r in rows if abs(r["time_s"] * 2 - round(r["time_s"] * 2)) < 0.02]
+
+    rows, plain_rows = at_output_times(rows), at_output_times(plain_rows)
+    assert len(rows) == len(plain_rows) == 18
+    assert [r["released_nodes"] for r in rows] == [r["released_nodes"] for r in plain_rows]
+    assert np.allclose([r["force_N"] for r in rows], [r["force_N"] for r in plain_rows], rtol=1e-5, atol=1e-8)
+    solved = [t for t in run.trial_log if t["freed_Nmm"] is not None]
+    assert len(solved) < len(run.trial_log), "the prescreen skipped some paths"
+    for trial in solved:  # a coarse path was kept only when it agreed with the estimate
+        if trial["substeps"] == COARSE_RELEASE_SUBSTEPS:
+            assert abs(trial["freed_Nmm"] - trial["estimate_Nmm"]) <= 15 * RELEASE_PATH_TOLERANCE * trial["cost_Nmm"]
 
 
 def test_larger_toughness_delays_rupture_and_raises_the_peak(runs):

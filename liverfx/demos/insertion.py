@@ -39,7 +39,7 @@ import ufl
 from mpi4py import MPI
 
 from liverfx import _compat
-from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
+from liverfx.drivers.insertion import COARSE_RELEASE_SUBSTEPS, ContactInsertion, CrackSpec, ToolPath
 from liverfx.forms import compile_seconds
 from liverfx.fracture import channel_opening_energy_N, channel_radius_for_energy_fraction_mm
 from liverfx.geometry.axisymmetric import axisymmetric_block
@@ -179,6 +179,10 @@ def insert(args, diameter_mm: float, comm, say) -> dict:
         "channel_opening_energy_over_fracture_energy": channel_energy_N / (toughness * 1e-3 * math.pi * diameter_mm),
         # Release paths that did not converge are skipped (the crack then waits a step): say how many.
         "release_failures": len(run.release_failures),
+        # The crack loop's work: one-substep estimates, and the paths solved with 4 and with 16 substeps.
+        "release_trials": {"estimates": len(run.trial_log),
+                           **{f"paths_{n}_substeps": sum(t.get("substeps") == n for t in run.trial_log)
+                              for n in (COARSE_RELEASE_SUBSTEPS, run.release_substeps)}},
         "form_compile_s": float(compile_seconds["total"]),  # in this process so far (0 with a warm cache)
         "ruptured": first is not None,
     }

@@ -29,7 +29,6 @@ deformed.png (pyvista, off-screen, coloured by von Mises stress, crack marked) w
 from __future__ import annotations
 
 import argparse
-import math
 import time
 from pathlib import Path
 
@@ -41,7 +40,7 @@ from mpi4py import MPI
 from liverfx import _compat
 from liverfx.drivers.insertion import COARSE_RELEASE_SUBSTEPS, ContactInsertion, CrackSpec, ToolPath
 from liverfx.forms import compile_seconds
-from liverfx.fracture import channel_opening_energy_N, channel_radius_for_energy_fraction_mm
+from liverfx.fracture import J_M2_TO_N_MM, channel_opening_energy_N, channel_radius_for_energy_fraction_mm
 from liverfx.geometry.axisymmetric import axisymmetric_block
 from liverfx.geometry.tools import GOKGOL_NEEDLES, ChannelNeedle, Needle
 from liverfx.io import write_csv, write_json
@@ -74,7 +73,8 @@ def parse_arguments(argv=None):
     parser.add_argument("--steps", type=int, default=40)
     parser.add_argument("--all-needles", action="store_true", help="run the four needles one after another")
     parser.add_argument("--regularisation-study", action="store_true",
-                        help="also run with r0 halved and with the mesh halved; report the changes in summary.json")
+                        help="also run with r0 halved, the mesh halved and the contact stiffness quadrupled; "
+                        "report the changes in summary.json")
     parser.add_argument("--out", type=Path, default=Path("results/insertion"))
     parser.add_argument("--quick", action="store_true", help="coarse and short (for tests)")
     args = parser.parse_args(argv)
@@ -124,6 +124,7 @@ def insert(args, diameter_mm: float, comm, say) -> dict:
     # The tip sits on the channel wall r = r0, like the wedge's tip on the plane crack path, and touches the
     # tissue from depth 0 (see ChannelNeedle).
     contact_needle = ChannelNeedle(needle, r0)
+    crack_area_per_mm = contact_needle.crack_area_per_advance_mm2("axisymmetric")  # pi d
     radius_mm, height_mm = 20.0, 30.0
     tagged = axisymmetric_block(radius_mm, height_mm, 4.0 * args.mesh_size_mm * (1.0 if args.quick else 2.0),
                                 refine_size_mm=args.mesh_size_mm,
@@ -132,7 +133,7 @@ def insert(args, diameter_mm: float, comm, say) -> dict:
     run = ContactInsertion(tagged, mode="axisymmetric", law=law, tool=contact_needle, surface_y_mm=height_mm,
                            tool_axis_x_mm=args.channel_radius_mm,
                            contact_groups=["top", "axis"], fixed=[("base", 0), ("base", 1)],
-                           crack=CrackSpec("axis", toughness, math.pi * diameter_mm,
+                           crack=CrackSpec("axis", toughness, crack_area_per_mm,
                                            increment_mm=args.crack_increment_mm),
                            friction_coefficient=args.friction, penalty_factor=args.penalty_factor,
                            penalty_smoothing_mm=args.penalty_smoothing_mm,
@@ -176,7 +177,8 @@ def insert(args, diameter_mm: float, comm, say) -> dict:
         # The model's own artefact: the energy per mm stored by opening the channel from r0 to R (closed form),
         # against the fracture energy per mm J pi d that the crack pays.
         "channel_opening_energy_N": channel_energy_N,
-        "channel_opening_energy_over_fracture_energy": channel_energy_N / (toughness * 1e-3 * math.pi * diameter_mm),
+        "channel_opening_energy_over_fracture_energy": channel_energy_N / (toughness * J_M2_TO_N_MM
+                                                                          * crack_area_per_mm),
         # Release paths that did not converge are skipped (the crack then waits a step): say how many.
         "release_failures": len(run.release_failures),
         # The crack loop's work: one-substep estimates, and the paths solved with 4 and with 16 substeps.

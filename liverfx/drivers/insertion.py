@@ -294,36 +294,42 @@ class ContactInsertion:
                     may_pay = calibration * estimate + crack.surplus_Nmm >= CALIBRATED_PRESCREEN * cost
                 if not may_pay:
                     break
-            substeps = self.release_substeps
-            if self.release_prescreen > 0 and COARSE_RELEASE_SUBSTEPS < substeps:
-                substeps = COARSE_RELEASE_SUBSTEPS
-            released = self._release(dt_release, substeps=substeps)
+            released, its, substeps = self._solve_release_path(
+                dt_release, estimate if self.release_prescreen > 0 else None)
+            iterations += its
             if released is None:
                 break
-            token_bc, token, its, freed = released
-            iterations += its
-            if substeps < self.release_substeps and (abs(freed - estimate)
-                                                     > 15.0 * RELEASE_PATH_TOLERANCE * crack.cost_of_next_Nmm()):
-                # Richardson: the trapezoidal error of the 4-substep path is about |I4 - I1| / 15; too large,
-                # so the path is solved again with the full number of substeps.
-                self._undo_release(token_bc, token)
-                substeps = self.release_substeps
-                released = self._release(dt_release, substeps=substeps)
-                if released is None:
-                    break
-                token_bc, token, its, freed = released
-                iterations += its
+            token_bc, token, kept_iterations, freed = released
             if self.release_prescreen > 0:
                 self.trial_log[-1].update(freed_Nmm=freed, substeps=substeps)
             accept, available, cost = crack.decide(freed)
             if not accept:
                 self._undo_release(token_bc, token)
                 break
-            stepper.accept(token, newton_iterations=its)
+            stepper.accept(token, newton_iterations=kept_iterations)
             ledger.totals.release_energy_Nmm += freed / self.symmetry_factor
             crack.record(freed=freed, available=available, cost=cost, time_s=stepper.time_s,
                          depth_mm=self._depth_mm())
         return iterations
+
+    def _solve_release_path(self, dt_release: float, estimate_Nmm: float | None):
+        """The next node's release path, as :meth:`_release` returns it (None if it failed), with the Newton
+        iterations of every attempt and the substeps of the kept one. With an estimate, the path is first solved
+        in ``COARSE_RELEASE_SUBSTEPS``; by Richardson the trapezoidal error of that path is about
+        |I_coarse - I_1| / 15, and when it exceeds the tolerance the path is solved again in
+        ``release_substeps``."""
+        coarse = estimate_Nmm is not None and COARSE_RELEASE_SUBSTEPS < self.release_substeps
+        iterations = 0
+        for substeps in ((COARSE_RELEASE_SUBSTEPS,) if coarse else ()) + (self.release_substeps,):
+            released = self._release(dt_release, substeps=substeps)
+            if released is None:
+                return None, iterations, substeps
+            token_bc, token, its, freed = released
+            iterations += its
+            if substeps == self.release_substeps or (abs(freed - estimate_Nmm)
+                                                     <= 15.0 * RELEASE_PATH_TOLERANCE * self.crack.cost_of_next_Nmm()):
+                return released, iterations, substeps
+            self._undo_release(token_bc, token)
 
     def _estimate_calibration(self) -> float | None:
         """Largest ratio (path value / one-substep estimate) of the freed energy over the trials solved both ways,

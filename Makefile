@@ -34,3 +34,4 @@ test-debian13:
 benchmark: setup
 	$(PYTHON) benchmarks/materials.py
 	$(PYTHON) benchmarks/insertion.py
+	$(PYTHON) benchmarks/evaluate.py

@@ -56,8 +56,9 @@ class RigidToolContact:
         mesh = problem.mesh
         self.penalty = dolfinx.fem.Constant(mesh, _compat.ScalarType(penalty_N_mm3))
         self.friction_coefficient = dolfinx.fem.Constant(mesh, _compat.ScalarType(friction_coefficient))
-        self.slip_regularisation_mm = float(slip_regularisation_mm)
+        self.slip_regularisation_mm = dolfinx.fem.Constant(mesh, _compat.ScalarType(slip_regularisation_mm))
         start = np.asarray(initial_offset_mm, dtype=_compat.ScalarType)
+        self._initial_offset_mm = start.copy()
         self.offset_mm = dolfinx.fem.Constant(mesh, start.copy())
         self.offset_previous_mm = dolfinx.fem.Constant(mesh, start.copy())
         self.previous_state = dolfinx.fem.Function(problem.space, name="committed_state")
@@ -78,12 +79,15 @@ class RigidToolContact:
         if delta < 0 or not np.isfinite(delta):
             raise ValueError(f"contact: penalty_smoothing_mm must be >= 0, got {delta}")
         if delta > 0:
+            # whether the penalty is smoothed shapes the form; the length itself is a Constant
+            self.penalty_smoothing_mm = delta = dolfinx.fem.Constant(mesh, _compat.ScalarType(delta))
             shallow = ufl.lt(penetration, delta)
             self.pressure = self.penalty * ufl.conditional(shallow, penetration ** 2 / (2 * delta),
                                                            penetration - delta / 2)
             energy_density = self.penalty * ufl.conditional(
                 shallow, penetration ** 3 / (6 * delta), penetration ** 2 / 2 - delta * penetration / 2 + delta ** 2 / 6)
         else:
+            self.penalty_smoothing_mm = None
             self.pressure = self.penalty * penetration
             energy_density = 0.5 * self.penalty * penetration ** 2
         slip = ufl.dot((u - u_previous) - (self.offset_mm - self.offset_previous_mm), tangent)
@@ -156,6 +160,14 @@ class RigidToolContact:
             self.previous_state.x.array[:] = committed[0]
             self.offset_previous_mm.value[:] = committed[1]
             self._committed = None
+
+    def reset(self) -> None:
+        """The tool back at its start, no slip history (the caller zeroes the problem's unknown)."""
+        self.offset_mm.value[:] = self._initial_offset_mm
+        self.offset_previous_mm.value[:] = self._initial_offset_mm
+        self.previous_state.x.array[:] = 0.0
+        self._committed = None
+        self._reference_before = None
 
     def rollback(self) -> None:
         before = getattr(self, "_reference_before", None)

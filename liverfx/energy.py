@@ -76,6 +76,13 @@ class EnergyLedger:
         self._pending = None  # increments along an uncommitted path of solves (a crack release)
         self.snapshot()
 
+    def reset(self) -> None:
+        """No work booked; the reference is the current (reset) state."""
+        self.totals = EnergyTotals()
+        self._previous = None
+        self._pending = None
+        self.snapshot()
+
     def _assemble(self, form, vector: PETSc.Vec) -> PETSc.Vec:
         with vector.localForm() as local:
             local.set(0.0)

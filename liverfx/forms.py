@@ -22,6 +22,9 @@ from liverfx import _compat
 
 #: Seconds spent in dolfinx.fem.form (JIT compilation or a cache hit), summed over the process.
 compile_seconds: dict[str, float] = {"total": 0.0}
+#: How many forms and expressions were compiled (JIT or cache hit) in this process: a model evaluated again with
+#: new parameter values must not add to them (tests/test_model.py counts).
+compile_counts: dict[str, int] = {"forms": 0, "expressions": 0}
 
 
 def jit_options() -> dict:
@@ -74,6 +77,7 @@ def compile_form(ufl_form: ufl.Form, *, quadrature_degree: int | None = None, la
     elapsed = time.perf_counter() - start
     compile_seconds["total"] += elapsed
     compile_seconds[label] = compile_seconds.get(label, 0.0) + elapsed
+    compile_counts["forms"] += 1
     return compiled
 
 
@@ -83,4 +87,5 @@ def compile_expression(ufl_expression, points):
     with _quiet_compiler():
         compiled = _compat.expression(ufl_expression, points, jit_options=jit_options())
     compile_seconds["total"] += time.perf_counter() - start
+    compile_counts["expressions"] += 1
     return compiled

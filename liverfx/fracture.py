@@ -131,6 +131,16 @@ class CrackPath:
         values[:] = 0.0
         values[self._collapsed_dofs[self._dof_y > self.front_y_mm + 1e-9]] = 1.0
 
+    def reset(self) -> None:
+        """The crack closed again: every path dof held, no releases, no energy booked."""
+        self.front_index = 0
+        self._token_front = 0
+        self._swap(self._make_bc())
+        self.surplus_Nmm = 0.0
+        self.fracture_energy_Nmm = 0.0
+        self.releases = []
+        self.last_trial = {"freed_Nmm": 0.0, "available_Nmm": 0.0, "cost_Nmm": 0.0}
+
     def _swap(self, new_bc) -> None:
         for bcs in self._bc_lists:
             for i, bc in enumerate(bcs):

@@ -46,6 +46,9 @@ class SolidProblem:
         if formulation not in FORMULATIONS:
             raise ValueError(f"formulation {formulation!r} is not one of {FORMULATIONS}")
         self.tagged, self.mesh, self.law = tagged, tagged.mesh, law
+        # The law's parameters become fem.Constants before any form is built: new values need no compilation.
+        if hasattr(law, "use_constants"):
+            law.use_constants(self.mesh)
         self.kinematics = Kinematics(self.mesh, mode, thickness_mm)
         self.degree, self.formulation = degree, formulation
         self.quadrature_degree = quadrature_degree or default_quadrature_degree(degree, mode)
@@ -177,7 +180,7 @@ class SolidProblem:
     def _mixed_energy(self):
         J, I1b, I2b = deviatoric_invariants(self.H)
         p = self.pressure_ufl
-        return self.law.isochoric_energy(I1b, I2b) + p * (J - 1.0) - p * p / (2.0 * self.law.bulk_modulus_MPa)
+        return self.law.isochoric_energy(I1b, I2b) + p * (J - 1.0) - p * p / (2.0 * self.law.bulk_modulus_symbol_MPa(J))
 
     # -- outputs ------------------------------------------------------------------------------------------------
     def reaction_force_N(self, group: str, component: int) -> float:
@@ -187,6 +190,16 @@ class SolidProblem:
             self._reaction_forms = {}
         key = (group, component)
         if key not in self._reaction_forms:
+            self._reaction_forms[key] = compile_form(self.reaction_functional(group, component), label="reaction")
+        local = dolfinx.fem.assemble_scalar(self._reaction_forms[key])
+        return self.mesh.comm.allreduce(local, op=MPI.SUM)
+
+    def reaction_functional(self, group: str, component: int):
+        """The UFL form behind :meth:`reaction_force_N` (for its derivatives)."""
+        if not hasattr(self, "_reaction_functionals"):
+            self._reaction_functionals = {}
+        key = (group, component)
+        if key not in self._reaction_functionals:
             indicator = dolfinx.fem.Function(self.space)
             if self.displacement_space is not self.space:  # u-p or plane-stress [u, H33]: u is sub(0)
                 sub, _ = self.space.sub(0).sub(component).collapse()
@@ -196,10 +209,8 @@ class SolidProblem:
                 dofs = dolfinx.fem.locate_dofs_topological(self.space.sub(component), self.mesh.topology.dim - 1,
                                                            self.tagged.facets(group))
             indicator.x.array[dofs] = 1.0
-            internal = ufl.replace(self.residual_internal_only(), {self.test: indicator})
-            self._reaction_forms[key] = compile_form(internal, label="reaction")
-        local = dolfinx.fem.assemble_scalar(self._reaction_forms[key])
-        return self.mesh.comm.allreduce(local, op=MPI.SUM)
+            self._reaction_functionals[key] = ufl.replace(self.residual_internal_only(), {self.test: indicator})
+        return self._reaction_functionals[key]
 
     def residual_internal_only(self):
         w = self.kinematics.weight

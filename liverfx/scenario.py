@@ -510,6 +510,26 @@ class Scenario:
                    fracture=fracture, title=data.get("title", ""), description=data.get("description", ""),
                    source=source)
 
+    def with_changes(self, changes: Mapping[str, Any]) -> "Scenario":
+        """This scenario with the values at dotted key paths replaced (``{"material.C10_Pa": 500.0,
+        "material.prony.alpha": [0.3, 0.2], "tool.friction_coefficient": 0.3}``), read and checked like a file:
+        a bad path or value raises ScenarioError naming it."""
+        data = self.to_dict()
+        for path, value in changes.items():
+            keys = str(path).split(".")
+            if len(keys) < 2 or keys[0] not in SECTIONS:
+                raise ScenarioError(f"{self.source}: change {path!r} is not a [section] key path (sections: "
+                                    f"{', '.join(SECTIONS)}), got {_show(value)}")
+            table = data
+            for key in keys[:-1]:
+                inner = table.setdefault(key, {})
+                if not isinstance(inner, dict):
+                    raise ScenarioError(f"{self.source}: change {path!r}: {key} is a value, not a table, got "
+                                        f"{_show(value)}")
+                table = inner
+            table[keys[-1]] = _plain(value)
+        return Scenario.from_dict(data, source=self.source)
+
     # -- writing -------------------------------------------------------------------------------------------
     def to_dict(self) -> dict:
         """The resolved scenario as JSON-able data in the file's layout (``from_dict`` reads it back)."""
@@ -572,6 +592,8 @@ class Scenario:
             fracture: dict[str, Any] = {"enabled": self.fracture.enabled}
             if self.fracture.toughness_J_m2 is not None:
                 fracture["toughness_J_m2"] = self.fracture.toughness_J_m2
+            if self.fracture.enabled:
+                fracture["increment_mm"] = self.fracture.increment_mm
             result["fracture"] = fracture
         result.update(loading=loading, output=output, solver=solver)
         return result

@@ -116,7 +116,9 @@ class ContactInsertion:
             self.crack = CrackPath(problem, crack.group, toughness_J_m2=crack.toughness_J_m2,
                                    area_per_length_mm=crack.area_per_length_mm, component=crack.component,
                                    symmetry_factor=symmetry_factor, increment_mm=crack.increment_mm)
-        size = self.smallest_cell_size_mm()
+        self.cell_size_mm = size = self.smallest_cell_size_mm()
+        #: the penalty follows the law's shear modulus (see :meth:`update_penalty`) unless given in N/mm^3
+        self.penalty_factor = None if penalty_N_mm3 is not None else float(penalty_factor)
         if penalty_N_mm3 is None:
             penalty_N_mm3 = penalty_factor * reference_shear_modulus_MPa(law) / size
         self.penalty_N_mm3 = float(penalty_N_mm3)
@@ -154,6 +156,30 @@ class ContactInsertion:
         self._ratio_history: list[tuple[float, float]] = []
         self._last_trial_seen, self._steps_since_trial = None, 0
         self._pending_iterations = 0  # Newton iterations of substeps that have no row of their own
+
+    def update_penalty(self) -> None:
+        """Penalty stiffness = penalty_factor x the law's current shear modulus / smallest cell size: a derived
+        quantity that follows new material parameters (a penalty given in N/mm^3 stays as it is)."""
+        if self.penalty_factor is not None:
+            self.penalty_N_mm3 = self.penalty_factor * reference_shear_modulus_MPa(self.law) / self.cell_size_mm
+            self.contact.penalty.value = self.penalty_N_mm3
+
+    def reset(self) -> None:
+        """Back to the start of an insertion: tool out, crack closed, no work booked, no trials remembered.
+        The caller zeroes the unknown and the quadrature store first (:meth:`liverfx.model.Model.reset`)."""
+        self.update_penalty()
+        self.stepper.reset()  # the law's state and the contact's slip reference, time 0
+        if self.crack is not None:
+            self.crack.reset()
+        self.ledger.reset()
+        self.path = None
+        self.release_failures = []
+        self.rows = []
+        self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
+        self.trial_log = []
+        self._ratio_history = []
+        self._last_trial_seen, self._steps_since_trial = None, 0
+        self._pending_iterations = 0
 
     # -- helpers ---------------------------------------------------------------------------------------------
     def smallest_cell_size_mm(self) -> float:

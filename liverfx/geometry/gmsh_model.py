@@ -13,6 +13,10 @@ from liverfx import _compat
 
 GMSH_RANK = 0
 
+#: Meshes built with gmsh in this process (every rank counts each build): a prepared model evaluated again must
+#: not add to it (tests/test_model.py).
+gmsh_builds = {"count": 0}
+
 
 @dataclass
 class TaggedMesh:
@@ -108,6 +112,7 @@ def build_with_gmsh(name: str, build: Callable, comm=MPI.COMM_WORLD, gdim: int =
     ``build`` creates the geometry, names every physical group, generates the mesh and returns a dict of figures
     for ``TaggedMesh.info``. Other ranks never touch gmsh.
     """
+    gmsh_builds["count"] += 1
     info: dict = {}
     cell_names: dict[str, int] = {}
     facet_names: dict[str, int] = {}

@@ -1,10 +1,26 @@
-"""Parameters with units and valid ranges, checked when a material is built (after FEBio's material classes)."""
+"""Parameters with units and valid ranges, checked when a material is built (after FEBio's material classes).
+
+A law's parameter values live in two places that :meth:`ParametrisedMaterial.set_values` keeps equal: Python
+floats (``law.C10_Pa``, ``law.values``), for derived numbers such as a penalty stiffness or a closed form, and,
+once a problem calls :meth:`ParametrisedMaterial.use_constants` with its mesh, one ``dolfinx.fem.Constant`` per
+parameter, which is what the UFL forms contain (:meth:`ParametrisedMaterial.symbol`). A new value is then a new
+number in a Constant: no form is compiled again. Each Constant is wrapped in one ``ufl.variable`` so that a form
+can be differentiated with respect to it (``ufl.diff``; ``ufl.derivative`` refuses a Constant).
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 from typing import ClassVar
+
+import ufl
+from ufl.core.expr import Expr as _UFLExpr
+
+
+def is_ufl(value) -> bool:
+    """True for a UFL expression (a law then returns UFL built on its Constants), False for floats and arrays."""
+    return isinstance(value, _UFLExpr)
 
 
 @dataclass(frozen=True)
@@ -33,6 +49,52 @@ class Parameter:
         return value
 
 
+class ConstantSets:
+    """One ``fem.Constant`` (wrapped in one ``ufl.variable``) per named value and mesh, kept equal to the floats."""
+
+    def __init__(self, owner: str):
+        self.owner = owner
+        self._sets: dict = {}  # ufl domain -> (constants, variables)
+        self._last = None
+
+    def attach(self, mesh, values: dict) -> None:
+        import dolfinx.fem
+
+        from liverfx import _compat
+
+        domain = mesh.ufl_domain()
+        if domain not in self._sets:
+            constants = {name: dolfinx.fem.Constant(mesh, _compat.ScalarType(value)) for name, value in values.items()}
+            self._sets[domain] = (constants, {name: ufl.variable(c) for name, c in constants.items()})
+        self._last = domain
+
+    def _set_for(self, like):
+        if like is not None:
+            domain = ufl.domain.extract_unique_domain(like)
+            if domain is not None:
+                if domain not in self._sets:
+                    raise ValueError(f"{self.owner}: the law has no Constants on the mesh of this expression; the "
+                                     "problem must call use_constants(mesh) before it builds forms")
+                return self._sets[domain]
+        return self._sets[self._last]
+
+    def symbol(self, name: str, like, values: dict):
+        if not self._sets or (like is not None and not is_ufl(like)):
+            return values[name]
+        return self._set_for(like)[1][name]
+
+    def constants(self) -> dict:
+        return dict(self._sets[self._last][0]) if self._sets else {}
+
+    def variables(self) -> dict:
+        return dict(self._sets[self._last][1]) if self._sets else {}
+
+    def update(self, values: dict) -> None:
+        for constants, _ in self._sets.values():
+            for name, value in values.items():
+                constants[name].value = value
+
+
 class ParametrisedMaterial:
     """Base: subclasses list ``parameters``; values are checked and stored as attributes of the same names."""
 
@@ -45,6 +107,7 @@ class ParametrisedMaterial:
         if unknown:
             raise ValueError(f"{self.name}: unknown parameter(s) {unknown}; expected {sorted(known)}")
         self.values: dict[str, float] = {}
+        self._constant_sets = ConstantSets(self.name)
         for parameter in self.parameters:
             if parameter.name in values:
                 value = values[parameter.name]
@@ -58,6 +121,48 @@ class ParametrisedMaterial:
 
     def validate(self) -> None:
         """Checks that involve several parameters; raise ValueError naming them."""
+
+    # -- values as fem.Constants -----------------------------------------------------------------------------
+    def use_constants(self, mesh) -> None:
+        """Hold every parameter in a ``fem.Constant`` on ``mesh``; the forms built afterwards on that mesh use them
+        (a law shared by problems on several meshes has one set per mesh, all kept equal)."""
+        self._constant_sets.attach(mesh, self.values)
+
+    @property
+    def constants(self) -> dict:
+        """name -> fem.Constant of the mesh attached last (empty before :meth:`use_constants`)."""
+        return self._constant_sets.constants()
+
+    def symbol(self, name: str, like=None):
+        """The parameter in a formula: the ``ufl.variable`` of its Constant on the mesh of ``like`` when ``like``
+        is UFL (the last attached mesh's for None), its float when ``like`` is a number or an array or the law has
+        no Constants. One formula then serves UFL and numpy, as geometry.tools' ops do."""
+        return self._constant_sets.symbol(name, like, self.values)
+
+    def variables(self) -> dict:
+        """name -> the ufl.variable the forms contain, for ufl.diff (the mesh attached last)."""
+        return self._constant_sets.variables()
+
+    def set_values(self, **values) -> None:
+        """New values, checked one by one and together (validate()); on any error nothing changes."""
+        known = {p.name: p for p in self.parameters}
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise ValueError(f"{self.name}: unknown parameter(s) {unknown}; expected {sorted(known)}")
+        checked = {name: known[name].check(self.name, value) for name, value in values.items()}
+        before = dict(self.values)
+        self._assign(checked)
+        try:
+            self.validate()
+        except ValueError:
+            self._assign(before)
+            raise
+
+    def _assign(self, values: dict) -> None:
+        for name, value in values.items():
+            self.values[name] = value
+            setattr(self, name, value)
+        self._constant_sets.update(values)
 
     def __repr__(self) -> str:
         inner = ", ".join(f"{k}={v:g}" for k, v in self.values.items())

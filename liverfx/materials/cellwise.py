@@ -70,6 +70,10 @@ class CellwiseLaw:
         from liverfx.drivers.insertion import reference_shear_modulus_MPa  # the one definition for every law
         return reference_shear_modulus_MPa(self.outer)
 
+    def use_constants(self, mesh) -> None:
+        self.inner.use_constants(mesh)
+        self.outer.use_constants(mesh)
+
     def blend(self, inner_value, outer_value):
         chi = self._indicator
         return chi * inner_value + (1.0 - chi) * outer_value
@@ -120,6 +124,10 @@ class CellwiseState:
         for state in self._parts():
             if hasattr(state, "rollback"):
                 state.rollback()
+
+    def reset(self) -> None:
+        for state in self._parts():
+            state.reset()
 
     # -- checkpointing (liverfx.checkpoint) -------------------------------------------------------------------
     def state(self) -> dict:

@@ -81,19 +81,20 @@ class KobayashiFractional(ParametrisedMaterial):
 
     def modulus_MPa(self, eps):
         er = self.relative_strain(eps)
-        E0 = self.E0_Pa * PA_TO_MPA
-        return ufl.conditional(ufl.gt(er, self.eps0), E0 * (1.0 + self.a_eps * (er - self.eps0) ** 2), E0)
+        E0, eps0, a = (self.symbol("E0_Pa", er) * PA_TO_MPA, self.symbol("eps0", er), self.symbol("a_eps", er))
+        return ufl.conditional(ufl.gt(er, eps0), E0 * (1.0 + a * (er - eps0) ** 2), E0)
 
     def unit_stiffness(self, eps):
         """C_nu : eps for unit Young's modulus."""
-        nu = self.poisson
+        nu = self.symbol("poisson", eps)
         lam, mu = nu / ((1 + nu) * (1 - 2 * nu)), 1.0 / (2 * (1 + nu))
         return lam * ufl.tr(eps) * ufl.Identity(3) + 2 * mu * eps
 
     def plane_stress_out_of_plane(self, in_plane_trace):
         """eps_zz with sigma_zz = 0: the law is a scalar times C_nu applied to a linear functional of the strain
         history, so eps_zz = -nu/(1-nu) (eps_xx + eps_yy) holds exactly, at every time."""
-        return -self.poisson / (1.0 - self.poisson) * in_plane_trace
+        nu = self.symbol("poisson", in_plane_trace)
+        return -nu / (1.0 - nu) * in_plane_trace
 
     def scalar_modulus_Pa(self, relative_strain):
         """E(eps_r) in Pa, numpy (references and plots)."""
@@ -123,6 +124,9 @@ class KobayashiElastic:
 
     def __init__(self, law: KobayashiFractional):
         self.law = law
+
+    def use_constants(self, mesh) -> None:
+        self.law.use_constants(mesh)
 
     def stress(self, H):
         eps = ufl.sym(H)
@@ -206,6 +210,16 @@ class FractionalState:
         self._committed.value = 1.0
         self._pending = None
         self.history_seconds.append(self._prepare_seconds + time.perf_counter() - start)
+
+    def reset(self) -> None:
+        """Back to the undeformed start (the caller zeroes the store's fields): a new, empty history, built from
+        the law's current order k (a changed k gets its own kernel)."""
+        self.history = self.law.make_history(self.store.values(self.previous_strain).shape[0])
+        self.local_coefficient.value = 0.0
+        self._committed.value = 0.0
+        self._flag_before_prepare = 0.0
+        self._pending = None
+        self.history_seconds = []
 
     # -- checkpointing (liverfx.checkpoint) -------------------------------------------------------------------
     def state(self) -> dict:

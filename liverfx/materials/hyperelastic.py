@@ -9,22 +9,28 @@ dimension mode, so one law serves plane strain, plane stress and axisymmetry.
 from __future__ import annotations
 
 import abc
+import math
 from typing import ClassVar
 
 import ufl
 
-from liverfx.materials.base import Parameter, ParametrisedMaterial
+from liverfx.materials.base import Parameter, ParametrisedMaterial, is_ufl
 
 PA_TO_MPA = 1e-6
 
 VOLUMETRIC_FORMS = ("log_barrier", "quadratic")
 
+#: |C_ij| bound of the Mooney-Rivlin coefficients: 1 MPa, a thousand times the stiffest soft-tissue fits (liver
+#: coefficients are 0.1-10 kPa); a fit that runs into it has lost the data, not found a stiffer liver.
+COEFFICIENT_BOUND_PA = 1e6
 
-def _volumetric_energy(J, bulk_modulus_MPa: float, form: str):
+
+def _volumetric_energy(J, bulk_modulus_MPa, form: str):
     """U(J). ``log_barrier`` = k/4 (J^2 - 1 - 2 ln J) grows without bound as J -> 0, unlike k/2 (J - 1)^2
     (``quadratic``, the ANSYS/FEBio "uncoupled" default) which is a weak barrier against inverted elements."""
     if form == "log_barrier":
-        return 0.25 * bulk_modulus_MPa * (J * J - 1.0 - 2.0 * ufl.ln(J))
+        log = ufl.ln if is_ufl(J) else math.log
+        return 0.25 * bulk_modulus_MPa * (J * J - 1.0 - 2.0 * log(J))
     if form == "quadratic":
         return 0.5 * bulk_modulus_MPa * (J - 1.0) ** 2
     raise ValueError(f"volumetric form {form!r} is not one of {VOLUMETRIC_FORMS}")
@@ -76,17 +82,25 @@ class LinearElastic(ElasticLaw):
     def lame_lambda_MPa(self) -> float:
         return self.bulk_modulus_MPa - 2.0 * self.shear_modulus_MPa / 3.0
 
+    def _lame_MPa(self, like=None):
+        """(lambda, mu) from the parameters' symbols (UFL of the Constants, or floats)."""
+        E, nu = self.symbol("E_Pa", like) * PA_TO_MPA, self.symbol("poisson", like)
+        return E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), E / (2.0 * (1.0 + nu))
+
     def plane_stress_out_of_plane(self, in_plane_trace):
         """eps_zz for sigma_zz = 0."""
-        return -self.poisson / (1.0 - self.poisson) * in_plane_trace
+        nu = self.symbol("poisson", in_plane_trace)
+        return -nu / (1.0 - nu) * in_plane_trace
 
     def strain_energy(self, H):
         eps = ufl.sym(H)
-        return 0.5 * self.lame_lambda_MPa * ufl.tr(eps) ** 2 + self.shear_modulus_MPa * ufl.inner(eps, eps)
+        lam, mu = self._lame_MPa(eps)
+        return 0.5 * lam * ufl.tr(eps) ** 2 + mu * ufl.inner(eps, eps)
 
     def stress(self, H):
         eps = ufl.sym(H)
-        return self.lame_lambda_MPa * ufl.tr(eps) * ufl.Identity(3) + 2.0 * self.shear_modulus_MPa * eps
+        lam, mu = self._lame_MPa(eps)
+        return lam * ufl.tr(eps) * ufl.Identity(3) + 2.0 * mu * eps
 
 
 def deviatoric_invariants(H):
@@ -112,13 +126,18 @@ class _DecoupledLaw(ElasticLaw):
     def bulk_modulus_MPa(self) -> float:
         return self.bulk_modulus_Pa * PA_TO_MPA
 
+    def bulk_modulus_symbol_MPa(self, like=None):
+        """The bulk modulus in a form (UFL of its Constant) or as a float (``like`` a float)."""
+        return self.symbol("bulk_modulus_Pa", like) * PA_TO_MPA
+
     @abc.abstractmethod
     def isochoric_energy(self, I1b, I2b):
-        """The isochoric part of W in MPa."""
+        """The isochoric part of W in MPa: UFL for UFL invariants, a float (array) for floats (arrays)."""
 
     def strain_energy(self, H):
         J, I1b, I2b = deviatoric_invariants(H)
-        return self.isochoric_energy(I1b, I2b) + _volumetric_energy(J, self.bulk_modulus_MPa, self.volumetric)
+        return self.isochoric_energy(I1b, I2b) + _volumetric_energy(J, self.bulk_modulus_symbol_MPa(J),
+                                                                   self.volumetric)
 
 
 class MooneyRivlin5(_DecoupledLaw):
@@ -131,11 +150,14 @@ class MooneyRivlin5(_DecoupledLaw):
 
     name = "mooney_rivlin_5"
     parameters = (
-        Parameter("C10_Pa", "coefficient of (I1b-3)"),
-        Parameter("C01_Pa", "coefficient of (I2b-3)"),
-        Parameter("C20_Pa", "coefficient of (I1b-3)^2", default=0.0),
-        Parameter("C11_Pa", "coefficient of (I1b-3)(I2b-3)", default=0.0),
-        Parameter("C02_Pa", "coefficient of (I2b-3)^2", default=0.0),
+        Parameter("C10_Pa", "coefficient of (I1b-3)", low=-COEFFICIENT_BOUND_PA, high=COEFFICIENT_BOUND_PA),
+        Parameter("C01_Pa", "coefficient of (I2b-3)", low=-COEFFICIENT_BOUND_PA, high=COEFFICIENT_BOUND_PA),
+        Parameter("C20_Pa", "coefficient of (I1b-3)^2", low=-COEFFICIENT_BOUND_PA, high=COEFFICIENT_BOUND_PA,
+                  default=0.0),
+        Parameter("C11_Pa", "coefficient of (I1b-3)(I2b-3)", low=-COEFFICIENT_BOUND_PA, high=COEFFICIENT_BOUND_PA,
+                  default=0.0),
+        Parameter("C02_Pa", "coefficient of (I2b-3)^2", low=-COEFFICIENT_BOUND_PA, high=COEFFICIENT_BOUND_PA,
+                  default=0.0),
         Parameter("bulk_modulus_Pa", "bulk modulus of the volumetric term", low=0.0, low_inclusive=False),
     )
 
@@ -150,7 +172,7 @@ class MooneyRivlin5(_DecoupledLaw):
 
     def isochoric_energy(self, I1b, I2b):
         a, b = I1b - 3.0, I2b - 3.0
-        c = {k: v * PA_TO_MPA for k, v in self.values.items()}
+        c = {k: self.symbol(k, I1b) * PA_TO_MPA for k in ("C10_Pa", "C01_Pa", "C20_Pa", "C11_Pa", "C02_Pa")}
         return (c["C10_Pa"] * a + c["C01_Pa"] * b + c["C20_Pa"] * a * a + c["C11_Pa"] * a * b
                 + c["C02_Pa"] * b * b)
 
@@ -169,4 +191,4 @@ class NeoHookean(_DecoupledLaw):
         return self.shear_modulus_Pa * PA_TO_MPA
 
     def isochoric_energy(self, I1b, I2b):
-        return 0.5 * self.shear_modulus_MPa * (I1b - 3.0)
+        return 0.5 * self.symbol("shear_modulus_Pa", I1b) * PA_TO_MPA * (I1b - 3.0)

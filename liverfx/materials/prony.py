@@ -27,6 +27,7 @@ import ufl
 
 from liverfx import _compat
 
+from liverfx.materials.base import ConstantSets
 from liverfx.materials.hyperelastic import ElasticLaw
 
 
@@ -40,6 +41,13 @@ class Prony:
     name = "prony"
 
     def __init__(self, base: ElasticLaw, alpha, tau_s):
+        self.base = base
+        self.finite_strain = base.finite_strain
+        self.alpha, self.tau_s = self._checked(alpha, tau_s)
+        self._constant_sets = ConstantSets("prony")
+
+    @staticmethod
+    def _checked(alpha, tau_s) -> tuple[list[float], list[float]]:
         alpha, tau_s = [float(a) for a in alpha], [float(t) for t in tau_s]
         if len(alpha) != len(tau_s) or not alpha:
             raise ValueError(f"prony: alpha ({len(alpha)} values) and tau_s ({len(tau_s)} values) must be "
@@ -52,8 +60,39 @@ class Prony:
         for t in tau_s:
             if not (t > 0.0 and math.isfinite(t)):
                 raise ValueError(f"prony: time constant tau_s = {t} must be positive")
-        self.base, self.alpha, self.tau_s = base, alpha, tau_s
-        self.finite_strain = base.finite_strain
+        return alpha, tau_s
+
+    # -- values as fem.Constants (see materials.base) ---------------------------------------------------------
+    def _arm_values(self) -> dict:
+        return {**{f"alpha[{j}]": a for j, a in enumerate(self.alpha)},
+                **{f"tau_s[{j}]": t for j, t in enumerate(self.tau_s)}}
+
+    def use_constants(self, mesh) -> None:
+        """The base law's parameters and each arm's alpha_j and tau_j as fem.Constants on ``mesh``."""
+        self.base.use_constants(mesh)
+        self._constant_sets.attach(mesh, self._arm_values())
+
+    def arm_symbols(self, like=None):
+        """[(alpha_j, tau_j)] as they enter a formula on the mesh of ``like`` (ufl.variables of the Constants; the
+        floats before :meth:`use_constants`)."""
+        values = self._arm_values()
+        return [(self._constant_sets.symbol(f"alpha[{j}]", like, values),
+                 self._constant_sets.symbol(f"tau_s[{j}]", like, values)) for j in range(len(self.alpha))]
+
+    def set_values(self, *, alpha=None, tau_s=None) -> None:
+        """New relative moduli and/or time constants (as many as the law has arms: the arm count shapes the
+        internal variables); checked together, nothing changes on an error."""
+        alpha = self.alpha if alpha is None else list(alpha)
+        tau_s = self.tau_s if tau_s is None else list(tau_s)
+        if len(alpha) != len(self.alpha) or len(tau_s) != len(self.tau_s):
+            raise ValueError(f"prony: the law has {len(self.alpha)} arms; got {len(alpha)} alpha and {len(tau_s)} "
+                             "tau_s values (a different arm count needs a new model)")
+        self.alpha, self.tau_s = self._checked(alpha, tau_s)
+        self._constant_sets.update(self._arm_values())
+
+    def variables(self) -> dict:
+        """name -> ufl.variable of the Constants (the mesh attached last): ``alpha[j]``, ``tau_s[j]``."""
+        return self._constant_sets.variables()
 
     @property
     def alpha_infinity(self) -> float:
@@ -94,7 +133,7 @@ class PronyState:
     def _arm_stresses(self, S0, after_commit=None):
         S0_previous = _tensor(self.previous_base_stress)
         arms = []
-        for alpha, tau, h in zip(self.law.alpha, self.law.tau_s, self.arms):
+        for (alpha, tau), h in zip(self.law.arm_symbols(S0), self.arms):
             decay = ufl.exp(-self.dt / tau)
             gain = (1.0 - decay) * tau / self.dt
             updated = decay * _tensor(h) + alpha * gain * (S0 - S0_previous)
@@ -114,7 +153,8 @@ class PronyState:
         """P (finite strain) or sigma (small strain) at the end of the current step."""
         self._H = H  # the displacement gradient the problem solves for; commit evaluates it once converged
         S0 = self._base_reference_stress(H)
-        S = self.law.alpha_infinity * S0 + sum(self._arm_stresses(S0, after_commit=self._committed))
+        alpha_infinity = 1.0 - sum(alpha for alpha, _ in self.law.arm_symbols(S0))
+        S = alpha_infinity * S0 + sum(self._arm_stresses(S0, after_commit=self._committed))
         if not self.law.finite_strain:
             return S
         return (ufl.Identity(3) + H) * S
@@ -136,6 +176,11 @@ class PronyState:
             arm.x.array[:] = scratch.x.array
         self.previous_base_stress.x.array[:] = self._scratch_base.x.array
         self._committed.value = 1.0
+
+    def reset(self) -> None:
+        """Back to the undeformed start (the caller zeroes the store's fields: h_j = 0 and S0^0 = 0)."""
+        self._committed.value = 0.0
+        self._flag_before_prepare = 0.0
 
     # -- checkpointing (liverfx.checkpoint) -------------------------------------------------------------------
     def state(self) -> dict:

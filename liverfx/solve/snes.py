@@ -175,6 +175,35 @@ class SNESSolver:
         self._update_u(self._x)
         return iterations
 
+    def solve_tangent(self, load_forms: list, out: list) -> None:
+        """Solve K w_i = -f_i at the converged ``u`` for each compiled linear form f_i of ``load_forms``, with
+        w_i = 0 on every constrained dof (the constraints' values do not depend on what f_i differentiates):
+        the direct sensitivities du/dp = -K^-1 dR/dp. ``out`` are Functions on ``u``'s space. One Jacobian
+        assembly and factorisation serve every right-hand side."""
+        self._update_u(_compat.petsc_vec(self.u))
+        self._assemble_jacobian(None, self._x, self._A, self._A)
+        ksp = self.snes.getKSP()
+        ksp.setOperators(self._A)
+        rhs, solution = self._b.duplicate(), self._b.duplicate()
+        try:
+            for form, function in zip(load_forms, out):
+                with rhs.localForm() as local:
+                    local.set(0.0)
+                dolfinx.fem.petsc.assemble_vector(rhs, form)
+                rhs.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+                rhs.scale(-1.0)
+                _compat.set_bc(rhs, self.bcs, None, 0.0)
+                ksp.solve(rhs, solution)
+                if ksp.getConvergedReason() <= 0:
+                    raise SolverDivergedError("tangent solve", ksp.getConvergedReason(), ksp.getIterationNumber(),
+                                              rhs.norm())
+                solution.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+                solution.copy(_compat.petsc_vec(function))
+                function.x.scatter_forward()
+        finally:
+            rhs.destroy()
+            solution.destroy()
+
     def _boundary_values_change(self) -> bool:
         """Whether the start of this solve violates a boundary condition. Only then is the lifting term
         J (g - x) of the residual non-zero: once x = g on the constrained rows, Newton's updates are zero there

@@ -57,6 +57,16 @@ class Stepper:
         self.step_count = 0
         self.records: list[StepRecord] = []
 
+    def reset(self) -> None:
+        """Time 0, no steps taken, every internal-variable holder at its start; the caller zeroes the unknown
+        and the quadrature store (:meth:`liverfx.model.Model.reset`)."""
+        self.problem.time.value = 0.0
+        self.problem.dt.value = 1.0
+        self.step_count = 0
+        self.records = []
+        for state in self.states:
+            state.reset()
+
     @property
     def time_s(self) -> float:
         return float(self.problem.time.value)

@@ -1,0 +1,123 @@
+"""Benchmark of the forward model as a function (liverfx.model): what a fitting loop pays per evaluation.
+
+    .venv/bin/python benchmarks/evaluate.py [--quick] [--repeats N]
+
+Problems: the smooth punch of ``demos/mooney_rivlin_smooth_punch.toml`` (width 5 mm, 12 increments to 6 mm),
+the Gokgol indentation (``demos/gokgol_indentation.toml``) and the quick insertion (``liverfx run --quick`` of
+``demos/gokgol_needle_2mm.toml``). For each, prints:
+
+- the first evaluation split into preparing (meshing and building: gmsh seconds apart), form compilation (a JIT
+  cache hit when the forms were compiled before; delete ~/.cache/fenics for the cold figure) and solving;
+- the median of evaluations 2..N with new parameter values (each Mooney-Rivlin coefficient times a random
+  factor in [0.9, 1.1]) and the forms compiled / meshes built during them (goal: 0 and 0; time goal: at most
+  the first evaluation's solve time plus 5 %);
+- for the punch, the cost of the five Mooney-Rivlin sensitivities (direct method) against one evaluation
+  (goal: at most 2x).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from liverfx import forms
+from liverfx.drivers.run import quick_variant
+from liverfx.geometry import gmsh_model
+from liverfx.model import Model
+from liverfx.scenario import Scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+MOONEY_RIVLIN = ("C10_Pa", "C01_Pa", "C20_Pa", "C11_Pa", "C02_Pa")
+
+
+def problems(quick: bool):
+    punch = Scenario.from_toml(ROOT / "demos/mooney_rivlin_smooth_punch.toml").with_changes(
+        {"tool.radius_mm": 5.0, "loading.value": [0.0, 6.0], "loading.steps": 12})
+    indentation = Scenario.from_toml(ROOT / "demos/gokgol_indentation.toml")
+    insertion = quick_variant(Scenario.from_toml(ROOT / "demos/gokgol_needle_2mm.toml"))
+    if quick:
+        punch = punch.with_changes({"loading.steps": 4})
+        indentation = quick_variant(indentation)
+        insertion = quick_variant(insertion, time_fraction=0.5, max_steps=4)
+    return [("smooth punch", punch, True), ("Gokgol indentation", indentation, False),
+            ("quick insertion", insertion, False)]
+
+
+def timed(function):
+    start = time.perf_counter()
+    result = function()
+    return result, time.perf_counter() - start
+
+
+def measure(name, scenario, with_sensitivities, repeats, rng):
+    compile_before = forms.compile_seconds["total"]
+    gmsh_before = gmsh_model.gmsh_builds["count"]
+    model, prepare_s = timed(lambda: Model(scenario))
+    compile_prepare = forms.compile_seconds["total"] - compile_before
+    compile_before = forms.compile_seconds["total"]
+    first, first_s = timed(model.evaluate)
+    compile_first = forms.compile_seconds["total"] - compile_before
+    solve_s = first_s - compile_first
+    counts = (dict(forms.compile_counts), gmsh_model.gmsh_builds["count"])
+    base = model.values
+    times = []
+    for _ in range(repeats - 1):
+        values = {f"material.{p}": base[f"material.{p}"] * rng.uniform(0.9, 1.1) for p in MOONEY_RIVLIN}
+        _, seconds = timed(lambda: model.evaluate(values))
+        times.append(seconds)
+    compiled = forms.compile_counts["forms"] - counts[0]["forms"] + \
+        forms.compile_counts["expressions"] - counts[0]["expressions"]
+    meshed = gmsh_model.gmsh_builds["count"] - counts[1]
+    median = statistics.median(times)
+    lines = [f"{name}: {model.prepared.dofs} dofs, {len(first.rows)} output steps, "
+             f"{sum(r['newton_iterations'] for r in first.rows)} Newton iterations",
+             f"  first evaluation: prepare {prepare_s:.2f} s (of it compilation {compile_prepare:.2f} s; gmsh builds "
+             f"{gmsh_model.gmsh_builds['count'] - gmsh_before}), evaluate {first_s:.2f} s = compilation "
+             f"{compile_first:.2f} s + solve {solve_s:.2f} s",
+             f"  evaluations 2..{repeats} with new values: median {median:.2f} s (min {min(times):.2f}, max "
+             f"{max(times):.2f}); forms compiled {compiled}, meshes built {meshed}; median / first solve = "
+             f"{median / solve_s:.3f} (goal <= 1.05: {'met' if median <= 1.05 * solve_s else 'MISSED'})"]
+    if with_sensitivities:
+        model.set_parameters(base)
+        compile_before = forms.compile_seconds["total"]
+        model.evaluate(sensitivities=MOONEY_RIVLIN)  # compiles the sensitivity forms once
+        compile_sens = forms.compile_seconds["total"] - compile_before
+        runs = [timed(lambda: model.evaluate(sensitivities=MOONEY_RIVLIN))[1] for _ in range(3)]
+        sens = statistics.median(runs)
+        lines.append(f"  five Mooney-Rivlin sensitivities (direct): {sens:.2f} s (median of 3, after a first run "
+                     f"that compiled {compile_sens:.2f} s) = {sens / median:.2f} x one evaluation (goal <= 2: "
+                     f"{'met' if sens <= 2.0 * median else 'MISSED'})")
+    return lines
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="small versions (a smoke test of the script)")
+    parser.add_argument("--repeats", type=int, default=10, help="evaluations per problem (default 10)")
+    args = parser.parse_args()
+    if args.repeats < 2:
+        parser.error(f"--repeats must be at least 2, got {args.repeats}")
+    rng = np.random.default_rng(1)
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip() or "unknown"
+    header = [f"benchmarks/evaluate.py{' --quick' if args.quick else ''} --repeats {args.repeats}, commit {commit}",
+              f"machine: {platform.node()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, "
+              f"dolfinx {__import__('dolfinx').__version__}, {MPI.COMM_WORLD.size} rank(s)"]
+    if MPI.COMM_WORLD.rank == 0:
+        print("\n".join(header), flush=True)
+    for name, scenario, sensitivities in problems(args.quick):
+        lines = measure(name, scenario, sensitivities, args.repeats, rng)
+        if MPI.COMM_WORLD.rank == 0:
+            print("\n".join(lines), flush=True)
+
+
+if __name__ == "__main__":
+    main()

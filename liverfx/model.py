@@ -1,0 +1,435 @@
+"""The forward model as a function: build once, evaluate many times with new parameters, with sensitivities.
+
+::
+
+    model = liverfx.prepare(Scenario.from_toml("demos/mooney_rivlin_smooth_punch.toml"))
+    history = model.evaluate()                                   # meshes, compiles and solves: the first time
+    history = model.evaluate({"material.C10_Pa": 500.0})         # a new number in a Constant: solves only
+    history = model.evaluate(sensitivities=["C10_Pa", "C01_Pa"]) # and dF/dp at every output step
+    history.force_N, history.sensitivity("C10_Pa")
+
+A :class:`Model` owns one :class:`~liverfx.drivers.run.PreparedRun` (mesh, spaces, compiled forms, SNES) and keeps
+it. Every parameter a fit changes (the law's parameters, the Prony arms, friction, penalty and slip scales, the
+toughness) is held in a ``fem.Constant`` or a Python float of the driver, so :meth:`Model.set_parameters` compiles
+nothing and meshes nothing. Parameters that shape the mesh or the tool (``geometry.*``, the tool's size and
+angle) are listed with ``needs_rebuild``; changing one builds the model again from the changed scenario.
+
+Every change is first applied to the scenario (:meth:`~liverfx.scenario.Scenario.with_changes`), which checks
+it exactly as a file is checked, so the model and the scenario it reports never disagree. :meth:`Model.reset`
+puts fields, internal variables, the crack, the energy ledger and the release bookkeeping back to the start:
+an evaluation is bit-identical to one of a freshly built model with the same values.
+
+Sensitivities of the response (the force; the displacement under force control) with respect to parameters:
+
+- ``direct``: punches on a law without internal variables. At every converged step K du/dp = -dR/dp with the
+  converged Jacobian K, dR/dp from ``ufl.diff`` of the residual with respect to the parameter's
+  ``ufl.variable``, and dF/dp = dRf/dp + dRf/du du/dp.
+- ``central differences`` otherwise (viscous and fractional laws, contact and crack): two more evaluations per
+  parameter at p (1 +- ``relative_step``). An insertion's release decisions are discrete: from the first output
+  step where the perturbed runs released other nodes than the base run, the sensitivity is undefined (NaN) and
+  :attr:`History.sensitivity_undefined_from_s` says from when.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from typing import Iterable, Mapping
+
+import dolfinx.fem
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+from liverfx.forms import compile_form
+from liverfx.materials.cellwise import CellwiseLaw
+from liverfx.materials.prony import Prony
+from liverfx.scenario import Scenario, ScenarioError
+
+#: Relative step of the central differences (well above the Newton tolerance's effect on the force).
+RELATIVE_STEP = 1e-4
+
+_UNIT_SUFFIXES = (("_J_m2", "J/m^2"), ("_N_mm3", "N/mm^3"), ("_Pa", "Pa"), ("_mm", "mm"), ("_deg", "deg"),
+                  ("_s", "s"))
+#: Scenario keys that shape the mesh or the tool's surface: a change rebuilds the model.
+_REBUILD_KEYS = {
+    "geometry": ("height_mm", "radius_mm", "width_mm", "thickness_mm", "mesh_size_mm", "refine_size_mm",
+                 "refine_depth_mm", "refine_band_mm", "channel_radius_mm"),
+    "tool": ("radius_mm", "diameter_mm", "tip_angle_deg"),
+}
+
+
+def unit_of(name: str) -> str:
+    """The unit a liverfx name carries (``C10_Pa`` -> Pa, ``alpha`` -> 1)."""
+    for suffix, unit in _UNIT_SUFFIXES:
+        if name.endswith(suffix):
+            return unit
+    return "1"
+
+
+@dataclass(frozen=True)
+class ModelParameter:
+    """One parameter of a prepared model: its scenario key path, unit, value, bounds and where it comes from."""
+
+    path: str
+    value: float
+    description: str
+    low: float = -math.inf
+    high: float = math.inf
+    source: str = "scenario"
+    needs_rebuild: bool = False
+
+    @property
+    def name(self) -> str:
+        return self.path.rsplit(".", 1)[-1]
+
+    @property
+    def unit(self) -> str:
+        return unit_of(re.sub(r"\[\d+\]$", "", self.name))
+
+
+@dataclass
+class History:
+    """What one evaluation gives: the rows of history.csv and, if asked for, the response's sensitivities."""
+
+    columns: list[str]
+    rows: list[dict]
+    parameters: dict
+    #: the column the sensitivities are of: ``force_N`` (displacement control) or ``displacement_mm`` (force)
+    response: str = "force_N"
+    sensitivities: dict[str, np.ndarray] = field(default_factory=dict)
+    sensitivity_method: str | None = None
+    #: path -> first output time (s) from which the sensitivity is undefined (a release decision changed)
+    sensitivity_undefined_from_s: dict[str, float] = field(default_factory=dict)
+
+    def column(self, name: str) -> np.ndarray:
+        if self.rows and name not in self.rows[0]:
+            raise KeyError(f"history has no column {name!r}; columns: {', '.join(self.columns)}")
+        return np.array([row[name] for row in self.rows], dtype=float)
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return self.column("time_s")
+
+    @property
+    def displacement_mm(self) -> np.ndarray:
+        return self.column("displacement_mm")
+
+    @property
+    def force_N(self) -> np.ndarray:
+        return self.column("force_N")
+
+    @property
+    def crack_length_mm(self) -> np.ndarray:
+        return self.column("crack_length_mm")
+
+    def sensitivity(self, path: str) -> np.ndarray:
+        """d(response)/dp at each output step for parameter ``path`` (a full path or the bare name it was asked
+        for with)."""
+        if path in self.sensitivities:
+            return self.sensitivities[path]
+        matches = [p for p in self.sensitivities if p.rsplit(".", 1)[-1] == path]
+        if len(matches) == 1:
+            return self.sensitivities[matches[0]]
+        raise KeyError(f"no sensitivity {path!r} in this history; it has {sorted(self.sensitivities)}")
+
+
+def _parts(law):
+    """(elastic law, Prony or None) of a tissue law."""
+    if isinstance(law, Prony):
+        return law.base, law
+    return law, None
+
+
+class Model:
+    """A scenario prepared once and evaluated many times (see the module docstring)."""
+
+    def __init__(self, scenario: Scenario, *, comm=MPI.COMM_WORLD):
+        self.comm = comm
+        self._build(scenario)
+
+    def _build(self, scenario: Scenario) -> None:
+        from liverfx.drivers.run import prepare_run
+
+        self.scenario = scenario
+        self.prepared = prepare_run(scenario, comm=self.comm)
+        self._sensitivity_forms: dict = {}
+        self._parameters = self._declare()
+
+    # -- what can change --------------------------------------------------------------------------------------
+    def _law_parts(self):
+        law = self.prepared.law
+        if isinstance(law, CellwiseLaw):
+            return _parts(law.outer), _parts(law.inner)
+        return _parts(law), None
+
+    @property
+    def _contact(self):
+        return getattr(self.prepared.driver, "insertion", None)
+
+    def _declare(self) -> dict[str, ModelParameter]:
+        s = self.scenario
+        m = s.material
+        source = f"preset {m.preset}" if m.preset else "scenario"
+        (elastic, prony), _ = self._law_parts()
+        declared: dict[str, ModelParameter] = {}
+
+        def add(path, value, description, low=-math.inf, high=math.inf, src="scenario", rebuild=False):
+            declared[path] = ModelParameter(path, value, description, low, high, src, rebuild)
+
+        for p in type(elastic).parameters:
+            add(f"material.{p.name}", float(elastic.values[p.name]), p.description, p.low, p.high, source)
+        if prony is not None:
+            for j, (alpha, tau) in enumerate(zip(prony.alpha, prony.tau_s)):
+                add(f"material.prony.alpha[{j}]", alpha, f"relative modulus of Prony arm {j}", 0.0, 1.0, source)
+                add(f"material.prony.tau_s[{j}]", tau, f"time constant of Prony arm {j}", 0.0, math.inf, source)
+        if s.geometry.has_inclusion:
+            add("material.inclusion_stiffness_ratio", m.inclusion_stiffness_ratio,
+                "inclusion stiffness / tissue stiffness", 0.0, 1.0)
+        if self._contact is not None:
+            add("tool.friction_coefficient", s.tool.friction_coefficient, "Coulomb friction coefficient", 0.0)
+            c = s.solver.contact
+            add("solver.contact.penalty_scale", c.penalty_scale,
+                "penalty stiffness x smallest cell / initial shear modulus", 0.0)
+            add("solver.contact.friction_slip_mm", c.friction_slip_mm, "regularisation slip of the friction", 0.0)
+        if s.has_crack:
+            add("fracture.toughness_J_m2", s.fracture.toughness_J_m2, "fracture toughness J", 0.0)
+        written = s.to_dict()  # the keys a scenario of this kind has, as a file would hold them
+        for section in ("geometry", "tool"):
+            for key in _REBUILD_KEYS[section]:
+                value = written[section].get(key)
+                if isinstance(value, (int, float)) and not isinstance(value, bool):
+                    add(f"{section}.{key}", float(value), "shapes the mesh or the tool: a change rebuilds the model",
+                        0.0, rebuild=True)
+        return declared
+
+    @property
+    def parameters(self) -> list[ModelParameter]:
+        """Every parameter, with its current value."""
+        return list(self._parameters.values())
+
+    @property
+    def values(self) -> dict[str, float]:
+        return {path: p.value for path, p in self._parameters.items()}
+
+    def resolve(self, name: str) -> str:
+        """The full path of ``name``: a full path, or a bare name (``C10_Pa``, ``alpha[0]``) if it is unique."""
+        if name in self._parameters:
+            return name
+        matches = [path for path in self._parameters if path.rsplit(".", 1)[-1] == name]
+        if len(matches) == 1:
+            return matches[0]
+        known = ", ".join(self._parameters)
+        if matches:
+            raise KeyError(f"parameter name {name!r} is ambiguous ({', '.join(matches)}): give the full path")
+        raise KeyError(f"{self.scenario.source}: {name!r} is not a parameter of this model; parameters: {known}")
+
+    def _scenario_changes(self, values: Mapping[str, object]) -> tuple[dict, bool]:
+        """Scenario key-path changes of ``values`` (arm entries folded into lists), and whether one needs a
+        rebuild."""
+        changes: dict[str, object] = {}
+        rebuild = False
+        prony = self.scenario.material.prony
+        arms = {key: list(prony[key]) for key in ("alpha", "tau_s")} if prony is not None else {}
+        for name, value in values.items():
+            whole = {"alpha": "material.prony.alpha", "tau_s": "material.prony.tau_s"}.get(name, name)
+            if whole in ("material.prony.alpha", "material.prony.tau_s") and prony is not None:
+                arms[whole.rsplit(".", 1)[-1]] = [float(v) for v in value]
+                continue
+            path = self.resolve(name)
+            parameter = self._parameters[path]
+            arm = re.fullmatch(r"material\.prony\.(alpha|tau_s)\[(\d+)\]", path)
+            if arm:
+                arms[arm.group(1)][int(arm.group(2))] = value
+                continue
+            changes[path] = value
+            rebuild = rebuild or parameter.needs_rebuild
+        if prony is not None:
+            for key, listed in arms.items():
+                if list(listed) != list(prony[key]):
+                    changes[f"material.prony.{key}"] = listed
+        return changes, rebuild
+
+    def set_parameters(self, values: Mapping[str, object]) -> None:
+        """New values by path or unique bare name, checked as a scenario file is checked (a ScenarioError names
+        the key and value; nothing changes then). No compilation and no meshing unless an entry needs a rebuild."""
+        if not values:
+            return
+        changes, rebuild = self._scenario_changes(values)
+        scenario = self.scenario.with_changes(changes)  # raises ScenarioError before anything changes
+        if rebuild:
+            self._build(scenario)
+            return
+        self.scenario = scenario
+        self._apply(scenario)
+        self._parameters = self._declare()
+
+    def _apply(self, s: Scenario) -> None:
+        """Push the scenario's values into the live Constants and driver floats."""
+        m = s.material
+        (elastic, prony), inclusion = self._law_parts()
+        elastic.set_values(**dict(m.parameters))
+        if prony is not None:
+            prony.set_values(alpha=m.prony["alpha"], tau_s=m.prony["tau_s"])
+        if inclusion is not None:
+            inner = m.inclusion()
+            inclusion[0].set_values(**dict(inner.parameters))
+            if inclusion[1] is not None:
+                inclusion[1].set_values(alpha=inner.prony["alpha"], tau_s=inner.prony["tau_s"])
+        insertion = self._contact
+        if insertion is not None:
+            insertion.contact.friction_coefficient.value = s.tool.friction_coefficient
+            insertion.contact.slip_regularisation_mm.value = s.solver.contact.friction_slip_mm
+            if insertion.penalty_factor is not None:
+                insertion.penalty_factor = s.solver.contact.penalty_scale
+            insertion.update_penalty()
+            if insertion.crack is not None:
+                insertion.crack.toughness_J_m2 = float(s.fracture.toughness_J_m2)
+
+    # -- running ------------------------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Fields, internal variables, tool, crack, energy ledger and release bookkeeping back to the start."""
+        prepared = self.prepared
+        problem = prepared.problem
+        problem.unknown.x.array[:] = 0.0
+        for function in problem.store.fields:
+            function.x.array[:] = 0.0
+        driver = prepared.driver
+        if self._contact is not None:
+            self._contact.reset()
+        else:
+            driver.stepper.reset()
+            driver.update_loads(0.0)
+        prepared.rows = []
+
+    @property
+    def response(self) -> str:
+        return "displacement_mm" if self.scenario.loading.control == "force" else "force_N"
+
+    def _run(self, on_step=None) -> list[dict]:
+        self.reset()
+
+        def progress(row):
+            if on_step is not None:
+                on_step(row)
+
+        self.prepared.run(progress)
+        return [dict(row) for row in self.prepared.rows]
+
+    def evaluate(self, values: Mapping[str, object] | None = None, *, sensitivities: Iterable[str] = (),
+                 relative_step: float = RELATIVE_STEP) -> History:
+        """Run the load history from the start (after :meth:`set_parameters` with ``values``) and return its
+        :class:`History`; with ``sensitivities`` (paths or bare names) also d(response)/dp per output step."""
+        if values:
+            self.set_parameters(values)
+        paths = [self.resolve(name) for name in sensitivities]
+        rebuilds = [p for p in paths if self._parameters[p].needs_rebuild]
+        if rebuilds:
+            raise ValueError(f"sensitivities: {', '.join(rebuilds)} shape the mesh or the tool; a derivative with "
+                             "respect to them is not defined on one mesh")
+        if paths and self._direct_possible():
+            return self._evaluate_direct(paths)
+        history = History(self.prepared.columns, self._run(), self.values, self.response)
+        if paths:
+            self._central_differences(history, paths, relative_step)
+        return history
+
+    # -- sensitivities ------------------------------------------------------------------------------------------
+    def _direct_possible(self) -> bool:
+        driver = self.prepared.driver
+        return driver.kind in ("smooth_punch", "flat_punch") and self.prepared.problem.state is None
+
+    def _variable_of(self, path: str):
+        (elastic, _), _ = self._law_parts()
+        name = path.split(".", 1)[1]
+        return elastic.variables()[name]
+
+    def _direct_forms(self, paths):
+        """Compiled once per parameter set: dR/dp, dRf/dp and dRf/du[w] for the punch's reaction Rf."""
+        key = tuple(paths)
+        if key not in self._sensitivity_forms:
+            driver = self.prepared.driver
+            problem = self.prepared.problem
+            group = driver.GROUP if driver.kind == "flat_punch" else driver.layout.surface
+            reaction = problem.reaction_functional(group, 1)
+            residual = problem.residual()
+            entries = []
+            for path in paths:
+                variable = self._variable_of(path)
+                w = dolfinx.fem.Function(problem.space, name="state_sensitivity")  # the name goes into C code
+                entries.append({
+                    "w": w,
+                    "dR": compile_form(_diff_form(residual, variable), quadrature_degree=problem.quadrature_degree,
+                                       label="sensitivity_residual"),
+                    "dRf_dp": compile_form(_diff_form(reaction, variable), label="sensitivity_reaction"),
+                    "dRf_du": compile_form(ufl.derivative(reaction, problem.unknown, w), label="sensitivity_reaction"),
+                })
+            self._sensitivity_forms[key] = entries
+        return self._sensitivity_forms[key]
+
+    def _evaluate_direct(self, paths) -> History:
+        entries = self._direct_forms(paths)
+        driver = self.prepared.driver
+        solver = driver.stepper.solver
+        comm = self.comm
+        scale = -driver.layout.symmetry_factor  # force = -symmetry x reaction
+        derivatives = {path: [] for path in paths}
+
+        def on_step(row):
+            solver.solve_tangent([e["dR"] for e in entries], [e["w"] for e in entries])
+            for path, e in zip(paths, entries):
+                local = dolfinx.fem.assemble_scalar(e["dRf_dp"]) + dolfinx.fem.assemble_scalar(e["dRf_du"])
+                derivatives[path].append(scale * comm.allreduce(local, op=MPI.SUM))
+
+        rows = self._run(on_step)
+        return History(self.prepared.columns, rows, self.values, self.response,
+                       {path: np.array(d) for path, d in derivatives.items()}, "direct")
+
+    def _central_differences(self, history: History, paths, relative_step: float) -> None:
+        base_values = self.values
+        response = self.response
+        released = history.column("released_nodes")
+        for path in paths:
+            value = base_values[path]
+            parameter = self._parameters[path]
+            step = relative_step * (abs(value) if value != 0.0 else 1.0)
+            runs = []
+            for sign in (1.0, -1.0):
+                shifted = value + sign * step
+                if not (parameter.low <= shifted <= parameter.high):
+                    raise ValueError(f"sensitivity of {path}: {shifted!r} leaves its range [{parameter.low}, "
+                                     f"{parameter.high}]; the central difference needs both sides")
+                self.set_parameters({path: shifted})
+                runs.append(self._run())
+            self.set_parameters({path: value})
+            plus, minus = ([r[response] for r in run] for run in runs)
+            if len(plus) != len(history.rows) or len(minus) != len(history.rows):
+                raise RuntimeError(f"sensitivity of {path}: the perturbed runs have {len(plus)} and {len(minus)} "
+                                   f"output steps, the base run {len(history.rows)} (a release added a substep): "
+                                   "the derivative is not defined")
+            derivative = (np.array(plus) - np.array(minus)) / (2.0 * step)
+            changed = np.flatnonzero((np.array([r["released_nodes"] for r in runs[0]]) != released) |
+                                     (np.array([r["released_nodes"] for r in runs[1]]) != released))
+            if changed.size:
+                derivative[changed[0]:] = np.nan
+                history.sensitivity_undefined_from_s[path] = float(history.rows[changed[0]]["time_s"])
+            history.sensitivities[path] = derivative
+        history.sensitivity_method = "central differences"
+
+
+def _diff_form(form: ufl.Form, variable) -> ufl.Form:
+    """d(form)/d(variable) integral by integral (``ufl.derivative`` does not take a Constant; ``ufl.diff`` with
+    respect to the Constant's ``ufl.variable`` does)."""
+    return ufl.Form([integral.reconstruct(integrand=ufl.diff(integral.integrand(), variable))
+                     for integral in form.integrals()])
+
+
+def prepare(scenario: Scenario | str, *, comm=MPI.COMM_WORLD) -> Model:
+    """A :class:`Model` of ``scenario`` (a Scenario or the path of a TOML file), built once."""
+    if not isinstance(scenario, Scenario):
+        scenario = Scenario.from_toml(scenario)
+    return Model(scenario, comm=comm)
+
+
+__all__ = ["History", "Model", "ModelParameter", "ScenarioError", "prepare", "unit_of"]

@@ -1,0 +1,180 @@
+"""The forward model as a function (liverfx.model): build once, evaluate many times, sensitivities."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import liverfx
+from liverfx import forms
+from liverfx.geometry import gmsh_model
+from liverfx.model import Model
+from liverfx.scenario import Scenario, ScenarioError
+
+DEMOS = Path(__file__).resolve().parents[1] / "demos"
+MOONEY_RIVLIN = ("C10_Pa", "C01_Pa", "C20_Pa", "C11_Pa", "C02_Pa")
+
+
+def smooth_punch(**changes) -> Scenario:
+    """The shipped smooth punch on a coarse mesh, 6 mm in 4 steps (seconds per evaluation)."""
+    base = Scenario.from_toml(DEMOS / "mooney_rivlin_smooth_punch.toml")
+    return base.with_changes({"geometry.mesh_size_mm": 5.0, "geometry.refine_size_mm": 2.5,
+                              "loading.value": [0.0, 6.0], "loading.steps": 4, **changes})
+
+
+def viscous_ramp_hold() -> Scenario:
+    """The smooth punch with animal #1's Prony series: 4 mm in 1 s, then held to 6 s."""
+    return smooth_punch(**{"material.viscous": True, "loading.time_s": [0.0, 1.0, 6.0],
+                           "loading.value": [0.0, 4.0, 4.0], "loading.steps": 6})
+
+
+def counts():
+    return dict(forms.compile_counts), gmsh_model.gmsh_builds["count"]
+
+
+def test_new_parameters_compile_nothing_and_mesh_nothing(comm):
+    model = liverfx.prepare(smooth_punch(), comm=comm)
+    first = model.evaluate()
+    before = counts()
+    rng = np.random.default_rng(3)
+    forces = []
+    for _ in range(9):  # evaluations 2 to 10
+        values = {name: model.values[f"material.{name}"] * rng.uniform(0.8, 1.2) for name in MOONEY_RIVLIN}
+        values["bulk_modulus_Pa"] = model.values["material.bulk_modulus_Pa"] * rng.uniform(0.8, 1.2)
+        forces.append(model.evaluate(values).force_N[-1])
+    assert counts() == before
+    # the new values did reach the forms: nine different forces, none equal to the first
+    assert len(set(forces) | {first.force_N[-1]}) == 10
+
+
+def test_reset_gives_bit_identical_histories(comm):
+    model = liverfx.prepare(viscous_ramp_hold(), comm=comm)
+    first = model.evaluate()
+    model.evaluate({"alpha[0]": 0.4, "tau_s[1]": 3.0})
+    model.set_parameters({"alpha[0]": 0.278, "tau_s[1]": 8.126})
+    again = model.evaluate()
+    assert np.array_equal(first.force_N, again.force_N)
+    assert first.force_N[-1] < first.force_N[1]  # it relaxes during the hold: the Prony state is in play
+
+
+@pytest.mark.parametrize("make", [smooth_punch, viscous_ramp_hold], ids=["elastic", "prony"])
+def test_evaluate_after_set_equals_a_fresh_build(comm, make):
+    values = {"material.C10_Pa": 520.0, "material.C02_Pa": 400.0}
+    if make is viscous_ramp_hold:
+        values["material.prony.alpha"] = [0.3, 0.25]
+    model = liverfx.prepare(make(), comm=comm)
+    model.evaluate()
+    changed = model.evaluate(values)
+    fresh = liverfx.prepare(make().with_changes(values), comm=comm).evaluate()
+    assert np.array_equal(changed.force_N, fresh.force_N)
+    assert model.scenario == make().with_changes(values)
+
+
+def test_direct_sensitivities_agree_with_central_differences(comm):
+    model = liverfx.prepare(smooth_punch(), comm=comm)
+    history = model.evaluate(sensitivities=MOONEY_RIVLIN)
+    assert history.sensitivity_method == "direct"
+    for name in MOONEY_RIVLIN:
+        value = model.values[f"material.{name}"]
+        step = 1e-4 * abs(value)
+        plus = model.evaluate({name: value + step}).force_N
+        minus = model.evaluate({name: value - step}).force_N
+        model.set_parameters({name: value})
+        central = (plus - minus) / (2 * step)
+        direct = history.sensitivity(name)
+        assert np.all(np.abs(central) > 0)
+        np.testing.assert_allclose(direct, central, rtol=1e-6, atol=1e-9 * np.abs(central).max())
+
+
+def taylor_remainders(model, history, direction: dict, sizes):
+    """|F(p + h dp) - F(p) - h dF/dp . dp| at the last step, for each h."""
+    base = {path: model.values[path] for path in direction}
+    slope = sum(history.sensitivity(path)[-1] * dp for path, dp in direction.items())
+    remainders = []
+    for h in sizes:
+        shifted = model.evaluate({path: base[path] + h * dp for path, dp in direction.items()}).force_N[-1]
+        remainders.append(abs(shifted - history.force_N[-1] - h * slope))
+    model.set_parameters(base)
+    return np.array(remainders)
+
+
+@pytest.mark.parametrize("make, method", [(smooth_punch, "direct"), (viscous_ramp_hold, "central differences")],
+                         ids=["elastic", "prony"])
+def test_taylor_remainder_converges_at_second_order(comm, make, method):
+    model = liverfx.prepare(make(), comm=comm)
+    direction = {"material.C10_Pa": 40.0, "material.C20_Pa": -30.0}
+    if make is viscous_ramp_hold:
+        direction["material.prony.alpha[1]"] = 0.02
+    history = model.evaluate(sensitivities=list(direction))
+    assert history.sensitivity_method == method
+    sizes = np.array([1.0, 0.5, 0.25])
+    remainders = taylor_remainders(model, history, direction, sizes)
+    rates = np.log(remainders[:-1] / remainders[1:]) / np.log(2.0)
+    assert np.all(rates >= 1.9), (remainders, rates)
+
+
+def test_parameters_have_units_bounds_and_the_rebuild_flag(comm):
+    model = liverfx.prepare(viscous_ramp_hold(), comm=comm)
+    by_path = {p.path: p for p in model.parameters}
+    c10 = by_path["material.C10_Pa"]
+    assert (c10.unit, c10.low, c10.high, c10.source, c10.needs_rebuild) == \
+        ("Pa", -1e6, 1e6, "preset gokgol2012.animal1", False)
+    assert by_path["material.prony.tau_s[1]"].unit == "s"
+    assert by_path["material.prony.alpha[0]"].value == 0.278
+    assert by_path["geometry.mesh_size_mm"].needs_rebuild and by_path["geometry.mesh_size_mm"].unit == "mm"
+
+
+def test_bad_values_raise_and_change_nothing(comm):
+    model = liverfx.prepare(viscous_ramp_hold(), comm=comm)
+    before = model.values
+    with pytest.raises(ScenarioError, match=r"\[material.prony\].*sum\(alpha\)"):
+        model.set_parameters({"alpha[0]": 0.8})
+    with pytest.raises(ScenarioError, match=r"\[material\] C10_Pa must lie in"):
+        model.set_parameters({"C10_Pa": 5e6})
+    with pytest.raises(KeyError, match="'C10' is not a parameter of this model"):
+        model.set_parameters({"C10": 400.0})
+    with pytest.raises(ValueError, match="shape the mesh"):
+        model.evaluate(sensitivities=["geometry.mesh_size_mm"])
+    assert model.values == before
+
+
+def test_a_mesh_parameter_rebuilds_the_model(comm):
+    model = liverfx.prepare(smooth_punch(), comm=comm)
+    cells = model.prepared.summary(status="completed", wall_time_s=0.0)["cells"]
+    builds = gmsh_model.gmsh_builds["count"]
+    model.set_parameters({"geometry.mesh_size_mm": 4.0})
+    assert gmsh_model.gmsh_builds["count"] == builds + 1
+    assert model.scenario.geometry.mesh_size_mm == 4.0
+    assert model.prepared.summary(status="completed", wall_time_s=0.0)["cells"] > cells
+
+
+def test_insertion_reset_and_set_are_bit_identical(comm):
+    """A needle with a crack: the crack, the ledger and the release bookkeeping are reset too."""
+    scenario = Scenario.from_toml(DEMOS / "gokgol_needle_2mm.toml").with_changes({
+        "geometry.radius_mm": 10.0, "geometry.height_mm": 12.0, "geometry.mesh_size_mm": 2.0,
+        "geometry.refine_size_mm": 0.5, "geometry.refine_depth_mm": 8.0,
+        "loading.time_s": [0.0, 2.0], "loading.value": [0.0, 8.0], "loading.steps": 8,
+        "fracture.toughness_J_m2": 5.0})
+    model = Model(scenario, comm=comm)
+    first = model.evaluate()
+    assert first.column("released_nodes")[-1] > 0  # the crack advanced: there is crack state to reset
+    values = {"fracture.toughness_J_m2": 6.0, "tool.friction_coefficient": 0.2, "material.C10_Pa": 450.0}
+    changed = model.evaluate(values)
+    fresh = Model(scenario.with_changes(values), comm=comm).evaluate()
+    for column in ("force_N", "crack_length_mm", "tool_work_Nmm", "energy_balance_rel_error"):
+        assert np.array_equal(changed.column(column), fresh.column(column)), column
+    model.set_parameters({"fracture.toughness_J_m2": 5.0, "tool.friction_coefficient": 0.8,
+                          "material.C10_Pa": 417.31})
+    assert np.array_equal(model.evaluate().force_N, first.force_N)
+
+
+def test_with_changes_is_checked_like_a_file_and_keeps_every_key():
+    scenario = Scenario.from_toml(DEMOS / "gokgol_needle_2mm.toml")
+    changed = scenario.with_changes({"fracture.increment_mm": 0.5, "material.prony.alpha": [0.3, 0.2]})
+    assert changed.fracture.increment_mm == 0.5
+    assert tuple(changed.material.prony["alpha"]) == (0.3, 0.2)
+    assert Scenario.from_dict(changed.to_dict()) == changed
+    with pytest.raises(ScenarioError, match=r"\[tool\] friction_coefficient must be >= 0"):
+        scenario.with_changes({"tool.friction_coefficient": -1.0})
+    with pytest.raises(ScenarioError, match="is not a \\[section\\] key path"):
+        scenario.with_changes({"C10_Pa": 1.0})

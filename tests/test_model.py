@@ -28,6 +28,15 @@ def viscous_ramp_hold() -> Scenario:
                            "loading.value": [0.0, 4.0, 4.0], "loading.steps": 6})
 
 
+def assert_same(a, b, comm):
+    """Bit-identical serially. On several ranks MUMPS's parallel factorisation is not reproducible to the last
+    bit (two fresh builds of one scenario in one process differ by up to 2e-14 N), so there 1e-12 relative."""
+    if comm.size == 1:
+        assert np.array_equal(a, b), (a, b)
+    else:
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=0.0)
+
+
 def counts():
     return dict(forms.compile_counts), gmsh_model.gmsh_builds["count"]
 
@@ -53,7 +62,7 @@ def test_reset_gives_bit_identical_histories(comm):
     model.evaluate({"alpha[0]": 0.4, "tau_s[1]": 3.0})
     model.set_parameters({"alpha[0]": 0.278, "tau_s[1]": 8.126})
     again = model.evaluate()
-    assert np.array_equal(first.force_N, again.force_N)
+    assert_same(first.force_N, again.force_N, comm)
     assert first.force_N[-1] < first.force_N[1]  # it relaxes during the hold: the Prony state is in play
 
 
@@ -66,7 +75,7 @@ def test_evaluate_after_set_equals_a_fresh_build(comm, make):
     model.evaluate()
     changed = model.evaluate(values)
     fresh = liverfx.prepare(make().with_changes(values), comm=comm).evaluate()
-    assert np.array_equal(changed.force_N, fresh.force_N)
+    assert_same(changed.force_N, fresh.force_N, comm)
     assert model.scenario == make().with_changes(values)
 
 
@@ -162,10 +171,10 @@ def test_insertion_reset_and_set_are_bit_identical(comm):
     changed = model.evaluate(values)
     fresh = Model(scenario.with_changes(values), comm=comm).evaluate()
     for column in ("force_N", "crack_length_mm", "tool_work_Nmm", "energy_balance_rel_error"):
-        assert np.array_equal(changed.column(column), fresh.column(column)), column
+        assert_same(changed.column(column), fresh.column(column), comm)
     model.set_parameters({"fracture.toughness_J_m2": 5.0, "tool.friction_coefficient": 0.8,
                           "material.C10_Pa": 417.31})
-    assert np.array_equal(model.evaluate().force_N, first.force_N)
+    assert_same(model.evaluate().force_N, first.force_N, comm)
 
 
 def test_with_changes_is_checked_like_a_file_and_keeps_every_key():

@@ -53,7 +53,7 @@ def indentation(law, mode, mesh_size_mm, steps=4):
         stepper.step_to(float(i))
     timings = stepper.solver.timings
     its = max(timings.newton_iterations, 1)
-    dofs = problem.space.dofmap.index_map.size_global * problem.space.dofmap.index_map_bs
+    dofs = problem.dofs
     return dict(dofs=dofs, its_per_step=timings.newton_iterations / steps,
                 assembly_ms=1e3 * (timings.residual_assembly + timings.jacobian_assembly) / its,
                 solve_ms=1e3 * timings.linear_solve_and_overhead / its, compile_s=compile_s)

@@ -171,8 +171,7 @@ def _problem_settings(problem) -> dict:
 
 
 def _global_dofs(problem) -> int:
-    index_map = problem.space.dofmap.index_map
-    return int(index_map.size_global * problem.space.dofmap.index_map_bs)
+    return problem.dofs
 
 
 def _fields_by_name(problem) -> dict:

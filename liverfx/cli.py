@@ -29,17 +29,16 @@ def main(argv=None) -> int:
         from liverfx import _compat
         print(f"liverfx {liverfx.__version__}, dolfinx {_compat.DOLFINX_VERSION}")
         return 0
-    if args.command == "verify":
-        from mpi4py import MPI
+    # args.command == "verify" (the subcommands are required)
+    from mpi4py import MPI
 
-        from liverfx.verification import thick_cylinder
-        results = [thick_cylinder(mode, mesh_size_mm=args.mesh_size_mm).as_dict()
-                   for mode in ("plane_strain", "axisymmetric")]
-        if MPI.COMM_WORLD.rank == 0:
-            json.dump(results, sys.stdout, indent=2)
-            print()
-        return 0
-    return 2
+    from liverfx.verification import thick_cylinder
+    results = [thick_cylinder(mode, mesh_size_mm=args.mesh_size_mm).as_dict()
+               for mode in ("plane_strain", "axisymmetric")]
+    if MPI.COMM_WORLD.rank == 0:
+        json.dump(results, sys.stdout, indent=2)
+        print()
+    return 0
 
 
 def _run(args) -> int:

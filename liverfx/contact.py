@@ -15,7 +15,7 @@ mode's weight (2 pi R or the thickness), so the force and energies are totals in
 
 Okamura's modified Karnopp law (eq. 4) is a *shaft* friction per unit contact length; it is offered as
 :class:`KarnoppShaftFriction`, a force model on the tool (not a traction in the form), for drivers that treat the
-shaft friction as an added force (liverfx.analysis.needle_force fits the same law to measured data).
+shaft friction as an added force.
 """
 
 from __future__ import annotations
@@ -130,9 +130,6 @@ class RigidToolContact:
 
         self._force_forms = [force_component(i) for i in range(2)]
         self._energy_form = compile_form(energy_density * weight * self.ds, label="contact_energy")
-        friction_integrand = -ufl.dot(self.friction_traction, tangent) * slip * weight
-        self._friction_form = (compile_form(friction_integrand * self.ds_friction, label="friction_dissipation")
-                               if self.ds_friction is not None else None)
         self._normal_form = compile_form(self.pressure * weight * self.ds, label="contact_normal")
         # Friction tractions as an assembled nodal vector and as a resultant: the ledger integrates the friction
         # dissipation with the same trapezoidal rule as every other work term.
@@ -195,10 +192,6 @@ class RigidToolContact:
     def friction_resultant_N(self) -> np.ndarray:
         return np.array([self._sum(f) for f in self.friction_resultant_forms]) if self.friction_resultant_forms \
             else np.zeros(2)
-
-    def friction_dissipation_increment_Nmm(self) -> float:
-        """Work dissipated by friction over the step since the last commit (>= 0)."""
-        return self._sum(self._friction_form) if self._friction_form is not None else 0.0
 
     def _setup_sampler(self) -> None:
         problem = self.problem

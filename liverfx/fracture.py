@@ -193,10 +193,6 @@ class CrackPath:
         self.releases.append({"time_s": time_s, "depth_mm": depth_mm, "front_y_mm": self.front_y_mm,
                               "freed_Nmm": freed, "cost_Nmm": cost, "surplus_Nmm": self.surplus_Nmm})
 
-    @property
-    def crack_area_mm2(self) -> float:
-        return self.crack_length_mm * self.area_per_length_mm
-
 
 # -- the axisymmetric regularisation -------------------------------------------------------------------------
 
@@ -214,7 +210,7 @@ def channel_opening_energy_N(law, channel_radius_mm: float, needle_radius_mm: fl
     viscous law's elastic base is used: its instantaneous moduli)."""
     from scipy.integrate import quad
 
-    base = getattr(law, "base", law)
+    base = law.instantaneous
     if not hasattr(base, "isochoric_energy"):
         raise ValueError(f"channel_opening_energy_N: {type(base).__name__} has no isochoric_energy(I1b, I2b)")
     r0, R = float(channel_radius_mm), float(needle_radius_mm)

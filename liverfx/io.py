@@ -11,11 +11,15 @@ from pathlib import Path
 
 from mpi4py import MPI
 
+from liverfx.parallel import on_root
+
 
 def atomic_write_text(path: str | Path, text: str, comm=MPI.COMM_WORLD) -> Path:
-    """Write ``text`` to ``path`` via a temporary file in the same folder and a rename; rank 0 writes."""
+    """Write ``text`` to ``path`` via a temporary file in the same folder and a rename; rank 0 writes, and a
+    failure there (an unwritable folder, a full disk) raises on every rank instead of leaving the others waiting."""
     path = Path(path)
-    if comm.rank == 0:
+
+    def write():
         path.parent.mkdir(parents=True, exist_ok=True)
         handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         try:
@@ -27,7 +31,8 @@ def atomic_write_text(path: str | Path, text: str, comm=MPI.COMM_WORLD) -> Path:
         except BaseException:
             Path(temporary).unlink(missing_ok=True)
             raise
-    comm.barrier()
+
+    on_root(comm, write)
     return path
 
 

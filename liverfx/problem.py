@@ -33,9 +33,14 @@ from liverfx.quadrature import QuadratureStore
 FORMULATIONS = ("displacement", "mixed")
 
 
+def global_dof_count(space) -> int:
+    """Degrees of freedom of ``space`` over all ranks (blocks counted)."""
+    return int(space.dofmap.index_map.size_global * space.dofmap.index_map_bs)
+
+
 def default_quadrature_degree(degree: int, mode: str) -> int:
     """Degree 2(p-1) integrates a linear-elastic stiffness exactly; nonlinear laws and the axisymmetric u_r/r
-    and 2 pi r factors need more: 2p is used, and tests/test_materials.py checks that results change by less than
+    and 2 pi r factors need more: 2p is used, and tests/test_convergence.py checks that results change by less than
     1e-6 when it is raised."""
     return 2 * degree if mode != "axisymmetric" else 2 * degree + 1
 
@@ -119,6 +124,11 @@ class SolidProblem:
                 raise ValueError("plane stress with H33 as an unknown: gradient() of a field other than the "
                                  "problem's displacement or test function needs out_of_plane= (its H33)")
         return kin.grad(u, out_of_plane=out_of_plane)
+
+    @property
+    def dofs(self) -> int:
+        """Degrees of freedom of the unknown, over all ranks."""
+        return global_dof_count(self.space)
 
     @property
     def H(self):

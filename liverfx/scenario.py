@@ -100,6 +100,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from liverfx.materials import presets as _presets
+from liverfx.papers import GOKGOL_TIP_ANGLE_DEG, GOKGOL_TOUGHNESS_J_M2, KOBAYASHI_COARSE_DIVISIONS
 from liverfx.materials.hyperelastic import ElasticLaw
 
 GEOMETRY_KINDS = ("axisymmetric_block", "plane_slab")
@@ -108,8 +109,6 @@ TOOL_KINDS = ("flat_punch", "smooth_punch", "round_probe", "needle")
 CONTROLS = ("displacement", "force")
 FORMULATIONS = ("displacement", "mixed")
 
-#: Needle diameter (mm) -> entry (tip) angle (degrees), Gokgol 2012 section 2.
-GOKGOL_TIP_ANGLE_DEG = {2.0: 12.0, 3.0: 18.0, 4.0: 24.0, 5.0: 30.0}
 
 SECTIONS = ("geometry", "material", "tool", "fracture", "loading", "output", "solver")
 TOP_LEVEL_STRINGS = ("title", "description")
@@ -120,8 +119,6 @@ SLAB_ONLY_KEYS = ("width_mm", "thickness_mm", "structured", "coarse", "half", "i
 BLOCK_ONLY_KEYS = ("radius_mm", "channel_radius_mm")
 GEOMETRY_KEYS = ("kind", "mode", "height_mm", "mesh_size_mm", "refine_size_mm", "refine_depth_mm", "refine_band_mm",
                  *BLOCK_ONLY_KEYS, *SLAB_ONLY_KEYS)
-#: Kobayashi's own mesh: 10 x 10 squares, two triangles each (121 nodes, 200 triangles).
-KOBAYASHI_COARSE_DIVISIONS = 10
 TOOL_KEYS = ("kind", "radius_mm", "diameter_mm", "tip_angle_deg", "friction_coefficient")
 FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s")
@@ -840,7 +837,7 @@ def _parse_fracture(source: str, data, tool: ToolSpec) -> FractureSpec | None:
     if not enabled and toughness is not None:
         raise sec.error("toughness_J_m2", "has no effect with enabled = false", toughness)
     if enabled and toughness is None:
-        toughness = _lookup(_presets.GOKGOL_TOUGHNESS_J_M2, tool.diameter_mm)
+        toughness = _lookup(GOKGOL_TOUGHNESS_J_M2, tool.diameter_mm)
         if toughness is None:
             raise sec.error("toughness_J_m2", f"is required for a needle of diameter {tool.diameter_mm:g} mm (Gokgol "
                             "Table 2 has 2, 3, 4 and 5 mm)", show_value=False)

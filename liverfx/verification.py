@@ -25,9 +25,11 @@ from mpi4py import MPI
 from liverfx import _compat
 from liverfx.boundary import fix_component, prescribe_function
 from liverfx.forms import compile_form
+from liverfx.fracture import J_M2_TO_N_MM
 from liverfx.geometry import quarter_annulus, rectangle
 from liverfx.kinematics import Kinematics
 from liverfx.materials.hyperelastic import PA_TO_MPA, LinearElastic
+from liverfx.problem import global_dof_count
 from liverfx.solve.snes import SNESSolver
 
 
@@ -107,7 +109,7 @@ def thick_cylinder(mode: str = "plane_strain", *, inner_radius_mm: float = 10.0,
                       / _global_integral(ufl.inner(exact, exact) * ufl.dx, 8, comm))
     inner_length = _global_integral(1.0 * ds(tagged.facet_tag(loaded)), 4, comm)
     inner_ur = _global_integral(ufl.dot(u, -n) * ds(tagged.facet_tag(loaded)), 6, comm) / inner_length
-    dofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
+    dofs = global_dof_count(V)
     return VerificationResult(
         problem="thick_cylinder", mode=mode, degree=degree, mesh_size_mm=mesh_size_mm, dofs=int(dofs),
         ranks=comm.size, relative_l2_error=error, inner_displacement_mm=inner_ur,
@@ -210,10 +212,10 @@ def plane_crack_penetration(size_mm: float, *, depth_mm: float = 12.0, steps: in
     wall = time.perf_counter() - start
     steady = depth >= depth[first] + 2.0
     return {"size_mm": size_mm,
-            "dofs": run.problem.space.dofmap.index_map.size_global * run.problem.space.dofmap.index_map_bs,
+            "dofs": run.problem.dofs,
             "peak_force_N": float(force[:first].max()), "rupture_depth_mm": float(depth[first - 1]),
             "mean_penetration_force_N": float(force[steady].mean()),
-            "fracture_force_N": PLANE_CRACK_TOUGHNESS_J_M2 * 1e-3 * PLANE_CRACK_THICKNESS_MM,
+            "fracture_force_N": PLANE_CRACK_TOUGHNESS_J_M2 * J_M2_TO_N_MM * PLANE_CRACK_THICKNESS_MM,
             "energy_balance_max_rel_error": float(max(r["energy_balance_rel_error"] for r in rows[1:])),
             "crack_length_mm": rows[-1]["crack_length_mm"], "wall_time_s": wall, "rows": len(rows)}
 
@@ -231,28 +233,13 @@ def needle_size_penetration_slope(diameter_mm: float, *, tip_angle_deg: float = 
     least-squares line through the force at the depths from ``fit_start_after_rupture_mm`` past the first release
     to the end.
 
-    Choices, and why:
-
-    - A fixed tip angle, as Okamura compares diameters at a fixed tip type. 12 degrees (Gokgol's 2 mm needle) for
-      both needles of the trend test (2 and 4 mm): Gokgol's own 4 mm needle has a 24 degree tip, and with it the
-      crack stalls on the h = 1 mm mesh (measured with penalty factors 1000 and 100: the release paths diverge
-      after rupture, the crack stops 6-8 mm long and the force climbs to 39-53 N at 20 mm). At a fixed angle the two
-      tips coincide up to the smaller needle's shoulder (9.5 mm from the tip), so deformation and rupture are the
-      same and only the width behind differs: the 2 mm needle slides on its shaft, the 4 mm one keeps widening.
-    - The side x = 10 mm is held in x (a roller). Okamura's phantom is 100 mm across around a needle of about 1 mm:
-      the tissue around the needle is confined by the rest of the body. A 10 mm half slab with a free side only
-      shifts sideways, and the penetration force then does not rise (measured with the 2 mm needle: rupture at
-      13.7 mm, then a force oscillating between 4.2 and 5.7 N up to 20 mm).
-    - 30 mm tall and 20 mm deep: rupture comes at about 8 mm, leaving 12 mm of penetration (the 16 mm slab of
-      :func:`plane_crack_penetration` left about 3 mm with friction, too short for a slope).
-    - One step per mm (the crack increment) and 8 relaxation substeps per release instead of 16: half the time,
-      at the price of a larger energy balance error (measured 1.4 % after rupture; 0.13 % with 16 substeps and
-      0.5 mm steps, whose slopes differ from these by 12 % for 2 mm and 0.5 % for 4 mm).
-      Before rupture the release ratio is located to 5 % (``ratio_step``) rather than 1 %: the peak is not the
-      figure of interest here.
-
-    Friction carries most of the slope, as Okamura explains it: frictionless, the slopes are 0.014 (2 mm) and
-    0.082 N/mm (4 mm), against 0.30 and 0.63 N/mm with mu = 0.3 (benchmarks/results/needle-trend-2026-12-14.txt).
+    Why this set-up: a fixed tip angle, as Okamura compares diameters at one tip type, so the two tips coincide up
+    to the smaller needle's shoulder and only the width behind it differs (Gokgol's own 24 degree tip for 4 mm
+    stalls the crack on this mesh). The side x = 10 mm is a roller: the tissue around Okamura's needle is confined
+    by the rest of a 100 mm phantom, and a free side only shifts sideways. The 30 mm height leaves about 12 mm of
+    penetration after rupture for the fit. One step per mm (the crack increment) and 8 relaxation substeps per
+    release keep the test short (energy balance about 1.4 % after rupture). Friction carries most of the slope,
+    as Okamura explains it (benchmarks/results/needle-trend-2026-12-14.txt has the frictionless figures).
 
     Returns diameter_mm, tip_angle_deg, peak_force_N, rupture_depth_mm, penetration_slope_N_per_mm, the fit's
     intercept, r^2 and rms residual, the depths it covers, energy_balance_max_rel_error (every row after the
@@ -293,7 +280,7 @@ def needle_size_penetration_slope(diameter_mm: float, *, tip_angle_deg: float = 
     balance = np.array([r["energy_balance_rel_error"] for r in rows])
     return {"diameter_mm": float(diameter_mm), "tip_angle_deg": float(tip_angle_deg), "size_mm": size_mm,
             "friction_coefficient": friction_coefficient,
-            "dofs": run.problem.space.dofmap.index_map.size_global * run.problem.space.dofmap.index_map_bs,
+            "dofs": run.problem.dofs,
             "peak_force_N": float(force[:first].max()), "rupture_depth_mm": float(depth[first - 1]),
             "penetration_slope_N_per_mm": float(slope), "penetration_intercept_N": float(intercept),
             "fit_r2": 1.0 - float(np.sum(residual ** 2)) / spread if spread > 0 else 1.0,

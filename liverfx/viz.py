@@ -27,6 +27,8 @@ from typing import Callable
 
 import numpy as np
 
+from liverfx.parallel import on_root as _on_root, world as _world
+
 __all__ = ["RenderUnavailable", "plot_force_depth", "plot_columns", "render_available",
            "render_unavailable_reason", "render_deformed"]
 
@@ -38,32 +40,6 @@ class RenderUnavailable(RuntimeError):
 
 
 # --- collective helpers ----------------------------------------------------------------------------------------
-
-def _world(comm):
-    if comm is not None:
-        return comm
-    from mpi4py import MPI  # imported here: the render child process must never initialise MPI
-
-    return MPI.COMM_WORLD
-
-
-def _on_root(comm, work: Callable[[], object]):
-    """Run ``work`` on rank 0; every rank returns its result or raises (rank 0 the original error)."""
-    comm = _world(comm)
-    result, error = None, None
-    if comm.rank == 0:
-        try:
-            result = work()
-        except Exception as exc:  # noqa: BLE001 - re-raised below, on every rank
-            error = exc
-    message = comm.bcast(None if error is None else f"{type(error).__name__}: {error}", root=0)
-    result = comm.bcast(result, root=0)
-    if error is not None:
-        raise error
-    if message is not None:
-        raise RuntimeError(f"rank 0 failed: {message}")
-    return result
-
 
 def _atomic(path: str | Path, write: Callable[[str], None]) -> Path:
     """``write(temporary_name)`` then rename over ``path``; the temporary keeps the suffix (format by name)."""

@@ -187,3 +187,31 @@ def test_with_changes_is_checked_like_a_file_and_keeps_every_key():
         scenario.with_changes({"tool.friction_coefficient": -1.0})
     with pytest.raises(ScenarioError, match="is not a \\[section\\] key path"):
         scenario.with_changes({"C10_Pa": 1.0})
+
+
+def kobayashi_creep() -> Scenario:
+    """Kobayashi's in vitro slab under force control, coarse and short: 0.2 N in 4 s, held to 8 s."""
+    return Scenario.from_toml(DEMOS / "kobayashi_in_vitro_creep.toml").with_changes({
+        "geometry.mesh_size_mm": 10.0, "geometry.refine_size_mm": 2.0,
+        "loading.time_s": [0.0, 4.0, 8.0], "loading.value": [0.0, 0.2, 0.2], "loading.steps": 8})
+
+
+def test_a_new_fractional_order_refits_the_history_kernel(comm):
+    """k shapes the fractional history's kernel: after set_parameters the model equals a fresh build with it, and
+    under force control the response (and its sensitivity) is the displacement."""
+    model = liverfx.prepare(kobayashi_creep(), comm=comm)
+    assert model.response == "displacement_mm"
+    base = model.evaluate()
+    changed = model.evaluate({"material.k": 0.2})
+    fresh = liverfx.prepare(kobayashi_creep().with_changes({"material.k": 0.2}), comm=comm).evaluate()
+    assert_same(changed.displacement_mm, fresh.displacement_mm, comm)
+    assert not np.allclose(changed.displacement_mm, base.displacement_mm, rtol=1e-3)
+    slopes = model.evaluate(sensitivities=["E0_Pa"])
+    assert slopes.sensitivity_method == "central differences"
+    assert np.all(slopes.sensitivity("E0_Pa")[1:] < 0)  # a stiffer slab moves less under the same force
+
+
+def test_every_shipped_scenario_round_trips():
+    for path in sorted(DEMOS.glob("*.toml")):
+        scenario = Scenario.from_toml(path)
+        assert Scenario.from_dict(scenario.to_dict(), source=str(path)) == scenario, path.name

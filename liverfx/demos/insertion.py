@@ -154,7 +154,7 @@ def insert(args, diameter_mm: float, comm, say) -> dict:
     forces = np.array([r["force_N"] for r in rows])
     released = np.array([r["released_nodes"] for r in rows])
     first = int(np.argmax(released > 0)) if released.any() else None
-    dofs = run.problem.space.dofmap.index_map.size_global * run.problem.space.dofmap.index_map_bs
+    dofs = run.problem.dofs
     solver = run.stepper.solver.timings
     summary = {
         "needle_diameter_mm": diameter_mm, "tip_angle_deg": needle.tip_angle_deg, "toughness_J_m2": toughness,

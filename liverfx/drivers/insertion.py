@@ -48,16 +48,6 @@ COARSE_RELEASE_SUBSTEPS = 4
 RELEASE_PATH_TOLERANCE = 2e-3
 
 
-def reference_shear_modulus_MPa(law) -> float:
-    """Small-strain shear modulus of any liverfx law (for default penalty stiffnesses)."""
-    base = getattr(law, "base", law)
-    if hasattr(base, "shear_modulus_MPa"):
-        return float(base.shear_modulus_MPa)
-    if hasattr(base, "E0_Pa"):
-        return float(base.E0_Pa) * 1e-6 / (2.0 * (1.0 + float(base.poisson)))
-    raise ValueError(f"cannot tell the shear modulus of {type(law).__name__}")
-
-
 @dataclass(frozen=True)
 class ToolPath:
     """Piecewise-linear depth (mm, into the tissue) in time (s)."""
@@ -120,7 +110,7 @@ class ContactInsertion:
         #: the penalty follows the law's shear modulus (see :meth:`update_penalty`) unless given in N/mm^3
         self.penalty_factor = None if penalty_N_mm3 is not None else float(penalty_factor)
         if penalty_N_mm3 is None:
-            penalty_N_mm3 = penalty_factor * reference_shear_modulus_MPa(law) / size
+            penalty_N_mm3 = penalty_factor * law.shear_modulus_MPa / size
         self.penalty_N_mm3 = float(penalty_N_mm3)
         self.contact = RigidToolContact(problem, tool, contact_groups, penalty_N_mm3=self.penalty_N_mm3,
                                         initial_offset_mm=(self.tool_axis_x_mm, 0.0), friction_groups=friction_groups,
@@ -161,7 +151,7 @@ class ContactInsertion:
         """Penalty stiffness = penalty_factor x the law's current shear modulus / smallest cell size: a derived
         quantity that follows new material parameters (a penalty given in N/mm^3 stays as it is)."""
         if self.penalty_factor is not None:
-            self.penalty_N_mm3 = self.penalty_factor * reference_shear_modulus_MPa(self.law) / self.cell_size_mm
+            self.penalty_N_mm3 = self.penalty_factor * self.law.shear_modulus_MPa / self.cell_size_mm
             self.contact.penalty.value = self.penalty_N_mm3
 
     def reset(self) -> None:

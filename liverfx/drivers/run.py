@@ -453,8 +453,7 @@ class PreparedRun:
 
     @property
     def dofs(self) -> int:
-        index_map = self.problem.space.dofmap.index_map
-        return int(index_map.size_global * self.problem.space.dofmap.index_map_bs)
+        return self.problem.dofs
 
     def _on_row(self, row: dict, progress) -> None:
         u = self.probe.displacements_mm()

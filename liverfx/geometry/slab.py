@@ -26,13 +26,13 @@ from mpi4py import MPI
 
 from liverfx.geometry import _grading
 from liverfx.geometry.gmsh_model import TaggedMesh, build_with_gmsh
+from liverfx.papers import KOBAYASHI_COARSE_DIVISIONS
 
 BUILDER = "plane_slab"
 
 #: Kobayashi's in vitro slab: 60 x 60 mm, 20 mm thick; the coarse mesh has 10 x 10 squares (121 nodes,
 #: 200 triangles), so the load point (0, H) is a node.
 KOBAYASHI_IN_VITRO = {"width_mm": 60.0, "height_mm": 60.0, "thickness_mm": 20.0}
-KOBAYASHI_COARSE_DIVISIONS = 10
 
 #: Elements per 2 pi radians of the inclusion's curvature (about 0.4 % area error on a circle).
 INCLUSION_ELEMENTS_PER_TURN = 40

@@ -27,6 +27,8 @@ from types import SimpleNamespace
 import numpy as np
 import ufl
 
+from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
+
 #: Smoothing length (mm) inside square roots: the distance to the tip vertex is sqrt(r^2 + eps^2), so its
 #: derivative stays finite when a point sits exactly on the tip (a node at the load point under a needle at rest);
 #: the distance changes by at most eps.
@@ -123,7 +125,7 @@ class RoundProbe(_ContactTool):
 
 
 #: Gokgol et al. (2012): needle diameter (mm) -> entry angle (deg).
-GOKGOL_NEEDLES = {2.0: 12.0, 3.0: 18.0, 4.0: 24.0, 5.0: 30.0}
+GOKGOL_NEEDLES = GOKGOL_TIP_ANGLE_DEG
 
 
 @dataclass(frozen=True)

@@ -122,6 +122,11 @@ class ParametrisedMaterial:
     def validate(self) -> None:
         """Checks that involve several parameters; raise ValueError naming them."""
 
+    @property
+    def instantaneous(self) -> "ParametrisedMaterial":
+        """The law of the instantaneous response: the law itself (a viscous wrapper returns its elastic base)."""
+        return self
+
     # -- values as fem.Constants -----------------------------------------------------------------------------
     def use_constants(self, mesh) -> None:
         """Hold every parameter in a ``fem.Constant`` on ``mesh``; the forms built afterwards on that mesh use them

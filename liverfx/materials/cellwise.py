@@ -67,8 +67,7 @@ class CellwiseLaw:
 
     @property
     def shear_modulus_MPa(self) -> float:
-        from liverfx.drivers.insertion import reference_shear_modulus_MPa  # the one definition for every law
-        return reference_shear_modulus_MPa(self.outer)
+        return self.outer.shear_modulus_MPa
 
     def use_constants(self, mesh) -> None:
         self.inner.use_constants(mesh)

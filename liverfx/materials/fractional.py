@@ -74,6 +74,11 @@ class KobayashiFractional(ParametrisedMaterial):
         self.history_rel_tolerance = float(history_rel_tolerance)
         super().__init__(**values)
 
+    @property
+    def shear_modulus_MPa(self) -> float:
+        """Shear modulus of the linear regime, E0 / (2 (1 + nu)) (penalties and time-step estimates)."""
+        return self.E0_Pa * PA_TO_MPA / (2.0 * (1.0 + self.poisson))
+
     # -- the law's pieces, as UFL of a small-strain tensor --------------------------------------------------
     def relative_strain(self, eps):
         d = ufl.dev(eps)
@@ -127,6 +132,10 @@ class KobayashiElastic:
 
     def use_constants(self, mesh) -> None:
         self.law.use_constants(mesh)
+
+    @property
+    def shear_modulus_MPa(self) -> float:
+        return self.law.shear_modulus_MPa
 
     def stress(self, H):
         eps = ufl.sym(H)

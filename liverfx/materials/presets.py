@@ -15,6 +15,7 @@ Interpretations (the papers leave them open):
 from __future__ import annotations
 
 from liverfx.materials.fractional import KobayashiFractional
+from liverfx.papers import GOKGOL_TOUGHNESS_J_M2  # noqa: F401  (re-exported: presets name the paper's tables)
 from liverfx.materials.hyperelastic import LinearElastic, MooneyRivlin5, NeoHookean
 from liverfx.materials.prony import Prony
 
@@ -34,8 +35,6 @@ _GOKGOL_TABLE_3 = {
                            [0.554, 0.123], [4.213, 11.234]),
 }
 
-#: Needle diameter (mm) -> average fracture toughness (J/m^2), Gokgol Table 2.
-GOKGOL_TOUGHNESS_J_M2 = {2.0: 110.83, 3.0: 70.63, 4.0: 45.88, 5.0: 22.33}
 
 MODELS = {"linear_elastic": LinearElastic, "neo_hookean": NeoHookean, "mooney_rivlin_5": MooneyRivlin5,
           "kobayashi_fractional": KobayashiFractional}

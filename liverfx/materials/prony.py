@@ -95,6 +95,16 @@ class Prony:
         return self._constant_sets.variables()
 
     @property
+    def shear_modulus_MPa(self) -> float:
+        """The instantaneous shear modulus: the base law's (the base gives the instantaneous response)."""
+        return self.base.shear_modulus_MPa
+
+    @property
+    def instantaneous(self) -> ElasticLaw:
+        """The elastic law of the instantaneous response (closed forms such as the channel energy use it)."""
+        return self.base
+
+    @property
     def alpha_infinity(self) -> float:
         return 1.0 - sum(self.alpha)
 

@@ -100,18 +100,6 @@ class Stepper:
         SolverDivergedError (also for an inverted element). The caller restores on failure (see :meth:`reject`)."""
         return self._attempt(t_start_s, dt_s)
 
-    def trial(self, dt_s: float) -> tuple[int, object]:
-        """Solve one step of ``dt_s`` from the current time without committing it; returns (Newton iterations,
-        token for :meth:`reject`). Raises SolverDivergedError (after restoring everything) if it fails."""
-        t = self.time_s
-        token = (t, self.problem.unknown.x.array.copy())
-        try:
-            iterations = self._attempt(t, dt_s)
-        except SolverDivergedError:
-            self.reject(token)
-            raise
-        return iterations, token
-
     def accept(self, token, *, newton_iterations: int = 0, wall_time_s: float = 0.0) -> StepRecord:
         """Commit a trial solve as a step of its own."""
         t = self.time_s

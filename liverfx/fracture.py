@@ -26,6 +26,8 @@ ghost dofs agree.
 
 from __future__ import annotations
 
+import math
+
 import dolfinx.fem
 import numpy as np
 
@@ -196,6 +198,11 @@ class CrackPath:
 
 # -- the axisymmetric regularisation -------------------------------------------------------------------------
 
+#: l^2 - 1 below which channel_opening_energy_N takes the energy's leading-order (neo-Hookean) form: its relative
+#: error there is O(l^2 - 1), on a part of the integral that is itself O(l^2 - 1) of the whole.
+FAR_FIELD_STRAIN = 1e-5
+
+
 def channel_opening_energy_N(law, channel_radius_mm: float, needle_radius_mm: float) -> float:
     """Strain energy per mm of crack (N mm / mm = N) stored by opening a channel of radius r0 to the needle radius
     R in an infinite incompressible block (plane strain, the closed form of cavity expansion): a material ring of
@@ -225,7 +232,15 @@ def channel_opening_energy_N(law, channel_radius_mm: float, needle_radius_mm: fl
         invariant = stretch2 + 1.0 / stretch2 + 1.0
         return float(base.isochoric_energy(invariant, invariant)) * 2.0 * np.pi * rho * r0 / (s * s)
 
-    energy, _ = quad(density, 0.0, 1.0, limit=200, epsabs=0.0, epsrel=1e-10)
+    # Far out (s -> 0) I - 3 ~ (l^2 - 1)^2 falls below the round-off of I against 3, and that noise times the 1/s^3
+    # weight swamps quad; there W = mu/2 (l^2 - 1)^2 to O(l^2 - 1), whose integral over s < s_far is
+    # pi mu (R^2 - r0^2)^2 s_far^2 / (2 r0^2). s_far is where l^2 - 1 = FAR_FIELD_STRAIN.
+    if opened == 0.0:
+        return 0.0
+    s_far = min(1.0, r0 * math.sqrt(FAR_FIELD_STRAIN / opened))
+    far = math.pi * base.shear_modulus_MPa * opened ** 2 * s_far ** 2 / (2.0 * r0 * r0)
+    near, _ = quad(density, s_far, 1.0, limit=200, epsabs=0.0, epsrel=1e-10)
+    energy = near + far
     return float(energy)
 
 

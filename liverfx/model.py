@@ -152,6 +152,12 @@ class Model:
     def _build(self, scenario: Scenario) -> None:
         from liverfx.drivers.run import prepare_run
 
+        fracture = scenario.fracture
+        if fracture is not None and fracture.channel_energy_fraction is not None:
+            # r0 shapes the mesh: evaluated once here and held, so that new material values or a new J do not
+            # move it (set geometry.channel_radius_mm to change it)
+            scenario = scenario.with_changes({"fracture.channel_energy_fraction": None,
+                                              "geometry.channel_radius_mm": scenario.geometry.channel_radius_mm})
         self.scenario = scenario
         self.prepared = prepare_run(scenario, comm=self.comm)
         self._sensitivity_forms: dict = {}
@@ -307,20 +313,22 @@ class Model:
     def response(self) -> str:
         return "displacement_mm" if self.scenario.loading.control == "force" else "force_N"
 
-    def _run(self, on_step=None) -> list[dict]:
+    def _run(self, *callbacks) -> list[dict]:
         self.reset()
 
         def progress(row):
-            if on_step is not None:
-                on_step(row)
+            for callback in callbacks:
+                if callback is not None:
+                    callback(row)
 
         self.prepared.run(progress)
         return [dict(row) for row in self.prepared.rows]
 
     def evaluate(self, values: Mapping[str, object] | None = None, *, sensitivities: Iterable[str] = (),
-                 relative_step: float = RELATIVE_STEP) -> History:
+                 relative_step: float = RELATIVE_STEP, progress=None) -> History:
         """Run the load history from the start (after :meth:`set_parameters` with ``values``) and return its
-        :class:`History`; with ``sensitivities`` (paths or bare names) also d(response)/dp per output step."""
+        :class:`History`; with ``sensitivities`` (paths or bare names) also d(response)/dp per output step.
+        ``progress(row)`` is called after each output step of the evaluation itself (not of the perturbed ones)."""
         if values:
             self.set_parameters(values)
         paths = [self.resolve(name) for name in sensitivities]
@@ -329,8 +337,8 @@ class Model:
             raise ValueError(f"sensitivities: {', '.join(rebuilds)} shape the mesh or the tool; a derivative with "
                              "respect to them is not defined on one mesh")
         if paths and self._direct_possible():
-            return self._evaluate_direct(paths)
-        history = History(self.prepared.columns, self._run(), self.values, self.response)
+            return self._evaluate_direct(paths, progress)
+        history = History(self.prepared.columns, self._run(progress), self.values, self.response)
         if paths:
             self._central_differences(history, paths, relative_step)
         return history
@@ -368,7 +376,7 @@ class Model:
             self._sensitivity_forms[key] = entries
         return self._sensitivity_forms[key]
 
-    def _evaluate_direct(self, paths) -> History:
+    def _evaluate_direct(self, paths, progress=None) -> History:
         entries = self._direct_forms(paths)
         driver = self.prepared.driver
         solver = driver.stepper.solver
@@ -382,7 +390,7 @@ class Model:
                 local = dolfinx.fem.assemble_scalar(e["dRf_dp"]) + dolfinx.fem.assemble_scalar(e["dRf_du"])
                 derivatives[path].append(scale * comm.allreduce(local, op=MPI.SUM))
 
-        rows = self._run(on_step)
+        rows = self._run(on_step, progress)
         return History(self.prepared.columns, rows, self.values, self.response,
                        {path: np.array(d) for path, d in derivatives.items()}, "direct")
 

@@ -63,6 +63,11 @@ tip_angle_deg           Gokgol's angle (needle)      needle only, in (0, 180); r
 friction_coefficient    0.0                          >= 0; 0 for flat_punch (bonded) and smooth_punch (free)
 [fracture] enabled      true (needle)                needle only; false: no crack (indentation by a needle)
 toughness_J_m2          Table 2 by diameter          > 0; required for a diameter not in Table 2
+increment_mm            1.0                          > 0; crack advance per release decision (mesh-independent)
+channel_energy_fraction none                         in (0, 1), axisymmetric_block with a crack: the channel
+                                                     radius r0 is the one whose opening to the needle stores
+                                                     this share of J pi d per mm (for this law and J); then
+                                                     [geometry] channel_radius_mm must be left out
 [loading] control       ``displacement``             ``displacement`` (value in mm) | ``force`` (value in N)
 time_s                  -                            breakpoints, from 0, strictly increasing
 value                   -                            values at the breakpoints (piecewise linear), from 0
@@ -82,7 +87,9 @@ max_cutbacks            6                            step halvings allowed befor
                                                      shear modulus / element size), augmentations = 0 (augmented
                                                      Lagrangian updates per step; 0 = pure penalty),
                                                      penetration_tolerance_mm = 0.01, friction_slip_mm = 0.01
-                                                     (regularisation slip of Coulomb friction)
+                                                     (regularisation slip of Coulomb friction),
+                                                     penalty_smoothing_mm = 0 (penetration over which the
+                                                     pressure is C1-smoothed; 0: the plain penalty)
 ======================  ===========================  ==========================================================
 """
 
@@ -120,11 +127,11 @@ BLOCK_ONLY_KEYS = ("radius_mm", "channel_radius_mm")
 GEOMETRY_KEYS = ("kind", "mode", "height_mm", "mesh_size_mm", "refine_size_mm", "refine_depth_mm", "refine_band_mm",
                  *BLOCK_ONLY_KEYS, *SLAB_ONLY_KEYS)
 TOOL_KEYS = ("kind", "radius_mm", "diameter_mm", "tip_angle_deg", "friction_coefficient")
-FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm")
+FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm", "channel_energy_fraction")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s")
 OUTPUT_KEYS = ("dir", "track_points_mm")
 SOLVER_KEYS = ("formulation", "degree", "quadrature_degree", "max_cutbacks", "snes", "contact")
-CONTACT_KEYS = ("penalty_scale", "augmentations", "penetration_tolerance_mm", "friction_slip_mm")
+CONTACT_KEYS = ("penalty_scale", "augmentations", "penetration_tolerance_mm", "friction_slip_mm", "penalty_smoothing_mm")
 PRONY_KEYS = ("alpha", "tau_s")
 MATERIAL_KEYS = ("model", "preset", "viscous", "inclusion_stiffness_ratio", "prony", "options")  # + parameters
 
@@ -375,6 +382,9 @@ class FractureSpec:
     enabled: bool = True
     toughness_J_m2: float | None = None
     increment_mm: float = 1.0  # crack advance per release decision (a physical length: mesh-independent)
+    #: the axis channel's radius r0 chosen so that opening it to the needle stores this share of J pi d per mm;
+    #: [geometry] channel_radius_mm then holds the r0 it gives (fracture.channel_radius_for_energy_fraction_mm)
+    channel_energy_fraction: float | None = None
 
 
 @dataclass(frozen=True)
@@ -424,6 +434,7 @@ class ContactSpec:
     augmentations: int = 0
     penetration_tolerance_mm: float = 0.01
     friction_slip_mm: float = 0.01
+    penalty_smoothing_mm: float = 0.0  # penetration over which the pressure is C1-smoothed (0: plain penalty)
 
 
 @dataclass(frozen=True)
@@ -498,7 +509,9 @@ class Scenario:
         geometry = _parse_geometry(_Section(source, "geometry", data["geometry"], GEOMETRY_KEYS))
         tool = _parse_tool(_Section(source, "tool", data["tool"], TOOL_KEYS), geometry)
         material = _parse_material(_Section(source, "material", data["material"]), geometry)
-        fracture = _parse_fracture(source, data.get("fracture"), tool)
+        fracture = _parse_fracture(source, data.get("fracture"), tool, geometry)
+        if fracture is not None and fracture.channel_energy_fraction is not None:
+            geometry = _channel_from_energy_fraction(source, geometry, material, tool, fracture)
         loading = _parse_loading(_Section(source, "loading", data["loading"], LOADING_KEYS), geometry)
         default_stem = Path(source).stem if not source.startswith("<") else "scenario"
         output = _parse_output(_Section(source, "output", data.get("output", {}), OUTPUT_KEYS), geometry, default_stem)
@@ -509,11 +522,14 @@ class Scenario:
 
     def with_changes(self, changes: Mapping[str, Any]) -> "Scenario":
         """This scenario with the values at dotted key paths replaced (``{"material.C10_Pa": 500.0,
-        "material.prony.alpha": [0.3, 0.2], "tool.friction_coefficient": 0.3}``), read and checked like a file:
-        a bad path or value raises ScenarioError naming it."""
+        "material.prony.alpha": [0.3, 0.2], "tool.friction_coefficient": 0.3}``; None removes a key, which then
+        takes its default), read and checked like a file: a bad path or value raises ScenarioError naming it."""
         data = self.to_dict()
         for path, value in changes.items():
             keys = str(path).split(".")
+            if len(keys) == 1 and keys[0] in TOP_LEVEL_STRINGS:
+                data[keys[0]] = value
+                continue
             if len(keys) < 2 or keys[0] not in SECTIONS:
                 raise ScenarioError(f"{self.source}: change {path!r} is not a [section] key path (sections: "
                                     f"{', '.join(SECTIONS)}), got {_show(value)}")
@@ -524,7 +540,10 @@ class Scenario:
                     raise ScenarioError(f"{self.source}: change {path!r}: {key} is a value, not a table, got "
                                         f"{_show(value)}")
                 table = inner
-            table[keys[-1]] = _plain(value)
+            if value is None:
+                table.pop(keys[-1], None)  # None: the key as if left out of the file (its default)
+            else:
+                table[keys[-1]] = _plain(value)
         return Scenario.from_dict(data, source=self.source)
 
     # -- writing -------------------------------------------------------------------------------------------
@@ -578,7 +597,8 @@ class Scenario:
         solver["snes"] = dict(s.snes)
         solver["contact"] = {"penalty_scale": s.contact.penalty_scale, "augmentations": s.contact.augmentations,
                              "penetration_tolerance_mm": s.contact.penetration_tolerance_mm,
-                             "friction_slip_mm": s.contact.friction_slip_mm}
+                             "friction_slip_mm": s.contact.friction_slip_mm,
+                             "penalty_smoothing_mm": s.contact.penalty_smoothing_mm}
         result: dict[str, Any] = {}
         if self.title:
             result["title"] = self.title
@@ -591,6 +611,9 @@ class Scenario:
                 fracture["toughness_J_m2"] = self.fracture.toughness_J_m2
             if self.fracture.enabled:
                 fracture["increment_mm"] = self.fracture.increment_mm
+            if self.fracture.channel_energy_fraction is not None:
+                fracture["channel_energy_fraction"] = self.fracture.channel_energy_fraction
+                geometry.pop("channel_radius_mm")  # derived from the fraction when read back
             result["fracture"] = fracture
         result.update(loading=loading, output=output, solver=solver)
         return result
@@ -825,7 +848,7 @@ def _parse_tool(sec: _Section, geometry: GeometrySpec) -> ToolSpec:
     return ToolSpec(kind=kind, radius_mm=radius, tip_angle_deg=tip_angle, friction_coefficient=friction)
 
 
-def _parse_fracture(source: str, data, tool: ToolSpec) -> FractureSpec | None:
+def _parse_fracture(source: str, data, tool: ToolSpec, geometry: GeometrySpec) -> FractureSpec | None:
     if tool.kind != "needle":
         if data is not None:
             raise ScenarioError(f"{source}: [fracture] applies to needles only, not [tool] kind = {tool.kind!r}, "
@@ -842,9 +865,17 @@ def _parse_fracture(source: str, data, tool: ToolSpec) -> FractureSpec | None:
             raise sec.error("toughness_J_m2", f"is required for a needle of diameter {tool.diameter_mm:g} mm (Gokgol "
                             "Table 2 has 2, 3, 4 and 5 mm)", show_value=False)
     increment = sec.number("increment_mm", low=0.0, low_open=True)
+    fraction = sec.number("channel_energy_fraction", low=0.0, high=1.0, low_open=True, high_open=True)
+    if fraction is not None:
+        if geometry.kind != "axisymmetric_block" or not enabled:
+            raise sec.error("channel_energy_fraction", "applies to a crack in an axisymmetric_block (the axis "
+                            "channel's radius)", fraction)
+        if geometry.channel_radius_mm > 0.0:
+            raise sec.error("channel_energy_fraction", "and [geometry] channel_radius_mm are both given: give one "
+                            f"(channel_radius_mm = {geometry.channel_radius_mm:g})", fraction)
     sec.finish()
     return FractureSpec(enabled=enabled, toughness_J_m2=toughness,
-                        increment_mm=1.0 if increment is None else increment)
+                        increment_mm=1.0 if increment is None else increment, channel_energy_fraction=fraction)
 
 
 def _parse_loading(sec: _Section, geometry: GeometrySpec) -> LoadingSpec:
@@ -867,6 +898,21 @@ def _parse_loading(sec: _Section, geometry: GeometrySpec) -> LoadingSpec:
     max_step = sec.number("max_step_s", low=0.0, low_open=True)
     sec.finish()
     return LoadingSpec(control=control, time_s=time_s, value=value, steps=steps, max_step_s=max_step)
+
+
+def _channel_from_energy_fraction(source: str, geometry: GeometrySpec, material: MaterialSpec, tool: ToolSpec,
+                                  fracture: FractureSpec) -> GeometrySpec:
+    """[geometry] with channel_radius_mm = the r0 whose opening to the needle stores ``channel_energy_fraction`` of
+    J pi d per mm, for the scenario's own law (its instantaneous elastic part) and toughness."""
+    from liverfx.fracture import channel_radius_for_energy_fraction_mm
+
+    try:
+        r0 = channel_radius_for_energy_fraction_mm(material.build(), tool.diameter_mm, fracture.toughness_J_m2,
+                                                   fracture.channel_energy_fraction)
+    except ValueError as error:
+        raise ScenarioError(f"{source}: [fracture] channel_energy_fraction gives no channel radius: {error}, got "
+                            f"{fracture.channel_energy_fraction!r}") from None
+    return replace(geometry, channel_radius_mm=r0)
 
 
 def _as_written(value):
@@ -925,7 +971,8 @@ def _parse_solver(sec: _Section, material: MaterialSpec) -> SolverSpec:
         augmentations=csec.integer("augmentations", defaults.augmentations, low=0),
         penetration_tolerance_mm=csec.number("penetration_tolerance_mm", defaults.penetration_tolerance_mm,
                                              low=0.0, low_open=True),
-        friction_slip_mm=csec.number("friction_slip_mm", defaults.friction_slip_mm, low=0.0, low_open=True))
+        friction_slip_mm=csec.number("friction_slip_mm", defaults.friction_slip_mm, low=0.0, low_open=True),
+        penalty_smoothing_mm=csec.number("penalty_smoothing_mm", defaults.penalty_smoothing_mm, low=0.0))
     csec.finish()
     sec.finish()
     return SolverSpec(formulation=formulation, degree=degree, quadrature_degree=quadrature, max_cutbacks=max_cutbacks,

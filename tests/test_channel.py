@@ -82,13 +82,17 @@ def test_channel_radius_for_an_energy_fraction_inverts_the_opening_energy():
 
 @pytest.mark.parametrize("diameter_mm", [2, 3, 4, 5])
 def test_shipped_needle_scenarios_use_the_five_percent_channel(diameter_mm):
-    import tomllib
     from pathlib import Path
 
-    from liverfx.materials.presets import GOKGOL_TOUGHNESS_J_M2
+    from liverfx.papers import GOKGOL_TOUGHNESS_J_M2
+    from liverfx.scenario import Scenario
 
     path = Path(__file__).parents[1] / "demos" / f"gokgol_needle_{diameter_mm}mm.toml"
-    scenario = tomllib.loads(path.read_text())
-    law = preset(scenario["material"]["preset"], viscous=True)
+    scenario = Scenario.from_toml(path)
+    assert scenario.fracture.channel_energy_fraction == 0.05
+    law = preset(scenario.material.preset, viscous=True)
     expected = channel_radius_for_energy_fraction_mm(law, diameter_mm, GOKGOL_TOUGHNESS_J_M2[diameter_mm], 0.05)
-    assert scenario["geometry"]["channel_radius_mm"] == pytest.approx(expected, abs=1e-3), path.name
+    assert scenario.geometry.channel_radius_mm == pytest.approx(expected, rel=1e-9), path.name
+    # the radius follows the toughness (a file with a hard-coded r0 went stale when J changed)
+    softer = scenario.with_changes({"fracture.toughness_J_m2": 0.5 * GOKGOL_TOUGHNESS_J_M2[diameter_mm]})
+    assert softer.geometry.channel_radius_mm > scenario.geometry.channel_radius_mm

@@ -163,7 +163,7 @@ def test_insertion_reset_and_set_are_bit_identical(comm):
         "geometry.radius_mm": 10.0, "geometry.height_mm": 12.0, "geometry.mesh_size_mm": 2.0,
         "geometry.refine_size_mm": 0.5, "geometry.refine_depth_mm": 8.0,
         "loading.time_s": [0.0, 2.0], "loading.value": [0.0, 8.0], "loading.steps": 8,
-        "fracture.toughness_J_m2": 5.0})
+        "fracture.toughness_J_m2": 5.0, "fracture.channel_energy_fraction": None, "geometry.channel_radius_mm": 0.286})
     model = Model(scenario, comm=comm)
     first = model.evaluate()
     assert first.column("released_nodes")[-1] > 0  # the crack advanced: there is crack state to reset
@@ -175,6 +175,20 @@ def test_insertion_reset_and_set_are_bit_identical(comm):
     model.set_parameters({"fracture.toughness_J_m2": 5.0, "tool.friction_coefficient": 0.8,
                           "material.C10_Pa": 417.31})
     assert_same(model.evaluate().force_N, first.force_N, comm)
+
+
+def test_the_channel_radius_is_evaluated_once_and_held(comm):
+    """r0 from channel_energy_fraction shapes the mesh: the model holds it when J or the law change."""
+    scenario = Scenario.from_toml(DEMOS / "gokgol_needle_2mm.toml").with_changes({
+        "geometry.radius_mm": 10.0, "geometry.height_mm": 12.0, "geometry.mesh_size_mm": 4.0,
+        "geometry.refine_size_mm": 1.0, "loading.value": [0.0, 2.0], "loading.steps": 2})
+    model = Model(scenario, comm=comm)
+    r0 = scenario.geometry.channel_radius_mm
+    builds = gmsh_model.gmsh_builds["count"]
+    model.set_parameters({"fracture.toughness_J_m2": 50.0, "material.C10_Pa": 300.0})
+    assert gmsh_model.gmsh_builds["count"] == builds
+    assert model.scenario.geometry.channel_radius_mm == r0 and model.scenario.fracture.channel_energy_fraction is None
+    assert scenario.with_changes({"fracture.toughness_J_m2": 50.0}).geometry.channel_radius_mm != r0
 
 
 def test_with_changes_is_checked_like_a_file_and_keeps_every_key():

@@ -354,3 +354,24 @@ def test_base_cases_are_valid():
     """The cases above fail because of their one change, not because the bases are invalid."""
     Scenario.from_dict(NEEDLE, source=SOURCE)
     Scenario.from_dict(SLAB, source=SOURCE)
+
+
+def test_channel_energy_fraction_and_penalty_smoothing_keys():
+    from liverfx.fracture import channel_opening_energy_N, J_M2_TO_N_MM
+
+    path = Path(__file__).parents[1] / "liverfx" / "demos" / "insertion.toml"
+    s = Scenario.from_toml(path)
+    r0 = s.geometry.channel_radius_mm
+    stored = channel_opening_energy_N(s.material.build(), r0, s.tool.radius_mm)
+    assert stored == pytest.approx(0.05 * s.fracture.toughness_J_m2 * J_M2_TO_N_MM * np.pi * s.tool.diameter_mm,
+                                   rel=1e-6)
+    assert "channel_radius_mm" not in s.to_dict()["geometry"] and Scenario.from_dict(s.to_dict()) == s
+    smoothed = s.with_changes({"solver.contact.penalty_smoothing_mm": 0.02})
+    assert smoothed.solver.contact.penalty_smoothing_mm == 0.02
+    with pytest.raises(ScenarioError, match=r"\[fracture\] channel_energy_fraction and \[geometry\] channel_radius_mm"):
+        s.with_changes({"geometry.channel_radius_mm": 0.3})
+    with pytest.raises(ScenarioError, match=r"\[fracture\] channel_energy_fraction must be < 1"):
+        s.with_changes({"fracture.channel_energy_fraction": 1.0})
+    slab = Scenario.from_toml(Path(__file__).parents[1] / "demos" / "kobayashi_in_vitro_creep.toml")
+    with pytest.raises(ScenarioError, match=r"\[fracture\] applies to needles only"):
+        slab.with_changes({"fracture.channel_energy_fraction": 0.05})

@@ -25,6 +25,10 @@ deformed.png (pyvista, off-screen, coloured by von Mises stress, crack marked) w
 
 # %% [markdown]
 # ## Set-up
+#
+# The demo is a scenario file, ``liverfx/demos/insertion.toml`` (``--scenario`` reads another); its options
+# change that file's values through ``Scenario.with_changes``, which checks them as a file is checked, and the
+# model is built the way ``liverfx run`` builds any scenario (``liverfx.model.Model``).
 
 from __future__ import annotations
 
@@ -38,39 +42,50 @@ import ufl
 from mpi4py import MPI
 
 from liverfx import _compat
-from liverfx.drivers.insertion import COARSE_RELEASE_SUBSTEPS, ContactInsertion, CrackSpec, ToolPath
+from liverfx.drivers.insertion import COARSE_RELEASE_SUBSTEPS
 from liverfx.forms import compile_seconds
-from liverfx.fracture import J_M2_TO_N_MM, channel_opening_energy_N, channel_radius_for_energy_fraction_mm
-from liverfx.geometry.axisymmetric import axisymmetric_block
-from liverfx.geometry.tools import GOKGOL_NEEDLES, ChannelNeedle, Needle
+from liverfx.fracture import J_M2_TO_N_MM, channel_opening_energy_N
 from liverfx.io import write_csv, write_json
-from liverfx.materials.presets import GOKGOL_TOUGHNESS_J_M2, preset
+from liverfx.model import Model
+from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
+from liverfx.scenario import Scenario
 
+SCENARIO = Path(__file__).with_name("insertion.toml")
 COLUMNS = ["time_s", "depth_mm", "force_N", "crack_length_mm", "released_nodes", "newton_iterations",
            "max_penetration_mm", "tool_work_Nmm", "internal_work_Nmm", "penalty_energy_Nmm", "friction_work_Nmm",
            "fracture_energy_Nmm", "energy_balance_rel_error"]
+#: --quick: 6 mm at most, in 12 steps, on a coarser path (1 mm elements)
+QUICK = {"depth_mm": 6.0, "refine_size_mm": 1.0, "steps": 12}
 
 
 def parse_arguments(argv=None):
     parser = argparse.ArgumentParser(prog="python -m liverfx.demos.insertion",
-                                     description="Needle insertion into liver (Gokgol 2012, animal #1).")
-    parser.add_argument("--needle-diameter-mm", type=float, default=2.0, help="2, 3, 4 or 5 (Gokgol's needles)")
-    parser.add_argument("--depth-mm", type=float, default=20.0)
-    parser.add_argument("--rate-mm-s", type=float, default=3.0)
+                                     description="Needle insertion into liver (Gokgol 2012, animal #1). Options "
+                                     "without a value given keep the scenario file's.")
+    parser.add_argument("--scenario", type=Path, default=SCENARIO, help=f"scenario file (default {SCENARIO.name})")
+    parser.add_argument("--needle-diameter-mm", type=float, default=None,
+                        help="2, 3, 4 or 5 (Gokgol's needles, with his tip angles; default 2)")
+    parser.add_argument("--depth-mm", type=float, default=None, help="insertion depth (default 20)")
+    parser.add_argument("--rate-mm-s", type=float, default=None, help="insertion speed (default 3)")
     parser.add_argument("--toughness-J-m2", type=float, default=None, help="default: Gokgol Table 2")
-    parser.add_argument("--mesh-size-mm", type=float, default=0.5, help="element size along the needle path")
+    parser.add_argument("--mesh-size-mm", type=float, default=None,
+                        help="element size away from the needle path (default 4)")
+    parser.add_argument("--refine-size-mm", type=float, default=None,
+                        help="element size along the needle path, the crack path (default 0.5)")
     parser.add_argument("--channel-radius-mm", type=float, default=None,
                         help="axis regularisation r0 (default: from --channel-energy-fraction)")
-    parser.add_argument("--channel-energy-fraction", type=float, default=0.05,
-                        help="choose r0 so that opening the channel stores this share of the fracture energy")
-    parser.add_argument("--crack-increment-mm", type=float, default=1.0,
+    parser.add_argument("--channel-energy-fraction", type=float, default=None,
+                        help="choose r0 so that opening the channel stores this share of the fracture energy "
+                        "(default 0.05)")
+    parser.add_argument("--crack-increment-mm", type=float, default=None,
                         help="crack advance per release (a physical length: the decision is then mesh-independent)")
-    parser.add_argument("--friction", type=float, default=0.0, help="Coulomb coefficient (Gokgol: 0.8)")
-    parser.add_argument("--penalty-factor", type=float, default=1000.0,
-                        help="contact stiffness in units of (shear modulus / element size)")
-    parser.add_argument("--penalty-smoothing-mm", type=float, default=0.0,
-                        help="penetration over which the contact pressure is C1-smoothed (0: plain penalty)")
-    parser.add_argument("--steps", type=int, default=40)
+    parser.add_argument("--friction", type=float, default=None,
+                        help="Coulomb coefficient on the crack faces (Gokgol: 0.8; default 0)")
+    parser.add_argument("--penalty-factor", type=float, default=None,
+                        help="contact stiffness in units of (shear modulus / element size) (default 1000)")
+    parser.add_argument("--penalty-smoothing-mm", type=float, default=None,
+                        help="penetration over which the contact pressure is C1-smoothed (default 0: plain penalty)")
+    parser.add_argument("--steps", type=int, default=None, help="output steps (default 40)")
     parser.add_argument("--all-needles", action="store_true", help="run the four needles one after another")
     parser.add_argument("--regularisation-study", action="store_true",
                         help="also run with r0 halved, the mesh halved and the contact stiffness quadrupled; "
@@ -78,18 +93,59 @@ def parse_arguments(argv=None):
     parser.add_argument("--out", type=Path, default=Path("results/insertion"))
     parser.add_argument("--quick", action="store_true", help="coarse and short (for tests)")
     args = parser.parse_args(argv)
-    for key in ("depth_mm", "rate_mm_s", "mesh_size_mm", "channel_radius_mm", "crack_increment_mm", "penalty_factor",
-                "channel_energy_fraction"):
+    for key in ("depth_mm", "rate_mm_s", "mesh_size_mm", "refine_size_mm", "channel_radius_mm", "crack_increment_mm",
+                "penalty_factor", "channel_energy_fraction", "toughness_J_m2", "steps"):
         value = getattr(args, key)
         if value is not None and not value > 0:
             parser.error(f"--{key.replace('_', '-')} must be positive, got {value}")
-    if not args.channel_energy_fraction < 1:
+    for key in ("friction", "penalty_smoothing_mm"):
+        value = getattr(args, key)
+        if value is not None and not value >= 0:
+            parser.error(f"--{key.replace('_', '-')} must be >= 0, got {value}")
+    if args.channel_energy_fraction is not None and not args.channel_energy_fraction < 1:
         parser.error(f"--channel-energy-fraction must be below 1, got {args.channel_energy_fraction}")
-    if args.needle_diameter_mm not in GOKGOL_NEEDLES:
-        parser.error(f"--needle-diameter-mm must be one of {sorted(GOKGOL_NEEDLES)}, got {args.needle_diameter_mm}")
-    if args.quick:
-        args.depth_mm, args.mesh_size_mm, args.steps = min(args.depth_mm, 6.0), 1.0, 12
+    if args.channel_energy_fraction is not None and args.channel_radius_mm is not None:
+        parser.error("--channel-radius-mm and --channel-energy-fraction are both given: give one")
+    if args.needle_diameter_mm is not None and args.needle_diameter_mm not in GOKGOL_TIP_ANGLE_DEG:
+        parser.error(f"--needle-diameter-mm must be one of {sorted(GOKGOL_TIP_ANGLE_DEG)}, "
+                     f"got {args.needle_diameter_mm}")
     return args
+
+
+def demo_scenario(args, diameter_mm: float | None = None) -> Scenario:
+    """The scenario file with the options' values (``diameter_mm`` overrides --needle-diameter-mm)."""
+    base = Scenario.from_toml(args.scenario)
+    if base.tool.kind != "needle" or base.geometry.kind != "axisymmetric_block" or not base.has_crack:
+        raise ValueError(f"{args.scenario}: the insertion demo needs a needle with a crack in an axisymmetric_block")
+    depth = args.depth_mm if args.depth_mm is not None else base.loading.value[-1]
+    rate = args.rate_mm_s if args.rate_mm_s is not None else depth / base.loading.end_time_s
+    refine, steps = args.refine_size_mm, args.steps
+    if args.quick:
+        depth = min(depth, QUICK["depth_mm"])
+        refine = refine if refine is not None else QUICK["refine_size_mm"]
+        steps = steps if steps is not None else QUICK["steps"]
+    changes: dict = {"loading.time_s": [0.0, depth / rate], "loading.value": [0.0, depth],
+                     # the refined path reaches 2 mm past the tip's final depth (and stops 2 mm above the base)
+                     "geometry.refine_depth_mm": min(base.geometry.height_mm - 2.0, depth + 2.0)}
+    diameter = diameter_mm if diameter_mm is not None else args.needle_diameter_mm
+    radius = 0.5 * diameter if diameter is not None else base.tool.radius_mm
+    if args.channel_radius_mm is not None and not args.channel_radius_mm < radius:
+        raise ValueError(f"--channel-radius-mm = {args.channel_radius_mm:g} must be below the needle radius "
+                         f"{radius:g} mm")
+    if diameter is not None:  # Gokgol's tip angle and Table 2's toughness follow the diameter
+        changes.update({"tool.diameter_mm": diameter, "tool.tip_angle_deg": None, "fracture.toughness_J_m2": None})
+    options = {"geometry.mesh_size_mm": args.mesh_size_mm, "geometry.refine_size_mm": refine,
+               "loading.steps": steps, "fracture.toughness_J_m2": args.toughness_J_m2,
+               "fracture.increment_mm": args.crack_increment_mm, "tool.friction_coefficient": args.friction,
+               "solver.contact.penalty_scale": args.penalty_factor,
+               "solver.contact.penalty_smoothing_mm": args.penalty_smoothing_mm}
+    changes.update({key: value for key, value in options.items() if value is not None})
+    if args.channel_radius_mm is not None:
+        changes.update({"fracture.channel_energy_fraction": None, "geometry.channel_radius_mm": args.channel_radius_mm})
+    elif args.channel_energy_fraction is not None:
+        changes.update({"geometry.channel_radius_mm": None,
+                        "fracture.channel_energy_fraction": args.channel_energy_fraction})
+    return base.with_changes(changes)
 
 
 # %% [markdown]
@@ -110,38 +166,18 @@ def von_mises_per_cell_kPa(problem) -> np.ndarray:
     return 1e3 * per_cell[:index_map.size_local]
 
 
-def insert(args, diameter_mm: float, comm, say) -> dict:
-    needle = Needle.gokgol(diameter_mm)
-    toughness = args.toughness_J_m2 if args.toughness_J_m2 is not None else GOKGOL_TOUGHNESS_J_M2[diameter_mm]
-    law = preset("gokgol2012.animal1", viscous=True)
-    r0 = args.channel_radius_mm
-    if r0 is None:
-        r0 = channel_radius_for_energy_fraction_mm(law, diameter_mm, toughness, args.channel_energy_fraction)
-    if not r0 < 0.5 * diameter_mm:
-        raise ValueError(f"--channel-radius-mm = {r0:g} must be below the needle radius {0.5 * diameter_mm:g} mm")
-    args = argparse.Namespace(**{**vars(args), "channel_radius_mm": r0})
-    channel_energy_N = channel_opening_energy_N(law, r0, 0.5 * diameter_mm)
-    # The tip sits on the channel wall r = r0, like the wedge's tip on the plane crack path, and touches the
-    # tissue from depth 0 (see ChannelNeedle).
-    contact_needle = ChannelNeedle(needle, r0)
-    crack_area_per_mm = contact_needle.crack_area_per_advance_mm2("axisymmetric")  # pi d
-    radius_mm, height_mm = 20.0, 30.0
-    tagged = axisymmetric_block(radius_mm, height_mm, 4.0 * args.mesh_size_mm * (1.0 if args.quick else 2.0),
-                                refine_size_mm=args.mesh_size_mm,
-                                refine_depth_mm=min(height_mm - 2.0, args.depth_mm + 2.0),
-                                channel_radius_mm=args.channel_radius_mm, comm=comm)
-    run = ContactInsertion(tagged, mode="axisymmetric", law=law, tool=contact_needle, surface_y_mm=height_mm,
-                           tool_axis_x_mm=args.channel_radius_mm,
-                           contact_groups=["top", "axis"], fixed=[("base", 0), ("base", 1)],
-                           crack=CrackSpec("axis", toughness, crack_area_per_mm,
-                                           increment_mm=args.crack_increment_mm),
-                           friction_coefficient=args.friction, penalty_factor=args.penalty_factor,
-                           penalty_smoothing_mm=args.penalty_smoothing_mm,
-                           solver_options={"snes_linesearch_type": "bt"})
-    duration = args.depth_mm / args.rate_mm_s
-    times = np.linspace(0.0, duration, args.steps + 1)[1:]
-    say(f"\nneedle {diameter_mm:g} mm ({needle.tip_angle_deg:g} deg tip), J = {toughness:g} J/m^2, "
-        f"r0 = {args.channel_radius_mm:g} mm, {args.depth_mm:g} mm at {args.rate_mm_s:g} mm/s")
+def insert(args, diameter_mm: float | None, comm, say) -> dict:
+    scenario = demo_scenario(args, diameter_mm)
+    g, tool, fracture = scenario.geometry, scenario.tool, scenario.fracture
+    r0 = g.channel_radius_mm
+    model = Model(scenario, comm=comm)
+    run = model.prepared.driver.insertion
+    law = model.prepared.law
+    channel_energy_N = channel_opening_energy_N(law, r0, tool.radius_mm)
+    crack_area_per_mm = run.crack.area_per_length_mm  # pi d
+    say(f"\nneedle {tool.diameter_mm:g} mm ({tool.tip_angle_deg:g} deg tip), J = {fracture.toughness_J_m2:g} J/m^2, "
+        f"r0 = {r0:g} mm, {scenario.loading.value[-1]:g} mm at "
+        f"{scenario.loading.value[-1] / scenario.loading.end_time_s:g} mm/s ({scenario.source})")
     say(f"{'t (s)':>7}{'depth mm':>10}{'force N':>10}{'crack mm':>10}{'nodes':>7}{'Newton':>8}{'balance':>10}")
 
     def progress(row):
@@ -149,17 +185,17 @@ def insert(args, diameter_mm: float, comm, say) -> dict:
             f"{row['released_nodes']:7d}{row['newton_iterations']:8d}{row['energy_balance_rel_error']:10.2e}")
 
     start = time.perf_counter()
-    rows = run.run(ToolPath((0.0, duration), (0.0, args.depth_mm)), times, progress=progress)
+    rows = model.evaluate(progress=progress).rows
     wall = time.perf_counter() - start
     forces = np.array([r["force_N"] for r in rows])
     released = np.array([r["released_nodes"] for r in rows])
     first = int(np.argmax(released > 0)) if released.any() else None
-    dofs = run.problem.dofs
     solver = run.stepper.solver.timings
     summary = {
-        "needle_diameter_mm": diameter_mm, "tip_angle_deg": needle.tip_angle_deg, "toughness_J_m2": toughness,
-        "channel_radius_mm": args.channel_radius_mm, "mesh_size_mm": args.mesh_size_mm,
-        "crack_increment_mm": args.crack_increment_mm,
+        "scenario": scenario.to_dict(), "scenario_file": str(args.scenario),
+        "needle_diameter_mm": tool.diameter_mm, "tip_angle_deg": tool.tip_angle_deg,
+        "toughness_J_m2": fracture.toughness_J_m2, "channel_radius_mm": r0, "mesh_size_mm": g.mesh_size_mm,
+        "refine_size_mm": g.refine_size_mm, "crack_increment_mm": fracture.increment_mm,
         "peak_force_N": float(forces[:first + 1].max()) if first is not None else float(forces.max()),
         "puncture_depth_mm": rows[first]["depth_mm"] if first is not None else None,
         "force_at_max_depth_N": float(forces[-1]), "crack_length_mm": rows[-1]["crack_length_mm"],
@@ -169,15 +205,16 @@ def insert(args, diameter_mm: float, comm, say) -> dict:
                                                   if r["tool_work_Nmm"] >= 0.01 * rows[-1]["tool_work_Nmm"])),
         "max_penetration_mm": float(max(r["max_penetration_mm"] for r in rows)),
         "steps": len(rows), "newton_iterations": int(sum(r["newton_iterations"] for r in rows)),
-        "wall_time_s": wall, "dofs": int(dofs), "ranks": comm.size, "dolfinx_version": _compat.DOLFINX_VERSION,
+        "wall_time_s": wall, "dofs": model.prepared.dofs, "ranks": comm.size,
+        "dolfinx_version": _compat.DOLFINX_VERSION,
         "time_shares": {"assembly": (solver.residual_assembly + solver.jacobian_assembly) / wall,
                         "linear_solve_and_overhead": solver.linear_solve_and_overhead / wall,
                         "crack_loop": run.timings["crack_loop_s"] / wall},
-        "penalty_N_mm3": run.penalty_N_mm3, "penalty_factor": args.penalty_factor,
+        "penalty_N_mm3": run.penalty_N_mm3, "penalty_factor": scenario.solver.contact.penalty_scale,
         # The model's own artefact: the energy per mm stored by opening the channel from r0 to R (closed form),
         # against the fracture energy per mm J pi d that the crack pays.
         "channel_opening_energy_N": channel_energy_N,
-        "channel_opening_energy_over_fracture_energy": channel_energy_N / (toughness * J_M2_TO_N_MM
+        "channel_opening_energy_over_fracture_energy": channel_energy_N / (fracture.toughness_J_m2 * J_M2_TO_N_MM
                                                                           * crack_area_per_mm),
         # Release paths that did not converge are skipped (the crack then waits a step): say how many.
         "release_failures": len(run.release_failures),
@@ -219,16 +256,18 @@ def write_outputs(result, out: Path, comm, say) -> None:
         say(f"(no picture: {missing})")
 
 
-def regularisation_study(args, diameter_mm: float, base: dict, comm, say) -> dict:
-    """Peak force, force at the final depth and puncture depth with r0 halved, with the mesh halved and with the
-    contact stiffness quadrupled (the sharp tip on the channel's rim carries a concentrated load, so the penalty is
-    a regularisation of its own)."""
+def regularisation_study(args, diameter_mm: float | None, base: dict, comm, say) -> dict:
+    """Peak force, force at the final depth and puncture depth with r0 halved, with the mesh halved (both element
+    sizes) and with the contact stiffness quadrupled (the sharp tip on the channel's rim carries a concentrated
+    load, so the penalty is a regularisation of its own)."""
     keys = ("peak_force_N", "force_at_max_depth_N", "puncture_depth_mm", "crack_length_mm", "dofs",
             "max_penetration_mm")
     study = {"base": {k: base[k] for k in keys}}
-    for label, change in (("channel_radius_halved", {"channel_radius_mm": base["channel_radius_mm"] / 2}),
-                          ("mesh_halved", {"mesh_size_mm": args.mesh_size_mm / 2}),
-                          ("penalty_quadrupled", {"penalty_factor": args.penalty_factor * 4})):
+    variants = (("channel_radius_halved", {"channel_radius_mm": base["channel_radius_mm"] / 2,
+                                           "channel_energy_fraction": None}),
+                ("mesh_halved", {"mesh_size_mm": base["mesh_size_mm"] / 2, "refine_size_mm": base["refine_size_mm"] / 2}),
+                ("penalty_quadrupled", {"penalty_factor": base["penalty_factor"] * 4}))
+    for label, change in variants:
         variant = argparse.Namespace(**{**vars(args), **change})
         say(f"\nregularisation study: {label} ({change})")
         summary = insert(variant, diameter_mm, comm, say)["summary"]
@@ -257,10 +296,10 @@ def main(argv=None) -> dict:
     comm = MPI.COMM_WORLD
     say = print if comm.rank == 0 else (lambda *a, **k: None)
     say(__doc__.split("\n")[0].lstrip("# "))
-    diameters = sorted(GOKGOL_NEEDLES) if args.all_needles else [args.needle_diameter_mm]
+    diameters = sorted(GOKGOL_TIP_ANGLE_DEG) if args.all_needles else [args.needle_diameter_mm]
     summaries = {}
     for diameter in diameters:
-        out = args.out / f"needle_{diameter:g}mm" if args.all_needles else args.out
+        out = args.out / f"needle_{diameter:g}mm" if args.all_needles else args.out  # diameter None: the file's
         result = insert(args, diameter, comm, say)
         if args.regularisation_study:
             result["summary"]["regularisation"] = regularisation_study(args, diameter, result["summary"], comm, say)

@@ -251,6 +251,7 @@ class _ContactDriver:
             thickness_mm=layout.thickness_mm, degree=s.solver.degree, formulation=s.solver.formulation,
             quadrature_degree=s.solver.quadrature_degree, penalty_factor=c.penalty_scale,
             friction_coefficient=tool_spec.friction_coefficient, slip_regularisation_mm=c.friction_slip_mm,
+            penalty_smoothing_mm=c.penalty_smoothing_mm,
             solver_options={**CONTACT_SNES_DEFAULTS, **s.solver.snes}, max_cutbacks=s.solver.max_cutbacks,
             tool_axis_x_mm=axis_x,
             # Shaft friction acts on the crack faces the needle slides along (released part only); on the free
@@ -549,18 +550,17 @@ def quick_variant(scenario: Scenario, *, time_fraction: float = 0.25, max_steps:
     """A smoke-test version of ``scenario`` (``liverfx run --quick``): elements ``mesh_factor`` times larger away from
     the tool path (within the geometry's limits; the refined path, which must resolve the tool, and the regular grids
     are kept), the first ``time_fraction`` of the load history, and at most ``max_steps`` steps."""
-    data = scenario.to_dict()
-    g, s = data["geometry"], scenario.geometry
+    s = scenario.geometry
+    changes: dict = {}
     if not (s.coarse or s.structured):
         smallest = min(s.lateral_half_size_mm * (1.0 if s.kind == "axisymmetric_block" else 2.0), s.height_mm)
         size = min(mesh_factor * s.mesh_size_mm, 0.5 * smallest)
-        g["mesh_size_mm"] = max(size, s.refine_size_mm or 0.0)
+        changes["geometry.mesh_size_mm"] = max(size, s.refine_size_mm or 0.0)
     ld = scenario.loading
     end = time_fraction * ld.end_time_s
     times = [t for t in ld.time_s if t < end] + [end]
-    values = [ld.value_at(t) for t in times]
     steps_before = int(np.count_nonzero(ld.step_times_s() <= end * (1 + 1e-12)))
-    data["loading"].update(time_s=times, value=values, steps=max(1, min(max_steps, steps_before)))
-    data["loading"].pop("max_step_s", None)
-    data["title"] = (scenario.title + " (quick)").strip()
-    return Scenario.from_dict(data, source=scenario.source)
+    changes.update({"loading.time_s": times, "loading.value": [ld.value_at(t) for t in times],
+                    "loading.steps": max(1, min(max_steps, steps_before)), "loading.max_step_s": None,
+                    "title": (scenario.title + " (quick)").strip()})
+    return scenario.with_changes(changes)

@@ -68,11 +68,14 @@ def measure(name, scenario, with_sensitivities, repeats, rng):
     solve_s = first_s - compile_first
     counts = (dict(forms.compile_counts), gmsh_model.gmsh_builds["count"])
     base = model.values
-    times = []
+    iterations = lambda history: sum(r["newton_iterations"] for r in history.rows)  # noqa: E731
+    first_per_iteration = solve_s / max(iterations(first), 1)
+    times, per_iteration = [], []
     for _ in range(repeats - 1):
         values = {f"material.{p}": base[f"material.{p}"] * rng.uniform(0.9, 1.1) for p in MOONEY_RIVLIN}
-        _, seconds = timed(lambda: model.evaluate(values))
+        history, seconds = timed(lambda: model.evaluate(values))
         times.append(seconds)
+        per_iteration.append(seconds / max(iterations(history), 1))
     compiled = forms.compile_counts["forms"] - counts[0]["forms"] + \
         forms.compile_counts["expressions"] - counts[0]["expressions"]
     meshed = gmsh_model.gmsh_builds["count"] - counts[1]
@@ -84,7 +87,10 @@ def measure(name, scenario, with_sensitivities, repeats, rng):
              f"{compile_first:.2f} s + solve {solve_s:.2f} s",
              f"  evaluations 2..{repeats} with new values: median {median:.2f} s (min {min(times):.2f}, max "
              f"{max(times):.2f}); forms compiled {compiled}, meshes built {meshed}; median / first solve = "
-             f"{median / solve_s:.3f} (goal <= 1.05: {'met' if median <= 1.05 * solve_s else 'MISSED'})"]
+             f"{median / solve_s:.3f} (goal <= 1.05: {'met' if median <= 1.05 * solve_s else 'MISSED'})",
+             f"  per Newton iteration (new values change the iteration count): first {1e3 * first_per_iteration:.1f} "
+             f"ms, evaluations 2..{repeats} median {1e3 * statistics.median(per_iteration):.1f} ms, ratio "
+             f"{statistics.median(per_iteration) / first_per_iteration:.3f}"]
     if with_sensitivities:
         model.set_parameters(base)
         compile_before = forms.compile_seconds["total"]
@@ -102,18 +108,23 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="small versions (a smoke test of the script)")
     parser.add_argument("--repeats", type=int, default=10, help="evaluations per problem (default 10)")
+    parser.add_argument("--problems", nargs="+", choices=("punch", "indentation", "insertion"),
+                        default=("punch", "indentation", "insertion"), help="which problems (default all)")
     args = parser.parse_args()
     if args.repeats < 2:
         parser.error(f"--repeats must be at least 2, got {args.repeats}")
     rng = np.random.default_rng(1)
     commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
                             text=True).stdout.strip() or "unknown"
-    header = [f"benchmarks/evaluate.py{' --quick' if args.quick else ''} --repeats {args.repeats}, commit {commit}",
+    header = [f"benchmarks/evaluate.py{' --quick' if args.quick else ''} --repeats {args.repeats} --problems "
+              f"{' '.join(args.problems)}, commit {commit}",
               f"machine: {platform.node()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, "
               f"dolfinx {__import__('dolfinx').__version__}, {MPI.COMM_WORLD.size} rank(s)"]
     if MPI.COMM_WORLD.rank == 0:
         print("\n".join(header), flush=True)
-    for name, scenario, sensitivities in problems(args.quick):
+    for key, (name, scenario, sensitivities) in zip(("punch", "indentation", "insertion"), problems(args.quick)):
+        if key not in args.problems:
+            continue
         lines = measure(name, scenario, sensitivities, args.repeats, rng)
         if MPI.COMM_WORLD.rank == 0:
             print("\n".join(lines), flush=True)

@@ -25,7 +25,8 @@ Sensitivities of the response (the force; the displacement under force control) 
   converged Jacobian K, dR/dp from ``ufl.diff`` of the residual with respect to the parameter's
   ``ufl.variable``, and dF/dp = dRf/dp + dRf/du du/dp.
 - ``central differences`` otherwise (viscous and fractional laws, contact and crack): two more evaluations per
-  parameter at p (1 +- ``relative_step``). An insertion's release decisions are discrete: from the first output
+  parameter at p (1 +- ``relative_step``); ``one-sided differences`` for a parameter at a bound of its range
+  (a friction coefficient of 0). An insertion's release decisions are discrete: from the first output
   step where the perturbed runs released other nodes than the base run, the sensitivity is undefined (NaN) and
   :attr:`History.sensitivity_undefined_from_s` says from when.
 """
@@ -340,7 +341,7 @@ class Model:
             return self._evaluate_direct(paths, progress)
         history = History(self.prepared.columns, self._run(progress), self.values, self.response)
         if paths:
-            self._central_differences(history, paths, relative_step)
+            self._finite_differences(history, paths, relative_step)
         return history
 
     # -- sensitivities ------------------------------------------------------------------------------------------
@@ -394,36 +395,40 @@ class Model:
         return History(self.prepared.columns, rows, self.values, self.response,
                        {path: np.array(d) for path, d in derivatives.items()}, "direct")
 
-    def _central_differences(self, history: History, paths, relative_step: float) -> None:
+    def _finite_differences(self, history: History, paths, relative_step: float) -> None:
         base_values = self.values
         response = self.response
         released = history.column("released_nodes")
+        methods = set()
         for path in paths:
             value = base_values[path]
             parameter = self._parameters[path]
             step = relative_step * (abs(value) if value != 0.0 else 1.0)
-            runs = []
-            for sign in (1.0, -1.0):
-                shifted = value + sign * step
-                if not (parameter.low <= shifted <= parameter.high):
-                    raise ValueError(f"sensitivity of {path}: {shifted!r} leaves its range [{parameter.low}, "
-                                     f"{parameter.high}]; the central difference needs both sides")
-                self.set_parameters({path: shifted})
-                runs.append(self._run())
+            # both sides where the range allows; at a bound (friction 0, say) the one side inside it
+            sides = [sign for sign in (1.0, -1.0) if parameter.low <= value + sign * step <= parameter.high]
+            if not sides:
+                raise ValueError(f"sensitivity of {path}: its range [{parameter.low}, {parameter.high}] is narrower "
+                                 f"than the difference step {step:g}")
+            runs = {0.0: history.rows}
+            for sign in sides:
+                self.set_parameters({path: value + sign * step})
+                runs[sign] = self._run()
             self.set_parameters({path: value})
-            plus, minus = ([r[response] for r in run] for run in runs)
-            if len(plus) != len(history.rows) or len(minus) != len(history.rows):
-                raise RuntimeError(f"sensitivity of {path}: the perturbed runs have {len(plus)} and {len(minus)} "
-                                   f"output steps, the base run {len(history.rows)} (a release added a substep): "
-                                   "the derivative is not defined")
-            derivative = (np.array(plus) - np.array(minus)) / (2.0 * step)
-            changed = np.flatnonzero((np.array([r["released_nodes"] for r in runs[0]]) != released) |
-                                     (np.array([r["released_nodes"] for r in runs[1]]) != released))
+            if any(len(run) != len(history.rows) for run in runs.values()):
+                raise RuntimeError(f"sensitivity of {path}: the perturbed runs have "
+                                   f"{[len(run) for run in runs.values()]} output steps, the base run "
+                                   f"{len(history.rows)} (a release added a substep): the derivative is not defined")
+            high, low = max(runs), min(runs)
+            methods.add("central differences" if len(sides) == 2 else "one-sided differences")
+            derivative = (np.array([r[response] for r in runs[high]]) - np.array([r[response] for r in runs[low]])) \
+                / ((high - low) * step)
+            changed = np.flatnonzero(np.any([np.array([r["released_nodes"] for r in runs[sign]]) != released
+                                             for sign in sides], axis=0))
             if changed.size:
                 derivative[changed[0]:] = np.nan
                 history.sensitivity_undefined_from_s[path] = float(history.rows[changed[0]]["time_s"])
             history.sensitivities[path] = derivative
-        history.sensitivity_method = "central differences"
+        history.sensitivity_method = " and ".join(sorted(methods))
 
 
 def _diff_form(form: ufl.Form, variable) -> ufl.Form:

@@ -157,13 +157,18 @@ def test_a_mesh_parameter_rebuilds_the_model(comm):
     assert model.prepared.summary(status="completed", wall_time_s=0.0)["cells"] > cells
 
 
-def test_insertion_reset_and_set_are_bit_identical(comm):
-    """A needle with a crack: the crack, the ledger and the release bookkeeping are reset too."""
-    scenario = Scenario.from_toml(DEMOS / "gokgol_needle_2mm.toml").with_changes({
+def small_insertion() -> Scenario:
+    """The 2 mm needle in a 10 x 12 mm block, 8 mm deep, a low J so that the crack runs within seconds."""
+    return Scenario.from_toml(DEMOS / "gokgol_needle_2mm.toml").with_changes({
         "geometry.radius_mm": 10.0, "geometry.height_mm": 12.0, "geometry.mesh_size_mm": 2.0,
         "geometry.refine_size_mm": 0.5, "geometry.refine_depth_mm": 8.0,
         "loading.time_s": [0.0, 2.0], "loading.value": [0.0, 8.0], "loading.steps": 8,
         "fracture.toughness_J_m2": 5.0, "fracture.channel_energy_fraction": None, "geometry.channel_radius_mm": 0.286})
+
+
+def test_insertion_reset_and_set_are_bit_identical(comm):
+    """A needle with a crack: the crack, the ledger and the release bookkeeping are reset too."""
+    scenario = small_insertion()
     model = Model(scenario, comm=comm)
     first = model.evaluate()
     assert first.column("released_nodes")[-1] > 0  # the crack advanced: there is crack state to reset
@@ -175,6 +180,25 @@ def test_insertion_reset_and_set_are_bit_identical(comm):
     model.set_parameters({"fracture.toughness_J_m2": 5.0, "tool.friction_coefficient": 0.8,
                           "material.C10_Pa": 417.31})
     assert_same(model.evaluate().force_N, first.force_N, comm)
+
+
+def test_insertion_sensitivities_are_one_sided_at_a_bound_and_undefined_after_a_changed_release(comm):
+    model = Model(small_insertion().with_changes({"tool.friction_coefficient": 0.0}), comm=comm)
+    history = model.evaluate(sensitivities=["tool.friction_coefficient", "fracture.toughness_J_m2"])
+    assert history.sensitivity_method == "central differences and one-sided differences"
+    first = int(np.argmax(history.column("released_nodes") > 0))
+    assert first > 0
+    for path in ("tool.friction_coefficient", "fracture.toughness_J_m2"):
+        slope = history.sensitivity(path)
+        # friction acts on released crack faces only and J only decides releases: no effect before the first
+        assert np.all(slope[:first] == 0.0), path
+        undefined = history.sensitivity_undefined_from_s.get(path)
+        if undefined is not None:  # NaN exactly from the step where a perturbed run released other nodes
+            assert np.all(np.isnan(slope[history.time_s >= undefined]))
+            assert not np.any(np.isnan(slope[history.time_s < undefined]))
+        else:
+            assert not np.any(np.isnan(slope))
+    assert model.values["tool.friction_coefficient"] == 0.0  # the model is back at its values
 
 
 def test_the_channel_radius_is_evaluated_once_and_held(comm):

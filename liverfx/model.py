@@ -337,7 +337,7 @@ class Model:
         if rebuilds:
             raise ValueError(f"sensitivities: {', '.join(rebuilds)} shape the mesh or the tool; a derivative with "
                              "respect to them is not defined on one mesh")
-        if paths and self._direct_possible():
+        if paths and self._direct_possible(paths):
             return self._evaluate_direct(paths, progress)
         history = History(self.prepared.columns, self._run(progress), self.values, self.response)
         if paths:
@@ -345,9 +345,17 @@ class Model:
         return history
 
     # -- sensitivities ------------------------------------------------------------------------------------------
-    def _direct_possible(self) -> bool:
+    def _direct_possible(self, paths) -> bool:
+        """Punches on one law without internal variables, for parameters of that law. An inclusion's law holds
+        the same parameters scaled, in Constants of its own, which the direct method would not see."""
         driver = self.prepared.driver
-        return driver.kind in ("smooth_punch", "flat_punch") and self.prepared.problem.state is None
+        if driver.kind not in ("smooth_punch", "flat_punch") or self.prepared.problem.state is not None:
+            return False
+        if isinstance(self.prepared.law, CellwiseLaw):
+            return False
+        (elastic, _), _ = self._law_parts()
+        names = elastic.variables()
+        return all(path.startswith("material.") and path.split(".", 1)[1] in names for path in paths)
 
     def _variable_of(self, path: str):
         (elastic, _), _ = self._law_parts()

@@ -253,3 +253,16 @@ def test_every_shipped_scenario_round_trips():
     for path in sorted(DEMOS.glob("*.toml")):
         scenario = Scenario.from_toml(path)
         assert Scenario.from_dict(scenario.to_dict(), source=str(path)) == scenario, path.name
+
+
+def test_an_inclusion_takes_the_differences_not_the_direct_method(comm):
+    """The inclusion's law holds C10 scaled in Constants of its own: the direct method would miss that part."""
+    scenario = smooth_punch(**{
+        "geometry.kind": "plane_slab", "geometry.mode": "plane_strain", "geometry.radius_mm": None,
+        "geometry.channel_radius_mm": None, "geometry.width_mm": 40.0, "geometry.thickness_mm": 10.0,
+        "geometry.inclusion_center_mm": [0.0, 25.0], "geometry.inclusion_semi_axes_mm": [6.0, 4.0],
+        "material.inclusion_stiffness_ratio": 0.5, "loading.value": [0.0, 3.0], "loading.steps": 3})
+    model = liverfx.prepare(scenario, comm=comm)
+    history = model.evaluate(sensitivities=["C10_Pa"])
+    assert history.sensitivity_method == "central differences"
+    assert np.all(history.sensitivity("C10_Pa") > 0)

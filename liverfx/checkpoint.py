@@ -170,10 +170,6 @@ def _problem_settings(problem) -> dict:
             "quadrature_degree": int(problem.quadrature_degree)}
 
 
-def _global_dofs(problem) -> int:
-    return problem.dofs
-
-
 def _fields_by_name(problem) -> dict:
     fields = {}
     for function in problem.store.fields:
@@ -287,7 +283,7 @@ def save_checkpoint(path, problem, *, stepper=None, extra: dict | None = None) -
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "num_ranks": comm.size,
-        "global_dofs": _global_dofs(problem),
+        "global_dofs": problem.dofs,
         "mesh": mesh_fingerprint(problem.mesh),
         "problem": _problem_settings(problem),
         "law": describe_law(problem.law),
@@ -379,7 +375,7 @@ def _check_metadata(file: Path, metadata: dict, problem, stepper) -> None:
     comm = problem.mesh.comm
     # The most basic difference first: another mesh also has another dof count, and the mesh says more.
     current = {"num_ranks": comm.size, "mesh": mesh_fingerprint(problem.mesh),
-               "global_dofs": _global_dofs(problem), "law": describe_law(problem.law),
+               "global_dofs": problem.dofs, "law": describe_law(problem.law),
                "problem": _problem_settings(problem)}
     for key, value in current.items():
         difference = _first_difference(metadata.get(key, "<absent>"), value, key)

@@ -61,6 +61,12 @@ _REBUILD_KEYS = {
 }
 
 
+def matching_paths(name: str, paths) -> list[str]:
+    """The paths ``name`` stands for: itself if it is one, else those whose last part is ``name`` (a bare name)."""
+    paths = list(paths)
+    return [name] if name in paths else [path for path in paths if path.rsplit(".", 1)[-1] == name]
+
+
 def unit_of(name: str) -> str:
     """The unit a liverfx name carries (``C10_Pa`` -> Pa, ``alpha`` -> 1)."""
     for suffix, unit in _UNIT_SUFFIXES:
@@ -128,9 +134,7 @@ class History:
     def sensitivity(self, path: str) -> np.ndarray:
         """d(response)/dp at each output step for parameter ``path`` (a full path or the bare name it was asked
         for with)."""
-        if path in self.sensitivities:
-            return self.sensitivities[path]
-        matches = [p for p in self.sensitivities if p.rsplit(".", 1)[-1] == path]
+        matches = matching_paths(path, self.sensitivities)
         if len(matches) == 1:
             return self.sensitivities[matches[0]]
         raise KeyError(f"no sensitivity {path!r} in this history; it has {sorted(self.sensitivities)}")
@@ -222,9 +226,7 @@ class Model:
 
     def resolve(self, name: str) -> str:
         """The full path of ``name``: a full path, or a bare name (``C10_Pa``, ``alpha[0]``) if it is unique."""
-        if name in self._parameters:
-            return name
-        matches = [path for path in self._parameters if path.rsplit(".", 1)[-1] == name]
+        matches = matching_paths(name, self._parameters)
         if len(matches) == 1:
             return matches[0]
         known = ", ".join(self._parameters)

@@ -83,9 +83,6 @@ class ConstantSets:
             return values[name]
         return self._set_for(like)[1][name]
 
-    def constants(self) -> dict:
-        return dict(self._sets[self._last][0]) if self._sets else {}
-
     def variables(self) -> dict:
         return dict(self._sets[self._last][1]) if self._sets else {}
 
@@ -132,11 +129,6 @@ class ParametrisedMaterial:
         """Hold every parameter in a ``fem.Constant`` on ``mesh``; the forms built afterwards on that mesh use them
         (a law shared by problems on several meshes has one set per mesh, all kept equal)."""
         self._constant_sets.attach(mesh, self.values)
-
-    @property
-    def constants(self) -> dict:
-        """name -> fem.Constant of the mesh attached last (empty before :meth:`use_constants`)."""
-        return self._constant_sets.constants()
 
     def symbol(self, name: str, like=None):
         """The parameter in a formula: the ``ufl.variable`` of its Constant on the mesh of ``like`` when ``like``

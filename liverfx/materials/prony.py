@@ -90,10 +90,6 @@ class Prony:
         self.alpha, self.tau_s = self._checked(alpha, tau_s)
         self._constant_sets.update(self._arm_values())
 
-    def variables(self) -> dict:
-        """name -> ufl.variable of the Constants (the mesh attached last): ``alpha[j]``, ``tau_s[j]``."""
-        return self._constant_sets.variables()
-
     @property
     def shear_modulus_MPa(self) -> float:
         """The instantaneous shear modulus: the base law's (the base gives the instantaneous response)."""

@@ -30,6 +30,10 @@ from liverfx.forms import compile_form
 from liverfx.geometry.tools import NUMPY_OPS, UFL_OPS
 
 
+class ToolFormChanged(ValueError):
+    """A tool whose distance has another form than the one the contact forms were built with."""
+
+
 def _positive_part(a):
     return ufl.conditional(ufl.gt(a, 0.0), a, 0.0)
 
@@ -67,7 +71,10 @@ class RigidToolContact:
         u_previous = self.previous_state if u is problem.unknown else ufl.split(self.previous_state)[0]
         X = ufl.SpatialCoordinate(mesh)
         relative = X + u - self.offset_mm
-        gap, nx, ny = tool.signed_distance(relative[0], relative[1], self.tip_y_mm, UFL_OPS)
+        # the tool's size and angle as Constants: a new needle of the same kind compiles nothing (update_tool)
+        self.shape = {name: dolfinx.fem.Constant(mesh, _compat.ScalarType(value))
+                      for name, value in tool.shape_numbers().items()}
+        gap, nx, ny = tool.signed_distance(relative[0], relative[1], self.tip_y_mm, UFL_OPS, self.shape)
         normal = ufl.as_vector([nx, ny])
         tangent = ufl.as_vector([-ny, nx])
         self.gap = gap
@@ -141,6 +148,19 @@ class RigidToolContact:
         else:
             self.friction_vector_form, self.friction_resultant_forms = None, []
         self._setup_sampler()
+
+    def update_tool(self, tool) -> None:
+        """Take ``tool``'s size and angle into the forms. It must have the shape the forms were built for (the
+        same kind, a rounded tip if and only if the old one had one): otherwise a ValueError, and the model must
+        be built again."""
+        numbers = tool.shape_numbers()
+        same_form = (type(tool) is type(self.tool) and set(numbers) == set(self.shape)
+                     and getattr(tool, "rounded_tip", False) == getattr(self.tool, "rounded_tip", False))
+        if not same_form:
+            raise ToolFormChanged(f"contact: the forms were built for {self.tool!r}; {tool!r} needs new forms")
+        for name, value in numbers.items():
+            self.shape[name].value = value
+        self.tool = tool
 
     # -- state -----------------------------------------------------------------------------------------------
     def move_to(self, offset_mm) -> None:
@@ -222,8 +242,7 @@ class RigidToolContact:
         offset = np.asarray(self.offset_mm.value, dtype=float)
         if len(X):
             position = X + u - offset
-            gap, _, _ = self.tool.signed_distance(position[:, 0], position[:, 1], self.tip_y_mm,
-                                                  NUMPY_OPS)
+            gap, _, _ = self.tool.signed_distance(position[:, 0], position[:, 1], self.tip_y_mm, NUMPY_OPS)
             local = float(max(0.0, -np.min(gap)))
         else:
             local = 0.0

@@ -17,7 +17,10 @@ from __future__ import annotations
 
 import math
 
+import dolfinx.fem
 import ufl
+
+from liverfx import _compat
 
 MODES = ("plane_strain", "plane_stress", "axisymmetric")
 
@@ -34,8 +37,19 @@ class Kinematics:
             raise ValueError(f"thickness_mm must be positive, got {thickness_mm!r}")
         self.mesh = mesh
         self.mode = mode
-        self.thickness_mm = float(thickness_mm)
+        # a Constant: a new thickness compiles nothing (it scales the plane model's forces and energies)
+        self.thickness = dolfinx.fem.Constant(mesh, _compat.ScalarType(thickness_mm))
         self.x = ufl.SpatialCoordinate(mesh)
+
+    @property
+    def thickness_mm(self) -> float:
+        return float(self.thickness.value)
+
+    @thickness_mm.setter
+    def thickness_mm(self, value: float) -> None:
+        if not (value > 0 and math.isfinite(value)):
+            raise ValueError(f"thickness_mm must be positive, got {value!r}")
+        self.thickness.value = value
 
     @property
     def axisymmetric(self) -> bool:
@@ -50,7 +64,7 @@ class Kinematics:
         """Factor turning ``dx`` into the volume element of the 3-D body (2 pi r or the thickness)."""
         if self.axisymmetric:
             return 2.0 * math.pi * self.x[0]
-        return self.thickness_mm
+        return self.thickness
 
     def grad(self, u, out_of_plane=None):
         """3x3 gradient of the 2-D vector field ``u``; ``out_of_plane`` is H33 in plane stress."""

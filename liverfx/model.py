@@ -11,8 +11,10 @@
 A :class:`Model` owns one :class:`~liverfx.drivers.run.PreparedRun` (mesh, spaces, compiled forms, SNES) and keeps
 it. Every parameter a fit changes (the law's parameters, the Prony arms, friction, penalty and slip scales, the
 toughness) is held in a ``fem.Constant`` or a Python float of the driver, so :meth:`Model.set_parameters` compiles
-nothing and meshes nothing. Parameters that shape the mesh or the tool (``geometry.*``, the tool's size and
-angle) are listed with ``needs_rebuild``; changing one builds the model again from the changed scenario.
+nothing and meshes nothing. The tool's size and angle and a plane model's thickness are Constants
+too. What shapes the mesh (``geometry.*`` sizes, the channel radius, a flat punch's radius) is listed with
+``needs_rebuild``; changing one builds the model again from the changed scenario, and so does a needle's tip
+that becomes rounded or sharp (the distance's form changes).
 
 Every change is first applied to the scenario (:meth:`~liverfx.scenario.Scenario.with_changes`), which checks
 it exactly as a file is checked, so the model and the scenario it reports never disagree. :meth:`Model.reset`
@@ -46,6 +48,7 @@ from mpi4py import MPI
 from liverfx.forms import compile_form
 from liverfx.materials.cellwise import CellwiseLaw
 from liverfx.materials.prony import Prony
+from liverfx.drivers.run import RebuildNeeded
 from liverfx.scenario import Scenario, ScenarioError
 
 #: Relative step of the central differences (well above the Newton tolerance's effect on the force).
@@ -53,12 +56,11 @@ RELATIVE_STEP = 1e-4
 
 _UNIT_SUFFIXES = (("_J_m2", "J/m^2"), ("_N_mm3", "N/mm^3"), ("_Pa", "Pa"), ("_mm", "mm"), ("_deg", "deg"),
                   ("_s", "s"))
-#: Scenario keys that shape the mesh or the tool's surface: a change rebuilds the model.
-_REBUILD_KEYS = {
-    "geometry": ("height_mm", "radius_mm", "width_mm", "thickness_mm", "mesh_size_mm", "refine_size_mm",
-                 "refine_depth_mm", "refine_band_mm", "channel_radius_mm"),
-    "tool": ("radius_mm", "diameter_mm", "tip_angle_deg"),
-}
+#: Scenario keys that shape the mesh: a change rebuilds the model (and a flat punch's radius, a mesh vertex).
+_MESH_KEYS = ("height_mm", "radius_mm", "width_mm", "mesh_size_mm", "refine_size_mm", "refine_depth_mm",
+              "refine_band_mm", "channel_radius_mm")
+#: The tool's size and shape: Constants of the contact forms, numbers of the punch drivers.
+_TOOL_KEYS = ("radius_mm", "diameter_mm", "tip_angle_deg", "tip_radius_mm")
 
 
 def matching_paths(name: str, paths) -> list[str]:
@@ -207,12 +209,21 @@ class Model:
         if s.has_crack:
             add("fracture.toughness_J_m2", s.fracture.toughness_J_m2, "fracture toughness J", 0.0)
         written = s.to_dict()  # the keys a scenario of this kind has, as a file would hold them
-        for section in ("geometry", "tool"):
-            for key in _REBUILD_KEYS[section]:
+
+        def numbers(section, keys):
+            for key in keys:
                 value = written[section].get(key)
                 if isinstance(value, (int, float)) and not isinstance(value, bool):
-                    add(f"{section}.{key}", float(value), "shapes the mesh or the tool: a change rebuilds the model",
-                        0.0, rebuild=True)
+                    yield key, float(value)
+
+        for key, value in numbers("geometry", _MESH_KEYS):
+            add(f"geometry.{key}", value, "shapes the mesh: a change rebuilds the model", 0.0, rebuild=True)
+        if s.geometry.kind == "plane_slab":
+            add("geometry.thickness_mm", s.geometry.thickness_mm, "out-of-plane thickness of the plane model", 0.0)
+        flat_punch = s.tool.kind == "flat_punch"
+        for key, value in numbers("tool", _TOOL_KEYS):
+            add(f"tool.{key}", value, "the punch's edge is a mesh vertex: a change rebuilds the model" if flat_punch
+                else "the tool's size or shape", 0.0, rebuild=flat_punch)
         return declared
 
     @property
@@ -270,8 +281,15 @@ class Model:
         if rebuild:
             self._build(scenario)
             return
+        try:
+            self._apply(scenario)
+        except RebuildNeeded:
+            self._build(scenario)
+            return
+        except ScenarioError:
+            self._apply(self.scenario)  # what the prepared model cannot take leaves it as it was
+            raise
         self.scenario = scenario
-        self._apply(scenario)
         self._parameters = self._declare()
 
     def _apply(self, s: Scenario) -> None:
@@ -286,15 +304,8 @@ class Model:
             inclusion[0].set_values(**dict(inner.parameters))
             if inclusion[1] is not None:
                 inclusion[1].set_values(alpha=inner.prony["alpha"], tau_s=inner.prony["tau_s"])
-        insertion = self._contact
-        if insertion is not None:
-            insertion.contact.friction_coefficient.value = s.tool.friction_coefficient
-            insertion.contact.slip_regularisation_mm.value = s.solver.contact.friction_slip_mm
-            if insertion.penalty_factor is not None:
-                insertion.penalty_factor = s.solver.contact.penalty_scale
-            insertion.update_penalty()
-            if insertion.crack is not None:
-                insertion.crack.toughness_J_m2 = float(s.fracture.toughness_J_m2)
+        self.prepared.update(s)  # the tool, thickness, contact and crack values (after the law: the penalty
+        # follows its shear modulus)
 
     # -- running ------------------------------------------------------------------------------------------------
     def reset(self) -> None:

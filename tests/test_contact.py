@@ -15,7 +15,10 @@ from liverfx.solve.stepper import Stepper
 class FlatPlate:
     """A rigid half-plane y >= tip_y (its face at tip_y, outward normal -y): exact signed distance."""
 
-    def signed_distance(self, x, y, tip_y, ops):
+    def shape_numbers(self):
+        return {}
+
+    def signed_distance(self, x, y, tip_y, ops, numbers=None):
         return tip_y - y, 0.0 * x, 0.0 * x - 1.0
 
 

@@ -266,3 +266,45 @@ def test_an_inclusion_takes_the_differences_not_the_direct_method(comm):
     history = model.evaluate(sensitivities=["C10_Pa"])
     assert history.sensitivity_method == "central differences"
     assert np.all(history.sensitivity("C10_Pa") > 0)
+
+
+def assert_set_equals_fresh(scenario, values, comm, columns=("force_N", "displacement_mm")):
+    """Evaluating after set_parameters(values) compiles and meshes nothing and equals a fresh build."""
+    model = Model(scenario, comm=comm)
+    first = model.evaluate()
+    before = counts()
+    changed = model.evaluate(values)
+    assert counts() == before
+    fresh = Model(scenario.with_changes(values), comm=comm).evaluate()
+    for column in columns:
+        assert_same(changed.column(column), fresh.column(column), comm)
+    assert not np.array_equal(changed.column(columns[0]), first.column(columns[0]))  # the values took effect
+    return model
+
+
+def test_the_punch_width_is_a_value_not_a_rebuild(comm):
+    model = assert_set_equals_fresh(smooth_punch(), {"tool.radius_mm": 6.5}, comm)
+    assert not {p.path: p for p in model.parameters}["tool.radius_mm"].needs_rebuild
+
+
+def test_the_needle_size_and_angle_are_constants_of_the_contact_forms(comm):
+    """A 2.5 mm needle with a 15 degree tip in the channel of the 2 mm one (r0 held): no new form, no new mesh."""
+    values = {"tool.diameter_mm": 2.5, "tool.tip_angle_deg": 15.0}
+    assert_set_equals_fresh(small_insertion(), values, comm, columns=("force_N", "crack_length_mm", "tool_work_Nmm"))
+
+
+def test_the_thickness_and_the_footprint_are_constants_under_force_control(comm):
+    """Kobayashi's force-controlled probe on a plane slab: the thickness and the probe's footprint radius."""
+    scenario = Scenario.from_toml(DEMOS / "kobayashi_in_vitro_creep.toml").with_changes({
+        "geometry.mesh_size_mm": 10.0, "geometry.refine_size_mm": 2.0, "loading.time_s": [0.0, 4.0, 6.0],
+        "loading.value": [0.0, 0.1, 0.1], "loading.steps": 3})
+    assert_set_equals_fresh(scenario, {"geometry.thickness_mm": 15.0, "tool.diameter_mm": 2.0}, comm,
+                            columns=("displacement_mm", "force_N"))
+
+
+def test_a_channel_too_wide_for_the_new_needle_is_refused_and_changes_nothing(comm):
+    model = Model(small_insertion(), comm=comm)
+    before = model.values
+    with pytest.raises(ScenarioError, match=r"\[tool\].*channel_radius_mm"):
+        model.set_parameters({"tool.diameter_mm": 0.5})  # its radius 0.25 mm < r0 = 0.286 mm
+    assert model.values == before

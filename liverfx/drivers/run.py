@@ -56,6 +56,7 @@ from mpi4py import MPI
 
 from liverfx import _compat
 from liverfx.boundary import constant
+from liverfx.contact import ToolFormChanged
 from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
 from liverfx.forms import compile_form
 from liverfx.geometry.tools import ChannelNeedle, Needle, make_tool
@@ -109,6 +110,10 @@ class RunFailedError(RuntimeError):
         self.result, self.cause = result, cause
         super().__init__(f"{result.summary.get('source', 'scenario')}: the run failed after "
                          f"{len(result.rows)} step(s): {cause}")
+
+
+class RebuildNeeded(ScenarioError):
+    """The prepared forms cannot take a new value (it changes their form, not a Constant): build again."""
 
 
 def _error(scenario: Scenario, where: str, message: str, value=None) -> ScenarioError:
@@ -222,23 +227,11 @@ class _ContactDriver:
     def __init__(self, scenario: Scenario, tagged, law, layout: _Layout):
         s, tool_spec = scenario, scenario.tool
         self.scenario, self.layout = s, layout
-        r0 = layout.channel_radius_mm
-        axis_x = 0.0
-        if tool_spec.kind == "needle":
-            if r0 > 0.0:
-                tool = ChannelNeedle(Needle(tool_spec.diameter_mm, tool_spec.tip_angle_deg), r0)
-                axis_x = r0
-            else:
-                tool = Needle(tool_spec.diameter_mm, tool_spec.tip_angle_deg)
-        else:
-            tool = make_tool("round_probe", diameter_mm=tool_spec.diameter_mm)
+        tool = self._tool(s, layout)
+        axis_x = layout.channel_radius_mm if isinstance(tool, ChannelNeedle) else 0.0
         crack = None
         if s.has_crack:
-            if layout.block:
-                area_per_length = math.pi * tool_spec.diameter_mm
-            else:
-                area_per_length = scenario.geometry.thickness_mm
-            crack = CrackSpec(layout.axis_line, s.fracture.toughness_J_m2, area_per_length,
+            crack = CrackSpec(layout.axis_line, s.fracture.toughness_J_m2, self._crack_area_per_length_mm(s, layout),
                               increment_mm=s.fracture.increment_mm)
         fixed = list(layout.fixed)
         if crack is None and layout.axis_line is not None:
@@ -259,6 +252,45 @@ class _ContactDriver:
             friction_groups=[layout.axis_line] if crack is not None else None)
         self.problem = self.insertion.problem
         self.tool, self.tool_axis_x_mm, self.crack = tool, axis_x, crack
+
+    @staticmethod
+    def _tool(scenario: Scenario, layout: _Layout):
+        spec, r0 = scenario.tool, layout.channel_radius_mm
+        if spec.kind == "needle":
+            needle = Needle(spec.diameter_mm, spec.tip_angle_deg)
+            return ChannelNeedle(needle, r0) if r0 > 0.0 else needle
+        return make_tool("round_probe", diameter_mm=spec.diameter_mm)
+
+    @staticmethod
+    def _crack_area_per_length_mm(scenario: Scenario, layout: _Layout) -> float:
+        """Gokgol's crack area per mm: the needle's circumference, or the plane slit's depth (the thickness)."""
+        return math.pi * scenario.tool.diameter_mm if layout.block else layout.thickness_mm
+
+    def update(self, scenario: Scenario, layout: _Layout) -> None:
+        """Take the scenario's new tool size and angle, thickness, friction, contact scales and toughness into
+        the prepared forms and the crack loop (nothing is compiled)."""
+        insertion, c = self.insertion, scenario.solver.contact
+        try:
+            tool = self._tool(scenario, layout)
+        except ValueError as error:
+            raise _error(scenario, "[tool]", f"does not fit the prepared model: {error}") from None
+        try:
+            insertion.contact.update_tool(tool)
+        except ToolFormChanged as error:
+            raise RebuildNeeded(f"{scenario.source}: [tool] {error}") from None
+        self.tool = tool
+        self.scenario, self.layout = scenario, layout
+        insertion.problem.kinematics.thickness_mm = layout.thickness_mm
+        insertion.contact.friction_coefficient.value = scenario.tool.friction_coefficient
+        insertion.contact.slip_regularisation_mm.value = c.friction_slip_mm
+        if insertion.penalty_factor is not None:
+            insertion.penalty_factor = c.penalty_scale
+        insertion.update_penalty()
+        if insertion.crack is not None:
+            insertion.crack.toughness_J_m2 = float(scenario.fracture.toughness_J_m2)
+            insertion.crack.area_per_length_mm = self._crack_area_per_length_mm(scenario, layout)
+            self.crack = CrackSpec(layout.axis_line, scenario.fracture.toughness_J_m2,
+                                   insertion.crack.area_per_length_mm, increment_mm=scenario.fracture.increment_mm)
 
     def run(self, times_s, on_row: Callable[[dict], None]) -> None:
         ld = self.scenario.loading
@@ -306,6 +338,11 @@ class _SteppedDriver:
             self.problem.fix(layout.axis_line, 0)
         self.comm = self.problem.mesh.comm
 
+    def update(self, scenario: Scenario, layout: _Layout) -> None:
+        """Take the scenario's new tool size and thickness (nothing is compiled)."""
+        self.scenario, self.layout = scenario, layout
+        self.problem.kinematics.thickness_mm = layout.thickness_mm
+
     def _make_stepper(self):
         s = self.scenario
         self.stepper = Stepper(self.problem, update_loads=self.update_loads, solver_options=dict(s.solver.snes),
@@ -345,12 +382,19 @@ class _SmoothPunchDriver(_SteppedDriver):
 
     def __init__(self, scenario, tagged, law, layout):
         super().__init__(scenario, tagged, law, layout)
-        self.tool = make_tool("smooth_punch", radius_mm=scenario.tool.radius_mm)
         self.profile = self.problem.prescribe(layout.surface, 1)
-        r = np.abs(self.profile.function_space.tabulate_dof_coordinates()[:, 0])
-        self._unit_profile = self.tool.profile_displacement_mm(r, 1.0)  # u_y at unit depth (<= 0)
+        self._profile_r_mm = np.abs(self.profile.function_space.tabulate_dof_coordinates()[:, 0])
+        self._set_tool(scenario)
         self._depth_mm = 0.0
         self._make_stepper()
+
+    def _set_tool(self, scenario: Scenario) -> None:
+        self.tool = make_tool("smooth_punch", radius_mm=scenario.tool.radius_mm)
+        self._unit_profile = self.tool.profile_displacement_mm(self._profile_r_mm, 1.0)  # u_y at unit depth
+
+    def update(self, scenario: Scenario, layout: _Layout) -> None:
+        super().update(scenario, layout)
+        self._set_tool(scenario)
 
     def update_loads(self, t_s: float) -> None:
         self._depth_mm = self.scenario.loading.value_at(t_s)
@@ -367,17 +411,14 @@ class _ForceDriver(_SteppedDriver):
     def __init__(self, scenario, tagged, law, layout):
         super().__init__(scenario, tagged, law, layout)
         problem, mesh = self.problem, self.problem.mesh
-        radius = scenario.tool.radius_mm
+        self.footprint_radius_mm = constant(mesh, scenario.tool.radius_mm)
         x = ufl.SpatialCoordinate(mesh)
-        self.footprint = ufl.conditional(ufl.le(abs(x[0]), radius), 1.0, 0.0)
+        self.footprint = ufl.conditional(ufl.le(abs(x[0]), self.footprint_radius_mm), 1.0, 0.0)
         ds = ufl.Measure("ds", domain=mesh, subdomain_data=tagged.facet_tags,
                          metadata={"quadrature_degree": FOOTPRINT_QUADRATURE_DEGREE})(tagged.facet_tag(layout.surface))
         weight = problem.kinematics.weight
-        self.model_area_mm2 = _sum_over_ranks(self.comm, compile_form(self.footprint * weight * ds,
-                                                                      label="footprint_area"))
-        if not self.model_area_mm2 > 0.0:
-            raise _error(scenario, "[tool] radius_mm", f"gives a footprint |x| <= {radius:g} mm that no quadrature "
-                         f"point of the {layout.surface} facets falls into: refine the mesh there", radius)
+        self._area_form = compile_form(self.footprint * weight * ds, label="footprint_area")
+        self._measure_footprint(scenario)
         self.pressure_MPa = constant(mesh, 0.0)
         traction = ufl.as_vector([0.0, -self.pressure_MPa * self.footprint])
         problem.add_residual_term(-ufl.dot(traction, problem.test_displacement) * weight * ds)
@@ -385,6 +426,24 @@ class _ForceDriver(_SteppedDriver):
         self._displacement_form = compile_form(-self.footprint * problem.displacement_ufl[1] * weight * ds,
                                                label="footprint_displacement")
         self._make_stepper()
+
+    def _measure_footprint(self, scenario: Scenario) -> None:
+        radius = scenario.tool.radius_mm
+        self.footprint_radius_mm.value = radius
+        self.model_area_mm2 = _sum_over_ranks(self.comm, self._area_form)
+        if not self.model_area_mm2 > 0.0:
+            raise _error(scenario, "[tool] radius_mm", f"gives a footprint |x| <= {radius:g} mm that no quadrature "
+                         f"point of the {self.layout.surface} facets falls into: refine the mesh there", radius)
+
+    def update(self, scenario: Scenario, layout: _Layout) -> None:
+        previous = self.scenario, self.layout
+        super().update(scenario, layout)
+        try:
+            self._measure_footprint(scenario)
+        except ScenarioError:
+            super().update(*previous)
+            self._measure_footprint(previous[0])
+            raise
 
     @property
     def area_mm2(self) -> float:
@@ -451,6 +510,13 @@ class PreparedRun:
         if s.geometry.has_inclusion and s.solver.formulation == "mixed":
             raise _error(s, "[solver] formulation", "'mixed' does not support an inclusion (the cellwise law has no "
                          "isochoric/volumetric split)", "mixed")
+
+    def update(self, scenario: Scenario) -> None:
+        """Take a scenario that differs from this one only in values the prepared forms hold as Constants or the
+        drivers as numbers (see :class:`liverfx.model.Model`): nothing is meshed or compiled."""
+        layout = _Layout(scenario)
+        self.driver.update(scenario, layout)
+        self.scenario, self.layout = scenario, layout
 
     @property
     def dofs(self) -> int:

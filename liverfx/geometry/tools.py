@@ -75,6 +75,11 @@ class _ContactTool:
     def shaft_radius_mm(self) -> float:
         return 0.5 * self.diameter_mm
 
+    @property
+    def rounded_tip(self) -> bool:
+        """Whether the distance has the rounded tip's form (the form changes with it, its radius does not)."""
+        return False
+
     def crack_area_per_advance_mm2(self, mode: str, thickness_mm: float | None = None,
                                    half_model: bool = False) -> float:
         """Crack area (mm^2) opened per mm of crack advance.
@@ -111,8 +116,11 @@ class RoundProbe(_ContactTool):
     def tip_length_mm(self) -> float:
         return self.shaft_radius_mm
 
-    def signed_distance(self, x, y, tip_y, ops=NUMPY_OPS):
-        radius = self.shaft_radius_mm
+    def shape_numbers(self) -> dict[str, float]:
+        return {"shaft_radius_mm": self.shaft_radius_mm}
+
+    def signed_distance(self, x, y, tip_y, ops=NUMPY_OPS, numbers=None):
+        radius = (numbers or self.shape_numbers())["shaft_radius_mm"]
         X = ops.abs(x)
         below = y - (tip_y + radius)  # height above the centre of the hemisphere (< 0 on the round part)
         rho = ops.sqrt(X * X + below * below + SQRT_EPS_MM ** 2)
@@ -170,37 +178,54 @@ class Needle(_ContactTool):
     def tip_length_mm(self) -> float:
         return self.shaft_radius_mm / math.tan(self.half_angle_rad)
 
-    def signed_distance(self, x, y, tip_y, ops=NUMPY_OPS):
+    @property
+    def rounded_tip(self) -> bool:
+        return self.tip_radius_mm > 0.0
+
+    def shape_numbers(self) -> dict[str, float]:
+        """The numbers :meth:`signed_distance` is made of: those of the sharp core (the needle shrunk by the tip
+        radius rho) and rho. A contact form holds each in a Constant, so a new size or angle compiles nothing."""
         rho = self.tip_radius_mm
-        if rho > 0.0:
+        radius = 0.5 * (self.diameter_mm - 2.0 * rho)
+        s, c = math.sin(self.half_angle_rad), math.cos(self.half_angle_rad)
+        return {"core_radius_mm": radius, "core_tip_length_mm": radius / math.tan(self.half_angle_rad),
+                "core_generator_mm": radius / s, "sin_half_angle": s, "cos_half_angle": c, "tip_radius_mm": rho}
+
+    def signed_distance(self, x, y, tip_y, ops=NUMPY_OPS, numbers=None):
+        n = numbers or self.shape_numbers()
+        if self.rounded_tip:
             # Offset of a convex shape (the shrunk sharp needle swept by a disc of radius rho): its distance minus
             # rho. The lowest point, rho below the core's tip, is at tip_y; the shaft radius stays d / 2.
-            core = Needle(self.diameter_mm - 2.0 * rho, self.tip_angle_deg)
-            gap, nx, ny = core.signed_distance(x, y, tip_y + rho, ops)
+            rho = n["tip_radius_mm"]
+            gap, nx, ny = _sharp_cone_distance(x, y, tip_y + rho, ops, n)
             return gap - rho, nx, ny
-        radius, length = self.shaft_radius_mm, self.tip_length_mm
-        s, c = math.sin(self.half_angle_rad), math.cos(self.half_angle_rad)
-        generator = radius / s  # length of the cone's side, tip to edge
-        X = ops.abs(x)
-        Y = y - tip_y
-        cone = X * c - Y * s  # signed distance to the cone face's line, outward normal (c, -s)
-        shaft = X - radius
-        along = X * s + Y * c  # position along the generator, 0 at the tip, `generator` at the edge
-        inside = ops.le(ops.max(cone, shaft), 0.0)
-        d_tip = ops.sqrt(X * X + Y * Y + SQRT_EPS_MM ** 2)
-        ex, ey = X - radius, Y - length
-        d_edge = ops.sqrt(ex * ex + ey * ey + SQRT_EPS_MM ** 2)
-        before_tip, before_edge, below_edge = ops.lt(along, 0.0), ops.le(along, generator), ops.lt(Y, length)
+        return _sharp_cone_distance(x, y, tip_y, ops, n)
 
-        def pick(at_tip, on_cone, at_edge, on_shaft, inside_cone, inside_shaft):
-            outside = ops.where(before_tip, at_tip,
-                                ops.where(before_edge, on_cone, ops.where(below_edge, at_edge, on_shaft)))
-            return ops.where(inside, ops.where(ops.ge(cone, shaft), inside_cone, inside_shaft), outside)
 
-        gap = pick(d_tip, cone, d_edge, shaft, cone, shaft)
-        nx = pick(X / d_tip, c, ex / d_edge, 1.0, c, 1.0) * _mirror_sign(x, ops)
-        ny = pick(Y / d_tip, -s, ey / d_edge, 0.0, -s, 0.0)
-        return gap, nx, ny
+def _sharp_cone_distance(x, y, tip_y, ops, n):
+    """Signed distance and outward normal of the sharp core of :meth:`Needle.shape_numbers` ``n``."""
+    radius, length, generator = n["core_radius_mm"], n["core_tip_length_mm"], n["core_generator_mm"]
+    s, c = n["sin_half_angle"], n["cos_half_angle"]
+    X = ops.abs(x)
+    Y = y - tip_y
+    cone = X * c - Y * s  # signed distance to the cone face's line, outward normal (c, -s)
+    shaft = X - radius
+    along = X * s + Y * c  # position along the generator, 0 at the tip, `generator` at the edge
+    inside = ops.le(ops.max(cone, shaft), 0.0)
+    d_tip = ops.sqrt(X * X + Y * Y + SQRT_EPS_MM ** 2)
+    ex, ey = X - radius, Y - length
+    d_edge = ops.sqrt(ex * ex + ey * ey + SQRT_EPS_MM ** 2)
+    before_tip, before_edge, below_edge = ops.lt(along, 0.0), ops.le(along, generator), ops.lt(Y, length)
+
+    def pick(at_tip, on_cone, at_edge, on_shaft, inside_cone, inside_shaft):
+        outside = ops.where(before_tip, at_tip,
+                            ops.where(before_edge, on_cone, ops.where(below_edge, at_edge, on_shaft)))
+        return ops.where(inside, ops.where(ops.ge(cone, shaft), inside_cone, inside_shaft), outside)
+
+    gap = pick(d_tip, cone, d_edge, shaft, cone, shaft)
+    nx = pick(X / d_tip, c, ex / d_edge, 1.0, c, 1.0) * _mirror_sign(x, ops)
+    ny = pick(Y / d_tip, -s, ey / d_edge, 0.0, -s, 0.0)
+    return gap, nx, ny
 
 
 @dataclass(frozen=True)
@@ -248,9 +273,16 @@ class ChannelNeedle(_ContactTool):
     def tip_length_mm(self) -> float:
         return self.core.tip_length_mm
 
-    def signed_distance(self, x, y, tip_y, ops=NUMPY_OPS):
+    @property
+    def rounded_tip(self) -> bool:
+        return self.needle.rounded_tip
+
+    def shape_numbers(self) -> dict[str, float]:
+        return self.core.shape_numbers()
+
+    def signed_distance(self, x, y, tip_y, ops=NUMPY_OPS, numbers=None):
         """Distance of points (x relative to the channel wall) to the shifted cone; x < 0 counts as x = 0."""
-        return self.core.signed_distance(ops.max(x, 0.0), y, tip_y, ops)
+        return self.core.signed_distance(ops.max(x, 0.0), y, tip_y, ops, numbers)
 
 
 class _Punch:

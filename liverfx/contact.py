@@ -13,9 +13,9 @@ slip much larger than eps gives mu p (Coulomb), a slip much smaller sticks elast
 is p n + t_T; its virtual work enters the residual. Everything is integrated on the reference boundary with the
 mode's weight (2 pi R or the thickness), so the force and energies are totals in N and N mm.
 
-Okamura's modified Karnopp law (eq. 4) is a *shaft* friction per unit contact length; it is offered as
-:class:`KarnoppShaftFriction`, a force model on the tool (not a traction in the form), for drivers that treat the
-shaft friction as an added force.
+Okamura's modified Karnopp law (eq. 4) is a *shaft* friction per unit contact length: :class:`KarnoppShaftFriction`,
+a force on the tool (not a traction in the form) times :meth:`RigidToolContact.contact_length_mm`, which the
+scenario runner adds to the needle's force (``[tool.shaft_friction]``).
 """
 
 from __future__ import annotations
@@ -147,6 +147,10 @@ class RigidToolContact:
                                                           label="friction_resultant") for i in range(2)]
         else:
             self.friction_vector_form, self.friction_resultant_forms = None, []
+        # Reference length of the friction faces the tool presses on (released ones only, with a mask): the
+        # length Okamura's shaft friction per mm applies to.
+        self._contact_length_form = None if self.ds_friction is None else compile_form(
+            mask * ufl.conditional(ufl.lt(gap, 0.0), 1.0, 0.0) * self.ds_friction, label="contact_length")
         self._setup_sampler()
 
     def update_tool(self, tool) -> None:
@@ -208,6 +212,10 @@ class RigidToolContact:
 
     def penalty_energy_Nmm(self) -> float:
         return self._sum(self._energy_form)
+
+    def contact_length_mm(self) -> float:
+        """Reference length (mm) of the friction faces in contact with the tool (0 without friction faces)."""
+        return self._sum(self._contact_length_form) if self._contact_length_form is not None else 0.0
 
     def friction_resultant_N(self) -> np.ndarray:
         return np.array([self._sum(f) for f in self.friction_resultant_forms]) if self.friction_resultant_forms \

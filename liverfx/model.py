@@ -49,13 +49,13 @@ from liverfx.forms import compile_form
 from liverfx.materials.cellwise import CellwiseLaw
 from liverfx.materials.prony import Prony
 from liverfx.drivers.run import RebuildNeeded
-from liverfx.scenario import Scenario, ScenarioError
+from liverfx.scenario import SHAFT_FRICTION_SIGNS, Scenario, ScenarioError
 
 #: Relative step of the central differences (well above the Newton tolerance's effect on the force).
 RELATIVE_STEP = 1e-4
 
-_UNIT_SUFFIXES = (("_J_m2", "J/m^2"), ("_N_mm3", "N/mm^3"), ("_Pa", "Pa"), ("_mm", "mm"), ("_deg", "deg"),
-                  ("_s", "s"))
+_UNIT_SUFFIXES = (("_J_m2", "J/m^2"), ("_N_mm3", "N/mm^3"), ("_Ns_mm2", "N s/mm^2"), ("_N_mm", "N/mm"),
+                  ("_mm_s", "mm/s"), ("_Pa", "Pa"), ("_mm", "mm"), ("_deg", "deg"), ("_s", "s"))
 #: Scenario keys that shape the mesh: a change rebuilds the model (and a flat punch's radius, a mesh vertex).
 _MESH_KEYS = ("height_mm", "radius_mm", "width_mm", "mesh_size_mm", "refine_size_mm", "refine_depth_mm",
               "refine_band_mm", "channel_radius_mm")
@@ -206,6 +206,11 @@ class Model:
             add("solver.contact.penalty_scale", c.penalty_scale,
                 "penalty stiffness x smallest cell / initial shear modulus", 0.0)
             add("solver.contact.friction_slip_mm", c.friction_slip_mm, "regularisation slip of the friction", 0.0)
+            if s.tool.shaft_friction is not None:
+                for key, value in s.tool.shaft_friction.items():
+                    low, high = (0.0, math.inf) if SHAFT_FRICTION_SIGNS[key] > 0 else (-math.inf, 0.0)
+                    add(f"tool.shaft_friction.{key}", value, "Okamura's Karnopp shaft friction (eq. 4)", low, high,
+                        s.tool.shaft_friction_preset or "scenario")
         if s.has_crack:
             add("fracture.toughness_J_m2", s.fracture.toughness_J_m2, "fracture toughness J", 0.0)
         written = s.to_dict()  # the keys a scenario of this kind has, as a file would hold them

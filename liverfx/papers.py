@@ -12,3 +12,16 @@ GOKGOL_TOUGHNESS_J_M2 = {2.0: 110.83, 3.0: 70.63, 4.0: 45.88, 5.0: 22.33}
 
 #: Kobayashi 2009's in vitro mesh: 10 x 10 squares, two triangles each (121 nodes, 200 triangles).
 KOBAYASHI_COARSE_DIVISIONS = 10
+
+#: Okamura 2004 Table I, bovine liver: modified Karnopp friction per unit needle length (eq. 4), as printed
+#: (N/m and N s/m^2): parameter -> (mean, standard deviation).
+OKAMURA_KARNOPP_TABLE1 = {"D_p": (18.45, 5.42), "D_n": (-18.23, 4.30), "b_p": (212.31, 45.70),
+                          "b_n": (-293.08, 30.73), "C_p": (10.57, 4.34), "C_n": (-11.96, 4.40)}
+#: Okamura 2004 section III-B: velocities below this (mm/s) count as zero (Delta v / 2).
+OKAMURA_KARNOPP_HALF_BAND_MM_S = 0.005
+#: The Table I means in liverfx's units, as the keys of [tool.shaft_friction] name them (N/mm: N/m / 1000;
+#: N s/mm^2: N s/m^2 / 10^6).
+OKAMURA_KARNOPP_BOVINE_LIVER = {
+    **{f"{name}_N_mm": OKAMURA_KARNOPP_TABLE1[name][0] / 1e3 for name in ("C_p", "C_n", "D_p", "D_n")},
+    **{f"{name}_Ns_mm2": OKAMURA_KARNOPP_TABLE1[name][0] / 1e6 for name in ("b_p", "b_n")},
+    "half_band_mm_s": OKAMURA_KARNOPP_HALF_BAND_MM_S}

@@ -61,6 +61,13 @@ ratio                                                times this factor (Kobayash
 radius_mm, diameter_mm  -                            one of the two; smaller than the block radius/half width
 tip_angle_deg           Gokgol's angle (needle)      needle only, in (0, 180); required for other diameters
 friction_coefficient    0.0                          >= 0; 0 for flat_punch (bonded) and smooth_punch (free)
+[tool.shaft_friction]   none                         needle with a crack only: Okamura's modified Karnopp shaft
+                                                     friction (eq. 4) per mm of shaft in contact with the opened
+                                                     crack faces, added to the force on the needle. It replaces
+                                                     Coulomb friction there (friction_coefficient must be 0).
+                                                     preset = "okamura2004.bovine_liver" (Table I means) and/or
+                                                     C_p_N_mm, D_p_N_mm, b_p_Ns_mm2 (>= 0), C_n_N_mm, D_n_N_mm,
+                                                     b_n_Ns_mm2 (<= 0), half_band_mm_s = 0.005 (> 0)
 [fracture] enabled      true (needle)                needle only; false: no crack (indentation by a needle)
 toughness_J_m2          Table 2 by diameter          > 0; required for a diameter not in Table 2
 increment_mm            1.0                          > 0; crack advance per release decision (mesh-independent)
@@ -107,7 +114,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from liverfx.materials import presets as _presets
-from liverfx.papers import GOKGOL_TIP_ANGLE_DEG, GOKGOL_TOUGHNESS_J_M2, KOBAYASHI_COARSE_DIVISIONS
+from liverfx.papers import (GOKGOL_TIP_ANGLE_DEG, GOKGOL_TOUGHNESS_J_M2, KOBAYASHI_COARSE_DIVISIONS,
+                            OKAMURA_KARNOPP_BOVINE_LIVER)
 from liverfx.materials.hyperelastic import ElasticLaw
 
 GEOMETRY_KINDS = ("axisymmetric_block", "plane_slab")
@@ -126,7 +134,11 @@ SLAB_ONLY_KEYS = ("width_mm", "thickness_mm", "structured", "coarse", "half", "i
 BLOCK_ONLY_KEYS = ("radius_mm", "channel_radius_mm")
 GEOMETRY_KEYS = ("kind", "mode", "height_mm", "mesh_size_mm", "refine_size_mm", "refine_depth_mm", "refine_band_mm",
                  *BLOCK_ONLY_KEYS, *SLAB_ONLY_KEYS)
-TOOL_KEYS = ("kind", "radius_mm", "diameter_mm", "tip_angle_deg", "friction_coefficient")
+TOOL_KEYS = ("kind", "radius_mm", "diameter_mm", "tip_angle_deg", "friction_coefficient", "shaft_friction")
+#: [tool.shaft_friction]: Okamura's Karnopp parameters (liverfx.contact.KarnoppShaftFriction) and their sign.
+SHAFT_FRICTION_SIGNS = {"C_p_N_mm": 1, "D_p_N_mm": 1, "b_p_Ns_mm2": 1, "C_n_N_mm": -1, "D_n_N_mm": -1,
+                        "b_n_Ns_mm2": -1, "half_band_mm_s": 1}
+SHAFT_FRICTION_PRESETS = {"okamura2004.bovine_liver": OKAMURA_KARNOPP_BOVINE_LIVER}
 FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm", "channel_energy_fraction")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s")
 OUTPUT_KEYS = ("dir", "track_points_mm")
@@ -371,6 +383,9 @@ class ToolSpec:
     radius_mm: float
     tip_angle_deg: float | None = None
     friction_coefficient: float = 0.0
+    #: Okamura's Karnopp shaft friction: the keys of SHAFT_FRICTION_SIGNS -> value, or None (off)
+    shaft_friction: Mapping[str, float] | None = None
+    shaft_friction_preset: str | None = None
 
     @property
     def diameter_mm(self) -> float:
@@ -407,6 +422,16 @@ class LoadingSpec:
         """Prescribed displacement (mm) or force (N) at ``t_s``, piecewise linear; held constant past the end."""
         result = np.interp(t_s, self.time_s, self.value)
         return float(result) if np.ndim(result) == 0 else result
+
+    def rate_at(self, t_s: float) -> float:
+        """d(value)/dt (mm/s or N/s) of the segment that ends at or contains ``t_s`` (the first one at t = 0);
+        0 past the end."""
+        t = np.asarray(self.time_s)
+        at = t_s - 1e-9 * t[-1]  # an output time a rounding past a breakpoint still belongs to the segment before
+        if at > t[-1]:
+            return 0.0
+        i = int(np.clip(np.searchsorted(t, at, side="left"), 1, t.size - 1))
+        return float((self.value[i] - self.value[i - 1]) / (t[i] - t[i - 1]))
 
     @property
     def num_steps(self) -> int:
@@ -510,6 +535,9 @@ class Scenario:
         tool = _parse_tool(_Section(source, "tool", data["tool"], TOOL_KEYS), geometry)
         material = _parse_material(_Section(source, "material", data["material"]), geometry)
         fracture = _parse_fracture(source, data.get("fracture"), tool, geometry)
+        if tool.shaft_friction is not None and not (fracture is not None and fracture.enabled):
+            raise ScenarioError(f"{source}: [tool.shaft_friction] acts along the opened crack faces: it needs "
+                                f"[fracture] enabled = true, got {_show(dict(tool.shaft_friction))}")
         if fracture is not None and fracture.channel_energy_fraction is not None:
             geometry = _channel_from_energy_fraction(source, geometry, material, tool, fracture)
         loading = _parse_loading(_Section(source, "loading", data["loading"], LOADING_KEYS), geometry)
@@ -584,6 +612,9 @@ class Scenario:
         if t.tip_angle_deg is not None:
             tool["tip_angle_deg"] = t.tip_angle_deg
         tool["friction_coefficient"] = t.friction_coefficient
+        if t.shaft_friction is not None:
+            tool["shaft_friction"] = ({"preset": t.shaft_friction_preset} if t.shaft_friction_preset else {}) | \
+                dict(t.shaft_friction)
         ld = self.loading
         loading: dict[str, Any] = {"control": ld.control, "time_s": list(ld.time_s), "value": list(ld.value),
                                    "steps": ld.steps}
@@ -844,8 +875,39 @@ def _parse_tool(sec: _Section, geometry: GeometrySpec) -> ToolSpec:
     if kind in ("flat_punch", "smooth_punch") and friction != 0.0:
         reason = "is bonded to the tissue" if kind == "flat_punch" else "lets the tissue slide freely"
         raise sec.error("friction_coefficient", f"must be 0: the {kind} {reason} (no contact)", friction)
+    shaft, preset = _parse_shaft_friction(sec, kind, friction)
     sec.finish()
-    return ToolSpec(kind=kind, radius_mm=radius, tip_angle_deg=tip_angle, friction_coefficient=friction)
+    return ToolSpec(kind=kind, radius_mm=radius, tip_angle_deg=tip_angle, friction_coefficient=friction,
+                    shaft_friction=shaft, shaft_friction_preset=preset)
+
+
+def _parse_shaft_friction(tool: _Section, kind: str, friction: float):
+    """([tool.shaft_friction]'s Karnopp parameters or None, its preset or None)."""
+    data = tool.table("shaft_friction")
+    if data is None:
+        return None, None
+    sec = _Section(tool.source, "tool.shaft_friction", data, ("preset", *SHAFT_FRICTION_SIGNS))
+    if kind != "needle":
+        raise sec.error(None, f"applies to needles only, not [tool] kind = {kind!r}", dict(data))
+    if friction != 0.0:
+        raise tool.error("friction_coefficient", "must be 0 with [tool.shaft_friction]: Okamura's shaft friction "
+                         "replaces Coulomb friction on the crack faces (both would count it twice)", friction)
+    preset = sec.string("preset", choices=tuple(SHAFT_FRICTION_PRESETS))
+    defaults = SHAFT_FRICTION_PRESETS.get(preset, {"half_band_mm_s": OKAMURA_KARNOPP_BOVINE_LIVER["half_band_mm_s"]})
+    values = {}
+    for key, sign in SHAFT_FRICTION_SIGNS.items():
+        if key == "half_band_mm_s":
+            value = sec.number(key, defaults.get(key), low=0.0, low_open=True)
+        elif sign > 0:
+            value = sec.number(key, defaults.get(key), low=0.0)
+        else:
+            value = sec.number(key, defaults.get(key), high=0.0)
+        if value is None:
+            raise sec.error(key, "is required without a preset (or give preset = "
+                            f"{', '.join(map(repr, SHAFT_FRICTION_PRESETS))})", show_value=False)
+        values[key] = value
+    sec.finish()
+    return types.MappingProxyType(values), preset
 
 
 def _parse_fracture(source: str, data, tool: ToolSpec, geometry: GeometrySpec) -> FractureSpec | None:

@@ -56,7 +56,7 @@ from mpi4py import MPI
 
 from liverfx import _compat
 from liverfx.boundary import constant
-from liverfx.contact import ToolFormChanged
+from liverfx.contact import KarnoppShaftFriction, ToolFormChanged
 from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
 from liverfx.forms import compile_form
 from liverfx.geometry.tools import ChannelNeedle, Needle, make_tool
@@ -89,10 +89,15 @@ def point_columns(index: int) -> list[str]:
     return [f"point{index}_ux_mm", f"point{index}_uy_mm"]
 
 
+#: With [tool.shaft_friction]: Okamura's shaft friction (included in force_N) and the length it acts on.
+SHAFT_FRICTION_COLUMNS = ["shaft_friction_N", "contact_length_mm"]
+
+
 def history_columns(scenario: Scenario) -> list[str]:
     """The columns of history.csv, in order."""
     tracked = [c for i in range(len(scenario.output.track_points_mm)) for c in point_columns(i)]
-    return LEADING_COLUMNS + tracked + TRAILING_COLUMNS
+    shaft = SHAFT_FRICTION_COLUMNS if scenario.tool.shaft_friction is not None else []
+    return LEADING_COLUMNS + tracked + TRAILING_COLUMNS + shaft
 
 
 @dataclass
@@ -252,6 +257,7 @@ class _ContactDriver:
             friction_groups=[layout.axis_line] if crack is not None else None)
         self.problem = self.insertion.problem
         self.tool, self.tool_axis_x_mm, self.crack = tool, axis_x, crack
+        self.shaft_friction = self._karnopp(s)
 
     @staticmethod
     def _tool(scenario: Scenario, layout: _Layout):
@@ -280,6 +286,7 @@ class _ContactDriver:
             raise RebuildNeeded(f"{scenario.source}: [tool] {error}") from None
         self.tool = tool
         self.scenario, self.layout = scenario, layout
+        self.shaft_friction = self._karnopp(scenario)
         insertion.problem.kinematics.thickness_mm = layout.thickness_mm
         insertion.contact.friction_coefficient.value = scenario.tool.friction_coefficient
         insertion.contact.slip_regularisation_mm.value = c.friction_slip_mm
@@ -297,9 +304,26 @@ class _ContactDriver:
         path = ToolPath(tuple(ld.time_s), tuple(ld.value))
 
         def convert(row):
-            on_row({**row, "displacement_mm": row["depth_mm"]})
+            row = {**row, "displacement_mm": row["depth_mm"]}
+            if self.shaft_friction is not None:
+                row.update(self._shaft_friction(row))
+            on_row(row)
 
         self.insertion.run(path, times_s, progress=convert)
+
+    @staticmethod
+    def _karnopp(scenario: Scenario) -> KarnoppShaftFriction | None:
+        spec = scenario.tool.shaft_friction
+        return None if spec is None else KarnoppShaftFriction(**spec)
+
+    def _shaft_friction(self, row: dict) -> dict:
+        """Okamura's shaft friction at this row: the needle's speed (the tissue along the shaft taken at rest)
+        times the contact length, added to the force. Under displacement control the stick band's applied force
+        is unknown and taken as 0, so a needle at rest carries no shaft friction."""
+        length = self.insertion.contact.contact_length_mm()
+        speed = self.scenario.loading.rate_at(row["time_s"])
+        friction = float(self.shaft_friction.force_N(speed, length))
+        return {"shaft_friction_N": friction, "contact_length_mm": length, "force_N": row["force_N"] + friction}
 
     def summary(self, rows: list[dict]) -> dict:
         c = self.scenario.solver.contact
@@ -319,6 +343,8 @@ class _ContactDriver:
                 "group": self.crack.group, "toughness_J_m2": self.crack.toughness_J_m2,
                 "area_per_length_mm": self.crack.area_per_length_mm},
             "failed_releases": len(self.insertion.release_failures),
+            **({"shaft_friction_max_N": max(r["shaft_friction_N"] for r in rows)}
+               if self.shaft_friction is not None and rows else {}),
             "time_shares_s": dict(self.insertion.timings),
         }
 

@@ -1,0 +1,90 @@
+"""Okamura's modified Karnopp shaft friction ([tool.shaft_friction]) wired into the needle runs."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from liverfx.contact import KarnoppShaftFriction
+from liverfx.model import Model
+from liverfx.papers import OKAMURA_KARNOPP_BOVINE_LIVER, OKAMURA_KARNOPP_TABLE1
+from liverfx.scenario import Scenario, ScenarioError
+
+DEMOS = Path(__file__).resolve().parents[1] / "demos"
+OKAMURA = {"preset": "okamura2004.bovine_liver"}
+
+
+def needle(**changes) -> Scenario:
+    """The 2 mm needle in a 10 x 12 mm block with a low J: 8 mm at 4 mm/s, then held for 1 s."""
+    return Scenario.from_toml(DEMOS / "gokgol_needle_2mm.toml").with_changes({
+        "geometry.radius_mm": 10.0, "geometry.height_mm": 12.0, "geometry.mesh_size_mm": 2.0,
+        "geometry.refine_size_mm": 0.5, "geometry.refine_depth_mm": 8.0,
+        "loading.time_s": [0.0, 2.0, 3.0], "loading.value": [0.0, 8.0, 8.0], "loading.steps": 12,
+        "fracture.toughness_J_m2": 5.0, "fracture.channel_energy_fraction": None,
+        "geometry.channel_radius_mm": 0.286, "tool.friction_coefficient": 0.0, **changes})
+
+
+def test_the_preset_is_table_one_in_liverfx_units():
+    spec = needle(**{"tool.shaft_friction": OKAMURA}).tool.shaft_friction
+    assert spec["C_p_N_mm"] == OKAMURA_KARNOPP_TABLE1["C_p"][0] / 1000.0  # 10.57 N/m
+    assert spec["b_n_Ns_mm2"] == OKAMURA_KARNOPP_TABLE1["b_n"][0] / 1e6  # -293.08 N s/m^2
+    assert dict(spec) == OKAMURA_KARNOPP_BOVINE_LIVER
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"tool.friction_coefficient": 0.8, "tool.shaft_friction": OKAMURA},
+     r"\[tool\] friction_coefficient must be 0 with \[tool.shaft_friction\]"),
+    ({"tool.shaft_friction": {"C_p_N_mm": 0.01}}, r"\[tool.shaft_friction\] D_p_N_mm is required without a preset"),
+    ({"tool.shaft_friction": {**OKAMURA, "C_n_N_mm": 0.01}}, r"\[tool.shaft_friction\] C_n_N_mm must be <= 0"),
+    ({"tool.shaft_friction": {**OKAMURA, "half_band_mm_s": 0.0}}, r"half_band_mm_s must be > 0"),
+    ({"tool.shaft_friction": {"preset": "okamura"}}, r"preset must be one of okamura2004.bovine_liver"),
+    ({"tool.shaft_friction": {**OKAMURA, "C_p": 0.01}}, r"\[tool.shaft_friction\] C_p is not a known key"),
+    ({"tool.shaft_friction": OKAMURA, "fracture.enabled": False, "fracture.toughness_J_m2": None,
+      "fracture.increment_mm": None}, r"\[tool.shaft_friction\] acts along the opened crack faces"),
+])
+def test_what_the_shaft_friction_cannot_take_is_refused_when_read(changes, message):
+    with pytest.raises(ScenarioError, match=message):
+        needle(**changes)
+
+
+def test_a_scenario_with_shaft_friction_round_trips():
+    scenario = needle(**{"tool.shaft_friction": {**OKAMURA, "C_p_N_mm": 0.02}})
+    data = scenario.to_dict()
+    assert data["tool"]["shaft_friction"]["C_p_N_mm"] == 0.02
+    assert Scenario.from_dict(data, source=scenario.source) == scenario
+
+
+@pytest.fixture(scope="module")
+def histories():
+    """The same insertion without and with Okamura's shaft friction, and with a larger dynamic friction."""
+    without = Model(needle()).evaluate()
+    model = Model(needle(**{"tool.shaft_friction": OKAMURA}))
+    with_friction = model.evaluate()
+    stronger = model.evaluate({"tool.shaft_friction.C_p_N_mm": 0.05})
+    return without, with_friction, stronger
+
+
+def test_shaft_friction_is_karnopps_law_times_the_contact_length(histories):
+    without, history, _ = histories
+    friction = history.column("shaft_friction_N")
+    length = history.column("contact_length_mm")
+    released = history.column("released_nodes") > 0
+    assert released.any() and not released.all()
+    # no opened crack face before the first release: no shaft in contact, no friction
+    assert np.all(length[~released] == 0.0) and np.all(friction[~released] == 0.0)
+    assert np.all(length[released] > 0.0)
+    assert np.all(length <= history.crack_length_mm + 1e-12)  # only the opened faces carry it
+    law = KarnoppShaftFriction(**OKAMURA_KARNOPP_BOVINE_LIVER)
+    speed = np.where(history.time_s <= 2.0 + 1e-9, 4.0, 0.0)  # 8 mm in 2 s, then held
+    np.testing.assert_allclose(friction, law.force_N(speed, length), rtol=1e-14, atol=0.0)
+    ramp = released & (history.time_s <= 2.0)
+    np.testing.assert_allclose(friction[ramp], (0.01057 + 0.00021231 * 4.0) * length[ramp], rtol=1e-12)
+    # the shaft friction is a force on the tool: the tissue's own response is the run without it
+    np.testing.assert_allclose(history.force_N - friction, without.force_N, rtol=1e-12, atol=1e-14)
+
+
+def test_a_new_dynamic_friction_reaches_the_force_without_a_new_model(histories):
+    _, history, stronger = histories
+    expected = history.force_N + (0.05 - 0.01057) * history.column("contact_length_mm") * \
+        (history.time_s <= 2.0 + 1e-9)
+    np.testing.assert_allclose(stronger.force_N, expected, rtol=1e-12, atol=1e-14)

@@ -41,9 +41,11 @@ coarse                  false                        plane_slab only: Kobayashi'
                                                      nodes, 200 triangles); mesh_size_mm is then width / 10
 half                    false                        plane_slab only: the half slab x in [0, width/2] with a
                                                      symmetry line at x = 0 (the plane crack model)
-inclusion_center_mm     none                         plane_slab only: [x, y] of an elliptic inclusion (the
-inclusion_semi_axes_mm  none                         vena cava) and its [a, b] semi-axes along x and y; both or
-                                                     neither; the ellipse must lie inside the slab
+inclusion_center_mm     none                         [x, y] of an elliptic inclusion (the vena cava) and its
+inclusion_semi_axes_mm  none                         [a, b] semi-axes along x and y; both or neither; inside the
+                                                     slab or block. In the block (x = r) it is centred on the
+                                                     axis (x = 0: a spheroid) or lies in x - a > r0 (a ring),
+                                                     and stays below the refined needle path
 [material] model        - (or from preset)           ``linear_elastic`` | ``neo_hookean`` | ``mooney_rivlin_5``
                                                      | ``kobayashi_fractional``
 preset                  none                         a name of liverfx.materials.presets.PRESETS; other keys
@@ -129,11 +131,10 @@ SECTIONS = ("geometry", "material", "tool", "fracture", "loading", "output", "so
 TOP_LEVEL_STRINGS = ("title", "description")
 
 
-SLAB_ONLY_KEYS = ("width_mm", "thickness_mm", "structured", "coarse", "half", "inclusion_center_mm",
-                  "inclusion_semi_axes_mm")
+SLAB_ONLY_KEYS = ("width_mm", "thickness_mm", "structured", "coarse", "half")
 BLOCK_ONLY_KEYS = ("radius_mm", "channel_radius_mm")
 GEOMETRY_KEYS = ("kind", "mode", "height_mm", "mesh_size_mm", "refine_size_mm", "refine_depth_mm", "refine_band_mm",
-                 *BLOCK_ONLY_KEYS, *SLAB_ONLY_KEYS)
+                 *BLOCK_ONLY_KEYS, *SLAB_ONLY_KEYS, "inclusion_center_mm", "inclusion_semi_axes_mm")
 TOOL_KEYS = ("kind", "radius_mm", "diameter_mm", "tip_angle_deg", "friction_coefficient", "shaft_friction")
 #: [tool.shaft_friction]: Okamura's Karnopp parameters (liverfx.contact.KarnoppShaftFriction) and their sign.
 SHAFT_FRICTION_SIGNS = {"C_p_N_mm": 1, "D_p_N_mm": 1, "b_p_Ns_mm2": 1, "C_n_N_mm": -1, "D_n_N_mm": -1,
@@ -589,9 +590,9 @@ class Scenario:
         else:
             geometry.update(width_mm=g.width_mm, thickness_mm=g.thickness_mm, structured=g.structured,
                             coarse=g.coarse, half=g.half)
-            if g.has_inclusion:
-                geometry.update(inclusion_center_mm=list(g.inclusion_center_mm),
-                                inclusion_semi_axes_mm=list(g.inclusion_semi_axes_mm))
+        if g.has_inclusion:
+            geometry.update(inclusion_center_mm=list(g.inclusion_center_mm),
+                            inclusion_semi_axes_mm=list(g.inclusion_semi_axes_mm))
         m = self.material
         material: dict[str, Any] = {"model": m.model}
         if m.preset is not None:
@@ -716,9 +717,26 @@ def _parse_geometry(sec: _Section) -> GeometrySpec:
         if min(semi_axes) <= 0.0:
             raise sec.error("inclusion_semi_axes_mm", "must be positive", list(semi_axes))
         (cx, cy), (a, b) = center, semi_axes
-        if abs(cx) + a >= 0.5 * width or cy - b <= 0.0 or cy + b >= height:
+        if kind == "axisymmetric_block":
+            inside, body = 0.0 <= cx and cx + a < radius, f"the block r in [0, {radius:g}]"
+        else:
+            inside, body = abs(cx) + a < 0.5 * width, f"the slab x in [{-0.5 * width:g}, {0.5 * width:g}]"
+        if not inside or cy - b <= 0.0 or cy + b >= height:
             raise sec.error("inclusion_center_mm", f"with semi-axes {list(semi_axes)} puts the inclusion outside "
-                            f"the slab x in [{-0.5 * width:g}, {0.5 * width:g}], y in [0, {height:g}]", list(center))
+                            f"{body}, y in [0, {height:g}]", list(center))
+        if kind == "axisymmetric_block":
+            if cx != 0.0 and cx - a <= channel:
+                raise sec.error("inclusion_center_mm", f"with semi-axes {list(semi_axes)} must be centred on the "
+                                f"axis (x = 0: a spheroid) or lie in x - a > channel_radius_mm = {channel:g} (a ring)",
+                                list(center))
+            if cx == 0.0 and a <= channel:
+                raise sec.error("inclusion_semi_axes_mm", f"puts the spheroid inside the channel (channel_radius_mm "
+                                f"= {channel:g})", list(semi_axes))
+            path_bottom = height - (refine_depth if refine_depth is not None else height)
+            if cx == 0.0 and refine_size is not None and cy + b > path_bottom:
+                raise sec.error("inclusion_center_mm", f"with semi-axes {list(semi_axes)} reaches the refined needle "
+                                f"path (y > {path_bottom:g} mm): set refine_depth_mm above the inclusion",
+                                list(center))
     sec.finish()
     return GeometrySpec(kind=kind, mode=mode, height_mm=height, mesh_size_mm=mesh_size, refine_size_mm=refine_size,
                         radius_mm=radius, width_mm=width, thickness_mm=thickness, structured=structured,

@@ -239,6 +239,14 @@ def test_axisymmetric_block_without_tool_has_one_top_group():
     (lambda: axisymmetric_block(30.0, 40.0, 3.0, channel_radius_mm=-1.0), "channel_radius_mm must be a number >= 0"),
     (lambda: axisymmetric_block(30.0, 40.0, 3.0, tool_radius_mm=31.0), "tool_radius_mm 31.0 must lie between"),
     (lambda: axisymmetric_block(30.0, 0.0, 3.0), "axisymmetric_block: height_mm must be a positive number"),
+    (lambda: axisymmetric_block(30.0, 40.0, 3.0, inclusion=Inclusion((26.0, 20.0), (5.0, 3.0))),
+     "must lie strictly inside the block"),
+    (lambda: axisymmetric_block(30.0, 40.0, 3.0, channel_radius_mm=0.3, inclusion=Inclusion((3.0, 20.0), (3.0, 2.0))),
+     r"centred on the axis \(x = 0: a spheroid\) or lie in x > r0"),
+    (lambda: axisymmetric_block(30.0, 40.0, 3.0, refine_size_mm=0.5, refine_depth_mm=20.0,
+                                inclusion=Inclusion((0.0, 20.0), (5.0, 3.0))), "reaches the refined needle path"),
+    (lambda: axisymmetric_block(30.0, 40.0, 3.0, channel_radius_mm=0.5, inclusion=Inclusion((0.0, 20.0), (0.4, 3.0))),
+     "lies inside the channel"),
 ])
 def test_invalid_geometry_input_names_the_key(build, message):
     with pytest.raises(ValueError, match=message):
@@ -266,3 +274,28 @@ def test_meshes_build_writes_msh_files_that_read_back(tmp_path):
         assert mesh.topology.index_map(2).size_local == 200 and mesh.topology.index_map(0).size_local == 121
     finally:
         gmsh.finalize()
+
+
+@pytest.mark.parametrize("r0, inclusion", [
+    (0.0, Inclusion((0.0, 8.0), (4.0, 2.5))),  # a spheroid on the axis, under the needle path
+    (0.3, Inclusion((0.0, 8.0), (4.0, 2.5))),  # the same with the channel through it
+    (0.3, Inclusion((7.0, 10.0), (2.0, 3.0))),  # a ring around the axis
+])
+def test_axisymmetric_inclusion_has_its_revolved_volume_and_groups(r0, inclusion):
+    from scipy.integrate import quad
+
+    tagged = axisymmetric_block(15.0, 20.0, 2.0, refine_size_mm=0.5, refine_depth_mm=8.0, channel_radius_mm=r0,
+                                inclusion=inclusion)
+    assert {"tissue", "vena_cava"} <= set(tagged.cell_names) and "vena_cava_wall" in tagged.facet_names
+    (xc, yc), (a, b) = inclusion.center_mm, inclusion.semi_axes_mm
+    if xc == 0.0:  # the spheroid outside the channel r < r0: int 2 pi r 2 b sqrt(1 - (r/a)^2) dr
+        exact = quad(lambda r: 2 * math.pi * r * 2 * b * math.sqrt(1 - (r / a) ** 2), r0, a)[0]
+    else:  # Pappus: the ellipse's area times the path of its centre
+        exact = 2 * math.pi * xc * math.pi * a * b
+    r = ufl.SpatialCoordinate(tagged.mesh)[0]
+    volume = _integral(tagged, 2 * math.pi * r, subdomain=tagged.cell_names["vena_cava"])
+    # straight-sided cells on the curved wall, 40 per turn: measured 0.50 to 0.54 % below
+    assert volume == pytest.approx(exact, rel=1e-2)
+    assert volume < exact
+    total = _integral(tagged, 2 * math.pi * r)
+    assert total == pytest.approx(math.pi * (15.0 ** 2 - r0 ** 2) * 20.0, rel=1e-12)

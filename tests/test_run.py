@@ -204,6 +204,34 @@ def test_vena_cava_lowers_the_force_at_the_same_depth():
     assert -soft["point0_uy_mm"] > 1.3 * -stiff["point0_uy_mm"] > 0
 
 
+def test_a_soft_spheroid_under_the_punch_lowers_the_block_force():
+    """The axisymmetric block with a spheroidal vessel (8 x 5 mm semi-axes, 15 mm under the top) at 1/1000 of the
+    stiffness against the same mesh with the tissue's stiffness there: 2 mm of smooth punch."""
+    results = {}
+    for ratio in (1.0, 1e-3):
+        scenario = demo("mooney_rivlin_smooth_punch",
+                        geometry={"mesh_size_mm": 4.0, "refine_size_mm": 2.0, "refine_depth_mm": 10.0,
+                                  "inclusion_center_mm": [0.0, 20.0], "inclusion_semi_axes_mm": [8.0, 5.0]},
+                        material={"inclusion_stiffness_ratio": ratio},
+                        loading={"value": [0.0, 2.0], "steps": 2})
+        prepared = prepare_run(scenario)
+        assert prepared.summary(status="completed", wall_time_s=0.0)["inclusion_cells"] > 0
+        results[ratio] = prepared.run()[-1]["force_N"]
+    assert 0 < results[1e-3] < 0.97 * results[1.0]
+
+
+@pytest.mark.parametrize("geometry, message", [
+    ({"inclusion_center_mm": [3.0, 20.0], "inclusion_semi_axes_mm": [4.0, 3.0]},
+     r"must be centred on the axis \(x = 0: a spheroid\) or lie in x - a > channel_radius_mm"),
+    ({"inclusion_center_mm": [0.0, 35.0], "inclusion_semi_axes_mm": [4.0, 3.0], "refine_depth_mm": 10.0},
+     "reaches the refined needle path"),
+    ({"inclusion_center_mm": [28.0, 20.0], "inclusion_semi_axes_mm": [4.0, 3.0]}, r"outside the block r in \[0, 30\]"),
+])
+def test_a_block_inclusion_the_mesh_cannot_take_is_refused_when_read(geometry, message):
+    with pytest.raises(ScenarioError, match=message):
+        demo("mooney_rivlin_smooth_punch", geometry=geometry)
+
+
 def slab_with_inclusion(comm=MPI.COMM_WORLD):
     return plane_slab(20.0, 20.0, 2.0, structured=True, inclusion=Inclusion((0.0, 10.0), (5.0, 4.0)), comm=comm)
 

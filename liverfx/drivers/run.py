@@ -136,13 +136,12 @@ def build_mesh(scenario: Scenario, comm=MPI.COMM_WORLD):
     g = scenario.geometry
     refine = dict(refine_size_mm=g.refine_size_mm, refine_depth_mm=g.refine_depth_mm,
                   refine_band_mm=g.refine_band_mm)
+    inclusion = Inclusion(tuple(g.inclusion_center_mm), tuple(g.inclusion_semi_axes_mm)) if g.has_inclusion else None
     try:
         if g.kind == "axisymmetric_block":
             tool_radius = scenario.tool.radius_mm if scenario.tool.kind == "flat_punch" else None
             return axisymmetric_block(g.radius_mm, g.height_mm, g.mesh_size_mm, channel_radius_mm=g.channel_radius_mm,
-                                      tool_radius_mm=tool_radius, comm=comm, **refine)
-        inclusion = (Inclusion(tuple(g.inclusion_center_mm), tuple(g.inclusion_semi_axes_mm))
-                     if g.has_inclusion else None)
+                                      tool_radius_mm=tool_radius, comm=comm, inclusion=inclusion, **refine)
         grid = g.coarse or g.structured
         return plane_slab(g.width_mm, g.height_mm, g.mesh_size_mm, coarse=g.coarse, half=g.half,
                           inclusion=inclusion, structured=g.structured, comm=comm,

@@ -10,6 +10,10 @@ would be infinite), so the crack path is the channel wall x = r0 instead. Physic
   (r <= a) and ``top_outer``, and ``top`` remains available as an alias of both (``TaggedMesh.facets("top")``,
   ``facet_tag("top")`` gives the tuple of both tags, which ``ds`` accepts).
 
+With ``inclusion`` (an elliptic section in the meridian plane) the cells inside form the group ``vena_cava`` and its
+boundary the facets ``vena_cava_wall``: centred on the axis (x = 0) it is a spheroid the needle heads for, off the
+axis (entirely in x > r0) a ring around it.
+
 There is always a vertex at (r0, H) and, with a tool radius, at (a, H). With ``refine_size_mm`` the part of the
 axis line from y = H down to y = H - refine_depth is divided into equal segments of exactly ``refine_size_mm`` and
 the mesh grades from there (and from the tool's edge point (a, H), where a flat punch's stress is singular) to
@@ -22,6 +26,7 @@ from mpi4py import MPI
 
 from liverfx.geometry import _grading
 from liverfx.geometry.gmsh_model import TaggedMesh, build_with_gmsh
+from liverfx.geometry.slab import INCLUSION_ELEMENTS_PER_TURN, Inclusion, _add_inclusion_disk
 
 BUILDER = "axisymmetric_block"
 
@@ -29,7 +34,7 @@ BUILDER = "axisymmetric_block"
 def axisymmetric_block_model(radius_mm: float, height_mm: float, mesh_size_mm: float,
                              refine_size_mm: float | None = None, refine_depth_mm: float | None = None,
                              channel_radius_mm: float = 0.0, tool_radius_mm: float | None = None,
-                             refine_band_mm: float | None = None):
+                             refine_band_mm: float | None = None, inclusion: Inclusion | None = None):
     """(name, build) for :func:`axisymmetric_block` after checking every parameter."""
     radius = _grading.check_number(BUILDER, "radius_mm", radius_mm)
     height = _grading.check_number(BUILDER, "height_mm", height_mm)
@@ -44,6 +49,8 @@ def axisymmetric_block_model(radius_mm: float, height_mm: float, mesh_size_mm: f
             raise ValueError(f"{BUILDER}: tool_radius_mm {tool} must lie between channel_radius_mm {r0} and "
                              f"radius_mm {radius}")
     path = _grading.refinement_plan(BUILDER, mesh_size, refine_size_mm, refine_depth_mm, height, refine_band_mm)
+    if inclusion is not None:
+        _check_inclusion(inclusion, r0, radius, height, path)
     info = {"radius_mm": radius, "height_mm": height, "mesh_size_mm": mesh_size, "channel_radius_mm": r0,
             "tool_radius_mm": tool, "load_point_mm": (r0, height)}
     if path is not None:
@@ -59,12 +66,22 @@ def axisymmetric_block_model(radius_mm: float, height_mm: float, mesh_size_mm: f
             corners.append((r0, height - path.depth_mm))
         points = [occ.addPoint(x, y, 0) for x, y in corners]
         lines = [occ.addLine(points[i], points[(i + 1) % len(points)]) for i in range(len(points))]
-        occ.addPlaneSurface([occ.addCurveLoop(lines)])
+        block = occ.addPlaneSurface([occ.addCurveLoop(lines)])
+        vessel = []
+        if inclusion is not None:
+            _, pieces = occ.fragment([(2, block)], [(2, _add_inclusion_disk(occ, inclusion))])
+            inside_block = {tag for dim, tag in pieces[0] if dim == 2}
+            vessel = sorted(inside_block & {tag for dim, tag in pieces[1] if dim == 2})
+            outside = [(2, tag) for dim, tag in occ.getEntities(2) if tag not in inside_block]
+            if outside:  # the part of a spheroid on the axis that lies in the channel x < r0
+                occ.remove(outside, recursive=True)
         occ.synchronize()
 
         tol = 1e-6 * max(radius, height)
         facets = {"axis": [], "base": [], "outer": []}
         facets.update({"top_inner": [], "top_outer": []} if tool is not None else {"top": []})
+        if inclusion is not None:
+            facets["vena_cava_wall"] = []
         crack_curves = []
         for _, curve in gmsh.model.getEntities(1):
             xmin, ymin, xmax, ymax = _grading.curve_box(gmsh, curve)
@@ -81,16 +98,24 @@ def axisymmetric_block_model(radius_mm: float, height_mm: float, mesh_size_mm: f
                 facets["axis"].append(curve)
                 if path is not None and ymin > height - path.depth_mm - tol:
                     crack_curves.append(curve)
+            elif inclusion is not None:
+                facets["vena_cava_wall"].append(curve)
             else:
                 raise RuntimeError(f"curve {curve} (box {xmin}, {ymin}, {xmax}, {ymax}) is on no boundary")
-        _grading.name_groups(gmsh, 2, {"tissue": [tag for _, tag in gmsh.model.getEntities(2)]})
+        cells = {"tissue": [tag for _, tag in gmsh.model.getEntities(2) if tag not in vessel]}
+        if inclusion is not None:
+            cells["vena_cava"] = vessel
+        _grading.name_groups(gmsh, 2, cells)
         _grading.name_groups(gmsh, 1, facets)
         if path is not None:
             if len(crack_curves) != 1:
                 raise RuntimeError(f"expected one refined axis curve, found {crack_curves}")
             gmsh.model.mesh.setTransfiniteCurve(crack_curves[0], path.segments + 1)
         edge_points = [points[3]] if tool is not None else []
-        with _grading.mesh_options(gmsh, _grading.size_options(mesh_size)):
+        options = _grading.size_options(mesh_size)
+        if inclusion is not None:
+            options["Mesh.MeshSizeFromCurvature"] = INCLUSION_ELEMENTS_PER_TURN
+        with _grading.mesh_options(gmsh, options):
             _grading.set_size_field(gmsh, mesh_size, path, crack_curves, edge_points if path is not None else [])
             gmsh.model.mesh.generate(2)
         return dict(info)
@@ -98,17 +123,35 @@ def axisymmetric_block_model(radius_mm: float, height_mm: float, mesh_size_mm: f
     return BUILDER, build
 
 
+def _check_inclusion(inclusion: Inclusion, r0: float, radius: float, height: float, path) -> None:
+    if not isinstance(inclusion, Inclusion):
+        raise ValueError(f"{BUILDER}: inclusion must be an Inclusion, got {inclusion!r}")
+    (xc, yc), (a, b) = inclusion.center_mm, inclusion.semi_axes_mm
+    where = f"inclusion (center_mm={inclusion.center_mm}, semi_axes_mm={inclusion.semi_axes_mm})"
+    if not (xc + a < radius and yc - b > 0 and yc + b < height):
+        raise ValueError(f"{BUILDER}: {where} must lie strictly inside the block r < {radius}, 0 < z < {height} mm")
+    if xc != 0.0 and xc - a <= r0:
+        raise ValueError(f"{BUILDER}: {where} must be centred on the axis (x = 0: a spheroid) or lie in x > r0 = "
+                         f"{r0} mm (a ring)")
+    if path is not None and xc == 0.0 and yc + b > height - path.depth_mm:
+        raise ValueError(f"{BUILDER}: {where} reaches the refined needle path (z > {height - path.depth_mm} mm); "
+                         "reduce refine_depth_mm or move the inclusion")
+    if xc == 0.0 and r0 >= a:
+        raise ValueError(f"{BUILDER}: {where} lies inside the channel (semi-axis {a} <= r0 = {r0} mm)")
+
+
 def axisymmetric_block(radius_mm: float, height_mm: float, mesh_size_mm: float,
                        refine_size_mm: float | None = None, refine_depth_mm: float | None = None,
                        channel_radius_mm: float = 0.0, tool_radius_mm: float | None = None,
-                       comm=MPI.COMM_WORLD, refine_band_mm: float | None = None) -> TaggedMesh:
+                       comm=MPI.COMM_WORLD, refine_band_mm: float | None = None,
+                       inclusion: Inclusion | None = None) -> TaggedMesh:
     """The r-z block (see the module docstring for the groups, the channel and the refined axis).
 
     ``info`` has the load point (r0, H) and, when refined, ``refined_path`` (x = r0, top and bottom y, spacing
     and vertex count; the depth is rounded to whole segments of ``refine_size_mm``).
     """
     name, build = axisymmetric_block_model(radius_mm, height_mm, mesh_size_mm, refine_size_mm, refine_depth_mm,
-                                           channel_radius_mm, tool_radius_mm, refine_band_mm)
+                                           channel_radius_mm, tool_radius_mm, refine_band_mm, inclusion)
     mesh = build_with_gmsh(name, build, comm)
     if tool_radius_mm is not None:
         mesh.facet_aliases["top"] = ("top_inner", "top_outer")

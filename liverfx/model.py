@@ -48,7 +48,7 @@ from mpi4py import MPI
 from liverfx.forms import compile_form
 from liverfx.materials.cellwise import CellwiseLaw
 from liverfx.materials.prony import Prony
-from liverfx.drivers.run import RebuildNeeded
+from liverfx.drivers.run import RebuildNeeded, prepare_run
 from liverfx.scenario import SHAFT_FRICTION_SIGNS, Scenario, ScenarioError
 
 #: Relative step of the central differences (well above the Newton tolerance's effect on the force).
@@ -157,8 +157,6 @@ class Model:
         self._build(scenario)
 
     def _build(self, scenario: Scenario) -> None:
-        from liverfx.drivers.run import prepare_run
-
         fracture = scenario.fracture
         if fracture is not None and fracture.channel_energy_fraction is not None:
             # r0 shapes the mesh: evaluated once here and held, so that new material values or a new J do not

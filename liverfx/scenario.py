@@ -472,12 +472,6 @@ class SolverSpec:
     snes: Mapping[str, Any] = field(default_factory=lambda: types.MappingProxyType({}))
     contact: ContactSpec = field(default_factory=ContactSpec)
 
-    def quadrature_degree_for(self, mode: str) -> int:
-        if self.quadrature_degree is not None:
-            return self.quadrature_degree
-        from liverfx.problem import default_quadrature_degree
-        return default_quadrature_degree(self.degree, mode)
-
 
 @dataclass(frozen=True)
 class Scenario:

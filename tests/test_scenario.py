@@ -153,7 +153,7 @@ def test_defaults():
     assert s.loading.control == "displacement" and s.loading.steps == 50 and s.loading.max_step_s is None
     assert s.output.dir == "results/scenario" and s.output.track_points_mm == ()
     assert s.solver.formulation == "displacement" and s.solver.degree == 2 and s.solver.quadrature_degree is None
-    assert s.solver.quadrature_degree_for("axisymmetric") == 5 and s.solver.max_cutbacks == 6
+    assert s.solver.max_cutbacks == 6
     assert s.solver.contact.penalty_scale == 100.0 and dict(s.solver.snes) == {}
     assert s.material.viscous and s.material.parameters["bulk_modulus_Pa"] > 0
     assert s.title == "" and s.name == "scenario"

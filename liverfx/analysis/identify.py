@@ -1,0 +1,433 @@
+"""Inverse FE fits: a prepared model's parameters from measured records, with uncertainties one can trust.
+
+::
+
+    model = liverfx.prepare("demos/mooney_rivlin_smooth_punch.toml")
+    record = read_record("indentation.csv")
+    result = fit(model, record, ["C10_Pa", "C01_Pa"])
+    print(result.report())
+
+The fit is weighted least squares (``scipy.optimize.least_squares``, trust-region reflective, with bounds) of the
+model's response at its output steps against the record resampled there (a long record is interpolated, never run
+row by row), the response being the force (or, under force control, the displacement). Each record's residual is
+divided by its own noise (:meth:`~liverfx.analysis.data.Record.noise`), so records of different quality share a
+joint fit fairly. A constant offset of the measured response (the load cell's tare) is a parameter of each record
+unless it is given.
+
+Parameters that must be positive (a lower bound >= 0) are fitted as their logarithm; others scaled by their start.
+The Jacobian is the model's own sensitivities (``Model.evaluate(sensitivities=...)``: direct for punches on
+elastic laws, finite differences otherwise).
+
+The uncertainties (:class:`Fit`): the covariance is s^2 (J^T J)^-1 from the SVD of the Jacobian with its columns
+scaled to the parameters' sizes, singular values below ``svd_cutoff`` x the largest cut (and said so), s^2 the
+weighted residual variance. When the residual is autocorrelated (Ljung-Box p < 0.05, statsmodels), which makes
+that covariance too optimistic, it is replaced by the Newey-West (HAC) sandwich of the linearised problem
+(statsmodels OLS with ``cov_type="HAC"``) and the report says so. Identifiability warnings name the parameter or
+pair when a correlation exceeds 0.95 in magnitude, the collinearity index (Brun et al. 2001) exceeds 20, a
+singular value was cut, a relative standard error exceeds 50 %, or a value ends on a bound.
+
+Stop rules: ``least_squares``'s ftol = xtol = gtol = 1e-8 (relative changes of the cost, of the scaled parameters
+and of the gradient) or ``max_evaluations`` model evaluations per start, whichever comes first; with several
+``starts`` the one with the lowest cost is kept.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from liverfx.analysis.data import DataError, Record
+
+#: Identifiability thresholds (see the module docstring).
+MAX_CORRELATION = 0.95
+MAX_COLLINEARITY_INDEX = 20.0
+MAX_RELATIVE_STDERR = 0.5
+#: Significance of the Ljung-Box test above which the residual counts as uncorrelated.
+LJUNG_BOX_ALPHA = 0.05
+#: Two-sided 95 % normal quantile, for the intervals and the band.
+Z95 = 1.959963984540054
+
+
+@dataclass
+class Estimate:
+    """One fitted (or held) parameter."""
+
+    name: str
+    value: float
+    stderr: float
+    unit: str
+    low: float
+    high: float
+    vary: bool = True
+    log_scaled: bool = False
+    at_bound: bool = False
+
+    @property
+    def relative_stderr(self) -> float:
+        return abs(self.stderr / self.value) if self.value != 0 else math.inf
+
+    def interval(self, z: float = Z95) -> tuple[float, float]:
+        return self.value - z * self.stderr, self.value + z * self.stderr
+
+
+@dataclass
+class RecordFit:
+    """What the fit gives for one record: the data and the model at the model's output times."""
+
+    source: str
+    response: str
+    time_s: np.ndarray
+    measured: np.ndarray
+    fitted: np.ndarray
+    noise: float
+    #: half-width of the 95 % band of the fitted curve from the parameters' covariance alone, and with the noise
+    confidence_half_width: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    prediction_half_width: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def residual(self) -> np.ndarray:
+        return self.measured - self.fitted
+
+    @property
+    def rmse(self) -> float:
+        return float(np.sqrt(np.mean(self.residual ** 2)))
+
+
+@dataclass
+class Fit:
+    estimates: dict[str, Estimate]
+    correlation: np.ndarray
+    covariance: np.ndarray
+    records: list[RecordFit]
+    rmse: float
+    r2: float
+    aic: float
+    bic: float
+    durbin_watson: float
+    ljung_box_p: float
+    covariance_method: str
+    singular_values: np.ndarray
+    cut_singular_values: int
+    collinearity_index: float
+    warnings: list[str]
+    evaluations: int
+    starts: int
+    success: bool
+    message: str
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.estimates)
+
+    def value(self, name: str) -> float:
+        return self.estimates[name].value
+
+    def report(self) -> str:
+        """A table a person reads: values, standard errors, 95 % intervals, statistics, warnings."""
+        width = max(len(n) for n in self.estimates) + 2
+        lines = [f"{'parameter':<{width}}{'value':>14}{'stderr':>12}{'rel':>8}  {'95 % interval':<27} unit"]
+        for name, e in self.estimates.items():
+            low, high = e.interval()
+            flag = "" if e.vary else "  (held)"
+            flag += "  (at a bound)" if e.at_bound else ""
+            lines.append(f"{name:<{width}}{e.value:>14.6g}{e.stderr:>12.3g}{100 * e.relative_stderr:>7.1f}%  "
+                         f"[{low:<11.5g}, {high:<11.5g}]  {e.unit}{flag}")
+        free = [n for n, e in self.estimates.items() if e.vary]
+        if len(free) > 1:
+            lines.append("correlations: " + ", ".join(
+                f"{a}/{b} {self.correlation[i, j]:+.3f}" for i, a in enumerate(free) for j, b in enumerate(free)
+                if j > i))
+        lines.append(f"RMSE {self.rmse:.4g}, R2 {self.r2:.5f}, AIC {self.aic:.2f}, BIC {self.bic:.2f}, "
+                     f"Durbin-Watson {self.durbin_watson:.2f}, Ljung-Box p {self.ljung_box_p:.3g}")
+        lines.append(f"covariance: {self.covariance_method}; singular values cut: {self.cut_singular_values}; "
+                     f"collinearity index {self.collinearity_index:.3g}; {self.evaluations} model evaluations over "
+                     f"{self.starts} start(s); {self.message}")
+        lines.extend(f"warning: {w}" for w in self.warnings)
+        return "\n".join(lines)
+
+    def as_dict(self) -> dict:
+        return {"parameters": {n: {"value": e.value, "stderr": e.stderr, "unit": e.unit, "vary": e.vary,
+                                   "low": e.low, "high": e.high} for n, e in self.estimates.items()},
+                "correlation": self.correlation.tolist(), "rmse": self.rmse, "r2": self.r2, "aic": self.aic,
+                "bic": self.bic, "durbin_watson": self.durbin_watson, "ljung_box_p": self.ljung_box_p,
+                "covariance_method": self.covariance_method, "collinearity_index": self.collinearity_index,
+                "cut_singular_values": self.cut_singular_values, "warnings": list(self.warnings),
+                "evaluations": self.evaluations, "success": self.success, "message": self.message}
+
+
+class _Problem:
+    """The weighted residual of all records as a function of the scaled parameter vector x."""
+
+    def __init__(self, pairs, paths, tares):
+        self.pairs, self.paths = pairs, paths
+        first = pairs[0][0]
+        self.parameters = [first._parameters[p] for p in paths]
+        for model, _ in pairs[1:]:
+            missing = [p for p in paths if p not in model._parameters]
+            if missing:
+                raise KeyError(f"{model.scenario.source}: no parameter {', '.join(missing)} for the joint fit")
+        self.start = np.array([first.values[p] for p in paths])
+        self.log = np.array([p.low >= 0.0 and v > 0.0 for p, v in zip(self.parameters, self.start)])
+        self.scale = np.where(self.start != 0.0, np.abs(self.start), 1.0)
+        self.data = []
+        for model, record in pairs:
+            response = model.response
+            times = model.scenario.loading.step_times_s()
+            times = times[(times >= record.time_s[0]) & (times <= record.time_s[-1] * (1 + 1e-12))]
+            if times.size < 2:
+                raise DataError(f"{record.source} and {model.scenario.source}: fewer than two of the model's output "
+                                "steps fall inside the record's time span")
+            measured = record.at(times, response)
+            noise = record.noise(response)
+            floor = 1e-6 * max(float(np.ptp(measured)), 1e-300)
+            self.data.append({"times": times, "measured": measured, "noise": max(noise, floor),
+                              "response": response})
+        self.tare_fixed = list(tares)
+        self.tare_free = [i for i, t in enumerate(tares) if t is None]
+        self.evaluations = 0
+        self._cache = None
+
+    # -- the variable vector: scaled model parameters, then the free tares ---------------------------------------
+    def to_values(self, x) -> np.ndarray:
+        n = len(self.paths)
+        return np.where(self.log, np.exp(x[:n]), x[:n] * self.scale)
+
+    def x_start(self, values) -> np.ndarray:
+        values = np.asarray(values, dtype=float)
+        scaled = np.where(self.log, np.log(np.where(self.log, values, 1.0)), values / self.scale)
+        return np.concatenate([scaled, np.zeros(len(self.tare_free))])
+
+    def bounds(self):
+        low, high = [], []
+        for p, log, s in zip(self.parameters, self.log, self.scale):
+            if log:
+                low.append(math.log(p.low) if p.low > 0 else -np.inf)
+                high.append(math.log(p.high) if math.isfinite(p.high) else np.inf)
+            else:
+                low.append(p.low / s)
+                high.append(p.high / s)
+        return (np.array(low + [-np.inf] * len(self.tare_free)), np.array(high + [np.inf] * len(self.tare_free)))
+
+    def tares(self, x) -> list[float]:
+        tares = list(self.tare_fixed)
+        for k, i in enumerate(self.tare_free):
+            tares[i] = float(x[len(self.paths) + k])
+        return tares
+
+    # -- evaluation -------------------------------------------------------------------------------------------
+    def evaluate(self, x, with_jacobian: bool):
+        """(weighted residual, its Jacobian in x or None, model curves) at x; the last one is cached."""
+        key = (tuple(np.asarray(x, dtype=float)), with_jacobian)
+        if self._cache is not None and self._cache[0][0] == key[0] and (self._cache[0][1] or not with_jacobian):
+            return self._cache[1]
+        values = self.to_values(x)
+        tares = self.tares(x)
+        residuals, jacobians, curves = [], [], []
+        for (model, _), data, tare in zip(self.pairs, self.data, tares):
+            history = model.evaluate(dict(zip(self.paths, values)), sensitivities=self.paths if with_jacobian else ())
+            self.evaluations += 1
+            times = history.time_s
+            curve = np.interp(data["times"], times, history.column(data["response"]))
+            curves.append(curve)
+            residuals.append((curve + tare - data["measured"]) / data["noise"])
+            if with_jacobian:
+                columns = [np.interp(data["times"], times, history.sensitivity(path)) for path in self.paths]
+                jacobians.append(np.column_stack(columns) / data["noise"])
+        residual = np.concatenate(residuals)
+        jacobian = None
+        if with_jacobian:
+            model_part = np.vstack(jacobians)
+            if not np.all(np.isfinite(model_part)):
+                raise RuntimeError("the model's sensitivities are undefined at some output steps (a release "
+                                   "decision changed between the perturbed runs): fit fewer or other parameters")
+            chain = np.where(self.log, values, self.scale)  # dp/dx
+            tare_part = np.zeros((residual.size, len(self.tare_free)))
+            offset = 0
+            for i, data in enumerate(self.data):
+                n = data["times"].size
+                if i in self.tare_free:
+                    tare_part[offset:offset + n, self.tare_free.index(i)] = 1.0 / data["noise"]
+                offset += n
+            jacobian = np.hstack([model_part * chain, tare_part])
+        result = (residual, jacobian, curves)
+        self._cache = (key, result)
+        return result
+
+
+def _starts(problem: _Problem, starts: int, seed: int) -> list[np.ndarray]:
+    """The model's current values first, then values drawn around them (a factor of up to 2 either way for
+    log-scaled parameters, +-50 % of the start otherwise), inside the bounds."""
+    rng = np.random.default_rng(seed)
+    low, high = problem.bounds()
+    points = [problem.x_start(problem.start)]
+    n = len(problem.paths)
+    for _ in range(starts - 1):
+        x = points[0].copy()
+        x[:n] = np.where(problem.log, x[:n] + rng.uniform(-math.log(2), math.log(2), n),
+                         x[:n] * rng.uniform(0.5, 1.5, n))
+        points.append(np.clip(x, low + 1e-9 * np.abs(low), high - 1e-9 * np.abs(high)))
+    return points
+
+
+def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, tare=None, starts: int = 1,
+        seed: int = 0, max_evaluations: int = 100, svd_cutoff: float = 1e-10) -> Fit:
+    """Fit ``parameters`` (paths or unique bare names of ``model.parameters``) to ``record``.
+
+    ``model`` may instead be a list of (model, record) pairs for a joint fit of several records (each model
+    prepared from its own experiment's scenario; they share the parameters by path). ``tare``: None fits each
+    record's constant offset of the response; a number (or a list, one per record) holds it. The models are left
+    at the fitted values."""
+    from scipy.optimize import least_squares
+
+    pairs = list(model) if record is None else [(model, record)]
+    if not pairs:
+        raise ValueError("fit: no records")
+    if not parameters:
+        raise ValueError("fit: name at least one parameter to fit")
+    first = pairs[0][0]
+    paths = [first.resolve(name) for name in parameters]
+    if len(set(paths)) != len(paths):
+        raise ValueError(f"fit: a parameter is named twice in {list(parameters)}")
+    rebuilds = [p for p in paths if first._parameters[p].needs_rebuild]
+    if rebuilds:
+        raise ValueError(f"fit: {', '.join(rebuilds)} shape the mesh; fit them by a study over rebuilt models")
+    tares = list(tare) if isinstance(tare, (list, tuple)) else [tare] * len(pairs)
+    if len(tares) != len(pairs):
+        raise ValueError(f"fit: {len(tares)} tares for {len(pairs)} records")
+    problem = _Problem(pairs, paths, tares)
+    low, high = problem.bounds()
+
+    best, last_error = None, None
+    for x0 in _starts(problem, starts, seed):
+        x0 = np.clip(x0, low, high)
+        try:
+            solution = least_squares(lambda x: problem.evaluate(x, False)[0], x0,
+                                     jac=lambda x: problem.evaluate(x, True)[1], bounds=(low, high), method="trf",
+                                     x_scale="jac", ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max_evaluations)
+        except Exception as error:  # a start whose model does not converge: the next start may
+            if starts == 1:
+                raise
+            last_error = error
+            continue
+        if best is None or solution.cost < best.cost:
+            best = solution
+    if best is None:
+        raise RuntimeError(f"fit: no start converged: {last_error}")
+    return _summarise(problem, best, svd_cutoff, starts)
+
+
+def _summarise(problem: _Problem, solution, svd_cutoff: float, starts: int) -> Fit:
+    import statsmodels.api as sm
+    from statsmodels.stats.diagnostic import acorr_ljungbox
+    from statsmodels.stats.stattools import durbin_watson
+
+    residual, jacobian_x, curves = problem.evaluate(solution.x, True)
+    values = problem.to_values(solution.x)
+    tares = problem.tares(solution.x)
+    n_params = len(problem.paths)
+    # the Jacobian in the parameters themselves, then columns scaled to their sizes for the SVD and the cut-off
+    chain = np.concatenate([np.where(problem.log, values, problem.scale), np.ones(len(problem.tare_free))])
+    jacobian = jacobian_x / chain
+    size = np.concatenate([np.where(values != 0.0, np.abs(values), problem.scale),
+                           [d["noise"] for i, d in enumerate(problem.data) if i in problem.tare_free]])
+    scaled = jacobian * size
+    n, k = scaled.shape
+    dof = max(n - k, 1)
+    s2 = float(residual @ residual) / dof
+    _, singular, vt = np.linalg.svd(scaled, full_matrices=False)
+    keep = singular > svd_cutoff * singular[0]
+    inverse = np.where(keep, 1.0 / np.where(keep, singular, 1.0) ** 2, 0.0)
+    covariance_scaled = s2 * (vt.T * inverse) @ vt
+    method = "s^2 (J^T J)^-1 by SVD"
+
+    order = np.concatenate([np.argsort(d["times"]) + sum(x["times"].size for x in problem.data[:i])
+                            for i, d in enumerate(problem.data)])
+    ordered = residual[order]
+    lags = max(1, min(10, n // 5))
+    ljung = float(np.asarray(acorr_ljungbox(ordered, lags=[lags], return_df=True)["lb_pvalue"])[0])
+    if ljung < LJUNG_BOX_ALPHA:
+        maxlags = int(math.floor(4 * (n / 100.0) ** (2.0 / 9.0))) or 1
+        hac = sm.OLS(ordered, scaled[order]).fit(cov_type="HAC", cov_kwds={"maxlags": maxlags})
+        covariance_scaled = np.asarray(hac.cov_params())
+        method = (f"Newey-West HAC sandwich ({maxlags} lags): the residual is autocorrelated (Ljung-Box "
+                  f"p = {ljung:.3g} < {LJUNG_BOX_ALPHA})")
+    covariance = covariance_scaled * np.outer(size, size)
+    stderr = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        correlation = covariance / np.outer(stderr, stderr)
+    correlation[~np.isfinite(correlation)] = 0.0
+
+    low, high = problem.bounds()
+    estimates: dict[str, Estimate] = {}
+    for i, (path, parameter) in enumerate(zip(problem.paths, problem.parameters)):
+        at_bound = bool(np.isclose(solution.x[i], low[i], rtol=1e-6, atol=1e-9) or
+                        np.isclose(solution.x[i], high[i], rtol=1e-6, atol=1e-9))
+        estimates[path] = Estimate(path, float(values[i]), float(stderr[i]), parameter.unit, parameter.low,
+                                   parameter.high, True, bool(problem.log[i]), at_bound)
+    for j, i in enumerate(problem.tare_free):
+        data = problem.data[i]
+        unit = "N" if data["response"] == "force_N" else "mm"
+        name = f"tare[{i}]" if len(problem.data) > 1 else "tare"
+        estimates[f"{name}_{unit}"] = Estimate(f"{name}_{unit}", tares[i], float(stderr[n_params + j]), unit,
+                                               -math.inf, math.inf)
+
+    # the band of each fitted curve: J_p C J_p^T (parameters) and plus the noise (a new measurement)
+    records, offset = [], 0
+    measured_all, fitted_all = [], []
+    for (model, record), data, curve, tare in zip(problem.pairs, problem.data, curves, tares):
+        m = data["times"].size
+        rows = jacobian[offset:offset + m] * data["noise"]
+        variance = np.einsum("ij,jk,ik->i", rows, covariance, rows)
+        fitted = curve + tare
+        noise_variance = s2 * data["noise"] ** 2
+        records.append(RecordFit(record.source, data["response"], data["times"], data["measured"], fitted,
+                                 data["noise"], Z95 * np.sqrt(variance), Z95 * np.sqrt(variance + noise_variance)))
+        measured_all.append(data["measured"])
+        fitted_all.append(fitted)
+        offset += m
+    measured_all, fitted_all = np.concatenate(measured_all), np.concatenate(fitted_all)
+    unweighted = measured_all - fitted_all
+    rmse = float(np.sqrt(np.mean(unweighted ** 2)))
+    total = float(np.sum((measured_all - measured_all.mean()) ** 2))
+    r2 = 1.0 - float(unweighted @ unweighted) / total if total > 0 else math.nan
+    weighted_ss = float(residual @ residual)
+    aic = n * math.log(weighted_ss / n) + 2 * k if weighted_ss > 0 else -math.inf
+    bic = n * math.log(weighted_ss / n) + k * math.log(n) if weighted_ss > 0 else -math.inf
+
+    # collinearity index of the free model parameters (columns normalised to unit length)
+    model_columns = scaled[:, :n_params]
+    norms = np.linalg.norm(model_columns, axis=0)
+    normalised = model_columns / np.where(norms > 0, norms, 1.0)
+    smallest = np.linalg.svd(normalised, compute_uv=False)[-1] if n_params > 0 else 1.0
+    collinearity = 1.0 / smallest if smallest > 0 else math.inf
+
+    warnings = []
+    names = list(estimates)
+    for i in range(len(names)):
+        for j in range(i + 1, len(names)):
+            if abs(correlation[i, j]) > MAX_CORRELATION:
+                warnings.append(f"{names[i]} and {names[j]} are correlated ({correlation[i, j]:+.3f}): the data "
+                                "determine a combination of them, not each")
+    if n_params > 1 and collinearity > MAX_COLLINEARITY_INDEX:
+        _, _, directions = np.linalg.svd(normalised, full_matrices=False)
+        direction = directions[-1]
+        leading = ", ".join(f"{direction[i]:+.2f} {problem.paths[i]}" for i in np.argsort(-np.abs(direction))[:3])
+        warnings.append(f"collinearity index {collinearity:.3g} > {MAX_COLLINEARITY_INDEX:g}: the response hardly "
+                        f"changes along {leading}")
+    cut = int(np.count_nonzero(~keep))
+    if cut:
+        warnings.append(f"{cut} singular value(s) below {svd_cutoff:g} x the largest were cut: the covariance "
+                        "ignores the directions the data do not see")
+    for name, e in estimates.items():
+        if e.vary and e.relative_stderr > MAX_RELATIVE_STDERR and name in problem.paths:
+            warnings.append(f"{name}: relative standard error {100 * e.relative_stderr:.0f} % > "
+                            f"{100 * MAX_RELATIVE_STDERR:.0f} %: not determined by these data")
+        if e.at_bound:
+            warnings.append(f"{name} ended on a bound of its range [{e.low:g}, {e.high:g}]: its standard error "
+                            "does not describe it")
+    return Fit(estimates, correlation, covariance, records, rmse, r2, aic, bic, float(durbin_watson(ordered)),
+               ljung, method, singular, cut, collinearity, warnings, problem.evaluations, starts,
+               bool(solution.success), str(solution.message))

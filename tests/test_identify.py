@@ -1,0 +1,116 @@
+"""Inverse FE fits (liverfx.analysis.identify) on synthetic records: the forward model plus noise of a stated size."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import liverfx
+from liverfx.analysis.data import Record
+from liverfx.analysis.identify import fit
+from liverfx.scenario import Scenario
+
+DEMOS = Path(__file__).resolve().parents[1] / "demos"
+MOONEY_RIVLIN = ("C10_Pa", "C01_Pa", "C20_Pa", "C11_Pa", "C02_Pa")
+
+
+def punch(**changes) -> Scenario:
+    """The shipped smooth punch on a coarse mesh: 6 mm in 12 steps."""
+    return Scenario.from_toml(DEMOS / "mooney_rivlin_smooth_punch.toml").with_changes({
+        "geometry.mesh_size_mm": 5.0, "geometry.refine_size_mm": 2.5, "loading.value": [0.0, 6.0],
+        "loading.steps": 12, **changes})
+
+
+def synthetic(scenario: Scenario, *, noise_N: float, tare_N: float, seed: int, steps: int = 48) -> Record:
+    """The model at its true values on a finer time grid, plus the tare and Gaussian noise, from t = 0."""
+    history = liverfx.prepare(scenario.with_changes({"loading.steps": steps})).evaluate()
+    rng = np.random.default_rng(seed)
+    time = np.concatenate([[0.0], history.time_s])
+    force = np.concatenate([[0.0], history.force_N]) + tare_N + rng.normal(0.0, noise_N, time.size)
+    return Record(f"synthetic-{seed}.csv", time, np.concatenate([[0.0], history.displacement_mm]), force)
+
+
+@pytest.fixture(scope="module")
+def punch_record():
+    return synthetic(punch(), noise_N=1e-3, tare_N=0.01, seed=11)
+
+
+def within(estimate, truth, sigmas=3.0) -> bool:
+    return abs(estimate.value - truth) <= sigmas * estimate.stderr
+
+
+def test_a_shear_coefficient_and_the_tare_are_recovered_within_three_standard_errors(punch_record):
+    model = liverfx.prepare(punch())
+    truth = model.values["material.C10_Pa"]
+    model.set_parameters({"C10_Pa": 1.5 * truth})
+    result = fit(model, punch_record, ["C10_Pa"])
+    c10, tare = result.estimates["material.C10_Pa"], result.estimates["tare_N"]
+    assert result.success and within(c10, truth) and within(tare, 0.01)
+    assert 0 < c10.relative_stderr < 0.05 and c10.unit == "Pa" and c10.log_scaled is False  # C10 may be < 0
+    assert result.r2 > 0.999 and result.rmse == pytest.approx(1e-3, rel=0.4)
+    assert result.warnings == []
+    assert model.values["material.C10_Pa"] == c10.value  # the model is left at the fit
+    band = result.records[0]
+    assert np.all(band.prediction_half_width > band.confidence_half_width)
+    # the data fall inside the 95 % prediction band about as often as they should
+    inside = np.abs(band.residual) <= band.prediction_half_width
+    assert inside.mean() >= 0.75
+
+
+def test_one_curve_cannot_tell_c10_from_c01_and_the_fit_says_so(punch_record):
+    model = liverfx.prepare(punch())
+    result = fit(model, punch_record, ["C10_Pa", "C01_Pa"], tare=0.01)
+    assert any("C10_Pa and material.C01_Pa are correlated" in w for w in result.warnings), result.report()
+    assert any(w.startswith("collinearity index") for w in result.warnings)
+    # what the curve does determine, the initial shear modulus 2 (C10 + C01), is right
+    total = result.value("material.C10_Pa") + result.value("material.C01_Pa")
+    assert total == pytest.approx(417.31 + 417.09, rel=0.02)
+
+
+@pytest.mark.serial
+def test_gokgols_five_coefficients_from_one_curve_trigger_the_identifiability_warning(punch_record):
+    """The warning is structural (the curve sees little more than 2 (C10 + C01)): a few iterations show it."""
+    model = liverfx.prepare(punch())
+    result = fit(model, punch_record, list(MOONEY_RIVLIN), tare=0.01, max_evaluations=8)
+    text = result.report()
+    assert "relative standard error" in text and "collinearity index" in text
+    flagged = {name for name in MOONEY_RIVLIN if any(f"material.{name}: relative standard error" in w
+                                                     for w in result.warnings)}
+    assert len(flagged) >= 3, text
+
+
+@pytest.mark.serial
+def test_a_joint_fit_weights_each_record_by_its_own_noise(punch_record):
+    """Two records of one experiment, one ten times noisier: the joint fit sits near the good record's."""
+    noisy = synthetic(punch(), noise_N=1e-2, tare_N=0.0, seed=12)
+    models = [liverfx.prepare(punch()), liverfx.prepare(punch())]
+    joint = fit(list(zip(models, [punch_record, noisy])), parameters=["C10_Pa"], tare=[0.01, 0.0])
+    alone = fit(liverfx.prepare(punch()), punch_record, ["C10_Pa"], tare=0.01)
+    assert joint.value("material.C10_Pa") == pytest.approx(alone.value("material.C10_Pa"), rel=0.02)
+    assert joint.records[1].noise > 5 * joint.records[0].noise
+
+
+def test_prony_arm_recovered_from_a_ramp_and_hold():
+    scenario = punch(**{"material.viscous": True, "loading.time_s": [0.0, 1.0, 6.0], "loading.value": [0.0, 4.0, 4.0],
+                        "loading.steps": 12})
+    record = synthetic(scenario, noise_N=5e-4, tare_N=0.0, seed=5)
+    model = liverfx.prepare(scenario)
+    truth = {"alpha[0]": model.values["material.prony.alpha[0]"], "tau_s[0]": model.values["material.prony.tau_s[0]"]}
+    model.set_parameters({"alpha[0]": 0.8 * truth["alpha[0]"], "tau_s[0]": 1.6 * truth["tau_s[0]"]})
+    result = fit(model, record, ["alpha[0]", "tau_s[0]"], tare=0.0)
+    for name, value in truth.items():
+        estimate = result.estimates[model.resolve(name)]
+        assert estimate.log_scaled and within(estimate, value), result.report()
+
+
+def test_bad_requests_are_refused_by_name(punch_record):
+    model = liverfx.prepare(punch())
+    with pytest.raises(ValueError, match="name at least one parameter"):
+        fit(model, punch_record, [])
+    with pytest.raises(ValueError, match="geometry.mesh_size_mm shape the mesh"):
+        fit(model, punch_record, ["geometry.mesh_size_mm"])
+    with pytest.raises(KeyError, match="'C10' is not a parameter of this model"):
+        fit(model, punch_record, ["C10"])
+    late = Record("late.csv", np.array([10.0, 11.0, 12.0]), np.zeros(3), np.zeros(3))
+    with pytest.raises(ValueError, match="fewer than two of the model's output steps"):
+        fit(model, late, ["C10_Pa"])

@@ -10,6 +10,10 @@ GOKGOL_TIP_ANGLE_DEG = {2.0: 12.0, 3.0: 18.0, 4.0: 24.0, 5.0: 30.0}
 #: Gokgol 2012 Table 2: needle diameter (mm) -> average fracture toughness (J/m^2).
 GOKGOL_TOUGHNESS_J_M2 = {2.0: 110.83, 3.0: 70.63, 4.0: 45.88, 5.0: 22.33}
 
+#: Gokgol 2012 Table 4, "Average" row: needle diameter (mm) -> fracture toughness (J/m^2) of the silicone sample,
+#: averaged over the insertion rates 0.5, 3 and 5 mm/s (4 insertions each).
+GOKGOL_TABLE4_TOUGHNESS_J_M2 = {2.0: 143.44, 3.0: 90.00, 4.0: 52.90, 5.0: 32.16}
+
 #: Kobayashi 2009's in vitro mesh: 10 x 10 squares, two triangles each (121 nodes, 200 triangles).
 KOBAYASHI_COARSE_DIVISIONS = 10
 

@@ -1,0 +1,94 @@
+"""Measured records as the analyses read them: named columns, their checks, the noise level and the first drop.
+
+A record is anything that gives a column by name (a dict of arrays, a pandas DataFrame, a numpy structured
+array). Every check fails with a one-line ValueError that names the record (``label``), the column and the row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import median_abs_deviation
+
+#: Fewer rows than this cannot give a noise level, a drop and a fit.
+MIN_ROWS = 10
+
+
+def read_columns(record, names, *, label: str, min_rows: int = MIN_ROWS) -> list[np.ndarray]:
+    """The columns ``names`` of ``record`` as finite 1-D float arrays of one common length >= ``min_rows``."""
+    arrays = [_column(record, name, label) for name in names]
+    lengths = [a.size for a in arrays]
+    if len(set(lengths)) > 1:
+        listed = ", ".join(f"{name} has {n}" for name, n in zip(names, lengths))
+        raise ValueError(f"{label}: columns of different lengths ({listed} rows)")
+    if lengths[0] < min_rows:
+        raise ValueError(f"{label}: needs at least {min_rows} rows, got {lengths[0]}")
+    return arrays
+
+
+def _column(record, name: str, label: str) -> np.ndarray:
+    try:
+        raw = record[name]
+    except (KeyError, IndexError, ValueError, TypeError):
+        raise ValueError(f"{label}: missing column {name!r}") from None
+    try:
+        values = np.asarray(raw, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{label}: column {name!r} is not numeric") from None
+    if values.ndim != 1:
+        raise ValueError(f"{label}: column {name!r} must be one-dimensional, got shape {values.shape}")
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        raise ValueError(f"{label}: column {name!r} row {bad[0]} is {values[bad[0]]}")
+    return values
+
+
+def require_increasing(values: np.ndarray, name: str, *, label: str) -> None:
+    """Fail unless ``values`` increases strictly from row to row."""
+    bad = np.flatnonzero(np.diff(values) <= 0)
+    if bad.size:
+        row = bad[0] + 1
+        raise ValueError(f"{label}: {name} must increase from row to row; row {row} has {values[row]:g} "
+                         f"after {values[row - 1]:g}")
+
+
+def noise_std(signal: np.ndarray) -> float:
+    """Standard deviation of the sample-to-sample noise, from the record itself.
+
+    The differenced signal is dominated by the noise wherever the signal is smooth (its difference doubles the
+    noise variance); the median absolute deviation, scaled to a normal standard deviation, ignores the few large
+    differences (ruptures) and the slowly varying trend.
+    """
+    return float(median_abs_deviation(np.diff(signal), scale="normal") / np.sqrt(2.0))
+
+
+@dataclass(frozen=True)
+class Drop:
+    """The first force drop larger than ``threshold_N``: the peak before it and the lowest point after it."""
+
+    peak_index: int
+    bottom_index: int
+    threshold_N: float
+
+
+def drop_threshold_N(force_N: np.ndarray, noise_factor: float) -> float:
+    """``noise_factor`` times the noise level, and at least 0.1 % of the force range (so that the rounding of a
+    noise-free record is not taken for a drop)."""
+    return max(noise_factor * noise_std(force_N), 1e-3 * float(np.ptp(force_N)))
+
+
+def first_drop(force_N: np.ndarray, threshold_N: float) -> Drop | None:
+    """The first place where the force falls more than ``threshold_N`` below its running maximum, or None.
+
+    The peak is the running maximum there; the bottom is the lowest force after the peak before the force rises
+    again by more than ``threshold_N``.
+    """
+    fallen = np.flatnonzero(np.maximum.accumulate(force_N) - force_N > threshold_N)
+    if not fallen.size:
+        return None
+    peak = int(np.argmax(force_N[:fallen[0] + 1]))
+    after = force_N[peak:]
+    rising = np.flatnonzero(after - np.minimum.accumulate(after) > threshold_N)
+    stop = rising[0] if rising.size else after.size
+    return Drop(peak, peak + int(np.argmin(after[:stop])), threshold_N)

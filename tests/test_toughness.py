@@ -1,0 +1,109 @@
+"""Gokgol 2012 double-insertion toughness (eqs. 1-4) and the toughness-diameter line (Fig. 8, Fig. 14)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from liverfx.analysis.toughness import double_insertion_toughness, toughness_line
+from liverfx.papers import GOKGOL_TABLE4_TOUGHNESS_J_M2, GOKGOL_TOUGHNESS_J_M2
+
+TRUE_J_M2 = 70.63  # Gokgol Table 2, 3 mm needle
+DIAMETER_MM = 3.0
+RUPTURE_MM = 9.0
+NOISE_N = 0.005  # 5 mN Gaussian, on both records
+
+
+def printed(value: float, digits: str) -> bool:
+    """``value`` rounds to the printed ``digits`` (half a unit of the last printed place, either side)."""
+    decimals = len(digits.partition(".")[2])
+    return abs(value - float(digits)) <= 0.5 * 10.0 ** -decimals * (1 + 1e-9)
+
+
+def second_force_N(u):
+    """The free pass through the cut: friction growing with the inserted length and a little stiffness."""
+    return 0.02 * u + 0.002 * u**2
+
+
+def double_insertion(seed=7):
+    """Two records of one spot: the first deforms the tissue up to the rupture at 9 mm, then cuts, adding
+    J pi d per mm to the free pass; the second, sampled more coarsely and from 0.1 mm, is the free pass."""
+    rng = np.random.default_rng(seed)
+    cutting_N = TRUE_J_M2 * 1e-3 * math.pi * DIAMETER_MM  # J in N/mm times the circumference
+    u1 = np.linspace(0.0, 20.0, 4001)
+    f1 = np.where(u1 <= RUPTURE_MM, 0.2 * u1 + 0.01 * u1**2, second_force_N(u1) + cutting_N)
+    u2 = np.linspace(0.1, 20.0, 2857)
+    first = {"displacement_mm": u1, "force_N": f1 + rng.normal(0.0, NOISE_N, u1.size)}
+    second = {"displacement_mm": u2, "force_N": second_force_N(u2) + rng.normal(0.0, NOISE_N, u2.size)}
+    return first, second
+
+
+def test_a_synthetic_double_insertion_gives_back_its_toughness():
+    first, second = double_insertion()
+    result = double_insertion_toughness(first, second, diameter_mm=DIAMETER_MM)
+    assert result.value("toughness_J_m2") == pytest.approx(TRUE_J_M2, rel=0.03)
+    assert result.value("rupture_displacement_mm") == pytest.approx(RUPTURE_MM, abs=0.02)
+    assert result.value("crack_area_mm2") == pytest.approx(math.pi * DIAMETER_MM * (20.0 - RUPTURE_MM), rel=1e-3)
+    assert "toughness_J_m2" in result.report()
+
+
+def test_a_shifted_second_record_changes_the_toughness():
+    """The difference of the two records is what counts: a second insertion 10 % stronger lowers J."""
+    first, second = double_insertion()
+    stronger = {**second, "force_N": 1.1 * second["force_N"]}
+    J = double_insertion_toughness(first, stronger, diameter_mm=DIAMETER_MM).value("toughness_J_m2")
+    assert J < 0.9 * TRUE_J_M2
+
+
+@pytest.mark.parametrize("table, slope_digits, intercept_digits, stderr_digits, r2_digits", [
+    (GOKGOL_TOUGHNESS_J_M2, "-29.03", "164.0", "10.4", "0.981"),  # Table 2, bovine liver
+    (GOKGOL_TABLE4_TOUGHNESS_J_M2, "-37.09", "209.5", "19.0", "0.963"),  # Table 4, silicone
+])
+def test_gokgol_toughness_lines(table, slope_digits, intercept_digits, stderr_digits, r2_digits):
+    line = toughness_line(list(table), list(table.values()))
+    slope, intercept = line.parameters["slope_J_m2_per_mm"], line.parameters["intercept_J_m2"]
+    assert printed(slope.value, slope_digits) and printed(intercept.value, intercept_digits)
+    assert printed(intercept.stderr, stderr_digits) and printed(line.value("r_squared"), r2_digits)
+    assert line.as_dict()["parameters"]["intercept_J_m2"]["unit"] == "J/m^2"
+
+
+def bad(records, key, value):
+    first, second = records
+    return {**first, key: value}, second
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda r: bad(r, "force_N", r[0]["force_N"][:-1]),
+     r"^first insertion: columns of different lengths \(displacement_mm has 4001, force_N has 4000 rows\)$"),
+    (lambda r: ({"displacement_mm": [0.0, 1.0, 2.0], "force_N": [0.0, 1.0, 0.5]}, r[1]),
+     r"^first insertion: needs at least 10 rows, got 3$"),
+    (lambda r: bad(r, "force_N", second_force_N(r[0]["displacement_mm"])),
+     r"^first insertion: no rupture found \(no force drop larger than .* N, 10 x its noise\)$"),
+    (lambda r: ({"displacement_mm": r[0]["displacement_mm"]}, r[1]), r"^first insertion: missing column 'force_N'$"),
+    (lambda r: (r[0], {**r[1], "force_N": np.where(np.arange(2857) == 5, np.nan, r[1]["force_N"])}),
+     r"^second insertion: column 'force_N' row 5 is nan$"),
+    (lambda r: bad(r, "displacement_mm", np.r_[0.0, 0.0, r[0]["displacement_mm"][2:]]),
+     r"^first insertion: displacement_mm must increase from row to row; row 1 has 0 after 0$"),
+    (lambda r: (r[0], {k: v[v > 10.0] if k == "displacement_mm" else v[r[1]["displacement_mm"] > 10.0]
+                       for k, v in r[1].items()}),
+     r"^second insertion: covers 10.* mm, not the penetration stage 9.* mm of the first$"),
+])
+def test_malformed_double_insertions_are_refused(change, message):
+    first, second = change(double_insertion())
+    with pytest.raises(ValueError, match=message):
+        double_insertion_toughness(first, second, diameter_mm=DIAMETER_MM)
+
+
+@pytest.mark.parametrize("d, J, message", [
+    ([2.0, 3.0], [1.0, 2.0], r"needs at least 3 different diameters"),
+    ([2.0, 3.0, 4.0], [1.0, 2.0], r"two lists of one length"),
+    ([2.0, 3.0, 4.0], [1.0, float("nan"), 2.0], r"toughness_J_m2 row 1 is nan"),
+])
+def test_malformed_toughness_lines_are_refused(d, J, message):
+    with pytest.raises(ValueError, match=message):
+        toughness_line(d, J)
+
+
+def test_a_non_positive_diameter_is_refused():
+    with pytest.raises(ValueError, match=r"^double insertion: diameter_mm must be positive, got 0.0$"):
+        double_insertion_toughness(*double_insertion(), diameter_mm=0.0)

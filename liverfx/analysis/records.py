@@ -27,11 +27,21 @@ def read_columns(record, names, *, label: str, min_rows: int = MIN_ROWS) -> list
     return arrays
 
 
-def _column(record, name: str, label: str) -> np.ndarray:
+def has_column(record, name: str) -> bool:
+    return _lookup(record, name) is not None
+
+
+def _lookup(record, name: str):
     try:
-        raw = record[name]
+        return record[name]
     except (KeyError, IndexError, ValueError, TypeError):
-        raise ValueError(f"{label}: missing column {name!r}") from None
+        return None
+
+
+def _column(record, name: str, label: str) -> np.ndarray:
+    raw = _lookup(record, name)
+    if raw is None:
+        raise ValueError(f"{label}: missing column {name!r}")
     try:
         values = np.asarray(raw, dtype=float)
     except (TypeError, ValueError):

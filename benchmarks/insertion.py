@@ -134,7 +134,7 @@ def read_forces(path: Path, label: str) -> list[tuple[float, float]]:
     if not path.exists():
         raise RunFailed(f"{label}: no force history {path}")
     with open(path, newline="") as stream:
-        return [(float(row["depth_mm"]), float(row["force_N"])) for row in csv.DictReader(stream)]
+        return [(float(row["displacement_mm"]), float(row["force_N"])) for row in csv.DictReader(stream)]
 
 
 def compare_forces(serial, parallel) -> tuple[float, float, float]:

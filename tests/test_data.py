@@ -120,3 +120,10 @@ def test_a_record_of_the_scenarios_experiment_matches_up_to_its_tare():
 def test_a_record_that_does_not_follow_its_scenario_is_refused_naming_both_files(record, message):
     with pytest.raises(DataError, match=message):
         check_against_scenario(record, kobayashi_creep())
+
+
+def test_a_record_gives_its_columns_by_name_to_the_analyses(folder):
+    record = read_record(written(folder, GOOD))
+    np.testing.assert_array_equal(record["displacement_mm"], [0, 1, 2, 3])
+    with pytest.raises(KeyError, match="no column 'depth_mm'"):
+        record["depth_mm"]

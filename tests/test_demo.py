@@ -23,7 +23,7 @@ def test_quick_demo_writes_its_outputs(tmp_path):
     with open(tmp_path / "insertion.csv") as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == summary["steps"] >= 12  # extra rows where steps are split near rupture
-    assert float(rows[-1]["depth_mm"]) == pytest.approx(6.0)
+    assert float(rows[-1]["displacement_mm"]) == pytest.approx(6.0)
     assert float(rows[-1]["force_N"]) > 0
     assert summary["energy_balance_max_rel_error"] < 0.05
 
@@ -39,7 +39,8 @@ def test_default_demo_shows_deformation_rupture_and_penetration(tmp_path):
     first = next(i for i, r in enumerate(rows) if r["released_nodes"] > 0)
     # deformation: the force grows with depth until the first release
     assert all(b > a for a, b in zip(force[1:first], force[2:first]))
-    assert summary["puncture_depth_mm"] == pytest.approx(rows[first]["depth_mm"]) and rows[first]["depth_mm"] < 20.0
+    assert summary["puncture_depth_mm"] == pytest.approx(rows[first]["displacement_mm"])
+    assert rows[first]["displacement_mm"] < 20.0
     # rupture: a drop of more than half the peak, and a crack that runs ahead of the tip
     assert force[first] < 0.5 * summary["peak_force_N"]
     assert rows[first]["crack_length_mm"] >= 2.0

@@ -38,7 +38,7 @@ def friction_run(*, hold_s=0.5, needle_kg=NEEDLE_KG, seed=3):
     t, v = fine[::10], v_fine[::10]
     force = (TABLE_I.force_N(v, LOBE_MM, applied_N_mm=np.sign(v)) + needle_kg * acceleration * 1e-3
              + np.random.default_rng(seed).normal(0.0, NOISE_N, t.size))
-    return {"time_s": t, "position_mm": position, "force_N": force}
+    return {"time_s": t, "displacement_mm": position, "force_N": force}
 
 
 def test_table_one_is_recovered_from_a_sinusoidal_run():
@@ -95,7 +95,7 @@ def insertion(*, jitter_s=0.0, seed=5):
     z = -2.0 + SPEED_MM_S * t
     force = np.where(z < 0, 0.0, np.where(z <= PUNCTURE_MM, A1_N_MM * z + A2_N_MM2 * z**2,
                                           CUTTING_N + TABLE_I.force_N(SPEED_MM_S, z)))
-    return {"time_s": t, "depth_mm": z, "force_N": force + rng.normal(0.0, NOISE_N, t.size)}
+    return {"time_s": t, "displacement_mm": z, "force_N": force + rng.normal(0.0, NOISE_N, t.size)}
 
 
 @pytest.mark.parametrize("jitter_s", [0.0, 0.4 / RATE_HZ])
@@ -127,15 +127,15 @@ def spoiled(column, row, value):
 
 
 @pytest.mark.parametrize("record, message", [
-    ({"time_s": [], "depth_mm": [], "force_N": []}, r"^insertion: needs at least 10 rows, got 0$"),
-    ({"time_s": [0.0], "depth_mm": [0.0], "force_N": [0.0]}, r"^insertion: needs at least 10 rows, got 1$"),
+    ({"time_s": [], "displacement_mm": [], "force_N": []}, r"^insertion: needs at least 10 rows, got 0$"),
+    ({"time_s": [0.0], "displacement_mm": [0.0], "force_N": [0.0]}, r"^insertion: needs at least 10 rows, got 1$"),
     (spoiled("time_s", 7, 0.0), r"^insertion: time_s must increase from row to row; row 7 has 0 after 0.012$"),
     (spoiled("force_N", 12, np.nan), r"^insertion: column 'force_N' row 12 is nan$"),
-    (spoiled("depth_mm", 3, np.inf), r"^insertion: column 'depth_mm' row 3 is inf$"),
-    ({"time_s": np.arange(20.0), "force_N": np.zeros(20)}, r"^insertion: missing column 'depth_mm'$"),
-    ({"time_s": np.arange(20.0), "depth_mm": np.arange(19.0), "force_N": np.zeros(20)},
-     r"^insertion: columns of different lengths \(time_s has 20, depth_mm has 19, force_N has 20 rows\)$"),
-    ({"time_s": np.arange(2000.0), "depth_mm": np.arange(2000.0), "force_N": np.arange(2000.0)},
+    (spoiled("displacement_mm", 3, np.inf), r"^insertion: column 'displacement_mm' row 3 is inf$"),
+    ({"time_s": np.arange(20.0), "force_N": np.zeros(20)}, r"^insertion: missing column 'displacement_mm'$"),
+    ({"time_s": np.arange(20.0), "displacement_mm": np.arange(19.0), "force_N": np.zeros(20)},
+     r"^insertion: columns of different lengths \(time_s has 20, displacement_mm has 19, force_N has 20 rows\)$"),
+    ({"time_s": np.arange(2000.0), "displacement_mm": np.arange(2000.0), "force_N": np.arange(2000.0)},
      r"^insertion: no puncture found \(no force drop larger than 2 N, 10 x its noise\)$"),
 ])
 def test_bad_insertion_records_are_refused(record, message):
@@ -155,7 +155,7 @@ def test_bad_friction_runs_are_refused(changes, message):
 
 def test_a_friction_run_that_never_withdraws_is_refused():
     run = friction_run(hold_s=0.0)
-    run["position_mm"] = 0.01 * run["time_s"] ** 2
+    run["displacement_mm"] = 0.01 * run["time_s"] ** 2
     with pytest.raises(ValueError, match=r"^friction run: 0 rows move backward faster than 0.005 mm/s; "
                                          r"the dynamic friction needs at least 10$"):
         fit_karnopp_friction(run, needle_mass_kg=NEEDLE_KG, contact_length_mm=LOBE_MM)

@@ -26,13 +26,15 @@ from typing import Mapping
 
 import numpy as np
 
+from liverfx.analysis.records import noise_std
+
 #: The columns every record has, in this order of meaning (they may appear in any order in the file).
 REQUIRED_COLUMNS = ("time_s", "displacement_mm", "force_N")
 #: Quantity -> (the unit liverfx reads, other units people write and the factor to liverfx's unit).
 _OTHER_UNITS = {"time": ("s", {"ms": 1e-3, "min": 60.0}), "displacement": ("mm", {"m": 1e3, "um": 1e-3, "cm": 10.0}),
                 "force": ("N", {"mN": 1e-3, "kN": 1e3, "gf": 9.80665e-3})}
-#: Samples a record needs (a line needs two points; a noise estimate needs a few more).
-MIN_ROWS = 3
+#: Samples a record file needs (a line needs two points; a noise estimate needs a few more).
+MIN_RECORD_ROWS = 3
 
 
 class DataError(ValueError):
@@ -64,6 +66,12 @@ class Record:
             return self.extra[name]
         raise DataError(f"{self.source}: no column {name!r}; columns: {', '.join(self.columns)}")
 
+    def __getitem__(self, name: str) -> np.ndarray:  # the analyses read any record by column name
+        try:
+            return self.column(name)
+        except DataError as error:
+            raise KeyError(str(error)) from None
+
     def at(self, times_s, name: str = "force_N") -> np.ndarray:
         """Column ``name`` linearly interpolated at ``times_s`` (within the record's span): how a long record
         meets a model's output steps."""
@@ -76,11 +84,8 @@ class Record:
         return np.interp(times, self.time_s, self.column(name))
 
     def noise(self, name: str = "force_N") -> float:
-        """The column's sample noise (its unit), from its high-frequency part: the median absolute second
-        difference, which a smooth signal sampled finely leaves near zero, scaled to a Gaussian's standard
-        deviation (a second difference of white noise has variance 6 sigma^2)."""
-        second = np.diff(self.column(name), 2)
-        return float(1.4826 * np.median(np.abs(second - np.median(second))) / math.sqrt(6.0))
+        """The column's sample noise (its unit), from its high-frequency part (:func:`records.noise_std`)."""
+        return noise_std(self.column(name))
 
 
 def _is_number(text: str) -> bool:
@@ -179,8 +184,8 @@ def read_record(path) -> Record:
         row, col = np.argwhere(bad)[0]
         raise DataError(f"{source}: line {_data_lines(path)[row]}, column {col + 1} ({names[col]}): "
                         f"{values[row, col]} is not a finite number")
-    if values.shape[0] < MIN_ROWS:
-        raise DataError(f"{source}: {values.shape[0]} data row(s); a record needs at least {MIN_ROWS}")
+    if values.shape[0] < MIN_RECORD_ROWS:
+        raise DataError(f"{source}: {values.shape[0]} data row(s); a record needs at least {MIN_RECORD_ROWS}")
     columns = {name: values[:, i].copy() for i, name in enumerate(names)}
     time = columns["time_s"]
     steps = np.diff(time)

@@ -122,7 +122,7 @@ def fit_karnopp_friction(record, *, needle_mass_kg: float, contact_length_mm: fl
                          smoothing_window_s: float = SMOOTHING_WINDOW_S) -> KarnoppFit:
     """Okamura's modified Karnopp friction per unit contact length (eqs. 4-10) from a back-and-forth run.
 
-    ``record`` has columns ``time_s``, ``position_mm`` and ``force_N``, and ``contact_length_mm`` unless the
+    ``record`` has columns ``time_s``, ``displacement_mm`` and ``force_N``, and ``contact_length_mm`` unless the
     contact length is given as a number (Okamura: the thickness of the lobe the needle passes through). The
     time may be unevenly sampled (the record is interpolated onto uniform steps). The static friction D_p, D_n
     needs rows within the dead band (the needle held or creeping); without them it is NaN, with a note.
@@ -135,7 +135,7 @@ def fit_karnopp_friction(record, *, needle_mass_kg: float, contact_length_mm: fl
     contact = _contact_names(record, contact_length_mm, label)
     if not contact and contact_length_mm is None:
         raise ValueError(f"{label}: give contact_length_mm or a 'contact_length_mm' column")
-    motion = _motion(record, "position_mm", ("force_N", *contact), smoothing_window_s, label, positive=contact)
+    motion = _motion(record, "displacement_mm", ("force_N", *contact), smoothing_window_s, label, positive=contact)
     if contact:
         length = motion.columns["contact_length_mm"]
     elif contact_length_mm > 0:
@@ -189,7 +189,7 @@ def fit_insertion(record, *, friction: KarnoppShaftFriction | None = None, needl
                   smoothing_window_s: float = SMOOTHING_WINDOW_S) -> FitResult:
     """Capsule stiffness (eq. 3), puncture and, given the shaft ``friction``, the cutting force (section III-D).
 
-    ``record`` has columns ``time_s``, ``depth_mm`` (of the needle tip below the undeformed surface, z - z_1 of
+    ``record`` has columns ``time_s``, ``displacement_mm`` (of the needle tip below the undeformed surface, z - z_1 of
     eq. 2: rows with negative depth are before contact) and ``force_N``; optionally ``contact_length_mm``, else
     the contact length after the puncture is taken as the depth. The cutting force is the mean over the rows
     after the drop while the needle moves in, with a standard error robust to the autocorrelation of the rows
@@ -197,8 +197,8 @@ def fit_insertion(record, *, friction: KarnoppShaftFriction | None = None, needl
     """
     label = "insertion"
     contact = _contact_names(record, None, label)
-    motion = _motion(record, "depth_mm", ("force_N", *contact), smoothing_window_s, label)
-    z, f = motion.columns["depth_mm"], motion.columns["force_N"]
+    motion = _motion(record, "displacement_mm", ("force_N", *contact), smoothing_window_s, label)
+    z, f = motion.columns["displacement_mm"], motion.columns["force_N"]
     threshold = drop_threshold_N(f, drop_noise_factor)
     drop = first_drop(f, threshold)
     if drop is None:
@@ -207,7 +207,7 @@ def fit_insertion(record, *, friction: KarnoppShaftFriction | None = None, needl
     rows = np.arange(z.size)
     before = (rows <= drop.peak_index) & (z >= 0)
     if before.sum() < MIN_ROWS:
-        raise ValueError(f"{label}: {before.sum()} rows between contact (depth_mm >= 0) and the puncture at row "
+        raise ValueError(f"{label}: {before.sum()} rows between contact (displacement_mm >= 0) and the puncture at row "
                          f"{drop.peak_index}; the stiffness fit needs at least {MIN_ROWS}")
     ols = sm.OLS(f[before], np.column_stack([z, z**2])[before]).fit()
     parameters = {"a1_N_mm": Parameter(float(ols.params[0]), float(ols.bse[0]), "N/mm"),

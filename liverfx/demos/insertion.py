@@ -51,7 +51,7 @@ from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
 from liverfx.scenario import Scenario
 
 SCENARIO = Path(__file__).with_name("insertion.toml")
-COLUMNS = ["time_s", "depth_mm", "force_N", "crack_length_mm", "released_nodes", "newton_iterations",
+COLUMNS = ["time_s", "displacement_mm", "force_N", "crack_length_mm", "released_nodes", "newton_iterations",
            "max_penetration_mm", "tool_work_Nmm", "internal_work_Nmm", "penalty_energy_Nmm", "friction_work_Nmm",
            "fracture_energy_Nmm", "energy_balance_rel_error"]
 #: --quick: 6 mm at most, in 12 steps, on a coarser path (1 mm elements)

@@ -29,7 +29,7 @@ import numpy as np
 
 from liverfx.parallel import on_root as _on_root, world as _world
 
-__all__ = ["RenderUnavailable", "plot_force_depth", "plot_columns", "render_available",
+__all__ = ["RenderUnavailable", "plot_force_depth", "plot_columns", "plot_fit", "render_available",
            "render_unavailable_reason", "render_deformed"]
 
 DEPTH_KEYS = ("depth_mm", "displacement_mm")
@@ -177,6 +177,39 @@ def plot_columns(data, path: str | Path, *, x: str, y: Sequence[str], title: str
         axes.grid(True, lw=0.4, alpha=0.5)
         if len(y) > 1:
             axes.legend(fontsize=8)
+        figure.tight_layout()
+        return str(_save_figure(figure, path))
+
+    return Path(_on_root(comm, draw))
+
+
+def plot_fit(x, measured, fitted, path: str | Path, *, title: str, xlabel: str, ylabel: str, band=None,
+             label: str = "fit", comm=None) -> Path:
+    """Measured points, the fitted curve (with its 95 % band of half-width ``band``, if given) and, below, the
+    residual measured - fitted: the picture of a fit."""
+    x, measured, fitted = (np.asarray(a, dtype=float) for a in (x, measured, fitted))
+    if not (x.shape == measured.shape == fitted.shape) or x.ndim != 1:
+        raise ValueError(f"plot_fit: x, measured and fitted must be 1-D arrays of one length, got {x.shape}, "
+                         f"{measured.shape}, {fitted.shape}")
+    half = None if band is None else np.broadcast_to(np.asarray(band, dtype=float), x.shape)
+
+    def draw():
+        figure = _new_figure((7.0, 5.5))
+        top, bottom = figure.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": (3, 1)})
+        if half is not None:
+            top.fill_between(x, fitted - half, fitted + half, color="#4C72B0", alpha=0.2, lw=0,
+                             label="95 % prediction band")
+        top.plot(x, measured, ".", color="0.3", ms=3, label="measured")
+        top.plot(x, fitted, lw=1.6, color="#4C72B0", label=label)
+        top.set_ylabel(ylabel)
+        top.set_title(title, fontsize=10)
+        top.grid(True, lw=0.4, alpha=0.5)
+        top.legend(fontsize=8)
+        bottom.axhline(0.0, color="0.5", lw=0.8)
+        bottom.plot(x, measured - fitted, ".", color="#C44E52", ms=3)
+        bottom.set_xlabel(xlabel)
+        bottom.set_ylabel("residual")
+        bottom.grid(True, lw=0.4, alpha=0.5)
         figure.tight_layout()
         return str(_save_figure(figure, path))
 

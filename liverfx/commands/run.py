@@ -1,0 +1,52 @@
+"""``liverfx run``: one simulation described by a scenario file."""
+
+from __future__ import annotations
+
+import sys
+
+from liverfx.commands._output import say
+
+NAME = "run"
+HELP = "run a scenario file (see demos/README.md)"
+EXAMPLE = "liverfx run demos/gokgol_needle_2mm.toml --out results/needle --quick"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("scenario", help="the scenario's TOML file")
+    parser.add_argument("--out", default=None, help="output folder (default: the file's [output] dir)")
+    parser.add_argument("--quick", action="store_true",
+                        help="smoke test: coarser mesh, the first quarter of the load history, at most 8 steps")
+
+
+def handle(args) -> int:
+    from mpi4py import MPI
+
+    from liverfx.scenario import Scenario, ScenarioError
+
+    comm = MPI.COMM_WORLD
+    try:
+        from liverfx.drivers.run import RunFailedError, quick_variant, run_scenario
+
+        scenario = Scenario.from_toml(args.scenario)
+        if args.quick:
+            scenario = quick_variant(scenario)
+        say(f"{scenario.title or scenario.name} ({args.scenario}{', quick' if args.quick else ''})")
+        say(f"{'t (s)':>9}{'disp. mm':>11}{'force N':>12}{'crack mm':>10}{'Newton':>8}")
+
+        def progress(row):
+            say(f"{row['time_s']:9.4g}{row['displacement_mm']:11.4f}{row['force_N']:12.5g}"
+                f"{row['crack_length_mm']:10.3f}{row['newton_iterations']:8d}")
+
+        result = run_scenario(scenario, out_dir=args.out, comm=comm, progress=progress)
+    except ScenarioError as error:
+        say(f"liverfx run: {error}", sys.stderr)
+        return 2
+    except RunFailedError as failure:
+        say(f"liverfx run: {failure}; partial results in {failure.result.out_dir}", sys.stderr)
+        return 1
+    s = result.summary
+    say(f"peak force {s['peak_force_N']:.5g} N, final displacement {s['final_displacement_mm']:.4g} mm, "
+        f"{s['steps']} steps, {s['newton_iterations']} Newton iterations, {s['wall_time_s']:.1f} s, "
+        f"{s['dofs']} dofs, {s['ranks']} rank(s) -> {result.out_dir}")
+    return 0
+

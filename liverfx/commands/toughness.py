@@ -1,0 +1,63 @@
+"""``liverfx toughness``: fracture toughness from a double insertion, or the J(d) line over needle diameters."""
+
+from __future__ import annotations
+
+import sys
+
+from liverfx.commands._output import add_output_arguments, say, write_result
+
+NAME = "toughness"
+HELP = "fracture toughness J from a double insertion (Gokgol 2012 eqs. 1-4), or the J(d) line"
+EXAMPLE = ("liverfx toughness first.csv second.csv --diameter-mm 2   |   "
+           "liverfx toughness --diameters-mm 2 3 4 5 --toughness-J-m2 110.83 70.63 45.88 22.33")
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("records", nargs="*", metavar="CSV",
+                        help="the first and the second insertion (displacement_mm, force_N)")
+    parser.add_argument("--diameter-mm", type=float, default=None, help="the needle's diameter (double insertion)")
+    parser.add_argument("--diameters-mm", type=float, nargs="+", default=None, help="needle diameters (the line)")
+    parser.add_argument("--toughness-J-m2", type=float, nargs="+", default=None, help="J for each diameter")
+    add_output_arguments(parser)
+
+
+def handle(args) -> int:
+    from liverfx.analysis.data import DataError, read_record
+    from liverfx.analysis.toughness import double_insertion_toughness, toughness_line
+
+    line = args.diameters_mm is not None or args.toughness_J_m2 is not None
+    try:
+        if line:
+            if args.records or args.diameter_mm is not None:
+                raise ValueError("give either two records with --diameter-mm, or --diameters-mm with "
+                                 "--toughness-J-m2, not both")
+            if args.diameters_mm is None or args.toughness_J_m2 is None:
+                raise ValueError("the J(d) line needs both --diameters-mm and --toughness-J-m2")
+            result = toughness_line(args.diameters_mm, args.toughness_J_m2)
+            pictured = None
+        else:
+            if len(args.records) != 2 or args.diameter_mm is None:
+                raise ValueError(f"a double insertion needs two records and --diameter-mm, got "
+                                 f"{len(args.records)} record(s)")
+            first, second = (read_record(path) for path in args.records)
+            result = double_insertion_toughness(first, second, diameter_mm=args.diameter_mm)
+            pictured = (first, second)
+    except (DataError, ValueError) as error:
+        say(f"liverfx toughness: {error}", sys.stderr)
+        return 2
+    say(result.report())
+
+    def picture(path):
+        from liverfx import viz
+
+        first, second = pictured
+        stage = (result.value("rupture_displacement_mm"), result.value("stage_end_mm"))
+        viz.plot_force_depth({"first insertion": {"displacement_mm": first.displacement_mm,
+                                                  "force_N": first.force_N},
+                              "second insertion": {"displacement_mm": second.displacement_mm,
+                                                   "force_N": second.force_N}},
+                             path, title=f"J = {result.value('toughness_J_m2'):.4g} J/m^2", phases={
+                                 "penetration": stage})
+
+    write_result(args, result.as_dict(), picture if pictured is not None else None)
+    return 0

@@ -1,0 +1,128 @@
+"""The ``liverfx`` subcommands: exit codes 0 / 1 / 2, one-line errors, the numbers in --json, the picture in --out."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+import liverfx
+from liverfx import cli
+from liverfx.analysis.data import Record, write_record
+from liverfx.papers import GOKGOL_TOUGHNESS_J_M2
+from liverfx.scenario import Scenario
+
+COARSE_PUNCH = """title = "coarse smooth punch"
+[geometry]
+kind = "axisymmetric_block"
+radius_mm = 30.0
+height_mm = 40.0
+mesh_size_mm = 5.0
+refine_size_mm = 2.5
+[material]
+preset = "gokgol2012.animal1"
+viscous = false
+[tool]
+kind = "smooth_punch"
+radius_mm = 10.0
+[loading]
+control = "displacement"
+time_s = [0.0, 1.0]
+value = [0.0, 6.0]
+steps = 12
+"""
+
+
+@pytest.fixture
+def folder(tmp_path):
+    """Rank 0's tmp_path on every rank (rank 0 writes the outputs)."""
+    return Path(MPI.COMM_WORLD.bcast(str(tmp_path), root=0))
+
+
+@pytest.fixture
+def punch_files(folder):
+    """The coarse punch's scenario and a synthetic record of it: the model on 48 steps, a 10 mN tare, 1 mN noise."""
+    scenario_path = folder / "punch.toml"
+    if MPI.COMM_WORLD.rank == 0:
+        scenario_path.write_text(COARSE_PUNCH)
+    MPI.COMM_WORLD.barrier()
+    scenario = Scenario.from_toml(scenario_path)
+    history = liverfx.prepare(scenario.with_changes({"loading.steps": 48})).evaluate()
+    rng = np.random.default_rng(2)
+    time = np.concatenate([[0.0], history.time_s])
+    force = np.concatenate([[0.0], history.force_N]) + 0.01 + rng.normal(0.0, 1e-3, time.size)
+    record_path = folder / "punch.csv"
+    if MPI.COMM_WORLD.rank == 0:
+        write_record(record_path, Record("punch.csv", time, np.concatenate([[0.0], history.displacement_mm]),
+                                         force))
+    MPI.COMM_WORLD.barrier()
+    return scenario_path, record_path
+
+
+def test_fit_prints_the_report_and_writes_the_numbers_and_the_picture(punch_files, folder, capsys):
+    scenario_path, record_path = punch_files
+    code = cli.main(["fit", str(record_path), "--scenario", str(scenario_path), "--params", "C10_Pa",
+                     "--json", str(folder / "fit.json"), "--out", str(folder / "fit")])
+    assert code == 0
+    MPI.COMM_WORLD.barrier()
+    data = json.loads((folder / "fit.json").read_text())
+    c10 = data["parameters"]["material.C10_Pa"]
+    assert c10["unit"] == "Pa" and 0 < c10["stderr"] < 0.05 * c10["value"]
+    assert data["parameters"]["tare_N"]["value"] == pytest.approx(0.01, abs=3 * data["parameters"]["tare_N"]["stderr"])
+    assert data["controlled_offset"]["unit"] == "mm"
+    assert (folder / "fit" / "fit.png").stat().st_size > 0 and (folder / "fit" / "result.json").exists()
+    if MPI.COMM_WORLD.rank == 0:
+        assert "material.C10_Pa" in capsys.readouterr().out
+
+
+def test_fit_refuses_bad_input_with_exit_code_2(punch_files, folder, capsys):
+    scenario_path, record_path = punch_files
+    broken = folder / "broken.csv"
+    if MPI.COMM_WORLD.rank == 0:
+        broken.write_text("time_s,displacement_mm,force_N\n0,0,0\n0.5,x,1\n1,6,2\n")
+    MPI.COMM_WORLD.barrier()
+    assert cli.main(["fit", str(broken), "--scenario", str(scenario_path), "--params", "C10_Pa"]) == 2
+    assert cli.main(["fit", str(record_path), "--scenario", str(scenario_path), "--params", "C10"]) == 2
+    assert cli.main(["fit", str(record_path), "--scenario", str(folder / "none.toml"), "--params", "C10_Pa"]) == 2
+    if MPI.COMM_WORLD.rank == 0:
+        errors = capsys.readouterr().err.strip().splitlines()
+        assert len(errors) == 3
+        assert "broken.csv: line 3, column 2 (displacement_mm): 'x' is not a number" in errors[0]
+        assert "'C10' is not a parameter of this model" in errors[1]
+        assert "none.toml: cannot read the scenario file" in errors[2]
+
+
+def test_toughness_line_reproduces_gokgols_table_2_line(folder):
+    diameters, toughness = zip(*sorted(GOKGOL_TOUGHNESS_J_M2.items()))
+    arguments = ["toughness", "--diameters-mm", *map(str, diameters), "--toughness-J-m2", *map(str, toughness),
+                 "--json", str(folder / "line.json")]
+    assert cli.main(arguments) == 0
+    MPI.COMM_WORLD.barrier()
+    parameters = json.loads((folder / "line.json").read_text())["parameters"]
+    # the printed -29.03 (the fit gives -29.025)
+    assert parameters["slope_J_m2_per_mm"]["value"] == pytest.approx(-29.03, abs=0.0051)
+    assert round(parameters["intercept_J_m2"]["value"], 1) == 164.0
+    assert round(parameters["intercept_J_m2"]["stderr"], 1) == 10.4
+
+
+def test_toughness_and_friction_refuse_bad_input_with_exit_code_2(folder, capsys):
+    assert cli.main(["toughness", "--diameters-mm", "2", "3"]) == 2
+    assert cli.main(["toughness", str(folder / "one.csv"), "--diameter-mm", "2"]) == 2
+    assert cli.main(["friction", str(folder / "none.csv"), "--needle-mass-kg", "0.087"]) == 2
+    if MPI.COMM_WORLD.rank == 0:
+        errors = capsys.readouterr().err.strip().splitlines()
+        assert errors[0] == ("liverfx toughness: the J(d) line needs both --diameters-mm and --toughness-J-m2")
+        assert "a double insertion needs two records and --diameter-mm, got 1 record(s)" in errors[1]
+        assert "none.csv: cannot read the record" in errors[2]
+
+
+@pytest.mark.serial
+def test_python_dash_m_liverfx_is_the_command():
+    done = subprocess.run([sys.executable, "-m", "liverfx", "version"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.startswith("liverfx ")
+    done = subprocess.run([sys.executable, "-m", "liverfx", "fit", "--help"], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0 and "example: liverfx fit" in done.stdout

@@ -154,6 +154,8 @@ class Model:
 
     def __init__(self, scenario: Scenario, *, comm=MPI.COMM_WORLD):
         self.comm = comm
+        #: solves of the whole load history so far (an evaluation with finite differences makes several)
+        self.forward_runs = 0
         self._build(scenario)
 
     def _build(self, scenario: Scenario) -> None:
@@ -332,6 +334,7 @@ class Model:
 
     def _run(self, *callbacks) -> list[dict]:
         self.reset()
+        self.forward_runs += 1
 
         def progress(row):
             for callback in callbacks:

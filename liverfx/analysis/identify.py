@@ -27,7 +27,8 @@ pair when a correlation exceeds 0.95 in magnitude, the collinearity index (Brun 
 singular value was cut, a relative standard error exceeds 50 %, or a value ends on a bound.
 
 Stop rules: ``least_squares``'s ftol = xtol = gtol = 1e-8 (relative changes of the cost, of the scaled parameters
-and of the gradient) or ``max_evaluations`` model evaluations per start, whichever comes first; with several
+and of the gradient) or ``max_evaluations`` residual evaluations per start (each a forward run, plus the
+finite-difference runs of its Jacobian where the model has no direct sensitivities), whichever comes first; with several
 ``starts`` the one with the lowest cost is kept.
 """
 
@@ -113,7 +114,7 @@ class Fit:
     cut_singular_values: int
     collinearity_index: float
     warnings: list[str]
-    evaluations: int
+    forward_runs: int
     starts: int
     success: bool
     message: str
@@ -143,7 +144,7 @@ class Fit:
         lines.append(f"RMSE {self.rmse:.4g}, R2 {self.r2:.5f}, AIC {self.aic:.2f}, BIC {self.bic:.2f}, "
                      f"Durbin-Watson {self.durbin_watson:.2f}, Ljung-Box p {self.ljung_box_p:.3g}")
         lines.append(f"covariance: {self.covariance_method}; singular values cut: {self.cut_singular_values}; "
-                     f"collinearity index {self.collinearity_index:.3g}; {self.evaluations} model evaluations over "
+                     f"collinearity index {self.collinearity_index:.3g}; {self.forward_runs} forward runs over "
                      f"{self.starts} start(s); {self.message}")
         lines.extend(f"warning: {w}" for w in self.warnings)
         return "\n".join(lines)
@@ -155,7 +156,7 @@ class Fit:
                 "bic": self.bic, "durbin_watson": self.durbin_watson, "ljung_box_p": self.ljung_box_p,
                 "covariance_method": self.covariance_method, "collinearity_index": self.collinearity_index,
                 "cut_singular_values": self.cut_singular_values, "warnings": list(self.warnings),
-                "evaluations": self.evaluations, "success": self.success, "message": self.message}
+                "forward_runs": self.forward_runs, "success": self.success, "message": self.message}
 
 
 class _Problem:
@@ -187,8 +188,13 @@ class _Problem:
                               "response": response})
         self.tare_fixed = list(tares)
         self.tare_free = [i for i, t in enumerate(tares) if t is None]
-        self.evaluations = 0
+        self._runs_before = [model.forward_runs for model, _ in pairs]
         self._cache = None
+
+    @property
+    def forward_runs(self) -> int:
+        """Forward solves of the load history during the fit (finite-difference runs included)."""
+        return sum(model.forward_runs - before for (model, _), before in zip(self.pairs, self._runs_before))
 
     # -- the variable vector: scaled model parameters, then the free tares ---------------------------------------
     def to_values(self, x) -> np.ndarray:
@@ -228,7 +234,6 @@ class _Problem:
         residuals, jacobians, curves = [], [], []
         for (model, _), data, tare in zip(self.pairs, self.data, tares):
             history = model.evaluate(dict(zip(self.paths, values)), sensitivities=self.paths if with_jacobian else ())
-            self.evaluations += 1
             times = history.time_s
             curve = np.interp(data["times"], times, history.column(data["response"]))
             curves.append(curve)
@@ -429,5 +434,5 @@ def _summarise(problem: _Problem, solution, svd_cutoff: float, starts: int) -> F
             warnings.append(f"{name} ended on a bound of its range [{e.low:g}, {e.high:g}]: its standard error "
                             "does not describe it")
     return Fit(estimates, correlation, covariance, records, rmse, r2, aic, bic, float(durbin_watson(ordered)),
-               ljung, method, singular, cut, collinearity, warnings, problem.evaluations, starts,
+               ljung, method, singular, cut, collinearity, warnings, problem.forward_runs, starts,
                bool(solution.success), str(solution.message))

@@ -78,6 +78,15 @@ def test_fit_prints_the_report_and_writes_the_numbers_and_the_picture(punch_file
         assert "material.C10_Pa" in capsys.readouterr().out
 
 
+def test_fit_with_several_starts_shares_them_over_the_ranks(punch_files, folder):
+    scenario_path, record_path = punch_files
+    assert cli.main(["fit", str(record_path), "--scenario", str(scenario_path), "--params", "C10_Pa", "--starts", "2",
+                     "--tare-N", "0.01", "--json", str(folder / "starts.json")]) == 0
+    MPI.COMM_WORLD.barrier()
+    data = json.loads((folder / "starts.json").read_text())
+    assert data["success"] and data["parameters"]["material.C10_Pa"]["stderr"] > 0
+
+
 def test_fit_refuses_bad_input_with_exit_code_2(punch_files, folder, capsys):
     scenario_path, record_path = punch_files
     broken = folder / "broken.csv"

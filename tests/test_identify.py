@@ -114,3 +114,28 @@ def test_bad_requests_are_refused_by_name(punch_record):
     late = Record("late.csv", np.array([10.0, 11.0, 12.0]), np.zeros(3), np.zeros(3))
     with pytest.raises(ValueError, match="fewer than two of the model's output steps"):
         fit(model, late, ["C10_Pa"])
+
+
+def test_starts_shared_over_ranks_give_the_single_rank_answer(punch_record):
+    """Three starts, each rank with a COMM_SELF model: run over COMM_WORLD (on 2 ranks: starts 0 and 2 on rank 0,
+    1 on rank 1) and all on this rank alone, the same best fit."""
+    from mpi4py import MPI
+
+    def fitted(starts_comm):
+        model = liverfx.prepare(punch(), comm=MPI.COMM_SELF)
+        model.set_parameters({"C10_Pa": 600.0})
+        return fit(model, punch_record, ["C10_Pa"], tare=0.01, starts=3, seed=4, starts_comm=starts_comm)
+
+    shared, alone = fitted(MPI.COMM_WORLD), fitted(None)
+    assert shared.value("material.C10_Pa") == alone.value("material.C10_Pa")
+    assert shared.estimates["material.C10_Pa"].stderr == alone.estimates["material.C10_Pa"].stderr
+    assert shared.starts == alone.starts == 3
+
+
+def test_starts_shared_over_ranks_refuse_a_model_spread_over_them(punch_record):
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.size == 1:
+        pytest.skip("one rank shares no starts: run under mpirun -n 2")
+    with pytest.raises(ValueError, match="prepare them with comm=MPI.COMM_SELF"):
+        fit(liverfx.prepare(punch()), punch_record, ["C10_Pa"], starts=2, starts_comm=MPI.COMM_WORLD)

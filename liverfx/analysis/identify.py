@@ -278,13 +278,17 @@ def _starts(problem: _Problem, starts: int, seed: int) -> list[np.ndarray]:
 
 
 def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, tare=None, starts: int = 1,
-        seed: int = 0, max_evaluations: int = 100, svd_cutoff: float = 1e-10) -> Fit:
+        seed: int = 0, max_evaluations: int = 100, svd_cutoff: float = 1e-10, starts_comm=None) -> Fit:
     """Fit ``parameters`` (paths or unique bare names of ``model.parameters``) to ``record``.
 
     ``model`` may instead be a list of (model, record) pairs for a joint fit of several records (each model
     prepared from its own experiment's scenario; they share the parameters by path). ``tare``: None fits each
     record's constant offset of the response; a number (or a list, one per record) holds it. The models are left
-    at the fitted values."""
+    at the fitted values.
+
+    ``starts_comm``: a communicator over which the starts are shared out as independent tasks (rank r runs starts
+    r, r + size, ...), each rank with models of its own (prepared on ``MPI.COMM_SELF``); the best start is
+    chosen from all of them, so the answer is the one a single rank running every start gives."""
     from scipy.optimize import least_squares
 
     pairs = list(model) if record is None else [(model, record)]
@@ -305,33 +309,50 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
     problem = _Problem(pairs, paths, tares)
     low, high = problem.bounds()
 
-    best, last_error = None, None
-    for x0 in _starts(problem, starts, seed):
-        x0 = np.clip(x0, low, high)
+    if starts_comm is not None and starts_comm.size > 1:
+        shared = [m.comm.size for m, _ in pairs]
+        if any(size != 1 for size in shared):
+            raise ValueError("fit: starts shared over ranks need models of their own on each rank (prepare them "
+                             "with comm=MPI.COMM_SELF)")
+        rank, size = starts_comm.rank, starts_comm.size
+    else:
+        starts_comm, rank, size = None, 0, 1
+
+    outcomes, last_error = [], None
+    for index, x0 in enumerate(_starts(problem, starts, seed)):
+        if index % size != rank:
+            continue
         try:
-            solution = least_squares(lambda x: problem.evaluate(x, False)[0], x0,
+            solution = least_squares(lambda x: problem.evaluate(x, False)[0], np.clip(x0, low, high),
                                      jac=lambda x: problem.evaluate(x, True)[1], bounds=(low, high), method="trf",
                                      x_scale="jac", ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max_evaluations)
         except Exception as error:  # a start whose model does not converge: the next start may
             if starts == 1:
                 raise
-            last_error = error
+            last_error = f"{type(error).__name__}: {error}"
             continue
-        if best is None or solution.cost < best.cost:
-            best = solution
-    if best is None:
+        outcomes.append((float(solution.cost), index, solution.x, bool(solution.success), str(solution.message)))
+    runs = problem.forward_runs
+    if starts_comm is not None:
+        outcomes = [o for part in starts_comm.allgather(outcomes) for o in part]
+        errors = [e for e in starts_comm.allgather(last_error) if e is not None]
+        last_error = errors[0] if errors else None
+        runs = starts_comm.allreduce(runs)
+    if not outcomes:
         raise RuntimeError(f"fit: no start converged: {last_error}")
-    return _summarise(problem, best, svd_cutoff, starts)
+    cost, index, x, success, message = min(outcomes, key=lambda o: (o[0], o[1]))
+    return _summarise(problem, x, success, message, svd_cutoff, starts, runs)
 
 
-def _summarise(problem: _Problem, solution, svd_cutoff: float, starts: int) -> Fit:
+def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: float, starts: int,
+               forward_runs: int) -> Fit:
     import statsmodels.api as sm
     from statsmodels.stats.diagnostic import acorr_ljungbox
     from statsmodels.stats.stattools import durbin_watson
 
-    residual, jacobian_x, curves = problem.evaluate(solution.x, True)
-    values = problem.to_values(solution.x)
-    tares = problem.tares(solution.x)
+    residual, jacobian_x, curves = problem.evaluate(x, True)
+    values = problem.to_values(x)
+    tares = problem.tares(x)
     n_params = len(problem.paths)
     # the Jacobian in the parameters themselves, then columns scaled to their sizes for the SVD and the cut-off
     chain = np.concatenate([np.where(problem.log, values, problem.scale), np.ones(len(problem.tare_free))])
@@ -368,8 +389,8 @@ def _summarise(problem: _Problem, solution, svd_cutoff: float, starts: int) -> F
     low, high = problem.bounds()
     estimates: dict[str, Estimate] = {}
     for i, (path, parameter) in enumerate(zip(problem.paths, problem.parameters)):
-        at_bound = bool(np.isclose(solution.x[i], low[i], rtol=1e-6, atol=1e-9) or
-                        np.isclose(solution.x[i], high[i], rtol=1e-6, atol=1e-9))
+        at_bound = bool(np.isclose(x[i], low[i], rtol=1e-6, atol=1e-9) or
+                        np.isclose(x[i], high[i], rtol=1e-6, atol=1e-9))
         estimates[path] = Estimate(path, float(values[i]), float(stderr[i]), parameter.unit, parameter.low,
                                    parameter.high, True, bool(problem.log[i]), at_bound)
     for j, i in enumerate(problem.tare_free):
@@ -434,5 +455,4 @@ def _summarise(problem: _Problem, solution, svd_cutoff: float, starts: int) -> F
             warnings.append(f"{name} ended on a bound of its range [{e.low:g}, {e.high:g}]: its standard error "
                             "does not describe it")
     return Fit(estimates, correlation, covariance, records, rmse, r2, aic, bic, float(durbin_watson(ordered)),
-               ljung, method, singular, cut, collinearity, warnings, problem.forward_runs, starts,
-               bool(solution.success), str(solution.message))
+               ljung, method, singular, cut, collinearity, warnings, forward_runs, starts, success, message)

@@ -19,7 +19,8 @@ def add_arguments(parser) -> None:
                         help="parameters to fit, by path or unique name (C10_Pa material.prony.alpha[0] ...)")
     parser.add_argument("--tare-N", type=float, default=None,
                         help="the load cell's offset, held at this value (default: fitted)")
-    parser.add_argument("--starts", type=int, default=1, help="starting points (the scenario's values first)")
+    parser.add_argument("--starts", type=int, default=1,
+                        help="starting points (the scenario's values first); under mpirun shared out over the ranks")
     parser.add_argument("--max-evaluations", type=int, default=100, help="model evaluations per start")
     add_output_arguments(parser)
 
@@ -36,10 +37,14 @@ def handle(args) -> int:
         scenario = Scenario.from_toml(args.scenario)
         offset = check_against_scenario(record, scenario)
         import liverfx
+        from mpi4py import MPI
 
-        model = liverfx.prepare(scenario)
+        # several starts on several ranks: each rank its own model and its share of the starts; one start: the
+        # model spread over the ranks
+        shared = args.starts > 1 and MPI.COMM_WORLD.size > 1
+        model = liverfx.prepare(scenario, comm=MPI.COMM_SELF if shared else MPI.COMM_WORLD)
         result = fit(model, record, args.params, tare=args.tare_N, starts=args.starts,
-                     max_evaluations=args.max_evaluations)
+                     max_evaluations=args.max_evaluations, starts_comm=MPI.COMM_WORLD if shared else None)
     except (DataError, ScenarioError, KeyError, ValueError) as error:
         say(f"liverfx fit: {error}".replace("\n", " "), sys.stderr)
         return 2

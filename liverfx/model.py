@@ -11,8 +11,8 @@
 A :class:`Model` owns one :class:`~liverfx.drivers.run.PreparedRun` (mesh, spaces, compiled forms, SNES) and keeps
 it. Every parameter a fit changes (the law's parameters, the Prony arms, friction, penalty and slip scales, the
 toughness) is held in a ``fem.Constant`` or a Python float of the driver, so :meth:`Model.set_parameters` compiles
-nothing and meshes nothing. Parameters that shape the mesh or the tool (``geometry.*``, the tool's size and
-angle) are listed with ``needs_rebuild``; changing one builds the model again from the changed scenario.
+nothing and meshes nothing. Parameters that shape the mesh or the tool (``geometry.*``, the tool's size, angle
+and tip radius) are listed with ``needs_rebuild``; changing one builds the model again from the changed scenario.
 
 Every change is first applied to the scenario (:meth:`~liverfx.scenario.Scenario.with_changes`), which checks
 it exactly as a file is checked, so the model and the scenario it reports never disagree. :meth:`Model.reset`
@@ -57,7 +57,7 @@ _UNIT_SUFFIXES = (("_J_m2", "J/m^2"), ("_N_mm3", "N/mm^3"), ("_Pa", "Pa"), ("_mm
 _REBUILD_KEYS = {
     "geometry": ("height_mm", "radius_mm", "width_mm", "thickness_mm", "mesh_size_mm", "refine_size_mm",
                  "refine_depth_mm", "refine_band_mm", "channel_radius_mm"),
-    "tool": ("radius_mm", "diameter_mm", "tip_angle_deg"),
+    "tool": ("radius_mm", "diameter_mm", "tip_angle_deg", "tip_radius_mm"),
 }
 
 

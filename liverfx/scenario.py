@@ -41,6 +41,9 @@ coarse                  false                        plane_slab only: Kobayashi'
                                                      nodes, 200 triangles); mesh_size_mm is then width / 10
 half                    false                        plane_slab only: the half slab x in [0, width/2] with a
                                                      symmetry line at x = 0 (the plane crack model)
+side_condition          ``free``                     the slab's side x = width/2 (and -width/2) or the block's
+                                                     outer face x = radius: ``free`` | ``roller`` (held in x,
+                                                     free in y: tissue confined by more tissue around it)
 inclusion_center_mm     none                         plane_slab only: [x, y] of an elliptic inclusion (the
 inclusion_semi_axes_mm  none                         vena cava) and its [a, b] semi-axes along x and y; both or
                                                      neither; the ellipse must lie inside the slab
@@ -60,10 +63,17 @@ ratio                                                times this factor (Kobayash
                                                      ``needle``
 radius_mm, diameter_mm  -                            one of the two; smaller than the block radius/half width
 tip_angle_deg           Gokgol's angle (needle)      needle only, in (0, 180); required for other diameters
+tip_radius_mm           0.0                          needle only, in [0, diameter/2): the tip rounded with this
+                                                     radius (0: sharp)
 friction_coefficient    0.0                          >= 0; 0 for flat_punch (bonded) and smooth_punch (free)
 [fracture] enabled      true (needle)                needle only; false: no crack (indentation by a needle)
 toughness_J_m2          Table 2 by diameter          > 0; required for a diameter not in Table 2
 increment_mm            1.0                          > 0; crack advance per release decision (mesh-independent)
+release_substeps        16                           >= 1; substeps over which a released node's reaction
+                                                     relaxes to zero (the freed energy's quadrature)
+release_ratio_step      0.01                         > 0; before the first rupture a step is split so that the
+                                                     release ratio (freed energy / J x area) grows by at most
+                                                     this much per substep
 channel_energy_fraction none                         in (0, 1), axisymmetric_block with a crack: the channel
                                                      radius r0 is the one whose opening to the needle stores
                                                      this share of J pi d per mm (for this law and J); then
@@ -125,9 +135,11 @@ SLAB_ONLY_KEYS = ("width_mm", "thickness_mm", "structured", "coarse", "half", "i
                   "inclusion_semi_axes_mm")
 BLOCK_ONLY_KEYS = ("radius_mm", "channel_radius_mm")
 GEOMETRY_KEYS = ("kind", "mode", "height_mm", "mesh_size_mm", "refine_size_mm", "refine_depth_mm", "refine_band_mm",
-                 *BLOCK_ONLY_KEYS, *SLAB_ONLY_KEYS)
-TOOL_KEYS = ("kind", "radius_mm", "diameter_mm", "tip_angle_deg", "friction_coefficient")
-FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm", "channel_energy_fraction")
+                 "side_condition", *BLOCK_ONLY_KEYS, *SLAB_ONLY_KEYS)
+SIDE_CONDITIONS = ("free", "roller")
+TOOL_KEYS = ("kind", "radius_mm", "diameter_mm", "tip_angle_deg", "tip_radius_mm", "friction_coefficient")
+FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm", "release_substeps", "release_ratio_step",
+                 "channel_energy_fraction")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s")
 OUTPUT_KEYS = ("dir", "track_points_mm")
 SOLVER_KEYS = ("formulation", "degree", "quadrature_degree", "max_cutbacks", "snes", "contact")
@@ -307,6 +319,7 @@ class GeometrySpec:
     channel_radius_mm: float = 0.0
     inclusion_center_mm: tuple[float, float] | None = None
     inclusion_semi_axes_mm: tuple[float, float] | None = None
+    side_condition: str = "free"
 
     @property
     def axisymmetric(self) -> bool:
@@ -371,6 +384,7 @@ class ToolSpec:
     radius_mm: float
     tip_angle_deg: float | None = None
     friction_coefficient: float = 0.0
+    tip_radius_mm: float = 0.0
 
     @property
     def diameter_mm(self) -> float:
@@ -382,6 +396,8 @@ class FractureSpec:
     enabled: bool = True
     toughness_J_m2: float | None = None
     increment_mm: float = 1.0  # crack advance per release decision (a physical length: mesh-independent)
+    release_substeps: int = 16  # substeps of a release path (ContactInsertion's release_substeps)
+    release_ratio_step: float = 0.01  # largest growth of the release ratio per substep before the first rupture
     #: the axis channel's radius r0 chosen so that opening it to the needle stores this share of J pi d per mm;
     #: [geometry] channel_radius_mm then holds the r0 it gives (fracture.channel_radius_for_energy_fraction_mm)
     channel_energy_fraction: float | None = None
@@ -550,7 +566,7 @@ class Scenario:
     def to_dict(self) -> dict:
         """The resolved scenario as JSON-able data in the file's layout (``from_dict`` reads it back)."""
         g = self.geometry
-        geometry = {"kind": g.kind, "mode": g.mode, "height_mm": g.height_mm}
+        geometry = {"kind": g.kind, "mode": g.mode, "height_mm": g.height_mm, "side_condition": g.side_condition}
         if not g.coarse:
             geometry["mesh_size_mm"] = g.mesh_size_mm
         for key in ("refine_size_mm", "refine_depth_mm", "refine_band_mm"):
@@ -581,8 +597,8 @@ class Scenario:
             tool["diameter_mm"] = t.diameter_mm
         else:
             tool["radius_mm"] = t.radius_mm
-        if t.tip_angle_deg is not None:
-            tool["tip_angle_deg"] = t.tip_angle_deg
+        if t.kind == "needle":
+            tool.update(tip_angle_deg=t.tip_angle_deg, tip_radius_mm=t.tip_radius_mm)
         tool["friction_coefficient"] = t.friction_coefficient
         ld = self.loading
         loading: dict[str, Any] = {"control": ld.control, "time_s": list(ld.time_s), "value": list(ld.value),
@@ -610,7 +626,9 @@ class Scenario:
             if self.fracture.toughness_J_m2 is not None:
                 fracture["toughness_J_m2"] = self.fracture.toughness_J_m2
             if self.fracture.enabled:
-                fracture["increment_mm"] = self.fracture.increment_mm
+                fracture.update(increment_mm=self.fracture.increment_mm,
+                                release_substeps=self.fracture.release_substeps,
+                                release_ratio_step=self.fracture.release_ratio_step)
             if self.fracture.channel_energy_fraction is not None:
                 fracture["channel_energy_fraction"] = self.fracture.channel_energy_fraction
                 geometry.pop("channel_radius_mm")  # derived from the fraction when read back
@@ -644,6 +662,7 @@ def _parse_geometry(sec: _Section) -> GeometrySpec:
         width = sec.number("width_mm", required=True, low=0.0, low_open=True)
         thickness = sec.number("thickness_mm", required=True, low=0.0, low_open=True)
         smallest = min(width, height)
+    side_condition = sec.string("side_condition", "free", choices=SIDE_CONDITIONS)
     structured = sec.boolean("structured", False)
     coarse = sec.boolean("coarse", False)
     half = sec.boolean("half", False)
@@ -692,7 +711,8 @@ def _parse_geometry(sec: _Section) -> GeometrySpec:
     return GeometrySpec(kind=kind, mode=mode, height_mm=height, mesh_size_mm=mesh_size, refine_size_mm=refine_size,
                         radius_mm=radius, width_mm=width, thickness_mm=thickness, structured=structured,
                         coarse=coarse, half=half, refine_depth_mm=refine_depth, refine_band_mm=refine_band,
-                        channel_radius_mm=channel, inclusion_center_mm=center, inclusion_semi_axes_mm=semi_axes)
+                        channel_radius_mm=channel, inclusion_center_mm=center, inclusion_semi_axes_mm=semi_axes,
+                        side_condition=side_condition)
 
 
 def _option_names(cls) -> set[str]:
@@ -837,15 +857,18 @@ def _parse_tool(sec: _Section, geometry: GeometrySpec) -> ToolSpec:
             raise sec.error("tip_angle_deg", f"is required for a needle of diameter {2 * radius:g} mm (Gokgol's "
                             "angles are for 2, 3, 4 and 5 mm)", show_value=False)
         tip_angle = sec.number("tip_angle_deg", default_angle, low=0.0, high=180.0, low_open=True, high_open=True)
+        tip_radius = sec.number("tip_radius_mm", 0.0, low=0.0, high=radius, high_open=True)
     else:
-        sec.forbid("tip_angle_deg", f"applies to needles only, not kind = {kind!r}")
-        tip_angle = None
+        for key in ("tip_angle_deg", "tip_radius_mm"):
+            sec.forbid(key, f"applies to needles only, not kind = {kind!r}")
+        tip_angle, tip_radius = None, 0.0
     friction = sec.number("friction_coefficient", 0.0, low=0.0)
     if kind in ("flat_punch", "smooth_punch") and friction != 0.0:
         reason = "is bonded to the tissue" if kind == "flat_punch" else "lets the tissue slide freely"
         raise sec.error("friction_coefficient", f"must be 0: the {kind} {reason} (no contact)", friction)
     sec.finish()
-    return ToolSpec(kind=kind, radius_mm=radius, tip_angle_deg=tip_angle, friction_coefficient=friction)
+    return ToolSpec(kind=kind, radius_mm=radius, tip_angle_deg=tip_angle, friction_coefficient=friction,
+                    tip_radius_mm=tip_radius)
 
 
 def _parse_fracture(source: str, data, tool: ToolSpec, geometry: GeometrySpec) -> FractureSpec | None:
@@ -865,6 +888,12 @@ def _parse_fracture(source: str, data, tool: ToolSpec, geometry: GeometrySpec) -
             raise sec.error("toughness_J_m2", f"is required for a needle of diameter {tool.diameter_mm:g} mm (Gokgol "
                             "Table 2 has 2, 3, 4 and 5 mm)", show_value=False)
     increment = sec.number("increment_mm", low=0.0, low_open=True)
+    defaults = FractureSpec()
+    release_substeps = sec.integer("release_substeps", defaults.release_substeps, low=1)
+    release_ratio_step = sec.number("release_ratio_step", defaults.release_ratio_step, low=0.0, low_open=True)
+    if not enabled:
+        for key in ("release_substeps", "release_ratio_step"):
+            sec.forbid(key, "has no effect with enabled = false")
     fraction = sec.number("channel_energy_fraction", low=0.0, high=1.0, low_open=True, high_open=True)
     if fraction is not None:
         if geometry.kind != "axisymmetric_block" or not enabled:
@@ -875,7 +904,9 @@ def _parse_fracture(source: str, data, tool: ToolSpec, geometry: GeometrySpec) -
                             f"(channel_radius_mm = {geometry.channel_radius_mm:g})", fraction)
     sec.finish()
     return FractureSpec(enabled=enabled, toughness_J_m2=toughness,
-                        increment_mm=1.0 if increment is None else increment, channel_energy_fraction=fraction)
+                        increment_mm=defaults.increment_mm if increment is None else increment,
+                        release_substeps=release_substeps, release_ratio_step=release_ratio_step,
+                        channel_energy_fraction=fraction)
 
 
 def _parse_loading(sec: _Section, geometry: GeometrySpec) -> LoadingSpec:

@@ -279,18 +279,20 @@ def test_cellwise_law_carries_each_parts_viscous_state():
 
 # --- the crack columns ------------------------------------------------------------------------------------------------
 
+HALF_SLAB_NEEDLE = {
+    "geometry": {"kind": "plane_slab", "mode": "plane_strain", "width_mm": 20.0, "height_mm": 16.0,
+                 "thickness_mm": 20.0, "mesh_size_mm": 1.0, "structured": True, "half": True},
+    "material": {"model": "neo_hookean", "shear_modulus_Pa": 20000.0, "bulk_modulus_Pa": 2.0e6},
+    "tool": {"kind": "needle", "diameter_mm": 2.0}, "fracture": {"toughness_J_m2": 20.0},
+    "solver": {"contact": {"penalty_scale": 1000.0}},
+    "loading": {"time_s": [0.0, 2.0], "value": [0.0, 2.0], "steps": 4}}
+
+
 def test_needle_in_a_half_slab_fills_the_crack_columns():
     """A half slab (the plane crack model): the symmetry line is the crack path, forces are for the whole slab;
     with a low toughness the needle ruptures within 2 mm and the crack columns report the released nodes (one per
     mm on this 1 mm grid)."""
-    scenario = Scenario.from_dict({
-        "geometry": {"kind": "plane_slab", "mode": "plane_strain", "width_mm": 20.0, "height_mm": 16.0,
-                     "thickness_mm": 20.0, "mesh_size_mm": 1.0, "structured": True, "half": True},
-        "material": {"model": "neo_hookean", "shear_modulus_Pa": 20000.0, "bulk_modulus_Pa": 2.0e6},
-        "tool": {"kind": "needle", "diameter_mm": 2.0}, "fracture": {"toughness_J_m2": 20.0},
-        "solver": {"contact": {"penalty_scale": 1000.0}},
-        "loading": {"time_s": [0.0, 2.0], "value": [0.0, 2.0], "steps": 4}})
-    run = prepare_run(scenario)
+    run = prepare_run(Scenario.from_dict(HALF_SLAB_NEEDLE))
     rows = run.run()
     assert run.layout.symmetry_factor == 2.0
     assert run.driver.crack.group == "symmetry" and run.driver.crack.area_per_length_mm == 20.0
@@ -299,6 +301,19 @@ def test_needle_in_a_half_slab_fills_the_crack_columns():
     assert last["released_nodes"] >= 1
     assert last["crack_length_mm"] == pytest.approx(1.0 * last["released_nodes"])
     assert rows[0]["released_nodes"] == 0 and rows[0]["force_N"] > 0
+
+
+def test_tip_radius_side_roller_and_release_numerics_reach_the_contact_driver():
+    data = {**HALF_SLAB_NEEDLE, "geometry": {**HALF_SLAB_NEEDLE["geometry"], "side_condition": "roller"},
+            "tool": {**HALF_SLAB_NEEDLE["tool"], "tip_radius_mm": 0.1},
+            "fracture": {**HALF_SLAB_NEEDLE["fracture"], "release_substeps": 8, "release_ratio_step": 0.05}}
+    run = prepare_run(Scenario.from_dict(data))
+    insertion = run.driver.insertion
+    assert (insertion.release_substeps, insertion.ratio_step, run.driver.tool.tip_radius_mm) == (8, 0.05, 0.1)
+    assert run.layout.fixed == [("rear", 0), ("rear", 1), ("side", 0)]
+    default = prepare_run(Scenario.from_dict(HALF_SLAB_NEEDLE))
+    assert (default.driver.insertion.release_substeps, default.driver.insertion.ratio_step,
+            default.driver.tool.tip_radius_mm) == (16, 0.01, 0.0)
 
 
 # --- files, ranks and the command ----------------------------------------------------------------------------------
@@ -412,6 +427,8 @@ def test_a_failed_run_writes_what_it_computed(tmp_path):
     ({"geometry": {"kind": "plane_slab", "width_mm": 20.0, "height_mm": 10.0, "thickness_mm": 5.0},
       "tool": {"kind": "needle", "diameter_mm": 2.0}}, "[fracture] enabled"),
     ({"solver": {"contact": {"augmentations": 2}}}, "[solver.contact] augmentations"),
+    ({"geometry": {"kind": "axisymmetric_block", "radius_mm": 10.0, "height_mm": 10.0, "channel_radius_mm": 0.5},
+      "tool": {"kind": "needle", "diameter_mm": 2.0, "tip_radius_mm": 0.6}}, "[tool] tip_radius_mm"),
     ({"output": {"track_points_mm": [[10.0, 10.0]]}}, None),
 ])
 def test_what_the_runner_cannot_model_is_a_scenario_error(change, where):
@@ -421,6 +438,16 @@ def test_what_the_runner_cannot_model_is_a_scenario_error(change, where):
         return
     with pytest.raises(ScenarioError, match=re.escape(f"x.toml: {where}")):
         prepare_run(Scenario.from_dict(data, source="x.toml"))
+
+
+def test_a_roller_side_holds_the_outer_face_in_x():
+    """side_condition = "roller": the block's outer face keeps u_r = 0, where the punch pushes a free one out."""
+    radial = {}
+    for side in ("free", "roller"):
+        data = {**SMALL_PUNCH, "geometry": {**SMALL_PUNCH["geometry"], "side_condition": side},
+                "output": {"track_points_mm": [[10.0, 5.0]]}}
+        radial[side] = prepare_run(Scenario.from_dict(data)).run()[-1]["point0_ux_mm"]
+    assert radial["free"] > 1e-3 and abs(radial["roller"]) < 1e-12
 
 
 def test_quick_variant_is_a_short_coarse_version():

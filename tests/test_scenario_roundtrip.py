@@ -14,11 +14,14 @@ ROOT = Path(__file__).resolve().parents[1]
 EVERY_KEY = {
     "title": "every key", "description": "each key away from its default",
     "geometry": {"kind": "axisymmetric_block", "mode": "axisymmetric", "radius_mm": 15.0, "height_mm": 25.0,
-                 "mesh_size_mm": 3.0, "refine_size_mm": 0.6, "refine_depth_mm": 12.0, "refine_band_mm": 1.5},
+                 "mesh_size_mm": 3.0, "refine_size_mm": 0.6, "refine_depth_mm": 12.0, "refine_band_mm": 1.5,
+                 "side_condition": "roller"},
     "material": {"preset": "gokgol2012.animal2", "viscous": True, "C10_Pa": 400.0, "bulk_modulus_Pa": 2e5,
                  "prony": {"alpha": [0.2, 0.3], "tau_s": [1.5, 9.0]}, "options": {"volumetric": "quadratic"}},
-    "tool": {"kind": "needle", "diameter_mm": 2.5, "tip_angle_deg": 15.0, "friction_coefficient": 0.3},
-    "fracture": {"enabled": True, "toughness_J_m2": 90.0, "increment_mm": 0.5, "channel_energy_fraction": 0.08},
+    "tool": {"kind": "needle", "diameter_mm": 2.5, "tip_angle_deg": 15.0, "tip_radius_mm": 0.2,
+             "friction_coefficient": 0.3},
+    "fracture": {"enabled": True, "toughness_J_m2": 90.0, "increment_mm": 0.5, "release_substeps": 8,
+                 "release_ratio_step": 0.05, "channel_energy_fraction": 0.08},
     "loading": {"control": "displacement", "time_s": [0.0, 2.0, 3.0], "value": [0.0, 6.0, 6.0], "steps": 30,
                 "max_step_s": 0.05},
     "output": {"dir": "results/every-key", "track_points_mm": [[5.0, 20.0]]},
@@ -42,6 +45,8 @@ def test_a_file_with_every_key_set_round_trips():
     assert (s.fracture.increment_mm, s.fracture.channel_energy_fraction, s.solver.contact.penalty_smoothing_mm,
             s.loading.max_step_s, s.solver.quadrature_degree, dict(s.material.options)) == \
         (0.5, 0.08, 0.01, 0.05, 4, {"volumetric": "quadratic"})
+    assert (s.geometry.side_condition, s.tool.tip_radius_mm, s.fracture.release_substeps,
+            s.fracture.release_ratio_step) == ("roller", 0.2, 8, 0.05)
 
 
 needle_changes = st.fixed_dictionaries({
@@ -50,6 +55,8 @@ needle_changes = st.fixed_dictionaries({
     "material.prony.tau_s": st.tuples(st.floats(0.1, 50.0), st.floats(0.1, 50.0)).map(list),
     "tool.friction_coefficient": st.floats(0.0, 1.0),
     "fracture.toughness_J_m2": st.floats(20.0, 300.0), "fracture.increment_mm": st.floats(0.1, 3.0),
+    "fracture.release_substeps": st.integers(1, 32), "fracture.release_ratio_step": st.floats(1e-3, 0.1),
+    "tool.tip_radius_mm": st.floats(0.0, 0.9), "geometry.side_condition": st.sampled_from(["free", "roller"]),
     "loading.steps": st.integers(1, 200), "solver.contact.penalty_scale": st.floats(1.0, 1e4),
     "solver.contact.friction_slip_mm": st.floats(1e-4, 0.1), "solver.max_cutbacks": st.integers(0, 10),
 })

@@ -20,6 +20,7 @@ How each part of a scenario is modelled:
   ``axisymmetric_block``: the base is fixed, the tool acts on the top at the axis. With ``channel_radius_mm`` =
   r0 = 0 the axis is held in r; with r0 > 0 the wall of the pre-cut channel (x = r0) is the crack path of a
   needle, and without a crack it is held in r too (a closed channel: the regularised axis).
+  ``side_condition = "roller"`` holds the slab's side (the block's outer face) in x.
 - ``needle`` and ``round_probe``: a rigid tool in penalty contact driven by
   :class:`~liverfx.drivers.insertion.ContactInsertion`, with a crack for a needle when [fracture] is enabled.
   A needle in a channel of radius r0 is a :class:`~liverfx.geometry.tools.ChannelNeedle`: the needle's cone moved
@@ -211,6 +212,8 @@ class _Layout:
         # the line at the tool axis: the block's axis (or channel wall), the half slab's symmetry line
         self.axis_line = "axis" if self.block else ("symmetry" if g.half else None)
         self.fixed = [("base", 0), ("base", 1)] if self.block else [("rear", 0), ("rear", 1)]
+        if g.side_condition == "roller":
+            self.fixed.append(("outer" if self.block else "side", 0))
         self.channel_radius_mm = g.channel_radius_mm if self.block else 0.0
 
 
@@ -225,14 +228,16 @@ class _ContactDriver:
         r0 = layout.channel_radius_mm
         axis_x = 0.0
         if tool_spec.kind == "needle":
+            tool = Needle(tool_spec.diameter_mm, tool_spec.tip_angle_deg, tip_radius_mm=tool_spec.tip_radius_mm)
             if r0 > 0.0:
-                tool = ChannelNeedle(Needle(tool_spec.diameter_mm, tool_spec.tip_angle_deg), r0)
-                axis_x = r0
-            else:
-                tool = Needle(tool_spec.diameter_mm, tool_spec.tip_angle_deg)
+                if tool.tip_radius_mm >= tool.shaft_radius_mm - r0:
+                    raise _error(scenario, "[tool] tip_radius_mm", f"must be below the needle radius minus the "
+                                 f"channel radius ({tool.shaft_radius_mm - r0:g} mm): the tip sits on the channel "
+                                 "wall", tool.tip_radius_mm)
+                tool, axis_x = ChannelNeedle(tool, r0), r0
         else:
             tool = make_tool("round_probe", diameter_mm=tool_spec.diameter_mm)
-        crack = None
+        crack, crack_numerics = None, {}
         if s.has_crack:
             if layout.block:
                 area_per_length = math.pi * tool_spec.diameter_mm
@@ -240,6 +245,8 @@ class _ContactDriver:
                 area_per_length = scenario.geometry.thickness_mm
             crack = CrackSpec(layout.axis_line, s.fracture.toughness_J_m2, area_per_length,
                               increment_mm=s.fracture.increment_mm)
+            crack_numerics = dict(release_substeps=s.fracture.release_substeps,
+                                  ratio_step=s.fracture.release_ratio_step)
         fixed = list(layout.fixed)
         if crack is None and layout.axis_line is not None:
             fixed.append((layout.axis_line, 0))
@@ -256,7 +263,7 @@ class _ContactDriver:
             tool_axis_x_mm=axis_x,
             # Shaft friction acts on the crack faces the needle slides along (released part only); on the free
             # surface it would stick the tissue to the tip and keep the crack from opening.
-            friction_groups=[layout.axis_line] if crack is not None else None)
+            friction_groups=[layout.axis_line] if crack is not None else None, **crack_numerics)
         self.problem = self.insertion.problem
         self.tool, self.tool_axis_x_mm, self.crack = tool, axis_x, crack
 

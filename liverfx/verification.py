@@ -9,6 +9,9 @@
   costs J x thickness per unit advance.
 - :func:`needle_size_penetration_slope`: with shaft friction, the penetration force slope of the same half slab
   grows with the needle's width (the trend of Okamura 2004, Table II).
+
+The two plane crack problems are scenarios (:data:`PLANE_CRACK` and each one's changes), built and evaluated by
+``liverfx.prepare`` as ``liverfx run`` builds any scenario.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
+import liverfx
 from liverfx import _compat
 from liverfx.boundary import fix_component, prescribe_function
 from liverfx.forms import compile_form
@@ -30,6 +34,7 @@ from liverfx.geometry import quarter_annulus, rectangle
 from liverfx.kinematics import Kinematics
 from liverfx.materials.hyperelastic import PA_TO_MPA, LinearElastic
 from liverfx.problem import global_dof_count
+from liverfx.scenario import Scenario
 from liverfx.solve.snes import SNESSolver
 
 
@@ -143,79 +148,65 @@ def patch_test(mode: str = "plane_strain", *, mesh_size_mm: float = 2.0, degree:
     return comm.allreduce(local, op=MPI.MAX)
 
 
-PLANE_CRACK_THICKNESS_MM, PLANE_CRACK_TOUGHNESS_J_M2 = 20.0, 110.0
-#: The half slab of the plane crack problems: x in [0, 10] mm (the symmetry line x = 0 is the crack path).
-PLANE_CRACK_WIDTH_MM = 20.0
+#: The half slab of the plane crack problems: x in [0, 10] mm, its symmetry line x = 0 the crack path, the rear
+#: fixed; the height, the refinement, the needle and the loading are each problem's.
+PLANE_CRACK = {
+    "geometry": {"kind": "plane_slab", "mode": "plane_strain", "width_mm": 20.0, "thickness_mm": 20.0, "half": True,
+                 "mesh_size_mm": 2.0},
+    "material": {"model": "neo_hookean", "shear_modulus_Pa": 20000.0, "bulk_modulus_Pa": 2.0e6},
+    "fracture": {"toughness_J_m2": 110.0},
+    "solver": {"max_cutbacks": 8, "snes": {"snes_linesearch_type": "bt"}, "contact": {"penalty_scale": 1000.0}},
+}
 
 
-def _half_slab_needle(needle, *, height_mm: float, size_mm: float, refine_depth_mm: float, increment_mm: float,
-                      fixed_side: bool = False, friction_coefficient: float = 0.0,
-                      penalty_smoothing_mm: float = 0.0, solver_options: dict | None = None, comm=MPI.COMM_WORLD,
-                      **insertion_options):
-    """The plane crack set-up shared by the verification problems: ``needle`` pushed along x = 0 into a half slab
-    (20 mm wide, ``height_mm`` tall, 20 mm thick, plane strain, neo-Hookean 20 kPa, J = 110 J/m^2), the rear
-    fixed, the crack a slit along the symmetry line. Friction, when on, acts on the released crack faces only.
-    Returns the (not yet run) ContactInsertion."""
-    from liverfx.drivers.insertion import ContactInsertion, CrackSpec
-    from liverfx.geometry.slab import plane_slab
-    from liverfx.materials.hyperelastic import NeoHookean
-
-    tagged = plane_slab(PLANE_CRACK_WIDTH_MM, height_mm, mesh_size_mm=2.0, refine_size_mm=size_mm,
-                        refine_depth_mm=refine_depth_mm, half=True, comm=comm)
-    law = NeoHookean(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2e6)
-    fixed = [("rear", 0), ("rear", 1)] + ([("side", 0)] if fixed_side else [])
-    return ContactInsertion(tagged, mode="plane_strain", law=law, tool=needle, surface_y_mm=height_mm,
-                            contact_groups=["front", "symmetry"], fixed=fixed,
-                            crack=CrackSpec("symmetry", PLANE_CRACK_TOUGHNESS_J_M2, PLANE_CRACK_THICKNESS_MM,
-                                            increment_mm=increment_mm),
-                            symmetry_factor=2.0, thickness_mm=PLANE_CRACK_THICKNESS_MM, penalty_factor=1000.0,
-                            penalty_smoothing_mm=penalty_smoothing_mm,
-                            friction_coefficient=friction_coefficient,
-                            # Friction on the front surface as well sticks the tissue to the tip and no rupture
-                            # comes (measured within 12 mm); the shaft friction acts on the opened crack faces.
-                            friction_groups=["symmetry"] if friction_coefficient > 0 else None,
-                            solver_options={"snes_linesearch_type": "bt", **(solver_options or {})},
-                            **insertion_options)
+def _merged(base: dict, changes: dict) -> dict:
+    """``base`` with ``changes``: tables merged key by key, other values replaced."""
+    merged = dict(base)
+    for key, value in changes.items():
+        merged[key] = _merged(base[key], value) if isinstance(base.get(key), dict) else value
+    return merged
 
 
-def _insert(run, depth_mm: float, steps: int):
-    """Run ``run`` to ``depth_mm`` in ``steps`` equal steps; returns (rows, depth, force, index of the first row
-    with a released node) and raises if the crack never opened."""
-    from liverfx.drivers.insertion import ToolPath
-
-    rows = run.run(ToolPath((0.0, depth_mm), (0.0, depth_mm)), np.linspace(0.0, depth_mm, steps + 1)[1:])
+def _plane_crack_insertion(what: str, changes: dict, depth_mm: float, steps: int, comm):
+    """Prepare :data:`PLANE_CRACK` with ``changes`` (the needle pushed ``depth_mm`` at 1 mm/s in ``steps`` steps)
+    and evaluate it. Returns (model, rows, depth, force, index of the first row with a released node, wall time
+    of the evaluation) and raises if the crack never opened."""
+    loading = {"time_s": [0.0, depth_mm], "value": [0.0, depth_mm], "steps": steps}
+    model = liverfx.prepare(Scenario.from_dict(_merged(PLANE_CRACK, {**changes, "loading": loading}), source=what),
+                            comm=comm)
+    # The shaft friction's regularisation slip is 1e-3 of the smallest cell: mesh-relative, so it is known only
+    # once the mesh is (the penetration slope moves by a few % with it: benchmarks/results/needle-trend-2026-12-14.txt).
+    slip_mm = 1e-3 * model.prepared.driver.insertion.cell_size_mm
+    start = time.perf_counter()
+    rows = model.evaluate({"solver.contact.friction_slip_mm": slip_mm}).rows
+    wall = time.perf_counter() - start
     force = np.array([r["force_N"] for r in rows])
     depth = np.array([r["depth_mm"] for r in rows])
     released = np.array([r["released_nodes"] for r in rows])
     if not released.any():
-        raise RuntimeError(f"no rupture within {depth_mm} mm")
-    return rows, depth, force, int(np.argmax(released > 0))
+        raise RuntimeError(f"{what}: no rupture within {depth_mm} mm")
+    return model, rows, depth, force, int(np.argmax(released > 0)), wall
 
 
 def plane_crack_penetration(size_mm: float, *, depth_mm: float = 12.0, steps: int = 48, increment_mm: float = 1.0,
                             tip_radius_mm: float = 0.0, penalty_smoothing_mm: float = 0.0,
                             comm=MPI.COMM_WORLD) -> dict:
-    """A 2 mm Gokgol needle (a 12 degree wedge) pushed ``depth_mm`` into a half slab (20 x 16 mm, 20 mm thick,
-    plane strain, neo-Hookean 20 kPa, frictionless, J = 110 J/m^2) along its symmetry line, refined to
+    """A 2 mm Gokgol needle (a 12 degree wedge) pushed ``depth_mm`` into the plane crack half slab (20 x 16 mm,
+    20 mm thick, plane strain, neo-Hookean 20 kPa, frictionless, J = 110 J/m^2) along its symmetry line, refined to
     ``size_mm``. Frictionless and elastic, a steady penetration must cost J x thickness per unit advance, so the
     mean penetration force is a closed-form check; the peak and the mean are the mesh-convergence figures."""
-    from liverfx.geometry.tools import Needle
-
-    run = _half_slab_needle(Needle(2.0, 12.0, tip_radius_mm=tip_radius_mm), height_mm=16.0, size_mm=size_mm,
-                            refine_depth_mm=14.0, increment_mm=increment_mm,
-                            penalty_smoothing_mm=penalty_smoothing_mm, comm=comm)
-    start = time.perf_counter()
-    try:
-        rows, depth, force, first = _insert(run, depth_mm, steps)
-    except RuntimeError as error:
-        raise RuntimeError(f"h = {size_mm} mm: {error}") from None
-    wall = time.perf_counter() - start
+    model, rows, depth, force, first, wall = _plane_crack_insertion(f"plane_crack_penetration: h = {size_mm} mm", {
+        "geometry": {"height_mm": 16.0, "refine_size_mm": size_mm, "refine_depth_mm": 14.0},
+        "tool": {"kind": "needle", "diameter_mm": 2.0, "tip_angle_deg": 12.0, "tip_radius_mm": tip_radius_mm},
+        "fracture": {"increment_mm": increment_mm},
+        "solver": {"contact": {"penalty_smoothing_mm": penalty_smoothing_mm}}}, depth_mm, steps, comm)
+    s = model.scenario
     steady = depth >= depth[first] + 2.0
     return {"size_mm": size_mm,
-            "dofs": run.problem.dofs,
+            "dofs": model.prepared.dofs,
             "peak_force_N": float(force[:first].max()), "rupture_depth_mm": float(depth[first - 1]),
             "mean_penetration_force_N": float(force[steady].mean()),
-            "fracture_force_N": PLANE_CRACK_TOUGHNESS_J_M2 * J_M2_TO_N_MM * PLANE_CRACK_THICKNESS_MM,
+            "fracture_force_N": s.fracture.toughness_J_m2 * J_M2_TO_N_MM * s.geometry.thickness_mm,
             "energy_balance_max_rel_error": float(max(r["energy_balance_rel_error"] for r in rows[1:])),
             "crack_length_mm": rows[-1]["crack_length_mm"], "wall_time_s": wall, "rows": len(rows)}
 
@@ -224,30 +215,20 @@ def needle_size_penetration_slope(diameter_mm: float, *, tip_angle_deg: float = 
                                   height_mm: float = 30.0, depth_mm: float = 20.0, steps: int = 20,
                                   friction_coefficient: float = 0.3, release_substeps: int = 8,
                                   fit_start_after_rupture_mm: float = 2.0, comm=MPI.COMM_WORLD) -> dict:
-    """Okamura et al. (2004, Table II): after puncture the axial force grows linearly with depth, and the slope
-    grows with the needle diameter at a fixed tip type, because a wider needle compresses the tissue around it
-    more, which raises the normal force on the shaft and so the friction. Here: a needle of ``diameter_mm`` with
-    a wedge tip of ``tip_angle_deg`` (included angle) pushed ``depth_mm`` along the symmetry line of the plane
-    crack half slab (20 mm wide, ``height_mm`` tall, neo-Hookean 20 kPa, J = 110 J/m^2, crack increment 1 mm),
-    Coulomb friction ``friction_coefficient`` on the released crack faces; the penetration force slope is the
-    least-squares line through the force at the depths from ``fit_start_after_rupture_mm`` past the first release
-    to the end.
+    """The penetration force slope of a needle of ``diameter_mm``: Okamura et al. (2004, Table II) measured that
+    after puncture the force grows linearly with depth, and faster for a wider needle (more shaft friction).
 
-    Why this set-up: a fixed tip angle, as Okamura compares diameters at one tip type, so the two tips coincide up
-    to the smaller needle's shoulder and only the width behind it differs (Gokgol's own 24 degree tip for 4 mm
-    stalls the crack on this mesh). The side x = 10 mm is a roller: the tissue around Okamura's needle is confined
-    by the rest of a 100 mm phantom, and a free side only shifts sideways. The 30 mm height leaves about 12 mm of
-    penetration after rupture for the fit. One step per mm (the crack increment) and 8 relaxation substeps per
-    release keep the test short (energy balance about 1.4 % after rupture). Friction carries most of the slope,
-    as Okamura explains it (benchmarks/results/needle-trend-2026-12-14.txt has the frictionless figures).
+    Set-up: a wedge tip of ``tip_angle_deg`` (the same for every diameter, as Okamura compares diameters at one
+    tip type) pushed ``depth_mm`` in ``steps`` steps along the symmetry line of the plane crack half slab (20 mm
+    wide, ``height_mm`` tall, refined to ``size_mm``), its side x = 10 mm a roller (the tissue around the needle is
+    confined by more tissue), Coulomb friction ``friction_coefficient`` on the released crack faces,
+    ``release_substeps`` per release. The slope is the least-squares line through the force from
+    ``fit_start_after_rupture_mm`` past the first release to the end.
 
-    Returns diameter_mm, tip_angle_deg, peak_force_N, rupture_depth_mm, penetration_slope_N_per_mm, the fit's
-    intercept, r^2 and rms residual, the depths it covers, energy_balance_max_rel_error (every row after the
-    first) and over the fitted rows, friction_work_Nmm, max_penetration_mm (of the tissue into the tool),
-    release_failures (from the run, each a dict), newton
-    iterations, dofs, the rows (depth_mm, force_N, released_nodes) and wall_time_s (mesh, set-up and run)."""
-    from liverfx.geometry.tools import Needle
-
+    Returns the slope (penetration_slope_N_per_mm), the fit (intercept, r^2, rms residual, depths and rows), the
+    peak force and rupture depth, the energy balance (every row after the first, and the fitted rows), the
+    friction work, the largest tissue penetration into the tool, the crack length, the failed releases, Newton
+    iterations, dofs, the rows (depth_mm, force_N, released_nodes) and wall_time_s (meshing included)."""
     start = time.perf_counter()
     for key, value in (("depth_mm", depth_mm), ("height_mm", height_mm)):
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -259,28 +240,27 @@ def needle_size_penetration_slope(diameter_mm: float, *, tip_angle_deg: float = 
         raise ValueError(f"needle_size_penetration_slope: steps must be an integer >= 2, got {steps!r}")
     # MUMPS's set-up dominates the factorisation of these ~2000 dof systems; PETSc's own LU gives the same
     # iterates (checked to the printed digits) about 20 % faster, but only on one rank.
-    solver_options = {"pc_factor_mat_solver_type": "petsc"} if comm.size == 1 else None
-    run = _half_slab_needle(Needle(diameter_mm, tip_angle_deg), height_mm=height_mm, size_mm=size_mm,
-                            refine_depth_mm=min(height_mm - 2.0, depth_mm + 4.0), increment_mm=1.0,
-                            fixed_side=True, friction_coefficient=friction_coefficient,
-                            solver_options=solver_options, release_substeps=release_substeps, ratio_step=0.05,
-                            comm=comm)
-    try:
-        rows, depth, force, first = _insert(run, depth_mm, steps)
-    except RuntimeError as error:
-        raise RuntimeError(f"needle_size_penetration_slope: {diameter_mm} mm needle: {error}") from None
+    snes = {"pc_factor_mat_solver_type": "petsc"} if comm.size == 1 else {}
+    what = f"needle_size_penetration_slope: {diameter_mm} mm needle"
+    model, rows, depth, force, first, _ = _plane_crack_insertion(what, {
+        "geometry": {"height_mm": height_mm, "refine_size_mm": size_mm,
+                     "refine_depth_mm": min(height_mm - 2.0, depth_mm + 4.0), "side_condition": "roller"},
+        "tool": {"kind": "needle", "diameter_mm": diameter_mm, "tip_angle_deg": tip_angle_deg,
+                 "friction_coefficient": friction_coefficient},
+        # release_ratio_step 0.05 (default 0.01): fewer substeps on the way to rupture
+        "fracture": {"increment_mm": 1.0, "release_substeps": release_substeps, "release_ratio_step": 0.05},
+        "solver": {"snes": snes}}, depth_mm, steps, comm)
     fitted = depth >= depth[first] + fit_start_after_rupture_mm
     if fitted.sum() < 3:
-        raise RuntimeError(f"needle_size_penetration_slope: {diameter_mm} mm needle: only {int(fitted.sum())} "
-                           f"rows after rupture ({depth[first]:.2f} mm) + {fit_start_after_rupture_mm} mm; "
-                           f"increase depth_mm={depth_mm} or steps={steps}")
+        raise RuntimeError(f"{what}: only {int(fitted.sum())} rows after rupture ({depth[first]:.2f} mm) + "
+                           f"{fit_start_after_rupture_mm} mm; increase depth_mm={depth_mm} or steps={steps}")
     slope, intercept = np.polyfit(depth[fitted], force[fitted], 1)
     residual = force[fitted] - (slope * depth[fitted] + intercept)
     spread = float(np.sum((force[fitted] - force[fitted].mean()) ** 2))
     balance = np.array([r["energy_balance_rel_error"] for r in rows])
     return {"diameter_mm": float(diameter_mm), "tip_angle_deg": float(tip_angle_deg), "size_mm": size_mm,
             "friction_coefficient": friction_coefficient,
-            "dofs": run.problem.dofs,
+            "dofs": model.prepared.dofs,
             "peak_force_N": float(force[:first].max()), "rupture_depth_mm": float(depth[first - 1]),
             "penetration_slope_N_per_mm": float(slope), "penetration_intercept_N": float(intercept),
             "fit_r2": 1.0 - float(np.sum(residual ** 2)) / spread if spread > 0 else 1.0,
@@ -291,7 +271,7 @@ def needle_size_penetration_slope(diameter_mm: float, *, tip_angle_deg: float = 
             "friction_work_Nmm": float(rows[-1]["friction_work_Nmm"]),
             "max_penetration_mm": float(max(r["max_penetration_mm"] for r in rows)),
             "crack_length_mm": float(rows[-1]["crack_length_mm"]),
-            "release_failures": list(run.release_failures),
+            "release_failures": list(model.prepared.driver.insertion.release_failures),
             "newton_iterations": int(sum(r["newton_iterations"] for r in rows)),
             "rows": [{"depth_mm": r["depth_mm"], "force_N": r["force_N"], "released_nodes": r["released_nodes"]}
                      for r in rows],

@@ -6,9 +6,15 @@ late collective work cannot interleave with the next test's.
 """
 
 import gc
+import json
+from pathlib import Path
 
 import pytest
 from mpi4py import MPI
+
+#: The figures of liverfx.verification's plane crack problems as they were when each built its ContactInsertion by
+#: hand (benchmarks/verification.py wrote them); the Scenario path must give the same.
+VERIFICATION_FIGURES = Path(__file__).resolve().parents[1] / "benchmarks/results/verification-before-2026-12-15.json"
 
 
 @pytest.fixture(autouse=True)
@@ -26,3 +32,27 @@ def comm():
 def pytest_report_header(config):
     import dolfinx
     return f"liverfx: dolfinx {dolfinx.__version__}, {MPI.COMM_WORLD.size} MPI rank(s)"
+
+
+def _numbers(value, path=""):
+    """Every number in a verification result by its path (``rows[3].force_N``); wall times left out."""
+    if isinstance(value, dict):
+        return {k: v for key, item in value.items() if key != "wall_time_s"
+                for k, v in _numbers(item, f"{path}.{key}" if path else key).items()}
+    if isinstance(value, (list, tuple)):
+        return {k: v for i, item in enumerate(value) for k, v in _numbers(item, f"{path}[{i}]").items()}
+    return {path: value}
+
+
+@pytest.fixture(scope="session")
+def stored_figures():
+    """``check(problem, case, result)``: every number of ``result`` is the stored one to 1e-6 (the stored figures
+    are from one rank: on two, MUMPS replaces PETSc's LU and the iterates differ in the last digits)."""
+    stored = json.loads(VERIFICATION_FIGURES.read_text())
+
+    def check(problem: str, case: str, result: dict) -> None:
+        if MPI.COMM_WORLD.size != stored["ranks"]:
+            pytest.skip(f"the stored figures are from {stored['ranks']} rank(s)")
+        assert _numbers(result) == pytest.approx(_numbers(stored[problem][case]), rel=1e-6, abs=0.0)
+
+    return check

@@ -108,10 +108,19 @@ def test_two_ranks_give_the_serial_force_history():
     assert np.allclose(f_par, f_ser, rtol=1e-6, atol=1e-9)
 
 
-@pytest.mark.serial
-def test_steady_frictionless_penetration_costs_J_times_thickness():
+@pytest.fixture(scope="module")
+def plane_crack():
     from liverfx.verification import plane_crack_penetration
 
-    result = plane_crack_penetration(1.0)
-    assert result["mean_penetration_force_N"] == pytest.approx(result["fracture_force_N"], rel=0.10)
-    assert result["energy_balance_max_rel_error"] < 0.01
+    return plane_crack_penetration(1.0)
+
+
+@pytest.mark.serial
+def test_steady_frictionless_penetration_costs_J_times_thickness(plane_crack):
+    assert plane_crack["mean_penetration_force_N"] == pytest.approx(plane_crack["fracture_force_N"], rel=0.10)
+    assert plane_crack["energy_balance_max_rel_error"] < 0.01
+
+
+@pytest.mark.serial
+def test_plane_crack_penetration_keeps_its_stored_figures(plane_crack, stored_figures):
+    stored_figures("plane_crack_penetration", "1.0", plane_crack)

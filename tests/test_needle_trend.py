@@ -40,3 +40,9 @@ def test_frictional_insertion_energy_balance_closes(slopes):
         assert result["energy_balance_max_rel_error"] < 0.03
         assert result["energy_balance_fit_max_rel_error"] < 0.02
         assert result["friction_work_Nmm"] > 0
+
+
+@pytest.mark.serial
+def test_needle_size_penetration_slope_keeps_its_stored_figures(slopes, stored_figures):
+    for diameter, result in slopes.items():
+        stored_figures("needle_size_penetration_slope", str(diameter), result)

@@ -139,3 +139,51 @@ def test_starts_shared_over_ranks_refuse_a_model_spread_over_them(punch_record):
         pytest.skip("one rank shares no starts: run under mpirun -n 2")
     with pytest.raises(ValueError, match="prepare them with comm=MPI.COMM_SELF"):
         fit(liverfx.prepare(punch()), punch_record, ["C10_Pa"], starts=2, starts_comm=MPI.COMM_WORLD)
+
+
+class JumpyModel:
+    """A stand-in model with the response p t^2 whose sensitivity is undefined (NaN) from t = 0.5 s on, as an
+    insertion's is after a release decision changed: the fit must take the secant there."""
+
+    def __init__(self):
+        from types import SimpleNamespace
+
+        from liverfx.model import ModelParameter
+
+        self.p = 2.0
+        self.comm = SimpleNamespace(size=1)
+        self.forward_runs = 0
+        self.response = "force_N"
+        self._parameters = {"tool.p": ModelParameter("tool.p", self.p, "a number", 0.0, 10.0)}
+        times = np.linspace(0.1, 1.0, 10)
+        self.scenario = SimpleNamespace(source="jumpy.toml", loading=SimpleNamespace(step_times_s=lambda: times))
+
+    @property
+    def values(self):
+        return {"tool.p": self.p}
+
+    def resolve(self, name):
+        return "tool.p"
+
+    def set_parameters(self, values):
+        self.p = float(values["tool.p"])
+
+    def evaluate(self, values=None, sensitivities=()):
+        from liverfx.model import History
+
+        if values:
+            self.set_parameters(values)
+        self.forward_runs += 1
+        t = self.scenario.loading.step_times_s()
+        rows = [{"time_s": ti, "force_N": self.p * ti ** 2} for ti in t]
+        slopes = {"tool.p": np.where(t < 0.5, t ** 2, np.nan)} if sensitivities else {}
+        return History(["time_s", "force_N"], rows, self.values, "force_N", slopes)
+
+
+def test_an_undefined_sensitivity_is_replaced_by_a_secant_and_reported():
+    model = JumpyModel()
+    t = np.linspace(0.0, 1.0, 101)
+    record = Record("jumpy.csv", t, t, 3.0 * t ** 2 + np.random.default_rng(0).normal(0.0, 1e-3, t.size))
+    result = fit(model, record, ["tool.p"], tare=0.0)
+    assert result.value("tool.p") == pytest.approx(3.0, abs=3 * result.estimates["tool.p"].stderr)
+    assert any("tool.p: from 0.5 s a release decision changed" in w for w in result.warnings), result.warnings

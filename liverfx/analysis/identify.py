@@ -16,7 +16,8 @@ unless it is given.
 
 Parameters that must be positive (a lower bound >= 0) are fitted as their logarithm; others scaled by their start.
 The Jacobian is the model's own sensitivities (``Model.evaluate(sensitivities=...)``: direct for punches on
-elastic laws, finite differences otherwise).
+elastic laws, finite differences otherwise); where those are undefined (an insertion whose perturbed runs released
+other nodes), a secant over a 1 % change, and the report says from when.
 
 The uncertainties (:class:`Fit`): the covariance is s^2 (J^T J)^-1 from the SVD of the Jacobian with its columns
 scaled to the parameters' sizes, singular values below ``svd_cutoff`` x the largest cut (and said so), s^2 the
@@ -48,6 +49,8 @@ MAX_COLLINEARITY_INDEX = 20.0
 MAX_RELATIVE_STDERR = 0.5
 #: Significance of the Ljung-Box test above which the residual counts as uncorrelated.
 LJUNG_BOX_ALPHA = 0.05
+#: Relative change of a parameter for the secant that replaces an undefined sensitivity.
+SECANT_STEP = 1e-2
 #: Two-sided 95 % normal quantile, for the intervals and the band.
 Z95 = 1.959963984540054
 
@@ -190,6 +193,8 @@ class _Problem:
         self.tare_free = [i for i, t in enumerate(tares) if t is None]
         self._runs_before = [model.forward_runs for model, _ in pairs]
         self._cache = None
+        #: path -> first time (s) from which its Jacobian column was a secant (undefined sensitivities)
+        self.secants: dict[str, float] = {}
 
     @property
     def forward_runs(self) -> int:
@@ -239,15 +244,13 @@ class _Problem:
             curves.append(curve)
             residuals.append((curve + tare - data["measured"]) / data["noise"])
             if with_jacobian:
-                columns = [np.interp(data["times"], times, history.sensitivity(path)) for path in self.paths]
+                columns = [self._column(model, history, path, value, data)
+                           for path, value in zip(self.paths, values)]
                 jacobians.append(np.column_stack(columns) / data["noise"])
         residual = np.concatenate(residuals)
         jacobian = None
         if with_jacobian:
             model_part = np.vstack(jacobians)
-            if not np.all(np.isfinite(model_part)):
-                raise RuntimeError("the model's sensitivities are undefined at some output steps (a release "
-                                   "decision changed between the perturbed runs): fit fewer or other parameters")
             chain = np.where(self.log, values, self.scale)  # dp/dx
             tare_part = np.zeros((residual.size, len(self.tare_free)))
             offset = 0
@@ -260,6 +263,24 @@ class _Problem:
         result = (residual, jacobian, curves)
         self._cache = (key, result)
         return result
+
+
+    def _column(self, model, history, path: str, value: float, data) -> np.ndarray:
+        """d(response)/dp at the record's times; where the model's sensitivity is undefined (a release decision
+        changed between its perturbed runs) the secant over a SECANT_STEP change of p, which spans the jump."""
+        column = np.interp(data["times"], history.time_s, history.sensitivity(path))
+        undefined = ~np.isfinite(column)
+        if undefined.any():
+            step = SECANT_STEP * (abs(value) if value != 0 else 1.0)
+            parameter = model._parameters[path]
+            sign = 1.0 if value + step <= parameter.high else -1.0
+            shifted = model.evaluate({path: value + sign * step})
+            secant = (np.interp(data["times"], shifted.time_s, shifted.column(data["response"])) -
+                      np.interp(data["times"], history.time_s, history.column(data["response"]))) / (sign * step)
+            column = np.where(undefined, secant, column)
+            self.secants[path] = min(self.secants.get(path, np.inf), float(data["times"][undefined][0]))
+            model.set_parameters({path: value})
+        return column
 
 
 def _starts(problem: _Problem, starts: int, seed: int) -> list[np.ndarray]:
@@ -443,6 +464,9 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
         leading = ", ".join(f"{direction[i]:+.2f} {problem.paths[i]}" for i in np.argsort(-np.abs(direction))[:3])
         warnings.append(f"collinearity index {collinearity:.3g} > {MAX_COLLINEARITY_INDEX:g}: the response hardly "
                         f"changes along {leading}")
+    for path, since in problem.secants.items():
+        warnings.append(f"{path}: from {since:g} s a release decision changed between the perturbed runs; its "
+                        f"Jacobian there is a secant over {100 * SECANT_STEP:g} % of its value")
     cut = int(np.count_nonzero(~keep))
     if cut:
         warnings.append(f"{cut} singular value(s) below {svd_cutoff:g} x the largest were cut: the covariance "

@@ -105,9 +105,14 @@ class EnergyLedger:
                         self.contact.friction_resultant_N(), np.array(self.contact.offset_mm.value, dtype=float))
         return internal, residual, state, force, depth, friction
 
-    def residual_at_reference(self) -> PETSc.Vec:
-        """The whole residual (no boundary conditions) at the reference state: r is what constraints exert."""
-        return self._previous[1]
+    def reaction_at_reference(self, dofs: np.ndarray) -> np.ndarray:
+        """What the constraints exert at the reference state (the whole residual without boundary conditions)
+        on the owned ones of the local dofs ``dofs``: one value per owned dof, zero off ``dofs``."""
+        residual = self._previous[1]
+        reaction = np.zeros(residual.getLocalSize(), dtype=residual.array.dtype)
+        owned = dofs[dofs < reaction.size]
+        reaction[owned] = residual.array[owned]
+        return reaction
 
     def snapshot(self) -> None:
         """Take the current (converged, committed) state as the reference of the next increment."""
@@ -165,9 +170,15 @@ class EnergyLedger:
         self.snapshot()
         return dict(total)
 
-    def path_total(self, key: str) -> float:
-        """Sum of ``key`` (e.g. "constraint_work_Nmm") over the pending path's steps."""
-        return float(self._pending["sum"].get(key, 0.0)) if self._pending is not None else 0.0
+    def path_release_energy_Nmm(self) -> float:
+        """Energy the pending path freed (whole body): minus its constraint work, the work a released node's
+        reaction does while it relaxes to zero."""
+        work = float(self._pending["sum"].get("constraint_work_Nmm", 0.0)) if self._pending is not None else 0.0
+        return -self.symmetry_factor * work
+
+    def book_release(self, freed_Nmm: float) -> None:
+        """Count ``freed_Nmm`` (whole body) as energy freed by a node release."""
+        self.totals.release_energy_Nmm += freed_Nmm / self.symmetry_factor
 
     def discard_path(self) -> None:
         if self._pending is not None:

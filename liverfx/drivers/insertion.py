@@ -32,7 +32,7 @@ from liverfx.energy import EnergyLedger
 from liverfx.fracture import CrackPath
 from liverfx.problem import SolidProblem
 from liverfx.solve.snes import SolverDivergedError
-from liverfx.solve.stepper import Stepper
+from liverfx.solve.stepper import Stepper, StepperSnapshot
 
 
 #: Once calibrated, a trial's full relaxation path is solved when the calibrated estimate reaches this share of
@@ -77,6 +77,18 @@ class CrackSpec:
     area_per_length_mm: float  # whole body: thickness (plane) or pi d (axisymmetric)
     component: int = 0
     increment_mm: float | None = None  # crack advance per release (None: one vertex)
+
+
+@dataclass(frozen=True)
+class _ReleasePath:
+    """A solved, uncommitted release path: what undoes it, its Newton iterations, the energy it freed (whole
+    body) and its substeps."""
+
+    crack_token: tuple
+    snapshot: StepperSnapshot
+    newton_iterations: int
+    freed_Nmm: float
+    substeps: int
 
 
 class ContactInsertion:
@@ -210,60 +222,46 @@ class ContactInsertion:
             if energies["tool_work_Nmm"] != 0 else 0.0,
         }
 
-    def _release(self, dt_release: float, substeps: int | None = None):
+    def _release(self, dt_release: float, substeps: int | None = None) -> _ReleasePath | None:
         """Release the next node: its reaction relaxes to zero over substeps of one uncommitted solve path, so
-        the freed energy is integrated along the way. Returns (held-condition token, trial token, iterations,
-        freed energy of the whole body in N mm), or None if the path did not converge (recorded)."""
+        the freed energy is integrated along the way. Returns the path, or None if it did not converge
+        (recorded)."""
         crack, stepper, ledger, solver = self.crack, self.stepper, self.ledger, self.stepper.solver
-        reaction = ledger.residual_at_reference()
-        token_bc = crack.release_next()
-        load = reaction.duplicate()
-        load.zeroEntries()
-        owned = load.getLocalSize()
-        dofs = crack.dofs_released_since(token_bc)
-        dofs = dofs[dofs < owned]
-        load.array[dofs] = reaction.array[dofs]
-        t0 = stepper.time_s
-        saved = self.problem.unknown.x.array.copy()
+        crack_token = crack.release_next()
+        reaction = ledger.reaction_at_reference(crack.dofs_released_since(crack_token))
+        snapshot = stepper.snapshot()
         ledger.begin_path()
-        iterations, fraction, step = 0, 0.0, 1.0 / (substeps or self.release_substeps)
+        substeps = substeps or self.release_substeps
+        iterations, fraction, step = 0, 0.0, 1.0 / substeps
         halvings = 0
         try:
             while fraction < 1.0 - 1e-12:
                 trial_fraction = min(1.0, fraction + step)
-                good = self.problem.unknown.x.array.copy()
-                scaled = load.copy()
-                scaled.scale(1.0 - trial_fraction)
-                solver.extra_load = scaled
+                solver.set_extra_load(reaction, scale=1.0 - trial_fraction)
                 try:
-                    iterations += stepper.attempt(t0, trial_fraction * dt_release)
+                    iterations += stepper.attempt(snapshot.time_s, trial_fraction * dt_release)
                 except SolverDivergedError:
-                    self.problem.unknown.x.array[:] = good
                     halvings += 1
                     if halvings > 8:
                         raise
                     step *= 0.5
                     continue
-                finally:
-                    scaled.destroy()
                 fraction = trial_fraction
                 ledger.path_step()
         except SolverDivergedError as failure:
-            self.release_failures.append({"time_s": t0, "front_y_mm": crack.front_y_mm, "error": str(failure)})
-            solver.extra_load = None
-            load.destroy()
-            self._undo_release(token_bc, (t0, saved))
+            self.release_failures.append({"time_s": snapshot.time_s, "front_y_mm": crack.front_y_mm,
+                                          "error": str(failure)})
+            self._undo_release(crack_token, snapshot)
             return None
-        solver.extra_load = None
-        load.destroy()
-        freed = -self.symmetry_factor * ledger.path_total("constraint_work_Nmm")
-        return token_bc, (t0, saved), iterations, freed
+        finally:
+            solver.clear_extra_load()
+        return _ReleasePath(crack_token, snapshot, iterations, ledger.path_release_energy_Nmm(), substeps)
 
-    def _undo_release(self, token_bc, token) -> None:
+    def _undo_release(self, crack_token, snapshot: StepperSnapshot) -> None:
         """Roll back a solved (uncommitted) release path: ledger, solution and law state, held condition."""
         self.ledger.discard_path()
-        self.stepper.reject(token)
-        self.crack.undo(token_bc)
+        self.stepper.reject(snapshot)
+        self.crack.undo(crack_token)
 
     def _skip_trial(self) -> bool:
         """Before the first rupture, a trial release is solved only when the release ratio (available / cost)
@@ -289,14 +287,15 @@ class ContactInsertion:
                 break
             if self._skip_trial():
                 break
+            estimate = None
             if self.release_prescreen > 0:
                 # One-substep estimate first (cheap); the full relaxation path only when it may pay.
-                released = self._release(dt_release, substeps=1)
-                if released is None:
+                trial = self._release(dt_release, substeps=1)
+                if trial is None:
                     break
-                token_bc, token, its, estimate = released
-                iterations += its
-                self._undo_release(token_bc, token)
+                iterations += trial.newton_iterations
+                self._undo_release(trial.crack_token, trial.snapshot)
+                estimate = trial.freed_Nmm
                 cost = crack.cost_of_next_Nmm()
                 calibration = self._estimate_calibration()
                 crack.last_trial = {"freed_Nmm": estimate,
@@ -310,42 +309,38 @@ class ContactInsertion:
                     may_pay = calibration * estimate + crack.surplus_Nmm >= CALIBRATED_PRESCREEN * cost
                 if not may_pay:
                     break
-            released, its, substeps = self._solve_release_path(
-                dt_release, estimate if self.release_prescreen > 0 else None)
+            path, its = self._solve_release_path(dt_release, estimate)
             iterations += its
-            if released is None:
+            if path is None:
                 break
-            token_bc, token, kept_iterations, freed = released
             if self.release_prescreen > 0:
-                self.trial_log[-1].update(freed_Nmm=freed, substeps=substeps)
-            accept, available, cost = crack.decide(freed)
+                self.trial_log[-1].update(freed_Nmm=path.freed_Nmm, substeps=path.substeps)
+            accept, available, cost = crack.decide(path.freed_Nmm)
             if not accept:
-                self._undo_release(token_bc, token)
+                self._undo_release(path.crack_token, path.snapshot)
                 break
-            stepper.accept(token, newton_iterations=kept_iterations)
-            ledger.totals.release_energy_Nmm += freed / self.symmetry_factor
-            crack.record(freed=freed, available=available, cost=cost, time_s=stepper.time_s,
+            stepper.accept(path.snapshot, newton_iterations=path.newton_iterations)
+            ledger.book_release(path.freed_Nmm)
+            crack.record(freed=path.freed_Nmm, available=available, cost=cost, time_s=stepper.time_s,
                          depth_mm=self._depth_mm())
         return iterations
 
     def _solve_release_path(self, dt_release: float, estimate_Nmm: float | None):
-        """The next node's release path, as :meth:`_release` returns it (None if it failed), with the Newton
-        iterations of every attempt and the substeps of the kept one. With an estimate, the path is first solved
-        in ``COARSE_RELEASE_SUBSTEPS``; by Richardson the trapezoidal error of that path is about
-        |I_coarse - I_1| / 15, and when it exceeds the tolerance the path is solved again in
+        """(the next node's release path or None if it failed, the Newton iterations of every attempt). With an
+        estimate, the path is first solved in ``COARSE_RELEASE_SUBSTEPS``; by Richardson the trapezoidal error of
+        that path is about |I_coarse - I_1| / 15, and when it exceeds the tolerance the path is solved again in
         ``release_substeps``."""
         coarse = estimate_Nmm is not None and COARSE_RELEASE_SUBSTEPS < self.release_substeps
         iterations = 0
         for substeps in ((COARSE_RELEASE_SUBSTEPS,) if coarse else ()) + (self.release_substeps,):
-            released = self._release(dt_release, substeps=substeps)
-            if released is None:
-                return None, iterations, substeps
-            token_bc, token, its, freed = released
-            iterations += its
-            if substeps == self.release_substeps or (abs(freed - estimate_Nmm)
+            path = self._release(dt_release, substeps=substeps)
+            if path is None:
+                return None, iterations
+            iterations += path.newton_iterations
+            if substeps == self.release_substeps or (abs(path.freed_Nmm - estimate_Nmm)
                                                      <= 15.0 * RELEASE_PATH_TOLERANCE * self.crack.cost_of_next_Nmm()):
-                return released, iterations, substeps
-            self._undo_release(token_bc, token)
+                return path, iterations
+            self._undo_release(path.crack_token, path.snapshot)
 
     def _estimate_calibration(self) -> float | None:
         """Largest ratio (path value / one-substep estimate) of the freed energy over the trials solved both ways,

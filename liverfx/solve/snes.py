@@ -98,9 +98,8 @@ class SNESSolver:
         self._A = dolfinx.fem.petsc.create_matrix(self.jacobian_form)
         self._x = self._b.duplicate()  # the iterate; copied into u inside the callbacks
         self.timings = SolveTimings()
-        #: An assembled load vector (PETSc, owned entries) subtracted from the residual: nodal forces that are
-        #: not forms, e.g. a released constraint's reaction relaxed to zero during a crack release.
-        self.extra_load: PETSc.Vec | None = None
+        self._extra_load: PETSc.Vec | None = None  # see set_extra_load
+        self._extra_load_on = False
         self._lifting = True
 
         comm = u.function_space.mesh.comm
@@ -139,8 +138,8 @@ class SNESSolver:
         if self._lifting:
             _compat.apply_lifting(b, [self.jacobian_form], [self.bcs], [x], -1.0)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        if self.extra_load is not None:
-            b.axpy(-1.0, self.extra_load)
+        if self._extra_load_on:
+            b.axpy(-1.0, self._extra_load)
         _compat.set_bc(b, self.bcs, x, -1.0)
         self.timings.residual_assembly += time.perf_counter() - start
 
@@ -150,6 +149,20 @@ class SNESSolver:
         dolfinx.fem.petsc.assemble_matrix(A, self.jacobian_form, self.bcs)
         A.assemble()
         self.timings.jacobian_assembly += time.perf_counter() - start
+
+    # -- nodal loads that are not forms ---------------------------------------------------------------------
+    def set_extra_load(self, owned_values, scale: float = 1.0) -> None:
+        """Subtract ``scale`` x ``owned_values`` (one value per owned dof, in the order of the solver's vectors)
+        from the residual of the solves that follow, until :meth:`clear_extra_load`: nodal forces that are not
+        forms, e.g. a released constraint's reaction relaxing to zero during a crack release."""
+        if self._extra_load is None:
+            self._extra_load = self._b.duplicate()
+        self._extra_load.array[:] = owned_values
+        self._extra_load.scale(scale)
+        self._extra_load_on = True
+
+    def clear_extra_load(self) -> None:
+        self._extra_load_on = False
 
     # -- solve -----------------------------------------------------------------------------------------------
     def solve(self, label: str = "solve") -> int:
@@ -221,8 +234,9 @@ class SNESSolver:
 
     def destroy(self) -> None:
         """Free the PETSc objects now instead of at garbage collection (many solvers in one process)."""
-        for obj in (self.snes, self._A, self._b, self._x):
-            obj.destroy()
+        for obj in (self.snes, self._A, self._b, self._x, self._extra_load):
+            if obj is not None:
+                obj.destroy()
         self._release_options()
 
     def _release_options(self) -> None:

@@ -14,6 +14,8 @@ import time as _time
 from dataclasses import dataclass
 from typing import Callable
 
+import numpy as np
+
 from liverfx.solve.snes import SNESSolver, SolverDivergedError
 
 
@@ -24,6 +26,15 @@ class StepFailedError(RuntimeError):
         self.step, self.time_s, self.dt_s, self.cause = step, time_s, dt_s, cause
         super().__init__(f"step {step} from t = {time_s:.6g} s failed with dt = {dt_s:.3g} s after the allowed "
                          f"cut-backs: {cause}")
+
+
+@dataclass(frozen=True, eq=False)
+class StepperSnapshot:
+    """The committed state a trial solve starts from (see :meth:`Stepper.snapshot`)."""
+
+    time_s: float
+    unknown: np.ndarray
+    step_count: int
 
 
 @dataclass
@@ -71,8 +82,11 @@ class Stepper:
     def time_s(self) -> float:
         return float(self.problem.time.value)
 
-    def _attempt(self, t_start: float, dt: float) -> int:
+    def attempt(self, t_start: float, dt: float) -> int:
+        """One solve from the last committed state at ``t_start`` over ``dt``, nothing committed. On failure
+        (also an inverted element) the unknown is as it was before the call and SolverDivergedError is raised."""
         problem = self.problem
+        saved = problem.unknown.x.array.copy()
         problem.dt.value = dt
         problem.time.value = t_start + dt
         self.update_loads(t_start + dt)
@@ -80,12 +94,16 @@ class Stepper:
             if hasattr(state, "prepare"):
                 state.prepare(t_start + dt)
         label = f"step {self.step_count + 1} (t = {t_start:.6g} -> {t_start + dt:.6g} s)"
-        iterations = self.solver.solve(label=label)
-        if self.check_inversion:
-            jacobian = problem.minimum_jacobian()
-            if not jacobian > 0.0:
-                raise SolverDivergedError(f"{label}: inverted element, min det F = {jacobian:.3e}", 0,
-                                          iterations, float("nan"))
+        try:
+            iterations = self.solver.solve(label=label)
+            if self.check_inversion:
+                jacobian = problem.minimum_jacobian()
+                if not jacobian > 0.0:
+                    raise SolverDivergedError(f"{label}: inverted element, min det F = {jacobian:.3e}", 0,
+                                              iterations, float("nan"))
+        except SolverDivergedError:
+            problem.unknown.x.array[:] = saved
+            raise
         return iterations
 
     def _commit(self, t_s: float) -> None:
@@ -95,13 +113,15 @@ class Stepper:
             hook(t_s)
 
     # -- trial solves (crack release): solve, then accept or roll back -------------------------------------
-    def attempt(self, t_start_s: float, dt_s: float) -> int:
-        """One solve from the last committed state at ``t_start_s`` over ``dt_s``, nothing committed; raises
-        SolverDivergedError (also for an inverted element). The caller restores on failure (see :meth:`reject`)."""
-        return self._attempt(t_start_s, dt_s)
+    def snapshot(self) -> StepperSnapshot:
+        """The committed state that the trial solves which follow start from: :meth:`accept` or :meth:`reject`
+        take it."""
+        return StepperSnapshot(self.time_s, self.problem.unknown.x.array.copy(), self.step_count)
 
-    def accept(self, token, *, newton_iterations: int = 0, wall_time_s: float = 0.0) -> StepRecord:
-        """Commit a trial solve as a step of its own."""
+    def accept(self, snapshot: StepperSnapshot, *, newton_iterations: int = 0,
+               wall_time_s: float = 0.0) -> StepRecord:
+        """Commit the trial solves since ``snapshot`` as a step of their own."""
+        self._check_current(snapshot)
         t = self.time_s
         self._commit(t)
         self.step_count += 1
@@ -109,13 +129,19 @@ class Stepper:
         self.records.append(record)
         return record
 
-    def reject(self, token) -> None:
-        """Undo a trial solve: the unknown, the time, and the law's view of its committed state."""
-        t, saved = token
-        self.problem.unknown.x.array[:] = saved
-        self.problem.time.value = t
+    def reject(self, snapshot: StepperSnapshot) -> None:
+        """Undo the trial solves since ``snapshot``: the unknown, the time, and the law's view of its committed
+        state."""
+        self._check_current(snapshot)
+        self.problem.unknown.x.array[:] = snapshot.unknown
+        self.problem.time.value = snapshot.time_s
         self._rollback()
-        self.update_loads(t)
+        self.update_loads(snapshot.time_s)
+
+    def _check_current(self, snapshot: StepperSnapshot) -> None:
+        if snapshot.step_count != self.step_count:
+            raise ValueError(f"stepper: the snapshot was taken at step {snapshot.step_count}, but step "
+                             f"{self.step_count} has been committed since")
 
     def _rollback(self) -> None:
         for state in self.states:
@@ -131,14 +157,11 @@ class Stepper:
         dt_target = t_end_s - t
         dt = dt_target
         iterations = substeps = cutbacks = consecutive = 0
-        unknown = self.problem.unknown
         while t < t_end_s - 1e-12 * max(1.0, abs(t_end_s)):
             dt = min(dt, t_end_s - t)
-            saved = unknown.x.array.copy()
             try:
-                iterations += self._attempt(t, dt)
+                iterations += self.attempt(t, dt)
             except SolverDivergedError as failure:
-                unknown.x.array[:] = saved
                 self.problem.time.value = t
                 self._rollback()
                 cutbacks += 1

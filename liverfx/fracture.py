@@ -87,7 +87,6 @@ class CrackPath:
         self.surplus_Nmm = 0.0  # energy freed beyond the fracture energy spent (whole body)
         self.fracture_energy_Nmm = 0.0
         self.releases: list[dict] = []
-        self.last_trial = {"freed_Nmm": 0.0, "available_Nmm": 0.0, "cost_Nmm": 0.0}
         self._bc_lists = [problem.bcs]
 
     # -- geometry of the crack -------------------------------------------------------------------------------
@@ -141,7 +140,6 @@ class CrackPath:
         self.surplus_Nmm = 0.0
         self.fracture_energy_Nmm = 0.0
         self.releases = []
-        self.last_trial = {"freed_Nmm": 0.0, "available_Nmm": 0.0, "cost_Nmm": 0.0}
 
     def _swap(self, new_bc) -> None:
         for bcs in self._bc_lists:
@@ -186,7 +184,6 @@ class CrackPath:
         """(accept, available, cost) for the trial release that freed ``freed_energy_Nmm`` (whole body)."""
         available = self.surplus_Nmm + freed_energy_Nmm
         cost = self.trial_cost_Nmm()
-        self.last_trial = {"freed_Nmm": freed_energy_Nmm, "available_Nmm": available, "cost_Nmm": cost}
         return available >= cost, available, cost
 
     def record(self, *, freed: float, available: float, cost: float, time_s: float, depth_mm: float) -> None:

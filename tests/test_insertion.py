@@ -63,7 +63,7 @@ def test_energy_is_accounted_for_and_fracture_energy_is_J_times_area(runs):
 def test_the_crack_loop_shortcuts_change_no_decision(runs):
     """The calibrated one-substep prescreen and the 4-substep paths only save work: without them (every trial
     solved as a full 16-substep path) the same nodes are released at the same steps and the forces agree."""
-    from liverfx.drivers.insertion import COARSE_RELEASE_SUBSTEPS, RELEASE_PATH_TOLERANCE
+    from liverfx.release import COARSE_RELEASE_SUBSTEPS, RELEASE_PATH_TOLERANCE
 
     run, rows = runs[110.0]
     plain, plain_rows = insertion(MPI.COMM_WORLD, 110.0, release_prescreen=0.0)
@@ -77,11 +77,12 @@ def test_the_crack_loop_shortcuts_change_no_decision(runs):
     assert len(rows) == len(plain_rows) == 18
     assert [r["released_nodes"] for r in rows] == [r["released_nodes"] for r in plain_rows]
     assert np.allclose([r["force_N"] for r in rows], [r["force_N"] for r in plain_rows], rtol=1e-5, atol=1e-8)
-    solved = [t for t in run.trial_log if t["freed_Nmm"] is not None]
-    assert len(solved) < len(run.trial_log), "the prescreen skipped some paths"
+    trials = run.release_controller.trial_log
+    solved = [t for t in trials if t.freed_Nmm is not None]
+    assert len(solved) < len(trials), "the prescreen skipped some paths"
     for trial in solved:  # a coarse path was kept only when it agreed with the estimate
-        if trial["substeps"] == COARSE_RELEASE_SUBSTEPS:
-            assert abs(trial["freed_Nmm"] - trial["estimate_Nmm"]) <= 15 * RELEASE_PATH_TOLERANCE * trial["cost_Nmm"]
+        if trial.substeps == COARSE_RELEASE_SUBSTEPS:
+            assert abs(trial.freed_Nmm - trial.estimate_Nmm) <= 15 * RELEASE_PATH_TOLERANCE * trial.cost_Nmm
 
 
 def test_larger_toughness_delays_rupture_and_raises_the_peak(runs):

@@ -42,12 +42,12 @@ import ufl
 from mpi4py import MPI
 
 from liverfx import _compat
-from liverfx.drivers.insertion import COARSE_RELEASE_SUBSTEPS
 from liverfx.forms import compile_seconds
 from liverfx.fracture import J_M2_TO_N_MM, channel_opening_energy_N
 from liverfx.io import write_csv, write_json
 from liverfx.model import Model
 from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
+from liverfx.release import COARSE_RELEASE_SUBSTEPS
 from liverfx.scenario import Scenario
 
 SCENARIO = Path(__file__).with_name("insertion.toml")
@@ -191,6 +191,8 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
     released = np.array([r["released_nodes"] for r in rows])
     first = int(np.argmax(released > 0)) if released.any() else None
     solver = run.stepper.solver.timings
+    release = run.release_controller
+    trials = release.trial_log
     summary = {
         "scenario": scenario.to_dict(), "scenario_file": str(args.scenario),
         "needle_diameter_mm": tool.diameter_mm, "tip_angle_deg": tool.tip_angle_deg,
@@ -219,9 +221,9 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         # Release paths that did not converge are skipped (the crack then waits a step): say how many.
         "release_failures": len(run.release_failures),
         # The crack loop's work: one-substep estimates, and the paths solved with 4 and with 16 substeps.
-        "release_trials": {"estimates": len(run.trial_log),
-                           **{f"paths_{n}_substeps": sum(t.get("substeps") == n for t in run.trial_log)
-                              for n in (COARSE_RELEASE_SUBSTEPS, run.release_substeps)}},
+        "release_trials": {"estimates": len(trials),
+                           **{f"paths_{n}_substeps": sum(t.substeps == n for t in trials)
+                              for n in (COARSE_RELEASE_SUBSTEPS, release.settings.release_substeps)}},
         "form_compile_s": float(compile_seconds["total"]),  # in this process so far (0 with a warm cache)
         "ruptured": first is not None,
     }

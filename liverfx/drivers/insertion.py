@@ -31,21 +31,9 @@ from liverfx.contact import RigidToolContact
 from liverfx.energy import EnergyLedger
 from liverfx.fracture import CrackPath
 from liverfx.problem import SolidProblem
+from liverfx.release import ReleaseController, ReleaseSettings
 from liverfx.solve.snes import SolverDivergedError
 from liverfx.solve.stepper import Stepper, StepperSnapshot
-
-
-#: Once calibrated, a trial's full relaxation path is solved when the calibrated estimate reaches this share of
-#: the cost (the margin covers a path that frees more, relative to its estimate, than any before it).
-CALIBRATED_PRESCREEN = 0.9
-#: Trials solved both ways before the estimate's calibration is used.
-CALIBRATION_TRIALS = 3
-#: A release path is first solved with this many substeps; when it disagrees with the one-substep estimate by more
-#: than 15 x RELEASE_PATH_TOLERANCE x cost (its own error, by Richardson, above the tolerance) it is solved again
-#: with ``release_substeps``. Measured: the axisymmetric demo's estimate is within 1 % of the 16-substep path, the
-#: plane slit's 30-40 % above it (which keeps the plane case at 16).
-COARSE_RELEASE_SUBSTEPS = 4
-RELEASE_PATH_TOLERANCE = 2e-3
 
 
 @dataclass(frozen=True)
@@ -144,19 +132,14 @@ class ContactInsertion:
                                max_cutbacks=max_cutbacks, on_commit=[self.ledger.commit], states=[self.contact])
         if self.crack is not None:
             self.crack.attach([problem.bcs, self.stepper.solver.bcs])
-        self.release_fraction = float(release_fraction)
-        self.release_substeps = int(release_substeps)
-        self.release_prescreen = float(release_prescreen)
+        self.release_controller = ReleaseController(ReleaseSettings(
+            release_fraction=release_fraction, release_substeps=release_substeps,
+            release_prescreen=release_prescreen, max_releases_per_step=max_releases_per_step,
+            ratio_step=ratio_step, max_ratio_substeps=max_ratio_substeps))
         #: Release paths that did not converge (time, front, solver message): reported, never silent.
         self.release_failures: list[dict] = []
-        self.max_releases_per_step = int(max_releases_per_step)
         self.rows: list[dict] = []
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
-        #: every trial release: its one-substep estimate and, when the full path ran, the energy it freed (N mm)
-        self.trial_log: list[dict] = []
-        self.ratio_step, self.max_ratio_substeps = float(ratio_step), int(max_ratio_substeps)
-        self._ratio_history: list[tuple[float, float]] = []
-        self._last_trial_seen, self._steps_since_trial = None, 0
         self._pending_iterations = 0  # Newton iterations of substeps that have no row of their own
 
     def update_penalty(self) -> None:
@@ -178,9 +161,7 @@ class ContactInsertion:
         self.release_failures = []
         self.rows = []
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
-        self.trial_log = []
-        self._ratio_history = []
-        self._last_trial_seen, self._steps_since_trial = None, 0
+        self.release_controller.reset()
         self._pending_iterations = 0
 
     # -- helpers ---------------------------------------------------------------------------------------------
@@ -215,14 +196,13 @@ class ContactInsertion:
             "max_penetration_mm": self.contact.max_penetration_mm(),
             **energies,
             "fracture_energy_Nmm": crack.fracture_energy_Nmm if crack else 0.0,
-            "trial_release_ratio": (crack.last_trial["available_Nmm"] / crack.last_trial["cost_Nmm"]
-                                    if crack and crack.last_trial["cost_Nmm"] > 0 else 0.0),
+            "trial_release_ratio": self.release_controller.last_trial.ratio,
             # Relative to the tool's work, as the acceptance criterion states it.
             "energy_balance_rel_error": abs(energies["balance_error_Nmm"]) / abs(energies["tool_work_Nmm"])
             if energies["tool_work_Nmm"] != 0 else 0.0,
         }
 
-    def _release(self, dt_release: float, substeps: int | None = None) -> _ReleasePath | None:
+    def _release(self, dt_release: float, substeps: int) -> _ReleasePath | None:
         """Release the next node: its reaction relaxes to zero over substeps of one uncommitted solve path, so
         the freed energy is integrated along the way. Returns the path, or None if it did not converge
         (recorded)."""
@@ -231,7 +211,6 @@ class ContactInsertion:
         reaction = ledger.reaction_at_reference(crack.dofs_released_since(crack_token))
         snapshot = stepper.snapshot()
         ledger.begin_path()
-        substeps = substeps or self.release_substeps
         iterations, fraction, step = 0, 0.0, 1.0 / substeps
         halvings = 0
         try:
@@ -263,32 +242,18 @@ class ContactInsertion:
         self.stepper.reject(snapshot)
         self.crack.undo(crack_token)
 
-    def _skip_trial(self) -> bool:
-        """Before the first rupture, a trial release is solved only when the release ratio (available / cost)
-        may reach the prescreen threshold at this step, judged from its trend over the last two trials; every
-        fourth step is tried regardless, to keep the trend fresh. After rupture every step is tried."""
-        if self.crack.released_nodes > 0 or len(self._ratio_history) < 2:
-            return False
-        self._steps_since_trial += 1
-        if self._steps_since_trial >= 4:
-            return False
-        (t0, r0), (t1, r1) = self._ratio_history[-2:]
-        t = self.stepper.time_s
-        predicted = r1 + max(r1 - r0, 0.0) / max(t1 - t0, 1e-300) * (t - t1)
-        return predicted < 0.5 * self.release_prescreen
-
     def _crack_loop(self, t_s: float) -> int:
         """Release nodes while the energy pays for them; returns the Newton iterations spent."""
-        crack, stepper, ledger = self.crack, self.stepper, self.ledger
+        crack, stepper, ledger, control = self.crack, self.stepper, self.ledger, self.release_controller
         iterations = 0
-        dt_release = self.release_fraction * max(self._last_dt, 1e-12)
-        for _ in range(self.max_releases_per_step):
+        dt_release = control.release_duration_s(self._last_dt)
+        for _ in range(control.settings.max_releases_per_step):
             if crack.exhausted:
                 break
-            if self._skip_trial():
+            if control.skip_trial(stepper.time_s, crack.released_nodes):
                 break
             estimate = None
-            if self.release_prescreen > 0:
+            if control.prescreens:
                 # One-substep estimate first (cheap); the full relaxation path only when it may pay.
                 trial = self._release(dt_release, substeps=1)
                 if trial is None:
@@ -296,26 +261,15 @@ class ContactInsertion:
                 iterations += trial.newton_iterations
                 self._undo_release(trial.crack_token, trial.snapshot)
                 estimate = trial.freed_Nmm
-                cost = crack.cost_of_next_Nmm()
-                calibration = self._estimate_calibration()
-                crack.last_trial = {"freed_Nmm": estimate,
-                                    "available_Nmm": (calibration or 1.0) * estimate + crack.surplus_Nmm,
-                                    "cost_Nmm": cost}
-                self.trial_log.append({"time_s": t_s, "estimate_Nmm": estimate, "freed_Nmm": None,
-                                       "cost_Nmm": cost})
-                if calibration is None:
-                    may_pay = estimate + crack.surplus_Nmm >= self.release_prescreen * cost
-                else:
-                    may_pay = calibration * estimate + crack.surplus_Nmm >= CALIBRATED_PRESCREEN * cost
-                if not may_pay:
+                if not control.estimate_may_pay(t_s, estimate, crack.surplus_Nmm, crack.cost_of_next_Nmm()):
                     break
             path, its = self._solve_release_path(dt_release, estimate)
             iterations += its
             if path is None:
                 break
-            if self.release_prescreen > 0:
-                self.trial_log[-1].update(freed_Nmm=path.freed_Nmm, substeps=path.substeps)
+            control.record_path(path.freed_Nmm, path.substeps)
             accept, available, cost = crack.decide(path.freed_Nmm)
+            control.record_decision(path.freed_Nmm, available, cost)
             if not accept:
                 self._undo_release(path.crack_token, path.snapshot)
                 break
@@ -326,45 +280,18 @@ class ContactInsertion:
         return iterations
 
     def _solve_release_path(self, dt_release: float, estimate_Nmm: float | None):
-        """(the next node's release path or None if it failed, the Newton iterations of every attempt). With an
-        estimate, the path is first solved in ``COARSE_RELEASE_SUBSTEPS``; by Richardson the trapezoidal error of
-        that path is about |I_coarse - I_1| / 15, and when it exceeds the tolerance the path is solved again in
-        ``release_substeps``."""
-        coarse = estimate_Nmm is not None and COARSE_RELEASE_SUBSTEPS < self.release_substeps
+        """(the next node's release path or None if it failed, the Newton iterations of every attempt): solved
+        in the release controller's substeps until it keeps one."""
+        control = self.release_controller
         iterations = 0
-        for substeps in ((COARSE_RELEASE_SUBSTEPS,) if coarse else ()) + (self.release_substeps,):
+        for substeps in control.path_substeps(estimated=estimate_Nmm is not None):
             path = self._release(dt_release, substeps=substeps)
             if path is None:
                 return None, iterations
             iterations += path.newton_iterations
-            if substeps == self.release_substeps or (abs(path.freed_Nmm - estimate_Nmm)
-                                                     <= 15.0 * RELEASE_PATH_TOLERANCE * self.crack.cost_of_next_Nmm()):
+            if control.keeps_path(substeps, path.freed_Nmm, estimate_Nmm, self.crack.cost_of_next_Nmm()):
                 return path, iterations
             self._undo_release(path.crack_token, path.snapshot)
-
-    def _estimate_calibration(self) -> float | None:
-        """Largest ratio (path value / one-substep estimate) of the freed energy over the trials solved both ways,
-        or None before ``CALIBRATION_TRIALS`` of them. How good the estimate is depends on the problem (measured:
-        within 1 % for the axisymmetric demo, 30-40 % high for the plane slit), so it is calibrated as the run
-        goes; taking the largest ratio seen errs towards solving a path that does not pay rather than missing
-        one that would."""
-        ratios = [t["freed_Nmm"] / t["estimate_Nmm"] for t in self.trial_log
-                  if t["freed_Nmm"] is not None and t["estimate_Nmm"] > 0.05 * t["cost_Nmm"]]
-        return max(ratios) if len(ratios) >= CALIBRATION_TRIALS else None
-
-    def _ratio_substeps(self, t_end: float) -> int:
-        """How many substeps the next interval needs so that the release ratio (energy available / cost of the
-        next release) grows by at most ``ratio_step`` per substep: the first rupture, and so the peak force, is
-        then located to about that fraction instead of to one output step."""
-        if self.crack is None or self.crack.released_nodes > 0 or len(self._ratio_history) < 2:
-            return 1
-        (t0, r0), (t1, r1) = self._ratio_history[-2:]
-        if not (r1 > r0 and t1 > t0):
-            return 1
-        predicted = r1 + (r1 - r0) / (t1 - t0) * (t_end - t1)
-        if predicted < 1.0 - 2 * self.ratio_step:
-            return 1
-        return int(min(self.max_ratio_substeps, max(1, math.ceil((predicted - r1) / self.ratio_step))))
 
     def _advance(self, t: float, progress) -> None:
         start = time.perf_counter()
@@ -376,11 +303,7 @@ class ContactInsertion:
             start = time.perf_counter()
             iterations += self._crack_loop(float(t))
             self.timings["crack_loop_s"] += time.perf_counter() - start
-            trial = self.crack.last_trial
-            if trial["cost_Nmm"] > 0 and trial is not self._last_trial_seen:
-                self._ratio_history.append((float(t), trial["available_Nmm"] / trial["cost_Nmm"]))
-                self._last_trial_seen = trial
-                self._steps_since_trial = 0
+            self.release_controller.close_step(float(t))
         row = self.row(self.stepper.time_s, iterations)
         self.rows.append(row)
         if progress is not None:
@@ -393,7 +316,7 @@ class ContactInsertion:
         An interval that starts without contact is split into ``first_interval_substeps`` steps: contact may
         start there and the force grows like depth^2 or faster, which the trapezoidal tool work would get wrong
         by tens of percent. Before the first rupture, intervals are split so that the release ratio grows by at
-        most ``ratio_step`` per substep (see :meth:`_ratio_substeps`)."""
+        most ``ratio_step`` per substep (see :meth:`liverfx.release.ReleaseController.interval_substeps`)."""
         self.path = path
         for t in times_s:
             t_previous = self.stepper.time_s
@@ -403,7 +326,8 @@ class ContactInsertion:
                 for t_sub in np.linspace(t_previous, float(t), first_interval_substeps + 1)[1:-1]:
                     self._pending_iterations += self.stepper.step_to(float(t_sub)).newton_iterations
                 self.timings["steps_s"] += time.perf_counter() - start
-            pieces = self._ratio_substeps(float(t))
+            pieces = 1 if self.crack is None else self.release_controller.interval_substeps(
+                float(t), self.crack.released_nodes)
             for t_sub in np.linspace(self.stepper.time_s, float(t), pieces + 1)[1:-1]:
                 self._advance(float(t_sub), progress)
                 if self.crack.released_nodes > 0:

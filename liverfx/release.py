@@ -1,0 +1,195 @@
+"""The crack loop's decisions: which trial releases are worth solving, how finely a release path and the steps
+before the first rupture are resolved, and what the trials showed.
+
+The driver (:class:`liverfx.drivers.insertion.ContactInsertion`) solves the release paths; a
+:class:`ReleaseController` tells it what to solve and remembers the outcome. Each trial release is first solved
+in one substep (the *estimate* of the energy it frees); its full relaxation path is solved only when the estimate,
+calibrated against the trials solved both ways, may pay for the fracture energy (see :mod:`liverfx.fracture`).
+The release ratio (energy available / cost of the next release) of the trials gives the trend that skips hopeless
+trials before the first rupture and splits the steps near it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from liverfx._settings import check_integer, check_real
+
+#: Once calibrated, a trial's full relaxation path is solved when the calibrated estimate reaches this share of
+#: the cost (the margin covers a path that frees more, relative to its estimate, than any before it).
+CALIBRATED_PRESCREEN = 0.9
+#: Trials solved both ways before the estimate's calibration is used.
+CALIBRATION_TRIALS = 3
+#: A release path is first solved with this many substeps; when it disagrees with the one-substep estimate by more
+#: than 15 x RELEASE_PATH_TOLERANCE x cost (its own error, by Richardson, above the tolerance) it is solved again
+#: with ``release_substeps``. Measured: the axisymmetric demo's estimate is within 1 % of the 16-substep path, the
+#: plane slit's 30-40 % above it (which keeps the plane case at 16).
+COARSE_RELEASE_SUBSTEPS = 4
+RELEASE_PATH_TOLERANCE = 2e-3
+
+
+@dataclass(frozen=True)
+class ReleaseSettings:
+    """How the crack loop works.
+
+    ``release_fraction``: a release path's duration as a share of the step before it (the law's rate terms see
+    a short, nearly instantaneous release); ``release_substeps``: substeps of a full release path;
+    ``release_prescreen``: a full path is solved when the one-substep estimate (plus the surplus) reaches this
+    share of the cost, 0 solves every trial in full; ``max_releases_per_step``; ``ratio_step``: before the first
+    rupture a step is split so that the release ratio grows by at most this much per substep, in at most
+    ``max_ratio_substeps`` substeps."""
+
+    release_fraction: float = 1e-3
+    release_substeps: int = 16
+    release_prescreen: float = 0.5
+    max_releases_per_step: int = 1000
+    ratio_step: float = 0.01
+    max_ratio_substeps: int = 16
+
+    def __post_init__(self):
+        check_real(self, "release_fraction", positive=True)
+        check_integer(self, "release_substeps", minimum=1)
+        check_real(self, "release_prescreen", minimum=0.0)
+        check_integer(self, "max_releases_per_step", minimum=1)
+        check_real(self, "ratio_step", positive=True)
+        check_integer(self, "max_ratio_substeps", minimum=1)
+
+
+@dataclass(frozen=True)
+class TrialRelease:
+    """The energies of a trial release (whole body, N mm): freed by it, available for fracture (freed plus the
+    surplus of earlier releases) and its cost, J x the area it adds."""
+
+    freed_Nmm: float
+    available_Nmm: float
+    cost_Nmm: float
+
+    @property
+    def ratio(self) -> float:
+        """available / cost, 0 before any trial."""
+        return self.available_Nmm / self.cost_Nmm if self.cost_Nmm > 0 else 0.0
+
+
+NO_TRIAL = TrialRelease(0.0, 0.0, 0.0)
+
+
+@dataclass
+class TrialRecord:
+    """One prescreened trial: its one-substep estimate and, when its full path was solved, the energy that path
+    freed and its substeps."""
+
+    time_s: float
+    estimate_Nmm: float
+    cost_Nmm: float
+    freed_Nmm: float | None = None
+    substeps: int | None = None
+
+
+class ReleaseController:
+    """The crack loop's decisions and its memory of the trials (see the module docstring)."""
+
+    def __init__(self, settings: ReleaseSettings | None = None):
+        self.settings = settings if settings is not None else ReleaseSettings()
+        self.reset()
+
+    def reset(self) -> None:
+        """No trials remembered."""
+        #: every prescreened trial, in order
+        self.trial_log: list[TrialRecord] = []
+        #: the last trial: the estimate of a prescreen or the solved path of a decision
+        self.last_trial = NO_TRIAL
+        self._trial_is_new = False
+        self._ratio_history: list[tuple[float, float]] = []
+        self._steps_since_trial = 0
+
+    @property
+    def prescreens(self) -> bool:
+        """Whether a trial is estimated in one substep before its full path is solved."""
+        return self.settings.release_prescreen > 0
+
+    def release_duration_s(self, step_dt_s: float) -> float:
+        """How long a release path takes after a step of ``step_dt_s``."""
+        return self.settings.release_fraction * max(step_dt_s, 1e-12)
+
+    # -- before a trial ------------------------------------------------------------------------------------------
+    def skip_trial(self, time_s: float, released_nodes: int) -> bool:
+        """Before the first rupture, a trial release is solved only when the release ratio may reach the prescreen
+        threshold at ``time_s``, judged from its trend over the last two trials; every fourth step is tried
+        regardless, to keep the trend fresh. After rupture every step is tried. Called once per trial."""
+        if released_nodes > 0 or len(self._ratio_history) < 2:
+            return False
+        self._steps_since_trial += 1
+        if self._steps_since_trial >= 4:
+            return False
+        (t0, r0), (t1, r1) = self._ratio_history[-2:]
+        predicted = r1 + max(r1 - r0, 0.0) / max(t1 - t0, 1e-300) * (time_s - t1)
+        return predicted < 0.5 * self.settings.release_prescreen
+
+    def estimate_may_pay(self, time_s: float, estimate_Nmm: float, surplus_Nmm: float, cost_Nmm: float) -> bool:
+        """Record a trial's one-substep estimate; whether its full path should be solved."""
+        calibration = self._estimate_calibration()
+        self._set_last_trial(TrialRelease(estimate_Nmm, (calibration or 1.0) * estimate_Nmm + surplus_Nmm, cost_Nmm))
+        self.trial_log.append(TrialRecord(time_s, estimate_Nmm, cost_Nmm))
+        if calibration is None:
+            return estimate_Nmm + surplus_Nmm >= self.settings.release_prescreen * cost_Nmm
+        return calibration * estimate_Nmm + surplus_Nmm >= CALIBRATED_PRESCREEN * cost_Nmm
+
+    def _estimate_calibration(self) -> float | None:
+        """Largest ratio (path value / one-substep estimate) of the freed energy over the trials solved both ways,
+        or None before ``CALIBRATION_TRIALS`` of them. How good the estimate is depends on the problem (measured:
+        within 1 % for the axisymmetric demo, 30-40 % high for the plane slit), so it is calibrated as the run
+        goes; taking the largest ratio seen errs towards solving a path that does not pay rather than missing
+        one that would."""
+        ratios = [t.freed_Nmm / t.estimate_Nmm for t in self.trial_log
+                  if t.freed_Nmm is not None and t.estimate_Nmm > 0.05 * t.cost_Nmm]
+        return max(ratios) if len(ratios) >= CALIBRATION_TRIALS else None
+
+    # -- the release path ----------------------------------------------------------------------------------------
+    def path_substeps(self, estimated: bool) -> tuple[int, ...]:
+        """The substeps of the release path's solves, in order, until one is kept (see :meth:`keeps_path`): with
+        an estimate first ``COARSE_RELEASE_SUBSTEPS``, then ``release_substeps``."""
+        full = self.settings.release_substeps
+        return ((COARSE_RELEASE_SUBSTEPS,) if estimated and COARSE_RELEASE_SUBSTEPS < full else ()) + (full,)
+
+    def keeps_path(self, substeps: int, freed_Nmm: float, estimate_Nmm: float | None, cost_Nmm: float) -> bool:
+        """Whether a path solved in ``substeps`` is accurate enough: the full path always; a coarse one when it
+        agrees with the estimate to 15 x ``RELEASE_PATH_TOLERANCE`` x ``cost_Nmm`` (by Richardson its
+        trapezoidal error is about |I_coarse - I_1| / 15)."""
+        return substeps == self.settings.release_substeps or (
+            abs(freed_Nmm - estimate_Nmm) <= 15.0 * RELEASE_PATH_TOLERANCE * cost_Nmm)
+
+    def record_path(self, freed_Nmm: float, substeps: int) -> None:
+        """The prescreened trial's full path was solved: it freed ``freed_Nmm`` in ``substeps``."""
+        if self.prescreens:
+            self.trial_log[-1].freed_Nmm, self.trial_log[-1].substeps = freed_Nmm, substeps
+
+    def record_decision(self, freed_Nmm: float, available_Nmm: float, cost_Nmm: float) -> None:
+        """The energies the release decision compared (:meth:`liverfx.fracture.CrackPath.decide`)."""
+        self._set_last_trial(TrialRelease(freed_Nmm, available_Nmm, cost_Nmm))
+
+    def _set_last_trial(self, trial: TrialRelease) -> None:
+        self.last_trial, self._trial_is_new = trial, True
+
+    # -- between steps -------------------------------------------------------------------------------------------
+    def close_step(self, time_s: float) -> None:
+        """After a step's crack loop: a trial made in it adds its release ratio to the trend."""
+        if self._trial_is_new and self.last_trial.cost_Nmm > 0:
+            self._ratio_history.append((time_s, self.last_trial.ratio))
+            self._trial_is_new = False
+            self._steps_since_trial = 0
+
+    def interval_substeps(self, t_end_s: float, released_nodes: int) -> int:
+        """How many substeps the interval to ``t_end_s`` needs so that the release ratio grows by at most
+        ``ratio_step`` per substep: the first rupture, and so the peak force, is then located to about that
+        fraction instead of to one output step."""
+        if released_nodes > 0 or len(self._ratio_history) < 2:
+            return 1
+        (t0, r0), (t1, r1) = self._ratio_history[-2:]
+        if not (r1 > r0 and t1 > t0):
+            return 1
+        step = self.settings.ratio_step
+        predicted = r1 + (r1 - r0) / (t1 - t0) * (t_end_s - t1)
+        if predicted < 1.0 - 2 * step:
+            return 1
+        return int(min(self.settings.max_ratio_substeps, max(1, math.ceil((predicted - r1) / step))))

@@ -7,7 +7,7 @@ import math
 from numbers import Integral, Real
 
 
-def _reject(settings, name: str, requirement: str):
+def reject(settings, name: str, requirement: str):
     raise ValueError(f"{type(settings).__name__}: {name} must be {requirement}, got {getattr(settings, name)!r}")
 
 
@@ -22,7 +22,7 @@ def check_real(settings, name: str, *, positive: bool = False, minimum: float | 
     if not ok:
         requirement = "a positive number" if positive else (
             "a finite number" if minimum is None else f"a number >= {minimum:g}")
-        _reject(settings, name, requirement + (" or None" if optional else ""))
+        reject(settings, name, requirement + (" or None" if optional else ""))
     object.__setattr__(settings, name, float(value))
 
 
@@ -32,13 +32,13 @@ def check_integer(settings, name: str, *, minimum: int, optional: bool = False) 
     if value is None and optional:
         return
     if not (isinstance(value, Integral) and not isinstance(value, bool) and value >= minimum):
-        _reject(settings, name, f"an integer >= {minimum}" + (" or None" if optional else ""))
+        reject(settings, name, f"an integer >= {minimum}" + (" or None" if optional else ""))
     object.__setattr__(settings, name, int(value))
 
 
 def check_choice(settings, name: str, choices: tuple) -> None:
     if getattr(settings, name) not in choices:
-        _reject(settings, name, f"one of {choices}")
+        reject(settings, name, f"one of {choices}")
 
 
 def check_names(settings, name: str, *, optional: bool = False) -> None:
@@ -48,5 +48,5 @@ def check_names(settings, name: str, *, optional: bool = False) -> None:
         return
     names = tuple(value) if isinstance(value, (list, tuple)) else ()
     if not names or not all(isinstance(v, str) and v for v in names):
-        _reject(settings, name, "a non-empty list of group names" + (" or None" if optional else ""))
+        reject(settings, name, "a non-empty list of group names" + (" or None" if optional else ""))
     object.__setattr__(settings, name, names)

@@ -156,26 +156,27 @@ def _half_slab_needle(needle, *, height_mm: float, size_mm: float, refine_depth_
     (20 mm wide, ``height_mm`` tall, 20 mm thick, plane strain, neo-Hookean 20 kPa, J = 110 J/m^2), the rear
     fixed, the crack a slit along the symmetry line. Friction, when on, acts on the released crack faces only.
     Returns the (not yet run) ContactInsertion."""
-    from liverfx.drivers.insertion import ContactInsertion, CrackSpec
+    from liverfx.drivers.insertion import ContactInsertion, ContactSettings, CrackSpec, InsertionLayout, SolverSettings
     from liverfx.geometry.slab import plane_slab
     from liverfx.materials.hyperelastic import NeoHookean
+    from liverfx.release import ReleaseSettings
 
     tagged = plane_slab(PLANE_CRACK_WIDTH_MM, height_mm, mesh_size_mm=2.0, refine_size_mm=size_mm,
                         refine_depth_mm=refine_depth_mm, half=True, comm=comm)
     law = NeoHookean(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2e6)
     fixed = [("rear", 0), ("rear", 1)] + ([("side", 0)] if fixed_side else [])
-    return ContactInsertion(tagged, mode="plane_strain", law=law, tool=needle, surface_y_mm=height_mm,
-                            contact_groups=["front", "symmetry"], fixed=fixed,
+    return ContactInsertion(tagged, law, needle,
+                            InsertionLayout("plane_strain", height_mm, ["front", "symmetry"], fixed,
+                                            thickness_mm=PLANE_CRACK_THICKNESS_MM, symmetry_factor=2.0),
                             crack=CrackSpec("symmetry", PLANE_CRACK_TOUGHNESS_J_M2, PLANE_CRACK_THICKNESS_MM,
                                             increment_mm=increment_mm),
-                            symmetry_factor=2.0, thickness_mm=PLANE_CRACK_THICKNESS_MM, penalty_factor=1000.0,
-                            penalty_smoothing_mm=penalty_smoothing_mm,
-                            friction_coefficient=friction_coefficient,
                             # Friction on the front surface as well sticks the tissue to the tip and no rupture
                             # comes (measured within 12 mm); the shaft friction acts on the opened crack faces.
-                            friction_groups=["symmetry"] if friction_coefficient > 0 else None,
-                            solver_options={"snes_linesearch_type": "bt", **(solver_options or {})},
-                            **insertion_options)
+                            contact=ContactSettings(penalty_factor=1000.0, penalty_smoothing_mm=penalty_smoothing_mm,
+                                                    friction_coefficient=friction_coefficient,
+                                                    friction_groups=["symmetry"] if friction_coefficient > 0 else None),
+                            solver=SolverSettings({"snes_linesearch_type": "bt", **(solver_options or {})}),
+                            release=ReleaseSettings(**insertion_options))
 
 
 def _insert(run, depth_mm: float, steps: int):

@@ -1,31 +1,52 @@
 """Needle insertion into a half slab with node-release crack advance: phases, energy, trends, ranks."""
 
+import re
+
 import numpy as np
 import pytest
 from mpi4py import MPI
 
-from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
+from liverfx.drivers.insertion import (ContactInsertion, ContactSettings, CrackSpec, InsertionLayout, SolverSettings,
+                                       ToolPath)
 from liverfx.geometry.shapes import rectangle
 from liverfx.geometry.tools import Needle
 from liverfx.materials.hyperelastic import NeoHookean
+from liverfx.release import ReleaseSettings
 
 THICKNESS_MM = 20.0
 # Stiffer than liver so that rupture comes within a few mm on a coarse mesh (the physics is the same).
 LAW = dict(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2.0e6)
 
 
-def insertion(comm, toughness_J_m2, depth_mm=9.0, steps=18, needle_mm=2.0, size_mm=1.0, **options):
+def insertion(comm, toughness_J_m2, depth_mm=9.0, steps=18, needle_mm=2.0, size_mm=1.0, **release_options):
     width, height = 10.0, 16.0
     tagged = rectangle(0.0, 0.0, width, height, size_mm, comm=comm,
                        structured_cells=(int(width / size_mm), int(height / size_mm)))
-    run = ContactInsertion(tagged, mode="plane_strain", law=NeoHookean(**LAW), tool=Needle.gokgol(needle_mm),
-                           surface_y_mm=height, contact_groups=["top", "left"],
-                           fixed=[("bottom", 0), ("bottom", 1)],
-                           crack=CrackSpec("left", toughness_J_m2, THICKNESS_MM), symmetry_factor=2.0,
-                           thickness_mm=THICKNESS_MM, penalty_factor=1000.0,
-                           solver_options={"snes_linesearch_type": "bt"}, **options)
+    run = ContactInsertion(tagged, NeoHookean(**LAW), Needle.gokgol(needle_mm),
+                           InsertionLayout("plane_strain", height, ["top", "left"], [("bottom", 0), ("bottom", 1)],
+                                           thickness_mm=THICKNESS_MM, symmetry_factor=2.0),
+                           crack=CrackSpec("left", toughness_J_m2, THICKNESS_MM),
+                           contact=ContactSettings(penalty_factor=1000.0),
+                           solver=SolverSettings({"snes_linesearch_type": "bt"}),
+                           release=ReleaseSettings(**release_options))
     rows = run.run(ToolPath((0.0, depth_mm), (0.0, depth_mm)), np.linspace(0.0, depth_mm, steps + 1)[1:])
     return run, rows
+
+
+@pytest.mark.parametrize("settings, field, value", [
+    (lambda v: ContactSettings(penalty_factor=v), "penalty_factor", 0.0),
+    (lambda v: ContactSettings(friction_coefficient=v), "friction_coefficient", -0.1),
+    (lambda v: ContactSettings(slip_regularisation_mm=v), "slip_regularisation_mm", 0.0),
+    (lambda v: ContactSettings(friction_groups=v), "friction_groups", "left"),
+    (lambda v: SolverSettings(petsc_options=v), "petsc_options", {"-snes_rtol": 1e-8}),
+    (lambda v: SolverSettings(max_cutbacks=v), "max_cutbacks", 1.5),
+    (lambda v: InsertionLayout(v, 16.0, ["top"], []), "mode", "3d"),
+    (lambda v: InsertionLayout("plane_strain", 16.0, ["top"], v), "fixed", [("bottom", 2)]),
+    (lambda v: InsertionLayout("plane_strain", 16.0, ["top"], [], thickness_mm=v), "thickness_mm", -1.0),
+])
+def test_settings_name_the_field_and_the_value(settings, field, value):
+    with pytest.raises(ValueError, match=rf": {field} must be .*, got {re.escape(repr(value))}"):
+        settings(value)
 
 
 @pytest.fixture(scope="module")

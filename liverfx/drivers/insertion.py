@@ -1,13 +1,14 @@
 """A rigid tool pushed into the tissue along -y, with penalty contact, friction and node-release crack advance.
 
 This is the forward model the demos, the scenario runner and (later) the parameter fitting call. It takes plain
-data (a TaggedMesh, a law, a tool, numbers) and returns rows; it writes no file and prints nothing unless a
-``progress`` callable is given, so it can be re-run hundreds of times from Python.
+data (a TaggedMesh, a law, a tool and frozen settings) and returns rows; it writes no file and prints nothing
+unless a ``progress`` callable is given, so it can be re-run hundreds of times from Python.
 
 Each output time: the tool moves to its depth (one Stepper step, cut back as needed), then the crack loop tries
 to release the next node of the crack path and keeps every release whose freed energy (plus the surplus since
-the last release) pays J x the added area (see :mod:`liverfx.fracture`). The energy ledger books every
-(sub)step (see :mod:`liverfx.energy`).
+the last release) pays J x the added area (see :mod:`liverfx.fracture`); which trials it solves, and how
+finely, the release controller decides (see :mod:`liverfx.release`). The energy ledger books every (sub)step
+(see :mod:`liverfx.energy`).
 
 Sign conventions: depth_mm is the tool's displacement into the tissue (positive along -y) and force_N the force
 the tool exerts on the tissue along its motion (positive when it pushes in). Both refer to the whole body: a
@@ -18,19 +19,23 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from numbers import Integral
+from types import MappingProxyType
 
 import numpy as np
 from mpi4py import MPI
 
 import ufl
 
-from liverfx.quadrature import QuadratureStore
-
+from liverfx._settings import check_choice, check_integer, check_names, check_real, reject
 from liverfx.contact import RigidToolContact
 from liverfx.energy import EnergyLedger
 from liverfx.fracture import CrackPath
-from liverfx.problem import SolidProblem
+from liverfx.kinematics import MODES
+from liverfx.problem import FORMULATIONS, SolidProblem
+from liverfx.quadrature import QuadratureStore
 from liverfx.release import ReleaseController, ReleaseSettings
 from liverfx.solve.snes import SolverDivergedError
 from liverfx.solve.stepper import Stepper, StepperSnapshot
@@ -68,6 +73,104 @@ class CrackSpec:
 
 
 @dataclass(frozen=True)
+class InsertionLayout:
+    """The modelled body and where the tool meets it: the kinematics ``mode`` and the thickness of a plane body,
+    the tool's tip at ``surface_y_mm`` and its axis at ``tool_axis_x_mm`` at depth 0, the facet groups the tool
+    touches, the (facet group, component) pairs held at zero, and how many copies of the body make the whole one
+    (2 for a half slab: forces and energies are reported for the whole)."""
+
+    mode: str
+    surface_y_mm: float
+    contact_groups: tuple[str, ...]
+    fixed: tuple[tuple[str, int], ...]
+    thickness_mm: float = 1.0
+    symmetry_factor: float = 1.0
+    tool_axis_x_mm: float = 0.0
+
+    def __post_init__(self):
+        check_choice(self, "mode", MODES)
+        check_real(self, "surface_y_mm")
+        check_names(self, "contact_groups")
+        pairs = tuple(tuple(pair) for pair in self.fixed) if isinstance(self.fixed, (list, tuple)) else None
+        if pairs is None or not all(len(pair) == 2 and isinstance(pair[0], str) and pair[0]
+                                    and isinstance(pair[1], Integral) and pair[1] in (0, 1) for pair in pairs):
+            reject(self, "fixed", "a list of (facet group, component 0 or 1) pairs")
+        object.__setattr__(self, "fixed", pairs)
+        check_real(self, "thickness_mm", positive=True)
+        check_real(self, "symmetry_factor", positive=True)
+        check_real(self, "tool_axis_x_mm")
+
+
+@dataclass(frozen=True)
+class Discretisation:
+    """The finite elements: displacement degree, formulation ("displacement" or "mixed" u-p) and quadrature
+    degree (None: :func:`liverfx.problem.default_quadrature_degree`)."""
+
+    degree: int = 2
+    formulation: str = "displacement"
+    quadrature_degree: int | None = None
+
+    def __post_init__(self):
+        check_integer(self, "degree", minimum=1)
+        check_choice(self, "formulation", FORMULATIONS)
+        check_integer(self, "quadrature_degree", minimum=1, optional=True)
+
+
+@dataclass(frozen=True)
+class ContactSettings:
+    """Penalty contact and Coulomb friction between the tool and the tissue.
+
+    The penalty stiffness is ``penalty_factor`` x the law's shear modulus / the smallest cell size, and follows new
+    material parameters, unless ``penalty_N_mm3`` gives it. ``penalty_smoothing_mm``: the penetration over which
+    the pressure is C1-smoothed (0: plain penalty). Friction acts on ``friction_groups`` (None: every contact
+    group; the crack path alone: only its released part), regularised over a slip of ``slip_regularisation_mm``
+    (None: 1e-3 x the smallest cell size)."""
+
+    penalty_factor: float = 100.0
+    penalty_N_mm3: float | None = None
+    penalty_smoothing_mm: float = 0.0
+    friction_coefficient: float = 0.0
+    slip_regularisation_mm: float | None = None
+    friction_groups: tuple[str, ...] | None = None
+
+    def __post_init__(self):
+        check_real(self, "penalty_factor", positive=True)
+        check_real(self, "penalty_N_mm3", positive=True, optional=True)
+        check_real(self, "penalty_smoothing_mm", minimum=0.0)
+        check_real(self, "friction_coefficient", minimum=0.0)
+        check_real(self, "slip_regularisation_mm", positive=True, optional=True)
+        check_names(self, "friction_groups", optional=True)
+
+
+#: PETSc options of the insertion's Newton solver unless SolverSettings.petsc_options sets them. Backtracking: a
+#: full Newton step can carry surface nodes past a narrow tool's tip, where the penalty no longer sees them
+#: (measured on a 1.47 mm probe); "bt" keeps the iterate on the near side. Contact active-set changes (and a
+#: release's sudden opening) slow Newton down near the end; 50 iterations instead of 25 let release paths on fine
+#: meshes finish (measured at h = 0.25 mm).
+INSERTION_SNES_DEFAULTS = {"snes_linesearch_type": "bt", "snes_max_it": 50}
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """PETSc options of the Newton solver (names without the leading '-', over ``INSERTION_SNES_DEFAULTS``) and
+    the step halvings allowed before a step fails."""
+
+    petsc_options: Mapping[str, object] = field(default_factory=dict)
+    max_cutbacks: int = 8
+
+    def __post_init__(self):
+        options = self.petsc_options
+        if not (isinstance(options, Mapping)
+                and all(isinstance(key, str) and key and not key.startswith("-") for key in options)):
+            reject(self, "petsc_options", "a mapping of PETSc option names (without the leading '-') to values")
+        object.__setattr__(self, "petsc_options", MappingProxyType(dict(options)))
+        check_integer(self, "max_cutbacks", minimum=0)
+
+    def options_with_defaults(self) -> dict:
+        return {**INSERTION_SNES_DEFAULTS, **self.petsc_options}
+
+
+@dataclass(frozen=True)
 class _ReleasePath:
     """A solved, uncommitted release path: what undoes it, its Newton iterations, the energy it freed (whole
     body) and its substeps."""
@@ -80,62 +183,49 @@ class _ReleasePath:
 
 
 class ContactInsertion:
-    """Tool ``tool`` (signed distance in the reference frame, tip at ``surface_y_mm`` at depth 0) pushed into
-    ``tagged`` along -y. ``fixed`` lists (facet group, component) held at zero; ``symmetry`` likewise for
-    symmetry lines that are not the crack path."""
+    """Tool ``tool`` (signed distance in the reference frame) pushed into ``tagged`` along -y, the body laid out
+    by ``layout``; a crack along ``crack`` when given."""
 
-    def __init__(self, tagged, *, mode: str, law, tool, surface_y_mm: float, contact_groups, fixed,
-                 crack: CrackSpec | None = None, symmetry_factor: float = 1.0, thickness_mm: float = 1.0,
-                 degree: int = 2, formulation: str = "displacement", quadrature_degree: int | None = None,
-                 penalty_N_mm3: float | None = None, penalty_factor: float = 100.0,
-                 friction_coefficient: float = 0.0, slip_regularisation_mm: float | None = None,
-                 friction_groups=None, penalty_smoothing_mm: float = 0.0,
-                 solver_options: dict | None = None, max_cutbacks: int = 8, release_fraction: float = 1e-3,
-                 release_substeps: int = 16, release_prescreen: float = 0.5,
-                 max_releases_per_step: int = 1000, tool_axis_x_mm: float = 0.0, ratio_step: float = 0.01,
-                 max_ratio_substeps: int = 16):
-        self.tagged, self.mode, self.law, self.tool = tagged, mode, law, tool
-        self.tool_axis_x_mm = float(tool_axis_x_mm)
-        self.symmetry_factor = float(symmetry_factor)
-        self.problem = problem = SolidProblem(tagged, mode, law, thickness_mm=thickness_mm, degree=degree,
-                                              formulation=formulation, quadrature_degree=quadrature_degree)
-        for group, component in fixed:
+    def __init__(self, tagged, law, tool, layout: InsertionLayout, *, crack: CrackSpec | None = None,
+                 discretisation: Discretisation = Discretisation(), contact: ContactSettings = ContactSettings(),
+                 solver: SolverSettings = SolverSettings(), release: ReleaseSettings = ReleaseSettings()):
+        self.tagged, self.law, self.tool, self.layout = tagged, law, tool, layout
+        self.problem = problem = SolidProblem(tagged, layout.mode, law, thickness_mm=layout.thickness_mm,
+                                              degree=discretisation.degree, formulation=discretisation.formulation,
+                                              quadrature_degree=discretisation.quadrature_degree)
+        for group, component in layout.fixed:
             problem.fix(group, component)
         self.crack = None
         if crack is not None:
             self.crack = CrackPath(problem, crack.group, toughness_J_m2=crack.toughness_J_m2,
                                    area_per_length_mm=crack.area_per_length_mm, component=crack.component,
-                                   symmetry_factor=symmetry_factor, increment_mm=crack.increment_mm)
+                                   symmetry_factor=layout.symmetry_factor, increment_mm=crack.increment_mm)
         self.cell_size_mm = size = self.smallest_cell_size_mm()
         #: the penalty follows the law's shear modulus (see :meth:`update_penalty`) unless given in N/mm^3
-        self.penalty_factor = None if penalty_N_mm3 is not None else float(penalty_factor)
-        if penalty_N_mm3 is None:
-            penalty_N_mm3 = penalty_factor * law.shear_modulus_MPa / size
-        self.penalty_N_mm3 = float(penalty_N_mm3)
-        self.contact = RigidToolContact(problem, tool, contact_groups, penalty_N_mm3=self.penalty_N_mm3,
-                                        initial_offset_mm=(self.tool_axis_x_mm, 0.0), friction_groups=friction_groups,
-                                        penalty_smoothing_mm=penalty_smoothing_mm,
-                                        friction_mask=self.crack.released_indicator
-                                        if (self.crack is not None and friction_groups == [crack.group]) else None,
-                                        friction_coefficient=friction_coefficient,
-                                        slip_regularisation_mm=slip_regularisation_mm or 1e-3 * size,
-                                        tip_y_mm=surface_y_mm)
+        self.penalty_factor = None if contact.penalty_N_mm3 is not None else contact.penalty_factor
+        self.penalty_N_mm3 = float(contact.penalty_N_mm3 if self.penalty_factor is None
+                                   else self.penalty_factor * law.shear_modulus_MPa / size)
+        # Shaft friction on the crack path acts on its released part only: the faces the tool slides along.
+        friction_on_crack_only = self.crack is not None and contact.friction_groups == (crack.group,)
+        self.contact = RigidToolContact(
+            problem, tool, layout.contact_groups, penalty_N_mm3=self.penalty_N_mm3,
+            initial_offset_mm=(layout.tool_axis_x_mm, 0.0),
+            friction_groups=None if contact.friction_groups is None else list(contact.friction_groups),
+            penalty_smoothing_mm=contact.penalty_smoothing_mm,
+            friction_mask=self.crack.released_indicator if friction_on_crack_only else None,
+            friction_coefficient=contact.friction_coefficient,
+            slip_regularisation_mm=(1e-3 * size if contact.slip_regularisation_mm is None
+                                    else contact.slip_regularisation_mm),
+            tip_y_mm=layout.surface_y_mm)
         self.ledger = EnergyLedger(problem, contact=self.contact, tool_force_N=self._model_force_N,
-                                   tool_depth_mm=self._depth_mm, symmetry_factor=symmetry_factor)
+                                   tool_depth_mm=self._depth_mm, symmetry_factor=layout.symmetry_factor)
         self.path: ToolPath | None = None
-        # Backtracking by default: a full Newton step can carry surface nodes past a narrow tool's tip, where
-        # the penalty no longer sees them (measured on a 1.47 mm probe); "bt" keeps the iterate on the near side.
-        # Contact active-set changes (and a release's sudden opening) slow Newton down near the end; 50
-        # iterations instead of 25 let release paths on fine meshes finish (measured at h = 0.25 mm).
-        solver_options = {"snes_linesearch_type": "bt", "snes_max_it": 50, **(solver_options or {})}
-        self.stepper = Stepper(problem, update_loads=self._move_tool, solver_options=solver_options,
-                               max_cutbacks=max_cutbacks, on_commit=[self.ledger.commit], states=[self.contact])
+        self.stepper = Stepper(problem, update_loads=self._move_tool, solver_options=solver.options_with_defaults(),
+                               max_cutbacks=solver.max_cutbacks, on_commit=[self.ledger.commit],
+                               states=[self.contact])
         if self.crack is not None:
             self.crack.attach([problem.bcs, self.stepper.solver.bcs])
-        self.release_controller = ReleaseController(ReleaseSettings(
-            release_fraction=release_fraction, release_substeps=release_substeps,
-            release_prescreen=release_prescreen, max_releases_per_step=max_releases_per_step,
-            ratio_step=ratio_step, max_ratio_substeps=max_ratio_substeps))
+        self.release_controller = ReleaseController(release)
         #: Release paths that did not converge (time, front, solver message): reported, never silent.
         self.release_failures: list[dict] = []
         self.rows: list[dict] = []
@@ -180,7 +270,7 @@ class ContactInsertion:
 
     def _move_tool(self, t_s: float) -> None:
         if self.path is not None:
-            self.contact.move_to([self.tool_axis_x_mm, -self.path.depth_at(t_s)])
+            self.contact.move_to([self.layout.tool_axis_x_mm, -self.path.depth_at(t_s)])
 
     # -- running ---------------------------------------------------------------------------------------------
     def row(self, t_s: float, newton_iterations: int) -> dict:
@@ -189,7 +279,7 @@ class ContactInsertion:
         return {
             "time_s": t_s,
             "depth_mm": self._depth_mm(),
-            "force_N": self.symmetry_factor * self._model_force_N(),
+            "force_N": self.layout.symmetry_factor * self._model_force_N(),
             "crack_length_mm": crack.crack_length_mm if crack else 0.0,
             "released_nodes": crack.released_nodes if crack else 0,
             "newton_iterations": newton_iterations,

@@ -56,7 +56,8 @@ from mpi4py import MPI
 
 from liverfx import _compat
 from liverfx.boundary import constant
-from liverfx.drivers.insertion import ContactInsertion, CrackSpec, ToolPath
+from liverfx.drivers.insertion import (ContactInsertion, ContactSettings, CrackSpec, Discretisation, InsertionLayout,
+                                       SolverSettings, ToolPath)
 from liverfx.forms import compile_form
 from liverfx.geometry.tools import ChannelNeedle, Needle, make_tool
 from liverfx.io import write_csv, write_json
@@ -246,17 +247,19 @@ class _ContactDriver:
         contact_groups = [layout.surface] + ([layout.axis_line] if crack is not None else [])
         c = s.solver.contact
         self.insertion = ContactInsertion(
-            tagged, mode=s.geometry.mode, law=law, tool=tool, surface_y_mm=layout.surface_y_mm,
-            contact_groups=contact_groups, fixed=fixed, crack=crack, symmetry_factor=layout.symmetry_factor,
-            thickness_mm=layout.thickness_mm, degree=s.solver.degree, formulation=s.solver.formulation,
-            quadrature_degree=s.solver.quadrature_degree, penalty_factor=c.penalty_scale,
-            friction_coefficient=tool_spec.friction_coefficient, slip_regularisation_mm=c.friction_slip_mm,
-            penalty_smoothing_mm=c.penalty_smoothing_mm,
-            solver_options={**CONTACT_SNES_DEFAULTS, **s.solver.snes}, max_cutbacks=s.solver.max_cutbacks,
-            tool_axis_x_mm=axis_x,
-            # Shaft friction acts on the crack faces the needle slides along (released part only); on the free
-            # surface it would stick the tissue to the tip and keep the crack from opening.
-            friction_groups=[layout.axis_line] if crack is not None else None)
+            tagged, law, tool,
+            InsertionLayout(s.geometry.mode, layout.surface_y_mm, contact_groups, fixed,
+                            thickness_mm=layout.thickness_mm, symmetry_factor=layout.symmetry_factor,
+                            tool_axis_x_mm=axis_x),
+            crack=crack, discretisation=Discretisation(s.solver.degree, s.solver.formulation,
+                                                       s.solver.quadrature_degree),
+            contact=ContactSettings(
+                penalty_factor=c.penalty_scale, penalty_smoothing_mm=c.penalty_smoothing_mm,
+                friction_coefficient=tool_spec.friction_coefficient, slip_regularisation_mm=c.friction_slip_mm,
+                # Shaft friction acts on the crack faces the needle slides along (released part only); on the
+                # free surface it would stick the tissue to the tip and keep the crack from opening.
+                friction_groups=[layout.axis_line] if crack is not None else None),
+            solver=SolverSettings({**CONTACT_SNES_DEFAULTS, **s.solver.snes}, max_cutbacks=s.solver.max_cutbacks))
         self.problem = self.insertion.problem
         self.tool, self.tool_axis_x_mm, self.crack = tool, axis_x, crack
 

@@ -22,7 +22,7 @@ from mpi4py import MPI
 
 import liverfx.forms
 from liverfx import _compat
-from liverfx.geometry import rectangle
+from liverfx.geometry import groups, rectangle
 from liverfx.materials.fractional import KobayashiFractional
 from liverfx.materials.presets import preset
 from liverfx.problem import SolidProblem
@@ -32,10 +32,10 @@ from liverfx.solve.stepper import Stepper
 def build(law, mode, mesh_size_mm):
     tagged = rectangle(0.0, 0.0, 10.0, 10.0, mesh_size_mm)
     problem = SolidProblem(tagged, mode, law, degree=2, thickness_mm=20.0)
-    problem.fix("left", 0)
-    problem.fix("bottom", 0)
-    problem.fix("bottom", 1)
-    profile = problem.prescribe("top", 1)
+    problem.fix(groups.LEFT, 0)
+    problem.fix(groups.BOTTOM, 0)
+    problem.fix(groups.BOTTOM, 1)
+    profile = problem.prescribe(groups.TOP, 1)
     depth = {"value": 0.0}
 
     def loads(t):

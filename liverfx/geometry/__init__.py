@@ -1,4 +1,5 @@
-"""gmsh-built geometries: each builder runs gmsh on rank 0 and returns a :class:`TaggedMesh` with named tags."""
+"""gmsh-built geometries: each builder runs gmsh on rank 0 and returns a :class:`TaggedMesh` with named tags
+(the names: :mod:`liverfx.geometry.groups`)."""
 
 from liverfx.geometry.axisymmetric import axisymmetric_block
 from liverfx.geometry.gmsh_model import TaggedMesh, build_with_gmsh, write_msh

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from mpi4py import MPI
 
-from liverfx.geometry import _grading
+from liverfx.geometry import _grading, groups
 from liverfx.geometry.gmsh_model import TaggedMesh, build_with_gmsh
 
 BUILDER = "axisymmetric_block"
@@ -63,27 +63,27 @@ def axisymmetric_block_model(radius_mm: float, height_mm: float, mesh_size_mm: f
         occ.synchronize()
 
         tol = 1e-6 * max(radius, height)
-        facets = {"axis": [], "base": [], "outer": []}
-        facets.update({"top_inner": [], "top_outer": []} if tool is not None else {"top": []})
+        facets = {groups.AXIS: [], groups.BASE: [], groups.OUTER: []}
+        facets.update({groups.TOP_INNER: [], groups.TOP_OUTER: []} if tool is not None else {groups.TOP: []})
         crack_curves = []
         for _, curve in gmsh.model.getEntities(1):
             xmin, ymin, xmax, ymax = _grading.curve_box(gmsh, curve)
             if ymax < tol:
-                facets["base"].append(curve)
+                facets[groups.BASE].append(curve)
             elif ymin > height - tol:
                 if tool is None:
-                    facets["top"].append(curve)
+                    facets[groups.TOP].append(curve)
                 else:
-                    facets["top_inner" if xmax < tool + tol else "top_outer"].append(curve)
+                    facets[groups.TOP_INNER if xmax < tool + tol else groups.TOP_OUTER].append(curve)
             elif xmin > radius - tol:
-                facets["outer"].append(curve)
+                facets[groups.OUTER].append(curve)
             elif abs(xmin - r0) < tol and abs(xmax - r0) < tol:
-                facets["axis"].append(curve)
+                facets[groups.AXIS].append(curve)
                 if path is not None and ymin > height - path.depth_mm - tol:
                     crack_curves.append(curve)
             else:
                 raise RuntimeError(f"curve {curve} (box {xmin}, {ymin}, {xmax}, {ymax}) is on no boundary")
-        _grading.name_groups(gmsh, 2, {"tissue": [tag for _, tag in gmsh.model.getEntities(2)]})
+        _grading.name_groups(gmsh, 2, {groups.TISSUE: [tag for _, tag in gmsh.model.getEntities(2)]})
         _grading.name_groups(gmsh, 1, facets)
         if path is not None:
             if len(crack_curves) != 1:
@@ -111,5 +111,5 @@ def axisymmetric_block(radius_mm: float, height_mm: float, mesh_size_mm: float,
                                            channel_radius_mm, tool_radius_mm, refine_band_mm)
     mesh = build_with_gmsh(name, build, comm)
     if tool_radius_mm is not None:
-        mesh.facet_aliases["top"] = ("top_inner", "top_outer")
+        mesh.facet_aliases[groups.TOP] = (groups.TOP_INNER, groups.TOP_OUTER)
     return mesh

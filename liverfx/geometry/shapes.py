@@ -9,6 +9,7 @@ import math
 
 from mpi4py import MPI
 
+from liverfx.geometry import groups
 from liverfx.geometry.gmsh_model import TaggedMesh, build_with_gmsh
 
 
@@ -43,9 +44,9 @@ def quarter_annulus(inner_radius_mm: float, outer_radius_mm: float, mesh_size_mm
         surface = geo.addPlaneSurface([geo.addCurveLoop([bottom, outer, left, inner])])
         geo.synchronize()
         gmsh.model.addPhysicalGroup(2, [surface], 1)
-        gmsh.model.setPhysicalName(2, 1, "tissue")
-        for tag, (curve, name) in enumerate([(inner, "inner"), (outer, "outer"), (left, "symmetry_x"),
-                                             (bottom, "symmetry_y")], start=1):
+        gmsh.model.setPhysicalName(2, 1, groups.TISSUE)
+        for tag, (curve, name) in enumerate([(inner, groups.INNER), (outer, groups.OUTER),
+                                             (left, groups.SYMMETRY_X), (bottom, groups.SYMMETRY_Y)], start=1):
             gmsh.model.addPhysicalGroup(1, [curve], tag)
             gmsh.model.setPhysicalName(1, tag, name)
         gmsh.model.mesh.generate(2)
@@ -77,8 +78,9 @@ def rectangle(x0_mm: float, y0_mm: float, width_mm: float, height_mm: float, mes
             geo.mesh.setTransfiniteSurface(surface)
         geo.synchronize()
         gmsh.model.addPhysicalGroup(2, [surface], 1)
-        gmsh.model.setPhysicalName(2, 1, "tissue")
-        for tag, (line, name) in enumerate(zip(lines, ("bottom", "right", "top", "left")), start=1):
+        gmsh.model.setPhysicalName(2, 1, groups.TISSUE)
+        names = (groups.BOTTOM, groups.RIGHT, groups.TOP, groups.LEFT)
+        for tag, (line, name) in enumerate(zip(lines, names), start=1):
             gmsh.model.addPhysicalGroup(1, [line], tag)
             gmsh.model.setPhysicalName(1, tag, name)
         gmsh.model.mesh.generate(2)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from mpi4py import MPI
 
-from liverfx.geometry import _grading
+from liverfx.geometry import _grading, groups
 from liverfx.geometry.gmsh_model import TaggedMesh, build_with_gmsh
 from liverfx.papers import KOBAYASHI_COARSE_DIVISIONS
 
@@ -145,35 +145,35 @@ def _unstructured_build(width, height, mesh_size, path, half, inclusion):
         tissue = [tag for tag in surfaces if tag not in vena]
 
         tol = 1e-6 * max(width, height)
-        facets = {"rear": [], "front": [], "side": []}
+        facets = {groups.REAR: [], groups.FRONT: [], groups.SIDE: []}
         if half:
-            facets["symmetry"] = []
+            facets[groups.SYMMETRY] = []
         if inclusion is not None:
-            facets["vena_cava_wall"] = []
+            facets[groups.VENA_CAVA_WALL] = []
         if path is not None and not half:
-            facets["tool_path"] = []
+            facets[groups.TOOL_PATH] = []
         crack_curves = []
         for _, curve in gmsh.model.getEntities(1):
             xmin, ymin, xmax, ymax = _grading.curve_box(gmsh, curve)
             if ymax < tol:
-                facets["rear"].append(curve)
+                facets[groups.REAR].append(curve)
             elif ymin > height - tol:
-                facets["front"].append(curve)
+                facets[groups.FRONT].append(curve)
             elif xmin > x1 - tol or (not half and xmax < x0 + tol):
-                facets["side"].append(curve)
+                facets[groups.SIDE].append(curve)
             elif abs(xmin) < tol and abs(xmax) < tol:
                 on_path = path is not None and ymin > height - path.depth_mm - tol
-                facets["symmetry" if half else "tool_path"].append(curve)
+                facets[groups.SYMMETRY if half else groups.TOOL_PATH].append(curve)
                 if on_path:
                     crack_curves.append(curve)
             elif inclusion is not None:
-                facets["vena_cava_wall"].append(curve)
+                facets[groups.VENA_CAVA_WALL].append(curve)
             else:
                 raise RuntimeError(f"curve {curve} (box {xmin}, {ymin}, {xmax}, {ymax}) is on no boundary")
 
-        cell_groups = {"tissue": tissue}
+        cell_groups = {groups.TISSUE: tissue}
         if inclusion is not None:
-            cell_groups["vena_cava"] = vena
+            cell_groups[groups.VENA_CAVA] = vena
         _grading.name_groups(gmsh, 2, cell_groups)
         _grading.name_groups(gmsh, 1, facets)
         if path is not None:
@@ -229,32 +229,32 @@ def _structured_build(width, height, half, inclusion, divisions: tuple[int, int]
         if inclusion is not None and not in_vena.any():
             raise RuntimeError(f"the inclusion {inclusion} contains no triangle centroid of the structured mesh")
 
-        surfaces = {"tissue": model.addDiscreteEntity(2)}
+        surfaces = {groups.TISSUE: model.addDiscreteEntity(2)}
         if inclusion is not None:
-            surfaces["vena_cava"] = model.addDiscreteEntity(2)
-        model.mesh.addNodes(2, surfaces["tissue"], list(range(1, len(coords) + 1)), coords.ravel().tolist())
+            surfaces[groups.VENA_CAVA] = model.addDiscreteEntity(2)
+        model.mesh.addNodes(2, surfaces[groups.TISSUE], list(range(1, len(coords) + 1)), coords.ravel().tolist())
         next_element = 1
-        for name, mask in (("tissue", ~in_vena), ("vena_cava", in_vena)):
+        for name, mask in ((groups.TISSUE, ~in_vena), (groups.VENA_CAVA, in_vena)):
             if name in surfaces:
                 cells = triangles[mask]
                 tags = list(range(next_element, next_element + len(cells)))
                 model.mesh.addElementsByType(surfaces[name], 2, tags, cells.ravel().tolist())
                 next_element += len(cells)
 
-        edges = {"rear": [(node(i, 0), node(i + 1, 0)) for i in range(nx - 1)],
-                 "front": [(node(i, n), node(i + 1, n)) for i in range(nx - 1)],
-                 "side": [(node(nx - 1, j), node(nx - 1, j + 1)) for j in range(n)]}
+        edges = {groups.REAR: [(node(i, 0), node(i + 1, 0)) for i in range(nx - 1)],
+                 groups.FRONT: [(node(i, n), node(i + 1, n)) for i in range(nx - 1)],
+                 groups.SIDE: [(node(nx - 1, j), node(nx - 1, j + 1)) for j in range(n)]}
         if half:
-            edges["symmetry"] = [(node(0, j), node(0, j + 1)) for j in range(n)]
+            edges[groups.SYMMETRY] = [(node(0, j), node(0, j + 1)) for j in range(n)]
         else:
-            edges["side"] += [(node(0, j), node(0, j + 1)) for j in range(n)]
+            edges[groups.SIDE] += [(node(0, j), node(0, j + 1)) for j in range(n)]
         if inclusion is not None:
             owner: dict[tuple[int, int], set] = {}
             for triangle, vena in zip(triangles, in_vena):
                 for k in range(3):
                     edge = tuple(sorted((int(triangle[k]), int(triangle[(k + 1) % 3]))))
                     owner.setdefault(edge, set()).add(bool(vena))
-            edges["vena_cava_wall"] = sorted(edge for edge, kinds in owner.items() if kinds == {True, False})
+            edges[groups.VENA_CAVA_WALL] = sorted(edge for edge, kinds in owner.items() if kinds == {True, False})
         curves = {}
         for name, segment_list in edges.items():
             curve = model.addDiscreteEntity(1)

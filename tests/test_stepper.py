@@ -7,6 +7,7 @@ import ufl
 from liverfx.geometry import rectangle
 from liverfx.materials.hyperelastic import LinearElastic, NeoHookean
 from liverfx.problem import SolidProblem
+from liverfx.solve.snes import SolverDivergedError
 from liverfx.solve.stepper import StepFailedError, Stepper
 
 
@@ -41,6 +42,30 @@ def test_bounded_cutbacks_then_a_clear_error():
         stepper.step_to(1.0)
     assert np.allclose(problem.unknown.x.array, 0.0)  # the failed attempts left no trace
     assert stepper.time_s == 0.0
+
+
+def test_trial_solves_are_rejected_or_accepted_against_their_snapshot():
+    problem, stepper = punch(max_it=25, max_cutbacks=6)
+    stepper.step_to(0.5)
+    committed = problem.unknown.x.array.copy()
+    snapshot = stepper.snapshot()
+    stepper.attempt(snapshot.time_s, 0.25)
+    assert not np.allclose(problem.unknown.x.array, committed)
+    stepper.reject(snapshot)
+    assert np.array_equal(problem.unknown.x.array, committed) and stepper.time_s == 0.5
+    stepper.attempt(snapshot.time_s, 0.25)
+    record = stepper.accept(snapshot, newton_iterations=3)
+    assert (record.step, record.time_s, record.newton_iterations) == (2, 0.75, 3)
+    with pytest.raises(ValueError, match="snapshot was taken at step 1, but step 2 has been committed"):
+        stepper.reject(snapshot)
+
+
+def test_a_failed_attempt_leaves_the_unknown_as_it_was():
+    problem, stepper = punch(max_it=1, max_cutbacks=0)
+    before = problem.unknown.x.array.copy()
+    with pytest.raises(SolverDivergedError):
+        stepper.attempt(0.0, 1.0)
+    assert np.array_equal(problem.unknown.x.array, before)
 
 
 def test_plane_stress_linear_elastic_uniaxial():

@@ -1,13 +1,14 @@
 """A rigid tool pushed into the tissue along -y, with penalty contact, friction and node-release crack advance.
 
 This is the forward model the demos, the scenario runner and (later) the parameter fitting call. It takes plain
-data (a TaggedMesh, a law, a tool, numbers) and returns rows; it writes no file and prints nothing unless a
-``progress`` callable is given, so it can be re-run hundreds of times from Python.
+data (a TaggedMesh, a law, a tool and frozen settings) and returns rows; it writes no file and prints nothing
+unless a ``progress`` callable is given, so it can be re-run hundreds of times from Python.
 
 Each output time: the tool moves to its depth (one Stepper step, cut back as needed), then the crack loop tries
 to release the next node of the crack path and keeps every release whose freed energy (plus the surplus since
-the last release) pays J x the added area (see :mod:`liverfx.fracture`). The energy ledger books every
-(sub)step (see :mod:`liverfx.energy`).
+the last release) pays J x the added area (see :mod:`liverfx.fracture`); which trials it solves, and how
+finely, the release controller decides (see :mod:`liverfx.release`). The energy ledger books every (sub)step
+(see :mod:`liverfx.energy`).
 
 Sign conventions: depth_mm is the tool's displacement into the tissue (positive along -y) and force_N the force
 the tool exerts on the tissue along its motion (positive when it pushes in). Both refer to the whole body: a
@@ -18,34 +19,26 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from numbers import Integral
+from types import MappingProxyType
 
 import numpy as np
 from mpi4py import MPI
 
 import ufl
 
-from liverfx.quadrature import QuadratureStore
-
+from liverfx._settings import check_choice, check_integer, check_names, check_real, reject
 from liverfx.contact import RigidToolContact
 from liverfx.energy import EnergyLedger
 from liverfx.fracture import CrackPath
-from liverfx.problem import SolidProblem
+from liverfx.kinematics import MODES
+from liverfx.problem import FORMULATIONS, SolidProblem
+from liverfx.quadrature import QuadratureStore
+from liverfx.release import ReleaseController, ReleaseSettings
 from liverfx.solve.snes import SolverDivergedError
-from liverfx.solve.stepper import Stepper
-
-
-#: Once calibrated, a trial's full relaxation path is solved when the calibrated estimate reaches this share of
-#: the cost (the margin covers a path that frees more, relative to its estimate, than any before it).
-CALIBRATED_PRESCREEN = 0.9
-#: Trials solved both ways before the estimate's calibration is used.
-CALIBRATION_TRIALS = 3
-#: A release path is first solved with this many substeps; when it disagrees with the one-substep estimate by more
-#: than 15 x RELEASE_PATH_TOLERANCE x cost (its own error, by Richardson, above the tolerance) it is solved again
-#: with ``release_substeps``. Measured: the axisymmetric demo's estimate is within 1 % of the 16-substep path, the
-#: plane slit's 30-40 % above it (which keeps the plane case at 16).
-COARSE_RELEASE_SUBSTEPS = 4
-RELEASE_PATH_TOLERANCE = 2e-3
+from liverfx.solve.stepper import Stepper, StepperSnapshot
 
 
 @dataclass(frozen=True)
@@ -79,72 +72,164 @@ class CrackSpec:
     increment_mm: float | None = None  # crack advance per release (None: one vertex)
 
 
-class ContactInsertion:
-    """Tool ``tool`` (signed distance in the reference frame, tip at ``surface_y_mm`` at depth 0) pushed into
-    ``tagged`` along -y. ``fixed`` lists (facet group, component) held at zero; ``symmetry`` likewise for
-    symmetry lines that are not the crack path."""
+@dataclass(frozen=True)
+class InsertionLayout:
+    """The modelled body and where the tool meets it: the kinematics ``mode`` and the thickness of a plane body,
+    the tool's tip at ``surface_y_mm`` and its axis at ``tool_axis_x_mm`` at depth 0, the facet groups the tool
+    touches, the (facet group, component) pairs held at zero, and how many copies of the body make the whole one
+    (2 for a half slab: forces and energies are reported for the whole)."""
 
-    def __init__(self, tagged, *, mode: str, law, tool, surface_y_mm: float, contact_groups, fixed,
-                 crack: CrackSpec | None = None, symmetry_factor: float = 1.0, thickness_mm: float = 1.0,
-                 degree: int = 2, formulation: str = "displacement", quadrature_degree: int | None = None,
-                 penalty_N_mm3: float | None = None, penalty_factor: float = 100.0,
-                 friction_coefficient: float = 0.0, slip_regularisation_mm: float | None = None,
-                 friction_groups=None, penalty_smoothing_mm: float = 0.0,
-                 solver_options: dict | None = None, max_cutbacks: int = 8, release_fraction: float = 1e-3,
-                 release_substeps: int = 16, release_prescreen: float = 0.5,
-                 max_releases_per_step: int = 1000, tool_axis_x_mm: float = 0.0, ratio_step: float = 0.01,
-                 max_ratio_substeps: int = 16):
-        self.tagged, self.mode, self.law, self.tool = tagged, mode, law, tool
-        self.tool_axis_x_mm = float(tool_axis_x_mm)
-        self.symmetry_factor = float(symmetry_factor)
-        self.problem = problem = SolidProblem(tagged, mode, law, thickness_mm=thickness_mm, degree=degree,
-                                              formulation=formulation, quadrature_degree=quadrature_degree)
-        for group, component in fixed:
+    mode: str
+    surface_y_mm: float
+    contact_groups: tuple[str, ...]
+    fixed: tuple[tuple[str, int], ...]
+    thickness_mm: float = 1.0
+    symmetry_factor: float = 1.0
+    tool_axis_x_mm: float = 0.0
+
+    def __post_init__(self):
+        check_choice(self, "mode", MODES)
+        check_real(self, "surface_y_mm")
+        check_names(self, "contact_groups")
+        pairs = tuple(tuple(pair) for pair in self.fixed) if isinstance(self.fixed, (list, tuple)) else None
+        if pairs is None or not all(len(pair) == 2 and isinstance(pair[0], str) and pair[0]
+                                    and isinstance(pair[1], Integral) and pair[1] in (0, 1) for pair in pairs):
+            reject(self, "fixed", "a list of (facet group, component 0 or 1) pairs")
+        object.__setattr__(self, "fixed", pairs)
+        check_real(self, "thickness_mm", positive=True)
+        check_real(self, "symmetry_factor", positive=True)
+        check_real(self, "tool_axis_x_mm")
+
+
+@dataclass(frozen=True)
+class Discretisation:
+    """The finite elements: displacement degree, formulation ("displacement" or "mixed" u-p) and quadrature
+    degree (None: :func:`liverfx.problem.default_quadrature_degree`)."""
+
+    degree: int = 2
+    formulation: str = "displacement"
+    quadrature_degree: int | None = None
+
+    def __post_init__(self):
+        check_integer(self, "degree", minimum=1)
+        check_choice(self, "formulation", FORMULATIONS)
+        check_integer(self, "quadrature_degree", minimum=1, optional=True)
+
+
+@dataclass(frozen=True)
+class ContactSettings:
+    """Penalty contact and Coulomb friction between the tool and the tissue.
+
+    The penalty stiffness is ``penalty_factor`` x the law's shear modulus / the smallest cell size, and follows new
+    material parameters, unless ``penalty_N_mm3`` gives it. ``penalty_smoothing_mm``: the penetration over which
+    the pressure is C1-smoothed (0: plain penalty). Friction acts on ``friction_groups`` (None: every contact
+    group; the crack path alone: only its released part), regularised over a slip of ``slip_regularisation_mm``
+    (None: 1e-3 x the smallest cell size)."""
+
+    penalty_factor: float = 100.0
+    penalty_N_mm3: float | None = None
+    penalty_smoothing_mm: float = 0.0
+    friction_coefficient: float = 0.0
+    slip_regularisation_mm: float | None = None
+    friction_groups: tuple[str, ...] | None = None
+
+    def __post_init__(self):
+        check_real(self, "penalty_factor", positive=True)
+        check_real(self, "penalty_N_mm3", positive=True, optional=True)
+        check_real(self, "penalty_smoothing_mm", minimum=0.0)
+        check_real(self, "friction_coefficient", minimum=0.0)
+        check_real(self, "slip_regularisation_mm", positive=True, optional=True)
+        check_names(self, "friction_groups", optional=True)
+
+
+#: PETSc options of the insertion's Newton solver unless SolverSettings.petsc_options sets them. Backtracking: a
+#: full Newton step can carry surface nodes past a narrow tool's tip, where the penalty no longer sees them
+#: (measured on a 1.47 mm probe); "bt" keeps the iterate on the near side. Contact active-set changes (and a
+#: release's sudden opening) slow Newton down near the end; 50 iterations instead of 25 let release paths on fine
+#: meshes finish (measured at h = 0.25 mm).
+INSERTION_SNES_DEFAULTS = {"snes_linesearch_type": "bt", "snes_max_it": 50}
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """PETSc options of the Newton solver (names without the leading '-', over ``INSERTION_SNES_DEFAULTS``) and
+    the step halvings allowed before a step fails."""
+
+    petsc_options: Mapping[str, object] = field(default_factory=dict)
+    max_cutbacks: int = 8
+
+    def __post_init__(self):
+        options = self.petsc_options
+        if not (isinstance(options, Mapping)
+                and all(isinstance(key, str) and key and not key.startswith("-") for key in options)):
+            reject(self, "petsc_options", "a mapping of PETSc option names (without the leading '-') to values")
+        object.__setattr__(self, "petsc_options", MappingProxyType(dict(options)))
+        check_integer(self, "max_cutbacks", minimum=0)
+
+    def options_with_defaults(self) -> dict:
+        return {**INSERTION_SNES_DEFAULTS, **self.petsc_options}
+
+
+@dataclass(frozen=True)
+class _ReleasePath:
+    """A solved, uncommitted release path: what undoes it, its Newton iterations, the energy it freed (whole
+    body) and its substeps."""
+
+    crack_token: tuple
+    snapshot: StepperSnapshot
+    newton_iterations: int
+    freed_Nmm: float
+    substeps: int
+
+
+class ContactInsertion:
+    """Tool ``tool`` (signed distance in the reference frame) pushed into ``tagged`` along -y, the body laid out
+    by ``layout``; a crack along ``crack`` when given."""
+
+    def __init__(self, tagged, law, tool, layout: InsertionLayout, *, crack: CrackSpec | None = None,
+                 discretisation: Discretisation = Discretisation(), contact: ContactSettings = ContactSettings(),
+                 solver: SolverSettings = SolverSettings(), release: ReleaseSettings = ReleaseSettings()):
+        self.tagged, self.law, self.tool, self.layout = tagged, law, tool, layout
+        self.problem = problem = SolidProblem(tagged, layout.mode, law, thickness_mm=layout.thickness_mm,
+                                              degree=discretisation.degree, formulation=discretisation.formulation,
+                                              quadrature_degree=discretisation.quadrature_degree)
+        for group, component in layout.fixed:
             problem.fix(group, component)
         self.crack = None
         if crack is not None:
             self.crack = CrackPath(problem, crack.group, toughness_J_m2=crack.toughness_J_m2,
                                    area_per_length_mm=crack.area_per_length_mm, component=crack.component,
-                                   symmetry_factor=symmetry_factor, increment_mm=crack.increment_mm)
+                                   symmetry_factor=layout.symmetry_factor, increment_mm=crack.increment_mm)
         self.cell_size_mm = size = self.smallest_cell_size_mm()
         #: the penalty follows the law's shear modulus (see :meth:`update_penalty`) unless given in N/mm^3
-        self.penalty_factor = None if penalty_N_mm3 is not None else float(penalty_factor)
-        if penalty_N_mm3 is None:
-            penalty_N_mm3 = penalty_factor * law.shear_modulus_MPa / size
-        self.penalty_N_mm3 = float(penalty_N_mm3)
-        self.contact = RigidToolContact(problem, tool, contact_groups, penalty_N_mm3=self.penalty_N_mm3,
-                                        initial_offset_mm=(self.tool_axis_x_mm, 0.0), friction_groups=friction_groups,
-                                        penalty_smoothing_mm=penalty_smoothing_mm,
-                                        friction_mask=self.crack.released_indicator
-                                        if (self.crack is not None and friction_groups == [crack.group]) else None,
-                                        friction_coefficient=friction_coefficient,
-                                        slip_regularisation_mm=slip_regularisation_mm or 1e-3 * size,
-                                        tip_y_mm=surface_y_mm)
+        self.penalty_factor = None if contact.penalty_N_mm3 is not None else contact.penalty_factor
+        self.penalty_N_mm3 = float(contact.penalty_N_mm3 if self.penalty_factor is None
+                                   else self.penalty_factor * law.shear_modulus_MPa / size)
+        # Shaft friction on the crack path acts on its released part only: the faces the tool slides along.
+        friction_on_crack_only = self.crack is not None and contact.friction_groups == (crack.group,)
+        self.contact = RigidToolContact(
+            problem, tool, layout.contact_groups, penalty_N_mm3=self.penalty_N_mm3,
+            initial_offset_mm=(layout.tool_axis_x_mm, 0.0),
+            friction_groups=None if contact.friction_groups is None else list(contact.friction_groups),
+            penalty_smoothing_mm=contact.penalty_smoothing_mm,
+            friction_mask=self.crack.released_indicator if friction_on_crack_only else None,
+            friction_coefficient=contact.friction_coefficient,
+            slip_regularisation_mm=(1e-3 * size if contact.slip_regularisation_mm is None
+                                    else contact.slip_regularisation_mm),
+            tip_y_mm=layout.surface_y_mm)
         self.ledger = EnergyLedger(problem, contact=self.contact, tool_force_N=self._model_force_N,
-                                   tool_depth_mm=self._depth_mm, symmetry_factor=symmetry_factor)
+                                   tool_depth_mm=self._depth_mm, symmetry_factor=layout.symmetry_factor)
         self.path: ToolPath | None = None
-        # Backtracking by default: a full Newton step can carry surface nodes past a narrow tool's tip, where
-        # the penalty no longer sees them (measured on a 1.47 mm probe); "bt" keeps the iterate on the near side.
-        # Contact active-set changes (and a release's sudden opening) slow Newton down near the end; 50
-        # iterations instead of 25 let release paths on fine meshes finish (measured at h = 0.25 mm).
-        solver_options = {"snes_linesearch_type": "bt", "snes_max_it": 50, **(solver_options or {})}
-        self.stepper = Stepper(problem, update_loads=self._move_tool, solver_options=solver_options,
-                               max_cutbacks=max_cutbacks, on_commit=[self.ledger.commit], states=[self.contact])
+        self.stepper = Stepper(problem, update_loads=self._move_tool, solver_options=solver.options_with_defaults(),
+                               max_cutbacks=solver.max_cutbacks, on_commit=[self.ledger.commit],
+                               states=[self.contact])
         if self.crack is not None:
             self.crack.attach([problem.bcs, self.stepper.solver.bcs])
-        self.release_fraction = float(release_fraction)
-        self.release_substeps = int(release_substeps)
-        self.release_prescreen = float(release_prescreen)
+        self.release_controller = ReleaseController(release)
         #: Release paths that did not converge (time, front, solver message): reported, never silent.
         self.release_failures: list[dict] = []
-        self.max_releases_per_step = int(max_releases_per_step)
         self.rows: list[dict] = []
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
-        #: every trial release: its one-substep estimate and, when the full path ran, the energy it freed (N mm)
-        self.trial_log: list[dict] = []
-        self.ratio_step, self.max_ratio_substeps = float(ratio_step), int(max_ratio_substeps)
-        self._ratio_history: list[tuple[float, float]] = []
-        self._last_trial_seen, self._steps_since_trial = None, 0
         self._pending_iterations = 0  # Newton iterations of substeps that have no row of their own
 
     def update_penalty(self) -> None:
@@ -166,9 +251,7 @@ class ContactInsertion:
         self.release_failures = []
         self.rows = []
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
-        self.trial_log = []
-        self._ratio_history = []
-        self._last_trial_seen, self._steps_since_trial = None, 0
+        self.release_controller.reset()
         self._pending_iterations = 0
 
     # -- helpers ---------------------------------------------------------------------------------------------
@@ -187,7 +270,7 @@ class ContactInsertion:
 
     def _move_tool(self, t_s: float) -> None:
         if self.path is not None:
-            self.contact.move_to([self.tool_axis_x_mm, -self.path.depth_at(t_s)])
+            self.contact.move_to([self.layout.tool_axis_x_mm, -self.path.depth_at(t_s)])
 
     # -- running ---------------------------------------------------------------------------------------------
     def row(self, t_s: float, newton_iterations: int) -> dict:
@@ -196,180 +279,109 @@ class ContactInsertion:
         return {
             "time_s": t_s,
             "depth_mm": self._depth_mm(),
-            "force_N": self.symmetry_factor * self._model_force_N(),
+            "force_N": self.layout.symmetry_factor * self._model_force_N(),
             "crack_length_mm": crack.crack_length_mm if crack else 0.0,
             "released_nodes": crack.released_nodes if crack else 0,
             "newton_iterations": newton_iterations,
             "max_penetration_mm": self.contact.max_penetration_mm(),
             **energies,
             "fracture_energy_Nmm": crack.fracture_energy_Nmm if crack else 0.0,
-            "trial_release_ratio": (crack.last_trial["available_Nmm"] / crack.last_trial["cost_Nmm"]
-                                    if crack and crack.last_trial["cost_Nmm"] > 0 else 0.0),
+            "trial_release_ratio": self.release_controller.last_trial.ratio,
             # Relative to the tool's work, as the acceptance criterion states it.
             "energy_balance_rel_error": abs(energies["balance_error_Nmm"]) / abs(energies["tool_work_Nmm"])
             if energies["tool_work_Nmm"] != 0 else 0.0,
         }
 
-    def _release(self, dt_release: float, substeps: int | None = None):
+    def _release(self, dt_release: float, substeps: int) -> _ReleasePath | None:
         """Release the next node: its reaction relaxes to zero over substeps of one uncommitted solve path, so
-        the freed energy is integrated along the way. Returns (held-condition token, trial token, iterations,
-        freed energy of the whole body in N mm), or None if the path did not converge (recorded)."""
+        the freed energy is integrated along the way. Returns the path, or None if it did not converge
+        (recorded)."""
         crack, stepper, ledger, solver = self.crack, self.stepper, self.ledger, self.stepper.solver
-        reaction = ledger.residual_at_reference()
-        token_bc = crack.release_next()
-        load = reaction.duplicate()
-        load.zeroEntries()
-        owned = load.getLocalSize()
-        dofs = crack.dofs_released_since(token_bc)
-        dofs = dofs[dofs < owned]
-        load.array[dofs] = reaction.array[dofs]
-        t0 = stepper.time_s
-        saved = self.problem.unknown.x.array.copy()
+        crack_token = crack.release_next()
+        reaction = ledger.reaction_at_reference(crack.dofs_released_since(crack_token))
+        snapshot = stepper.snapshot()
         ledger.begin_path()
-        iterations, fraction, step = 0, 0.0, 1.0 / (substeps or self.release_substeps)
+        iterations, fraction, step = 0, 0.0, 1.0 / substeps
         halvings = 0
         try:
             while fraction < 1.0 - 1e-12:
                 trial_fraction = min(1.0, fraction + step)
-                good = self.problem.unknown.x.array.copy()
-                scaled = load.copy()
-                scaled.scale(1.0 - trial_fraction)
-                solver.extra_load = scaled
+                solver.set_extra_load(reaction, scale=1.0 - trial_fraction)
                 try:
-                    iterations += stepper.attempt(t0, trial_fraction * dt_release)
+                    iterations += stepper.attempt(snapshot.time_s, trial_fraction * dt_release)
                 except SolverDivergedError:
-                    self.problem.unknown.x.array[:] = good
                     halvings += 1
                     if halvings > 8:
                         raise
                     step *= 0.5
                     continue
-                finally:
-                    scaled.destroy()
                 fraction = trial_fraction
                 ledger.path_step()
         except SolverDivergedError as failure:
-            self.release_failures.append({"time_s": t0, "front_y_mm": crack.front_y_mm, "error": str(failure)})
-            solver.extra_load = None
-            load.destroy()
-            self._undo_release(token_bc, (t0, saved))
+            self.release_failures.append({"time_s": snapshot.time_s, "front_y_mm": crack.front_y_mm,
+                                          "error": str(failure)})
+            self._undo_release(crack_token, snapshot)
             return None
-        solver.extra_load = None
-        load.destroy()
-        freed = -self.symmetry_factor * ledger.path_total("constraint_work_Nmm")
-        return token_bc, (t0, saved), iterations, freed
+        finally:
+            solver.clear_extra_load()
+        return _ReleasePath(crack_token, snapshot, iterations, ledger.path_release_energy_Nmm(), substeps)
 
-    def _undo_release(self, token_bc, token) -> None:
+    def _undo_release(self, crack_token, snapshot: StepperSnapshot) -> None:
         """Roll back a solved (uncommitted) release path: ledger, solution and law state, held condition."""
         self.ledger.discard_path()
-        self.stepper.reject(token)
-        self.crack.undo(token_bc)
-
-    def _skip_trial(self) -> bool:
-        """Before the first rupture, a trial release is solved only when the release ratio (available / cost)
-        may reach the prescreen threshold at this step, judged from its trend over the last two trials; every
-        fourth step is tried regardless, to keep the trend fresh. After rupture every step is tried."""
-        if self.crack.released_nodes > 0 or len(self._ratio_history) < 2:
-            return False
-        self._steps_since_trial += 1
-        if self._steps_since_trial >= 4:
-            return False
-        (t0, r0), (t1, r1) = self._ratio_history[-2:]
-        t = self.stepper.time_s
-        predicted = r1 + max(r1 - r0, 0.0) / max(t1 - t0, 1e-300) * (t - t1)
-        return predicted < 0.5 * self.release_prescreen
+        self.stepper.reject(snapshot)
+        self.crack.undo(crack_token)
 
     def _crack_loop(self, t_s: float) -> int:
         """Release nodes while the energy pays for them; returns the Newton iterations spent."""
-        crack, stepper, ledger = self.crack, self.stepper, self.ledger
+        crack, stepper, ledger, control = self.crack, self.stepper, self.ledger, self.release_controller
         iterations = 0
-        dt_release = self.release_fraction * max(self._last_dt, 1e-12)
-        for _ in range(self.max_releases_per_step):
+        dt_release = control.release_duration_s(self._last_dt)
+        for _ in range(control.settings.max_releases_per_step):
             if crack.exhausted:
                 break
-            if self._skip_trial():
+            if control.skip_trial(stepper.time_s, crack.released_nodes):
                 break
-            if self.release_prescreen > 0:
+            estimate = None
+            if control.prescreens:
                 # One-substep estimate first (cheap); the full relaxation path only when it may pay.
-                released = self._release(dt_release, substeps=1)
-                if released is None:
+                trial = self._release(dt_release, substeps=1)
+                if trial is None:
                     break
-                token_bc, token, its, estimate = released
-                iterations += its
-                self._undo_release(token_bc, token)
-                cost = crack.cost_of_next_Nmm()
-                calibration = self._estimate_calibration()
-                crack.last_trial = {"freed_Nmm": estimate,
-                                    "available_Nmm": (calibration or 1.0) * estimate + crack.surplus_Nmm,
-                                    "cost_Nmm": cost}
-                self.trial_log.append({"time_s": t_s, "estimate_Nmm": estimate, "freed_Nmm": None,
-                                       "cost_Nmm": cost})
-                if calibration is None:
-                    may_pay = estimate + crack.surplus_Nmm >= self.release_prescreen * cost
-                else:
-                    may_pay = calibration * estimate + crack.surplus_Nmm >= CALIBRATED_PRESCREEN * cost
-                if not may_pay:
+                iterations += trial.newton_iterations
+                self._undo_release(trial.crack_token, trial.snapshot)
+                estimate = trial.freed_Nmm
+                if not control.estimate_may_pay(t_s, estimate, crack.surplus_Nmm, crack.cost_of_next_Nmm()):
                     break
-            released, its, substeps = self._solve_release_path(
-                dt_release, estimate if self.release_prescreen > 0 else None)
+            path, its = self._solve_release_path(dt_release, estimate)
             iterations += its
-            if released is None:
+            if path is None:
                 break
-            token_bc, token, kept_iterations, freed = released
-            if self.release_prescreen > 0:
-                self.trial_log[-1].update(freed_Nmm=freed, substeps=substeps)
-            accept, available, cost = crack.decide(freed)
+            control.record_path(path.freed_Nmm, path.substeps)
+            accept, available, cost = crack.decide(path.freed_Nmm)
+            control.record_decision(path.freed_Nmm, available, cost)
             if not accept:
-                self._undo_release(token_bc, token)
+                self._undo_release(path.crack_token, path.snapshot)
                 break
-            stepper.accept(token, newton_iterations=kept_iterations)
-            ledger.totals.release_energy_Nmm += freed / self.symmetry_factor
-            crack.record(freed=freed, available=available, cost=cost, time_s=stepper.time_s,
+            stepper.accept(path.snapshot, newton_iterations=path.newton_iterations)
+            ledger.book_release(path.freed_Nmm)
+            crack.record(freed=path.freed_Nmm, available=available, cost=cost, time_s=stepper.time_s,
                          depth_mm=self._depth_mm())
         return iterations
 
     def _solve_release_path(self, dt_release: float, estimate_Nmm: float | None):
-        """The next node's release path, as :meth:`_release` returns it (None if it failed), with the Newton
-        iterations of every attempt and the substeps of the kept one. With an estimate, the path is first solved
-        in ``COARSE_RELEASE_SUBSTEPS``; by Richardson the trapezoidal error of that path is about
-        |I_coarse - I_1| / 15, and when it exceeds the tolerance the path is solved again in
-        ``release_substeps``."""
-        coarse = estimate_Nmm is not None and COARSE_RELEASE_SUBSTEPS < self.release_substeps
+        """(the next node's release path or None if it failed, the Newton iterations of every attempt): solved
+        in the release controller's substeps until it keeps one."""
+        control = self.release_controller
         iterations = 0
-        for substeps in ((COARSE_RELEASE_SUBSTEPS,) if coarse else ()) + (self.release_substeps,):
-            released = self._release(dt_release, substeps=substeps)
-            if released is None:
-                return None, iterations, substeps
-            token_bc, token, its, freed = released
-            iterations += its
-            if substeps == self.release_substeps or (abs(freed - estimate_Nmm)
-                                                     <= 15.0 * RELEASE_PATH_TOLERANCE * self.crack.cost_of_next_Nmm()):
-                return released, iterations, substeps
-            self._undo_release(token_bc, token)
-
-    def _estimate_calibration(self) -> float | None:
-        """Largest ratio (path value / one-substep estimate) of the freed energy over the trials solved both ways,
-        or None before ``CALIBRATION_TRIALS`` of them. How good the estimate is depends on the problem (measured:
-        within 1 % for the axisymmetric demo, 30-40 % high for the plane slit), so it is calibrated as the run
-        goes; taking the largest ratio seen errs towards solving a path that does not pay rather than missing
-        one that would."""
-        ratios = [t["freed_Nmm"] / t["estimate_Nmm"] for t in self.trial_log
-                  if t["freed_Nmm"] is not None and t["estimate_Nmm"] > 0.05 * t["cost_Nmm"]]
-        return max(ratios) if len(ratios) >= CALIBRATION_TRIALS else None
-
-    def _ratio_substeps(self, t_end: float) -> int:
-        """How many substeps the next interval needs so that the release ratio (energy available / cost of the
-        next release) grows by at most ``ratio_step`` per substep: the first rupture, and so the peak force, is
-        then located to about that fraction instead of to one output step."""
-        if self.crack is None or self.crack.released_nodes > 0 or len(self._ratio_history) < 2:
-            return 1
-        (t0, r0), (t1, r1) = self._ratio_history[-2:]
-        if not (r1 > r0 and t1 > t0):
-            return 1
-        predicted = r1 + (r1 - r0) / (t1 - t0) * (t_end - t1)
-        if predicted < 1.0 - 2 * self.ratio_step:
-            return 1
-        return int(min(self.max_ratio_substeps, max(1, math.ceil((predicted - r1) / self.ratio_step))))
+        for substeps in control.path_substeps(estimated=estimate_Nmm is not None):
+            path = self._release(dt_release, substeps=substeps)
+            if path is None:
+                return None, iterations
+            iterations += path.newton_iterations
+            if control.keeps_path(substeps, path.freed_Nmm, estimate_Nmm, self.crack.cost_of_next_Nmm()):
+                return path, iterations
+            self._undo_release(path.crack_token, path.snapshot)
 
     def _advance(self, t: float, progress) -> None:
         start = time.perf_counter()
@@ -381,11 +393,7 @@ class ContactInsertion:
             start = time.perf_counter()
             iterations += self._crack_loop(float(t))
             self.timings["crack_loop_s"] += time.perf_counter() - start
-            trial = self.crack.last_trial
-            if trial["cost_Nmm"] > 0 and trial is not self._last_trial_seen:
-                self._ratio_history.append((float(t), trial["available_Nmm"] / trial["cost_Nmm"]))
-                self._last_trial_seen = trial
-                self._steps_since_trial = 0
+            self.release_controller.close_step(float(t))
         row = self.row(self.stepper.time_s, iterations)
         self.rows.append(row)
         if progress is not None:
@@ -398,7 +406,7 @@ class ContactInsertion:
         An interval that starts without contact is split into ``first_interval_substeps`` steps: contact may
         start there and the force grows like depth^2 or faster, which the trapezoidal tool work would get wrong
         by tens of percent. Before the first rupture, intervals are split so that the release ratio grows by at
-        most ``ratio_step`` per substep (see :meth:`_ratio_substeps`)."""
+        most ``ratio_step`` per substep (see :meth:`liverfx.release.ReleaseController.interval_substeps`)."""
         self.path = path
         for t in times_s:
             t_previous = self.stepper.time_s
@@ -408,7 +416,8 @@ class ContactInsertion:
                 for t_sub in np.linspace(t_previous, float(t), first_interval_substeps + 1)[1:-1]:
                     self._pending_iterations += self.stepper.step_to(float(t_sub)).newton_iterations
                 self.timings["steps_s"] += time.perf_counter() - start
-            pieces = self._ratio_substeps(float(t))
+            pieces = 1 if self.crack is None else self.release_controller.interval_substeps(
+                float(t), self.crack.released_nodes)
             for t_sub in np.linspace(self.stepper.time_s, float(t), pieces + 1)[1:-1]:
                 self._advance(float(t_sub), progress)
                 if self.crack.released_nodes > 0:

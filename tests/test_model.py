@@ -191,8 +191,9 @@ def test_insertion_sensitivities_are_one_sided_at_a_bound_and_undefined_after_a_
     for path in ("tool.friction_coefficient", "fracture.toughness_J_m2"):
         slope = history.sensitivity(path)
         # friction acts on released crack faces only and J only decides releases: no effect before the first
-        # (exactly 0 serially; on several ranks MUMPS's round-off, ~1e-14 N over the 1e-4 step)
-        assert_same(slope[:first], np.zeros(first), comm) if comm.size == 1 else \
+        if comm.size == 1:
+            assert np.all(slope[:first] == 0.0), path
+        else:  # MUMPS's parallel round-off, ~1e-14 N, over the difference step
             np.testing.assert_allclose(slope[:first], 0.0, atol=1e-8 * np.max(np.abs(history.force_N)))
         undefined = history.sensitivity_undefined_from_s.get(path)
         if undefined is not None:  # NaN exactly from the step where a perturbed run released other nodes

@@ -337,11 +337,12 @@ def test_tip_radius_side_roller_and_release_numerics_reach_the_contact_driver():
             "fracture": {**HALF_SLAB_NEEDLE["fracture"], "release_substeps": 8, "release_ratio_step": 0.05}}
     run = prepare_run(Scenario.from_dict(data))
     insertion = run.driver.insertion
-    assert (insertion.release_substeps, insertion.ratio_step, run.driver.tool.tip_radius_mm) == (8, 0.05, 0.1)
+    settings = insertion.release_controller.settings
+    assert (settings.release_substeps, settings.ratio_step, run.driver.tool.tip_radius_mm) == (8, 0.05, 0.1)
     assert run.layout.fixed == [("rear", 0), ("rear", 1), ("side", 0)]
     default = prepare_run(Scenario.from_dict(HALF_SLAB_NEEDLE))
-    assert (default.driver.insertion.release_substeps, default.driver.insertion.ratio_step,
-            default.driver.tool.tip_radius_mm) == (16, 0.01, 0.0)
+    settings = default.driver.insertion.release_controller.settings
+    assert (settings.release_substeps, settings.ratio_step, default.driver.tool.tip_radius_mm) == (16, 0.01, 0.0)
 
 
 # --- files, ranks and the command ----------------------------------------------------------------------------------

@@ -30,7 +30,7 @@ from liverfx import _compat
 from liverfx.boundary import fix_component, prescribe_function
 from liverfx.forms import compile_form
 from liverfx.fracture import J_M2_TO_N_MM
-from liverfx.geometry import quarter_annulus, rectangle
+from liverfx.geometry import groups, quarter_annulus, rectangle
 from liverfx.kinematics import Kinematics
 from liverfx.materials.hyperelastic import PA_TO_MPA, LinearElastic
 from liverfx.problem import global_dof_count
@@ -79,12 +79,12 @@ def thick_cylinder(mode: str = "plane_strain", *, inner_radius_mm: float = 10.0,
     a, b = inner_radius_mm, outer_radius_mm
     if mode == "plane_strain":
         tagged = quarter_annulus(a, b, mesh_size_mm, comm=comm)
-        fixed = [("symmetry_x", 0), ("symmetry_y", 1)]
-        loaded = "inner"
+        fixed = [(groups.SYMMETRY_X, 0), (groups.SYMMETRY_Y, 1)]
+        loaded = groups.INNER
     elif mode == "axisymmetric":
         tagged = rectangle(a, 0.0, b - a, height_mm, mesh_size_mm, comm=comm)
-        fixed = [("bottom", 1), ("top", 1)]
-        loaded = "left"
+        fixed = [(groups.BOTTOM, 1), (groups.TOP, 1)]
+        loaded = groups.LEFT
     else:
         raise ValueError(f"thick_cylinder: mode {mode!r} must be 'plane_strain' or 'axisymmetric'")
     mesh = tagged.mesh
@@ -138,7 +138,7 @@ def patch_test(mode: str = "plane_strain", *, mesh_size_mm: float = 2.0, degree:
             return np.vstack([0.01 * x[0] + 0.02 * x[1] + 0.1, -0.015 * x[0] + 0.005 * x[1] - 0.2])
     imposed = dolfinx.fem.Function(V)
     imposed.interpolate(affine)
-    bcs = [prescribe_function(V, tagged, ["left", "right", "bottom", "top"], imposed)]
+    bcs = [prescribe_function(V, tagged, [groups.LEFT, groups.RIGHT, groups.BOTTOM, groups.TOP], imposed)]
     u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)
     residual = ufl.inner(material.stress(kinematics.grad(u)), kinematics.grad(v)) * kinematics.weight * ufl.dx
     solver = SNESSolver(residual, u, bcs, quadrature_degree=2 * degree + 1)

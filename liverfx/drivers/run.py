@@ -61,6 +61,7 @@ from liverfx.contact import KarnoppShaftFriction, ToolFormChanged
 from liverfx.drivers.insertion import (ContactInsertion, ContactSettings, CrackSpec, Discretisation, InsertionLayout,
                                        SolverSettings, ToolPath)
 from liverfx.forms import compile_form
+from liverfx.geometry import groups
 from liverfx.geometry.tools import ChannelNeedle, Needle, make_tool
 from liverfx.io import write_csv, write_json
 from liverfx.materials.cellwise import CellwiseLaw
@@ -85,7 +86,7 @@ FOOTPRINT_QUADRATURE_DEGREE = 21
 CONTACT_SNES_DEFAULTS = {"snes_linesearch_type": "bt"}
 
 #: Cell group of the inclusion in plane_slab meshes.
-INCLUSION_GROUP = "vena_cava"
+INCLUSION_GROUP = groups.VENA_CAVA
 
 
 def point_columns(index: int) -> list[str]:
@@ -216,15 +217,15 @@ class _Layout:
     def __init__(self, scenario: Scenario):
         g = scenario.geometry
         self.block = g.kind == "axisymmetric_block"
-        self.surface = "top" if self.block else "front"
+        self.surface = groups.TOP if self.block else groups.FRONT
         self.surface_y_mm = g.height_mm
         self.thickness_mm = 1.0 if self.block else g.thickness_mm
         self.symmetry_factor = 2.0 if (not self.block and g.half) else 1.0
         # the line at the tool axis: the block's axis (or channel wall), the half slab's symmetry line
-        self.axis_line = "axis" if self.block else ("symmetry" if g.half else None)
-        self.fixed = [("base", 0), ("base", 1)] if self.block else [("rear", 0), ("rear", 1)]
+        self.axis_line = groups.AXIS if self.block else (groups.SYMMETRY if g.half else None)
+        self.fixed = [(groups.BASE, 0), (groups.BASE, 1)] if self.block else [(groups.REAR, 0), (groups.REAR, 1)]
         if g.side_condition == "roller":
-            self.fixed.append(("outer" if self.block else "side", 0))
+            self.fixed.append((groups.OUTER if self.block else groups.SIDE, 0))
         self.channel_radius_mm = g.channel_radius_mm if self.block else 0.0
 
 
@@ -400,7 +401,7 @@ class _SteppedDriver:
 
 class _FlatPunchDriver(_SteppedDriver):
     kind = "flat_punch"
-    GROUP = "top_inner"
+    GROUP = groups.TOP_INNER
 
     def __init__(self, scenario, tagged, law, layout):
         super().__init__(scenario, tagged, law, layout)

@@ -57,6 +57,7 @@ def test_a_shear_coefficient_and_the_tare_are_recovered_within_three_standard_er
     assert inside.mean() >= 0.75
 
 
+@pytest.mark.serial  # the fit on 2 ranks is covered by the shear and shared-start tests
 def test_one_curve_cannot_tell_c10_from_c01_and_the_fit_says_so(punch_record):
     model = liverfx.prepare(punch())
     result = fit(model, punch_record, ["C10_Pa", "C01_Pa"], tare=0.01)
@@ -90,6 +91,7 @@ def test_a_joint_fit_weights_each_record_by_its_own_noise(punch_record):
     assert joint.records[1].noise > 5 * joint.records[0].noise
 
 
+@pytest.mark.serial  # the fit on 2 ranks is covered by the shear and shared-start tests
 def test_prony_arm_recovered_from_a_ramp_and_hold():
     scenario = punch(**{"material.viscous": True, "loading.time_s": [0.0, 1.0, 6.0], "loading.value": [0.0, 4.0, 4.0],
                         "loading.steps": 12})

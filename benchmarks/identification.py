@@ -105,7 +105,7 @@ def main():
     for row in outcomes:
         methods[row["method"]] = methods.get(row["method"], 0) + 1
     summary.append(f"median fit {statistics.median(r['seconds'] for r in outcomes):.1f} s, median "
-                   f"{statistics.median(r["forward_runs"] for r in outcomes):.0f} forward runs per fit; "
+                   f"{statistics.median(r['forward_runs'] for r in outcomes):.0f} forward runs per fit; "
                    f"covariance: " + ", ".join(f"{k} x{v}" for k, v in methods.items()) +
                    f"; {sum(not r['success'] for r in outcomes)} fit(s) stopped without convergence")
     if root:

@@ -199,14 +199,15 @@ def plot_fit(x, measured, fitted, path: str | Path, *, title: str, xlabel: str, 
         if half is not None:
             top.fill_between(x, fitted - half, fitted + half, color="#4C72B0", alpha=0.2, lw=0,
                              label="95 % prediction band")
-        top.plot(x, measured, ".", color="0.3", ms=3, label="measured")
+        size = 6 if x.size < 50 else 3  # a few points (a J(d) line) must be seen
+        top.plot(x, measured, "o" if x.size < 50 else ".", color="0.3", ms=size, label="measured")
         top.plot(x, fitted, lw=1.6, color="#4C72B0", label=label)
         top.set_ylabel(ylabel)
         top.set_title(title, fontsize=10)
         top.grid(True, lw=0.4, alpha=0.5)
         top.legend(fontsize=8)
         bottom.axhline(0.0, color="0.5", lw=0.8)
-        bottom.plot(x, measured - fitted, ".", color="#C44E52", ms=3)
+        bottom.plot(x, measured - fitted, "o" if x.size < 50 else ".", color="#C44E52", ms=size)
         bottom.set_xlabel(xlabel)
         bottom.set_ylabel("residual")
         bottom.grid(True, lw=0.4, alpha=0.5)

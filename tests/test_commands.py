@@ -107,9 +107,10 @@ def test_fit_refuses_bad_input_with_exit_code_2(punch_files, folder, capsys):
 def test_toughness_line_reproduces_gokgols_table_2_line(folder):
     diameters, toughness = zip(*sorted(GOKGOL_TOUGHNESS_J_M2.items()))
     arguments = ["toughness", "--diameters-mm", *map(str, diameters), "--toughness-J-m2", *map(str, toughness),
-                 "--json", str(folder / "line.json")]
+                 "--json", str(folder / "line.json"), "--out", str(folder / "line")]
     assert cli.main(arguments) == 0
     MPI.COMM_WORLD.barrier()
+    assert (folder / "line" / "fit.png").stat().st_size > 0
     parameters = json.loads((folder / "line.json").read_text())["parameters"]
     # the printed -29.03 (the fit gives -29.025)
     assert parameters["slope_J_m2_per_mm"]["value"] == pytest.approx(-29.03, abs=0.0051)

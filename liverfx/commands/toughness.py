@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
+
 from liverfx.commands._output import add_output_arguments, say, write_result
 
 NAME = "toughness"
@@ -34,7 +36,7 @@ def handle(args) -> int:
             if args.diameters_mm is None or args.toughness_J_m2 is None:
                 raise ValueError("the J(d) line needs both --diameters-mm and --toughness-J-m2")
             result = toughness_line(args.diameters_mm, args.toughness_J_m2)
-            pictured = None
+            pictured = "line"
         else:
             if len(args.records) != 2 or args.diameter_mm is None:
                 raise ValueError(f"a double insertion needs two records and --diameter-mm, got "
@@ -50,6 +52,13 @@ def handle(args) -> int:
     def picture(path):
         from liverfx import viz
 
+        if pictured == "line":
+            d = np.asarray(args.diameters_mm, dtype=float)
+            line = result.value("intercept_J_m2") + result.value("slope_J_m2_per_mm") * d
+            viz.plot_fit(d, np.asarray(args.toughness_J_m2, dtype=float), line, path, label="least-squares line",
+                         title=f"J(d): intercept {result.value('intercept_J_m2'):.4g} J/m^2",
+                         xlabel="needle diameter (mm)", ylabel="toughness J (J/m^2)")
+            return
         first, second = pictured
         stage = (result.value("rupture_displacement_mm"), result.value("stage_end_mm"))
         viz.plot_force_depth({"first insertion": {"displacement_mm": first.displacement_mm,
@@ -59,5 +68,5 @@ def handle(args) -> int:
                              path, title=f"J = {result.value('toughness_J_m2'):.4g} J/m^2", phases={
                                  "penetration": stage})
 
-    write_result(args, result.as_dict(), picture if pictured is not None else None)
+    write_result(args, result.as_dict(), picture)
     return 0

@@ -115,7 +115,6 @@ max_cutbacks            6                            step halvings allowed befor
 from __future__ import annotations
 
 import difflib
-import inspect
 import math
 import tomllib
 import types
@@ -125,10 +124,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from liverfx.fracture import channel_radius_for_energy_fraction_mm
 from liverfx.materials import presets as _presets
+from liverfx.materials.hyperelastic import DecoupledLawValues, ElasticLaw
+from liverfx.materials.prony import checked_series
 from liverfx.papers import (GOKGOL_TIP_ANGLE_DEG, GOKGOL_TOUGHNESS_J_M2, KOBAYASHI_COARSE_DIVISIONS,
                             OKAMURA_KARNOPP_BOVINE_LIVER)
-from liverfx.materials.hyperelastic import ElasticLaw
 
 GEOMETRY_KINDS = ("axisymmetric_block", "plane_slab")
 MODES_BY_KIND = {"axisymmetric_block": ("axisymmetric",), "plane_slab": ("plane_stress", "plane_strain")}
@@ -373,6 +374,12 @@ class MaterialSpec:
     @property
     def viscous(self) -> bool:
         return self.prony is not None
+
+    @property
+    def has_isochoric_split(self) -> bool:
+        """Whether the law's energy is an isochoric part plus a volumetric one (the mixed formulation needs it); a
+        Prony series' stress is no energy's derivative."""
+        return not self.viscous and _presets.MODELS[self.model].has_isochoric_split
 
     def build(self, **options):
         """The liverfx law (with its Prony series, if any); ``options`` add to or override [material.options]."""
@@ -759,19 +766,6 @@ def _parse_geometry(sec: _Section) -> GeometrySpec:
                         side_condition=side_condition)
 
 
-def _option_names(cls) -> set[str]:
-    """Keyword options of a law's constructor (its parameters come in through ``**values``)."""
-    names: set[str] = set()
-    for klass in cls.__mro__:
-        init = klass.__dict__.get("__init__")
-        if init is None:
-            continue
-        for p in inspect.signature(init).parameters.values():
-            if p.name != "self" and p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL):
-                names.add(p.name)
-    return names
-
-
 def _parse_material(sec: _Section, geometry: GeometrySpec) -> MaterialSpec:
     source = sec.source
     preset = sec.string("preset")
@@ -820,7 +814,7 @@ def _parse_material(sec: _Section, geometry: GeometrySpec) -> MaterialSpec:
                             f"got {_show(dict(prony_table or preset_prony))}")
 
     options_table = sec.table("options") or {}
-    allowed_options = _option_names(law_class)
+    allowed_options = law_class.option_names()
     for key, value in options_table.items():
         if key not in allowed_options:
             known = ", ".join(sorted(allowed_options)) or "none"
@@ -861,8 +855,11 @@ def _parse_material(sec: _Section, geometry: GeometrySpec) -> MaterialSpec:
     spec = MaterialSpec(model=model, parameters=types.MappingProxyType(parameters),
                         prony=None if prony is None else types.MappingProxyType(prony), preset=preset,
                         options=types.MappingProxyType(dict(options_table)), inclusion_stiffness_ratio=ratio)
-    try:
-        spec.build()  # the law's own cross-parameter checks (validate(), Prony's sum(alpha) < 1, ...)
+    try:  # the law's own checks on these numbers (MooneyRivlin5's C10 + C01 > 0, Prony's sum(alpha) < 1, ...)
+        law_class.check_options(**options_table)
+        law_class.check_values(parameters)
+        if prony is not None:
+            checked_series(prony["alpha"], prony["tau_s"])
     except (TypeError, ValueError) as error:
         message = str(error)
         option = next((key for key in options_table if f" {key} " in f" {message} "), None)
@@ -1009,10 +1006,14 @@ def _channel_from_energy_fraction(source: str, geometry: GeometrySpec, material:
                                   fracture: FractureSpec) -> GeometrySpec:
     """[geometry] with channel_radius_mm = the r0 whose opening to the needle stores ``channel_energy_fraction`` of
     J pi d per mm, for the scenario's own law (its instantaneous elastic part) and toughness."""
-    from liverfx.fracture import channel_radius_for_energy_fraction_mm
-
-    try:
-        r0 = channel_radius_for_energy_fraction_mm(material.build(), tool.diameter_mm, fracture.toughness_J_m2,
+    law_class = _presets.MODELS[material.model]
+    if not law_class.has_isochoric_split:
+        raise ScenarioError(f"{source}: [fracture] channel_energy_fraction gives no channel radius: the channel's "
+                            f"energy needs a law with an isochoric energy; model {material.model!r} has none, got "
+                            f"{fracture.channel_energy_fraction!r}")
+    try:  # the instantaneous response: a Prony series' elastic base, whose parameters these are
+        r0 = channel_radius_for_energy_fraction_mm(DecoupledLawValues(law_class, material.parameters),
+                                                   tool.diameter_mm, fracture.toughness_J_m2,
                                                    fracture.channel_energy_fraction)
     except ValueError as error:
         raise ScenarioError(f"{source}: [fracture] channel_energy_fraction gives no channel radius: {error}, got "
@@ -1050,7 +1051,7 @@ def _parse_solver(sec: _Section, material: MaterialSpec) -> SolverSpec:
     if formulation == "mixed":
         if degree < 2:
             raise sec.error("degree", "must be at least 2 for formulation = 'mixed' (Taylor-Hood)", degree)
-        if not hasattr(material.build(), "isochoric_energy"):
+        if not material.has_isochoric_split:
             raise sec.error("formulation", f"'mixed' needs a law with an isochoric/volumetric split; model "
                             f"{material.model!r}" + (" with a Prony series" if material.viscous else "")
                             + " has none", formulation)

@@ -10,9 +10,10 @@ can be differentiated with respect to it (``ufl.diff``; ``ufl.derivative`` refus
 
 from __future__ import annotations
 
+import inspect
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Mapping
 
 import ufl
 from ufl.core.expr import Expr as _UFLExpr
@@ -97,6 +98,8 @@ class ParametrisedMaterial:
 
     name: ClassVar[str] = "material"
     parameters: ClassVar[tuple[Parameter, ...]] = ()
+    #: Whether W is an isochoric energy plus a volumetric U(J), which the mixed (u-p) formulation needs.
+    has_isochoric_split: ClassVar[bool] = False
 
     def __init__(self, **values):
         known = {p.name: p for p in self.parameters}
@@ -118,6 +121,36 @@ class ParametrisedMaterial:
 
     def validate(self) -> None:
         """Checks that involve several parameters; raise ValueError naming them."""
+        self.check_values(self.values)
+
+    # -- checks on plain numbers: a scenario file is checked with these without building its law ----------------
+    @classmethod
+    def check_values(cls, values: Mapping[str, float]) -> None:
+        """The checks that involve several parameters (each parameter's own range is its :class:`Parameter`'s), on
+        ``values`` (every parameter by name): ValueError naming them."""
+
+    @classmethod
+    def option_names(cls) -> tuple[str, ...]:
+        """The constructor's keyword options (``volumetric``, ``history``, ...); the parameters come in through
+        ``**values``."""
+        names: list[str] = []
+        for klass in cls.__mro__:
+            init = klass.__dict__.get("__init__")
+            if init is None:
+                continue
+            for p in inspect.signature(init).parameters.values():
+                if p.name != "self" and p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL) and p.name not in names:
+                    names.append(p.name)
+        return tuple(names)
+
+    @classmethod
+    def check_options(cls, **options) -> dict:
+        """``options`` (some of :meth:`option_names`, the others keep the constructor's defaults) checked and
+        converted as the constructor takes them: ValueError naming a bad one."""
+        unknown = sorted(set(options) - set(cls.option_names()))
+        if unknown:
+            raise ValueError(f"{cls.name}: unknown option(s) {unknown}; expected {sorted(cls.option_names())}")
+        return dict(options)
 
     @property
     def instantaneous(self) -> "ParametrisedMaterial":

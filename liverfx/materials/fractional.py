@@ -66,13 +66,24 @@ class KobayashiFractional(ParametrisedMaterial):
 
     def __init__(self, *, history: str = "fast", history_max_time_s: float = 100.0,
                  history_min_step_s: float = 1e-3, history_rel_tolerance: float = 1e-7, **values):
-        if history not in HISTORY_STORES:
-            raise ValueError(f"{self.name}: history {history!r} is not one of {HISTORY_STORES}")
-        self.history = history
-        self.history_max_time_s = float(history_max_time_s)
-        self.history_min_step_s = float(history_min_step_s)
-        self.history_rel_tolerance = float(history_rel_tolerance)
+        options = self.check_options(history=history, history_max_time_s=history_max_time_s,
+                                     history_min_step_s=history_min_step_s,
+                                     history_rel_tolerance=history_rel_tolerance)
+        self.history = options["history"]
+        self.history_max_time_s = options["history_max_time_s"]
+        self.history_min_step_s = options["history_min_step_s"]
+        self.history_rel_tolerance = options["history_rel_tolerance"]
         super().__init__(**values)
+
+    @classmethod
+    def check_options(cls, **options) -> dict:
+        options = super().check_options(**options)
+        if "history" in options and options["history"] not in HISTORY_STORES:
+            raise ValueError(f"{cls.name}: history {options['history']!r} is not one of {HISTORY_STORES}")
+        for name in ("history_max_time_s", "history_min_step_s", "history_rel_tolerance"):
+            if name in options:
+                options[name] = float(options[name])
+        return options
 
     @property
     def shear_modulus_MPa(self) -> float:

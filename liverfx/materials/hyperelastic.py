@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import abc
 import math
-from typing import ClassVar
+from typing import Callable, ClassVar, Mapping
 
 import ufl
 
@@ -114,13 +114,23 @@ def deviatoric_invariants(H):
 
 
 class _DecoupledLaw(ElasticLaw):
-    """An isochoric energy of (I1b, I2b) plus a volumetric U(J) with the bulk modulus ``bulk_modulus_Pa``."""
+    """An isochoric energy of (I1b, I2b) plus a volumetric U(J) with the bulk modulus ``bulk_modulus_Pa``.
+
+    The isochoric energy and the shear modulus are classmethods of the parameter values as well, so that closed
+    forms can evaluate them on plain numbers without building the law (:class:`DecoupledLawValues`)."""
+
+    has_isochoric_split = True
 
     def __init__(self, volumetric: str = "log_barrier", **values):
-        if volumetric not in VOLUMETRIC_FORMS:
-            raise ValueError(f"{self.name}: volumetric {volumetric!r} is not one of {VOLUMETRIC_FORMS}")
-        self.volumetric = volumetric
+        self.volumetric = self.check_options(volumetric=volumetric)["volumetric"]
         super().__init__(**values)
+
+    @classmethod
+    def check_options(cls, **options) -> dict:
+        options = super().check_options(**options)
+        if "volumetric" in options and options["volumetric"] not in VOLUMETRIC_FORMS:
+            raise ValueError(f"{cls.name}: volumetric {options['volumetric']!r} is not one of {VOLUMETRIC_FORMS}")
+        return options
 
     @property
     def bulk_modulus_MPa(self) -> float:
@@ -130,9 +140,23 @@ class _DecoupledLaw(ElasticLaw):
         """The bulk modulus in a form (UFL of its Constant) or as a float (``like`` a float)."""
         return self.symbol("bulk_modulus_Pa", like) * PA_TO_MPA
 
+    @classmethod
     @abc.abstractmethod
+    def isochoric_energy_from(cls, parameter: Callable[[str], object], I1b, I2b):
+        """The isochoric part of W in MPa, ``parameter(name)`` giving each parameter as it enters the formula."""
+
+    @classmethod
+    @abc.abstractmethod
+    def shear_modulus_MPa_from(cls, values: Mapping[str, float]) -> float:
+        """The initial shear modulus for the parameter values ``values``."""
+
     def isochoric_energy(self, I1b, I2b):
         """The isochoric part of W in MPa: UFL for UFL invariants, a float (array) for floats (arrays)."""
+        return self.isochoric_energy_from(lambda name: self.symbol(name, I1b), I1b, I2b)
+
+    @property
+    def shear_modulus_MPa(self) -> float:
+        return self.shear_modulus_MPa_from(self.values)
 
     def strain_energy(self, H):
         J, I1b, I2b = deviatoric_invariants(H)
@@ -161,18 +185,20 @@ class MooneyRivlin5(_DecoupledLaw):
         Parameter("bulk_modulus_Pa", "bulk modulus of the volumetric term", low=0.0, low_inclusive=False),
     )
 
-    def validate(self) -> None:
-        if self.C10_Pa + self.C01_Pa <= 0.0:
-            raise ValueError(f"{self.name}: C10_Pa + C01_Pa = {self.C10_Pa + self.C01_Pa} must be positive "
+    @classmethod
+    def check_values(cls, values: Mapping[str, float]) -> None:
+        if values["C10_Pa"] + values["C01_Pa"] <= 0.0:
+            raise ValueError(f"{cls.name}: C10_Pa + C01_Pa = {values['C10_Pa'] + values['C01_Pa']} must be positive "
                              "(initial shear modulus 2(C10+C01))")
 
-    @property
-    def shear_modulus_MPa(self) -> float:
-        return 2.0 * (self.C10_Pa + self.C01_Pa) * PA_TO_MPA
+    @classmethod
+    def shear_modulus_MPa_from(cls, values: Mapping[str, float]) -> float:
+        return 2.0 * (values["C10_Pa"] + values["C01_Pa"]) * PA_TO_MPA
 
-    def isochoric_energy(self, I1b, I2b):
+    @classmethod
+    def isochoric_energy_from(cls, parameter, I1b, I2b):
         a, b = I1b - 3.0, I2b - 3.0
-        c = {k: self.symbol(k, I1b) * PA_TO_MPA for k in ("C10_Pa", "C01_Pa", "C20_Pa", "C11_Pa", "C02_Pa")}
+        c = {k: parameter(k) * PA_TO_MPA for k in ("C10_Pa", "C01_Pa", "C20_Pa", "C11_Pa", "C02_Pa")}
         return (c["C10_Pa"] * a + c["C01_Pa"] * b + c["C20_Pa"] * a * a + c["C11_Pa"] * a * b
                 + c["C02_Pa"] * b * b)
 
@@ -186,9 +212,33 @@ class NeoHookean(_DecoupledLaw):
         Parameter("bulk_modulus_Pa", "bulk modulus of the volumetric term", low=0.0, low_inclusive=False),
     )
 
+    @classmethod
+    def shear_modulus_MPa_from(cls, values: Mapping[str, float]) -> float:
+        return values["shear_modulus_Pa"] * PA_TO_MPA
+
+    @classmethod
+    def isochoric_energy_from(cls, parameter, I1b, I2b):
+        return 0.5 * parameter("shear_modulus_Pa") * PA_TO_MPA * (I1b - 3.0)
+
+
+class DecoupledLawValues:
+    """A decoupled law's class and plain parameter values, with its closed forms on numbers (shear modulus,
+    isochoric energy) and no law object: what liverfx.fracture's channel energy reads of a law, for a scenario
+    that derives its channel radius while it reads a file."""
+
+    def __init__(self, law_class: type[_DecoupledLaw], values: Mapping[str, float]):
+        self.law_class, self.values = law_class, dict(values)
+
+    @property
+    def instantaneous(self) -> "DecoupledLawValues":
+        return self
+
     @property
     def shear_modulus_MPa(self) -> float:
-        return self.shear_modulus_Pa * PA_TO_MPA
+        return self.law_class.shear_modulus_MPa_from(self.values)
 
     def isochoric_energy(self, I1b, I2b):
-        return 0.5 * self.symbol("shear_modulus_Pa", I1b) * PA_TO_MPA * (I1b - 3.0)
+        return self.law_class.isochoric_energy_from(self.values.__getitem__, I1b, I2b)
+
+    def __repr__(self) -> str:
+        return f"DecoupledLawValues({self.law_class.__name__}, {self.values})"

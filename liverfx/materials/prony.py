@@ -31,6 +31,24 @@ from liverfx.materials.base import ConstantSets
 from liverfx.materials.hyperelastic import ElasticLaw
 
 
+def checked_series(alpha, tau_s) -> tuple[list[float], list[float]]:
+    """A Prony series' relative moduli and time constants as floats, checked on plain numbers (ValueError
+    "prony: ..."): the law checks its series with it, and a scenario a file's without building the law."""
+    alpha, tau_s = [float(a) for a in alpha], [float(t) for t in tau_s]
+    if len(alpha) != len(tau_s) or not alpha:
+        raise ValueError(f"prony: alpha ({len(alpha)} values) and tau_s ({len(tau_s)} values) must be "
+                         "non-empty and of the same length")
+    for a in alpha:
+        if not (0.0 < a < 1.0):
+            raise ValueError(f"prony: relative modulus alpha = {a} must lie in (0, 1)")
+    if sum(alpha) >= 1.0:
+        raise ValueError(f"prony: sum(alpha) = {sum(alpha)} must be below 1 (positive long-term modulus)")
+    for t in tau_s:
+        if not (t > 0.0 and math.isfinite(t)):
+            raise ValueError(f"prony: time constant tau_s = {t} must be positive")
+    return alpha, tau_s
+
+
 def _tensor(field):
     return ufl.as_matrix([[field[3 * i + j] for j in range(3)] for i in range(3)])
 
@@ -43,24 +61,8 @@ class Prony:
     def __init__(self, base: ElasticLaw, alpha, tau_s):
         self.base = base
         self.finite_strain = base.finite_strain
-        self.alpha, self.tau_s = self._checked(alpha, tau_s)
+        self.alpha, self.tau_s = checked_series(alpha, tau_s)
         self._constant_sets = ConstantSets("prony")
-
-    @staticmethod
-    def _checked(alpha, tau_s) -> tuple[list[float], list[float]]:
-        alpha, tau_s = [float(a) for a in alpha], [float(t) for t in tau_s]
-        if len(alpha) != len(tau_s) or not alpha:
-            raise ValueError(f"prony: alpha ({len(alpha)} values) and tau_s ({len(tau_s)} values) must be "
-                             "non-empty and of the same length")
-        for a in alpha:
-            if not (0.0 < a < 1.0):
-                raise ValueError(f"prony: relative modulus alpha = {a} must lie in (0, 1)")
-        if sum(alpha) >= 1.0:
-            raise ValueError(f"prony: sum(alpha) = {sum(alpha)} must be below 1 (positive long-term modulus)")
-        for t in tau_s:
-            if not (t > 0.0 and math.isfinite(t)):
-                raise ValueError(f"prony: time constant tau_s = {t} must be positive")
-        return alpha, tau_s
 
     # -- values as fem.Constants (see materials.base) ---------------------------------------------------------
     def _arm_values(self) -> dict:
@@ -87,7 +89,7 @@ class Prony:
         if len(alpha) != len(self.alpha) or len(tau_s) != len(self.tau_s):
             raise ValueError(f"prony: the law has {len(self.alpha)} arms; got {len(alpha)} alpha and {len(tau_s)} "
                              "tau_s values (a different arm count needs a new model)")
-        self.alpha, self.tau_s = self._checked(alpha, tau_s)
+        self.alpha, self.tau_s = checked_series(alpha, tau_s)
         self._constant_sets.update(self._arm_values())
 
     @property

@@ -8,6 +8,13 @@ parameters in Pa as their names say. The parsed :class:`Scenario` is immutable; 
 its resolved content (defaults filled in, presets expanded) as JSON-able data for ``summary.json``, and
 ``Scenario.from_dict(s.to_dict())`` gives ``s`` back.
 
+The specs are plain data that check themselves: constructing a :class:`GeometrySpec`, :class:`ToolSpec`, ...
+checks its values and raises the message a file would give (without the file's name), and a :class:`Scenario`
+checks its sections against each other. Reading a file adds what only a file has: unknown keys, the types TOML
+holds, the defaults, keys that do not apply to the kind of scenario, and the value as the file wrote it in a
+message. No law is built: the material is checked with the laws' parameter declarations and their checks on
+plain numbers (liverfx.materials), which the runner's laws share.
+
 Coordinates (those of liverfx.geometry): a ``plane_slab`` has x in [-width/2, width/2] (the half slab [0,
 width/2]) and y in [0, height], the fixed rear at y = 0 and the front at y = height, where the tool enters at
 x = 0 moving in -y. An ``axisymmetric_block`` has x = r in [channel radius, radius] and y = z in [0, height], the
@@ -114,13 +121,16 @@ max_cutbacks            6                            step halvings allowed befor
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
+import re
 import tomllib
 import types
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -146,6 +156,7 @@ SLAB_ONLY_KEYS = ("width_mm", "thickness_mm", "structured", "coarse", "half")
 BLOCK_ONLY_KEYS = ("radius_mm", "channel_radius_mm")
 GEOMETRY_KEYS = ("kind", "mode", "height_mm", "mesh_size_mm", "refine_size_mm", "refine_depth_mm", "refine_band_mm",
                  "side_condition", *BLOCK_ONLY_KEYS, *SLAB_ONLY_KEYS, "inclusion_center_mm", "inclusion_semi_axes_mm")
+REFINE_KEYS = ("refine_size_mm", "refine_depth_mm", "refine_band_mm")
 SIDE_CONDITIONS = ("free", "roller")
 TOOL_KEYS = ("kind", "radius_mm", "diameter_mm", "tip_angle_deg", "tip_radius_mm", "friction_coefficient",
              "shaft_friction")
@@ -162,9 +173,45 @@ CONTACT_KEYS = ("penalty_scale", "augmentations", "penetration_tolerance_mm", "f
 PRONY_KEYS = ("alpha", "tau_s")
 MATERIAL_KEYS = ("model", "preset", "viscous", "inclusion_stiffness_ratio", "prony", "options")  # + parameters
 
+#: A message without a value (a missing key has none to show).
+NOT_SHOWN = object()
+
 
 class ScenarioError(ValueError):
-    """A scenario file or dict is invalid; the message names the source, the key path and the value."""
+    """A scenario file, dict or spec is invalid; the message names the source, the key path and the value.
+
+    Its parts are kept too (``table``, ``key``, ``problem``, ``value``): a spec's own checks know no file, and
+    reading one names it and shows the value as the file wrote it (:meth:`_Section.reporting`)."""
+
+    def __init__(self, message: str, *, source: str | None = None, table: str | None = None,
+                 key: str | None = None, problem: str = "", value=NOT_SHOWN):
+        super().__init__(message)
+        self.source, self.table, self.key, self.problem, self.value = source, table, key, problem, value
+
+    @classmethod
+    def at(cls, table: str, key: str | None, problem: str, value=NOT_SHOWN, source: str | None = None):
+        """``source: [table] key problem, got value``."""
+        where = f"[{table}]" + (f" {key}" if key else "")
+        got = "" if value is NOT_SHOWN else f", got {_show(value)}"
+        return cls(f"{source + ': ' if source else ''}{where} {problem}{got}", source=source, table=table, key=key,
+                   problem=problem, value=value)
+
+    def with_source(self, source: str, key: str | None = None, value=NOT_SHOWN) -> "ScenarioError":
+        """The same error from ``source`` (with ``key`` and ``value`` as the file wrote them, if given); one that
+        names its source already is returned as it is."""
+        if self.source is not None or self.table is None:
+            return self
+        shown = self.value if value is NOT_SHOWN or self.value is NOT_SHOWN else value
+        return ScenarioError.at(self.table, key or self.key, self.problem, shown, source=source)
+
+
+@contextmanager
+def _from_source(source: str):
+    """Errors of the checks run inside name ``source``."""
+    try:
+        yield
+    except ScenarioError as error:
+        raise error.with_source(source) from None
 
 
 def _plain(value):
@@ -200,16 +247,81 @@ def _lookup(table: Mapping, diameter_mm: float):
     return None
 
 
-class _Section:
-    """Typed access to one TOML table; every getter consumes its key and ``finish`` rejects the rest."""
+def _kind_only(kind: str) -> str:
+    return f"applies to kind = {kind!r} only"
 
-    def __init__(self, source: str, name: str, data, known: tuple[str, ...] | None = None):
-        self.source, self.name = source, name
+
+def _needles_only(kind: str, where: str = "") -> str:
+    return f"applies to needles only, not {where}kind = {kind!r}"
+
+
+#: [fracture] channel_energy_fraction chooses the axis channel's radius r0: there is none elsewhere.
+CHANNEL_FRACTION_APPLIES = "applies to a crack in an axisymmetric_block (the axis channel's radius)"
+
+
+class _Table:
+    """The value checks of one table, which each spec's ``__post_init__`` runs on its fields (and reading on what a
+    file holds): each failure raises :class:`ScenarioError` naming the key and the value."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def error(self, key: str | None, problem: str, value=NOT_SHOWN) -> ScenarioError:
+        return ScenarioError.at(self.name, key, problem, value)
+
+    def check_given(self, key: str, value) -> None:
+        if value is None:
+            raise self.error(key, "is required")
+
+    def check_number(self, key: str, value, *, low: float | None = None, high: float | None = None,
+                     low_open: bool = False, high_open: bool = False) -> None:
+        if not _is_number(value) or not math.isfinite(value):
+            raise self.error(key, "must be a finite number", value)
+        if low is not None and (value < low or (low_open and value == low)):
+            raise self.error(key, f"must be {'>' if low_open else '>='} {low:g}", value)
+        if high is not None and (value > high or (high_open and value == high)):
+            raise self.error(key, f"must be {'<' if high_open else '<='} {high:g}", value)
+
+    def check_integer(self, key: str, value, *, low: int | None = None) -> None:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(key, "must be an integer", value)
+        if low is not None and value < low:
+            raise self.error(key, f"must be >= {low}", value)
+
+    def check_string(self, key: str, value, choices: tuple[str, ...] | None = None) -> None:
+        if not isinstance(value, str):
+            raise self.error(key, "must be a string", value)
+        if choices is not None and value not in choices:
+            raise self.error(key, f"must be one of {', '.join(choices)}", value)
+
+    def check_boolean(self, key: str, value) -> None:
+        if not isinstance(value, bool):
+            raise self.error(key, "must be true or false", value)
+
+    def check_numbers(self, key: str, value, *, length: int | None = None, min_length: int = 0) -> None:
+        if not isinstance(value, (list, tuple)) or not all(_is_number(v) and math.isfinite(v) for v in value):
+            raise self.error(key, "must be a list of finite numbers", value)
+        if length is not None and len(value) != length:
+            raise self.error(key, f"must have {length} values", value)
+        if len(value) < min_length:
+            raise self.error(key, f"must have at least {min_length} values", value)
+
+
+class _Section(_Table):
+    """One TOML table of a file: every reader consumes its key (checking the type TOML holds and filling in the
+    default) and ``finish`` rejects the rest; the specs check the values."""
+
+    def __init__(self, source: str, name: str, data, known: tuple[str, ...] | None = None,
+                 synonyms: Mapping[str, str] | None = None):
+        super().__init__(name)
+        self.source = source
         if not isinstance(data, Mapping):
             raise ScenarioError(f"{source}: [{name}] must be a table, got {_show(data)}")
         self.data = dict(data)
         self.used: set[str] = set()
         self.known = known
+        #: spec field -> the key a file may give it by instead (the tool's radius_mm as diameter_mm)
+        self.synonyms = dict(synonyms or {})
         if known is not None:  # before any "is required": a misspelt key is the likelier mistake
             for key in self.data:
                 if key not in known:
@@ -219,10 +331,32 @@ class _Section:
         raise self.error(key, f"is not a known key{_suggest(key, known)}; known keys: {', '.join(known)}",
                          self.data[key])
 
-    def error(self, key: str | None, message: str, value=None, *, show_value: bool = True) -> ScenarioError:
-        where = f"[{self.name}]" + (f" {key}" if key else "")
-        got = f", got {_show(value)}" if show_value else ""
-        return ScenarioError(f"{self.source}: {where} {message}{got}")
+    def error(self, key: str | None, problem: str, value=NOT_SHOWN) -> ScenarioError:
+        return ScenarioError.at(self.name, key, problem, value, source=self.source)
+
+    @contextmanager
+    def reporting(self):
+        """Errors of the specs built (and checked) inside: named with the file, and about a key of this table with
+        the key and value as the file wrote them."""
+        try:
+            yield
+        except ScenarioError as error:
+            written = self._as_written(error.key) if error.table == self.name and error.key else None
+            raise (error.with_source(self.source, *written) if written else error.with_source(self.source)) from None
+
+    def _as_written(self, key: str):
+        """(key, value) as the file wrote the spec field ``key`` (``name[i]``: the i-th item), or None."""
+        match = re.fullmatch(r"(\w+)\[(\d+)\]", key)
+        name, index = (match[1], int(match[2])) if match else (key, None)
+        name = name if name in self.data else self.synonyms.get(name)
+        if name not in self.data:
+            return None
+        value = self.data[name]
+        if index is None:
+            return name, value
+        if isinstance(value, (list, tuple)) and index < len(value):
+            return f"{name}[{index}]", value[index]
+        return None
 
     def has(self, key: str) -> bool:
         return key in self.data
@@ -237,31 +371,21 @@ class _Section:
         if key in self.data:
             return True, self.data[key]
         if required:
-            raise self.error(key, f"is required{hint}", show_value=False)
+            raise self.error(key, f"is required{hint}", NOT_SHOWN)
         return False, None
 
-    def number(self, key: str, default=None, *, required: bool = False, low: float | None = None,
-               high: float | None = None, low_open: bool = False, high_open: bool = False) -> float | None:
-        present, value = self._take(key, required)
-        if not present:
-            return default
-        if not _is_number(value) or not math.isfinite(value):
-            raise self.error(key, "must be a finite number", value)
-        value = float(value)
-        if low is not None and (value < low or (low_open and value == low)):
-            raise self.error(key, f"must be {'>' if low_open else '>='} {low:g}", value)
-        if high is not None and (value > high or (high_open and value == high)):
-            raise self.error(key, f"must be {'<' if high_open else '<='} {high:g}", value)
-        return value
-
-    def integer(self, key: str, default=None, *, low: int | None = None) -> int | None:
+    def number(self, key: str, default=None) -> float | None:
         present, value = self._take(key)
         if not present:
             return default
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(key, "must be an integer", value)
-        if low is not None and value < low:
-            raise self.error(key, f"must be >= {low}", value)
+        self.check_number(key, value)
+        return float(value)
+
+    def integer(self, key: str, default=None) -> int | None:
+        present, value = self._take(key)
+        if not present:
+            return default
+        self.check_integer(key, value)
         return value
 
     def string(self, key: str, default=None, *, choices: tuple[str, ...] | None = None,
@@ -269,31 +393,21 @@ class _Section:
         present, value = self._take(key, required, f" (one of {', '.join(choices)})" if choices else "")
         if not present:
             return default
-        if not isinstance(value, str):
-            raise self.error(key, "must be a string", value)
-        if choices is not None and value not in choices:
-            raise self.error(key, f"must be one of {', '.join(choices)}", value)
+        self.check_string(key, value, choices)
         return value
 
     def boolean(self, key: str, default: bool) -> bool:
         present, value = self._take(key)
         if not present:
             return default
-        if not isinstance(value, bool):
-            raise self.error(key, "must be true or false", value)
+        self.check_boolean(key, value)
         return value
 
-    def number_list(self, key: str, *, required: bool = False, length: int | None = None,
-                    min_length: int = 0) -> tuple[float, ...] | None:
-        present, value = self._take(key, required)
+    def number_list(self, key: str) -> tuple[float, ...] | None:
+        present, value = self._take(key)
         if not present:
             return None
-        if not isinstance(value, (list, tuple)) or not all(_is_number(v) and math.isfinite(v) for v in value):
-            raise self.error(key, "must be a list of finite numbers", value)
-        if length is not None and len(value) != length:
-            raise self.error(key, f"must have {length} values", value)
-        if len(value) < min_length:
-            raise self.error(key, f"must have at least {min_length} values", value)
+        self.check_numbers(key, value)
         return tuple(float(v) for v in value)
 
     def table(self, key: str) -> Mapping | None:
@@ -314,27 +428,176 @@ class _Section:
             self._unknown(unknown[0], known or self.known or tuple(sorted(self.used)))
 
 
-# --- the specs ---------------------------------------------------------------------------------------------------
+# --- how a spec's fields are written (Scenario.to_dict): each under its own name, unless its metadata says ------
+
+def _stated_when(condition: Callable[[Any, "Scenario"], bool]) -> dict:
+    """Field metadata: a file states the key only when ``condition(spec, scenario)`` holds; otherwise the reader
+    refuses it (it does not apply to this kind of scenario) or derives it."""
+    return {"stated_when": condition}
+
+
+def _written_as(write: Callable[[Any], Mapping]) -> dict:
+    """Field metadata: the file's keys for the field are those of ``write(spec)``."""
+    return {"written_as": write}
+
+
+#: Field metadata of a mapping whose items are keys of the spec's own table (the material's parameters).
+_INLINE = {"inline": True}
+
+
+def _table(spec, scenario: "Scenario") -> dict:
+    """A spec as its table in a file: every field under its own name (a nested spec as a sub-table), but None (a key
+    left out: its default) and what the field's metadata says; fields that do not compare (the source) are no
+    content."""
+    table: dict[str, Any] = {}
+    for f in dataclasses.fields(spec):
+        value = getattr(spec, f.name)
+        if not f.compare or value is None or not f.metadata.get("stated_when", lambda *_: True)(spec, scenario):
+            continue
+        if "written_as" in f.metadata:
+            table.update(f.metadata["written_as"](spec))
+        elif f.metadata.get("inline"):
+            table.update(value)
+        elif dataclasses.is_dataclass(value):
+            table[f.name] = _table(value, scenario)
+        else:
+            table[f.name] = value
+    return _plain(table)
+
+
+# --- the specs: each checks its own values when constructed ------------------------------------------------------
+
+def _is_block(geometry, _scenario=None) -> bool:
+    return geometry.kind == "axisymmetric_block"
+
+
+def _is_slab(geometry, _scenario=None) -> bool:
+    return geometry.kind == "plane_slab"
+
+
+def _channel_is_stated(geometry, scenario) -> bool:
+    """A block's channel radius, unless [fracture] channel_energy_fraction derives it."""
+    fracture = scenario.fracture
+    return _is_block(geometry) and (fracture is None or fracture.channel_energy_fraction is None)
+
 
 @dataclass(frozen=True)
 class GeometrySpec:
     kind: str
     mode: str
     height_mm: float
-    mesh_size_mm: float
+    mesh_size_mm: float = field(metadata=_stated_when(lambda g, _: not g.coarse))  # coarse: width / 10
     refine_size_mm: float | None          # None on the structured grids (coarse, structured)
     radius_mm: float | None = None
     width_mm: float | None = None
     thickness_mm: float | None = None
-    structured: bool = False
-    coarse: bool = False
-    half: bool = False
+    structured: bool = field(default=False, metadata=_stated_when(_is_slab))
+    coarse: bool = field(default=False, metadata=_stated_when(_is_slab))
+    half: bool = field(default=False, metadata=_stated_when(_is_slab))
     refine_depth_mm: float | None = None
     refine_band_mm: float | None = None
-    channel_radius_mm: float = 0.0
+    channel_radius_mm: float = field(default=0.0, metadata=_stated_when(_channel_is_stated))
     inclusion_center_mm: tuple[float, float] | None = None
     inclusion_semi_axes_mm: tuple[float, float] | None = None
     side_condition: str = "free"
+
+    def __post_init__(self):
+        check = _Table("geometry")
+        check.check_string("kind", self.kind, GEOMETRY_KINDS)
+        modes = MODES_BY_KIND[self.kind]
+        if self.mode not in modes:
+            raise check.error("mode", f"must be {' or '.join(modes)} for kind = {self.kind!r}", self.mode)
+        height = self.height_mm
+        check.check_given("height_mm", height)
+        check.check_number("height_mm", height, low=0.0, low_open=True)
+        block = _is_block(self)
+        for key in SLAB_ONLY_KEYS if block else BLOCK_ONLY_KEYS:
+            if getattr(self, key) != _default(GeometrySpec, key):
+                raise check.error(key, _kind_only("plane_slab" if block else "axisymmetric_block"), getattr(self, key))
+        if block:
+            radius, channel = self.radius_mm, self.channel_radius_mm
+            check.check_given("radius_mm", radius)
+            check.check_number("radius_mm", radius, low=0.0, low_open=True)
+            check.check_number("channel_radius_mm", channel, low=0.0)
+            if channel >= radius:
+                raise check.error("channel_radius_mm", f"must be smaller than radius_mm = {radius:g}", channel)
+            smallest = min(radius, height)
+        else:
+            width, channel = self.width_mm, 0.0
+            for key in ("width_mm", "thickness_mm"):
+                check.check_given(key, getattr(self, key))
+                check.check_number(key, getattr(self, key), low=0.0, low_open=True)
+            smallest = min(width, height)
+        check.check_string("side_condition", self.side_condition, SIDE_CONDITIONS)
+        for key in ("structured", "coarse", "half"):
+            check.check_boolean(key, getattr(self, key))
+        if self.coarse and self.structured:
+            raise check.error("structured", "and coarse = true are both given: coarse is the structured 10 x 10 grid",
+                              True)
+        mesh_size = self.mesh_size_mm
+        if self.coarse and mesh_size != self.width_mm / KOBAYASHI_COARSE_DIVISIONS:
+            raise check.error("mesh_size_mm", COARSE_MESH_SIZE, mesh_size)
+        check.check_number("mesh_size_mm", mesh_size, low=0.0, low_open=True)
+        if mesh_size > 0.5 * smallest:
+            raise check.error("mesh_size_mm", f"must be at most half the smallest side ({0.5 * smallest:g} mm)",
+                              mesh_size)
+        if self.structured:
+            for key, length in (("width_mm", self.width_mm), ("height_mm", height)):
+                cells = length / mesh_size
+                if abs(cells - round(cells)) > 1e-6:
+                    raise check.error("mesh_size_mm", f"must divide {key} = {length:g} into whole squares when "
+                                      "structured = true", mesh_size)
+            if round(self.width_mm / mesh_size) % 2:
+                raise check.error("mesh_size_mm", f"must give an even number of columns across width_mm = "
+                                  f"{self.width_mm:g} when structured = true (a node at x = 0)", mesh_size)
+        if self.coarse or self.structured:
+            for key in REFINE_KEYS:
+                if getattr(self, key) is not None:
+                    raise check.error(key, _off_the_grid(self.coarse), getattr(self, key))
+        else:
+            check.check_given("refine_size_mm", self.refine_size_mm)
+            check.check_number("refine_size_mm", self.refine_size_mm, low=0.0, low_open=True, high=mesh_size)
+            if self.refine_depth_mm is not None:
+                check.check_number("refine_depth_mm", self.refine_depth_mm, low=0.0, low_open=True, high=height)
+            if self.refine_band_mm is not None:
+                check.check_number("refine_band_mm", self.refine_band_mm, low=0.0, low_open=True)
+        self._check_inclusion(check, channel)
+
+    def _check_inclusion(self, check: _Table, channel: float) -> None:
+        center, semi_axes = self.inclusion_center_mm, self.inclusion_semi_axes_mm
+        if (center is None) != (semi_axes is None):
+            given, missing = (("inclusion_center_mm", "inclusion_semi_axes_mm") if semi_axes is None
+                              else ("inclusion_semi_axes_mm", "inclusion_center_mm"))
+            raise check.error(given, f"needs {missing} too", list(center if semi_axes is None else semi_axes))
+        if center is None:
+            return
+        check.check_numbers("inclusion_center_mm", center, length=2)
+        check.check_numbers("inclusion_semi_axes_mm", semi_axes, length=2)
+        if min(semi_axes) <= 0.0:
+            raise check.error("inclusion_semi_axes_mm", "must be positive", list(semi_axes))
+        (cx, cy), (a, b) = center, semi_axes
+        height = self.height_mm
+        if _is_block(self):
+            inside, body = 0.0 <= cx and cx + a < self.radius_mm, f"the block r in [0, {self.radius_mm:g}]"
+        else:
+            half_width = 0.5 * self.width_mm
+            inside, body = abs(cx) + a < half_width, f"the slab x in [{-half_width:g}, {half_width:g}]"
+        if not inside or cy - b <= 0.0 or cy + b >= height:
+            raise check.error("inclusion_center_mm", f"with semi-axes {list(semi_axes)} puts the inclusion outside "
+                              f"{body}, y in [0, {height:g}]", list(center))
+        if not _is_block(self):
+            return
+        if cx != 0.0 and cx - a <= channel:
+            raise check.error("inclusion_center_mm", f"with semi-axes {list(semi_axes)} must be centred on the "
+                              f"axis (x = 0: a spheroid) or lie in x - a > channel_radius_mm = {channel:g} (a ring)",
+                              list(center))
+        if cx == 0.0 and a <= channel:
+            raise check.error("inclusion_semi_axes_mm", f"puts the spheroid inside the channel (channel_radius_mm "
+                              f"= {channel:g})", list(semi_axes))
+        path_bottom = height - (self.refine_depth_mm if self.refine_depth_mm is not None else height)
+        if cx == 0.0 and self.refine_size_mm is not None and cy + b > path_bottom:
+            raise check.error("inclusion_center_mm", f"with semi-axes {list(semi_axes)} reaches the refined needle "
+                              f"path (y > {path_bottom:g} mm): set refine_depth_mm above the inclusion", list(center))
 
     @property
     def axisymmetric(self) -> bool:
@@ -362,14 +625,99 @@ class GeometrySpec:
         return lo - tolerance_mm <= x <= hi + tolerance_mm and -tolerance_mm <= y <= self.height_mm + tolerance_mm
 
 
+COARSE_MESH_SIZE = "is fixed by coarse = true (Kobayashi's 10 x 10 squares): leave it out"
+
+
+def _off_the_grid(coarse: bool) -> str:
+    return f"does not apply to the regular grid of {'coarse' if coarse else 'structured'} = true"
+
+
+def _default(spec_class, name: str):
+    """The default of a spec's field."""
+    f = spec_class.__dataclass_fields__[name]
+    return f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+
+
+def _preset_and_viscous(material) -> dict:
+    """A preset with its switch: reading the preset back restores its Prony series unless viscous = false."""
+    return {"preset": material.preset, "viscous": material.viscous}
+
+
+def _has_inclusion(_spec, scenario) -> bool:
+    return scenario.geometry.has_inclusion
+
+
 @dataclass(frozen=True)
 class MaterialSpec:
     model: str
-    parameters: Mapping[str, float]
+    parameters: Mapping[str, float] = field(metadata=_INLINE)
     prony: Mapping[str, tuple[float, ...]] | None = None
-    preset: str | None = None
-    options: Mapping[str, Any] = field(default_factory=lambda: types.MappingProxyType({}))
-    inclusion_stiffness_ratio: float = 1e-3
+    preset: str | None = field(default=None, metadata=_written_as(_preset_and_viscous))
+    options: Mapping[str, Any] = field(default_factory=lambda: types.MappingProxyType({}),
+                                       metadata=_stated_when(lambda m, _: bool(m.options)))
+    inclusion_stiffness_ratio: float = field(default=1e-3, metadata=_stated_when(_has_inclusion))
+
+    def __post_init__(self):
+        check = _Table("material")
+        check.check_string("model", self.model, tuple(_presets.MODELS))
+        if self.preset is not None:
+            _check_preset(check, self.preset)
+        check.check_number("inclusion_stiffness_ratio", self.inclusion_stiffness_ratio, low=0.0, low_open=True,
+                           high=1.0)
+        law_class = _presets.MODELS[self.model]
+        if self.prony is not None:
+            series = _Table("material.prony")
+            alpha, tau_s = self.prony.get("alpha"), self.prony.get("tau_s")
+            series.check_numbers("alpha", alpha, min_length=1)
+            series.check_numbers("tau_s", tau_s, min_length=1)
+            if len(alpha) != len(tau_s):
+                raise series.error("tau_s", f"must have as many values as alpha ({len(alpha)})", list(tau_s))
+            if not issubclass(law_class, ElasticLaw):
+                raise series.error(None, f"applies to the elastic laws, not model = {self.model!r}", self.prony)
+        options = _Table("material.options")
+        allowed = law_class.option_names()
+        for key, value in self.options.items():
+            if key not in allowed:
+                raise options.error(key, f"is not an option of model {self.model!r} (options: "
+                                    f"{', '.join(sorted(allowed)) or 'none'})", value)
+            if not isinstance(value, (str, int, float, bool)):
+                raise options.error(key, "must be a string, number or boolean", value)
+        declared = {p.name: p for p in law_class.parameters}
+        for key, value in self.parameters.items():
+            if key not in declared:
+                hint = _suggest(key, list(declared) + list(MATERIAL_KEYS))
+                raise check.error(key, f"is not a parameter of model {self.model!r}{hint}; its parameters: "
+                                  f"{', '.join(declared)}", value)
+            if not _is_number(value):
+                raise check.error(key, "must be a number", value)
+        for name, parameter in declared.items():
+            if name not in self.parameters:
+                raise check.error(name, f"is required by model {self.model!r} ({parameter.description})")
+            try:
+                parameter.check(self.model, self.parameters[name])
+            except (TypeError, ValueError):
+                lo = "[" if parameter.low_inclusive else "("
+                hi = "]" if parameter.high_inclusive else ")"
+                raise check.error(name, f"must lie in {lo}{parameter.low:g}, {parameter.high:g}{hi} "
+                                  f"({parameter.description})", self.parameters[name]) from None
+        self._check_law(law_class)
+
+    def _check_law(self, law_class) -> None:
+        """The law's own checks on these numbers (MooneyRivlin5's C10 + C01 > 0, Prony's sum(alpha) < 1, the
+        options' values), with the law's message under the table and key it is about."""
+        try:
+            law_class.check_options(**self.options)
+            law_class.check_values(self.parameters)
+            if self.prony is not None:
+                checked_series(self.prony["alpha"], self.prony["tau_s"])
+        except (TypeError, ValueError) as error:
+            message = str(error)
+            option = next((key for key in self.options if f" {key} " in f" {message} "), None)
+            if message.startswith("prony: "):
+                raise ScenarioError.at("material.prony", None, message[len("prony: "):], self.prony) from None
+            if option is not None:
+                raise ScenarioError.at("material.options", option, message, self.options[option]) from None
+            raise ScenarioError.at("material", None, message, self.parameters) from None
 
     @property
     def viscous(self) -> bool:
@@ -399,32 +747,129 @@ class MaterialSpec:
         return self.inclusion().build(**options)
 
 
+def _check_preset(check: _Table, preset) -> None:
+    check.check_string("preset", preset)
+    if preset not in _presets.PRESETS:
+        raise check.error("preset", f"is not a known preset{_suggest(preset, _presets.PRESETS)}; known presets: "
+                          f"{', '.join(_presets.PRESETS)}", preset)
+
+
+def _check_radius(check: _Table, radius_mm) -> None:
+    check.check_number("radius_mm", radius_mm, low=0.0, low_open=True)
+
+
+def _radius_as_written(tool) -> dict:
+    """Needles and probes are sized by their diameter (Gokgol's tables), punches by their radius."""
+    if tool.kind in ("needle", "round_probe"):
+        return {"diameter_mm": tool.diameter_mm}
+    return {"radius_mm": tool.radius_mm}
+
+
+def _shaft_friction_table(tool) -> dict:
+    """[tool.shaft_friction]: its preset (if any) and the values it resolves to."""
+    preset = {"preset": tool.shaft_friction_preset} if tool.shaft_friction_preset else {}
+    return {"shaft_friction": preset | dict(tool.shaft_friction)}
+
+
+def _is_needle(tool, _scenario=None) -> bool:
+    return tool.kind == "needle"
+
+
 @dataclass(frozen=True)
 class ToolSpec:
     kind: str
-    radius_mm: float
+    radius_mm: float = field(metadata=_written_as(_radius_as_written))
     tip_angle_deg: float | None = None
     friction_coefficient: float = 0.0
-    tip_radius_mm: float = 0.0
+    tip_radius_mm: float = field(default=0.0, metadata=_stated_when(_is_needle))
     #: Okamura's Karnopp shaft friction: the keys of SHAFT_FRICTION_SIGNS -> value, or None (off)
-    shaft_friction: Mapping[str, float] | None = None
-    shaft_friction_preset: str | None = None
+    shaft_friction: Mapping[str, float] | None = field(default=None, metadata=_written_as(_shaft_friction_table))
+    #: written in [tool.shaft_friction] as its preset key
+    shaft_friction_preset: str | None = field(default=None, metadata=_stated_when(lambda *_: False))
+
+    def __post_init__(self):
+        check = _Table("tool")
+        check.check_string("kind", self.kind, TOOL_KINDS)
+        radius = self.radius_mm
+        _check_radius(check, radius)
+        if _is_needle(self):
+            if self.tip_angle_deg is None:
+                raise check.error("tip_angle_deg", f"is required for a needle of diameter {2 * radius:g} mm "
+                                  "(Gokgol's angles are for 2, 3, 4 and 5 mm)")
+            check.check_number("tip_angle_deg", self.tip_angle_deg, low=0.0, high=180.0, low_open=True,
+                               high_open=True)
+            check.check_number("tip_radius_mm", self.tip_radius_mm, low=0.0, high=radius, high_open=True)
+        else:
+            for key in ("tip_angle_deg", "tip_radius_mm"):
+                if getattr(self, key) != _default(ToolSpec, key):
+                    raise check.error(key, _needles_only(self.kind), getattr(self, key))
+        friction = self.friction_coefficient
+        check.check_number("friction_coefficient", friction, low=0.0)
+        if self.kind in ("flat_punch", "smooth_punch") and friction != 0.0:
+            reason = "is bonded to the tissue" if self.kind == "flat_punch" else "lets the tissue slide freely"
+            raise check.error("friction_coefficient", f"must be 0: the {self.kind} {reason} (no contact)", friction)
+        if self.shaft_friction is not None:
+            self._check_shaft_friction(check)
+
+    def _check_shaft_friction(self, check: _Table) -> None:
+        shaft = _Table("tool.shaft_friction")
+        if not _is_needle(self):
+            raise shaft.error(None, _needles_only(self.kind, "[tool] "), _shaft_friction_table(self)["shaft_friction"])
+        if self.friction_coefficient != 0.0:
+            raise check.error("friction_coefficient", "must be 0 with [tool.shaft_friction]: Okamura's shaft friction "
+                              "replaces Coulomb friction on the crack faces (both would count it twice)",
+                              self.friction_coefficient)
+        if self.shaft_friction_preset is not None:
+            shaft.check_string("preset", self.shaft_friction_preset, tuple(SHAFT_FRICTION_PRESETS))
+        for key, sign in SHAFT_FRICTION_SIGNS.items():
+            value = self.shaft_friction.get(key)
+            if value is None:
+                raise shaft.error(key, "is required without a preset (or give preset = "
+                                  f"{', '.join(map(repr, SHAFT_FRICTION_PRESETS))})")
+            if key == "half_band_mm_s":
+                shaft.check_number(key, value, low=0.0, low_open=True)
+            elif sign > 0:
+                shaft.check_number(key, value, low=0.0)
+            else:
+                shaft.check_number(key, value, high=0.0)
 
     @property
     def diameter_mm(self) -> float:
         return 2.0 * self.radius_mm
 
 
+def _when_enabled(fracture, _scenario=None) -> bool:
+    """The keys of the crack's growth: a file without a crack has none."""
+    return fracture.enabled
+
+
 @dataclass(frozen=True)
 class FractureSpec:
     enabled: bool = True
     toughness_J_m2: float | None = None
-    increment_mm: float = 1.0  # crack advance per release decision (a physical length: mesh-independent)
-    release_substeps: int = 16  # substeps of a release path (ContactInsertion's release_substeps)
-    release_ratio_step: float = 0.01  # largest growth of the release ratio per substep before the first rupture
+    #: crack advance per release decision (a physical length: mesh-independent)
+    increment_mm: float = field(default=1.0, metadata=_stated_when(_when_enabled))
+    #: substeps of a release path (ContactInsertion's release_substeps)
+    release_substeps: int = field(default=16, metadata=_stated_when(_when_enabled))
+    #: largest growth of the release ratio per substep before the first rupture
+    release_ratio_step: float = field(default=0.01, metadata=_stated_when(_when_enabled))
     #: the axis channel's radius r0 chosen so that opening it to the needle stores this share of J pi d per mm;
     #: [geometry] channel_radius_mm then holds the r0 it gives (fracture.channel_radius_for_energy_fraction_mm)
     channel_energy_fraction: float | None = None
+
+    def __post_init__(self):
+        check = _Table("fracture")
+        check.check_boolean("enabled", self.enabled)
+        if self.toughness_J_m2 is not None:
+            check.check_number("toughness_J_m2", self.toughness_J_m2, low=0.0, low_open=True)
+            if not self.enabled:
+                raise check.error("toughness_J_m2", "has no effect with enabled = false", self.toughness_J_m2)
+        check.check_number("increment_mm", self.increment_mm, low=0.0, low_open=True)
+        check.check_integer("release_substeps", self.release_substeps, low=1)
+        check.check_number("release_ratio_step", self.release_ratio_step, low=0.0, low_open=True)
+        if self.channel_energy_fraction is not None:
+            check.check_number("channel_energy_fraction", self.channel_energy_fraction, low=0.0, high=1.0,
+                               low_open=True, high_open=True)
 
 
 @dataclass(frozen=True)
@@ -434,6 +879,27 @@ class LoadingSpec:
     value: tuple[float, ...]
     steps: int = 50
     max_step_s: float | None = None
+
+    def __post_init__(self):
+        check = _Table("loading")
+        check.check_string("control", self.control, CONTROLS)
+        time_s, value = self.time_s, self.value
+        check.check_given("time_s", time_s)
+        check.check_numbers("time_s", time_s, min_length=2)
+        check.check_given("value", value)
+        check.check_numbers("value", value)
+        if time_s[0] != 0.0:
+            raise check.error("time_s", "must start at 0", list(time_s))
+        if any(b <= a for a, b in zip(time_s, time_s[1:])):
+            raise check.error("time_s", "must increase", list(time_s))
+        if len(value) != len(time_s):
+            raise check.error("value", f"must have as many values as time_s ({len(time_s)})", list(value))
+        if value[0] != 0.0:
+            raise check.error("value", "must start at 0 (the simulation starts from the undeformed state)",
+                              list(value))
+        check.check_integer("steps", self.steps, low=1)
+        if self.max_step_s is not None:
+            check.check_number("max_step_s", self.max_step_s, low=0.0, low_open=True)
 
     @property
     def value_unit(self) -> str:
@@ -477,6 +943,12 @@ class OutputSpec:
     dir: str
     track_points_mm: tuple[tuple[float, float], ...] = ()
 
+    def __post_init__(self):
+        check = _Table("output")
+        check.check_string("dir", self.dir)
+        if not self.dir:
+            raise check.error("dir", "must not be empty", self.dir)
+
 
 @dataclass(frozen=True)
 class ContactSpec:
@@ -485,6 +957,14 @@ class ContactSpec:
     penetration_tolerance_mm: float = 0.01
     friction_slip_mm: float = 0.01
     penalty_smoothing_mm: float = 0.0  # penetration over which the pressure is C1-smoothed (0: plain penalty)
+
+    def __post_init__(self):
+        check = _Table("solver.contact")
+        check.check_number("penalty_scale", self.penalty_scale, low=0.0, low_open=True)
+        check.check_integer("augmentations", self.augmentations, low=0)
+        check.check_number("penetration_tolerance_mm", self.penetration_tolerance_mm, low=0.0, low_open=True)
+        check.check_number("friction_slip_mm", self.friction_slip_mm, low=0.0, low_open=True)
+        check.check_number("penalty_smoothing_mm", self.penalty_smoothing_mm, low=0.0)
 
 
 @dataclass(frozen=True)
@@ -496,6 +976,80 @@ class SolverSpec:
     snes: Mapping[str, Any] = field(default_factory=lambda: types.MappingProxyType({}))
     contact: ContactSpec = field(default_factory=ContactSpec)
 
+    def __post_init__(self):
+        check = _Table("solver")
+        check.check_string("formulation", self.formulation, FORMULATIONS)
+        check.check_integer("degree", self.degree, low=1)
+        if self.formulation == "mixed" and self.degree < 2:
+            raise check.error("degree", "must be at least 2 for formulation = 'mixed' (Taylor-Hood)", self.degree)
+        if self.quadrature_degree is not None:
+            check.check_integer("quadrature_degree", self.quadrature_degree, low=1)
+        check.check_integer("max_cutbacks", self.max_cutbacks, low=0)
+        snes = _Table("solver.snes")
+        for key, value in self.snes.items():
+            if key.startswith("-"):
+                raise snes.error(key, f"must be given without the leading '-' ({key.lstrip('-')})", value)
+            if not key.replace("_", "").isalnum() or not key[0].isalpha():
+                raise snes.error(repr(key), "is not a PETSc option name", value)
+            if not isinstance(value, (str, int, float, bool)):
+                raise snes.error(key, "must be a string, number or boolean", value)
+
+
+# --- the sections against each other -----------------------------------------------------------------------------
+
+def _check_tool_fits(radius: float, geometry: GeometrySpec) -> None:
+    """The tool's radius against the channel and the sides (a file's reader checks it before the tool's tip)."""
+    check = _Table("tool")
+    if radius <= geometry.channel_radius_mm:
+        raise check.error("radius_mm", f"makes the tool (radius {radius:g} mm) no wider than the pre-cut channel "
+                          f"([geometry] channel_radius_mm = {geometry.channel_radius_mm:g})", radius)
+    half = geometry.lateral_half_size_mm
+    if radius >= half:
+        raise check.error("radius_mm", f"makes the tool (radius {radius:g} mm) as wide as the geometry (lateral half "
+                          f"size {half:g} mm)", radius)
+
+
+def _check_fracture_fits(fracture: FractureSpec | None, tool: ToolSpec, geometry: GeometrySpec) -> None:
+    if fracture is None:
+        return
+    check = _Table("fracture")
+    if not _is_needle(tool):
+        raise check.error(None, _needles_only(tool.kind, "[tool] "), dataclasses.asdict(fracture))
+    if fracture.enabled and fracture.toughness_J_m2 is None:
+        raise check.error("toughness_J_m2", f"is required for a needle of diameter {tool.diameter_mm:g} mm (Gokgol "
+                          "Table 2 has 2, 3, 4 and 5 mm)")
+    fraction = fracture.channel_energy_fraction
+    if fraction is not None and (not _is_block(geometry) or not fracture.enabled):
+        raise check.error("channel_energy_fraction", CHANNEL_FRACTION_APPLIES, fraction)
+
+
+def _check_shaft_friction_has_crack(tool: ToolSpec, fracture: FractureSpec | None) -> None:
+    if tool.shaft_friction is not None and not (fracture is not None and fracture.enabled):
+        raise ScenarioError.at("tool.shaft_friction", None, "acts along the opened crack faces: it needs [fracture] "
+                               "enabled = true", tool.shaft_friction)
+
+
+def _check_loading_fits(loading: LoadingSpec, geometry: GeometrySpec) -> None:
+    reach = max(loading.value)
+    if loading.control == "displacement" and reach >= geometry.height_mm:
+        raise ScenarioError.at("loading", "value", f"reaches {reach:g} mm, through the whole height "
+                               f"{geometry.height_mm:g} mm", list(loading.value))
+
+
+def _check_points_inside(output: OutputSpec, geometry: GeometrySpec) -> None:
+    lo, hi = geometry.x_range_mm
+    for i, point in enumerate(output.track_points_mm):
+        if not geometry.contains(point):
+            raise ScenarioError.at("output", f"track_points_mm[{i}]", f"lies outside the geometry (x in [{lo:g}, "
+                                   f"{hi:g}], y in [0, {geometry.height_mm:g}])", list(point))
+
+
+def _check_solver_fits(solver: SolverSpec, material: MaterialSpec) -> None:
+    if solver.formulation == "mixed" and not material.has_isochoric_split:
+        raise ScenarioError.at("solver", "formulation", f"'mixed' needs a law with an isochoric/volumetric split; "
+                               f"model {material.model!r}" + (" with a Prony series" if material.viscous else "")
+                               + " has none", solver.formulation)
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -506,9 +1060,18 @@ class Scenario:
     output: OutputSpec
     solver: SolverSpec = field(default_factory=SolverSpec)
     fracture: FractureSpec | None = None
-    title: str = ""
-    description: str = ""
+    title: str = field(default="", metadata=_stated_when(lambda s, _: bool(s.title)))
+    description: str = field(default="", metadata=_stated_when(lambda s, _: bool(s.description)))
     source: str = field(default="<dict>", compare=False)
+
+    def __post_init__(self):
+        with _from_source(self.source):
+            _check_tool_fits(self.tool.radius_mm, self.geometry)
+            _check_fracture_fits(self.fracture, self.tool, self.geometry)
+            _check_shaft_friction_has_crack(self.tool, self.fracture)
+            _check_loading_fits(self.loading, self.geometry)
+            _check_points_inside(self.output, self.geometry)
+            _check_solver_fits(self.solver, self.material)
 
     @property
     def has_crack(self) -> bool:
@@ -536,6 +1099,8 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, data: Mapping, source: str = "<dict>") -> "Scenario":
+        """Read and check a scenario in the file's layout; the sections are checked against each other as soon as
+        both are read, so a file's first mistake is the one reported."""
         if not isinstance(data, Mapping):
             raise ScenarioError(f"{source}: a scenario must be a table, got {_show(data)}")
         for key, value in data.items():
@@ -550,19 +1115,20 @@ class Scenario:
             if required not in data:
                 raise ScenarioError(f"{source}: section [{required}] is missing")
 
-        geometry = _parse_geometry(_Section(source, "geometry", data["geometry"], GEOMETRY_KEYS))
-        tool = _parse_tool(_Section(source, "tool", data["tool"], TOOL_KEYS), geometry)
-        material = _parse_material(_Section(source, "material", data["material"]), geometry)
-        fracture = _parse_fracture(source, data.get("fracture"), tool, geometry)
-        if tool.shaft_friction is not None and not (fracture is not None and fracture.enabled):
-            raise ScenarioError(f"{source}: [tool.shaft_friction] acts along the opened crack faces: it needs "
-                                f"[fracture] enabled = true, got {_show(dict(tool.shaft_friction))}")
+        geometry_section = _Section(source, "geometry", data["geometry"], GEOMETRY_KEYS)
+        geometry = _read_geometry(geometry_section)
+        tool = _read_tool(_Section(source, "tool", data["tool"], TOOL_KEYS, {"radius_mm": "diameter_mm"}), geometry)
+        material = _read_material(_Section(source, "material", data["material"]), geometry)
+        fracture = _read_fracture(source, data.get("fracture"), tool, geometry)
+        with _from_source(source):
+            _check_shaft_friction_has_crack(tool, fracture)
         if fracture is not None and fracture.channel_energy_fraction is not None:
-            geometry = _channel_from_energy_fraction(source, geometry, material, tool, fracture)
-        loading = _parse_loading(_Section(source, "loading", data["loading"], LOADING_KEYS), geometry)
+            with geometry_section.reporting():
+                geometry = _channel_from_energy_fraction(source, geometry, material, tool, fracture)
+        loading = _read_loading(_Section(source, "loading", data["loading"], LOADING_KEYS), geometry)
         default_stem = Path(source).stem if not source.startswith("<") else "scenario"
-        output = _parse_output(_Section(source, "output", data.get("output", {}), OUTPUT_KEYS), geometry, default_stem)
-        solver = _parse_solver(_Section(source, "solver", data.get("solver", {}), SOLVER_KEYS), material)
+        output = _read_output(_Section(source, "output", data.get("output", {}), OUTPUT_KEYS), geometry, default_stem)
+        solver = _read_solver(_Section(source, "solver", data.get("solver", {}), SOLVER_KEYS), material)
         return cls(geometry=geometry, material=material, tool=tool, loading=loading, output=output, solver=solver,
                    fracture=fracture, title=data.get("title", ""), description=data.get("description", ""),
                    source=source)
@@ -595,187 +1161,55 @@ class Scenario:
 
     # -- writing -------------------------------------------------------------------------------------------
     def to_dict(self) -> dict:
-        """The resolved scenario as JSON-able data in the file's layout (``from_dict`` reads it back)."""
-        g = self.geometry
-        geometry = {"kind": g.kind, "mode": g.mode, "height_mm": g.height_mm, "side_condition": g.side_condition}
-        if not g.coarse:
-            geometry["mesh_size_mm"] = g.mesh_size_mm
-        for key in ("refine_size_mm", "refine_depth_mm", "refine_band_mm"):
-            if getattr(g, key) is not None:
-                geometry[key] = getattr(g, key)
-        if g.kind == "axisymmetric_block":
-            geometry.update(radius_mm=g.radius_mm, channel_radius_mm=g.channel_radius_mm)
-        else:
-            geometry.update(width_mm=g.width_mm, thickness_mm=g.thickness_mm, structured=g.structured,
-                            coarse=g.coarse, half=g.half)
-        if g.has_inclusion:
-            geometry.update(inclusion_center_mm=list(g.inclusion_center_mm),
-                            inclusion_semi_axes_mm=list(g.inclusion_semi_axes_mm))
-        m = self.material
-        material: dict[str, Any] = {"model": m.model}
-        if m.preset is not None:
-            material.update(preset=m.preset, viscous=m.viscous)
-        material.update(dict(m.parameters))
-        if g.has_inclusion:
-            material["inclusion_stiffness_ratio"] = m.inclusion_stiffness_ratio
-        if m.prony is not None:
-            material["prony"] = {k: list(v) for k, v in m.prony.items()}
-        if m.options:
-            material["options"] = dict(m.options)
-        t = self.tool
-        tool: dict[str, Any] = {"kind": t.kind}
-        if t.kind in ("needle", "round_probe"):
-            tool["diameter_mm"] = t.diameter_mm
-        else:
-            tool["radius_mm"] = t.radius_mm
-        if t.kind == "needle":
-            tool.update(tip_angle_deg=t.tip_angle_deg, tip_radius_mm=t.tip_radius_mm)
-        tool["friction_coefficient"] = t.friction_coefficient
-        if t.shaft_friction is not None:
-            tool["shaft_friction"] = ({"preset": t.shaft_friction_preset} if t.shaft_friction_preset else {}) | \
-                dict(t.shaft_friction)
-        ld = self.loading
-        loading: dict[str, Any] = {"control": ld.control, "time_s": list(ld.time_s), "value": list(ld.value),
-                                   "steps": ld.steps}
-        if ld.max_step_s is not None:
-            loading["max_step_s"] = ld.max_step_s
-        output = {"dir": self.output.dir, "track_points_mm": [list(p) for p in self.output.track_points_mm]}
-        s = self.solver
-        solver: dict[str, Any] = {"formulation": s.formulation, "degree": s.degree, "max_cutbacks": s.max_cutbacks}
-        if s.quadrature_degree is not None:
-            solver["quadrature_degree"] = s.quadrature_degree
-        solver["snes"] = dict(s.snes)
-        solver["contact"] = {"penalty_scale": s.contact.penalty_scale, "augmentations": s.contact.augmentations,
-                             "penetration_tolerance_mm": s.contact.penetration_tolerance_mm,
-                             "friction_slip_mm": s.contact.friction_slip_mm,
-                             "penalty_smoothing_mm": s.contact.penalty_smoothing_mm}
-        result: dict[str, Any] = {}
-        if self.title:
-            result["title"] = self.title
-        if self.description:
-            result["description"] = self.description
-        result.update(geometry=geometry, material=material, tool=tool)
-        if self.fracture is not None:
-            fracture: dict[str, Any] = {"enabled": self.fracture.enabled}
-            if self.fracture.toughness_J_m2 is not None:
-                fracture["toughness_J_m2"] = self.fracture.toughness_J_m2
-            if self.fracture.enabled:
-                fracture.update(increment_mm=self.fracture.increment_mm,
-                                release_substeps=self.fracture.release_substeps,
-                                release_ratio_step=self.fracture.release_ratio_step)
-            if self.fracture.channel_energy_fraction is not None:
-                fracture["channel_energy_fraction"] = self.fracture.channel_energy_fraction
-                geometry.pop("channel_radius_mm")  # derived from the fraction when read back
-            result["fracture"] = fracture
-        result.update(loading=loading, output=output, solver=solver)
-        return result
+        """The resolved scenario as JSON-able data in the file's layout (``from_dict`` reads it back): every field
+        of every spec, but the keys a file of this kind does not state (see the fields' metadata)."""
+        return _table(self, self)
 
 
-# --- section parsers ---------------------------------------------------------------------------------------------
+# --- section readers: what only a file has (unknown keys, TOML's types, defaults, keys that do not apply) ---------
 
-def _parse_geometry(sec: _Section) -> GeometrySpec:
+def _read_geometry(sec: _Section) -> GeometrySpec:
     kind = sec.string("kind", required=True, choices=GEOMETRY_KINDS)
-    modes = MODES_BY_KIND[kind]
-    mode = sec.string("mode", modes[0])
-    if mode not in modes:
-        raise sec.error("mode", f"must be {' or '.join(modes)} for kind = {kind!r}", mode)
-    height = sec.number("height_mm", required=True, low=0.0, low_open=True)
-    if kind == "axisymmetric_block":
-        for key in SLAB_ONLY_KEYS:
-            sec.forbid(key, "applies to kind = 'plane_slab' only")
-        radius = sec.number("radius_mm", required=True, low=0.0, low_open=True)
-        channel = sec.number("channel_radius_mm", 0.0, low=0.0)
-        if channel >= radius:
-            raise sec.error("channel_radius_mm", f"must be smaller than radius_mm = {radius:g}", channel)
-        width = thickness = None
-        smallest = min(radius, height)
-    else:
-        for key in BLOCK_ONLY_KEYS:
-            sec.forbid(key, "applies to kind = 'axisymmetric_block' only")
-        radius, channel = None, 0.0
-        width = sec.number("width_mm", required=True, low=0.0, low_open=True)
-        thickness = sec.number("thickness_mm", required=True, low=0.0, low_open=True)
-        smallest = min(width, height)
-    side_condition = sec.string("side_condition", "free", choices=SIDE_CONDITIONS)
+    mode = sec.string("mode", MODES_BY_KIND[kind][0])
+    height = sec.number("height_mm")
+    block = kind == "axisymmetric_block"
+    for key in SLAB_ONLY_KEYS if block else BLOCK_ONLY_KEYS:
+        sec.forbid(key, _kind_only("plane_slab" if block else "axisymmetric_block"))
+    radius, channel = sec.number("radius_mm"), sec.number("channel_radius_mm", 0.0)
+    width, thickness = sec.number("width_mm"), sec.number("thickness_mm")
+    side_condition = sec.string("side_condition", "free")
     structured = sec.boolean("structured", False)
     coarse = sec.boolean("coarse", False)
     half = sec.boolean("half", False)
-    if coarse and structured:
-        raise sec.error("structured", "and coarse = true are both given: coarse is the structured 10 x 10 grid", True)
     if coarse:
-        sec.forbid("mesh_size_mm", "is fixed by coarse = true (Kobayashi's 10 x 10 squares): leave it out")
-        mesh_size = width / KOBAYASHI_COARSE_DIVISIONS
+        sec.forbid("mesh_size_mm", COARSE_MESH_SIZE)
+        mesh_size = None if width is None else width / KOBAYASHI_COARSE_DIVISIONS
     else:
-        mesh_size = sec.number("mesh_size_mm", 2.0, low=0.0, low_open=True)
-    if mesh_size > 0.5 * smallest:
-        raise sec.error("mesh_size_mm", f"must be at most half the smallest side ({0.5 * smallest:g} mm)", mesh_size)
-    if structured:
-        for key, length in (("width_mm", width), ("height_mm", height)):
-            cells = length / mesh_size
-            if abs(cells - round(cells)) > 1e-6:
-                raise sec.error("mesh_size_mm", f"must divide {key} = {length:g} into whole squares when "
-                                "structured = true", mesh_size)
-        if round(width / mesh_size) % 2:
-            raise sec.error("mesh_size_mm", f"must give an even number of columns across width_mm = {width:g} when "
-                            "structured = true (a node at x = 0)", mesh_size)
+        mesh_size = sec.number("mesh_size_mm", 2.0)
     if coarse or structured:
-        grid = "coarse" if coarse else "structured"
-        for key in ("refine_size_mm", "refine_depth_mm", "refine_band_mm"):
-            sec.forbid(key, f"does not apply to the regular grid of {grid} = true")
+        for key in REFINE_KEYS:
+            sec.forbid(key, _off_the_grid(coarse))
         refine_size = refine_depth = refine_band = None
     else:
-        refine_size = sec.number("refine_size_mm", 0.25 * mesh_size, low=0.0, low_open=True, high=mesh_size)
-        refine_depth = sec.number("refine_depth_mm", None, low=0.0, low_open=True, high=height)
-        refine_band = sec.number("refine_band_mm", None, low=0.0, low_open=True)
-
-    center = sec.number_list("inclusion_center_mm", length=2)
-    semi_axes = sec.number_list("inclusion_semi_axes_mm", length=2)
-    if (center is None) != (semi_axes is None):
-        given, missing = (("inclusion_center_mm", "inclusion_semi_axes_mm") if semi_axes is None
-                          else ("inclusion_semi_axes_mm", "inclusion_center_mm"))
-        raise sec.error(given, f"needs {missing} too", list(center if semi_axes is None else semi_axes))
-    if center is not None:
-        if min(semi_axes) <= 0.0:
-            raise sec.error("inclusion_semi_axes_mm", "must be positive", list(semi_axes))
-        (cx, cy), (a, b) = center, semi_axes
-        if kind == "axisymmetric_block":
-            inside, body = 0.0 <= cx and cx + a < radius, f"the block r in [0, {radius:g}]"
-        else:
-            inside, body = abs(cx) + a < 0.5 * width, f"the slab x in [{-0.5 * width:g}, {0.5 * width:g}]"
-        if not inside or cy - b <= 0.0 or cy + b >= height:
-            raise sec.error("inclusion_center_mm", f"with semi-axes {list(semi_axes)} puts the inclusion outside "
-                            f"{body}, y in [0, {height:g}]", list(center))
-        if kind == "axisymmetric_block":
-            if cx != 0.0 and cx - a <= channel:
-                raise sec.error("inclusion_center_mm", f"with semi-axes {list(semi_axes)} must be centred on the "
-                                f"axis (x = 0: a spheroid) or lie in x - a > channel_radius_mm = {channel:g} (a ring)",
-                                list(center))
-            if cx == 0.0 and a <= channel:
-                raise sec.error("inclusion_semi_axes_mm", f"puts the spheroid inside the channel (channel_radius_mm "
-                                f"= {channel:g})", list(semi_axes))
-            path_bottom = height - (refine_depth if refine_depth is not None else height)
-            if cx == 0.0 and refine_size is not None and cy + b > path_bottom:
-                raise sec.error("inclusion_center_mm", f"with semi-axes {list(semi_axes)} reaches the refined needle "
-                                f"path (y > {path_bottom:g} mm): set refine_depth_mm above the inclusion",
-                                list(center))
+        refine_size = sec.number("refine_size_mm", 0.25 * mesh_size)
+        refine_depth, refine_band = sec.number("refine_depth_mm"), sec.number("refine_band_mm")
+    center, semi_axes = sec.number_list("inclusion_center_mm"), sec.number_list("inclusion_semi_axes_mm")
     sec.finish()
-    return GeometrySpec(kind=kind, mode=mode, height_mm=height, mesh_size_mm=mesh_size, refine_size_mm=refine_size,
-                        radius_mm=radius, width_mm=width, thickness_mm=thickness, structured=structured,
-                        coarse=coarse, half=half, refine_depth_mm=refine_depth, refine_band_mm=refine_band,
-                        channel_radius_mm=channel, inclusion_center_mm=center, inclusion_semi_axes_mm=semi_axes,
-                        side_condition=side_condition)
+    with sec.reporting():
+        return GeometrySpec(kind=kind, mode=mode, height_mm=height, mesh_size_mm=mesh_size,
+                            refine_size_mm=refine_size, radius_mm=radius, width_mm=width, thickness_mm=thickness,
+                            structured=structured, coarse=coarse, half=half, refine_depth_mm=refine_depth,
+                            refine_band_mm=refine_band, channel_radius_mm=channel, inclusion_center_mm=center,
+                            inclusion_semi_axes_mm=semi_axes, side_condition=side_condition)
 
 
-def _parse_material(sec: _Section, geometry: GeometrySpec) -> MaterialSpec:
+def _read_material(sec: _Section, geometry: GeometrySpec) -> MaterialSpec:
     source = sec.source
     preset = sec.string("preset")
     model = sec.string("model", choices=tuple(_presets.MODELS))
     preset_prony = None
     if preset is not None:
-        if preset not in _presets.PRESETS:
-            hint = _suggest(preset, _presets.PRESETS)
-            raise sec.error("preset", f"is not a known preset{hint}; known presets: {', '.join(_presets.PRESETS)}",
-                            preset)
+        _check_preset(sec, preset)
         preset_model, parameters, preset_prony = _presets.preset_parameters(preset)
         if model is not None and model != preset_model:
             raise sec.error("model", f"contradicts preset {preset!r}, which is a {preset_model}", model)
@@ -783,12 +1217,11 @@ def _parse_material(sec: _Section, geometry: GeometrySpec) -> MaterialSpec:
         viscous = sec.boolean("viscous", True)
     else:
         if model is None:
-            raise sec.error("model", f"is required (one of {', '.join(_presets.MODELS)}) unless a preset is given",
-                            show_value=False)
+            raise sec.error("model", f"is required (one of {', '.join(_presets.MODELS)}) unless a preset is given")
         sec.forbid("viscous", "applies to presets only (give [material.prony] for a viscous law)")
         parameters, viscous = {}, False
 
-    ratio = sec.number("inclusion_stiffness_ratio", 1e-3, low=0.0, low_open=True, high=1.0)
+    ratio = sec.number("inclusion_stiffness_ratio", _default(MaterialSpec, "inclusion_stiffness_ratio"))
     if sec.has("inclusion_stiffness_ratio") and not geometry.has_inclusion:
         raise sec.error("inclusion_stiffness_ratio", "has no effect: [geometry] has no inclusion",
                         sec.data["inclusion_stiffness_ratio"])
@@ -797,215 +1230,112 @@ def _parse_material(sec: _Section, geometry: GeometrySpec) -> MaterialSpec:
     prony = None
     if prony_table is not None:
         psec = _Section(source, "material.prony", prony_table, PRONY_KEYS)
-        alpha = psec.number_list("alpha", required=True, min_length=1)
-        tau_s = psec.number_list("tau_s", required=True, min_length=1)
+        alpha, tau_s = psec.number_list("alpha"), psec.number_list("tau_s")
+        for key, values in (("alpha", alpha), ("tau_s", tau_s)):
+            if values is None:
+                raise psec.error(key, "is required")
         psec.finish()
-        if len(alpha) != len(tau_s):
-            raise psec.error("tau_s", f"must have as many values as alpha ({len(alpha)})", list(tau_s))
         if preset is not None and not viscous:
             raise sec.error("viscous", "is false but [material.prony] is given", False)
         prony = {"alpha": alpha, "tau_s": tau_s}
     elif preset_prony is not None and viscous:
         prony = {"alpha": tuple(preset_prony["alpha"]), "tau_s": tuple(preset_prony["tau_s"])}
 
-    law_class = _presets.MODELS[model]
-    if prony is not None and not issubclass(law_class, ElasticLaw):
-        raise ScenarioError(f"{source}: [material.prony] applies to the elastic laws, not model = {model!r}, "
-                            f"got {_show(dict(prony_table or preset_prony))}")
-
-    options_table = sec.table("options") or {}
-    allowed_options = law_class.option_names()
-    for key, value in options_table.items():
-        if key not in allowed_options:
-            known = ", ".join(sorted(allowed_options)) or "none"
-            raise ScenarioError(f"{source}: [material.options] {key} is not an option of model {model!r} "
-                                f"(options: {known}), got {_show(value)}")
-        if not isinstance(value, (str, int, float, bool)):
-            raise ScenarioError(f"{source}: [material.options] {key} must be a string, number or boolean, "
-                                f"got {_show(value)}")
-
-    known_parameters = {p.name: p for p in law_class.parameters}
-    reserved = set(MATERIAL_KEYS)
+    options = sec.table("options") or {}
+    # Any other key is a parameter; the spec checks names, values and ranges against the law's declarations.
     parameters = dict(parameters)
     for key, value in sec.data.items():
-        if key in reserved:
-            continue
-        sec.used.add(key)
-        if key not in known_parameters:
-            hint = _suggest(key, list(known_parameters) + list(MATERIAL_KEYS))
-            raise sec.error(key, f"is not a parameter of model {model!r}{hint}; its parameters: "
-                            f"{', '.join(known_parameters)}", value)
-        if not _is_number(value):
-            raise sec.error(key, "must be a number", value)
-        parameters[key] = float(value)
-    for name, parameter in known_parameters.items():
-        if name not in parameters:
-            if parameter.default is None:
-                raise sec.error(name, f"is required by model {model!r} ({parameter.description})", show_value=False)
-            parameters[name] = float(parameter.default)
-        try:
-            parameter.check(model, parameters[name])
-        except (TypeError, ValueError):
-            lo = "[" if parameter.low_inclusive else "("
-            hi = "]" if parameter.high_inclusive else ")"
-            raise sec.error(name, f"must lie in {lo}{parameter.low:g}, {parameter.high:g}{hi} "
-                            f"({parameter.description})", parameters[name]) from None
+        if key not in MATERIAL_KEYS:
+            sec.used.add(key)
+            parameters[key] = float(value) if _is_number(value) else value
+    for parameter in _presets.MODELS[model].parameters:
+        if parameter.name not in parameters and parameter.default is not None:
+            parameters[parameter.name] = float(parameter.default)
     sec.finish()
-
-    spec = MaterialSpec(model=model, parameters=types.MappingProxyType(parameters),
-                        prony=None if prony is None else types.MappingProxyType(prony), preset=preset,
-                        options=types.MappingProxyType(dict(options_table)), inclusion_stiffness_ratio=ratio)
-    try:  # the law's own checks on these numbers (MooneyRivlin5's C10 + C01 > 0, Prony's sum(alpha) < 1, ...)
-        law_class.check_options(**options_table)
-        law_class.check_values(parameters)
-        if prony is not None:
-            checked_series(prony["alpha"], prony["tau_s"])
-    except (TypeError, ValueError) as error:
-        message = str(error)
-        option = next((key for key in options_table if f" {key} " in f" {message} "), None)
-        if message.startswith("prony: "):
-            where, message, values = "[material.prony]", message[len("prony: "):], prony
-        elif option is not None:
-            where, values = f"[material.options] {option}", options_table[option]
-        else:
-            where, values = "[material]", parameters
-        raise ScenarioError(f"{source}: {where} {message}, got {_show(values)}") from None
-    return spec
+    with sec.reporting():
+        return MaterialSpec(model=model, parameters=types.MappingProxyType(parameters),
+                            prony=None if prony is None else types.MappingProxyType(prony), preset=preset,
+                            options=types.MappingProxyType(dict(options)), inclusion_stiffness_ratio=ratio)
 
 
-def _parse_tool(sec: _Section, geometry: GeometrySpec) -> ToolSpec:
+def _read_tool(sec: _Section, geometry: GeometrySpec) -> ToolSpec:
     kind = sec.string("kind", required=True, choices=TOOL_KINDS)
-    radius = sec.number("radius_mm", low=0.0, low_open=True)
-    diameter = sec.number("diameter_mm", low=0.0, low_open=True)
+    radius = sec.number("radius_mm")
+    diameter = sec.number("diameter_mm")
     if radius is not None and diameter is not None:
         raise sec.error("diameter_mm", "and radius_mm are both given: give one", diameter)
     if radius is None and diameter is None:
         what = "a needle needs diameter_mm" if kind == "needle" else f"a {kind} needs radius_mm or diameter_mm"
-        raise sec.error(None, f"{what} (kind = {kind!r})", show_value=False)
+        raise sec.error(None, f"{what} (kind = {kind!r})")
     radius = radius if radius is not None else 0.5 * diameter
-    if radius <= geometry.channel_radius_mm:
-        key = "radius_mm" if sec.has("radius_mm") else "diameter_mm"
-        raise sec.error(key, f"makes the tool (radius {radius:g} mm) no wider than the pre-cut channel "
-                        f"([geometry] channel_radius_mm = {geometry.channel_radius_mm:g})", sec.data[key])
-    half = geometry.lateral_half_size_mm
-    if radius >= half:
-        key = "radius_mm" if sec.has("radius_mm") else "diameter_mm"
-        raise sec.error(key, f"makes the tool (radius {radius:g} mm) as wide as the geometry (lateral half size "
-                        f"{half:g} mm)", sec.data[key])
+    with sec.reporting():
+        _check_radius(_Table("tool"), radius)
+        _check_tool_fits(radius, geometry)
     if kind == "needle":
-        default_angle = _lookup(GOKGOL_TIP_ANGLE_DEG, 2.0 * radius)
-        if not sec.has("tip_angle_deg") and default_angle is None:
-            raise sec.error("tip_angle_deg", f"is required for a needle of diameter {2 * radius:g} mm (Gokgol's "
-                            "angles are for 2, 3, 4 and 5 mm)", show_value=False)
-        tip_angle = sec.number("tip_angle_deg", default_angle, low=0.0, high=180.0, low_open=True, high_open=True)
-        tip_radius = sec.number("tip_radius_mm", 0.0, low=0.0, high=radius, high_open=True)
+        tip_angle = sec.number("tip_angle_deg", _lookup(GOKGOL_TIP_ANGLE_DEG, 2.0 * radius))
+        tip_radius = sec.number("tip_radius_mm", _default(ToolSpec, "tip_radius_mm"))
     else:
         for key in ("tip_angle_deg", "tip_radius_mm"):
-            sec.forbid(key, f"applies to needles only, not kind = {kind!r}")
-        tip_angle, tip_radius = None, 0.0
-    friction = sec.number("friction_coefficient", 0.0, low=0.0)
-    if kind in ("flat_punch", "smooth_punch") and friction != 0.0:
-        reason = "is bonded to the tissue" if kind == "flat_punch" else "lets the tissue slide freely"
-        raise sec.error("friction_coefficient", f"must be 0: the {kind} {reason} (no contact)", friction)
-    shaft, preset = _parse_shaft_friction(sec, kind, friction)
+            sec.forbid(key, _needles_only(kind))
+        tip_angle, tip_radius = None, _default(ToolSpec, "tip_radius_mm")
+    friction = sec.number("friction_coefficient", _default(ToolSpec, "friction_coefficient"))
+    shaft, preset = _read_shaft_friction(sec, kind)
     sec.finish()
-    return ToolSpec(kind=kind, radius_mm=radius, tip_angle_deg=tip_angle, friction_coefficient=friction,
-                    tip_radius_mm=tip_radius, shaft_friction=shaft, shaft_friction_preset=preset)
+    with sec.reporting():
+        return ToolSpec(kind=kind, radius_mm=radius, tip_angle_deg=tip_angle, friction_coefficient=friction,
+                        tip_radius_mm=tip_radius, shaft_friction=shaft, shaft_friction_preset=preset)
 
 
-def _parse_shaft_friction(tool: _Section, kind: str, friction: float):
+def _read_shaft_friction(tool: _Section, kind: str):
     """([tool.shaft_friction]'s Karnopp parameters or None, its preset or None)."""
     data = tool.table("shaft_friction")
     if data is None:
         return None, None
     sec = _Section(tool.source, "tool.shaft_friction", data, ("preset", *SHAFT_FRICTION_SIGNS))
     if kind != "needle":
-        raise sec.error(None, f"applies to needles only, not [tool] kind = {kind!r}", dict(data))
-    if friction != 0.0:
-        raise tool.error("friction_coefficient", "must be 0 with [tool.shaft_friction]: Okamura's shaft friction "
-                         "replaces Coulomb friction on the crack faces (both would count it twice)", friction)
+        raise sec.error(None, _needles_only(kind, "[tool] "), dict(data))
     preset = sec.string("preset", choices=tuple(SHAFT_FRICTION_PRESETS))
     defaults = SHAFT_FRICTION_PRESETS.get(preset, {"half_band_mm_s": OKAMURA_KARNOPP_BOVINE_LIVER["half_band_mm_s"]})
-    values = {}
-    for key, sign in SHAFT_FRICTION_SIGNS.items():
-        if key == "half_band_mm_s":
-            value = sec.number(key, defaults.get(key), low=0.0, low_open=True)
-        elif sign > 0:
-            value = sec.number(key, defaults.get(key), low=0.0)
-        else:
-            value = sec.number(key, defaults.get(key), high=0.0)
-        if value is None:
-            raise sec.error(key, "is required without a preset (or give preset = "
-                            f"{', '.join(map(repr, SHAFT_FRICTION_PRESETS))})", show_value=False)
-        values[key] = value
+    values = {key: sec.number(key, defaults.get(key)) for key in SHAFT_FRICTION_SIGNS}
     sec.finish()
     return types.MappingProxyType(values), preset
 
 
-def _parse_fracture(source: str, data, tool: ToolSpec, geometry: GeometrySpec) -> FractureSpec | None:
+def _read_fracture(source: str, data, tool: ToolSpec, geometry: GeometrySpec) -> FractureSpec | None:
     if tool.kind != "needle":
         if data is not None:
-            raise ScenarioError(f"{source}: [fracture] applies to needles only, not [tool] kind = {tool.kind!r}, "
-                                f"got {_show(data)}")
+            raise ScenarioError.at("fracture", None, _needles_only(tool.kind, "[tool] "), data, source=source)
         return None
     sec = _Section(source, "fracture", data if data is not None else {}, FRACTURE_KEYS)
-    enabled = sec.boolean("enabled", True)
-    toughness = sec.number("toughness_J_m2", low=0.0, low_open=True)
-    if not enabled and toughness is not None:
-        raise sec.error("toughness_J_m2", "has no effect with enabled = false", toughness)
+    enabled = sec.boolean("enabled", _default(FractureSpec, "enabled"))
+    toughness = sec.number("toughness_J_m2")
     if enabled and toughness is None:
         toughness = _lookup(GOKGOL_TOUGHNESS_J_M2, tool.diameter_mm)
-        if toughness is None:
-            raise sec.error("toughness_J_m2", f"is required for a needle of diameter {tool.diameter_mm:g} mm (Gokgol "
-                            "Table 2 has 2, 3, 4 and 5 mm)", show_value=False)
-    increment = sec.number("increment_mm", low=0.0, low_open=True)
-    defaults = FractureSpec()
-    release_substeps = sec.integer("release_substeps", defaults.release_substeps, low=1)
-    release_ratio_step = sec.number("release_ratio_step", defaults.release_ratio_step, low=0.0, low_open=True)
+    defaults = {key: _default(FractureSpec, key) for key in ("increment_mm", "release_substeps", "release_ratio_step")}
+    increment = sec.number("increment_mm", defaults["increment_mm"])
+    release_substeps = sec.integer("release_substeps", defaults["release_substeps"])
+    release_ratio_step = sec.number("release_ratio_step", defaults["release_ratio_step"])
     if not enabled:
         for key in ("release_substeps", "release_ratio_step"):
             sec.forbid(key, "has no effect with enabled = false")
-    fraction = sec.number("channel_energy_fraction", low=0.0, high=1.0, low_open=True, high_open=True)
-    if fraction is not None:
-        if geometry.kind != "axisymmetric_block" or not enabled:
-            raise sec.error("channel_energy_fraction", "applies to a crack in an axisymmetric_block (the axis "
-                            "channel's radius)", fraction)
-        if geometry.channel_radius_mm > 0.0:
-            raise sec.error("channel_energy_fraction", "and [geometry] channel_radius_mm are both given: give one "
-                            f"(channel_radius_mm = {geometry.channel_radius_mm:g})", fraction)
+    fraction = sec.number("channel_energy_fraction")
     sec.finish()
-    return FractureSpec(enabled=enabled, toughness_J_m2=toughness,
-                        increment_mm=defaults.increment_mm if increment is None else increment,
-                        release_substeps=release_substeps, release_ratio_step=release_ratio_step,
-                        channel_energy_fraction=fraction)
-
-
-def _parse_loading(sec: _Section, geometry: GeometrySpec) -> LoadingSpec:
-    control = sec.string("control", "displacement", choices=CONTROLS)
-    time_s = sec.number_list("time_s", required=True, min_length=2)
-    value = sec.number_list("value", required=True)
-    if time_s[0] != 0.0:
-        raise sec.error("time_s", "must start at 0", list(time_s))
-    if any(b <= a for a, b in zip(time_s, time_s[1:])):
-        raise sec.error("time_s", "must increase", _as_written(sec.data["time_s"]))
-    if len(value) != len(time_s):
-        raise sec.error("value", f"must have as many values as time_s ({len(time_s)})", _as_written(sec.data["value"]))
-    if value[0] != 0.0:
-        raise sec.error("value", "must start at 0 (the simulation starts from the undeformed state)",
-                        _as_written(sec.data["value"]))
-    if control == "displacement" and max(value) >= geometry.height_mm:
-        raise sec.error("value", f"reaches {max(value):g} mm, through the whole height {geometry.height_mm:g} mm",
-                        _as_written(sec.data["value"]))
-    steps = sec.integer("steps", 50, low=1)
-    max_step = sec.number("max_step_s", low=0.0, low_open=True)
-    sec.finish()
-    return LoadingSpec(control=control, time_s=time_s, value=value, steps=steps, max_step_s=max_step)
+    with sec.reporting():
+        fracture = FractureSpec(enabled=enabled, toughness_J_m2=toughness, increment_mm=increment,
+                                release_substeps=release_substeps, release_ratio_step=release_ratio_step,
+                                channel_energy_fraction=fraction)
+        _check_fracture_fits(fracture, tool, geometry)
+    if fraction is not None and geometry.channel_radius_mm > 0.0:
+        raise sec.error("channel_energy_fraction", "and [geometry] channel_radius_mm are both given: give one "
+                        f"(channel_radius_mm = {geometry.channel_radius_mm:g})", fraction)
+    return fracture
 
 
 def _channel_from_energy_fraction(source: str, geometry: GeometrySpec, material: MaterialSpec, tool: ToolSpec,
                                   fracture: FractureSpec) -> GeometrySpec:
     """[geometry] with channel_radius_mm = the r0 whose opening to the needle stores ``channel_energy_fraction`` of
-    J pi d per mm, for the scenario's own law (its instantaneous elastic part) and toughness."""
+    J pi d per mm, for the scenario's own law (its instantaneous elastic part) and toughness; the geometry's checks
+    then see that channel."""
     law_class = _presets.MODELS[material.model]
     if not law_class.has_isochoric_split:
         raise ScenarioError(f"{source}: [fracture] channel_energy_fraction gives no channel radius: the channel's "
@@ -1021,65 +1351,49 @@ def _channel_from_energy_fraction(source: str, geometry: GeometrySpec, material:
     return replace(geometry, channel_radius_mm=r0)
 
 
-def _as_written(value):
-    return list(value) if isinstance(value, (list, tuple)) else value
+def _read_loading(sec: _Section, geometry: GeometrySpec) -> LoadingSpec:
+    control = sec.string("control", "displacement")
+    time_s, value = sec.number_list("time_s"), sec.number_list("value")
+    steps = sec.integer("steps", _default(LoadingSpec, "steps"))
+    max_step = sec.number("max_step_s")
+    sec.finish()
+    with sec.reporting():
+        loading = LoadingSpec(control=control, time_s=time_s, value=value, steps=steps, max_step_s=max_step)
+        _check_loading_fits(loading, geometry)
+    return loading
 
 
-def _parse_output(sec: _Section, geometry: GeometrySpec, default_stem: str) -> OutputSpec:
+def _read_output(sec: _Section, geometry: GeometrySpec, default_stem: str) -> OutputSpec:
     directory = sec.string("dir", f"results/{default_stem}")
-    if not directory:
-        raise sec.error("dir", "must not be empty", directory)
     points = sec.raw("track_points_mm", [])
     ok = isinstance(points, (list, tuple)) and all(
         isinstance(p, (list, tuple)) and len(p) == 2 and all(_is_number(c) and math.isfinite(c) for c in p)
         for p in points)
     if not ok:
         raise sec.error("track_points_mm", "must be a list of [x, y] pairs of numbers", points)
-    tracked = tuple((float(x), float(y)) for x, y in points)
-    lo, hi = geometry.x_range_mm
-    for i, point in enumerate(tracked):
-        if not geometry.contains(point):
-            raise sec.error(f"track_points_mm[{i}]", f"lies outside the geometry (x in [{lo:g}, {hi:g}], y in "
-                            f"[0, {geometry.height_mm:g}])", list(points[i]))
     sec.finish()
-    return OutputSpec(dir=directory, track_points_mm=tracked)
+    with sec.reporting():
+        output = OutputSpec(dir=directory, track_points_mm=tuple((float(x), float(y)) for x, y in points))
+        _check_points_inside(output, geometry)
+    return output
 
 
-def _parse_solver(sec: _Section, material: MaterialSpec) -> SolverSpec:
-    formulation = sec.string("formulation", "displacement", choices=FORMULATIONS)
-    degree = sec.integer("degree", 2, low=1)
-    if formulation == "mixed":
-        if degree < 2:
-            raise sec.error("degree", "must be at least 2 for formulation = 'mixed' (Taylor-Hood)", degree)
-        if not material.has_isochoric_split:
-            raise sec.error("formulation", f"'mixed' needs a law with an isochoric/volumetric split; model "
-                            f"{material.model!r}" + (" with a Prony series" if material.viscous else "")
-                            + " has none", formulation)
-    quadrature = sec.integer("quadrature_degree", None, low=1)
-    max_cutbacks = sec.integer("max_cutbacks", 6, low=0)
-
+def _read_solver(sec: _Section, material: MaterialSpec) -> SolverSpec:
+    defaults = SolverSpec()
+    formulation = sec.string("formulation", defaults.formulation)
+    degree = sec.integer("degree", defaults.degree)
+    quadrature = sec.integer("quadrature_degree", defaults.quadrature_degree)
+    max_cutbacks = sec.integer("max_cutbacks", defaults.max_cutbacks)
     snes = dict(sec.table("snes") or {})
-    for key, value in snes.items():
-        if key.startswith("-"):
-            raise ScenarioError(f"{sec.source}: [solver.snes] {key} must be given without the leading '-' "
-                                f"({key.lstrip('-')}), got {_show(value)}")
-        if not key.replace("_", "").isalnum() or not key[0].isalpha():
-            raise ScenarioError(f"{sec.source}: [solver.snes] {key!r} is not a PETSc option name, got {_show(value)}")
-        if not isinstance(value, (str, int, float, bool)):
-            raise ScenarioError(f"{sec.source}: [solver.snes] {key} must be a string, number or boolean, "
-                                f"got {_show(value)}")
-
-    contact_table = sec.table("contact")
-    csec = _Section(sec.source, "solver.contact", contact_table or {}, CONTACT_KEYS)
-    defaults = ContactSpec()
-    contact = ContactSpec(
-        penalty_scale=csec.number("penalty_scale", defaults.penalty_scale, low=0.0, low_open=True),
-        augmentations=csec.integer("augmentations", defaults.augmentations, low=0),
-        penetration_tolerance_mm=csec.number("penetration_tolerance_mm", defaults.penetration_tolerance_mm,
-                                             low=0.0, low_open=True),
-        friction_slip_mm=csec.number("friction_slip_mm", defaults.friction_slip_mm, low=0.0, low_open=True),
-        penalty_smoothing_mm=csec.number("penalty_smoothing_mm", defaults.penalty_smoothing_mm, low=0.0))
+    csec = _Section(sec.source, "solver.contact", sec.table("contact") or {}, CONTACT_KEYS)
+    readers = {float: csec.number, int: csec.integer}
+    contact_values = {f.name: readers[type(f.default)](f.name, f.default) for f in dataclasses.fields(ContactSpec)}
     csec.finish()
+    with csec.reporting():
+        contact = ContactSpec(**contact_values)
     sec.finish()
-    return SolverSpec(formulation=formulation, degree=degree, quadrature_degree=quadrature, max_cutbacks=max_cutbacks,
-                      snes=types.MappingProxyType(snes), contact=contact)
+    with sec.reporting():
+        solver = SolverSpec(formulation=formulation, degree=degree, quadrature_degree=quadrature,
+                            max_cutbacks=max_cutbacks, snes=types.MappingProxyType(snes), contact=contact)
+        _check_solver_fits(solver, material)
+    return solver

@@ -386,3 +386,89 @@ def test_channel_energy_fraction_and_penalty_smoothing_keys():
     slab = Scenario.from_toml(Path(__file__).parents[1] / "demos" / "kobayashi_in_vitro_creep.toml")
     with pytest.raises(ScenarioError, match=r"\[fracture\] applies to needles only"):
         slab.with_changes({"fracture.channel_energy_fraction": 0.05})
+
+
+# --- the specs check themselves -------------------------------------------------------------------------------
+
+MR_PARAMETERS = Scenario.from_dict(NEEDLE).material.parameters
+
+#: (id, section, the spec's field changes, the same change to the file): a spec constructed with a bad value raises
+#: the message the file gives, but for the file's name.
+SPEC_CASES = [
+    ("mesh size", "geometry", {"mesh_size_mm": -1.0}, {"geometry.mesh_size_mm": -1.0}),
+    ("refine depth", "geometry", {"refine_depth_mm": 50.0}, {"geometry.refine_depth_mm": 50.0}),
+    ("side condition", "geometry", {"side_condition": "clamped"}, {"geometry.side_condition": "clamped"}),
+    ("cross-parameter", "material", {"parameters": {**MR_PARAMETERS, "C01_Pa": -417.31}},
+     {"material.C01_Pa": -417.31}),
+    ("parameter range", "material", {"parameters": {**MR_PARAMETERS, "bulk_modulus_Pa": -1.0}},
+     {"material.bulk_modulus_Pa": -1.0}),
+    ("prony sum", "material", {"prony": {"alpha": (0.6, 0.5), "tau_s": (1.0, 2.0)}},
+     {"material.prony.alpha": [0.6, 0.5], "material.prony.tau_s": [1.0, 2.0]}),
+    ("law option", "material", {"options": {"volumetric": "cubic"}}, {"material.options.volumetric": "cubic"}),
+    ("tip angle", "tool", {"tip_angle_deg": 190.0}, {"tool.tip_angle_deg": 190.0}),
+    ("friction", "tool", {"friction_coefficient": -0.1}, {"tool.friction_coefficient": -0.1}),
+    ("release substeps", "fracture", {"release_substeps": 0}, {"fracture.release_substeps": 0}),
+    ("toughness", "fracture", {"toughness_J_m2": 0.0}, {"fracture.toughness_J_m2": 0.0}),
+    ("time", "loading", {"time_s": (0.0, 2.0, 1.0), "value": (0.0, 1.0, 2.0)},
+     {"loading.time_s": [0.0, 2.0, 1.0], "loading.value": [0.0, 1.0, 2.0]}),
+    ("steps", "loading", {"steps": 0}, {"loading.steps": 0}),
+    ("output dir", "output", {"dir": ""}, {"output.dir": ""}),
+    ("formulation", "solver", {"formulation": "hybrid"}, {"solver.formulation": "hybrid"}),
+    ("snes", "solver", {"snes": {"-snes_rtol": 1e-8}}, {"solver.snes": {"-snes_rtol": 1e-8}}),
+    ("contact", "solver.contact", {"penalty_scale": -1.0}, {"solver.contact.penalty_scale": -1.0}),
+]
+
+
+@pytest.mark.parametrize("section, spec_changes, file_changes", [c[1:] for c in SPEC_CASES],
+                         ids=[c[0] for c in SPEC_CASES])
+def test_a_spec_constructed_with_a_bad_value_raises_the_files_message(section, spec_changes, file_changes):
+    import dataclasses
+    import types
+
+    scenario = Scenario.from_dict(NEEDLE, source=SOURCE)
+    spec = scenario
+    for name in section.split("."):
+        spec = getattr(spec, name)
+    values = {k: types.MappingProxyType(v) if isinstance(v, dict) else v for k, v in spec_changes.items()}
+    with pytest.raises(ScenarioError) as direct:
+        dataclasses.replace(spec, **values)
+    with pytest.raises(ScenarioError) as read:
+        scenario.with_changes(file_changes)
+    assert str(read.value) == f"{SOURCE}: {direct.value}"
+
+
+def test_a_scenario_checks_its_sections_against_each_other():
+    import dataclasses
+
+    scenario = Scenario.from_dict(NEEDLE, source=SOURCE)
+    with pytest.raises(ScenarioError, match=r"^demos/x\.toml: \[tool\] radius_mm makes the tool \(radius 30 mm\) as "
+                       r"wide as the geometry .*, got 30\.0$"):
+        dataclasses.replace(scenario, tool=dataclasses.replace(scenario.tool, radius_mm=30.0))
+    with pytest.raises(ScenarioError, match=r"\[loading\] value reaches 45 mm, through the whole height 40 mm"):
+        dataclasses.replace(scenario, loading=dataclasses.replace(scenario.loading, value=(0.0, 45.0)))
+    slab = Scenario.from_dict(SLAB, source=SOURCE)
+    with pytest.raises(ScenarioError, match=r"\[fracture\] applies to needles only, not \[tool\] kind = 'round_probe'"):
+        dataclasses.replace(slab, fracture=scenario.fracture)
+
+
+def test_reading_every_shipped_scenario_builds_no_law(monkeypatch):
+    """The scenario is plain data: it checks a file with the laws' declarations and checks on numbers (and
+    derives a channel radius from the law's closed forms on numbers), never with a law object."""
+    from liverfx.materials import presets
+    from liverfx.materials.base import ParametrisedMaterial
+    from liverfx.materials.prony import Prony
+
+    def refuse(self, *args, **kwargs):
+        raise AssertionError(f"a scenario built a law: {type(self).__name__}")
+
+    for law_class in (ParametrisedMaterial, Prony, *presets.MODELS.values()):
+        monkeypatch.setattr(law_class, "__init__", refuse)
+    insertion = Path(__file__).resolve().parents[1] / "liverfx" / "demos" / "insertion.toml"
+    for path in [*DEMO_FILES, insertion]:
+        scenario = Scenario.from_toml(path)
+        assert Scenario.from_dict(scenario.to_dict(), source=str(path)) == scenario
+        scenario.material.inclusion()
+    changed = Scenario.from_toml(insertion).with_changes({"fracture.toughness_J_m2": 50.0, "material.C10_Pa": 300.0})
+    assert changed.geometry.channel_radius_mm > 0.0
+    with pytest.raises(AssertionError, match="built a law"):  # the guard is in place
+        changed.material.build()

@@ -1,8 +1,10 @@
 """Scenario.to_dict / from_dict / with_changes: every key survives a round trip (generated scenarios too)."""
 
+import dataclasses
 import json
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -88,3 +90,77 @@ def test_generated_kobayashi_scenarios_round_trip(changes):
     base = Scenario.from_toml(ROOT / "demos" / "kobayashi_in_vitro_creep.toml")
     changes = {**changes, "geometry.refine_size_mm": min(0.5, changes["geometry.mesh_size_mm"])}
     round_trips(base.with_changes(changes))
+
+
+# --- the serialiser is generic: each spec field is written under its own name unless its metadata says ---------
+
+#: The spec fields a file gives under another key, or leaves out, and why; every other field of every spec is
+#: written under its own name whenever it is not None.
+NOT_UNDER_THEIR_OWN_NAMES = {
+    "GeometrySpec.mesh_size_mm": "coarse = true derives it from the width",
+    "GeometrySpec.channel_radius_mm": "a block's only, and [fracture] channel_energy_fraction derives it",
+    "GeometrySpec.structured": "plane_slab only", "GeometrySpec.coarse": "plane_slab only",
+    "GeometrySpec.half": "plane_slab only",
+    "MaterialSpec.parameters": "its items are keys of [material]",
+    "MaterialSpec.preset": "written with viscous, the switch of the preset's Prony series",
+    "MaterialSpec.options": "left out when empty",
+    "MaterialSpec.inclusion_stiffness_ratio": "only with an inclusion",
+    "ToolSpec.radius_mm": "diameter_mm for needles and probes",
+    "ToolSpec.tip_radius_mm": "needles only",
+    "ToolSpec.shaft_friction": "its preset joins the table",
+    "ToolSpec.shaft_friction_preset": "[tool.shaft_friction] preset",
+    "FractureSpec.increment_mm": "only with a crack", "FractureSpec.release_substeps": "only with a crack",
+    "FractureSpec.release_ratio_step": "only with a crack",
+    "Scenario.title": "left out when empty", "Scenario.description": "left out when empty",
+}
+SHAFT_AND_INCLUSION = {"tool.friction_coefficient": 0.0, "tool.shaft_friction": {"preset": "okamura2004.bovine_liver"},
+                       "geometry.inclusion_center_mm": [5.0, 4.0], "geometry.inclusion_semi_axes_mm": [2.0, 2.0],
+                       "material.inclusion_stiffness_ratio": 0.01}
+
+
+def _specs(spec, table, path=""):
+    """(spec, its written table, its path) for a spec and the specs inside it."""
+    yield spec, table, path
+    for f in dataclasses.fields(spec):
+        value = getattr(spec, f.name)
+        if dataclasses.is_dataclass(value):
+            yield from _specs(value, table[f.name], f"{path}.{f.name}".lstrip("."))
+
+
+def test_every_field_of_every_spec_is_written_or_documented():
+    every = Scenario.from_dict(EVERY_KEY, source="every-key.toml")
+    for scenario in (every, every.with_changes(SHAFT_AND_INCLUSION)):
+        for spec, table, path in _specs(scenario, scenario.to_dict()):
+            for f in dataclasses.fields(spec):
+                name = f"{type(spec).__name__}.{f.name}"
+                if not f.compare:
+                    continue  # bookkeeping (the source file), not content
+                if set(f.metadata) & {"stated_when", "written_as", "inline"}:
+                    assert name in NOT_UNDER_THEIR_OWN_NAMES, f"{name}: document why it is not under its own name"
+                elif getattr(spec, f.name) is not None:
+                    assert f.name in table, f"[{path}] {f.name} is not written"
+    assert every.to_dict()["tool"]["diameter_mm"] == 2.5
+    written = every.with_changes(SHAFT_AND_INCLUSION).to_dict()
+    assert written["tool"]["shaft_friction"]["preset"] == "okamura2004.bovine_liver"
+    assert written["material"]["inclusion_stiffness_ratio"] == 0.01
+    assert "channel_radius_mm" not in written["geometry"]  # derived from channel_energy_fraction when read
+
+
+@pytest.mark.parametrize("path", ["geometry", "solver.contact"])
+def test_a_field_added_to_a_spec_is_written_without_touching_to_dict(path):
+    scenario = Scenario.from_dict(EVERY_KEY, source="every-key.toml")
+    *outer, last = path.split(".")
+    parents = [scenario]
+    for name in outer:
+        parents.append(getattr(parents[-1], name))
+    spec = getattr(parents[-1], last)
+    extended = dataclasses.make_dataclass(f"Extended{type(spec).__name__}",
+                                          [("new_length_mm", float, dataclasses.field(default=0.5))],
+                                          bases=(type(spec),), frozen=True)
+    value = extended(**{f.name: getattr(spec, f.name) for f in dataclasses.fields(spec)})
+    for parent, name in zip(reversed(parents), reversed(path.split("."))):
+        value = dataclasses.replace(parent, **{name: value})
+    table = value.to_dict()
+    for name in path.split("."):
+        table = table[name]
+    assert table["new_length_mm"] == 0.5

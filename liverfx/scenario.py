@@ -529,6 +529,11 @@ class GeometrySpec:
                 check.check_number(key, getattr(self, key), low=0.0, low_open=True)
             smallest = min(width, height)
         check.check_string("side_condition", self.side_condition, SIDE_CONDITIONS)
+        self._check_mesh(check, smallest)
+        self._check_inclusion(check, channel)
+
+    def _check_mesh(self, check: _Table, smallest_side_mm: float) -> None:
+        height = self.height_mm
         for key in ("structured", "coarse", "half"):
             check.check_boolean(key, getattr(self, key))
         if self.coarse and self.structured:
@@ -538,9 +543,9 @@ class GeometrySpec:
         if self.coarse and mesh_size != self.width_mm / KOBAYASHI_COARSE_DIVISIONS:
             raise check.error("mesh_size_mm", COARSE_MESH_SIZE, mesh_size)
         check.check_number("mesh_size_mm", mesh_size, low=0.0, low_open=True)
-        if mesh_size > 0.5 * smallest:
-            raise check.error("mesh_size_mm", f"must be at most half the smallest side ({0.5 * smallest:g} mm)",
-                              mesh_size)
+        if mesh_size > 0.5 * smallest_side_mm:
+            raise check.error("mesh_size_mm", f"must be at most half the smallest side ({0.5 * smallest_side_mm:g} "
+                              "mm)", mesh_size)
         if self.structured:
             for key, length in (("width_mm", self.width_mm), ("height_mm", height)):
                 cells = length / mesh_size
@@ -561,7 +566,6 @@ class GeometrySpec:
                 check.check_number("refine_depth_mm", self.refine_depth_mm, low=0.0, low_open=True, high=height)
             if self.refine_band_mm is not None:
                 check.check_number("refine_band_mm", self.refine_band_mm, low=0.0, low_open=True)
-        self._check_inclusion(check, channel)
 
     def _check_inclusion(self, check: _Table, channel: float) -> None:
         center, semi_axes = self.inclusion_center_mm, self.inclusion_semi_axes_mm
@@ -666,14 +670,22 @@ class MaterialSpec:
                            high=1.0)
         law_class = _presets.MODELS[self.model]
         if self.prony is not None:
-            series = _Table("material.prony")
-            alpha, tau_s = self.prony.get("alpha"), self.prony.get("tau_s")
-            series.check_numbers("alpha", alpha, min_length=1)
-            series.check_numbers("tau_s", tau_s, min_length=1)
-            if len(alpha) != len(tau_s):
-                raise series.error("tau_s", f"must have as many values as alpha ({len(alpha)})", list(tau_s))
-            if not issubclass(law_class, ElasticLaw):
-                raise series.error(None, f"applies to the elastic laws, not model = {self.model!r}", self.prony)
+            self._check_prony(law_class)
+        self._check_options(law_class)
+        self._check_parameters(check, law_class)
+        self._check_law(law_class)
+
+    def _check_prony(self, law_class) -> None:
+        series = _Table("material.prony")
+        alpha, tau_s = self.prony.get("alpha"), self.prony.get("tau_s")
+        series.check_numbers("alpha", alpha, min_length=1)
+        series.check_numbers("tau_s", tau_s, min_length=1)
+        if len(alpha) != len(tau_s):
+            raise series.error("tau_s", f"must have as many values as alpha ({len(alpha)})", list(tau_s))
+        if not issubclass(law_class, ElasticLaw):
+            raise series.error(None, f"applies to the elastic laws, not model = {self.model!r}", self.prony)
+
+    def _check_options(self, law_class) -> None:
         options = _Table("material.options")
         allowed = law_class.option_names()
         for key, value in self.options.items():
@@ -682,6 +694,9 @@ class MaterialSpec:
                                     f"{', '.join(sorted(allowed)) or 'none'})", value)
             if not isinstance(value, (str, int, float, bool)):
                 raise options.error(key, "must be a string, number or boolean", value)
+
+    def _check_parameters(self, check: _Table, law_class) -> None:
+        """Each parameter against the law's declaration: known, a number, given (or defaulted), in its range."""
         declared = {p.name: p for p in law_class.parameters}
         for key, value in self.parameters.items():
             if key not in declared:
@@ -700,7 +715,6 @@ class MaterialSpec:
                 hi = "]" if parameter.high_inclusive else ")"
                 raise check.error(name, f"must lie in {lo}{parameter.low:g}, {parameter.high:g}{hi} "
                                   f"({parameter.description})", self.parameters[name]) from None
-        self._check_law(law_class)
 
     def _check_law(self, law_class) -> None:
         """The law's own checks on these numbers (MooneyRivlin5's C10 + C01 > 0, Prony's sum(alpha) < 1, the

@@ -1113,8 +1113,8 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, data: Mapping, source: str = "<dict>") -> "Scenario":
-        """Read and check a scenario in the file's layout; the sections are checked against each other as soon as
-        both are read, so a file's first mistake is the one reported."""
+        """Read and check a scenario in the file's layout, section by section: each is checked against those read
+        before it as soon as it is read (the Scenario checks the same again when it is constructed)."""
         if not isinstance(data, Mapping):
             raise ScenarioError(f"{source}: a scenario must be a table, got {_show(data)}")
         for key, value in data.items():

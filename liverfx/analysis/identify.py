@@ -19,7 +19,8 @@ The Jacobian is the model's own sensitivities (``Model.evaluate(sensitivities=..
 elastic laws, finite differences otherwise); where those are undefined (an insertion whose perturbed runs released
 other nodes), a secant over a 1 % change, and the report says from when.
 
-The uncertainties (:class:`Fit`): the covariance is s^2 (J^T J)^-1 from the SVD of the Jacobian with its columns
+The uncertainties (:class:`Fit`), with Student-t intervals on the residual degrees of freedom: the covariance is
+s^2 (J^T J)^-1 from the SVD of the Jacobian with its columns
 scaled to the parameters' sizes, singular values below ``svd_cutoff`` x the largest cut (and said so), s^2 the
 weighted residual variance. When the residual is autocorrelated (Ljung-Box p < 0.05, statsmodels), which makes
 that covariance too optimistic, it is replaced by the Newey-West (HAC) sandwich of the linearised problem
@@ -51,8 +52,6 @@ MAX_RELATIVE_STDERR = 0.5
 LJUNG_BOX_ALPHA = 0.05
 #: Relative change of a parameter for the secant that replaces an undefined sensitivity.
 SECANT_STEP = 1e-2
-#: Two-sided 95 % normal quantile, for the intervals and the band.
-Z95 = 1.959963984540054
 
 
 @dataclass
@@ -68,13 +67,24 @@ class Estimate:
     vary: bool = True
     log_scaled: bool = False
     at_bound: bool = False
+    #: residual degrees of freedom of the fit (data points - fitted parameters): the intervals' Student t
+    degrees_of_freedom: int = 1_000_000
 
     @property
     def relative_stderr(self) -> float:
         return abs(self.stderr / self.value) if self.value != 0 else math.inf
 
-    def interval(self, z: float = Z95) -> tuple[float, float]:
-        return self.value - z * self.stderr, self.value + z * self.stderr
+    def interval(self, level: float = 0.95) -> tuple[float, float]:
+        """The two-sided ``level`` interval, value -+ t stderr with the fit's residual degrees of freedom (a
+        normal quantile would be too narrow for the few output steps an FE fit has)."""
+        half = _t_quantile(level, self.degrees_of_freedom) * self.stderr
+        return self.value - half, self.value + half
+
+
+def _t_quantile(level: float, degrees_of_freedom: int) -> float:
+    from scipy.stats import t
+
+    return float(t.ppf(0.5 + 0.5 * level, degrees_of_freedom))
 
 
 @dataclass
@@ -146,6 +156,8 @@ class Fit:
                 if j > i))
         lines.append(f"RMSE {self.rmse:.4g}, R2 {self.r2:.5f}, AIC {self.aic:.2f}, BIC {self.bic:.2f}, "
                      f"Durbin-Watson {self.durbin_watson:.2f}, Ljung-Box p {self.ljung_box_p:.3g}")
+        dof = next(iter(self.estimates.values())).degrees_of_freedom
+        lines.append(f"intervals: Student t with {dof} residual degrees of freedom")
         lines.append(f"covariance: {self.covariance_method}; singular values cut: {self.cut_singular_values}; "
                      f"collinearity index {self.collinearity_index:.3g}; {self.forward_runs} forward runs over "
                      f"{self.starts} start(s); {self.message}")
@@ -413,15 +425,16 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
         at_bound = bool(np.isclose(x[i], low[i], rtol=1e-6, atol=1e-9) or
                         np.isclose(x[i], high[i], rtol=1e-6, atol=1e-9))
         estimates[path] = Estimate(path, float(values[i]), float(stderr[i]), parameter.unit, parameter.low,
-                                   parameter.high, True, bool(problem.log[i]), at_bound)
+                                   parameter.high, True, bool(problem.log[i]), at_bound, dof)
     for j, i in enumerate(problem.tare_free):
         data = problem.data[i]
         unit = "N" if data["response"] == "force_N" else "mm"
         name = f"tare[{i}]" if len(problem.data) > 1 else "tare"
         estimates[f"{name}_{unit}"] = Estimate(f"{name}_{unit}", tares[i], float(stderr[n_params + j]), unit,
-                                               -math.inf, math.inf)
+                                               -math.inf, math.inf, degrees_of_freedom=dof)
 
     # the band of each fitted curve: J_p C J_p^T (parameters) and plus the noise (a new measurement)
+    t95 = _t_quantile(0.95, dof)
     records, offset = [], 0
     measured_all, fitted_all = [], []
     for (model, record), data, curve, tare in zip(problem.pairs, problem.data, curves, tares):
@@ -431,7 +444,7 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
         fitted = curve + tare
         noise_variance = s2 * data["noise"] ** 2
         records.append(RecordFit(record.source, data["response"], data["times"], data["measured"], fitted,
-                                 data["noise"], Z95 * np.sqrt(variance), Z95 * np.sqrt(variance + noise_variance)))
+                                 data["noise"], t95 * np.sqrt(variance), t95 * np.sqrt(variance + noise_variance)))
         measured_all.append(data["measured"])
         fitted_all.append(fitted)
         offset += m

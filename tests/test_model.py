@@ -311,3 +311,17 @@ def test_a_channel_too_wide_for_the_new_needle_is_refused_and_changes_nothing(co
     with pytest.raises(ScenarioError, match=r"\[tool\].*channel_radius_mm"):
         model.set_parameters({"tool.diameter_mm": 0.5})  # its radius 0.25 mm < r0 = 0.286 mm
     assert model.values == before
+
+
+def test_a_footprint_the_mesh_cannot_carry_is_refused_and_changes_nothing(comm):
+    """The force driver measures the new footprint; when no quadrature point falls into it the model is put back
+    as it was (Model.set_parameters re-applies the previous scenario)."""
+    scenario = Scenario.from_toml(DEMOS / "kobayashi_in_vitro_creep.toml").with_changes({
+        "geometry.mesh_size_mm": 10.0, "geometry.refine_size_mm": 2.0, "loading.time_s": [0.0, 4.0],
+        "loading.value": [0.0, 0.1], "loading.steps": 2})
+    model = Model(scenario, comm=comm)
+    before = model.evaluate()
+    with pytest.raises(ScenarioError, match="no quadrature point"):
+        model.set_parameters({"tool.diameter_mm": 1e-4})
+    assert model.scenario.tool.diameter_mm == scenario.tool.diameter_mm
+    assert_same(model.evaluate().displacement_mm, before.displacement_mm, comm)

@@ -143,8 +143,9 @@ class ContactSettings:
 
 
 #: PETSc options of the insertion's Newton solver unless SolverSettings.petsc_options sets them. Backtracking: a
-#: full Newton step can carry surface nodes past a narrow tool's tip, where the penalty no longer sees them
-#: (measured on a 1.47 mm probe); "bt" keeps the iterate on the near side. Contact active-set changes (and a
+#: full Newton step can carry surface nodes past a narrow tool's tip, where the nearest face of the tool is its
+#: side and the penalty pushes them sideways, out of contact (measured on the in vivo slab with the 1.47 mm probe:
+#: the force fell to zero at 0.75 mm depth with the basic line search); "bt" keeps the iterate on the near side. Contact active-set changes (and a
 #: release's sudden opening) slow Newton down near the end; 50 iterations instead of 25 let release paths on fine
 #: meshes finish (measured at h = 0.25 mm).
 INSERTION_SNES_DEFAULTS = {"snes_linesearch_type": "bt", "snes_max_it": 50}

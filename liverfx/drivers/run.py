@@ -24,8 +24,9 @@ How each part of a scenario is modelled:
 - ``needle`` and ``round_probe``: a rigid tool in penalty contact driven by
   :class:`~liverfx.drivers.insertion.ContactInsertion`, with a crack for a needle when [fracture] is enabled.
   A needle in a channel of radius r0 is a :class:`~liverfx.geometry.tools.ChannelNeedle`: the needle's cone moved
-  out by r0, its axis at x = r0, so that its tip sits on the channel wall (the crack area is still pi d per mm). These runs use a backtracking line
-  search unless [solver.snes] says otherwise (see :data:`CONTACT_SNES_DEFAULTS`).
+  out by r0, its axis at x = r0, so that its tip sits on the channel wall (the crack area is still pi d per mm).
+  These runs use a backtracking line search unless [solver.snes] says otherwise
+  (:data:`liverfx.drivers.insertion.INSERTION_SNES_DEFAULTS`).
 - ``flat_punch`` (axisymmetric block only: the block gets a vertex at the punch edge): the top nodes with
   r <= radius are bonded to it, u = (0, -d(t)); the force is minus the reaction of that constraint in y.
   ``smooth_punch``: every top (front) node has u_y = -d(t) exp(-(r/w)^2) at its reference radius r (|x| on the
@@ -78,12 +79,6 @@ TRAILING_COLUMNS = ["crack_length_mm", "released_nodes", "newton_iterations"]
 #: Quadrature degree of the force-controlled footprint: the footprint's edge usually falls inside a facet, and the
 #: indicator |x| <= radius is sampled at this rule's points (11 Gauss points per facet).
 FOOTPRINT_QUADRATURE_DEGREE = 21
-
-#: PETSc options of the contact runs unless [solver.snes] sets them. A full Newton step can carry the surface
-#: nodes under a narrow probe past its tip, where the nearest face of the tool is its side and the penalty pushes
-#: them sideways: the tissue ends up above the tip, out of contact (measured on the in vivo slab with the 1.47 mm
-#: probe: the force fell to zero at 0.75 mm depth with the basic line search, and rose steadily with this one).
-CONTACT_SNES_DEFAULTS = {"snes_linesearch_type": "bt"}
 
 #: Cell group of the inclusion in plane_slab meshes.
 INCLUSION_GROUP = groups.VENA_CAVA
@@ -239,12 +234,9 @@ class _ContactDriver:
         self.scenario, self.layout = s, layout
         tool = self._tool(s, layout)
         axis_x = layout.channel_radius_mm if isinstance(tool, ChannelNeedle) else 0.0
-        crack, crack_numerics = None, {}
-        if s.has_crack:
-            crack = CrackSpec(layout.axis_line, s.fracture.toughness_J_m2, self._crack_area_per_length_mm(s, layout),
-                              increment_mm=s.fracture.increment_mm)
-            crack_numerics = dict(release_substeps=s.fracture.release_substeps,
-                                  ratio_step=s.fracture.release_ratio_step)
+        crack = self._crack_spec(s, layout)
+        crack_numerics = {} if crack is None else dict(release_substeps=s.fracture.release_substeps,
+                                                       ratio_step=s.fracture.release_ratio_step)
         fixed = list(layout.fixed)
         if crack is None and layout.axis_line is not None:
             fixed.append((layout.axis_line, 0))
@@ -263,7 +255,7 @@ class _ContactDriver:
                 # Shaft friction acts on the crack faces the needle slides along (released part only); on the
                 # free surface it would stick the tissue to the tip and keep the crack from opening.
                 friction_groups=[layout.axis_line] if crack is not None else None),
-            solver=SolverSettings({**CONTACT_SNES_DEFAULTS, **s.solver.snes}, max_cutbacks=s.solver.max_cutbacks),
+            solver=SolverSettings(s.solver.snes, max_cutbacks=s.solver.max_cutbacks),
             release=ReleaseSettings(**crack_numerics))
         self.problem = self.insertion.problem
         self.tool, self.tool_axis_x_mm, self.crack = tool, axis_x, crack
@@ -282,9 +274,14 @@ class _ContactDriver:
         return make_tool("round_probe", diameter_mm=spec.diameter_mm)
 
     @staticmethod
-    def _crack_area_per_length_mm(scenario: Scenario, layout: _Layout) -> float:
-        """Gokgol's crack area per mm: the needle's circumference, or the plane slit's depth (the thickness)."""
-        return math.pi * scenario.tool.diameter_mm if layout.block else layout.thickness_mm
+    def _crack_spec(scenario: Scenario, layout: _Layout) -> CrackSpec | None:
+        """The crack along the axis line, or None. Gokgol's crack area per mm: the needle's circumference, or the
+        plane slit's depth (the thickness)."""
+        if not scenario.has_crack:
+            return None
+        area_per_length = math.pi * scenario.tool.diameter_mm if layout.block else layout.thickness_mm
+        return CrackSpec(layout.axis_line, scenario.fracture.toughness_J_m2, area_per_length,
+                         increment_mm=scenario.fracture.increment_mm)
 
     def update(self, scenario: Scenario, layout: _Layout) -> None:
         """Take the scenario's new tool size and angle, thickness, friction, contact scales and toughness into
@@ -308,10 +305,9 @@ class _ContactDriver:
             insertion.penalty_factor = c.penalty_scale
         insertion.update_penalty()
         if insertion.crack is not None:
-            insertion.crack.toughness_J_m2 = float(scenario.fracture.toughness_J_m2)
-            insertion.crack.area_per_length_mm = self._crack_area_per_length_mm(scenario, layout)
-            self.crack = CrackSpec(layout.axis_line, scenario.fracture.toughness_J_m2,
-                                   insertion.crack.area_per_length_mm, increment_mm=scenario.fracture.increment_mm)
+            self.crack = self._crack_spec(scenario, layout)
+            insertion.crack.toughness_J_m2 = float(self.crack.toughness_J_m2)
+            insertion.crack.area_per_length_mm = self.crack.area_per_length_mm
 
     def run(self, times_s, on_row: Callable[[dict], None]) -> None:
         ld = self.scenario.loading
@@ -476,14 +472,8 @@ class _ForceDriver(_SteppedDriver):
                          f"point of the {self.layout.surface} facets falls into: refine the mesh there", radius)
 
     def update(self, scenario: Scenario, layout: _Layout) -> None:
-        previous = self.scenario, self.layout
         super().update(scenario, layout)
-        try:
-            self._measure_footprint(scenario)
-        except ScenarioError:
-            super().update(*previous)
-            self._measure_footprint(previous[0])
-            raise
+        self._measure_footprint(scenario)
 
     @property
     def area_mm2(self) -> float:
@@ -553,7 +543,8 @@ class PreparedRun:
 
     def update(self, scenario: Scenario) -> None:
         """Take a scenario that differs from this one only in values the prepared forms hold as Constants or the
-        drivers as numbers (see :class:`liverfx.model.Model`): nothing is meshed or compiled."""
+        drivers as numbers (see :class:`liverfx.model.Model`): nothing is meshed or compiled. A ScenarioError may
+        leave the drivers part-way: the caller updates them back to the previous scenario, as Model does."""
         layout = _Layout(scenario)
         self.driver.update(scenario, layout)
         self.scenario, self.layout = scenario, layout

@@ -241,8 +241,13 @@ class _Problem:
         return tares
 
     # -- evaluation -------------------------------------------------------------------------------------------
+    def dp_dx(self, x) -> np.ndarray:
+        """d(parameters, tares)/dx: the chain rule of the scaling."""
+        return np.concatenate([np.where(self.log, self.to_values(x), self.scale), np.ones(len(self.tare_free))])
+
     def evaluate(self, x, with_jacobian: bool):
-        """(weighted residual, its Jacobian in x or None, model curves) at x; the last one is cached."""
+        """(weighted residual, its Jacobian in the parameters and tares or None, model curves) at x; the last one
+        is cached."""
         key = (tuple(np.asarray(x, dtype=float)), with_jacobian)
         if self._cache is not None and self._cache[0][0] == key[0] and (self._cache[0][1] or not with_jacobian):
             return self._cache[1]
@@ -263,7 +268,6 @@ class _Problem:
         jacobian = None
         if with_jacobian:
             model_part = np.vstack(jacobians)
-            chain = np.where(self.log, values, self.scale)  # dp/dx
             tare_part = np.zeros((residual.size, len(self.tare_free)))
             offset = 0
             for i, data in enumerate(self.data):
@@ -271,11 +275,10 @@ class _Problem:
                 if i in self.tare_free:
                     tare_part[offset:offset + n, self.tare_free.index(i)] = 1.0 / data["noise"]
                 offset += n
-            jacobian = np.hstack([model_part * chain, tare_part])
+            jacobian = np.hstack([model_part, tare_part])
         result = (residual, jacobian, curves)
         self._cache = (key, result)
         return result
-
 
     def _column(self, model, history, path: str, value: float, data) -> np.ndarray:
         """d(response)/dp at the record's times; where the model's sensitivity is undefined (a release decision
@@ -357,7 +360,8 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
             continue
         try:
             solution = least_squares(lambda x: problem.evaluate(x, False)[0], np.clip(x0, low, high),
-                                     jac=lambda x: problem.evaluate(x, True)[1], bounds=(low, high), method="trf",
+                                     jac=lambda x: problem.evaluate(x, True)[1] * problem.dp_dx(x),
+                                     bounds=(low, high), method="trf",
                                      x_scale="jac", ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max_evaluations)
         except Exception as error:  # a start whose model does not converge: the next start may
             if starts == 1:
@@ -383,13 +387,11 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
     from statsmodels.stats.diagnostic import acorr_ljungbox
     from statsmodels.stats.stattools import durbin_watson
 
-    residual, jacobian_x, curves = problem.evaluate(x, True)
+    residual, jacobian, curves = problem.evaluate(x, True)
     values = problem.to_values(x)
     tares = problem.tares(x)
     n_params = len(problem.paths)
-    # the Jacobian in the parameters themselves, then columns scaled to their sizes for the SVD and the cut-off
-    chain = np.concatenate([np.where(problem.log, values, problem.scale), np.ones(len(problem.tare_free))])
-    jacobian = jacobian_x / chain
+    # columns scaled to the parameters' sizes for the SVD and its cut-off
     size = np.concatenate([np.where(values != 0.0, np.abs(values), problem.scale),
                            [d["noise"] for i, d in enumerate(problem.data) if i in problem.tare_free]])
     scaled = jacobian * size
@@ -402,14 +404,12 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
     covariance_scaled = s2 * (vt.T * inverse) @ vt
     method = "s^2 (J^T J)^-1 by SVD"
 
-    order = np.concatenate([np.argsort(d["times"]) + sum(x["times"].size for x in problem.data[:i])
-                            for i, d in enumerate(problem.data)])
-    ordered = residual[order]
+    # the residual is record by record in time order (the model's output steps): the order the tests need
     lags = max(1, min(10, n // 5))
-    ljung = float(np.asarray(acorr_ljungbox(ordered, lags=[lags], return_df=True)["lb_pvalue"])[0])
+    ljung = float(np.asarray(acorr_ljungbox(residual, lags=[lags], return_df=True)["lb_pvalue"])[0])
     if ljung < LJUNG_BOX_ALPHA:
         maxlags = int(math.floor(4 * (n / 100.0) ** (2.0 / 9.0))) or 1
-        hac = sm.OLS(ordered, scaled[order]).fit(cov_type="HAC", cov_kwds={"maxlags": maxlags})
+        hac = sm.OLS(residual, scaled).fit(cov_type="HAC", cov_kwds={"maxlags": maxlags})
         covariance_scaled = np.asarray(hac.cov_params())
         method = (f"Newey-West HAC sandwich ({maxlags} lags): the residual is autocorrelated (Ljung-Box "
                   f"p = {ljung:.3g} < {LJUNG_BOX_ALPHA})")
@@ -491,5 +491,5 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
         if e.at_bound:
             warnings.append(f"{name} ended on a bound of its range [{e.low:g}, {e.high:g}]: its standard error "
                             "does not describe it")
-    return Fit(estimates, correlation, covariance, records, rmse, r2, aic, bic, float(durbin_watson(ordered)),
+    return Fit(estimates, correlation, covariance, records, rmse, r2, aic, bic, float(durbin_watson(residual)),
                ljung, method, singular, cut, collinearity, warnings, forward_runs, starts, success, message)

@@ -44,15 +44,31 @@ def _numbers(value, path=""):
     return {path: value}
 
 
+#: How far a Newton iteration count may move on a dolfinx (and PETSc) other than the stored figures' own: the line
+#: search and convergence tests differ between PETSc releases, the answers do not (measured on dolfinx 0.9.0 for
+#: the 2 mm needle's slope: 5960 iterations against 0.5.2's 5795, +2.8 %, every force the same to 1e-6).
+OTHER_VERSION_ITERATIONS_REL = 0.10
+
+
 @pytest.fixture(scope="session")
 def stored_figures():
     """``check(problem, case, result)``: every number of ``result`` is the stored one to 1e-6 (the stored figures
-    are from one rank: on two, MUMPS replaces PETSc's LU and the iterates differ in the last digits)."""
+    are from one rank: on two, MUMPS replaces PETSc's LU and the iterates differ in the last digits). Iteration
+    counts are a cost, not an answer: exact on the stored figures' dolfinx, within
+    ``OTHER_VERSION_ITERATIONS_REL`` on another."""
+    import dolfinx
+
     stored = json.loads(VERIFICATION_FIGURES.read_text())
+    same_version = dolfinx.__version__ == stored["dolfinx_version"]
 
     def check(problem: str, case: str, result: dict) -> None:
         if MPI.COMM_WORLD.size != stored["ranks"]:
             pytest.skip(f"the stored figures are from {stored['ranks']} rank(s)")
-        assert _numbers(result) == pytest.approx(_numbers(stored[problem][case]), rel=1e-6, abs=0.0)
+        obtained, expected = _numbers(result), _numbers(stored[problem][case])
+        assert obtained.keys() == expected.keys()
+        counts = [] if same_version else [key for key in expected if key.endswith("iterations")]
+        for key in counts:
+            assert obtained.pop(key) == pytest.approx(expected.pop(key), rel=OTHER_VERSION_ITERATIONS_REL), key
+        assert obtained == pytest.approx(expected, rel=1e-6, abs=0.0)
 
     return check

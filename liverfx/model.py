@@ -28,7 +28,8 @@ Sensitivities of the response (the force; the displacement under force control) 
   ``ufl.variable``, and dF/dp = dRf/dp + dRf/du du/dp.
 - ``central differences`` otherwise (viscous and fractional laws, contact and crack): two more evaluations per
   parameter at p (1 +- ``relative_step``); ``one-sided differences`` for a parameter at a bound of its range
-  (a friction coefficient of 0). An insertion's release decisions are discrete: from the first output
+  (a friction coefficient of 0); ``forward differences`` (one more evaluation per parameter) when asked for
+  (``evaluate(..., differences="forward")``, what the discrepancy workflow's many refits use). An insertion's release decisions are discrete: from the first output
   step where the perturbed runs released other nodes than the base run, the sensitivity is undefined (NaN) and
   :attr:`History.sensitivity_undefined_from_s` says from when.
 """
@@ -345,10 +346,14 @@ class Model:
         return [dict(row) for row in self.prepared.rows]
 
     def evaluate(self, values: Mapping[str, object] | None = None, *, sensitivities: Iterable[str] = (),
-                 relative_step: float = RELATIVE_STEP, progress=None) -> History:
+                 relative_step: float = RELATIVE_STEP, differences: str = "central", progress=None) -> History:
         """Run the load history from the start (after :meth:`set_parameters` with ``values``) and return its
         :class:`History`; with ``sensitivities`` (paths or bare names) also d(response)/dp per output step.
+        Where those are finite differences, ``differences="forward"`` takes one perturbed run per parameter
+        instead of two (an error of the order of ``relative_step``, enough for a Gauss-Newton step).
         ``progress(row)`` is called after each output step of the evaluation itself (not of the perturbed ones)."""
+        if differences not in ("central", "forward"):
+            raise ValueError(f"evaluate: differences must be 'central' or 'forward', got {differences!r}")
         if values:
             self.set_parameters(values)
         paths = [self.resolve(name) for name in sensitivities]
@@ -360,7 +365,7 @@ class Model:
             return self._evaluate_direct(paths, progress)
         history = History(self.prepared.columns, self._run(progress), self.values, self.response)
         if paths:
-            self._finite_differences(history, paths, relative_step)
+            self._finite_differences(history, paths, relative_step, differences == "forward")
         return history
 
     # -- sensitivities ------------------------------------------------------------------------------------------
@@ -422,7 +427,7 @@ class Model:
         return History(self.prepared.columns, rows, self.values, self.response,
                        {path: np.array(d) for path, d in derivatives.items()}, "direct")
 
-    def _finite_differences(self, history: History, paths, relative_step: float) -> None:
+    def _finite_differences(self, history: History, paths, relative_step: float, forward: bool = False) -> None:
         base_values = self.values
         response = self.response
         released = history.column("released_nodes")
@@ -433,6 +438,8 @@ class Model:
             step = relative_step * (abs(value) if value != 0.0 else 1.0)
             # both sides where the range allows; at a bound (friction 0, say) the one side inside it
             sides = [sign for sign in (1.0, -1.0) if parameter.low <= value + sign * step <= parameter.high]
+            if forward:
+                sides = sides[:1]
             if not sides:
                 raise ValueError(f"sensitivity of {path}: its range [{parameter.low}, {parameter.high}] is narrower "
                                  f"than the difference step {step:g}")
@@ -446,7 +453,8 @@ class Model:
                                    f"{[len(run) for run in runs.values()]} output steps, the base run "
                                    f"{len(history.rows)} (a release added a substep): the derivative is not defined")
             high, low = max(runs), min(runs)
-            methods.add("central differences" if len(sides) == 2 else "one-sided differences")
+            methods.add("central differences" if len(sides) == 2 else
+                        "forward differences" if forward else "one-sided differences")
             derivative = (np.array([r[response] for r in runs[high]]) - np.array([r[response] for r in runs[low]])) \
                 / ((high - low) * step)
             changed = np.flatnonzero(np.any([np.array([r["released_nodes"] for r in runs[sign]]) != released

@@ -170,7 +170,7 @@ class JumpyModel:
     def set_parameters(self, values):
         self.p = float(values["tool.p"])
 
-    def evaluate(self, values=None, sensitivities=()):
+    def evaluate(self, values=None, sensitivities=(), differences="central"):
         from liverfx.model import History
 
         if values:

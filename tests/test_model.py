@@ -122,6 +122,24 @@ def test_taylor_remainder_converges_at_second_order(comm, make, method):
     assert np.all(rates >= 1.9), (remainders, rates)
 
 
+def test_forward_differences_take_one_run_a_parameter_and_agree_with_central_ones(comm):
+    model = liverfx.prepare(viscous_ramp_hold(), comm=comm)
+    paths = ["material.C10_Pa", "material.prony.tau_s[0]"]
+    runs = model.forward_runs
+    central = model.evaluate(sensitivities=paths)
+    central_runs, runs = model.forward_runs - runs, model.forward_runs
+    forward = model.evaluate(sensitivities=paths, differences="forward")
+    assert (central_runs, model.forward_runs - runs) == (5, 3)
+    assert forward.sensitivity_method == "forward differences"
+    for path in paths:
+        # the step is 1e-4 of the value: the forward difference's error is of that order
+        np.testing.assert_allclose(forward.sensitivity(path), central.sensitivity(path), rtol=2e-3,
+                                   atol=1e-6 * np.abs(central.sensitivity(path)).max())
+        assert not np.allclose(forward.sensitivity(path), central.sensitivity(path), rtol=1e-12, atol=0.0)
+    with pytest.raises(ValueError, match="differences must be 'central' or 'forward', got 'backward'"):
+        model.evaluate(sensitivities=paths, differences="backward")
+
+
 def test_parameters_have_units_bounds_and_the_rebuild_flag(comm):
     model = liverfx.prepare(viscous_ramp_hold(), comm=comm)
     by_path = {p.path: p for p in model.parameters}

@@ -177,7 +177,8 @@ class Fit:
 class _Problem:
     """The weighted residual of all records as a function of the scaled parameter vector x."""
 
-    def __init__(self, pairs, paths, tares):
+    def __init__(self, pairs, paths, tares, exclude_s=(), differences="central"):
+        self.differences = differences
         self.pairs, self.paths = pairs, paths
         first = pairs[0][0]
         self.parameters = [first._parameters[p] for p in paths]
@@ -196,6 +197,11 @@ class _Problem:
             if times.size < 2:
                 raise DataError(f"{record.source} and {model.scenario.source}: fewer than two of the model's output "
                                 "steps fall inside the record's time span")
+            for t0, t1 in exclude_s:
+                times = times[(times < t0) | (times > t1)]
+            if times.size < 2:
+                raise DataError(f"{record.source} and {model.scenario.source}: fewer than two of the model's output "
+                                f"steps are left outside the excluded windows {list(exclude_s)}")
             measured = record.at(times, response)
             noise = record.noise(response)
             floor = 1e-6 * max(float(np.ptp(measured)), 1e-300)
@@ -255,7 +261,8 @@ class _Problem:
         tares = self.tares(x)
         residuals, jacobians, curves = [], [], []
         for (model, _), data, tare in zip(self.pairs, self.data, tares):
-            history = model.evaluate(dict(zip(self.paths, values)), sensitivities=self.paths if with_jacobian else ())
+            history = model.evaluate(dict(zip(self.paths, values)), sensitivities=self.paths if with_jacobian else (),
+                                     differences=self.differences)
             times = history.time_s
             curve = np.interp(data["times"], times, history.column(data["response"]))
             curves.append(curve)
@@ -314,7 +321,8 @@ def _starts(problem: _Problem, starts: int, seed: int) -> list[np.ndarray]:
 
 
 def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, tare=None, starts: int = 1,
-        seed: int = 0, max_evaluations: int = 100, svd_cutoff: float = 1e-10, starts_comm=None) -> Fit:
+        seed: int = 0, max_evaluations: int = 100, svd_cutoff: float = 1e-10, starts_comm=None,
+        exclude_s: Sequence[tuple[float, float]] = (), differences: str = "central") -> Fit:
     """Fit ``parameters`` (paths or unique bare names of ``model.parameters``) to ``record``.
 
     ``model`` may instead be a list of (model, record) pairs for a joint fit of several records (each model
@@ -324,7 +332,11 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
 
     ``starts_comm``: a communicator over which the starts are shared out as independent tasks (rank r runs starts
     r, r + size, ...), each rank with models of its own (prepared on ``MPI.COMM_SELF``); the best start is
-    chosen from all of them, so the answer is the one a single rank running every start gives."""
+    chosen from all of them, so the answer is the one a single rank running every start gives.
+
+    ``exclude_s``: time windows ``(t0_s, t1_s)`` (inclusive) whose output steps the fit does not see, the held-out
+    data of a validation (:func:`predict` gives the fitted model there). ``differences``: where the model's
+    sensitivities are finite differences, ``"forward"`` halves their runs (:meth:`Model.evaluate`)."""
     from scipy.optimize import least_squares
 
     pairs = list(model) if record is None else [(model, record)]
@@ -342,7 +354,10 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
     tares = list(tare) if isinstance(tare, (list, tuple)) else [tare] * len(pairs)
     if len(tares) != len(pairs):
         raise ValueError(f"fit: {len(tares)} tares for {len(pairs)} records")
-    problem = _Problem(pairs, paths, tares)
+    windows = [(float(t0), float(t1)) for t0, t1 in exclude_s]
+    if any(not t0 <= t1 for t0, t1 in windows):
+        raise ValueError(f"fit: an excluded window must be (t0_s, t1_s) with t0_s <= t1_s, got {list(exclude_s)}")
+    problem = _Problem(pairs, paths, tares, windows, differences)
     low, high = problem.bounds()
 
     if starts_comm is not None and starts_comm.size > 1:
@@ -493,3 +508,11 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
                             "does not describe it")
     return Fit(estimates, correlation, covariance, records, rmse, r2, aic, bic, float(durbin_watson(residual)),
                ljung, method, singular, cut, collinearity, warnings, forward_runs, starts, success, message)
+
+
+def predict(model, times_s, response: str | None = None, tare: float = 0.0) -> np.ndarray:
+    """The model's response (``model.response`` unless named) at its current values at ``times_s``, plus a tare:
+    what a fit predicts where it did not look (``fit(..., exclude_s=...)``)."""
+    history = model.evaluate()
+    return np.interp(np.asarray(times_s, dtype=float), history.time_s,
+                     history.column(response or model.response)) + tare

@@ -66,11 +66,16 @@ def require_increasing(values: np.ndarray, name: str, *, label: str) -> None:
 def noise_std(signal: np.ndarray) -> float:
     """Standard deviation of the sample-to-sample noise, from the record itself.
 
-    The differenced signal is dominated by the noise wherever the signal is smooth (its difference doubles the
-    noise variance); the median absolute deviation, scaled to a normal standard deviation, ignores the few large
-    differences (ruptures) and the slowly varying trend.
+    The second difference of the signal is dominated by the noise wherever the signal is smooth: it removes a
+    local straight line (a ramp's slope, which a first difference keeps and which inflated the estimate by half on
+    a record that ramps for a quarter of its samples) and multiplies the variance of white noise by 6. The median
+    absolute deviation, scaled to a normal standard deviation, ignores the few large values (ruptures, the kinks
+    where a ramp turns into a hold).
     """
-    return float(median_abs_deviation(np.diff(signal), scale="normal") / np.sqrt(2.0))
+    signal = np.asarray(signal, dtype=float)
+    if signal.size < 3:
+        return 0.0
+    return float(median_abs_deviation(np.diff(signal, 2), scale="normal") / np.sqrt(6.0))
 
 
 @dataclass(frozen=True)

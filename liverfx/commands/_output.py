@@ -14,6 +14,24 @@ def say(text: str, stream=None) -> None:
         print(text, file=stream or sys.stdout, flush=True)
 
 
+def guarded(command: str, compute, *, failing: str):
+    """(``compute()``, None), or (None, exit code) with a one-line message on rank 0: 2 for bad input (a record, a
+    scenario, a name or a value), 1 when ``failing`` (what was computed: "the model failed during the fit") did."""
+    from liverfx.analysis.data import DataError
+    from liverfx.scenario import ScenarioError
+    from liverfx.solve.snes import SolverDivergedError
+    from liverfx.solve.stepper import StepFailedError
+
+    try:
+        return compute(), None
+    except (DataError, ScenarioError, KeyError, ValueError) as error:
+        say(f"liverfx {command}: {error}".replace("\n", " "), sys.stderr)
+        return None, 2
+    except (StepFailedError, SolverDivergedError, RuntimeError) as error:
+        say(f"liverfx {command}: {failing}: {error}", sys.stderr)
+        return None, 1
+
+
 def write_result(args, data: dict, picture=None) -> None:
     """``--json FILE``: the numbers; ``--out DIR``: result.json and, with ``picture(path)``, fit.png."""
     from liverfx.io import write_json

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import sys
-
-from liverfx.commands._output import add_output_arguments, say, write_result
+from liverfx.commands._output import add_output_arguments, guarded, say, write_result
 
 NAME = "fit"
 HELP = "fit model parameters to a measured record (inverse FE, with standard errors and warnings)"
@@ -26,13 +24,11 @@ def add_arguments(parser) -> None:
 
 
 def handle(args) -> int:
-    from liverfx.analysis.data import DataError, check_against_scenario, read_record
+    from liverfx.analysis.data import check_against_scenario, read_record
     from liverfx.analysis.identify import fit
-    from liverfx.scenario import Scenario, ScenarioError
-    from liverfx.solve.snes import SolverDivergedError
-    from liverfx.solve.stepper import StepFailedError
+    from liverfx.scenario import Scenario
 
-    try:
+    def compute():
         record = read_record(args.data)
         scenario = Scenario.from_toml(args.scenario)
         offset = check_against_scenario(record, scenario)
@@ -45,12 +41,12 @@ def handle(args) -> int:
         model = liverfx.prepare(scenario, comm=MPI.COMM_SELF if shared else MPI.COMM_WORLD)
         result = fit(model, record, args.params, tare=args.tare_N, starts=args.starts,
                      max_evaluations=args.max_evaluations, starts_comm=MPI.COMM_WORLD if shared else None)
-    except (DataError, ScenarioError, KeyError, ValueError) as error:
-        say(f"liverfx fit: {error}".replace("\n", " "), sys.stderr)
-        return 2
-    except (StepFailedError, SolverDivergedError, RuntimeError) as error:
-        say(f"liverfx fit: the model failed during the fit: {error}", sys.stderr)
-        return 1
+        return record, scenario, offset, result
+
+    computed, code = guarded(NAME, compute, failing="the model failed during the fit")
+    if computed is None:
+        return code
+    record, scenario, offset, result = computed
     controlled = "displacement_mm" if scenario.loading.control == "displacement" else "force_N"
     say(f"{record.source}: {len(record)} rows; {controlled} follows {scenario.source}'s loading with an offset of "
         f"{offset:.4g} {'mm (the contact onset)' if controlled == 'displacement_mm' else 'N'}")

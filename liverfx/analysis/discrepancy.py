@@ -1,0 +1,434 @@
+"""Model discrepancy: where a fitted model and a record disagree, which effect it lacks, and the gap closed.
+
+::
+
+    diagnosis = diagnose(Scenario.from_toml("S.toml"), read_record("DATA.csv"))
+    print(diagnosis.story())
+    diagnosis.write("out/")          # report.json, report.md, report.png
+
+1. The scenario's model (the base model) is fitted to the record (:func:`liverfx.analysis.identify.fit`), its
+   leading stiffness parameters (:data:`BASE_PARAMETERS`, or those named) and the load cell's tare.
+2. The record is split into phases (:func:`liverfx.analysis.residuals.loading_phases`) and each phase's residual
+   is tested against the record's own noise (:func:`~liverfx.analysis.residuals.phase_residual`). If no phase is
+   systematic, nothing is missing.
+3. Every catalogue effect (:mod:`liverfx.analysis.effects`) that can extend the model scores the residual by its
+   signature (the drop of the residual's sum of squares, in noise variances, when its shape is regressed on it).
+   Those whose score is significant (chi-square at ``residuals.ALPHA``) are refitted, in the order of their
+   scores, with the base parameters and their own.
+4. An effect is named only when it pays on every count: the BIC falls by more than :data:`BIC_GAIN`; on its
+   held-out data (the part of the record where it acts, :meth:`Effect.held_out`, left out of a fit of the model
+   with and without it) the RMSE falls by at least :data:`HELD_OUT_GAIN`; and the phases that showed it are no
+   longer systematic. Of those that pay, the one with the lowest BIC is added, and the loop goes on from the
+   extended model until the residual is noise or nothing pays.
+
+How sure the naming is: the BIC weights of the current model and each refitted candidate. A parameter of the
+model before an addition that moves by more than its standard error is reported (the effect and that parameter
+are confounded).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from itertools import combinations
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+from mpi4py import MPI
+
+from liverfx.analysis.data import Record
+from liverfx.analysis.effects import CATALOGUE, Context, Effect
+from liverfx.analysis.identify import Fit, fit, predict
+from liverfx.analysis.residuals import ALPHA, Phase, PhaseResidual, loading_phases, phase_residuals
+
+#: The parameters the base fit varies when none are named: each law's overall stiffness (the shapes are what the
+#: catalogue's effects add).
+BASE_PARAMETERS = {"mooney_rivlin_5": ("C10_Pa",), "neo_hookean": ("shear_modulus_Pa",),
+                   "linear_elastic": ("E_Pa",), "kobayashi_fractional": ("E0_Pa",)}
+#: The BIC must fall by more than this for an effect to be named (Kass and Raftery 1995: "very strong").
+BIC_GAIN = 10.0
+#: ... and the held-out RMSE by at least this fraction.
+HELD_OUT_GAIN = 0.30
+#: Effects added at most (each addition refits every plausible candidate).
+MAX_EFFECTS = 3
+#: When no single effect pays, the pairs of the strongest this many signatures are refitted together.
+MAX_JOINT_CANDIDATES = 3
+
+
+@dataclass
+class Candidate:
+    """One effect refitted at one step of the loop."""
+
+    #: the effects added together (one, or two when no single one paid)
+    effects: tuple[str, ...]
+    score: float
+    where: tuple[Phase, ...]
+    fit: Fit | None = None
+    #: effect -> (RMSE on its held-out data of the model fitted without that data, before and after the addition)
+    held_out: dict[str, tuple[float, float]] = field(default_factory=dict)
+    phases_after: list[PhaseResidual] = field(default_factory=list)
+    #: the counts on which it did not pay (empty: it pays)
+    failed: list[str] = field(default_factory=list)
+    weight: float = math.nan
+
+    @property
+    def name(self) -> str:
+        return " + ".join(self.effects)
+
+    @property
+    def pays(self) -> bool:
+        return self.fit is not None and not self.failed
+
+
+@dataclass
+class Step:
+    """One addition (one effect, or two that paid only together): the model before and after."""
+
+    effects: tuple[str, ...]
+    where: tuple[Phase, ...]
+    before: Fit
+    after: Fit
+    phases_before: list[PhaseResidual]
+    phases_after: list[PhaseResidual]
+    candidates: list[Candidate]
+    warnings: list[str]
+
+    @property
+    def name(self) -> str:
+        return " + ".join(self.effects)
+
+    @property
+    def weight(self) -> float:
+        return next(c.weight for c in self.candidates if c.effects == self.effects)
+
+
+@dataclass
+class Diagnosis:
+    base_model: str
+    response: str
+    noise: float
+    phases: list[Phase]
+    base_fit: Fit
+    base_phases: list[PhaseResidual]
+    steps: list[Step]
+    final_fit: Fit
+    final_phases: list[PhaseResidual]
+    #: why the loop stopped
+    stopped: str
+    #: the candidates of the step that named nothing (empty when the loop stopped on a noise-like residual)
+    rejected: list[Candidate]
+    record_source: str
+    scenario_source: str
+    forward_runs: int
+
+    @property
+    def missing_effects(self) -> list[str]:
+        return [name for step in self.steps for name in step.effects]
+
+    @property
+    def unit(self) -> str:
+        return "N" if self.response == "force_N" else "mm"
+
+    def as_dict(self) -> dict:
+        u = self.unit
+        phase_rmse = lambda stats: {s.phase.name: s.rmse for s in stats}  # noqa: E731
+        steps = []
+        for step in self.steps:
+            steps.append({
+                "effect": step.name, "effects": list(step.effects), "where": [p.as_dict() for p in step.where],
+                f"rmse_before_{u}": step.before.rmse, f"rmse_after_{u}": step.after.rmse,
+                "bic_before": step.before.bic, "bic_after": step.after.bic,
+                f"phase_rmse_before_{u}": phase_rmse(step.phases_before),
+                f"phase_rmse_after_{u}": phase_rmse(step.phases_after),
+                "parameters": _parameters(step.after), "weight": step.weight,
+                "candidates": [_candidate_dict(c, u) for c in step.candidates], "warnings": list(step.warnings)})
+        return {"base_model": self.base_model, "record": self.record_source, "scenario": self.scenario_source,
+                "response": self.response, f"noise_rmse_{u}": self.noise,
+                "phases": [p.as_dict() for p in self.phases],
+                "base_fit": {f"rmse_{u}": self.base_fit.rmse, "bic": self.base_fit.bic,
+                             "parameters": _parameters(self.base_fit),
+                             "phases": [s.as_dict(u) for s in self.base_phases]},
+                "steps": steps, "missing_effects": self.missing_effects, f"final_rmse_{u}": self.final_fit.rmse,
+                "final_phases": [s.as_dict(u) for s in self.final_phases], "stopped": self.stopped,
+                "rejected": [_candidate_dict(c, u) for c in self.rejected], "forward_runs": self.forward_runs}
+
+    def story(self) -> str:
+        """The diagnosis in a few lines, as the command prints it."""
+        u = self.unit
+        lines = [f"base model {self.base_model}: RMSE {self.base_fit.rmse:.4g} {u} against a noise of "
+                 f"{self.noise:.3g} {u} (from the record)"]
+        systematic = [s.phase.name for s in self.base_phases if s.systematic]
+        lines.append("systematic disagreement in: " + (", ".join(systematic) if systematic else "no phase"))
+        for step in self.steps:
+            described = "; ".join(f"{e}: {CATALOGUE[e].description}" if len(step.effects) > 1 else
+                                  CATALOGUE[e].description for e in step.effects)
+            together = " (together: neither alone paid)" if len(step.effects) > 1 else ""
+            lines.append(f"missing: {step.name}{together} ({described}); RMSE "
+                         f"{step.before.rmse:.4g} -> {step.after.rmse:.4g} {u}, BIC {step.before.bic:.1f} -> "
+                         f"{step.after.bic:.1f}, BIC weight {step.weight:.3f}")
+            lines.extend(f"  warning: {w}" for w in step.warnings)
+        if not self.steps:
+            lines.append("missing: nothing the catalogue can name")
+        for candidate in self.rejected:
+            if candidate.fit is not None:
+                lines.append(f"  not named: {candidate.name}: {'; '.join(candidate.failed)}")
+        lines.append(f"final RMSE {self.final_fit.rmse:.4g} {u} ({self.final_fit.rmse / self.noise:.2f} x the "
+                     f"noise); {self.stopped}")
+        return "\n".join(lines)
+
+    def markdown(self) -> str:
+        u = self.unit
+        lines = [f"# Model discrepancy: {Path(self.record_source).name}", "",
+                 f"Record `{self.record_source}`, scenario `{self.scenario_source}`, base model "
+                 f"`{self.base_model}`, response `{self.response}`, noise {self.noise:.3g} {u} (estimated from the "
+                 "record's sample-to-sample scatter).", "",
+                 "**Missing effects: " + (", ".join(f"`{e}`" for e in self.missing_effects) or "none") + "**", "",
+                 "## Phases", "", f"| phase | t0 (s) | t1 (s) | base RMSE ({u}) | final RMSE ({u}) | base systematic |",
+                 "|---|---|---|---|---|---|"]
+        for before, after in zip(self.base_phases, self.final_phases):
+            lines.append(f"| {before.phase.name} | {before.phase.t0_s:g} | {before.phase.t1_s:g} | "
+                         f"{before.rmse:.4g} | {after.rmse:.4g} | {'yes' if before.systematic else 'no'} |")
+        lines += ["", "## Steps", ""]
+        for i, step in enumerate(self.steps, 1):
+            lines += [f"### {i}. {step.name}", "", " ".join(f"`{e}`: {CATALOGUE[e].description}." for e in step.effects), "",
+                      f"RMSE {step.before.rmse:.4g} -> {step.after.rmse:.4g} {u}; BIC {step.before.bic:.1f} -> "
+                      f"{step.after.bic:.1f}; BIC weight {step.weight:.3f}.", "",
+                      "| candidate | signature | BIC | held-out RMSE before -> after | weight | pays |",
+                      "|---|---|---|---|---|---|"]
+            lines += [_candidate_row(c) for c in step.candidates]
+            lines += ["", "```", step.after.report(), "```", ""]
+            lines += [f"- warning: {w}" for w in step.warnings]
+        if self.rejected:
+            lines += ["## Candidates that did not pay", "", "| candidate | signature | BIC | held-out RMSE before -> "
+                      "after | weight | pays |", "|---|---|---|---|---|---|"]
+            lines += [_candidate_row(c) for c in self.rejected]
+            lines += [""] + [f"- {c.name}: {'; '.join(c.failed)}" for c in self.rejected if c.failed]
+        lines += ["", "## Final fit", "", "```", self.final_fit.report(), "```", "", f"Stopped: {self.stopped}.",
+                  f"{self.forward_runs} forward runs."]
+        return "\n".join(lines) + "\n"
+
+    def write(self, directory: str | Path, *, comm=MPI.COMM_WORLD) -> Path:
+        """report.json, report.md and report.png in ``directory`` (rank 0 writes; each file whole or not at all)."""
+        from liverfx.io import atomic_write_text
+        from liverfx.viz import plot_diagnosis
+
+        directory = Path(directory)
+        atomic_write_text(directory / "report.json", json.dumps(self.as_dict(), indent=2, default=_json) + "\n",
+                          comm)
+        atomic_write_text(directory / "report.md", self.markdown(), comm)
+        plot_diagnosis(self, directory / "report.png", comm=comm)
+        return directory
+
+
+def _json(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON: {type(value).__name__}")
+
+
+def _parameters(result: Fit) -> dict:
+    return {name: {"value": e.value, "stderr": e.stderr, "unit": e.unit} for name, e in result.estimates.items()}
+
+
+def _candidate_dict(c: Candidate, unit: str) -> dict:
+    return {"effect": c.name, "effects": list(c.effects), "signature": c.score,
+            "where": [p.as_dict() for p in c.where], "bic": None if c.fit is None else c.fit.bic,
+            f"held_out_rmse_{unit}": {e: {"before": b, "after": a} for e, (b, a) in c.held_out.items()},
+            "weight": c.weight, "pays": c.pays, "failed": list(c.failed)}
+
+
+def _candidate_row(c: Candidate) -> str:
+    bic = "-" if c.fit is None else f"{c.fit.bic:.1f}"
+    held = ", ".join(f"{b:.4g} -> {a:.4g}" for b, a in c.held_out.values()) or "-"
+    return (f"| {c.name} | {c.score:.1f} | {bic} | {held} | {c.weight:.3f} | "
+            f"{'yes' if c.pays else 'no: ' + '; '.join(c.failed)} |")
+
+
+class _Fitter:
+    """Models built once per model structure and fits of them to one record."""
+
+    def __init__(self, record: Record, tare, max_evaluations: int, comm):
+        self.record, self.tare, self.max_evaluations, self.comm = record, tare, max_evaluations, comm
+        self.forward_runs = 0
+
+    def prepare(self, scenario):
+        from liverfx.model import prepare
+
+        return prepare(scenario, comm=self.comm)
+
+    def fit(self, model, paths: Sequence[str], start: Mapping[str, float], exclude_s=()) -> Fit:
+        model.set_parameters(dict(start))
+        # forward differences: the workflow refits many candidates, and a model comparison needs no better
+        result = fit(model, self.record, list(paths), tare=self.tare, max_evaluations=self.max_evaluations,
+                     exclude_s=exclude_s, differences="forward")
+        self.forward_runs += result.forward_runs
+        return result
+
+    def held_out_rmse(self, model, paths, start, windows) -> float:
+        """The RMSE, on the windows' output steps, of ``model`` fitted without them."""
+        result = self.fit(model, paths, start, exclude_s=windows)
+        times = model.scenario.loading.step_times_s()
+        times = times[(times >= self.record.time_s[0]) & (times <= self.record.time_s[-1])]
+        inside = np.zeros(times.size, dtype=bool)
+        for t0, t1 in windows:
+            inside |= (times >= t0) & (times <= t1)
+        if not inside.any():
+            return math.nan
+        times = times[inside]
+        tare = _tare(result)
+        predicted = predict(model, times, tare=tare)
+        self.forward_runs += 1
+        measured = self.record.at(times, model.response)
+        return float(np.sqrt(np.mean((measured - predicted) ** 2)))
+
+
+def _tare(result: Fit) -> float:
+    tares = [e.value for name, e in result.estimates.items() if name.startswith("tare")]
+    return tares[0] if tares else 0.0
+
+
+def _model_values(result: Fit, paths) -> dict:
+    return {path: result.estimates[path].value for path in paths}
+
+
+def _context(scenario, phases, result: Fit, noise: float) -> tuple[Context, list[PhaseResidual]]:
+    band = result.records[0]
+    context = Context(scenario, tuple(phases), band.time_s, np.asarray(scenario.loading.value_at(band.time_s)),
+                      band.residual, band.fitted, noise, {n: e.value for n, e in result.estimates.items()})
+    return context, phase_residuals(phases, band.time_s, band.residual, noise)
+
+
+def _bic_weights(bics: Sequence[float]) -> np.ndarray:
+    bics = np.asarray(bics, dtype=float)
+    relative = np.exp(-0.5 * (bics - np.nanmin(bics)))
+    relative[~np.isfinite(relative)] = 0.0
+    return relative / relative.sum()
+
+
+def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = None, tare: float | None = None,
+             catalogue: Mapping[str, Effect] | None = None, max_effects: int = MAX_EFFECTS,
+             max_evaluations: int = 60, comm=MPI.COMM_WORLD) -> Diagnosis:
+    """The workflow of the module docstring on one record of ``scenario``'s experiment."""
+    from scipy.stats import chi2
+
+    from liverfx.analysis.data import check_against_scenario
+
+    catalogue = dict(CATALOGUE if catalogue is None else catalogue)
+    check_against_scenario(record, scenario)
+    model_name = scenario.material.model
+    if parameters is None:
+        if model_name not in BASE_PARAMETERS:
+            raise ValueError(f"diagnose: no default parameters for model {model_name!r}; name them")
+        parameters = BASE_PARAMETERS[model_name]
+    fitter = _Fitter(record, tare, max_evaluations, comm)
+    model = fitter.prepare(scenario)
+    paths = [model.resolve(name) for name in parameters]
+    response = model.response
+    noise = record.noise(response)
+    if not noise > 0:
+        raise ValueError(f"{record.source}: its {response} shows no noise, so no disagreement can be judged "
+                         "against it (a record of a model needs noise added)")
+    phases = loading_phases(scenario)
+    current = fitter.fit(model, paths, _model_values_of(model, paths))
+    context, stats = _context(model.scenario, phases, current, noise)
+    base_fit, base_stats = current, stats
+    base_label = f"{model_name}{'' if scenario.material.prony is None else ' + Prony'}"
+    steps: list[Step] = []
+    rejected: list[Candidate] = []
+    stopped = ""
+    while True:
+        named = [name for step in steps for name in step.effects]
+        if not any(s.systematic for s in stats):
+            stopped = "the residual is noise in every phase"
+            break
+        if len(steps) >= max_effects:
+            stopped = f"{max_effects} effects added (the limit)"
+            break
+        candidates = []
+        for effect in catalogue.values():
+            if effect.name in named or effect.cannot_extend(model.scenario) is not None:
+                continue
+            signature = effect.signature(context)
+            if signature.dof > 0 and signature.score > chi2.ppf(1.0 - ALPHA, signature.dof):
+                candidates.append((signature, effect))
+        candidates.sort(key=lambda pair: -pair[0].score)
+        if not candidates:
+            stopped = "no catalogue effect shows in the residual"
+            rejected = []
+            break
+        held_out_base: dict[tuple, float] = {}
+        start = _model_values(current, paths)
+
+        def refit(group) -> tuple[Candidate, object, list[str]]:
+            """The model with every effect of ``group`` ((signature, effect) pairs) added, fitted and judged."""
+            candidate = Candidate(tuple(e.name for _, e in group), sum(sig.score for sig, _ in group),
+                                  tuple(p for sig, _ in group for p in sig.where))
+            extended_scenario, added = model.scenario, {}
+            for signature, effect in group:
+                extended_scenario, more = effect.extend(extended_scenario, signature.hints)
+                added.update(more)
+            extended = fitter.prepare(extended_scenario)
+            new_paths = paths + [extended.resolve(p) for p in added]
+            new_start = {**start, **added}
+            try:
+                candidate.fit = fitter.fit(extended, new_paths, new_start)
+            except Exception as error:  # the extended model does not converge at some trial values
+                candidate.failed.append(f"its fit failed: {type(error).__name__}: {error}")
+                return candidate, None, new_paths
+            fitted_values = _model_values(candidate.fit, new_paths)
+            _, candidate.phases_after = _context(extended.scenario, phases, candidate.fit, noise)
+            for _, effect in group:
+                windows = tuple(effect.held_out(phases))
+                if windows not in held_out_base:
+                    held_out_base[windows] = fitter.held_out_rmse(model, paths, start, list(windows))
+                before = held_out_base[windows]
+                # from the full fit's values: the validation fit moves them a little, in a few iterations
+                after = fitter.held_out_rmse(extended, new_paths, fitted_values, list(windows))
+                candidate.held_out[effect.name] = (before, after)
+                if not after <= (1.0 - HELD_OUT_GAIN) * before:
+                    candidate.failed.append(f"{effect.name}'s held-out RMSE {before:.4g} -> {after:.4g} falls by "
+                                            f"less than {100 * HELD_OUT_GAIN:.0f} %")
+            extended.set_parameters(fitted_values)
+            if not current.bic - candidate.fit.bic > BIC_GAIN:
+                candidate.failed.insert(0, f"BIC {current.bic:.1f} -> {candidate.fit.bic:.1f} falls by no more "
+                                           f"than {BIC_GAIN:g}")
+            names = {p.name for p in candidate.where}
+            still = sorted({s.phase.name for s in candidate.phases_after if s.phase.name in names and s.systematic})
+            if still:
+                candidate.failed.append(f"the residual of {', '.join(still)} is still systematic")
+            return candidate, extended, new_paths
+
+        evaluated = [refit([pair]) for pair in candidates]
+        if not any(c.pays for c, _, _ in evaluated) and len(candidates) > 1:
+            # effects that interact (a relaxation and a stiffening both bend the ramp) may pay only together
+            evaluated += [refit(list(group)) for group in combinations(candidates[:MAX_JOINT_CANDIDATES], 2)]
+        fitted = [c for c, _, _ in evaluated if c.fit is not None]
+        for candidate, weight in zip(fitted, _bic_weights([current.bic] + [c.fit.bic for c in fitted])[1:]):
+            candidate.weight = float(weight)
+        paying = [(c, m, p) for c, m, p in evaluated if c.pays]
+        if not paying:
+            stopped = "no candidate pays for its parameters"
+            rejected = [c for c, _, _ in evaluated]
+            break
+        winner, winner_model, winner_paths = min(paying, key=lambda item: item[0].fit.bic)
+        warnings = []
+        for path in paths:
+            before, after = current.estimates[path], winner.fit.estimates[path]
+            if abs(after.value - before.value) > before.stderr:
+                warnings.append(f"{path} moved from {before.value:.6g} to {after.value:.6g} {before.unit}, more "
+                                f"than its standard error {before.stderr:.3g}: without {winner.name} its value "
+                                "stood in for it (the two are confounded in this record)")
+        steps.append(Step(winner.effects, winner.where, current, winner.fit, stats, winner.phases_after,
+                          [c for c, _, _ in evaluated], warnings))
+        model, paths, current = winner_model, winner_paths, winner.fit
+        context, stats = _context(model.scenario, phases, current, noise)
+    return Diagnosis(base_label, response, noise, phases, base_fit, base_stats, steps, current, stats, stopped,
+                     rejected, record.source, str(scenario.source), fitter.forward_runs)
+
+
+def _model_values_of(model, paths) -> dict:
+    return {path: model.values[path] for path in paths}

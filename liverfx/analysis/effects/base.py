@@ -1,0 +1,78 @@
+"""What every catalogue effect declares (see :mod:`liverfx.analysis.effects`)."""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from liverfx.analysis.residuals import Phase
+
+
+@dataclass(frozen=True)
+class Context:
+    """A fitted model's residual as the effects read it, at the fit's times (all ranks hold the same)."""
+
+    scenario: object
+    phases: tuple[Phase, ...]
+    time_s: np.ndarray
+    #: the controlled value of the loading at those times (mm under displacement control, N under force control)
+    load: np.ndarray
+    residual: np.ndarray
+    #: the fitted response there (the residual is measured minus this)
+    fitted: np.ndarray
+    noise: float
+    #: the parameter values of the fitted model, by path
+    values: dict
+
+
+@dataclass(frozen=True)
+class Signature:
+    """How strongly a residual shows an effect: ``score`` is the drop of the residual's sum of squares, in units
+    of the noise variance, when the effect's shape is regressed on it (a likelihood-ratio statistic with
+    ``dof`` degrees of freedom), ``where`` the phases that showed it, ``hints`` starting values it suggests."""
+
+    score: float
+    dof: int
+    where: tuple[Phase, ...] = ()
+    hints: dict = field(default_factory=dict)
+
+
+class Effect(abc.ABC):
+    """One physical effect a base model may lack."""
+
+    #: the catalogue name (``viscoelastic_relaxation``, ...)
+    name: str
+    #: one line for reports
+    description: str
+
+    @abc.abstractmethod
+    def cannot_extend(self, scenario) -> str | None:
+        """Why this effect cannot be added to ``scenario``'s model (None when it can): the base models it
+        extends, and whether the experiment can show it."""
+
+    @abc.abstractmethod
+    def signature(self, context: Context) -> Signature:
+        """The effect's shape regressed on the residual."""
+
+    @abc.abstractmethod
+    def extend(self, scenario, hints: dict) -> tuple[object, dict]:
+        """(the scenario with the effect, {parameter path: starting value} of the parameters it adds)."""
+
+    @abc.abstractmethod
+    def held_out(self, phases) -> list[tuple[float, float]]:
+        """Time windows where the effect acts that the validation fit does not see."""
+
+
+def regression_gain(residual: np.ndarray, base: np.ndarray, extra: np.ndarray) -> tuple[float, np.ndarray]:
+    """(drop of the residual's sum of squares when the ``extra`` columns join the ``base`` columns in a linear
+    least-squares fit, the coefficients of the extended fit). Columns are the arrays' second axis."""
+    def fitted_ss(columns):
+        coefficients, *_ = np.linalg.lstsq(columns, residual, rcond=None)
+        remainder = residual - columns @ coefficients
+        return float(remainder @ remainder), coefficients
+
+    base_ss, _ = fitted_ss(base)
+    extended_ss, coefficients = fitted_ss(np.column_stack([base, extra]))
+    return base_ss - extended_ss, coefficients

@@ -1,0 +1,112 @@
+"""Where a fitted model and a record disagree: the record's phases and, in each, whether the residual is noise.
+
+A record is split into phases from its scenario's loading, the piecewise-linear table of the controlled value
+against time: a segment whose value rises is ``ramp``, one that stays is ``hold``, one that falls is
+``unloading``; neighbouring segments of one kind are one phase. (Insertions add deformation, rupture and
+penetration from the force record; see :mod:`liverfx.analysis.needle_force`.)
+
+In each phase the residual (measured minus fitted, at the fit's times) is tested against the noise the record
+itself shows (:meth:`~liverfx.analysis.data.Record.noise`): its bias and RMSE, the Ljung-Box test of
+autocorrelation, the Wald-Wolfowitz runs test of its signs and the Durbin-Watson statistic (statsmodels), and the
+chi-square test of its size against that noise. A phase is *systematic* when any test rejects at ``ALPHA``:
+the model misses something there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Significance of each whiteness and size test (several tests per phase: a noise-only phase is flagged in about
+#: 3 % of phases).
+ALPHA = 0.01
+#: Fewest fitted points a phase needs for its tests to mean anything.
+MIN_PHASE_POINTS = 5
+
+
+@dataclass(frozen=True)
+class Phase:
+    name: str
+    t0_s: float
+    t1_s: float
+
+    def contains(self, times_s) -> np.ndarray:
+        times = np.asarray(times_s, dtype=float)
+        return (times >= self.t0_s) & (times <= self.t1_s)
+
+    def as_dict(self) -> dict:
+        return {"phase": self.name, "t0_s": self.t0_s, "t1_s": self.t1_s}
+
+
+def loading_phases(scenario) -> list[Phase]:
+    """The ramp, hold and unloading phases of ``scenario``'s loading table, in time order."""
+    times, values = scenario.loading.time_s, scenario.loading.value
+    scale = max(abs(v) for v in values) or 1.0
+    phases: list[Phase] = []
+    for t0, t1, v0, v1 in zip(times[:-1], times[1:], values[:-1], values[1:]):
+        change = (v1 - v0) / scale
+        name = "hold" if abs(change) < 1e-12 else ("ramp" if change > 0 else "unloading")
+        if phases and phases[-1].name == name:
+            phases[-1] = Phase(name, phases[-1].t0_s, float(t1))
+        else:
+            phases.append(Phase(name, float(t0), float(t1)))
+    return phases
+
+
+@dataclass(frozen=True)
+class PhaseResidual:
+    """The residual statistics of one phase (units of the response: N, or mm under force control)."""
+
+    phase: Phase
+    points: int
+    bias: float
+    rmse: float
+    noise: float
+    ljung_box_p: float
+    runs_p: float
+    durbin_watson: float
+    chi2_p: float
+
+    @property
+    def systematic(self) -> bool:
+        if self.points < MIN_PHASE_POINTS:
+            return False
+        return min(self.ljung_box_p, self.runs_p, self.chi2_p) < ALPHA
+
+    def as_dict(self, unit: str) -> dict:
+        return {"phase": self.phase.name, "t0_s": self.phase.t0_s, "t1_s": self.phase.t1_s, "points": self.points,
+                f"bias_{unit}": self.bias, f"rmse_{unit}": self.rmse, "ljung_box_p": self.ljung_box_p,
+                "runs_p": self.runs_p, "durbin_watson": self.durbin_watson, "chi2_p": self.chi2_p,
+                "systematic": self.systematic}
+
+
+def phase_residual(phase: Phase, times_s, residual, noise: float) -> PhaseResidual:
+    """The statistics of ``residual`` at ``times_s`` inside ``phase``, against the sample ``noise``."""
+    from scipy.stats import chi2
+    from statsmodels.sandbox.stats.runs import runstest_1samp
+    from statsmodels.stats.diagnostic import acorr_ljungbox
+    from statsmodels.stats.stattools import durbin_watson
+
+    inside = phase.contains(times_s)
+    r = np.asarray(residual, dtype=float)[inside]
+    n = int(r.size)
+    if n == 0:
+        return PhaseResidual(phase, 0, math.nan, math.nan, noise, 1.0, 1.0, math.nan, 1.0)
+    bias, rmse = float(r.mean()), float(np.sqrt(np.mean(r ** 2)))
+    if n < MIN_PHASE_POINTS:
+        return PhaseResidual(phase, n, bias, rmse, noise, 1.0, 1.0, math.nan, 1.0)
+    centred = r - bias
+    if np.allclose(centred, 0.0, atol=1e-300):
+        ljung, runs = 1.0, 1.0
+    else:
+        lags = max(1, min(10, n // 5))
+        ljung = float(np.asarray(acorr_ljungbox(r, lags=[lags], return_df=True)["lb_pvalue"])[0])
+        runs = float(runstest_1samp(r, cutoff=0.0)[1]) if np.any(r > 0) and np.any(r < 0) else 0.0
+    size_p = float(chi2.sf(float(np.sum(r ** 2)) / noise ** 2, n)) if noise > 0 else 0.0
+    return PhaseResidual(phase, n, bias, rmse, noise, ljung, runs, float(durbin_watson(r)), size_p)
+
+
+def phase_residuals(phases, times_s, residual, noise: float) -> list[PhaseResidual]:
+    return [phase_residual(phase, times_s, residual, noise) for phase in phases]

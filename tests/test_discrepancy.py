@@ -1,0 +1,173 @@
+"""The model-discrepancy workflow (liverfx.analysis.discrepancy) on records where an effect is hidden.
+
+The records are the coarse smooth punch (Gokgol's animal #1 Mooney-Rivlin cylinder) with the effect, sampled at
+96 times, plus a tare and Gaussian noise of 1 % of the peak force; the workflow starts from the model without
+the effect and must name that effect and no other.
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import liverfx
+from liverfx.analysis.data import Record, write_record
+from liverfx.analysis.discrepancy import diagnose
+from liverfx.analysis.effects import CATALOGUE, Context
+from liverfx.analysis.residuals import Phase, loading_phases, phase_residual
+from liverfx.scenario import Scenario
+
+DEMOS = Path(__file__).resolve().parents[1] / "demos"
+NO_HIGHER_TERMS = {"material.C20_Pa": 0.0, "material.C11_Pa": 0.0, "material.C02_Pa": 0.0}
+
+
+def punch(ramp_s: float, depth_mm: float, **changes) -> Scenario:
+    """The shipped smooth punch on a coarse mesh: a ramp to ``depth_mm`` in ``ramp_s``, held to 8 s, 32 steps."""
+    return Scenario.from_toml(DEMOS / "mooney_rivlin_smooth_punch.toml").with_changes({
+        "geometry.mesh_size_mm": 5.0, "geometry.refine_size_mm": 2.5, "loading.time_s": [0.0, ramp_s, 8.0],
+        "loading.value": [0.0, depth_mm, depth_mm], "loading.steps": 32, **changes})
+
+
+def synthetic(scenario: Scenario, *, seed: int, noise_fraction: float = 0.01, samples: int = 96):
+    """(record, noise in N): the model at ``samples`` times plus a tare of 2 mN and Gaussian noise."""
+    history = liverfx.prepare(scenario.with_changes({"loading.steps": samples})).evaluate()
+    time = np.concatenate([[0.0], history.time_s])
+    force = np.concatenate([[0.0], history.force_N])
+    noise = noise_fraction * float(np.max(np.abs(force)))
+    rng = np.random.default_rng(seed)
+    return Record(f"synthetic-{seed}.csv", time, np.concatenate([[0.0], history.displacement_mm]),
+                  force + 2e-3 + rng.normal(0.0, noise, time.size)), noise
+
+
+# -- phases and residual tests: numbers only ----------------------------------------------------------------------
+def test_phases_come_from_the_loading_table():
+    scenario = punch(2.0, 5.0).with_changes({"loading.time_s": [0.0, 1.0, 2.0, 4.0, 5.0, 6.0],
+                                             "loading.value": [0.0, 2.0, 5.0, 5.0, 1.0, 1.0]})
+    assert loading_phases(scenario) == [Phase("ramp", 0.0, 2.0), Phase("hold", 2.0, 4.0),
+                                        Phase("unloading", 4.0, 5.0), Phase("hold", 5.0, 6.0)]
+
+
+def test_a_phase_of_noise_passes_and_a_structured_one_fails():
+    rng = np.random.default_rng(4)
+    times = np.linspace(0.0, 10.0, 40)
+    phase = Phase("hold", 0.0, 10.0)
+    white = phase_residual(phase, times, rng.normal(0.0, 1.0, times.size), noise=1.0)
+    assert not white.systematic and white.rmse == pytest.approx(1.0, rel=0.3)
+    # a slow decay from 2 noise levels: few samples alone are outside the noise, together they are not noise
+    decaying = phase_residual(phase, times, 2.0 * np.exp(-times / 5.0) + rng.normal(0.0, 1.0, times.size), 1.0)
+    assert decaying.systematic
+    # too few points to judge: never systematic
+    assert not phase_residual(phase, times[:4], np.full(4, 10.0), 1.0).systematic
+
+
+def _context(times, residual, load, phases):
+    return Context(None, tuple(phases), times, load, residual, np.ones_like(times), 0.01, {})
+
+
+def test_signatures_tell_a_decay_in_the_hold_from_a_convex_ramp():
+    rng = np.random.default_rng(2)
+    times = np.linspace(0.25, 8.0, 32)
+    load = np.minimum(times / 4.0, 1.0) * 10.0
+    phases = [Phase("ramp", 0.0, 4.0), Phase("hold", 4.0, 8.0)]
+    noise = rng.normal(0.0, 0.01, times.size)
+    ramp = times <= 4.0
+    decay = np.where(times < 4.0, 0.0, 0.05 * np.exp(-(times - 4.0) / 1.0))
+    u = load / 10.0
+    convex = np.where(ramp, 0.2 * (u ** 2 - u), 0.0)  # 5 noise levels below the chord at mid-ramp
+    relaxation, stiffening = CATALOGUE["viscoelastic_relaxation"], CATALOGUE["strain_stiffening"]
+    on_decay = _context(times, decay + noise, load, phases)
+    on_convex = _context(times, convex + noise, load, phases)
+    on_noise = _context(times, noise, load, phases)
+    assert relaxation.signature(on_decay).score > 10 * relaxation.signature(on_convex).score
+    assert relaxation.signature(on_decay).hints["tau_s"] == pytest.approx(1.0, rel=0.5)
+    assert stiffening.signature(on_convex).score > 10 * stiffening.signature(on_decay).score
+    assert relaxation.signature(on_noise).score < 15 and stiffening.signature(on_noise).score < 10
+    # a concave ramp is softening, not stiffening
+    assert stiffening.signature(_context(times, -convex + noise, load, phases)).score == 0.0
+
+
+def test_effects_say_which_models_they_cannot_extend():
+    relaxation, stiffening = CATALOGUE["viscoelastic_relaxation"], CATALOGUE["strain_stiffening"]
+    viscous = punch(2.0, 5.0, **{"material.viscous": None, "material.prony.alpha": [0.3],
+                                 "material.prony.tau_s": [1.0]})
+    assert "already relaxes" in relaxation.cannot_extend(viscous)
+    assert "holds nowhere" in relaxation.cannot_extend(punch(2.0, 5.0).with_changes(
+        {"loading.time_s": [0.0, 1.0], "loading.value": [0.0, 5.0]}))
+    assert "already has second-order terms" in stiffening.cannot_extend(punch(2.0, 5.0))
+    assert stiffening.cannot_extend(punch(2.0, 5.0, **NO_HIGHER_TERMS)) is None
+    assert relaxation.cannot_extend(punch(2.0, 5.0)) is None
+
+
+# -- the workflow on hidden effects -------------------------------------------------------------------------------
+@pytest.mark.serial  # about a minute; the workflow on 2 ranks is the negative control's
+def test_hidden_relaxation_is_named_alone_and_closes_the_gap(tmp_path):
+    truth = punch(2.0, 5.0, **{"material.viscous": None, "material.prony.alpha": [0.3],
+                               "material.prony.tau_s": [1.5]})
+    record, noise = synthetic(truth, seed=3)
+    diagnosis = diagnose(punch(2.0, 5.0), record)
+    assert diagnosis.missing_effects == ["viscoelastic_relaxation"], diagnosis.story()
+    assert "hold" in [s.phase.name for s in diagnosis.base_phases if s.systematic]
+    assert diagnosis.final_fit.rmse < 1.5 * noise
+    assert not any(s.systematic for s in diagnosis.final_phases)
+    step = diagnosis.steps[0]
+    assert step.after.bic < step.before.bic - 10 and step.weight > 0.95
+    tau = step.after.estimates["material.prony.tau_s[0]"]
+    assert abs(tau.value - 1.5) < 3 * tau.stderr + 0.3, step.after.report()
+    diagnosis.write(tmp_path)
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["missing_effects"] == ["viscoelastic_relaxation"]
+    assert report["steps"][0]["rmse_after_N"] < report["steps"][0]["rmse_before_N"] / 3
+    assert {"phase", "t0_s", "t1_s"} <= set(report["steps"][0]["where"][0])
+    assert (tmp_path / "report.png").stat().st_size > 10_000
+    assert "viscoelastic_relaxation" in (tmp_path / "report.md").read_text()
+
+
+@pytest.mark.serial
+def test_hidden_stiffening_is_named_alone_and_closes_the_gap():
+    truth = punch(6.0, 10.0, **{**NO_HIGHER_TERMS, "material.C20_Pa": 2000.0})
+    record, noise = synthetic(truth, seed=5)
+    diagnosis = diagnose(punch(6.0, 10.0, **NO_HIGHER_TERMS), record)
+    assert diagnosis.missing_effects == ["strain_stiffening"], diagnosis.story()
+    assert diagnosis.final_fit.rmse < 1.5 * noise
+    c20 = diagnosis.final_fit.estimates["material.C20_Pa"]
+    assert abs(c20.value - 2000.0) < 3 * c20.stderr + 200.0, diagnosis.final_fit.report()
+
+
+def test_a_record_of_the_base_model_names_nothing():
+    scenario = punch(6.0, 10.0, **NO_HIGHER_TERMS)
+    record, noise = synthetic(scenario, seed=7)
+    diagnosis = diagnose(scenario, record)
+    assert diagnosis.missing_effects == [], diagnosis.story()
+    assert diagnosis.final_fit.rmse < 1.5 * noise
+    assert diagnosis.noise == pytest.approx(noise, rel=0.3)  # estimated from the record alone
+
+
+@pytest.mark.serial
+def test_the_command_writes_the_report_and_refuses_bad_input(tmp_path):
+    toml = tmp_path / "scenario.toml"
+    toml.write_text((DEMOS / "mooney_rivlin_smooth_punch.toml").read_text().replace(
+        "mesh_size_mm = 2.0", "mesh_size_mm = 5.0").replace("refine_size_mm = 1.0", "refine_size_mm = 2.5").replace(
+        'viscous = false', 'viscous = false\nC20_Pa = 0.0\nC11_Pa = 0.0\nC02_Pa = 0.0').replace(
+        "time_s = [0.0, 1.0]", "time_s = [0.0, 6.0, 8.0]").replace(
+        "value = [0.0, 10.0]", "value = [0.0, 10.0, 10.0]").replace("steps = 20", "steps = 32"))
+    scenario = Scenario.from_toml(toml)
+    expected = punch(6.0, 10.0, **NO_HIGHER_TERMS).to_dict()
+    assert all(scenario.to_dict()[key] == expected[key] for key in ("geometry", "material", "tool", "loading"))
+    record, _ = synthetic(scenario, seed=8)
+    data = tmp_path / "record.csv"
+    write_record(data, record)
+    command = [sys.executable, "-m", "liverfx", "diagnose", str(data), "--scenario", str(toml), "--out",
+               str(tmp_path / "out")]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert "missing: nothing the catalogue can name" in done.stdout
+    report = json.loads((tmp_path / "out/report.json").read_text())
+    assert report["missing_effects"] == [] and report["steps"] == []
+    assert report["noise_rmse_N"] > 0 and report["final_rmse_N"] > 0
+    assert [p["phase"] for p in report["phases"]] == ["ramp", "hold"]
+    bad = subprocess.run([*command[:6], str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o2")],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "missing.toml" in bad.stderr

@@ -13,8 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import liverfx
-from liverfx.analysis.data import Record, write_record
+from liverfx.analysis.data import synthetic_record, write_record
 from liverfx.analysis.discrepancy import diagnose
 from liverfx.analysis.effects import CATALOGUE, Context
 from liverfx.analysis.residuals import Phase, loading_phases, phase_residual
@@ -33,13 +32,7 @@ def punch(ramp_s: float, depth_mm: float, **changes) -> Scenario:
 
 def synthetic(scenario: Scenario, *, seed: int, noise_fraction: float = 0.01, samples: int = 96):
     """(record, noise in N): the model at ``samples`` times plus a tare of 2 mN and Gaussian noise."""
-    history = liverfx.prepare(scenario.with_changes({"loading.steps": samples})).evaluate()
-    time = np.concatenate([[0.0], history.time_s])
-    force = np.concatenate([[0.0], history.force_N])
-    noise = noise_fraction * float(np.max(np.abs(force)))
-    rng = np.random.default_rng(seed)
-    return Record(f"synthetic-{seed}.csv", time, np.concatenate([[0.0], history.displacement_mm]),
-                  force + 2e-3 + rng.normal(0.0, noise, time.size)), noise
+    return synthetic_record(scenario, noise_fraction=noise_fraction, seed=seed, samples=samples, tare=2e-3)
 
 
 # -- phases and residual tests: numbers only ----------------------------------------------------------------------
@@ -102,27 +95,31 @@ def test_effects_say_which_models_they_cannot_extend():
 
 
 # -- the workflow on hidden effects -------------------------------------------------------------------------------
-@pytest.mark.serial  # about a minute; the workflow on 2 ranks is the negative control's
-def test_hidden_relaxation_is_named_alone_and_closes_the_gap(tmp_path):
-    truth = punch(2.0, 5.0, **{"material.viscous": None, "material.prony.alpha": [0.3],
-                               "material.prony.tau_s": [1.5]})
-    record, noise = synthetic(truth, seed=3)
-    diagnosis = diagnose(punch(2.0, 5.0), record)
+@pytest.mark.serial  # about a minute and a half; the workflow on 2 ranks is the negative control's
+def test_hidden_relaxation_is_named_alone_and_closes_the_gap_in_the_demo(tmp_path):
+    """The demo (python -m liverfx.demos.discrepancy) is this case: a Prony arm alpha = 0.3, tau = 1.5 s hidden
+    in the punch's ramp (5 mm in 2 s) and hold (to 8 s), 1 % noise, diagnosed from the elastic model."""
+    from liverfx.demos.discrepancy import HIDDEN_ARM, SCENARIO, run
+
+    assert Scenario.from_toml(SCENARIO).to_dict()["loading"] == punch(2.0, 5.0).to_dict()["loading"]
+    diagnosis = run(tmp_path)
+    _, noise = synthetic(Scenario.from_toml(SCENARIO).with_changes(HIDDEN_ARM), seed=3, samples=8)
     assert diagnosis.missing_effects == ["viscoelastic_relaxation"], diagnosis.story()
     assert "hold" in [s.phase.name for s in diagnosis.base_phases if s.systematic]
     assert diagnosis.final_fit.rmse < 1.5 * noise
     assert not any(s.systematic for s in diagnosis.final_phases)
     step = diagnosis.steps[0]
     assert step.after.bic < step.before.bic - 10 and step.weight > 0.95
+    # tau fitted 1.23 +- 0.105 s: the model's 0.25 s steps integrate the arm less exactly than the record's
     tau = step.after.estimates["material.prony.tau_s[0]"]
     assert abs(tau.value - 1.5) < 3 * tau.stderr + 0.3, step.after.report()
-    diagnosis.write(tmp_path)
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["missing_effects"] == ["viscoelastic_relaxation"]
     assert report["steps"][0]["rmse_after_N"] < report["steps"][0]["rmse_before_N"] / 3
     assert {"phase", "t0_s", "t1_s"} <= set(report["steps"][0]["where"][0])
     assert (tmp_path / "report.png").stat().st_size > 10_000
     assert "viscoelastic_relaxation" in (tmp_path / "report.md").read_text()
+    assert (tmp_path / "record.csv").read_text().startswith("time_s,displacement_mm,force_N")
 
 
 @pytest.mark.serial

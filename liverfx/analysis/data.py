@@ -205,6 +205,28 @@ def write_record(path, record: Record) -> None:
     np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
 
 
+def synthetic_record(scenario, *, noise_fraction: float, seed: int, samples: int = 96, tare: float = 0.0,
+                     source: str | None = None, comm=None) -> tuple[Record, float]:
+    """(a record with a known truth, its noise): ``scenario``'s model run at ``samples`` output steps, from t = 0,
+    its response plus ``tare`` and Gaussian noise of ``noise_fraction`` times the response's largest magnitude
+    (the same on every rank). For tests, benchmarks and demos; never mistaken for a measurement, since its
+    source says ``synthetic``."""
+    from mpi4py import MPI
+
+    from liverfx.model import prepare
+
+    model = prepare(scenario.with_changes({"loading.steps": samples}), comm=comm or MPI.COMM_WORLD)
+    history = model.evaluate()
+    columns = {name: np.concatenate([[0.0], history.column(name)]) for name in ("time_s", "displacement_mm",
+                                                                                 "force_N")}
+    response = columns[model.response]
+    noise = noise_fraction * float(np.max(np.abs(response)))
+    rng = np.random.default_rng(seed)
+    columns[model.response] = response + tare + rng.normal(0.0, noise, response.size)
+    return Record(source or f"synthetic-{seed}.csv", columns["time_s"], columns["displacement_mm"],
+                  columns["force_N"]), noise
+
+
 def check_against_scenario(record: Record, scenario, *, tolerance_sigmas: float = 6.0) -> float:
     """The constant offset (mm or N) between the record's controlled column and the scenario's loading, after
     checking that the loading covers the record's time span and that the column follows the loading within

@@ -1,0 +1,105 @@
+"""# Which effect is the model missing? A model-discrepancy diagnosis, end to end
+
+Run with ``python -m liverfx.demos.discrepancy [--out DIR]`` serially or under ``mpirun -n 2`` (about two
+minutes on 2 cores).
+
+What it illustrates: a researcher indents a liver sample with a smooth punch, ramps to 5 mm in 2 s and holds,
+and fits a purely elastic Mooney-Rivlin model. The fit is poor, but *why*? Gokgol (2012) answered by hand, adding
+a Prony series because the force relaxed during the hold. Here the workflow answers it from the force record
+alone: it splits the record into its ramp and hold, finds that both residuals are structured rather than noise,
+scores the catalogue's effects by the shape of that residual, refits the plausible ones, and names the one that
+pays for its parameters (BIC, held-out data, whiteness), then shows the gap shrink.
+
+The "measurement" is made here, so that the answer is known: the same punch with one Prony arm (alpha = 0.3,
+tau = 1.5 s) hidden in it, sampled 96 times, plus a 2 mN load-cell offset and Gaussian noise of 1 % of the peak
+force. The workflow never sees the arm; it starts from the elastic model. To diagnose your own record, replace the
+record by ``read_record("your.csv")`` and the scenario by your experiment's TOML, or run
+``liverfx diagnose your.csv --scenario your.toml --out DIR``.
+
+Outputs in ``--out``: ``record.csv`` (the synthetic measurement), ``report.md``, ``report.json`` and
+``report.png`` (data, base fit, final fit, residuals with the noise band).
+"""
+
+# %% [markdown]
+# ## The experiment
+#
+# ``liverfx/demos/discrepancy.toml``: the shipped smooth punch (Gokgol's animal #1 cylinder, radius 30 mm,
+# height 40 mm; the top face follows a Gaussian dimple of width 10 mm) on a coarse mesh, so that each of the
+# workflow's hundred or so forward runs takes about a second. The base model is its elastic 5-term
+# Mooney-Rivlin law.
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from mpi4py import MPI
+
+from liverfx.scenario import Scenario
+
+SCENARIO = Path(__file__).with_name("discrepancy.toml")
+HIDDEN_ARM = {"material.viscous": None, "material.prony.alpha": [0.3], "material.prony.tau_s": [1.5]}
+
+
+def say(text: str) -> None:
+    if MPI.COMM_WORLD.rank == 0:
+        print(text, flush=True)
+
+
+def run(out: Path, *, seed: int = 3, noise_percent: float = 1.0):
+    """The demo: writes ``out``/record.csv and the report, returns the
+    :class:`~liverfx.analysis.discrepancy.Diagnosis`."""
+    out = Path(out)
+
+    # %% [markdown]
+    # ## A record with an effect the model lacks
+    #
+    # The measured record: the experiment with a Prony arm, run at 96 output steps, plus offset and noise.
+    from liverfx.analysis.data import synthetic_record, write_record
+
+    scenario = Scenario.from_toml(SCENARIO)
+    start = time.perf_counter()
+    record, noise_N = synthetic_record(scenario.with_changes(HIDDEN_ARM), noise_fraction=noise_percent / 100,
+                                       seed=seed, tare=2e-3, source=str(out / "record.csv"))
+    if MPI.COMM_WORLD.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        write_record(out / "record.csv", record)
+    say(f"record: {len(record)} samples over {record.time_s[-1]:g} s, noise {noise_N:.3g} N (hidden: a Prony arm "
+        f"alpha = {HIDDEN_ARM['material.prony.alpha'][0]}, tau = {HIDDEN_ARM['material.prony.tau_s'][0]} s)")
+
+    # %% [markdown]
+    # ## The diagnosis
+    #
+    # ``diagnose`` fits the elastic model (C10 and the tare), tests the residual phase by phase against the noise
+    # it estimates from the record itself, tries the catalogue's effects and names what pays.
+    from liverfx.analysis.discrepancy import diagnose
+
+    diagnosis = diagnose(scenario, record)
+    say(diagnosis.story())
+
+    # %% [markdown]
+    # ## The report
+    #
+    # report.md is what a person reads first; report.png is the picture of the gap before and after.
+    diagnosis.write(out)
+    say(f"report -> {out}/report.md, report.json, report.png ({time.perf_counter() - start:.0f} s, "
+        f"{diagnosis.forward_runs} forward runs)")
+    return diagnosis
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0].lstrip("# "))
+    parser.add_argument("--out", default="results/discrepancy", help="output folder (default results/discrepancy)")
+    parser.add_argument("--seed", type=int, default=3, help="seed of the measurement noise (default 3)")
+    parser.add_argument("--noise-percent", type=float, default=1.0,
+                        help="noise as a percentage of the peak force (default 1)")
+    args = parser.parse_args(argv)
+    if not args.noise_percent > 0:
+        parser.error(f"--noise-percent must be positive, got {args.noise_percent}")
+    run(Path(args.out), seed=args.seed, noise_percent=args.noise_percent)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import liverfx
 from liverfx.analysis.data import synthetic_record, write_record
 from liverfx.analysis.discrepancy import diagnose
 from liverfx.analysis.effects import CATALOGUE, Context
@@ -24,10 +25,11 @@ NO_HIGHER_TERMS = {"material.C20_Pa": 0.0, "material.C11_Pa": 0.0, "material.C02
 
 
 def punch(ramp_s: float, depth_mm: float, **changes) -> Scenario:
-    """The shipped smooth punch on a coarse mesh: a ramp to ``depth_mm`` in ``ramp_s``, held to 8 s, 32 steps."""
+    """The shipped smooth punch on a coarse mesh (640 dofs): a ramp to ``depth_mm`` in ``ramp_s``, held to 8 s, 24
+    steps (0.6 s an evaluation with both effects)."""
     return Scenario.from_toml(DEMOS / "mooney_rivlin_smooth_punch.toml").with_changes({
-        "geometry.mesh_size_mm": 5.0, "geometry.refine_size_mm": 2.5, "loading.time_s": [0.0, ramp_s, 8.0],
-        "loading.value": [0.0, depth_mm, depth_mm], "loading.steps": 32, **changes})
+        "geometry.mesh_size_mm": 8.0, "geometry.refine_size_mm": 4.0, "loading.time_s": [0.0, ramp_s, 8.0],
+        "loading.value": [0.0, depth_mm, depth_mm], "loading.steps": 24, **changes})
 
 
 def synthetic(scenario: Scenario, *, seed: int, noise_fraction: float = 0.01, samples: int = 96):
@@ -110,7 +112,7 @@ def test_hidden_relaxation_is_named_alone_and_closes_the_gap_in_the_demo(tmp_pat
     assert not any(s.systematic for s in diagnosis.final_phases)
     step = diagnosis.steps[0]
     assert step.after.bic < step.before.bic - 10 and step.weight > 0.95
-    # tau fitted 1.23 +- 0.105 s: the model's 0.25 s steps integrate the arm less exactly than the record's
+    # tau fitted 1.30 +- 0.135 s (truth 1.5): the model's 1/3 s steps integrate the arm less exactly than the record's
     tau = step.after.estimates["material.prony.tau_s[0]"]
     assert abs(tau.value - 1.5) < 3 * tau.stderr + 0.3, step.after.report()
     report = json.loads((tmp_path / "report.json").read_text())
@@ -122,15 +124,45 @@ def test_hidden_relaxation_is_named_alone_and_closes_the_gap_in_the_demo(tmp_pat
     assert (tmp_path / "record.csv").read_text().startswith("time_s,displacement_mm,force_N")
 
 
+#: The shipped smooth punch's own mesh (4,610 dofs against the coarse 640): a record made on it is not the
+#: workflow's forward model.
+SHIPPED_MESH = {"geometry.mesh_size_mm": 2.0, "geometry.refine_size_mm": 1.0}
+
+
 @pytest.mark.serial
-def test_hidden_stiffening_is_named_alone_and_closes_the_gap():
+def test_hidden_stiffening_in_a_record_from_another_mesh_is_named_alone_and_closes_the_gap():
+    """The record is computed on the shipped mesh, the workflow runs on the coarse one. Their difference is a
+    stiffness scale (absorbed by C10) plus a remainder shown here to be far below the noise."""
     truth = punch(6.0, 10.0, **{**NO_HIGHER_TERMS, "material.C20_Pa": 2000.0})
-    record, noise = synthetic(truth, seed=5)
+    record, noise = synthetic(truth.with_changes(SHIPPED_MESH), seed=5)
+    fine, coarse = (liverfx.prepare(truth.with_changes({**mesh, "loading.steps": 96})).evaluate().force_N
+                    for mesh in (SHIPPED_MESH, {}))
+    scale = float(coarse @ fine / (coarse @ coarse))  # the coarse mesh is stiffer
+    assert abs(scale - 1.0) < 0.02
+    discretisation = fine - scale * coarse
+    assert np.abs(discretisation).max() < 0.3 * noise, (np.abs(discretisation).max(), noise)
     diagnosis = diagnose(punch(6.0, 10.0, **NO_HIGHER_TERMS), record)
     assert diagnosis.missing_effects == ["strain_stiffening"], diagnosis.story()
     assert diagnosis.final_fit.rmse < 1.5 * noise
     c20 = diagnosis.final_fit.estimates["material.C20_Pa"]
     assert abs(c20.value - 2000.0) < 3 * c20.stderr + 200.0, diagnosis.final_fit.report()
+
+
+@pytest.mark.serial
+def test_relaxation_and_stiffening_hidden_together_are_both_named():
+    """Neither alone pays here (a Prony arm bends the ramp too, and stiffening cannot relax the hold), so the
+    pair is refitted together and named as one step."""
+    truth = punch(4.0, 10.0, **{**NO_HIGHER_TERMS, "material.C20_Pa": 2000.0, "material.viscous": None,
+                                "material.prony.alpha": [0.3], "material.prony.tau_s": [1.5]})
+    record, noise = synthetic(truth, seed=9)
+    diagnosis = diagnose(punch(4.0, 10.0, **NO_HIGHER_TERMS), record)
+    assert sorted(diagnosis.missing_effects) == ["strain_stiffening", "viscoelastic_relaxation"], diagnosis.story()
+    assert diagnosis.final_fit.rmse < 1.5 * noise
+    assert not any(s.systematic for s in diagnosis.final_phases)
+    step = diagnosis.steps[-1]
+    assert len(step.effects) == 2 and step.weight > 0.95
+    singles = [c for c in step.candidates if len(c.effects) == 1]
+    assert len(singles) == 2 and not any(c.pays for c in singles)
 
 
 def test_a_record_of_the_base_model_names_nothing():
@@ -146,10 +178,10 @@ def test_a_record_of_the_base_model_names_nothing():
 def test_the_command_writes_the_report_and_refuses_bad_input(tmp_path):
     toml = tmp_path / "scenario.toml"
     toml.write_text((DEMOS / "mooney_rivlin_smooth_punch.toml").read_text().replace(
-        "mesh_size_mm = 2.0", "mesh_size_mm = 5.0").replace("refine_size_mm = 1.0", "refine_size_mm = 2.5").replace(
+        "mesh_size_mm = 2.0", "mesh_size_mm = 8.0").replace("refine_size_mm = 1.0", "refine_size_mm = 4.0").replace(
         'viscous = false', 'viscous = false\nC20_Pa = 0.0\nC11_Pa = 0.0\nC02_Pa = 0.0').replace(
         "time_s = [0.0, 1.0]", "time_s = [0.0, 6.0, 8.0]").replace(
-        "value = [0.0, 10.0]", "value = [0.0, 10.0, 10.0]").replace("steps = 20", "steps = 32"))
+        "value = [0.0, 10.0]", "value = [0.0, 10.0, 10.0]").replace("steps = 20", "steps = 24"))
     scenario = Scenario.from_toml(toml)
     expected = punch(6.0, 10.0, **NO_HIGHER_TERMS).to_dict()
     assert all(scenario.to_dict()[key] == expected[key] for key in ("geometry", "material", "tool", "loading"))

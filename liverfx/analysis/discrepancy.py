@@ -381,6 +381,10 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
                 return candidate, None, new_paths
             fitted_values = _model_values(candidate.fit, new_paths)
             _, candidate.phases_after = _context(extended.scenario, phases, candidate.fit, noise)
+            if not current.bic - candidate.fit.bic > BIC_GAIN:
+                candidate.failed.append(f"BIC {current.bic:.1f} -> {candidate.fit.bic:.1f} falls by no more "
+                                        f"than {BIC_GAIN:g} (held-out data not tried)")
+                return candidate, extended, new_paths  # it cannot pay: its validation fits would be wasted
             for _, effect in group:
                 windows = tuple(effect.held_out(phases))
                 if windows not in held_out_base:
@@ -393,9 +397,6 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
                     candidate.failed.append(f"{effect.name}'s held-out RMSE {before:.4g} -> {after:.4g} falls by "
                                             f"less than {100 * HELD_OUT_GAIN:.0f} %")
             extended.set_parameters(fitted_values)
-            if not current.bic - candidate.fit.bic > BIC_GAIN:
-                candidate.failed.insert(0, f"BIC {current.bic:.1f} -> {candidate.fit.bic:.1f} falls by no more "
-                                           f"than {BIC_GAIN:g}")
             names = {p.name for p in candidate.where}
             still = sorted({s.phase.name for s in candidate.phases_after if s.phase.name in names and s.systematic})
             if still:

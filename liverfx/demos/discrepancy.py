@@ -25,7 +25,7 @@ Outputs in ``--out``: ``record.csv`` (the synthetic measurement), ``report.md``,
 #
 # ``liverfx/demos/discrepancy.toml``: the shipped smooth punch (Gokgol's animal #1 cylinder, radius 30 mm,
 # height 40 mm; the top face follows a Gaussian dimple of width 10 mm) on a coarse mesh, so that each of the
-# workflow's hundred or so forward runs takes about a second. The base model is its elastic 5-term
+# workflow's hundred or so forward runs takes under a second. The base model is its elastic 5-term
 # Mooney-Rivlin law.
 
 from __future__ import annotations

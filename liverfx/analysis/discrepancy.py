@@ -192,7 +192,8 @@ class Diagnosis:
                          f"{before.rmse:.4g} | {after.rmse:.4g} | {'yes' if before.systematic else 'no'} |")
         lines += ["", "## Steps", ""]
         for i, step in enumerate(self.steps, 1):
-            lines += [f"### {i}. {step.name}", "", " ".join(f"`{e}`: {CATALOGUE[e].description}." for e in step.effects), "",
+            described = " ".join(f"`{e}`: {CATALOGUE[e].description}." for e in step.effects)
+            lines += [f"### {i}. {step.name}", "", described, "",
                       f"RMSE {step.before.rmse:.4g} -> {step.after.rmse:.4g} {u}; BIC {step.before.bic:.1f} -> "
                       f"{step.after.bic:.1f}; BIC weight {step.weight:.3f}.", "",
                       "| candidate | signature | BIC | held-out RMSE before -> after | weight | pays |",

@@ -18,18 +18,16 @@ from liverfx.analysis.data import synthetic_record, write_record
 from liverfx.analysis.discrepancy import diagnose
 from liverfx.analysis.effects import CATALOGUE, Context
 from liverfx.analysis.residuals import Phase, loading_phases, phase_residual
+from liverfx.demos.discrepancy import NO_HIGHER_TERMS, experiment
 from liverfx.scenario import Scenario
 
 DEMOS = Path(__file__).resolve().parents[1] / "demos"
-NO_HIGHER_TERMS = {"material.C20_Pa": 0.0, "material.C11_Pa": 0.0, "material.C02_Pa": 0.0}
 
 
 def punch(ramp_s: float, depth_mm: float, **changes) -> Scenario:
-    """The shipped smooth punch on a coarse mesh (640 dofs): a ramp to ``depth_mm`` in ``ramp_s``, held to 8 s, 24
-    steps (0.6 s an evaluation with both effects)."""
-    return Scenario.from_toml(DEMOS / "mooney_rivlin_smooth_punch.toml").with_changes({
-        "geometry.mesh_size_mm": 8.0, "geometry.refine_size_mm": 4.0, "loading.time_s": [0.0, ramp_s, 8.0],
-        "loading.value": [0.0, depth_mm, depth_mm], "loading.steps": 24, **changes})
+    """The demo's coarse smooth punch (640 dofs, 24 steps; 0.6 s an evaluation with both effects): a ramp to
+    ``depth_mm`` in ``ramp_s``, held to 8 s."""
+    return experiment(ramp_s, depth_mm, **changes)
 
 
 def synthetic(scenario: Scenario, *, seed: int, noise_fraction: float = 0.01, samples: int = 96):

@@ -40,6 +40,17 @@ from liverfx.scenario import Scenario
 
 SCENARIO = Path(__file__).with_name("discrepancy.toml")
 HIDDEN_ARM = {"material.viscous": None, "material.prony.alpha": [0.3], "material.prony.tau_s": [1.5]}
+#: The base model without Mooney-Rivlin's second-order terms (what ``strain_stiffening`` adds back).
+NO_HIGHER_TERMS = {"material.C20_Pa": 0.0, "material.C11_Pa": 0.0, "material.C02_Pa": 0.0}
+
+
+def experiment(ramp_s: float = 2.0, depth_mm: float = 5.0, **changes) -> Scenario:
+    """The demo's experiment with a ramp to ``depth_mm`` in ``ramp_s``, held to its end (8 s), and ``changes``:
+    the one home of the discrepancy tests' and benchmark's experiments too."""
+    scenario = Scenario.from_toml(SCENARIO)
+    end_s = scenario.loading.time_s[-1]
+    return scenario.with_changes({"loading.time_s": [0.0, ramp_s, end_s],
+                                  "loading.value": [0.0, depth_mm, depth_mm], **changes})
 
 
 def say(text: str) -> None:
@@ -58,7 +69,7 @@ def run(out: Path, *, seed: int = 3, noise_percent: float = 1.0):
     # The measured record: the experiment with a Prony arm, run at 96 output steps, plus offset and noise.
     from liverfx.analysis.data import synthetic_record, write_record
 
-    scenario = Scenario.from_toml(SCENARIO)
+    scenario = experiment()
     start = time.perf_counter()
     record, noise_N = synthetic_record(scenario.with_changes(HIDDEN_ARM), noise_fraction=noise_percent / 100,
                                        seed=seed, tare=2e-3, source=str(out / "record.csv"))

@@ -150,10 +150,12 @@ def test_hidden_stiffening_in_a_record_from_another_mesh_is_named_alone_and_clos
 def test_relaxation_and_stiffening_hidden_together_are_both_named():
     """Neither alone pays here (a Prony arm bends the ramp too, and stiffening cannot relax the hold), so the
     pair is refitted together and named as one step."""
+    # 16 steps (8 in each phase) instead of 24: this diagnosis refits three candidates, the suite's costliest
+    coarse = {"loading.steps": 16}
     truth = punch(4.0, 10.0, **{**NO_HIGHER_TERMS, "material.C20_Pa": 2000.0, "material.viscous": None,
                                 "material.prony.alpha": [0.3], "material.prony.tau_s": [1.5]})
     record, noise = synthetic(truth, seed=9)
-    diagnosis = diagnose(punch(4.0, 10.0, **NO_HIGHER_TERMS), record)
+    diagnosis = diagnose(punch(4.0, 10.0, **NO_HIGHER_TERMS, **coarse), record)
     assert sorted(diagnosis.missing_effects) == ["strain_stiffening", "viscoelastic_relaxation"], diagnosis.story()
     assert diagnosis.final_fit.rmse < 1.5 * noise
     assert not any(s.systematic for s in diagnosis.final_phases)

@@ -64,14 +64,15 @@ def one_record(effect: str, noise_fraction: float, rng, seed: int):
     clean_base = prepare(base.with_changes({"loading.steps": 96})).evaluate().force_N
     for _ in range(20):
         changes = draw(rng)
+        size = 0.0
+        if changes:  # judged on the noise-free record first: a draw too small costs one run, not two
+            clean = prepare(base.with_changes({**changes, "loading.steps": 96})).evaluate().force_N
+            size = float(np.sqrt(np.mean((clean - clean_base) ** 2))) / (noise_fraction * np.max(np.abs(clean)))
+            if size < MIN_EFFECT_NOISES:
+                continue
         record, noise = synthetic_record(base.with_changes(changes), noise_fraction=noise_fraction, seed=seed,
                                          tare=2e-3, source=f"{effect}-{seed}.csv")
-        if not changes:
-            return record, noise, changes, 0.0
-        clean = prepare(base.with_changes({**changes, "loading.steps": 96})).evaluate().force_N
-        size = float(np.sqrt(np.mean((clean - clean_base) ** 2))) / noise
-        if size >= MIN_EFFECT_NOISES:
-            return record, noise, changes, size
+        return record, noise, changes, size
     raise RuntimeError(f"{effect}: no draw in 20 changed the record by {MIN_EFFECT_NOISES} noise levels")
 
 

@@ -57,7 +57,7 @@ def test_a_phase_of_noise_passes_and_a_structured_one_fails():
 
 
 def _context(times, residual, load, phases):
-    return Context(None, tuple(phases), times, load, residual, np.ones_like(times), 0.01, {})
+    return Context(None, tuple(phases), times, load, residual, np.ones_like(times), 0.01)
 
 
 def test_signatures_tell_a_decay_in_the_hold_from_a_convex_ramp():

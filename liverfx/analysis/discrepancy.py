@@ -296,11 +296,16 @@ def _model_values(result: Fit, paths) -> dict:
     return {path: result.estimates[path].value for path in paths}
 
 
+def _phase_residuals(phases, result: Fit, noise: float) -> list[PhaseResidual]:
+    band = result.records[0]
+    return phase_residuals(phases, band.time_s, band.residual, noise)
+
+
 def _context(scenario, phases, result: Fit, noise: float) -> tuple[Context, list[PhaseResidual]]:
     band = result.records[0]
     context = Context(scenario, tuple(phases), band.time_s, np.asarray(scenario.loading.value_at(band.time_s)),
-                      band.residual, band.fitted, noise, {n: e.value for n, e in result.estimates.items()})
-    return context, phase_residuals(phases, band.time_s, band.residual, noise)
+                      band.residual, band.fitted, noise)
+    return context, _phase_residuals(phases, result, noise)
 
 
 def _bic_weights(bics: Sequence[float]) -> np.ndarray:
@@ -334,7 +339,7 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
         raise ValueError(f"{record.source}: its {response} shows no noise, so no disagreement can be judged "
                          "against it (a record of a model needs noise added)")
     phases = loading_phases(scenario)
-    current = fitter.fit(model, paths, _model_values_of(model, paths))
+    current = fitter.fit(model, paths, {path: model.values[path] for path in paths})
     context, stats = _context(model.scenario, phases, current, noise)
     base_fit, base_stats = current, stats
     base_label = f"{model_name}{'' if scenario.material.prony is None else ' + Prony'}"
@@ -359,7 +364,6 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
         candidates.sort(key=lambda pair: -pair[0].score)
         if not candidates:
             stopped = "no catalogue effect shows in the residual"
-            rejected = []
             break
         held_out_base: dict[tuple, float] = {}
         start = _model_values(current, paths)
@@ -381,7 +385,7 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
                 candidate.failed.append(f"its fit failed: {type(error).__name__}: {error}")
                 return candidate, None, new_paths
             fitted_values = _model_values(candidate.fit, new_paths)
-            _, candidate.phases_after = _context(extended.scenario, phases, candidate.fit, noise)
+            candidate.phases_after = _phase_residuals(phases, candidate.fit, noise)
             if not current.bic - candidate.fit.bic > BIC_GAIN:
                 candidate.failed.append(f"BIC {current.bic:.1f} -> {candidate.fit.bic:.1f} falls by no more "
                                         f"than {BIC_GAIN:g} (held-out data not tried)")
@@ -430,7 +434,3 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
         context, stats = _context(model.scenario, phases, current, noise)
     return Diagnosis(base_label, response, noise, phases, base_fit, base_stats, steps, current, stats, stopped,
                      rejected, record.source, str(scenario.source), fitter.forward_runs)
-
-
-def _model_values_of(model, paths) -> dict:
-    return {path: model.values[path] for path in paths}

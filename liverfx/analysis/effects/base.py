@@ -12,7 +12,8 @@ from liverfx.analysis.residuals import Phase
 
 @dataclass(frozen=True)
 class Context:
-    """A fitted model's residual as the effects read it, at the fit's times (all ranks hold the same)."""
+    """A fitted model's residual as the effects read it, at the fit's times (all ranks hold the same);
+    ``scenario`` is the model's, at the fitted values."""
 
     scenario: object
     phases: tuple[Phase, ...]
@@ -23,8 +24,6 @@ class Context:
     #: the fitted response there (the residual is measured minus this)
     fitted: np.ndarray
     noise: float
-    #: the parameter values of the fitted model, by path
-    values: dict
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,7 @@ itself, at 1 % (and ``--noisy`` at 5 %). Each record is diagnosed from the base 
 of the controls, and the time and forward runs per diagnosis; ``--out`` keeps the text and a JSON beside it.
 
 The experiments are those of ``tests/test_discrepancy.py``: the coarse smooth punch (640 dofs, 24 steps) ramped
-and held. Effects not yet in the catalogue (fractional creep, soft inclusion, shaft friction, puncture) are not
-benchmarked.
+and held. Effects not yet in the catalogue (soft inclusion, shaft friction, puncture) are not benchmarked.
 """
 
 from __future__ import annotations
@@ -33,7 +32,7 @@ from liverfx.analysis.data import synthetic_record
 from liverfx.analysis.discrepancy import diagnose
 from liverfx.io import atomic_write_text
 from liverfx.model import prepare
-from liverfx.demos.discrepancy import NO_HIGHER_TERMS, experiment as punch
+from liverfx.demos.discrepancy import LINEAR_ELASTIC, NO_HIGHER_TERMS, experiment as punch, fractional
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The effect's size must change the noise-free record by at least this many noise RMSEs.
@@ -45,6 +44,10 @@ def _relaxation(rng):
     return {"material.viscous": None, "material.prony.alpha": [alpha], "material.prony.tau_s": [tau_s]}
 
 
+def _fractional_creep(rng):
+    return fractional(rng.uniform(0.05, 0.4))
+
+
 def _stiffening(rng):
     return {"material.C20_Pa": rng.uniform(1000.0, 4000.0)}
 
@@ -52,6 +55,7 @@ def _stiffening(rng):
 #: true effect -> (the base model's scenario, a random draw of the changes that hide the effect in it)
 CASES = {
     "viscoelastic_relaxation": (lambda: punch(2.0, 5.0), _relaxation),
+    "fractional_creep": (lambda: punch(2.0, 5.0, **LINEAR_ELASTIC), _fractional_creep),
     "strain_stiffening": (lambda: punch(6.0, 10.0, **NO_HIGHER_TERMS), _stiffening),
     "nothing": (lambda: punch(4.0, 8.0, **NO_HIGHER_TERMS), lambda rng: {}),
 }

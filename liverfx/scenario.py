@@ -1150,12 +1150,17 @@ class Scenario:
     def with_changes(self, changes: Mapping[str, Any]) -> "Scenario":
         """This scenario with the values at dotted key paths replaced (``{"material.C10_Pa": 500.0,
         "material.prony.alpha": [0.3, 0.2], "tool.friction_coefficient": 0.3}``; None removes a key, which then
-        takes its default), read and checked like a file: a bad path or value raises ScenarioError naming it."""
+        takes its default; a section's name with a table replaces the whole section, ``{"material": {"model":
+        "linear_elastic", "E_Pa": 3000.0, "poisson": 0.45}}``), read and checked like a file: a bad path or value
+        raises ScenarioError naming it."""
         data = self.to_dict()
         for path, value in changes.items():
             keys = str(path).split(".")
             if len(keys) == 1 and keys[0] in TOP_LEVEL_STRINGS:
                 data[keys[0]] = value
+                continue
+            if len(keys) == 1 and keys[0] in SECTIONS and isinstance(value, Mapping):
+                data[keys[0]] = _plain(dict(value))
                 continue
             if len(keys) < 2 or keys[0] not in SECTIONS:
                 raise ScenarioError(f"{self.source}: change {path!r} is not a [section] key path (sections: "

@@ -18,7 +18,8 @@ from liverfx.analysis.data import synthetic_record, write_record
 from liverfx.analysis.discrepancy import diagnose
 from liverfx.analysis.effects import CATALOGUE, Context
 from liverfx.analysis.residuals import Phase, loading_phases, phase_residual
-from liverfx.demos.discrepancy import NO_HIGHER_TERMS, experiment
+from liverfx.analysis.effects.fractional import power_law_shape
+from liverfx.demos.discrepancy import LINEAR_ELASTIC, NO_HIGHER_TERMS, experiment, fractional
 from liverfx.scenario import Scenario
 
 DEMOS = Path(__file__).resolve().parents[1] / "demos"
@@ -92,6 +93,33 @@ def test_effects_say_which_models_they_cannot_extend():
     assert "already has second-order terms" in stiffening.cannot_extend(punch(2.0, 5.0))
     assert stiffening.cannot_extend(punch(2.0, 5.0, **NO_HIGHER_TERMS)) is None
     assert relaxation.cannot_extend(punch(2.0, 5.0)) is None
+    creep = CATALOGUE["fractional_creep"]
+    assert "not model = 'mooney_rivlin_5'" in creep.cannot_extend(punch(2.0, 5.0))
+    assert creep.cannot_extend(punch(2.0, 5.0, **LINEAR_ELASTIC)) is None
+    assert "already relaxes" in creep.cannot_extend(punch(2.0, 5.0, **LINEAR_ELASTIC).with_changes(
+        {"material.prony.alpha": [0.3], "material.prony.tau_s": [1.0]}))
+
+
+def test_the_fractional_signature_is_the_fe_response_of_kobayashis_law():
+    """Kobayashi's law without stiffening is linear viscoelastic with one kernel, so the punch's force is the
+    elastic force per mm times D^k of the depth history (the correspondence principle): exactly so for the FE
+    model too, since the L1 scheme is exact for strains linear between steps. The signature's shape is that."""
+    elastic = punch(2.0, 5.0, **LINEAR_ELASTIC)
+    stiffness_N_mm = liverfx.prepare(elastic).evaluate().force_N[-1] / 5.0
+    loading = elastic.loading
+    for order, history in ((0.1, "full"), (0.3, "full"), (0.3, "fast")):
+        law = fractional(order)
+        law["material"]["options"] = {"history": history}
+        h = liverfx.prepare(elastic.with_changes(law)).evaluate()
+        shape = stiffness_N_mm * power_law_shape(h.time_s, loading.time_s, loading.value, order)
+        tolerance = 1e-12 if history == "full" else 1e-7  # "fast": the sum of exponentials' tolerance
+        assert np.max(np.abs(h.force_N - shape)) < tolerance * np.max(shape), (order, history)
+    # a negative order is the Riemann-Liouville integral (the creep shape under force control)
+    from liverfx.materials.fractional_history import fractional_integral_piecewise_linear
+
+    times = np.array([0.0, 0.5, 1.0, 2.0, 3.5, 8.0])
+    assert power_law_shape(times, [0, 2, 8], [0, 5, 5], -0.3) == pytest.approx(
+        fractional_integral_piecewise_linear(times, np.interp(times, [0, 2, 8], [0, 5, 5]), 0.3), rel=1e-12)
 
 
 # -- the workflow on hidden effects -------------------------------------------------------------------------------
@@ -120,6 +148,21 @@ def test_hidden_relaxation_is_named_alone_and_closes_the_gap_in_the_demo(tmp_pat
     assert (tmp_path / "report.png").stat().st_size > 10_000
     assert "viscoelastic_relaxation" in (tmp_path / "report.md").read_text()
     assert (tmp_path / "record.csv").read_text().startswith("time_s,displacement_mm,force_N")
+
+
+@pytest.mark.serial
+def test_hidden_fractional_creep_is_named_alone_and_closes_the_gap():
+    """Kobayashi's power-law relaxation (k = 0.2) hidden in a linear elastic punch: a Prony arm pays too (its
+    BIC falls by more than 10) but less, so fractional creep is named, and nothing after it."""
+    base = punch(2.0, 5.0, **LINEAR_ELASTIC)
+    record, noise = synthetic(base.with_changes(fractional(0.2)), seed=5)
+    diagnosis = diagnose(base, record)
+    assert diagnosis.missing_effects == ["fractional_creep"], diagnosis.story()
+    assert diagnosis.final_fit.rmse < 1.5 * noise
+    assert not any(s.systematic for s in diagnosis.final_phases)
+    k = diagnosis.final_fit.estimates["material.k"]
+    assert abs(k.value - 0.2) < 3 * k.stderr + 0.01, diagnosis.final_fit.report()
+    assert diagnosis.final_fit.estimates["material.E0_Pa"].value == pytest.approx(2400.0, rel=0.05)
 
 
 #: The shipped smooth punch's own mesh (4,610 dofs against the coarse 640): a record made on it is not the

@@ -472,3 +472,13 @@ def test_reading_every_shipped_scenario_builds_no_law(monkeypatch):
     assert changed.geometry.channel_radius_mm > 0.0
     with pytest.raises(AssertionError, match="built a law"):  # the guard is in place
         changed.material.build()
+
+
+def test_a_section_given_whole_replaces_it():
+    scenario = Scenario.from_dict(NEEDLE, source=SOURCE)
+    elastic = scenario.with_changes({"material": {"model": "linear_elastic", "E_Pa": 3000.0, "poisson": 0.45}})
+    assert elastic.material.model == "linear_elastic"
+    assert dict(elastic.material.parameters) == {"E_Pa": 3000.0, "poisson": 0.45}
+    assert elastic.tool == scenario.tool
+    with pytest.raises(ScenarioError, match=r"\[material\] C10_Pa is not a parameter of model 'linear_elastic'"):
+        scenario.with_changes({"material": {"model": "linear_elastic", "C10_Pa": 3000.0}})

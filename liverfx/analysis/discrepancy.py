@@ -372,13 +372,15 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
             """The model with every effect of ``group`` ((signature, effect) pairs) added, fitted and judged."""
             candidate = Candidate(tuple(e.name for _, e in group), sum(sig.score for sig, _ in group),
                                   tuple(p for sig, _ in group for p in sig.where))
-            extended_scenario, added = model.scenario, {}
+            extended_scenario, added, carried = model.scenario, {}, {path: path for path in paths}
             for signature, effect in group:
                 extended_scenario, more = effect.extend(extended_scenario, signature.hints)
                 added.update(more)
+                carried = {path: effect.carried(now) for path, now in carried.items()}
             extended = fitter.prepare(extended_scenario)
-            new_paths = paths + [extended.resolve(p) for p in added]
-            new_start = {**start, **added}
+            new_paths = [extended.resolve(carried[p]) for p in paths]
+            new_paths += [p for p in (extended.resolve(p) for p in added) if p not in new_paths]
+            new_start = {**{carried[p]: v for p, v in start.items()}, **added}
             try:
                 candidate.fit = fitter.fit(extended, new_paths, new_start)
             except Exception as error:  # the extended model does not converge at some trial values
@@ -423,6 +425,8 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
         winner, winner_model, winner_paths = min(paying, key=lambda item: item[0].fit.bic)
         warnings = []
         for path in paths:
+            if path not in winner.fit.estimates:
+                continue  # carried into a nesting law under another name and scale: not comparable
             before, after = current.estimates[path], winner.fit.estimates[path]
             if abs(after.value - before.value) > before.stderr:
                 warnings.append(f"{path} moved from {before.value:.6g} to {after.value:.6g} {before.unit}, more "

@@ -42,6 +42,16 @@ SCENARIO = Path(__file__).with_name("discrepancy.toml")
 HIDDEN_ARM = {"material.viscous": None, "material.prony.alpha": [0.3], "material.prony.tau_s": [1.5]}
 #: The base model without Mooney-Rivlin's second-order terms (what ``strain_stiffening`` adds back).
 NO_HIGHER_TERMS = {"material.C20_Pa": 0.0, "material.C11_Pa": 0.0, "material.C02_Pa": 0.0}
+#: A small-strain base (what ``fractional_creep`` extends): Young's modulus 2400 Pa, near the animal's initial
+#: 6 (C10 + C01), and Kobayashi's nu.
+LINEAR_ELASTIC = {"material": {"model": "linear_elastic", "E_Pa": 2400.0, "poisson": 0.45}}
+
+
+def fractional(order: float, E0_Pa: float = 2400.0) -> dict:
+    """Changes that make the material Kobayashi's law of fractional ``order`` without stiffening (the linear
+    elastic base of :data:`LINEAR_ELASTIC` when the order tends to 0)."""
+    return {"material": {"model": "kobayashi_fractional", "E0_Pa": E0_Pa, "k": order, "eps0": 0.0, "a_eps": 0.0,
+                         "poisson": LINEAR_ELASTIC["material"]["poisson"]}}
 
 
 def experiment(ramp_s: float = 2.0, depth_mm: float = 5.0, **changes) -> Scenario:

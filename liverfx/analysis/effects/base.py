@@ -63,6 +63,11 @@ class Effect(abc.ABC):
     def held_out(self, phases) -> list[tuple[float, float]]:
         """Time windows where the effect acts that the validation fit does not see."""
 
+    def carried(self, path: str) -> str:
+        """The path, in the extended model, of the base model's parameter ``path``: the same unless the effect
+        replaces the law by one that nests it (its start value then comes with :meth:`extend`'s)."""
+        return path
+
 
 def regression_gain(residual: np.ndarray, base: np.ndarray, extra: np.ndarray) -> tuple[float, np.ndarray]:
     """(drop of the residual's sum of squares when the ``extra`` columns join the ``base`` columns in a linear

@@ -48,6 +48,7 @@ from mpi4py import MPI
 
 from liverfx.forms import compile_form
 from liverfx.materials.cellwise import CellwiseLaw
+from liverfx.materials.inclusion import SoftInclusion
 from liverfx.materials.prony import Prony
 from liverfx.drivers.run import RebuildNeeded, prepare_run
 from liverfx.scenario import SHAFT_FRICTION_SIGNS, Scenario, ScenarioError
@@ -144,7 +145,9 @@ class History:
 
 
 def _parts(law):
-    """(elastic law, Prony or None) of a tissue law."""
+    """(elastic law, Prony or None) of a tissue law (inside its soft inclusion, if any)."""
+    if isinstance(law, SoftInclusion):
+        law = law.tissue
     if isinstance(law, Prony):
         return law.base, law
     return law, None
@@ -198,6 +201,10 @@ class Model:
             for j, (alpha, tau) in enumerate(zip(prony.alpha, prony.tau_s)):
                 add(f"material.prony.alpha[{j}]", alpha, f"relative modulus of Prony arm {j}", 0.0, 1.0, source)
                 add(f"material.prony.tau_s[{j}]", tau, f"time constant of Prony arm {j}", 0.0, math.inf, source)
+        soft = self.prepared.law if isinstance(self.prepared.law, SoftInclusion) else None
+        if soft is not None:
+            for p in type(soft).parameters:
+                add(f"material.soft_inclusion.{p.name}", float(soft.values[p.name]), p.description, p.low, p.high)
         if s.geometry.has_inclusion:
             add("material.inclusion_stiffness_ratio", m.inclusion_stiffness_ratio,
                 "inclusion stiffness / tissue stiffness", 0.0, 1.0)
@@ -305,6 +312,8 @@ class Model:
         elastic.set_values(**dict(m.parameters))
         if prony is not None:
             prony.set_values(alpha=m.prony["alpha"], tau_s=m.prony["tau_s"])
+        if m.soft_inclusion is not None:
+            self.prepared.law.set_values(**m.soft_inclusion.law_values(s.geometry))
         if inclusion is not None:
             inner = m.inclusion()
             inclusion[0].set_values(**dict(inner.parameters))
@@ -377,14 +386,16 @@ class Model:
             return False
         if isinstance(self.prepared.law, CellwiseLaw):
             return False
-        (elastic, _), _ = self._law_parts()
-        names = elastic.variables()
-        return all(path.startswith("material.") and path.split(".", 1)[1] in names for path in paths)
+        return all(self._variable_of(path) is not None for path in paths)
 
     def _variable_of(self, path: str):
+        """The ufl.variable of a parameter of the law (None for any other parameter)."""
         (elastic, _), _ = self._law_parts()
-        name = path.split(".", 1)[1]
-        return elastic.variables()[name]
+        law = self.prepared.law
+        section, _, name = path.rpartition(".")
+        if section == "material.soft_inclusion" and isinstance(law, SoftInclusion):
+            return law.variables().get(name)
+        return elastic.variables().get(name) if section == "material" else None
 
     def _direct_forms(self, paths):
         """Compiled once per parameter set: dR/dp, dRf/dp and dRf/du[w] for the punch's reaction Rf."""

@@ -66,6 +66,13 @@ viscous                 true                         with a preset: false drops 
 inclusion_stiffness_    0.001                        the inclusion's law is this law with every *_Pa parameter
 ratio                                                times this factor (Kobayashi: "approximately 0 Pa")
 [material.prony]        none (preset's)              alpha = [...] (each in (0, 1), sum < 1), tau_s = [...] > 0
+[material.soft_inclusion] none                        a region of the tissue with its stiffness scaled, on the
+                                                     fixed mesh: y_mm (centre height), radius_mm, stiffness_ratio
+                                                     (> 0: < 1 softer, > 1 stiffer), x_mm (centre x, 0: on the
+                                                     axis or the slab's centre line), transition_mm (its smooth
+                                                     edge, mesh_size_mm / 2). In the block x_mm = 0 is a sphere, >
+                                                     0 a ring; in the slab a cylinder. Not with [geometry]
+                                                     inclusion_center_mm (liverfx.materials.inclusion)
 [material.options]      {}                           keyword options of the law (volumetric = "log_barrier",
                                                      history = "fast", ...)
 [tool] kind             -                            ``flat_punch`` | ``smooth_punch`` | ``round_probe`` |
@@ -171,7 +178,9 @@ OUTPUT_KEYS = ("dir", "track_points_mm")
 SOLVER_KEYS = ("formulation", "degree", "quadrature_degree", "max_cutbacks", "snes", "contact")
 CONTACT_KEYS = ("penalty_scale", "augmentations", "penetration_tolerance_mm", "friction_slip_mm", "penalty_smoothing_mm")
 PRONY_KEYS = ("alpha", "tau_s")
-MATERIAL_KEYS = ("model", "preset", "viscous", "inclusion_stiffness_ratio", "prony", "options")  # + parameters
+SOFT_INCLUSION_KEYS = ("x_mm", "y_mm", "radius_mm", "stiffness_ratio", "transition_mm")
+MATERIAL_KEYS = ("model", "preset", "viscous", "inclusion_stiffness_ratio", "prony", "soft_inclusion",
+                 "options")  # + parameters
 
 #: A message without a value (a missing key has none to show).
 NOT_SHOWN = object()
@@ -651,6 +660,41 @@ def _has_inclusion(_spec, scenario) -> bool:
     return scenario.geometry.has_inclusion
 
 
+#: The soft inclusion's edge width when none is given, as a fraction of [geometry] mesh_size_mm: the edge spread
+#: over about an element, which the mesh can represent (and independent of the radius, which may be fitted).
+SOFT_INCLUSION_TRANSITION_FRACTION = 0.5
+
+
+@dataclass(frozen=True)
+class SoftInclusionSpec:
+    """[material.soft_inclusion]: a disc (a sphere on the block's axis, a ring off it, a cylinder in the slab) whose
+    stiffness is ``stiffness_ratio`` times the tissue's, through a smooth indicator on the fixed mesh
+    (:mod:`liverfx.materials.inclusion`)."""
+
+    y_mm: float
+    radius_mm: float
+    stiffness_ratio: float
+    x_mm: float = 0.0
+    #: None: SOFT_INCLUSION_TRANSITION_FRACTION x [geometry] mesh_size_mm
+    transition_mm: float | None = None
+
+    def __post_init__(self):
+        check = _Table("material.soft_inclusion")
+        for key in ("x_mm", "y_mm"):
+            check.check_number(key, getattr(self, key))
+        for key in ("radius_mm", "stiffness_ratio"):
+            check.check_number(key, getattr(self, key), low=0.0, low_open=True)
+        if self.transition_mm is not None:
+            check.check_number("transition_mm", self.transition_mm, low=0.0, low_open=True)
+
+    def law_values(self, geometry: "GeometrySpec") -> dict[str, float]:
+        """The five values of :class:`~liverfx.materials.inclusion.SoftInclusion` in ``geometry``."""
+        edge = (self.transition_mm if self.transition_mm is not None
+                else SOFT_INCLUSION_TRANSITION_FRACTION * geometry.mesh_size_mm)
+        return {"x_mm": self.x_mm, "y_mm": self.y_mm, "radius_mm": self.radius_mm,
+                "stiffness_ratio": self.stiffness_ratio, "transition_mm": edge}
+
+
 @dataclass(frozen=True)
 class MaterialSpec:
     model: str
@@ -660,6 +704,7 @@ class MaterialSpec:
     options: Mapping[str, Any] = field(default_factory=lambda: types.MappingProxyType({}),
                                        metadata=_stated_when(lambda m, _: bool(m.options)))
     inclusion_stiffness_ratio: float = field(default=1e-3, metadata=_stated_when(_has_inclusion))
+    soft_inclusion: SoftInclusionSpec | None = None
 
     def __post_init__(self):
         check = _Table("material")
@@ -744,7 +789,8 @@ class MaterialSpec:
         return not self.viscous and _presets.MODELS[self.model].has_isochoric_split
 
     def build(self, **options):
-        """The liverfx law (with its Prony series, if any); ``options`` add to or override [material.options]."""
+        """The liverfx law (with its Prony series, if any; the soft inclusion is the driver's, since it needs the
+        geometry); ``options`` add to or override [material.options]."""
         prony = None if self.prony is None else {k: list(v) for k, v in self.prony.items()}
         return _presets.make_material(self.model, dict(self.parameters), prony, **{**self.options, **options})
 
@@ -1050,6 +1096,16 @@ def _check_loading_fits(loading: LoadingSpec, geometry: GeometrySpec) -> None:
                                f"{geometry.height_mm:g} mm", list(loading.value))
 
 
+def _check_soft_inclusion_inside(soft: SoftInclusionSpec | None, geometry: GeometrySpec) -> None:
+    if soft is None:
+        return
+    lo, hi = geometry.x_range_mm
+    if not geometry.contains((soft.x_mm, soft.y_mm)):
+        raise ScenarioError.at("material.soft_inclusion", None, f"centre ({soft.x_mm:g}, {soft.y_mm:g}) mm lies "
+                               f"outside the geometry (x in [{lo:g}, {hi:g}], y in [0, {geometry.height_mm:g}])",
+                               _plain(dataclasses.asdict(soft)))
+
+
 def _check_points_inside(output: OutputSpec, geometry: GeometrySpec) -> None:
     lo, hi = geometry.x_range_mm
     for i, point in enumerate(output.track_points_mm):
@@ -1085,6 +1141,7 @@ class Scenario:
             _check_shaft_friction_has_crack(self.tool, self.fracture)
             _check_loading_fits(self.loading, self.geometry)
             _check_points_inside(self.output, self.geometry)
+            _check_soft_inclusion_inside(self.material.soft_inclusion, self.geometry)
             _check_solver_fits(self.solver, self.material)
 
     @property
@@ -1260,6 +1317,21 @@ def _read_material(sec: _Section, geometry: GeometrySpec) -> MaterialSpec:
     elif preset_prony is not None and viscous:
         prony = {"alpha": tuple(preset_prony["alpha"]), "tau_s": tuple(preset_prony["tau_s"])}
 
+    soft_table = sec.table("soft_inclusion")
+    soft = None
+    if soft_table is not None:
+        ssec = _Section(source, "material.soft_inclusion", soft_table, SOFT_INCLUSION_KEYS)
+        values = {key: ssec.number(key) for key in SOFT_INCLUSION_KEYS}
+        for key in ("y_mm", "radius_mm", "stiffness_ratio"):
+            if values[key] is None:
+                raise ssec.error(key, "is required")
+        ssec.finish()
+        if geometry.has_inclusion:
+            raise sec.error("soft_inclusion", "and [geometry] inclusion_center_mm are two inclusions: give one",
+                            soft_table)
+        with ssec.reporting():
+            soft = SoftInclusionSpec(**{k: v for k, v in values.items() if v is not None})
+
     options = sec.table("options") or {}
     # Any other key is a parameter; the spec checks names, values and ranges against the law's declarations.
     parameters = dict(parameters)
@@ -1274,7 +1346,8 @@ def _read_material(sec: _Section, geometry: GeometrySpec) -> MaterialSpec:
     with sec.reporting():
         return MaterialSpec(model=model, parameters=types.MappingProxyType(parameters),
                             prony=None if prony is None else types.MappingProxyType(prony), preset=preset,
-                            options=types.MappingProxyType(dict(options)), inclusion_stiffness_ratio=ratio)
+                            options=types.MappingProxyType(dict(options)), inclusion_stiffness_ratio=ratio,
+                            soft_inclusion=soft)
 
 
 def _read_tool(sec: _Section, geometry: GeometrySpec) -> ToolSpec:

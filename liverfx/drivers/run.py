@@ -66,6 +66,7 @@ from liverfx.geometry import groups
 from liverfx.geometry.tools import ChannelNeedle, Needle, make_tool
 from liverfx.io import write_csv, write_json
 from liverfx.materials.cellwise import CellwiseLaw
+from liverfx.materials.inclusion import SoftInclusion
 from liverfx.problem import SolidProblem
 from liverfx.release import ReleaseSettings
 from liverfx.scenario import Scenario, ScenarioError
@@ -150,13 +151,16 @@ def build_mesh(scenario: Scenario, comm=MPI.COMM_WORLD):
 
 
 def build_law(scenario: Scenario, tagged):
-    """The tissue's law; with an inclusion a CellwiseLaw that gives the inclusion's cells their own."""
+    """The tissue's law; with a meshed inclusion a CellwiseLaw that gives the inclusion's cells their own, with a
+    soft inclusion the law scaled in its region (:mod:`liverfx.materials.inclusion`)."""
     m = scenario.material
     options = {}
     if m.model == "kobayashi_fractional" and "history_max_time_s" not in m.options:
         # the fast history's kernel is fitted up to this time: cover the whole load history
         options["history_max_time_s"] = max(100.0, 1.01 * scenario.loading.end_time_s)
     law = m.build(**options)
+    if m.soft_inclusion is not None:
+        return SoftInclusion(law, **m.soft_inclusion.law_values(scenario.geometry))
     if not scenario.geometry.has_inclusion:
         return law
     return CellwiseLaw(tagged, INCLUSION_GROUP, m.build_inclusion(**options), law)

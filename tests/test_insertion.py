@@ -146,3 +146,22 @@ def test_steady_frictionless_penetration_costs_J_times_thickness(plane_crack):
 @pytest.mark.serial
 def test_plane_crack_penetration_keeps_its_stored_figures(plane_crack, stored_figures):
     stored_figures("plane_crack_penetration", "1.0", plane_crack)
+
+
+def test_a_round_probe_on_a_coarse_mesh_pushes_the_tissue_instead_of_passing_through_it():
+    """On this mesh the third 1 mm step used to converge with the surface slipped around the probe: 2.9 mm of it
+    inside the 3 mm probe, the force falling to 0 and staying there. That state is now refused and cut back."""
+    from pathlib import Path
+
+    import liverfx
+    from liverfx.drivers.insertion import PASS_THROUGH_FRACTION
+    from liverfx.scenario import Scenario
+
+    demos = Path(__file__).resolve().parents[1] / "demos"
+    scenario = Scenario.from_toml(demos / "gokgol_indentation.toml").with_changes({
+        "geometry.mesh_size_mm": 8.0, "geometry.refine_size_mm": 2.0, "tool.friction_coefficient": 0.0,
+        "loading.time_s": [0.0, 20.0], "loading.value": [0.0, 5.0], "loading.steps": 5})
+    model = liverfx.prepare(scenario)
+    force = model.evaluate().force_N
+    assert np.all(np.diff(force) > 0), force
+    assert max(r["max_penetration_mm"] for r in model.prepared.rows) < PASS_THROUGH_FRACTION * 3.0

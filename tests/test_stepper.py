@@ -44,6 +44,23 @@ def test_bounded_cutbacks_then_a_clear_error():
     assert stepper.time_s == 0.0
 
 
+def test_a_converged_solve_that_fails_an_acceptance_check_is_cut_back_like_a_divergence():
+    problem, stepper = punch(max_it=25, max_cutbacks=3)
+    checked = []
+
+    def not_beyond_a_quarter():  # refuses any state past a quarter of the load
+        checked.append(stepper.time_s)
+        return "past a quarter" if stepper.time_s > 0.25 + 1e-12 else None
+
+    stepper.acceptance_checks.append(not_beyond_a_quarter)
+    assert stepper.step_to(0.25).cutbacks == 0
+    with pytest.raises(StepFailedError, match=r"past a quarter"):
+        stepper.step_to(1.0)
+    # every cut-back that converged was checked and refused; the committed state stayed at a quarter
+    assert stepper.time_s == 0.25 and checked[0] == 0.25
+    assert len(checked) >= 1 + 3 and all(t > 0.25 for t in checked[1:]), checked
+
+
 def test_trial_solves_are_rejected_or_accepted_against_their_snapshot():
     problem, stepper = punch(max_it=25, max_cutbacks=6)
     stepper.step_to(0.5)

@@ -183,6 +183,10 @@ class _ReleasePath:
     substeps: int
 
 
+#: A converged state with the tissue deeper inside the tool than this fraction of the tool's radius is refused.
+PASS_THROUGH_FRACTION = 0.5
+
+
 class ContactInsertion:
     """Tool ``tool`` (signed distance in the reference frame) pushed into ``tagged`` along -y, the body laid out
     by ``layout``; a crack along ``crack`` when given."""
@@ -224,6 +228,7 @@ class ContactInsertion:
         self.stepper = Stepper(problem, update_loads=self._move_tool, solver_options=solver.options_with_defaults(),
                                max_cutbacks=solver.max_cutbacks, on_commit=[self.ledger.commit],
                                states=[self.contact])
+        self.stepper.acceptance_checks.append(self._tissue_outside_the_tool)
         if self.crack is not None:
             self.crack.attach([problem.bcs, self.stepper.solver.bcs])
         self.release_controller = ReleaseController(release)
@@ -232,6 +237,18 @@ class ContactInsertion:
         self.rows: list[dict] = []
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
         self._pending_iterations = 0  # Newton iterations of substeps that have no row of their own
+
+    def _tissue_outside_the_tool(self) -> str | None:
+        """A converged state with tissue deeper inside the tool than PASS_THROUGH_FRACTION of its radius is the
+        wrong branch: the surface has slipped around the tool (seen with a round probe on a coarse mesh, where the
+        force then fell to zero with the probe 3 mm inside the tissue's surface). A penalty's penetration is a
+        small fraction of the radius."""
+        depth, radius = self.contact.max_penetration_mm(), self.tool.shaft_radius_mm
+        if depth > PASS_THROUGH_FRACTION * radius:
+            return (f"the tissue's surface is {depth:.3g} mm inside the tool (radius {radius:g} mm): it has passed "
+                    "around the tool instead of being pushed by it (refine the mesh where the tool enters, or "
+                    "shorten the steps)")
+        return None
 
     def update_penalty(self) -> None:
         """Penalty stiffness = penalty_factor x the law's current shear modulus / smallest cell size: a derived

@@ -65,6 +65,9 @@ class Stepper:
         self.max_cutbacks = int(max_cutbacks)
         finite = getattr(problem.law, "finite_strain", True)
         self.check_inversion = finite if check_inversion is None else check_inversion
+        #: Checks of a converged solve, each returning None or what is wrong with it: a solve that fails one is
+        #: treated as one that did not converge (cut back, then raised), as an inverted element is.
+        self.acceptance_checks: list[Callable[[], str | None]] = []
         self.step_count = 0
         self.records: list[StepRecord] = []
 
@@ -101,6 +104,10 @@ class Stepper:
                 if not jacobian > 0.0:
                     raise SolverDivergedError(f"{label}: inverted element, min det F = {jacobian:.3e}", 0,
                                               iterations, float("nan"))
+            for check in self.acceptance_checks:
+                problem_found = check()
+                if problem_found:
+                    raise SolverDivergedError(f"{label}: {problem_found}", 0, iterations, float("nan"))
         except SolverDivergedError:
             problem.unknown.x.array[:] = saved
             raise

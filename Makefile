@@ -10,7 +10,7 @@ export OMPI_MCA_btl_vader_single_copy_mechanism := none
 export OMP_NUM_THREADS := 1
 MPIRUN := mpirun -n $(NPROCS) --oversubscribe
 
-.PHONY: setup demo test test-serial test-mpi test-debian13 benchmark
+.PHONY: setup demo test test-serial test-mpi test-docker test-debian13 benchmark
 
 setup:
 	@VENV=$(VENV) scripts/setup
@@ -27,6 +27,9 @@ test-serial:
 
 test-mpi:
 	$(MPIRUN) $(PYTHON) -m pytest -m "not serial"
+
+test-docker:
+	scripts/check-docker
 
 test-debian13:
 	scripts/check-debian13

@@ -228,7 +228,8 @@ class ContactInsertion:
         self.stepper = Stepper(problem, update_loads=self._move_tool, solver_options=solver.options_with_defaults(),
                                max_cutbacks=solver.max_cutbacks, on_commit=[self.ledger.commit],
                                states=[self.contact])
-        self.stepper.acceptance_checks.append(self._tissue_outside_the_tool)
+        if self.crack is None:  # with a crack, released wall nodes start inside the tool by design (r0 < R)
+            self.stepper.acceptance_checks.append(self._tissue_outside_the_tool)
         if self.crack is not None:
             self.crack.attach([problem.bcs, self.stepper.solver.bcs])
         self.release_controller = ReleaseController(release)
@@ -242,7 +243,8 @@ class ContactInsertion:
         """A converged state with tissue deeper inside the tool than PASS_THROUGH_FRACTION of its radius is the
         wrong branch: the surface has slipped around the tool (seen with a round probe on a coarse mesh, where the
         force then fell to zero with the probe 3 mm inside the tissue's surface). A penalty's penetration is a
-        small fraction of the radius."""
+        small fraction of the radius. Not applied with a crack path: its released nodes, on the channel wall r0 < R
+        or on the axis, start up to R inside the tool and are pushed out by the contact over the release."""
         depth, radius = self.contact.max_penetration_mm(), self.tool.shaft_radius_mm
         if depth > PASS_THROUGH_FRACTION * radius:
             return (f"the tissue's surface is {depth:.3g} mm inside the tool (radius {radius:g} mm): it has passed "

@@ -9,6 +9,9 @@ export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_btl_vader_single_copy_mechanism := none
 export OMP_NUM_THREADS := 1
 MPIRUN := mpirun -n $(NPROCS) --oversubscribe
+# The serial half runs in pytest-xdist workers, one per core up to four (each holds its own dolfinx, about
+# 0.3 GB); a test file stays on one worker, so its module fixtures are built once.
+TEST_WORKERS ?= $(shell n=$$(nproc); [ $$n -gt 4 ] && n=4; echo $$n)
 
 .PHONY: setup demo test test-serial test-mpi test-docker test-debian13 benchmark
 
@@ -23,7 +26,7 @@ test: setup
 	$(MAKE) --no-print-directory test-serial test-mpi
 
 test-serial:
-	$(PYTHON) -m pytest
+	$(PYTHON) -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 test-mpi:
 	$(MPIRUN) $(PYTHON) -m pytest -m "not serial"

@@ -9,7 +9,6 @@ benchmarks can report it apart from the solve.
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import os
 import shlex
@@ -27,27 +26,35 @@ compile_seconds: dict[str, float] = {"total": 0.0}
 compile_counts: dict[str, int] = {"forms": 0, "expressions": 0}
 
 
+#: Seconds a process waits for another process compiling the same form into the shared cache (pytest workers,
+#: independent jobs on one node) before dolfinx gives up; dolfinx's default, 10 s, is shorter than the compilation
+#: of a Mooney-Rivlin + Prony Jacobian.
+JIT_WAIT_S = 600
+
+
 def jit_options() -> dict:
     """JIT options for every form: ``LIVERFX_JIT_CFLAGS`` and ``LIVERFX_JIT_CACHE`` override the defaults."""
     flags = shlex.split(os.environ.get("LIVERFX_JIT_CFLAGS", "-O2 -g0"))
-    options = {"cffi_extra_compile_args": flags}
+    options = {"cffi_extra_compile_args": flags, "timeout": JIT_WAIT_S}
     cache = os.environ.get("LIVERFX_JIT_CACHE")
     if cache:
         options["cache_dir"] = str(Path(cache).expanduser())
     return options
 
 
-@contextlib.contextmanager
-def _quiet_compiler():
-    """cffi/setuptools log every compiler command at INFO on the root logger (which ffcx configures); a cache
-    miss should not flood a demo's output, so the root level is raised while compiling and then restored."""
-    root = logging.getLogger()
-    level = root.level
-    root.setLevel(max(level, logging.WARNING))
-    try:
-        yield
-    finally:
-        root.setLevel(level)
+def _not_a_compiler_command(record: logging.LogRecord) -> bool:
+    """cffi builds every JIT module through distutils, which logs each compiler command at INFO on the root logger
+    and leaves the root level at INFO; a cold form cache (forms, expressions, and the elements dolfinx compiles
+    when a function space is made) would print about a hundred such lines into a demo's output. Warnings and
+    errors, and every other INFO record, pass."""
+    if record.levelno >= logging.WARNING:
+        return True
+    path = record.pathname.replace("\\", "/")
+    return not any(part in path for part in ("/distutils/", "/_distutils/", "/cffi/"))
+
+
+if _not_a_compiler_command not in logging.getLogger().filters:
+    logging.getLogger().addFilter(_not_a_compiler_command)
 
 
 def with_quadrature_degree(ufl_form: ufl.Form, quadrature_degree: int | None) -> ufl.Form:
@@ -72,8 +79,7 @@ def compile_form(ufl_form: ufl.Form, *, quadrature_degree: int | None = None, la
         raise ValueError(f"{label}: the form is empty")
     prepared = with_quadrature_degree(ufl_form, quadrature_degree)
     start = time.perf_counter()
-    with _quiet_compiler():
-        compiled = _compat.form(prepared, jit_options=jit_options())
+    compiled = _compat.form(prepared, jit_options=jit_options())
     elapsed = time.perf_counter() - start
     compile_seconds["total"] += elapsed
     compile_seconds[label] = compile_seconds.get(label, 0.0) + elapsed
@@ -84,8 +90,7 @@ def compile_form(ufl_form: ufl.Form, *, quadrature_degree: int | None = None, la
 def compile_expression(ufl_expression, points):
     """Compile an expression to evaluate at reference ``points`` with liverfx's JIT options."""
     start = time.perf_counter()
-    with _quiet_compiler():
-        compiled = _compat.expression(ufl_expression, points, jit_options=jit_options())
+    compiled = _compat.expression(ufl_expression, points, jit_options=jit_options())
     compile_seconds["total"] += time.perf_counter() - start
     compile_counts["expressions"] += 1
     return compiled

@@ -347,6 +347,7 @@ def _local_piece(mesh, displacement, scalar) -> dict:
     import ufl
 
     from liverfx import _compat
+    from liverfx.forms import compile_expression
 
     if mesh.geometry.dim != 2:
         raise ValueError(f"render_deformed draws 2-D meshes, got geometric dimension {mesh.geometry.dim}")
@@ -355,7 +356,7 @@ def _local_piece(mesh, displacement, scalar) -> dict:
     if isinstance(displacement, dolfinx.fem.Function):
         u1.interpolate(displacement)
     else:  # a UFL expression of the displacement (a component of a mixed unknown, say)
-        u1.interpolate(_compat.expression(displacement, _compat.interpolation_points(space)))
+        u1.interpolate(compile_expression(displacement, _compat.interpolation_points(space)))
     topology, cell_types, points = _compat.vtk_mesh(space)
     num_points = points.shape[0]
     values = u1.x.array.reshape(-1, 2)[:num_points]
@@ -388,7 +389,7 @@ def _local_piece(mesh, displacement, scalar) -> dict:
             raise ValueError(f"render_deformed: the scalar must be a scalar expression, got shape "
                              f"{expression.ufl_shape}")
         dg0 = dolfinx.fem.Function(_compat.function_space(mesh, "DG", 0))
-        dg0.interpolate(_compat.expression(expression, _compat.interpolation_points(dg0.function_space)))
+        dg0.interpolate(compile_expression(expression, _compat.interpolation_points(dg0.function_space)))
         piece["cell_scalar"] = _owned_cell_values(dg0)
     return piece
 

@@ -41,6 +41,41 @@ def test_every_integral_gets_an_explicit_degree(square):
         compile_form(u * u * ufl.dx)
 
 
+COLD_CACHE_SCRIPT = """
+import logging, sys
+import dolfinx.fem, ufl
+from mpi4py import MPI
+from liverfx import _compat
+from liverfx.forms import compile_expression, compile_form
+from liverfx.geometry import rectangle
+square = rectangle(0.0, 0.0, 4.0, 3.0, 1.0)
+space = _compat.vector_space(square.mesh, 2)   # an element dolfinx compiles outside liverfx's helpers
+u = dolfinx.fem.Function(space)
+compile_form(ufl.inner(u, u) * ufl.dx, quadrature_degree=2)
+compile_expression(ufl.tr(ufl.grad(u)), _compat.interpolation_points(_compat.function_space(square.mesh, "DG", 0)))
+logging.info("a user's own INFO line")
+logging.warning("a user's own warning")
+"""
+
+
+@pytest.mark.serial
+def test_a_cold_form_cache_prints_no_compiler_commands(tmp_path):
+    # cffi logs every compiler command through distutils at INFO on the root logger and leaves the root level at
+    # INFO: a cold cache printed about ninety lines into the demo
+    import os
+    import subprocess
+    import sys
+
+    environment = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"), LIVERFX_JIT_CACHE=str(tmp_path / "jit"))
+    done = subprocess.run([sys.executable, "-c", "import logging; logging.basicConfig(level=logging.INFO)\n"
+                           + COLD_CACHE_SCRIPT], env=environment, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert any((tmp_path / "jit").iterdir()), "the forms were not compiled into the cold cache"
+    compiler_lines = [line for line in done.stderr.splitlines() if "gcc" in line or "building '" in line]
+    assert not compiler_lines, compiler_lines[:5]
+    assert "a user's own INFO line" in done.stderr and "a user's own warning" in done.stderr
+
+
 def test_failed_solve_raises_with_the_step_name(square):
     # u^2 + 1 = 0 has no real root: Newton cannot converge, and the error must say which step failed.
     V = _compat.function_space(square.mesh, "Lagrange", 1)

@@ -69,6 +69,12 @@ class Effect(abc.ABC):
         return path
 
 
+def late_halves_of_holds(phases) -> list[tuple[float, float]]:
+    """The second half of every hold: where a relaxing or creeping response differs most from an elastic one,
+    and what a fit over the ramps and early holds has to predict."""
+    return [(p.t0_s + 0.5 * (p.t1_s - p.t0_s), p.t1_s) for p in phases if p.name == "hold"]
+
+
 def regression_gain(residual: np.ndarray, base: np.ndarray, extra: np.ndarray) -> tuple[float, np.ndarray]:
     """(drop of the residual's sum of squares when the ``extra`` columns join the ``base`` columns in a linear
     least-squares fit, the coefficients of the extended fit). Columns are the arrays' second axis."""

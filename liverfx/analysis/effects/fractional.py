@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from liverfx.analysis.effects.base import Context, Effect, Signature, regression_gain
+from liverfx.analysis.effects.base import Context, Effect, Signature, late_halves_of_holds, regression_gain
 from liverfx.analysis.residuals import MIN_PHASE_POINTS, loading_phases
 
 #: Orders the signature tries (Kobayashi's in-vivo liver: k = 0.0825 to 0.29, Table 1).
@@ -59,7 +59,8 @@ class FractionalCreep(Effect):
             return "the loading holds nowhere, so a power-law relaxation cannot be told from a stiffness"
         return None
 
-    def _order(self, scenario) -> float:
+    def _exponent_sign(self, scenario) -> float:
+        # the force follows D^k of the displacement; under force control the displacement follows D^-k
         return -1.0 if scenario.loading.control == "force" else 1.0
 
     def signature(self, context: Context) -> Signature:
@@ -75,7 +76,7 @@ class FractionalCreep(Effect):
             return Signature(0.0, 0)
         t, r = context.time_s[inside], context.residual[inside]
         elastic = np.column_stack([np.ones_like(t), np.asarray(loading.value_at(t), dtype=float)])
-        sign = self._order(context.scenario)
+        sign = self._exponent_sign(context.scenario)
         gains = [(regression_gain(r, elastic, power_law_shape(t, loading.time_s, loading.value, sign * k))[0], k)
                  for k in ORDERS]
         gain, k = max(gains)
@@ -84,12 +85,15 @@ class FractionalCreep(Effect):
     def extend(self, scenario, hints: dict):
         material = scenario.material
         k = float(hints.get("k", ORDER_START))
-        # E0 that matches the elastic fit at the end of the first ramp: D^k of a ramp of duration T is the ramp's
-        # value times T^-k / Gamma(2 - k)
+        # E0 that matches the elastic fit at the end of the first ramp: D^q of a ramp of duration T is the ramp's
+        # value times T^-q / Gamma(2 - q). The force is E0 D^k of the displacement (q = k, E0 = E / gain); under
+        # force control the displacement is D^-k of the force over E0 (q = -k, E0 = E gain).
         ramps = [p for p in loading_phases(scenario) if p.name == "ramp"]
         duration = ramps[0].t1_s - ramps[0].t0_s if ramps else 1.0
-        sign = self._order(scenario)
-        E0 = material.parameters["E_Pa"] * (duration ** k * math.gamma(2.0 - k)) ** sign
+        sign = self._exponent_sign(scenario)
+        order = sign * k
+        ramp_gain = duration ** -order / math.gamma(2.0 - order)
+        E0 = material.parameters["E_Pa"] * ramp_gain ** -sign
         changes = {"material": {"model": "kobayashi_fractional", "E0_Pa": E0, "k": k, "eps0": 0.0, "a_eps": 0.0,
                                 "poisson": material.parameters["poisson"]}}
         # E0 is the carried E_Pa, at its new scale; k is the parameter the effect adds
@@ -99,4 +103,4 @@ class FractionalCreep(Effect):
         return {"material.E_Pa": "material.E0_Pa"}.get(path, path)
 
     def held_out(self, phases):
-        return [(p.t0_s + 0.5 * (p.t1_s - p.t0_s), p.t1_s) for p in phases if p.name == "hold"]
+        return late_halves_of_holds(phases)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from liverfx.analysis.effects.base import Context, Effect, Signature, regression_gain
+from liverfx.analysis.effects.base import Context, Effect, Signature, late_halves_of_holds, regression_gain
 from liverfx.analysis.residuals import MIN_PHASE_POINTS, loading_phases
 
 #: Time constants the signature tries, as fractions of the hold's duration (an arm much faster than the output
@@ -68,4 +68,4 @@ class ViscoelasticRelaxation(Effect):
         return scenario.with_changes(changes), {"material.prony.alpha[0]": alpha, "material.prony.tau_s[0]": tau_s}
 
     def held_out(self, phases):
-        return [(p.t0_s + 0.5 * (p.t1_s - p.t0_s), p.t1_s) for p in phases if p.name == "hold"]
+        return late_halves_of_holds(phases)

@@ -15,7 +15,7 @@ import pytest
 
 import liverfx
 from liverfx.analysis.data import synthetic_record, write_record
-from liverfx.analysis.discrepancy import diagnose
+from liverfx.analysis.discrepancy import RIVAL_WEIGHT, Candidate, Step, diagnose
 from liverfx.analysis.effects import CATALOGUE, Context
 from liverfx.analysis.residuals import Phase, loading_phases, phase_residual
 from liverfx.analysis.effects.fractional import power_law_shape
@@ -81,6 +81,21 @@ def test_signatures_tell_a_decay_in_the_hold_from_a_convex_ramp():
     assert relaxation.signature(on_noise).score < 15 and stiffening.signature(on_noise).score < 10
     # a concave ramp is softening, not stiffening
     assert stiffening.signature(_context(times, -convex + noise, load, phases)).score == 0.0
+
+
+def test_a_rival_that_paid_nearly_as_well_is_reported_beside_the_named_effect():
+    from types import SimpleNamespace
+
+    def candidate(name, weight, bic, failed=()):
+        return Candidate((name,), 1.0, (), SimpleNamespace(bic=bic), failed=list(failed), weight=weight)
+
+    named = candidate("fractional_creep", 0.56, -0.7)
+    close = candidate("viscoelastic_relaxation", 0.43, -0.2)
+    far = candidate("strain_stiffening", 0.5 * RIVAL_WEIGHT, 5.0)
+    failed = candidate("shaft_friction", 0.3, 0.0, failed=["its held-out RMSE falls by less than 30 %"])
+    step = Step(("fractional_creep",), (), None, None, [], [], [named, close, far, failed], [])
+    assert step.weight == 0.56
+    assert step.rivals == [close]
 
 
 def test_effects_say_which_models_they_cannot_extend():
@@ -206,6 +221,35 @@ def test_relaxation_and_stiffening_hidden_together_are_both_named():
     assert len(step.effects) == 2 and step.weight > 0.95
     singles = [c for c in step.candidates if len(c.effects) == 1]
     assert len(singles) == 2 and not any(c.pays for c in singles)
+
+
+def kobayashi_slab_creep(**changes) -> Scenario:
+    """Kobayashi's in vitro slab under force control (the load spread over the probe's footprint), coarse, its
+    ramp shortened to 2 s to 0.045 N and held to 8 s, with a linear elastic tissue of his E0 and nu (3.8 mm at
+    the probe)."""
+    return Scenario.from_toml(DEMOS / "kobayashi_in_vitro_creep.toml").with_changes({
+        "geometry.mesh_size_mm": 10.0, "geometry.refine_size_mm": 2.0, "loading.steps": 24,
+        "loading.time_s": [0.0, 2.0, 8.0], "loading.value": [0.0, 0.045, 0.045],
+        "material": {"model": "linear_elastic", "E_Pa": 2600.0, "poisson": 0.49}, **changes})
+
+
+@pytest.mark.serial
+def test_hidden_relaxation_under_force_control_is_named_from_the_displacement():
+    """A force-controlled record: the response is the probe's displacement, the residual and noise in mm, the
+    tare a displacement offset, and the arm shows as creep in the hold."""
+    base = kobayashi_slab_creep()
+    truth = {"material.prony.alpha": [0.3], "material.prony.tau_s": [1.5]}
+    record, noise = synthetic_record(base.with_changes(truth), noise_fraction=0.01, seed=5, samples=96,
+                                     tare=0.01)
+    diagnosis = diagnose(base, record)
+    assert diagnosis.response == "displacement_mm" and diagnosis.unit == "mm"
+    assert diagnosis.missing_effects == ["viscoelastic_relaxation"], diagnosis.story()
+    assert diagnosis.steps[0].weight > 0.99, diagnosis.story()
+    assert diagnosis.final_fit.rmse < 1.5 * noise
+    assert not any(s.systematic for s in diagnosis.final_phases)
+    alpha = diagnosis.final_fit.estimates["material.prony.alpha[0]"]
+    assert abs(alpha.value - 0.3) < 3 * alpha.stderr, diagnosis.final_fit.report()
+    assert "tare_mm" in diagnosis.final_fit.estimates
 
 
 def test_a_record_of_the_base_model_names_nothing():

@@ -55,6 +55,9 @@ HELD_OUT_GAIN = 0.30
 MAX_EFFECTS = 3
 #: When no single effect pays, the pairs of the strongest this many signatures are refitted together.
 MAX_JOINT_CANDIDATES = 3
+#: A paying candidate with at least this BIC weight beside the named one is reported as a rival: the record
+#: hardly tells the two apart (a power-law creep and one Prony arm under force control, say).
+RIVAL_WEIGHT = 0.1
 
 
 @dataclass
@@ -103,6 +106,12 @@ class Step:
     def weight(self) -> float:
         return next(c.weight for c in self.candidates if c.effects == self.effects)
 
+    @property
+    def rivals(self) -> list[Candidate]:
+        """The other candidates that paid too and keep a BIC weight of :data:`RIVAL_WEIGHT` or more."""
+        return [c for c in self.candidates
+                if c.effects != self.effects and c.pays and c.weight >= RIVAL_WEIGHT]
+
 
 @dataclass
 class Diagnosis:
@@ -143,7 +152,8 @@ class Diagnosis:
                 f"phase_rmse_before_{u}": phase_rmse(step.phases_before),
                 f"phase_rmse_after_{u}": phase_rmse(step.phases_after),
                 "parameters": _parameters(step.after), "weight": step.weight,
-                "candidates": [_candidate_dict(c, u) for c in step.candidates], "warnings": list(step.warnings)})
+                "candidates": [_candidate_dict(c, u) for c in step.candidates], "warnings": list(step.warnings),
+                "rivals": [c.name for c in step.rivals]})
         return {"base_model": self.base_model, "record": self.record_source, "scenario": self.scenario_source,
                 "response": self.response, f"noise_rmse_{u}": self.noise,
                 "phases": [p.as_dict() for p in self.phases],
@@ -169,6 +179,8 @@ class Diagnosis:
                          f"{step.before.rmse:.4g} -> {step.after.rmse:.4g} {u}, BIC {step.before.bic:.1f} -> "
                          f"{step.after.bic:.1f}, BIC weight {step.weight:.3f}")
             lines.extend(f"  warning: {w}" for w in step.warnings)
+            lines.extend(f"  rival: {c.name} paid too (BIC {c.fit.bic:.1f}, weight {c.weight:.3f}): this record "
+                         f"hardly tells it from {step.name}" for c in step.rivals)
         if not self.steps:
             lines.append("missing: nothing the catalogue can name")
         for candidate in self.rejected:
@@ -201,6 +213,8 @@ class Diagnosis:
             lines += [_candidate_row(c) for c in step.candidates]
             lines += ["", "```", step.after.report(), "```", ""]
             lines += [f"- warning: {w}" for w in step.warnings]
+            lines += [f"- rival: `{c.name}` paid too (BIC weight {c.weight:.3f}): this record hardly tells it from "
+                      f"`{step.name}`" for c in step.rivals]
         if self.rejected:
             lines += ["## Candidates that did not pay", "", "| candidate | signature | BIC | held-out RMSE before -> "
                       "after | weight | pays |", "|---|---|---|---|---|---|"]
@@ -374,6 +388,12 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
                                   tuple(p for sig, _ in group for p in sig.where))
             extended_scenario, added, carried = model.scenario, {}, {path: path for path in paths}
             for signature, effect in group:
+                # each effect was checked against the model alone; a partner may already rule it out (a Prony
+                # arm and Kobayashi's law, which has no Prony series, cannot be added together)
+                reason = effect.cannot_extend(extended_scenario)
+                if reason is not None:
+                    candidate.failed.append(f"{effect.name} cannot join the others: {reason}")
+                    return candidate, None, []
                 extended_scenario, more = effect.extend(extended_scenario, signature.hints)
                 added.update(more)
                 carried = {path: effect.carried(now) for path, now in carried.items()}

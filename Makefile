@@ -10,8 +10,9 @@ export OMPI_MCA_btl_vader_single_copy_mechanism := none
 export OMP_NUM_THREADS := 1
 MPIRUN := mpirun -n $(NPROCS) --oversubscribe
 # The serial half runs in pytest-xdist workers, one per core up to four (each holds its own dolfinx, about
-# 0.3 GB); a test file stays on one worker, so its module fixtures are built once.
-TEST_WORKERS ?= $(shell n=$$(nproc); [ $$n -gt 4 ] && n=4; echo $$n)
+# 0.3 GB); a test file stays on one worker, so its module fixtures are built once. nproc counts OMP_NUM_THREADS,
+# which this file exports to the sub-make: the count is taken without it.
+TEST_WORKERS ?= $(shell n=$$(env -u OMP_NUM_THREADS -u OMP_THREAD_LIMIT nproc); [ $$n -gt 4 ] && n=4; echo $$n)
 
 .PHONY: setup demo test test-serial test-mpi test-docker test-debian13 benchmark
 

@@ -1241,6 +1241,14 @@ class Scenario:
         of every spec, but the keys a file of this kind does not state (see the fields' metadata)."""
         return _table(self, self)
 
+    def to_toml(self) -> str:
+        """The resolved scenario as a TOML file, every default filled in: :meth:`from_toml` reads it back to an
+        equal scenario (a run's results keep it as ``scenario.toml``)."""
+        import tomli_w
+
+        header = f"# {self.title or self.name}: as run, every default filled in (from {self.source})\n"
+        return header + tomli_w.dumps(self.to_dict())
+
 
 # --- section readers: what only a file has (unknown keys, TOML's types, defaults, keys that do not apply) ---------
 

@@ -133,6 +133,8 @@ def test_toughness_and_friction_refuse_bad_input_with_exit_code_2(folder, capsys
 def test_python_dash_m_liverfx_is_the_command():
     done = subprocess.run([sys.executable, "-m", "liverfx", "version"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and done.stdout.startswith("liverfx ")
+    assert all(f"{name} " in done.stdout for name in ("dolfinx", "petsc", "gmsh", "numpy")), done.stdout
+    assert "git commit " in done.stdout or "not run from a git checkout" in done.stdout
     done = subprocess.run([sys.executable, "-m", "liverfx", "fit", "--help"], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0 and "example: liverfx fit" in done.stdout

@@ -7,14 +7,21 @@ import pytest
 from mpi4py import MPI
 
 from liverfx.demos import insertion
+from liverfx.scenario import Scenario
 
 
 @pytest.mark.serial
 def test_quick_demo_writes_its_outputs(tmp_path):
     summary = insertion.main(["--quick", "--out", str(tmp_path)])
-    for name in ("insertion.csv", "summary.json", "force_depth.png", "fields.xdmf"):
+    for name in ("insertion.csv", "summary.json", "force_depth.png", "fields.xdmf", "fields.h5", "scenario.toml"):
         assert (tmp_path / name).stat().st_size > 0, name
+    if MPI.COMM_WORLD.rank == 0:  # nothing half-written or hidden is left, and the .xdmf names the final .h5
+        assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".") or "partial" in p.name]
+        assert 'fields.h5:/' in (tmp_path / "fields.xdmf").read_text()
     written = json.loads((tmp_path / "summary.json").read_text())
+    assert Scenario.from_toml(tmp_path / "scenario.toml").to_dict() == written["scenario"]
+    assert set(written["provenance"]["versions"]) >= {"liverfx", "dolfinx", "petsc", "gmsh", "numpy"}
+    assert written["provenance"]["command"] and "git_commit" in written["provenance"]
     for key in ("peak_force_N", "puncture_depth_mm", "force_at_max_depth_N", "crack_length_mm",
                 "energy_balance_max_rel_error", "steps", "newton_iterations", "wall_time_s", "dofs", "ranks",
                 "dolfinx_version", "release_failures", "form_compile_s"):

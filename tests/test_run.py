@@ -405,6 +405,8 @@ def test_run_command_writes_the_contract_files(tmp_path, capsys):
     for key in ("wall_time_s", "dofs", "dolfinx_version"):
         assert key in summary
     assert Scenario.from_dict(summary["scenario"], source=str(source)) == Scenario.from_toml(source)
+    assert Scenario.from_toml(out / "scenario.toml") == Scenario.from_toml(source)
+    assert summary["provenance"]["versions"]["dolfinx"] == summary["dolfinx_version"]
     assert summary["out_dir"] == str(out)
     assert (out / "force_depth.png").stat().st_size > 1000
     if MPI.COMM_WORLD.rank == 0:

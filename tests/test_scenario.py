@@ -40,7 +40,7 @@ def test_demo_files_are_shipped():
 
 
 @pytest.mark.parametrize("path", DEMO_FILES, ids=lambda p: p.stem)
-def test_every_demo_parses_and_round_trips(path):
+def test_every_demo_parses_and_round_trips(path, tmp_path):
     scenario = Scenario.from_toml(path)
     assert scenario.source == str(path)
     assert scenario.output.dir == f"results/{path.stem}"
@@ -48,6 +48,10 @@ def test_every_demo_parses_and_round_trips(path):
     json.loads(json.dumps(data))
     again = Scenario.from_dict(data, source=str(path))
     assert again == scenario
+    written = tmp_path / "scenario.toml"
+    written.write_text(scenario.to_toml())
+    assert Scenario.from_toml(written) == scenario
+    assert written.read_text().startswith(f"# {scenario.title or scenario.name}: as run, every default filled in")
     law = scenario.material.build()
     assert law is not None
     if scenario.geometry.has_inclusion:

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -38,6 +39,10 @@ def round_trips(scenario: Scenario) -> None:
     data = scenario.to_dict()
     assert json.loads(json.dumps(data)) == data  # plain JSON data (summary.json)
     assert Scenario.from_dict(data, source=scenario.source) == scenario
+    with tempfile.TemporaryDirectory() as folder:  # and as the TOML file a run keeps beside its results
+        path = Path(folder) / "scenario.toml"
+        path.write_text(scenario.to_toml())
+        assert Scenario.from_toml(path) == scenario
 
 
 def test_a_file_with_every_key_set_round_trips():

@@ -1,7 +1,7 @@
 """``liverfx version``."""
 
 NAME = "version"
-HELP = "print the liverfx and dolfinx versions"
+HELP = "print the versions of liverfx and of the libraries its answers depend on, and its git commit"
 EXAMPLE = "liverfx version"
 
 
@@ -10,8 +10,9 @@ def add_arguments(parser) -> None:
 
 
 def handle(args) -> int:
-    import liverfx
-    from liverfx import _compat
+    from liverfx.provenance import git_commit, versions
 
-    print(f"liverfx {liverfx.__version__}, dolfinx {_compat.DOLFINX_VERSION}")
+    print(", ".join(f"{name} {version}" for name, version in versions().items()))
+    commit = git_commit()
+    print(f"git commit {commit}" if commit else "not run from a git checkout")
     return 0

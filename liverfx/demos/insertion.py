@@ -19,8 +19,9 @@ implicit one (nodes on the axis, the element size as the regularisation), change
 refinement, so no mesh study could converge. summary.json reports r0 and the channel energy, and
 ``--regularisation-study`` the changes with r0 halved, the mesh halved and the contact stiffness quadrupled.
 
-Outputs in ``--out``: insertion.csv, summary.json, force_depth.png, fields.xdmf (+ .h5) for ParaView and
-deformed.png (pyvista, off-screen, coloured by von Mises stress, crack marked) when an off-screen renderer exists.
+Outputs in ``--out``: insertion.csv, summary.json (with the versions, git commit and command line),
+scenario.toml (the scenario as run, every default filled in), force_depth.png, fields.xdmf (+ fields.h5) for
+ParaView and deformed.png (pyvista, off-screen, coloured by von Mises stress, crack marked) when an off-screen renderer exists.
 """
 
 # %% [markdown]
@@ -44,9 +45,10 @@ from mpi4py import MPI
 from liverfx import _compat
 from liverfx.forms import compile_seconds
 from liverfx.fracture import J_M2_TO_N_MM, channel_opening_energy_N
-from liverfx.io import write_csv, write_json
+from liverfx.io import atomic_write_text, write_csv, write_json
 from liverfx.model import Model
 from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
+from liverfx.provenance import provenance
 from liverfx.release import COARSE_RELEASE_SUBSTEPS
 from liverfx.scenario import Scenario
 
@@ -227,7 +229,8 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         "form_compile_s": float(compile_seconds["total"]),  # in this process so far (0 with a warm cache)
         "ruptured": first is not None,
     }
-    return {"rows": rows, "summary": summary, "run": run}
+    summary["provenance"] = provenance(comm)
+    return {"rows": rows, "summary": summary, "run": run, "scenario": scenario}
 
 
 # %% [markdown]
@@ -237,6 +240,7 @@ def write_outputs(result, out: Path, comm, say) -> None:
     from liverfx import viz
 
     rows, summary, run = result["rows"], result["summary"], result["run"]
+    atomic_write_text(out / "scenario.toml", result["scenario"].to_toml(), comm)
     write_csv(out / "insertion.csv", COLUMNS, [[r[c] for c in COLUMNS] for r in rows], comm)
     viz.plot_force_depth(rows, out / "force_depth.png",
                          title=f"Needle {summary['needle_diameter_mm']:g} mm into liver (Gokgol animal #1)",
@@ -281,16 +285,27 @@ def regularisation_study(args, diameter_mm: float | None, base: dict, comm, say)
 
 
 def _write_xdmf(path: Path, mesh, function) -> None:
+    """``path`` (.xdmf) and its .h5 under their final names, or neither: both are written in a hidden folder
+    beside them (the .xdmf names its .h5 relative to itself) and moved into place, the data first."""
+    import shutil
+
     import dolfinx.io
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".partial.xdmf")
-    with dolfinx.io.XDMFFile(mesh.comm, str(tmp), "w") as xdmf:
+    staging = path.with_name(f".{path.stem}.partial")
+    if mesh.comm.rank == 0:
+        shutil.rmtree(staging, ignore_errors=True)
+        staging.mkdir(parents=True)
+    mesh.comm.barrier()
+    with dolfinx.io.XDMFFile(mesh.comm, str(staging / path.name), "w") as xdmf:
         xdmf.write_mesh(mesh)
         _compat.write_function_xdmf(xdmf, function, 0.0)
     mesh.comm.barrier()
-    if mesh.comm.rank == 0:  # the .h5 keeps the partial name that the .xdmf refers to
-        tmp.replace(path)
+    if mesh.comm.rank == 0:
+        data = path.with_suffix(".h5")
+        (staging / data.name).replace(data)
+        (staging / path.name).replace(path)
+        shutil.rmtree(staging, ignore_errors=True)
+    mesh.comm.barrier()
 
 
 def main(argv=None) -> dict:

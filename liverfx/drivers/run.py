@@ -8,7 +8,11 @@ without solving anything; :func:`run_scenario` runs it and writes, in the output
   newton_iterations``;
 - ``summary.json``: the resolved scenario, ``status`` ("completed" or "failed" with ``error``), peak force, final
   displacement, steps, Newton iterations, wall time, dofs, ranks, the dolfinx version and the driver's figures;
-- ``force_depth.png``: the force against the displacement.
+- ``force_depth.png``: the force against the displacement;
+- ``scenario.toml``: the scenario as run, every default filled in (``liverfx run`` reads it back to the same run).
+
+``summary.json``'s ``provenance`` holds the versions (liverfx, dolfinx, PETSc, gmsh, numpy, Python), the git
+commit of the checkout liverfx ran from and the command line (:mod:`liverfx.provenance`).
 
 Signs: the displacement is positive into the tissue (along -y) and the force positive when the tool pushes into
 the tissue. Forces, areas and energies are for the whole body (a half slab's are doubled).
@@ -64,16 +68,18 @@ from liverfx.drivers.insertion import (ContactInsertion, ContactSettings, CrackS
 from liverfx.forms import compile_form
 from liverfx.geometry import groups
 from liverfx.geometry.tools import ChannelNeedle, Needle, make_tool
-from liverfx.io import write_csv, write_json
+from liverfx.io import atomic_write_text, write_csv, write_json
 from liverfx.materials.cellwise import CellwiseLaw
 from liverfx.materials.inclusion import SoftInclusion
 from liverfx.problem import SolidProblem
+from liverfx.provenance import provenance
 from liverfx.release import ReleaseSettings
 from liverfx.scenario import Scenario, ScenarioError
 from liverfx.solve.snes import SolverDivergedError
 from liverfx.solve.stepper import StepFailedError, Stepper
 
 HISTORY_FILE, SUMMARY_FILE, PLOT_FILE = "history.csv", "summary.json", "force_depth.png"
+SCENARIO_FILE = "scenario.toml"
 LEADING_COLUMNS = ["time_s", "displacement_mm", "force_N"]
 TRAILING_COLUMNS = ["crack_length_mm", "released_nodes", "newton_iterations"]
 
@@ -595,6 +601,7 @@ class PreparedRun:
             "columns": self.columns,
             **self.driver.summary(rows),
             "scenario": s.to_dict(),
+            "provenance": provenance(self.comm),
         }
         if isinstance(self.law, CellwiseLaw):
             summary["inclusion_cells"] = self.law.inner_cells
@@ -611,6 +618,7 @@ def write_outputs(prepared: PreparedRun, summary: dict, out: Path) -> None:
 
     comm = prepared.comm
     rows = prepared.rows
+    atomic_write_text(out / SCENARIO_FILE, prepared.scenario.to_toml(), comm)
     write_csv(out / HISTORY_FILE, prepared.columns, [[r[c] for c in prepared.columns] for r in rows], comm)
     if rows:
         try:

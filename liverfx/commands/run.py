@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from liverfx.commands._output import say
+from liverfx.progress import StepProgress
 
 NAME = "run"
 HELP = "run a scenario file (see demos/README.md)"
@@ -31,13 +32,15 @@ def handle(args) -> int:
         if args.quick:
             scenario = quick_variant(scenario)
         say(f"{scenario.title or scenario.name} ({args.scenario}{', quick' if args.quick else ''})")
-        say(f"{'t (s)':>9}{'disp. mm':>11}{'force N':>12}{'crack mm':>10}{'Newton':>8}")
+        with StepProgress(scenario.loading.end_time_s, description=scenario.name, comm=comm) as bar:
+            bar.line(f"{'t (s)':>9}{'disp. mm':>11}{'force N':>12}{'crack mm':>10}{'Newton':>8}")
 
-        def progress(row):
-            say(f"{row['time_s']:9.4g}{row['displacement_mm']:11.4f}{row['force_N']:12.5g}"
-                f"{row['crack_length_mm']:10.3f}{row['newton_iterations']:8d}")
+            def progress(row):
+                bar.line(f"{row['time_s']:9.4g}{row['displacement_mm']:11.4f}{row['force_N']:12.5g}"
+                         f"{row['crack_length_mm']:10.3f}{row['newton_iterations']:8d}")
+                bar.advance(row["time_s"])
 
-        result = run_scenario(scenario, out_dir=args.out, comm=comm, progress=progress)
+            result = run_scenario(scenario, out_dir=args.out, comm=comm, progress=progress)
     except ScenarioError as error:
         say(f"liverfx run: {error}", sys.stderr)
         return 2

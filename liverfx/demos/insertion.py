@@ -48,6 +48,7 @@ from liverfx.fracture import J_M2_TO_N_MM, channel_opening_energy_N
 from liverfx.io import atomic_write_text, write_csv, write_json
 from liverfx.model import Model
 from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
+from liverfx.progress import StepProgress
 from liverfx.provenance import provenance
 from liverfx.release import COARSE_RELEASE_SUBSTEPS
 from liverfx.scenario import Scenario
@@ -180,15 +181,19 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
     say(f"\nneedle {tool.diameter_mm:g} mm ({tool.tip_angle_deg:g} deg tip), J = {fracture.toughness_J_m2:g} J/m^2, "
         f"r0 = {r0:g} mm, {scenario.loading.value[-1]:g} mm at "
         f"{scenario.loading.value[-1] / scenario.loading.end_time_s:g} mm/s ({scenario.source})")
-    say(f"{'t (s)':>7}{'depth mm':>10}{'force N':>10}{'crack mm':>10}{'nodes':>7}{'Newton':>8}{'balance':>10}")
+    with StepProgress(scenario.loading.end_time_s, description=f"needle {tool.diameter_mm:g} mm", comm=comm) as bar:
+        bar.line(f"{'t (s)':>7}{'depth mm':>10}{'force N':>10}{'crack mm':>10}{'nodes':>7}{'Newton':>8}"
+                 f"{'balance':>10}")
 
-    def progress(row):
-        say(f"{row['time_s']:7.3f}{row['depth_mm']:10.3f}{row['force_N']:10.4f}{row['crack_length_mm']:10.2f}"
-            f"{row['released_nodes']:7d}{row['newton_iterations']:8d}{row['energy_balance_rel_error']:10.2e}")
+        def progress(row):
+            bar.line(f"{row['time_s']:7.3f}{row['depth_mm']:10.3f}{row['force_N']:10.4f}"
+                     f"{row['crack_length_mm']:10.2f}{row['released_nodes']:7d}{row['newton_iterations']:8d}"
+                     f"{row['energy_balance_rel_error']:10.2e}")
+            bar.advance(row["time_s"])
 
-    start = time.perf_counter()
-    rows = model.evaluate(progress=progress).rows
-    wall = time.perf_counter() - start
+        start = time.perf_counter()
+        rows = model.evaluate(progress=progress).rows
+        wall = time.perf_counter() - start
     forces = np.array([r["force_N"] for r in rows])
     released = np.array([r["released_nodes"] for r in rows])
     first = int(np.argmax(released > 0)) if released.any() else None

@@ -171,6 +171,8 @@ TOOL_KEYS = ("kind", "radius_mm", "diameter_mm", "tip_angle_deg", "tip_radius_mm
 SHAFT_FRICTION_SIGNS = {"C_p_N_mm": 1, "D_p_N_mm": 1, "b_p_Ns_mm2": 1, "C_n_N_mm": -1, "D_n_N_mm": -1,
                         "b_n_Ns_mm2": -1, "half_band_mm_s": 1}
 SHAFT_FRICTION_PRESETS = {"okamura2004.bovine_liver": OKAMURA_KARNOPP_BOVINE_LIVER}
+SHAFT_FRICTION_SOURCES = {"okamura2004.bovine_liver": "Okamura et al. 2004, Table I (bovine liver, the means), per mm of "
+                                                      "contact length; the dead band dv/2 of section III-B"}
 FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm", "release_substeps", "release_ratio_step",
                  "channel_energy_fraction")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s")

@@ -138,3 +138,22 @@ def test_python_dash_m_liverfx_is_the_command():
     done = subprocess.run([sys.executable, "-m", "liverfx", "fit", "--help"], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0 and "example: liverfx fit" in done.stdout
+
+
+def test_presets_lists_every_parameter_set_with_its_source(tmp_path, capsys):
+    from liverfx.materials.presets import PRESETS, preset_parameters
+    from liverfx.scenario import SHAFT_FRICTION_PRESETS
+
+    path = tmp_path / "presets.json"
+    assert cli.main(["presets", "--json", str(path)]) == 0
+    sets = json.loads(path.read_text())
+    assert sorted(sets["material"]) == PRESETS and sorted(sets["shaft_friction"]) == sorted(SHAFT_FRICTION_PRESETS)
+    for name, entry in sets["material"].items():
+        model, parameters, prony = preset_parameters(name)
+        assert (entry["model"], entry["parameters"], entry["prony"]) == (model, parameters, prony)
+        paper = "Kobayashi et al. 2009" if name.startswith("kobayashi2009") else "Gokgol et al. 2012"
+        assert entry["source"].startswith(paper), entry["source"]
+    assert sets["shaft_friction"]["okamura2004.bovine_liver"]["source"].startswith("Okamura et al. 2004")
+    if MPI.COMM_WORLD.rank == 0:
+        printed = capsys.readouterr().out
+        assert all(f"  {name}: " in printed for name in [*PRESETS, *SHAFT_FRICTION_PRESETS])

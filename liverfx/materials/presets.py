@@ -41,6 +41,16 @@ MODELS = {"linear_elastic": LinearElastic, "neo_hookean": NeoHookean, "mooney_ri
 
 PRESETS = sorted([*_KOBAYASHI_TABLE_1, *_GOKGOL_TABLE_3])
 
+#: Where each preset's numbers are printed (the papers' index: ../shared/papers/README.md).
+SOURCES = {
+    **{name: f"Kobayashi et al. 2009, Table 1{name[-1]} ({row}); k = 0.1 from the text (the slopes of G' and "
+             "G'' in Fig. 2), nu = 0.49 (see the module's notes)"
+       for name, row in zip(sorted(_KOBAYASHI_TABLE_1), ("the material tests", "the in vitro model",
+                                                         "the in vivo model"))},
+    **{name: f"Gokgol et al. 2012, Table 3, animal #{name[-1]} (read in Pa and s); bulk modulus "
+             f"{BULK_TO_SHEAR_RATIO:g} x 2 (C10 + C01), liverfx's choice" for name in _GOKGOL_TABLE_3},
+}
+
 
 def preset_parameters(name: str) -> tuple[str, dict, dict | None]:
     """(model, parameters, prony or None) of a preset; parameters carry their units in their names."""

@@ -221,6 +221,20 @@ def colliding_cells(mesh, points: np.ndarray) -> list[int]:
     return cells
 
 
+def write_meshtags_xdmf(xdmf, mesh, tags, name: str) -> None:
+    """XDMFFile.write_meshtags under ``name``; 0.9 (a Python method there) also takes the mesh's geometry, 0.5's
+    is a pybind11 method without a signature."""
+    tags.name = name
+    try:
+        takes_geometry = "x" in inspect.signature(xdmf.write_meshtags).parameters
+    except ValueError:
+        takes_geometry = False
+    if takes_geometry:
+        xdmf.write_meshtags(tags, mesh.geometry)
+    else:
+        xdmf.write_meshtags(tags)
+
+
 def write_function_xdmf(xdmf, function, time: float) -> None:
     """XDMFFile.write_function; 0.9 accepts only the mesh's own degree, so higher degrees go through P1."""
     try:

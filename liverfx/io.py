@@ -14,6 +14,12 @@ from mpi4py import MPI
 from liverfx.parallel import on_root
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_text(path: str | Path, text: str, comm=MPI.COMM_WORLD) -> Path:
     """Write ``text`` to ``path`` via a temporary file in the same folder and a rename; rank 0 writes, and a
     failure there (an unwritable folder, a full disk) raises on every rank instead of leaving the others waiting."""
@@ -27,6 +33,8 @@ def atomic_write_text(path: str | Path, text: str, comm=MPI.COMM_WORLD) -> Path:
                 stream.write(text)
                 stream.flush()
                 os.fsync(stream.fileno())
+            # mkstemp's file is private (0600); a result is as readable as any file the user makes
+            os.chmod(temporary, 0o666 & ~_umask())
             os.replace(temporary, path)
         except BaseException:
             Path(temporary).unlink(missing_ok=True)

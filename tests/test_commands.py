@@ -15,6 +15,8 @@ from liverfx.analysis.data import Record, write_record
 from liverfx.papers import GOKGOL_TOUGHNESS_J_M2
 from liverfx.scenario import Scenario
 
+ROOT = Path(__file__).resolve().parents[1]
+
 COARSE_PUNCH = """title = "coarse smooth punch"
 [geometry]
 kind = "axisymmetric_block"
@@ -144,7 +146,7 @@ def test_presets_lists_every_parameter_set_with_its_source(tmp_path, capsys):
     from liverfx.materials.presets import PRESETS, preset_parameters
     from liverfx.scenario import SHAFT_FRICTION_PRESETS
 
-    path = tmp_path / "presets.json"
+    path = Path(MPI.COMM_WORLD.bcast(str(tmp_path), root=0)) / "presets.json"  # rank 0 writes it
     assert cli.main(["presets", "--json", str(path)]) == 0
     sets = json.loads(path.read_text())
     assert sorted(sets["material"]) == PRESETS and sorted(sets["shaft_friction"]) == sorted(SHAFT_FRICTION_PRESETS)
@@ -157,3 +159,24 @@ def test_presets_lists_every_parameter_set_with_its_source(tmp_path, capsys):
     if MPI.COMM_WORLD.rank == 0:
         printed = capsys.readouterr().out
         assert all(f"  {name}: " in printed for name in [*PRESETS, *SHAFT_FRICTION_PRESETS])
+
+
+def test_mesh_writes_and_measures_a_scenarios_mesh_without_solving(tmp_path, capsys):
+    from liverfx.drivers.run import build_mesh
+
+    folder = Path(MPI.COMM_WORLD.bcast(str(tmp_path), root=0))
+    scenario = ROOT / "demos" / "mooney_rivlin_flat_punch.toml"
+    assert cli.main(["mesh", str(scenario), "--out", str(folder)]) == 0
+    figures = json.loads((folder / "mesh.json").read_text())
+    tagged = build_mesh(Scenario.from_toml(scenario))
+    assert (figures["cells"], figures["vertices"]) == (tagged.info["cells"], tagged.info["vertices"])
+    assert figures["cell_groups"] == {"tissue": figures["cells"]}
+    assert set(figures["facet_groups"]) == {"axis", "base", "outer", "top_inner", "top_outer"}
+    assert all(count > 0 for count in figures["facet_groups"].values())
+    assert figures["displacement_dofs"] > 2 * figures["vertices"]  # degree 2: edge dofs too
+    assert (folder / "mesh.msh").read_text().startswith("$MeshFormat")
+    xdmf = (folder / "mesh.xdmf").read_text()
+    assert 'Name="cell_groups"' in xdmf and 'Name="facet_groups"' in xdmf
+    if MPI.COMM_WORLD.rank == 0:
+        assert f"{figures['cells']} cells" in capsys.readouterr().out
+    assert cli.main(["mesh", str(folder / "missing.toml")]) == 2

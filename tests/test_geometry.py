@@ -1,7 +1,5 @@
 """The liver geometries: Kobayashi's slab (coarse, refined, half, with the vena cava) and Gokgol's r-z block."""
 
-import importlib.util
-import json
 import math
 from pathlib import Path
 
@@ -254,20 +252,22 @@ def test_invalid_geometry_input_names_the_key(build, message):
 
 
 @pytest.mark.serial
-def test_meshes_build_writes_msh_files_that_read_back(tmp_path):
+def test_a_scenarios_mesh_file_reads_back_as_the_mesh_it_runs_on(tmp_path):
+    """``liverfx mesh``'s .msh: Kobayashi's own slab (coarse = true) with its named groups."""
     import gmsh
 
-    spec = importlib.util.spec_from_file_location("meshes_build", Path(__file__).parent.parent / "meshes" / "build.py")
-    build = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(build)
-    assert build.main([str(tmp_path), "kobayashi_in_vitro_coarse", "punch_cylinder"]) == 0
-    index = json.loads((tmp_path / "meshes.json").read_text())
-    assert sorted(index) == ["kobayashi_in_vitro_coarse", "punch_cylinder"]
-    assert index["kobayashi_in_vitro_coarse"]["info"]["gmsh_nodes"] == 121
+    from liverfx.drivers.run import write_mesh_file
+    from liverfx.scenario import Scenario
+
+    scenario = Scenario.from_toml(Path(__file__).parent.parent / "demos" / "kobayashi_in_vitro_creep.toml")
+    scenario = scenario.with_changes({"geometry.coarse": True, "geometry.mesh_size_mm": None,
+                                      "geometry.refine_size_mm": None})
+    info = write_mesh_file(scenario, tmp_path / "mesh.msh")
+    assert info["gmsh_nodes"] == 121
     gmsh.initialize()
     try:
         gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.merge(str(tmp_path / "kobayashi_in_vitro_coarse.msh"))
+        gmsh.merge(str(tmp_path / "mesh.msh"))
         names = {gmsh.model.getPhysicalName(d, t) for d, t in gmsh.model.getPhysicalGroups()}
         assert names == {"tissue", "rear", "front", "side"}
         mesh, cell_tags, _ = _compat.model_to_mesh(gmsh.model, MPI.COMM_SELF, 0, 2)

@@ -26,6 +26,18 @@ def test_written_files_are_whole_and_leave_no_temporary(comm, shared_folder):
     assert not [p for p in shared_folder.rglob("*") if p.name.endswith(".tmp")]
 
 
+def test_written_files_get_the_users_usual_permissions(comm, shared_folder):
+    # a colleague reading a shared results folder: mkstemp alone would leave every result private (0600)
+    import os
+
+    mask = os.umask(0o022)
+    try:
+        write_json(shared_folder / "summary.json", {"peak_force_N": 2.1}, comm)
+    finally:
+        os.umask(mask)
+    assert (shared_folder / "summary.json").stat().st_mode & 0o777 == 0o644
+
+
 def test_a_failed_write_raises_on_every_rank(comm, shared_folder):
     blocker = shared_folder / "not_a_folder"
     if comm.rank == 0:

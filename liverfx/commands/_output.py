@@ -50,3 +50,19 @@ def write_result(args, data: dict, picture=None) -> None:
 def add_output_arguments(parser) -> None:
     parser.add_argument("--json", default=None, metavar="FILE", help="write the numbers as JSON to FILE")
     parser.add_argument("--out", default=None, metavar="DIR", help="write result.json and the picture fit.png to DIR")
+
+
+def add_scenario_arguments(parser, *, quick_help: str) -> None:
+    """The scenario file, --out and --quick, as ``run`` and ``mesh`` take them."""
+    parser.add_argument("scenario", help="the scenario's TOML file")
+    parser.add_argument("--out", default=None, help="output folder (default: the file's [output] dir)")
+    parser.add_argument("--quick", action="store_true", help=quick_help)
+
+
+def read_scenario(args):
+    """``args.scenario``'s scenario, the smoke-test variant with ``--quick`` (raises ScenarioError)."""
+    from liverfx.drivers.run import quick_variant
+    from liverfx.scenario import Scenario
+
+    scenario = Scenario.from_toml(args.scenario)
+    return quick_variant(scenario) if args.quick else scenario

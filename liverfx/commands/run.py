@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from liverfx.commands._output import say
+from liverfx.commands._output import add_scenario_arguments, read_scenario, say
 from liverfx.progress import StepProgress
 
 NAME = "run"
@@ -13,24 +13,20 @@ EXAMPLE = "liverfx run demos/gokgol_needle_2mm.toml --out results/needle --quick
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("scenario", help="the scenario's TOML file")
-    parser.add_argument("--out", default=None, help="output folder (default: the file's [output] dir)")
-    parser.add_argument("--quick", action="store_true",
-                        help="smoke test: coarser mesh, the first quarter of the load history, at most 8 steps")
+    add_scenario_arguments(parser, quick_help="smoke test: coarser mesh, the first quarter of the load history, at "
+                                              "most 8 steps")
 
 
 def handle(args) -> int:
     from mpi4py import MPI
 
-    from liverfx.scenario import Scenario, ScenarioError
+    from liverfx.scenario import ScenarioError
 
     comm = MPI.COMM_WORLD
     try:
-        from liverfx.drivers.run import RunFailedError, quick_variant, run_scenario
+        from liverfx.drivers.run import RunFailedError, run_scenario
 
-        scenario = Scenario.from_toml(args.scenario)
-        if args.quick:
-            scenario = quick_variant(scenario)
+        scenario = read_scenario(args)
         say(f"{scenario.title or scenario.name} ({args.scenario}{', quick' if args.quick else ''})")
         with StepProgress(scenario.loading.end_time_s, description=scenario.name, comm=comm) as bar:
             bar.line(f"{'t (s)':>9}{'disp. mm':>11}{'force N':>12}{'crack mm':>10}{'Newton':>8}")

@@ -134,26 +134,48 @@ def _error(scenario: Scenario, where: str, message: str, value=None) -> Scenario
 
 # --- geometry, law, tool -----------------------------------------------------------------------------------------
 
-def build_mesh(scenario: Scenario, comm=MPI.COMM_WORLD):
-    """The scenario's TaggedMesh (a builder's refusal becomes a ScenarioError naming [geometry])."""
-    from liverfx.geometry.axisymmetric import axisymmetric_block
-    from liverfx.geometry.slab import Inclusion, plane_slab
+def _mesh_builders(scenario: Scenario):
+    """(the gmsh model function, the distributed-mesh function, their keyword arguments) of the scenario's
+    geometry: the one mapping from a [geometry] section to a builder call."""
+    from liverfx.geometry.axisymmetric import axisymmetric_block, axisymmetric_block_model
+    from liverfx.geometry.slab import Inclusion, plane_slab, plane_slab_model
 
     g = scenario.geometry
     refine = dict(refine_size_mm=g.refine_size_mm, refine_depth_mm=g.refine_depth_mm,
                   refine_band_mm=g.refine_band_mm)
     inclusion = Inclusion(tuple(g.inclusion_center_mm), tuple(g.inclusion_semi_axes_mm)) if g.has_inclusion else None
+    if g.kind == "axisymmetric_block":
+        tool_radius = scenario.tool.radius_mm if scenario.tool.kind == "flat_punch" else None
+        return axisymmetric_block_model, axisymmetric_block, dict(
+            radius_mm=g.radius_mm, height_mm=g.height_mm, mesh_size_mm=g.mesh_size_mm,
+            channel_radius_mm=g.channel_radius_mm, tool_radius_mm=tool_radius, inclusion=inclusion, **refine)
+    grid = g.coarse or g.structured
+    return plane_slab_model, plane_slab, dict(width_mm=g.width_mm, height_mm=g.height_mm,
+                                              mesh_size_mm=g.mesh_size_mm, coarse=g.coarse, half=g.half,
+                                              inclusion=inclusion, structured=g.structured,
+                                              **({} if grid else refine))
+
+
+def build_mesh(scenario: Scenario, comm=MPI.COMM_WORLD):
+    """The scenario's TaggedMesh (a builder's refusal becomes a ScenarioError naming [geometry])."""
+    _, distributed, arguments = _mesh_builders(scenario)
     try:
-        if g.kind == "axisymmetric_block":
-            tool_radius = scenario.tool.radius_mm if scenario.tool.kind == "flat_punch" else None
-            return axisymmetric_block(g.radius_mm, g.height_mm, g.mesh_size_mm, channel_radius_mm=g.channel_radius_mm,
-                                      tool_radius_mm=tool_radius, comm=comm, inclusion=inclusion, **refine)
-        grid = g.coarse or g.structured
-        return plane_slab(g.width_mm, g.height_mm, g.mesh_size_mm, coarse=g.coarse, half=g.half,
-                          inclusion=inclusion, structured=g.structured, comm=comm,
-                          **({} if grid else refine))
+        return distributed(**arguments, comm=comm)
     except ValueError as error:
         raise _error(scenario, "[geometry]", f"cannot be meshed: {error}") from None
+
+
+def write_mesh_file(scenario: Scenario, path) -> dict:
+    """The scenario's mesh as a gmsh .msh file at ``path`` (built in this process); returns the builder's
+    figures."""
+    from liverfx.geometry.gmsh_model import write_msh
+
+    model, _, arguments = _mesh_builders(scenario)
+    try:
+        name, build = model(**arguments)
+    except ValueError as error:
+        raise _error(scenario, "[geometry]", f"cannot be meshed: {error}") from None
+    return write_msh(name, build, path)
 
 
 def build_law(scenario: Scenario, tagged):

@@ -286,7 +286,7 @@ def plane_slab_model(width_mm: float = 60.0, height_mm: float = 60.0, mesh_size_
                      refine_size_mm: float | None = None, refine_depth_mm: float | None = None,
                      coarse: bool = False, half: bool = False, inclusion: Inclusion | None = None,
                      refine_band_mm: float | None = None, structured: bool = False):
-    """(name, build) for :func:`plane_slab`: the checked parameters and the gmsh callback (``meshes/build.py``
+    """(name, build) for :func:`plane_slab`: the checked parameters and the gmsh callback (``liverfx mesh``
     writes .msh files with it)."""
     width = _grading.check_number(BUILDER, "width_mm", width_mm)
     height = _grading.check_number(BUILDER, "height_mm", height_mm)

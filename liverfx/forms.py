@@ -27,9 +27,11 @@ compile_counts: dict[str, int] = {"forms": 0, "expressions": 0}
 
 
 #: Seconds a process waits for another process compiling the same form into the shared cache (pytest workers,
-#: independent jobs on one node) before dolfinx gives up; dolfinx's default, 10 s, is shorter than the compilation
-#: of a Mooney-Rivlin + Prony Jacobian.
-JIT_WAIT_S = 600
+#: independent jobs on one node) before dolfinx gives up. dolfinx's default, 10 s, is shorter than the compilation
+#: of a Mooney-Rivlin + Prony Jacobian; a compilation killed half-way leaves its .c file behind, and every later
+#: run waits this long before the TimeoutError that names the file to remove, so the wait is not longer than it
+#: needs to be.
+JIT_WAIT_S = 120
 
 
 def jit_options() -> dict:
@@ -44,7 +46,7 @@ def jit_options() -> dict:
 
 def _not_a_compiler_command(record: logging.LogRecord) -> bool:
     """cffi builds every JIT module through distutils, which logs each compiler command at INFO on the root logger
-    and leaves the root level at INFO; a cold form cache (forms, expressions, and the elements dolfinx compiles
+    (and some setuptools releases leave the root level at INFO); a cold form cache (forms, expressions, and the elements dolfinx compiles
     when a function space is made) would print about a hundred such lines into a demo's output. Warnings and
     errors, and every other INFO record, pass."""
     if record.levelno >= logging.WARNING:

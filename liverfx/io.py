@@ -11,13 +11,8 @@ from pathlib import Path
 
 from mpi4py import MPI
 
+from liverfx.filesystem import publish
 from liverfx.parallel import on_root
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def atomic_write_text(path: str | Path, text: str, comm=MPI.COMM_WORLD) -> Path:
@@ -33,9 +28,7 @@ def atomic_write_text(path: str | Path, text: str, comm=MPI.COMM_WORLD) -> Path:
                 stream.write(text)
                 stream.flush()
                 os.fsync(stream.fileno())
-            # mkstemp's file is private (0600); a result is as readable as any file the user makes
-            os.chmod(temporary, 0o666 & ~_umask())
-            os.replace(temporary, path)
+            publish(temporary, path)
         except BaseException:
             Path(temporary).unlink(missing_ok=True)
             raise
@@ -57,3 +50,32 @@ def write_csv(path: str | Path, columns: list[str], rows: list[list], comm=MPI.C
             raise ValueError(f"{path}: row has {len(row)} values for {len(columns)} columns {columns}")
         writer.writerow([f"{v:.12g}" if isinstance(v, float) else v for v in row])
     return atomic_write_text(path, buffer.getvalue(), comm)
+
+
+def write_xdmf_atomically(path: str | Path, comm, write) -> Path:
+    """``write(xdmf)`` into an XDMFFile at ``path`` (.xdmf) and its .h5, both under their final names only when
+    both are complete: written in a hidden folder beside them (the .xdmf names its .h5 relative to itself) and
+    moved into place, the data first, so an .xdmf never names a missing .h5. Collective; a failure on rank 0's
+    file work raises on every rank."""
+    import shutil
+
+    import dolfinx.io
+
+    path = Path(path)
+    staging = path.with_name(f".{path.stem}.partial")
+
+    def prepare():
+        shutil.rmtree(staging, ignore_errors=True)
+        staging.mkdir(parents=True)
+
+    def finish():
+        for name in (path.with_suffix(".h5").name, path.name):
+            publish(staging / name, path.with_name(name))
+        shutil.rmtree(staging, ignore_errors=True)
+
+    on_root(comm, prepare)
+    with dolfinx.io.XDMFFile(comm, str(staging / path.name), "w") as xdmf:
+        write(xdmf)
+    comm.barrier()
+    on_root(comm, finish)
+    return path

@@ -1248,7 +1248,9 @@ class Scenario:
         equal scenario (a run's results keep it as ``scenario.toml``)."""
         import tomli_w
 
-        header = f"# {self.title or self.name}: as run, every default filled in (from {self.source})\n"
+        heading = " ".join(f"{self.title or self.name}: as run, every default filled in (from {self.source})"
+                           .splitlines())  # a title may hold a newline; the comment must stay one line
+        header = f"# {heading}\n"
         return header + tomli_w.dumps(self.to_dict())
 
 

@@ -51,7 +51,9 @@ def _atomic(path: str | Path, write: Callable[[str], None]) -> Path:
         write(temporary)
         if os.path.getsize(temporary) == 0:
             raise RuntimeError(f"{path}: the picture came out empty")
-        os.replace(temporary, path)
+        from liverfx.filesystem import publish
+
+        publish(temporary, path)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise

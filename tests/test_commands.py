@@ -159,6 +159,9 @@ def test_presets_lists_every_parameter_set_with_its_source(tmp_path, capsys):
     if MPI.COMM_WORLD.rank == 0:
         printed = capsys.readouterr().out
         assert all(f"  {name}: " in printed for name in [*PRESETS, *SHAFT_FRICTION_PRESETS])
+    assert cli.main(["presets", "--json", str(path / "under-a-file.json")]) == 2
+    if MPI.COMM_WORLD.rank == 0:
+        assert f"liverfx presets: cannot write {path}/under-a-file.json" in capsys.readouterr().err
 
 
 def test_mesh_writes_and_measures_a_scenarios_mesh_without_solving(tmp_path, capsys):
@@ -180,3 +183,7 @@ def test_mesh_writes_and_measures_a_scenarios_mesh_without_solving(tmp_path, cap
     if MPI.COMM_WORLD.rank == 0:
         assert f"{figures['cells']} cells" in capsys.readouterr().out
     assert cli.main(["mesh", str(folder / "missing.toml")]) == 2
+    assert cli.main(["mesh", str(scenario), "--out", str(folder / "mesh.msh" / "sub")]) == 2  # under a file
+    if MPI.COMM_WORLD.rank == 0:
+        assert "liverfx mesh: cannot write the mesh files to" in capsys.readouterr().err
+    assert not [p.name for p in folder.iterdir() if p.name.startswith(".")]  # no temporary left

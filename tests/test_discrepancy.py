@@ -15,7 +15,7 @@ import pytest
 
 import liverfx
 from liverfx.analysis.data import synthetic_record, write_record
-from liverfx.analysis.discrepancy import RIVAL_WEIGHT, Candidate, Step, diagnose
+from liverfx.analysis.discrepancy import RIVAL_WEIGHT, CannotJoin, Candidate, Step, diagnose, extend_together
 from liverfx.analysis.effects import CATALOGUE, Context
 from liverfx.analysis.residuals import Phase, loading_phases, phase_residual
 from liverfx.analysis.effects.fractional import power_law_shape
@@ -96,6 +96,37 @@ def test_a_rival_that_paid_nearly_as_well_is_reported_beside_the_named_effect():
     step = Step(("fractional_creep",), (), None, None, [], [], [named, close, far, failed], [])
     assert step.weight == 0.56
     assert step.rivals == [close]
+
+
+@pytest.mark.parametrize("control", ["displacement", "force"])
+def test_fractional_creep_starts_at_the_modulus_that_matches_the_elastic_fit_at_the_ramps_end(control):
+    """D^q of a ramp of duration T is its value times T^-q / Gamma(2 - q): the force is E0 D^k of the displacement,
+    under force control the displacement D^-k of the force over E0."""
+    import math
+
+    from liverfx.analysis.effects.fractional import FractionalCreep
+
+    base = kobayashi_slab_creep() if control == "force" else punch(2.0, 5.0, **LINEAR_ELASTIC)
+    T, k, E = 2.0, 0.2, base.material.parameters["E_Pa"]
+    extended, start = FractionalCreep().extend(base, {"k": k})
+    expected = E * T ** k * (math.gamma(2.0 - k) if control == "displacement" else 1.0 / math.gamma(2.0 + k))
+    assert start["material.E0_Pa"] == pytest.approx(expected, rel=1e-12)
+    assert extended.material.model == "kobayashi_fractional" and extended.material.parameters["k"] == k
+
+
+def test_effects_that_cannot_be_added_together_are_refused_with_the_reason():
+    from liverfx.analysis.effects import Signature
+
+    fractional, relaxation = CATALOGUE["fractional_creep"], CATALOGUE["viscoelastic_relaxation"]
+    base = punch(2.0, 5.0, **LINEAR_ELASTIC)
+    hints = Signature(1.0, 1, (), {"k": 0.2})
+    with pytest.raises(CannotJoin, match="viscoelastic_relaxation cannot join the others: a Prony series wraps "
+                                         "the elastic laws, not model = 'kobayashi_fractional'"):
+        extend_together(base, [(hints, fractional), (Signature(1.0, 1), relaxation)], ["material.E_Pa"])
+    with pytest.raises(CannotJoin, match="fractional_creep cannot join the others: the model already relaxes"):
+        extend_together(base, [(Signature(1.0, 1), relaxation), (hints, fractional)], ["material.E_Pa"])
+    extended, added, carried = extend_together(base, [(hints, fractional)], ["material.E_Pa"])
+    assert carried == {"material.E_Pa": "material.E0_Pa"} and set(added) == {"material.E0_Pa", "material.k"}
 
 
 def test_effects_say_which_models_they_cannot_extend():

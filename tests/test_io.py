@@ -28,14 +28,10 @@ def test_written_files_are_whole_and_leave_no_temporary(comm, shared_folder):
 
 def test_written_files_get_the_users_usual_permissions(comm, shared_folder):
     # a colleague reading a shared results folder: mkstemp alone would leave every result private (0600)
-    import os
+    from liverfx.filesystem import UMASK
 
-    mask = os.umask(0o022)
-    try:
-        write_json(shared_folder / "summary.json", {"peak_force_N": 2.1}, comm)
-    finally:
-        os.umask(mask)
-    assert (shared_folder / "summary.json").stat().st_mode & 0o777 == 0o644
+    write_json(shared_folder / "summary.json", {"peak_force_N": 2.1}, comm)
+    assert (shared_folder / "summary.json").stat().st_mode & 0o777 == 0o666 & ~UMASK
 
 
 def test_a_failed_write_raises_on_every_rank(comm, shared_folder):

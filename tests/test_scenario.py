@@ -52,6 +52,9 @@ def test_every_demo_parses_and_round_trips(path, tmp_path):
     written.write_text(scenario.to_toml())
     assert Scenario.from_toml(written) == scenario
     assert written.read_text().startswith(f"# {scenario.title or scenario.name}: as run, every default filled in")
+    two_lines = scenario.with_changes({"title": "first line\nsecond line"})  # the header comment stays one line
+    written.write_text(two_lines.to_toml())
+    assert Scenario.from_toml(written) == two_lines
     law = scenario.material.build()
     assert law is not None
     if scenario.geometry.has_inclusion:

@@ -329,6 +329,26 @@ def _bic_weights(bics: Sequence[float]) -> np.ndarray:
     return relative / relative.sum()
 
 
+class CannotJoin(ValueError):
+    """An effect of a group cannot extend the model its partners made."""
+
+
+def extend_together(scenario, group, paths: Sequence[str]) -> tuple[object, dict, dict]:
+    """(the scenario with every effect of ``group`` ((signature, effect) pairs) added in turn, {path: start} of
+    the parameters they add, {base path: its path in the extended model}). Each effect was checked against the
+    base model alone; a partner may rule it out (a Prony arm and Kobayashi's law, which has no Prony series):
+    that raises :class:`CannotJoin` with the reason."""
+    extended, added, carried = scenario, {}, {path: path for path in paths}
+    for signature, effect in group:
+        reason = effect.cannot_extend(extended)
+        if reason is not None:
+            raise CannotJoin(f"{effect.name} cannot join the others: {reason}")
+        extended, more = effect.extend(extended, signature.hints)
+        added.update(more)
+        carried = {path: effect.carried(now) for path, now in carried.items()}
+    return extended, added, carried
+
+
 def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = None, tare: float | None = None,
              catalogue: Mapping[str, Effect] | None = None, max_effects: int = MAX_EFFECTS,
              max_evaluations: int = 60, comm=MPI.COMM_WORLD) -> Diagnosis:
@@ -386,17 +406,11 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
             """The model with every effect of ``group`` ((signature, effect) pairs) added, fitted and judged."""
             candidate = Candidate(tuple(e.name for _, e in group), sum(sig.score for sig, _ in group),
                                   tuple(p for sig, _ in group for p in sig.where))
-            extended_scenario, added, carried = model.scenario, {}, {path: path for path in paths}
-            for signature, effect in group:
-                # each effect was checked against the model alone; a partner may already rule it out (a Prony
-                # arm and Kobayashi's law, which has no Prony series, cannot be added together)
-                reason = effect.cannot_extend(extended_scenario)
-                if reason is not None:
-                    candidate.failed.append(f"{effect.name} cannot join the others: {reason}")
-                    return candidate, None, []
-                extended_scenario, more = effect.extend(extended_scenario, signature.hints)
-                added.update(more)
-                carried = {path: effect.carried(now) for path, now in carried.items()}
+            try:
+                extended_scenario, added, carried = extend_together(model.scenario, group, paths)
+            except CannotJoin as refusal:
+                candidate.failed.append(str(refusal))
+                return candidate, None, []
             extended = fitter.prepare(extended_scenario)
             new_paths = [extended.resolve(carried[p]) for p in paths]
             new_paths += [p for p in (extended.resolve(p) for p in added) if p not in new_paths]

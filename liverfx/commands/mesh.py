@@ -47,6 +47,7 @@ def handle(args) -> int:
 
     from liverfx.commands._output import read_scenario, say
     from liverfx.io import write_json
+    from liverfx.parallel import on_root
     from liverfx.scenario import ScenarioError
 
     comm = MPI.COMM_WORLD
@@ -56,18 +57,22 @@ def handle(args) -> int:
         scenario = read_scenario(args)
         out = Path(comm.bcast(str(args.out if args.out is not None else scenario.output.dir), root=0))
         tagged = build_mesh(scenario, comm)
+        figures = measure(tagged, scenario.solver.degree)
+
+        def write_files():  # gmsh runs on one rank, as for the run itself
+            out.mkdir(parents=True, exist_ok=True)
+            return write_mesh_file(scenario, out / "mesh.msh")
+
+        info = on_root(comm, write_files)
+        write_xdmf(tagged, out / "mesh.xdmf")
+        write_json(out / "mesh.json", {"scenario": str(args.scenario), "quick": bool(args.quick), **figures,
+                                       "builder": _plain(info)}, comm)
     except ScenarioError as error:
         say(f"liverfx mesh: {error}", sys.stderr)
         return 2
-    figures = measure(tagged, scenario.solver.degree)
-    info = None
-    if comm.rank == 0:  # gmsh runs on one rank, as for the run itself
-        out.mkdir(parents=True, exist_ok=True)
-        info = write_mesh_file(scenario, out / "mesh.msh")
-    info = comm.bcast(info, root=0)
-    write_xdmf(tagged, out / "mesh.xdmf")
-    write_json(out / "mesh.json", {"scenario": str(args.scenario), "quick": bool(args.quick), **figures,
-                                   "builder": _plain(info)}, comm)
+    except (OSError, RuntimeError) as error:  # an unwritable --out (a RuntimeError on the ranks that did not write)
+        say(f"liverfx mesh: cannot write the mesh files to {args.out or 'the [output] dir'}: {error}", sys.stderr)
+        return 2
     groups = ", ".join(f"{name} {count}" for name, count in {**figures["cell_groups"],
                                                                **figures["facet_groups"]}.items())
     say(f"{scenario.title or scenario.name}: {figures['cells']} cells, {figures['vertices']} vertices, "
@@ -78,14 +83,15 @@ def handle(args) -> int:
 
 def write_xdmf(tagged, path) -> None:
     """The mesh and its cell and facet tags (named as the groups) in one XDMF file for ParaView."""
-    import dolfinx.io
-
     from liverfx import _compat
+    from liverfx.io import write_xdmf_atomically
 
-    with dolfinx.io.XDMFFile(tagged.mesh.comm, str(path), "w") as xdmf:
+    def write(xdmf):
         xdmf.write_mesh(tagged.mesh)
         _compat.write_meshtags_xdmf(xdmf, tagged.mesh, tagged.cell_tags, "cell_groups")
         _compat.write_meshtags_xdmf(xdmf, tagged.mesh, tagged.facet_tags, "facet_groups")
+
+    write_xdmf_atomically(path, tagged.mesh.comm, write)
 
 
 def _plain(value):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 NAME = "presets"
 HELP = "list the papers' parameter sets a scenario can name ([material] preset, [tool.shaft_friction] preset)"
 EXAMPLE = "liverfx presets --json presets.json"
@@ -44,6 +46,10 @@ def handle(args) -> int:
         values = ", ".join(f"{key} {value:g}" for key, value in entry["parameters"].items())
         say(f"  {name}: {values}\n      source: {entry['source']}")
     if args.json is not None:
-        write_json(Path(args.json), sets)
+        try:
+            write_json(Path(args.json), sets)
+        except (OSError, RuntimeError) as error:  # RuntimeError on the ranks that did not write
+            say(f"liverfx presets: cannot write {args.json}: {error}", sys.stderr)
+            return 2
         say(f"numbers -> {args.json}")
     return 0

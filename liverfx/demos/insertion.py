@@ -45,7 +45,7 @@ from mpi4py import MPI
 from liverfx import _compat
 from liverfx.forms import compile_seconds
 from liverfx.fracture import J_M2_TO_N_MM, channel_opening_energy_N
-from liverfx.io import atomic_write_text, write_csv, write_json
+from liverfx.io import atomic_write_text, write_csv, write_json, write_xdmf_atomically
 from liverfx.model import Model
 from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
 from liverfx.progress import StepProgress
@@ -290,27 +290,11 @@ def regularisation_study(args, diameter_mm: float | None, base: dict, comm, say)
 
 
 def _write_xdmf(path: Path, mesh, function) -> None:
-    """``path`` (.xdmf) and its .h5 under their final names, or neither: both are written in a hidden folder
-    beside them (the .xdmf names its .h5 relative to itself) and moved into place, the data first."""
-    import shutil
-
-    import dolfinx.io
-
-    staging = path.with_name(f".{path.stem}.partial")
-    if mesh.comm.rank == 0:
-        shutil.rmtree(staging, ignore_errors=True)
-        staging.mkdir(parents=True)
-    mesh.comm.barrier()
-    with dolfinx.io.XDMFFile(mesh.comm, str(staging / path.name), "w") as xdmf:
+    def write(xdmf):
         xdmf.write_mesh(mesh)
         _compat.write_function_xdmf(xdmf, function, 0.0)
-    mesh.comm.barrier()
-    if mesh.comm.rank == 0:
-        data = path.with_suffix(".h5")
-        (staging / data.name).replace(data)
-        (staging / path.name).replace(path)
-        shutil.rmtree(staging, ignore_errors=True)
-    mesh.comm.barrier()
+
+    write_xdmf_atomically(path, mesh.comm, write)
 
 
 def main(argv=None) -> dict:

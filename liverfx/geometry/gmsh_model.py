@@ -94,14 +94,23 @@ def _physical_names(gmsh, dim: int) -> dict[str, int]:
 
 
 def write_msh(name: str, build: Callable, path) -> dict:
-    """Run ``build(gmsh)`` in this process and write the meshed model to ``path`` (.msh); returns its figures."""
+    """Run ``build(gmsh)`` in this process and write the meshed model to ``path`` (.msh, through a temporary file
+    and a rename: never half-written); returns its figures."""
+    from pathlib import Path
+
+    from liverfx.filesystem import publish
+
+    path = Path(path)
+    temporary = path.with_name(f".{path.stem}.partial{path.suffix}")  # gmsh picks the format by the suffix
     with _gmsh_session() as gmsh:
         gmsh.model.add(name)
         try:
             info = dict(build(gmsh) or {})
             info.setdefault("gmsh_nodes", int(len(gmsh.model.mesh.getNodes()[0])))
-            gmsh.write(str(path))
+            gmsh.write(str(temporary))
+            publish(temporary, path)
         finally:
+            temporary.unlink(missing_ok=True)
             gmsh.model.remove()
     return info
 

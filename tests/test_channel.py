@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.integrate import trapezoid
 
 from liverfx.fracture import channel_opening_energy_N, channel_radius_for_energy_fraction_mm
 from liverfx.geometry.tools import NUMPY_OPS, ChannelNeedle, Needle
@@ -63,7 +64,7 @@ def test_opening_energy_against_a_direct_quadrature_for_gokgol_animal_1():
     stretch2 = 1.0 + (R * R - r0 * r0) / rho ** 2
     x = stretch2 + 1.0 / stretch2 - 2.0
     W_MPa = 1e-6 * ((c["C10_Pa"] + c["C01_Pa"]) * x + (c["C20_Pa"] + c["C11_Pa"] + c["C02_Pa"]) * x * x)
-    direct = np.trapz(W_MPa * 2 * np.pi * rho, rho)
+    direct = trapezoid(W_MPa * 2 * np.pi * rho, rho)  # numpy 2 deprecates np.trapz
     assert channel_opening_energy_N(law, r0, R) == pytest.approx(direct, rel=1e-6)
     # the default demo's channel: 7 % of J pi d for the 2 mm needle (J = 110.83 J/m^2)
     assert channel_opening_energy_N(law, r0, R) / (110.83e-3 * math.pi * 2.0) == pytest.approx(0.0711, abs=5e-4)

@@ -18,6 +18,7 @@ def add_arguments(parser) -> None:
 def measure(tagged, degree: int) -> dict:
     """Global figures of a distributed TaggedMesh: cells, vertices, displacement dofs at ``degree`` and the size
     of every named group (owned entities, summed over ranks)."""
+    import numpy as np
     from mpi4py import MPI
 
     from liverfx import _compat
@@ -32,7 +33,7 @@ def measure(tagged, degree: int) -> dict:
     dofs = space.dofmap.index_map.size_global * space.dofmap.index_map_bs
 
     def total(indices, owned):
-        return int(comm.allreduce(int(sum(1 for i in indices if i < owned)), op=MPI.SUM))
+        return int(comm.allreduce(int(np.count_nonzero(np.asarray(indices) < owned)), op=MPI.SUM))
 
     return {"cells": tagged.info["cells"], "vertices": tagged.info["vertices"],
             "displacement_dofs": int(dofs), "degree": int(degree),

@@ -54,6 +54,12 @@ def runs():
     return {J: insertion(MPI.COMM_WORLD, J) for J in (110.0, 160.0)}
 
 
+#: The tests of the ``runs`` fixture run on one rank (a minute and a half on two): the 2-rank run of the same
+#: insertion, through its first releases, is test_two_ranks_give_the_serial_force_history.
+ONE_RANK_RUNS = pytest.mark.serial
+
+
+@ONE_RANK_RUNS
 def test_force_depth_shows_deformation_rupture_and_penetration(runs):
     run, rows = runs[110.0]
     force = np.array([r["force_N"] for r in rows])
@@ -68,6 +74,7 @@ def test_force_depth_shows_deformation_rupture_and_penetration(runs):
         assert row["max_penetration_mm"] < 0.1 * 1.0  # well below the needle radius
 
 
+@ONE_RANK_RUNS
 def test_energy_is_accounted_for_and_fracture_energy_is_J_times_area(runs):
     run, rows = runs[110.0]
     last = rows[-1]
@@ -81,6 +88,7 @@ def test_energy_is_accounted_for_and_fracture_energy_is_J_times_area(runs):
         assert row["energy_balance_rel_error"] < 0.01
 
 
+@ONE_RANK_RUNS
 def test_the_crack_loop_shortcuts_change_no_decision(runs):
     """The calibrated one-substep prescreen and the 4-substep paths only save work: without them (every trial
     solved as a full 16-substep path) the same nodes are released at the same steps and the forces agree."""
@@ -106,6 +114,7 @@ def test_the_crack_loop_shortcuts_change_no_decision(runs):
             assert abs(trial.freed_Nmm - trial.estimate_Nmm) <= 15 * RELEASE_PATH_TOLERANCE * trial.cost_Nmm
 
 
+@ONE_RANK_RUNS
 def test_larger_toughness_delays_rupture_and_raises_the_peak(runs):
     def rupture(rows):
         released = np.array([r["released_nodes"] for r in rows])
@@ -122,10 +131,12 @@ def test_two_ranks_give_the_serial_force_history():
     comm = MPI.COMM_WORLD
     if comm.size == 1:
         pytest.skip("compares COMM_WORLD with COMM_SELF: run under mpirun -n 2")
-    _, parallel = insertion(comm, 110.0, depth_mm=5.0, steps=10)
-    _, serial = insertion(MPI.COMM_SELF, 110.0, depth_mm=5.0, steps=10)
+    # a lower J than the fixture's, so that the crack advances by 4 mm (first at 3.4 mm)
+    _, parallel = insertion(comm, 60.0, depth_mm=4.0, steps=8)
+    _, serial = insertion(MPI.COMM_SELF, 60.0, depth_mm=4.0, steps=8)
     f_par = np.array([r["force_N"] for r in parallel])
     f_ser = np.array([r["force_N"] for r in serial])
+    assert parallel[-1]["released_nodes"] > 1
     assert [r["released_nodes"] for r in parallel] == [r["released_nodes"] for r in serial]
     assert np.allclose(f_par, f_ser, rtol=1e-6, atol=1e-9)
 

@@ -176,12 +176,14 @@ def test_a_mesh_parameter_rebuilds_the_model(comm):
 
 
 def small_insertion() -> Scenario:
-    """The 2 mm needle in a 10 x 12 mm block, 8 mm deep, a low J so that the crack runs within seconds."""
+    """The 2 mm needle in a 10 x 12 mm block, 5 mm deep at 4 mm/s, a low J so that the crack runs within
+    seconds (about 8 s an evaluation: a crack's steps are the costly ones, so it advances in the last only)."""
     return Scenario.from_toml(DEMOS / "gokgol_needle_2mm.toml").with_changes({
         "geometry.radius_mm": 10.0, "geometry.height_mm": 12.0, "geometry.mesh_size_mm": 2.0,
         "geometry.refine_size_mm": 0.5, "geometry.refine_depth_mm": 8.0,
-        "loading.time_s": [0.0, 2.0], "loading.value": [0.0, 8.0], "loading.steps": 8,
-        "fracture.toughness_J_m2": 5.0, "fracture.channel_energy_fraction": None, "geometry.channel_radius_mm": 0.286})
+        "loading.time_s": [0.0, 1.25], "loading.value": [0.0, 5.0], "loading.steps": 5,
+        "fracture.toughness_J_m2": 3.0, "fracture.channel_energy_fraction": None,
+        "geometry.channel_radius_mm": 0.286})
 
 
 def test_insertion_reset_and_set_are_bit_identical(comm):
@@ -190,13 +192,14 @@ def test_insertion_reset_and_set_are_bit_identical(comm):
     model = Model(scenario, comm=comm)
     first = model.evaluate()
     assert first.column("released_nodes")[-1] > 0  # the crack advanced: there is crack state to reset
-    values = {"fracture.toughness_J_m2": 6.0, "tool.friction_coefficient": 0.2, "material.C10_Pa": 450.0}
+    values = {"fracture.toughness_J_m2": 3.2, "tool.friction_coefficient": 0.2, "material.C10_Pa": 450.0}
+    original = {path: model.values[path] for path in values}
     changed = model.evaluate(values)
+    assert changed.column("released_nodes")[-1] > 0
     fresh = Model(scenario.with_changes(values), comm=comm).evaluate()
     for column in ("force_N", "crack_length_mm", "tool_work_Nmm", "energy_balance_rel_error"):
         assert_same(changed.column(column), fresh.column(column), comm)
-    model.set_parameters({"fracture.toughness_J_m2": 5.0, "tool.friction_coefficient": 0.8,
-                          "material.C10_Pa": 417.31})
+    model.set_parameters(original)
     assert_same(model.evaluate().force_N, first.force_N, comm)
 
 

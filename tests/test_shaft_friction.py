@@ -14,13 +14,18 @@ DEMOS = Path(__file__).resolve().parents[1] / "demos"
 OKAMURA = {"preset": "okamura2004.bovine_liver"}
 
 
+SPEED_MM_S, RAMP_END_S = 4.0, 1.5
+
+
 def needle(**changes) -> Scenario:
-    """The 2 mm needle in a 10 x 12 mm block with a low J: 8 mm at 4 mm/s, then held for 1 s."""
+    """The 2 mm needle in a 10 x 12 mm block with a low J (the crack first advances at 5 mm): 6 mm at 4 mm/s,
+    then held for 0.5 s."""
+    depth_mm = SPEED_MM_S * RAMP_END_S
     return Scenario.from_toml(DEMOS / "gokgol_needle_2mm.toml").with_changes({
         "geometry.radius_mm": 10.0, "geometry.height_mm": 12.0, "geometry.mesh_size_mm": 2.0,
         "geometry.refine_size_mm": 0.5, "geometry.refine_depth_mm": 8.0,
-        "loading.time_s": [0.0, 2.0, 3.0], "loading.value": [0.0, 8.0, 8.0], "loading.steps": 12,
-        "fracture.toughness_J_m2": 5.0, "fracture.channel_energy_fraction": None,
+        "loading.time_s": [0.0, RAMP_END_S, RAMP_END_S + 0.5], "loading.value": [0.0, depth_mm, depth_mm],
+        "loading.steps": 8, "fracture.toughness_J_m2": 3.0, "fracture.channel_energy_fraction": None,
         "geometry.channel_radius_mm": 0.286, "tool.friction_coefficient": 0.0, **changes})
 
 
@@ -76,10 +81,11 @@ def test_shaft_friction_is_karnopps_law_times_the_contact_length(histories):
     assert np.all(length[released] > 0.0)
     assert np.all(length <= history.crack_length_mm + 1e-12)  # only the opened faces carry it
     law = KarnoppShaftFriction(**OKAMURA_KARNOPP_BOVINE_LIVER)
-    speed = np.where(history.time_s <= 2.0 + 1e-9, 4.0, 0.0)  # 8 mm in 2 s, then held
+    speed = np.where(history.time_s <= RAMP_END_S + 1e-9, SPEED_MM_S, 0.0)
     np.testing.assert_allclose(friction, law.force_N(speed, length), rtol=1e-14, atol=0.0)
-    ramp = released & (history.time_s <= 2.0)
-    np.testing.assert_allclose(friction[ramp], (0.01057 + 0.00021231 * 4.0) * length[ramp], rtol=1e-12)
+    ramp = released & (history.time_s <= RAMP_END_S)
+    assert ramp.any() and (released & (history.time_s > RAMP_END_S)).any()
+    np.testing.assert_allclose(friction[ramp], (0.01057 + 0.00021231 * SPEED_MM_S) * length[ramp], rtol=1e-12)
     # the shaft friction is a force on the tool: the tissue's own response is the run without it
     np.testing.assert_allclose(history.force_N - friction, without.force_N, rtol=1e-12, atol=1e-14)
 
@@ -87,5 +93,5 @@ def test_shaft_friction_is_karnopps_law_times_the_contact_length(histories):
 def test_a_new_dynamic_friction_reaches_the_force_without_a_new_model(histories):
     _, history, stronger = histories
     expected = history.force_N + (0.05 - 0.01057) * history.column("contact_length_mm") * \
-        (history.time_s <= 2.0 + 1e-9)
+        (history.time_s <= RAMP_END_S + 1e-9)
     np.testing.assert_allclose(stronger.force_N, expected, rtol=1e-12, atol=1e-14)

@@ -14,7 +14,11 @@ MPIRUN := mpirun -n $(NPROCS) --oversubscribe
 # which this file exports to the sub-make: the count is taken without it.
 TEST_WORKERS ?= $(shell n=$$(env -u OMP_NUM_THREADS -u OMP_THREAD_LIMIT nproc); [ $$n -gt 4 ] && n=4; echo $$n)
 
-.PHONY: setup demo test test-serial test-mpi test-docker test-debian13 benchmark
+# Each half names its ten slowest tests; test-fast leaves out those marked slow (over about a minute each).
+PYTEST_REPORT := --durations=10
+FAST := not slow
+
+.PHONY: setup demo test test-fast test-serial test-mpi test-docker test-debian13 benchmark
 
 setup:
 	@VENV=$(VENV) scripts/setup
@@ -24,13 +28,19 @@ demo: setup
 
 # pytest exits 5 when no test ran, so an empty selection fails here too.
 test: setup
-	$(MAKE) --no-print-directory test-serial test-mpi
+	@start=$$(date +%s); $(MAKE) --no-print-directory test-serial test-mpi && \
+	echo "make test: passed in $$(( $$(date +%s) - start )) s"
+
+# While working: the same two halves without the slow tests (CI and make test run everything).
+test-fast: setup
+	@start=$$(date +%s); $(MAKE) --no-print-directory test-serial test-mpi MARKS="$(FAST)" && \
+	echo "make test-fast: passed in $$(( $$(date +%s) - start )) s"
 
 test-serial:
-	$(PYTHON) -m pytest -n $(TEST_WORKERS) --dist loadfile
+	$(PYTHON) -m pytest -n $(TEST_WORKERS) --dist loadfile $(PYTEST_REPORT) $(if $(MARKS),-m "$(MARKS)")
 
 test-mpi:
-	$(MPIRUN) $(PYTHON) -m pytest -m "not serial"
+	$(MPIRUN) $(PYTHON) -m pytest $(PYTEST_REPORT) -m "not serial$(if $(MARKS), and ($(MARKS)))"
 
 test-docker:
 	scripts/check-docker

@@ -178,7 +178,7 @@ def main(argv=None) -> int:
     if len(set(sources)) > 1:
         print(f"WARNING: the liverfx sources changed between the runs (hashes {', '.join(sources)}): the "
               "figures below compare different code; run again")
-    print(f"dolfinx {s1.get('dolfinx_version', '?')}, liverfx sources {runs[1]['source']}, {s1['dofs']} dofs, "
+    print(f"dolfinx {s1['provenance']['versions']['dolfinx']}, liverfx sources {runs[1]['source']}, {s1['dofs']} dofs, "
           f"{s1['steps']} steps, needle "
           f"{s1.get('needle_diameter_mm', '?')} mm, mesh {s1.get('mesh_size_mm', '?')} mm")
     print(f"\nfirst run: {warm['command_s']:.1f} s for the command, of which {warm['compile_s']:.1f} s in form "

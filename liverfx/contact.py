@@ -244,6 +244,16 @@ class RigidToolContact:
             u = values[self._value_map[self._sample_nodes]]
         return self._sample_coordinates, u
 
+    def tool_outline_mm(self, x_range_mm: tuple[float, float], y_top_mm: float) -> list[np.ndarray]:
+        """The tool's surface where it is now, in mesh coordinates, for x in ``x_range_mm`` and y up to
+        ``y_top_mm`` (:func:`liverfx.geometry.tools.outline_mm`)."""
+        from liverfx.geometry.tools import outline_mm
+
+        offset = np.asarray(self.offset_mm.value, dtype=float)
+        lines = outline_mm(self.tool, self.tip_y_mm, (x_range_mm[0] - offset[0], x_range_mm[1] - offset[0]),
+                           y_top_mm - offset[1])
+        return [line + offset[:2] for line in lines]
+
     def max_penetration_mm(self) -> float:
         """Largest penetration of a boundary FE node into the tool (0 if none), over all ranks."""
         X, u = self.boundary_displacements_mm()

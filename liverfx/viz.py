@@ -123,14 +123,15 @@ def _save_figure(figure, path) -> Path:
 
 
 def plot_force_depth(data, path: str | Path, *, title: str, phases=None, markers: Mapping | None = None,
-                     comm=None) -> Path:
+                     legend_location: str = "best", comm=None) -> Path:
     """Force (N) against depth (mm) to ``path`` (PNG, or the format of its suffix).
 
     ``data``: rows (mappings with ``depth_mm`` or ``displacement_mm`` and ``force_N``, as in insertion.csv and
     history.csv), a mapping of those columns, a ``(depth_mm, force_N)`` pair of arrays, or a mapping
     ``label -> one of these`` for several curves. ``phases``: ``{name: (start_mm, end_mm)}`` or
     ``[(name, start_mm, end_mm), ...]``, shaded and named (deformation, rupture, penetration). ``markers``:
-    ``{label: (depth_mm, force_N)}`` points to mark (the puncture peak, say).
+    ``{label: (depth_mm, force_N)}`` points to mark (the puncture peak, say). ``legend_location``: matplotlib's
+    ``loc`` ("best" does not see the markers' labels).
     """
     curves = _curves(data)
     spans = _phases(phases)
@@ -154,7 +155,7 @@ def plot_force_depth(data, path: str | Path, *, title: str, phases=None, markers
         axes.set_title(title, fontsize=10)
         axes.grid(True, lw=0.4, alpha=0.5)
         if any(label is not None for label, _, _ in curves):
-            axes.legend(fontsize=8)
+            axes.legend(fontsize=8, loc=legend_location)
         figure.tight_layout()
         return str(_save_figure(figure, path))
 
@@ -436,7 +437,8 @@ def _render_in_child(arrays: dict, options: dict, path: Path) -> str:
 def render_deformed(mesh, displacement, scalar_cells_or_points, path: str | Path, *,
                     scalar_name: str = "von Mises (kPa)", crack_points_mm=None, title: str | None = None,
                     tool_outline_mm=None, window_size: tuple[int, int] = (1200, 900), cmap: str = "viridis",
-                    comm=None) -> Path:
+                    clip_percentiles: tuple[float, float] | None = (1.0, 99.0), log_scale: bool = False,
+                    close_up_mm: tuple[float, float, float, float] | None = None, comm=None) -> Path:
     """A PNG of the 2-D ``mesh`` warped by ``displacement`` (mm, true scale) and coloured by a scalar.
 
     ``displacement``: a vector Function (any Lagrange degree, a ``sub(0)`` of a mixed unknown too) or a UFL
@@ -445,8 +447,13 @@ def render_deformed(mesh, displacement, scalar_cells_or_points, path: str | Path
     expression (evaluated at each cell's midpoint), or None (the displacement magnitude). Its unit is the
     caller's, named by ``scalar_name``. ``crack_points_mm``: reference positions of the crack's nodes, drawn in
     red where they are now (at the nearest mesh node's displaced position), joined in the order given.
-    ``tool_outline_mm``: a polyline of the tool's current outline, drawn in black. The reference boundary is
-    drawn in grey.
+    ``tool_outline_mm``: a polyline ((n, 2) array) of the tool's current outline, or a list of them, drawn in
+    black. The reference boundary is drawn in grey, and the axes carry a scale in mm.
+    ``clip_percentiles``: the colour range spans these percentiles of the scalar (a contact tip's stress is
+    hundreds of times the field's), values beyond take the end colours, and the colour bar's title says so with
+    the true maximum; None spans the whole range. ``log_scale``: colours by the logarithm (when every value is
+    positive). ``close_up_mm``: (x0, x1, y0, y1), a second panel of that window beside the whole mesh (the
+    tool's tip and the crack, say).
 
     Collective over ``comm`` (default: the mesh's): the pieces are gathered to rank 0, which renders. Raises
     :class:`RenderUnavailable` on every rank when pyvista or an off-screen OpenGL is missing.
@@ -465,13 +472,26 @@ def render_deformed(mesh, displacement, scalar_cells_or_points, path: str | Path
     if any(failures):
         raise ValueError("; ".join(f for f in failures if f))
     pieces = comm.gather(piece, root=0)
+    if clip_percentiles is not None:
+        low, high = (float(p) for p in clip_percentiles)
+        if not 0.0 <= low < high <= 100.0:
+            raise ValueError(f"render_deformed: clip_percentiles must be 0 <= low < high <= 100, got "
+                             f"{clip_percentiles!r}")
+        clip_percentiles = [low, high]
     options = {"scalar_name": scalar_name, "title": title, "window_size": [int(v) for v in window_size],
-               "cmap": cmap}
+               "cmap": cmap, "clip_percentiles": clip_percentiles, "log_scale": bool(log_scale),
+               "close_up_mm": None if close_up_mm is None else [float(v) for v in close_up_mm]}
+    if close_up_mm is not None and not (len(close_up_mm) == 4 and close_up_mm[1] > close_up_mm[0]
+                                        and close_up_mm[3] > close_up_mm[2]):
+        raise ValueError(f"render_deformed: close_up_mm must be (x0, x1, y0, y1) with x1 > x0 and y1 > y0, got "
+                         f"{close_up_mm!r}")
     extras = {}
     if crack_points_mm is not None and len(crack_points_mm):
         extras["crack_points_mm"] = np.asarray(crack_points_mm, dtype=float).reshape(-1, 2)
     if tool_outline_mm is not None and len(tool_outline_mm):
-        extras["tool_outline_mm"] = np.asarray(tool_outline_mm, dtype=float).reshape(-1, 2)
+        lines = [tool_outline_mm] if np.ndim(tool_outline_mm[0]) == 1 else list(tool_outline_mm)
+        for i, line in enumerate(lines):
+            extras[f"tool_outline_mm_{i}"] = np.asarray(line, dtype=float).reshape(-1, 2)
     return Path(_on_root(comm, lambda: _render_in_child({**_assemble(pieces), **extras}, options, path)))
 
 
@@ -505,41 +525,90 @@ def _draw(data_path: str, path: str) -> int:
     grid = pyvista.UnstructuredGrid(arrays["topology"], arrays["cell_types"], arrays["points"])
     warped = grid.copy()
     warped.points = grid.points + arrays["displacement"]
+    values = arrays["cell_scalar"] if "cell_scalar" in arrays else arrays["point_scalar"]
     if "cell_scalar" in arrays:
-        warped.cell_data[scalar_name] = arrays["cell_scalar"]
+        warped.cell_data[scalar_name] = values
     else:
-        warped.point_data[scalar_name] = arrays["point_scalar"]
+        warped.point_data[scalar_name] = values
+    log_scale = bool(options["log_scale"]) and bool(np.all(values > 0))
+    clim, said = None, []
+    if options["clip_percentiles"] is not None:
+        low, high = options["clip_percentiles"]
+        clim = [float(v) for v in np.percentile(values, [low, high])]
+        if clim[1] > clim[0]:
+            said.append(f"colours over percentiles {low:g}-{high:g}")
+        else:
+            clim = None
+    if log_scale:
+        said.append("log scale")
+    said.append(f"max {float(np.max(values)):.3g}")
+    bar_title = f"{scalar_name} ({', '.join(said)})"
+    # P1 cells are polygons already: as PolyData faces they give the boundary without a surface filter
+    boundary = pyvista.PolyData(grid.points, grid.cells).extract_feature_edges(
+        boundary_edges=True, feature_edges=False, manifold_edges=False, non_manifold_edges=False)
+    crack = None
+    if "crack_points_mm" in arrays:
+        from scipy.spatial import cKDTree
 
-    plotter = pyvista.Plotter(off_screen=True, window_size=options["window_size"])
-    try:
-        plotter.set_background("white")
-        # P1 cells are polygons already: as PolyData faces they give the boundary without a surface filter
-        outline = pyvista.PolyData(grid.points, grid.cells).extract_feature_edges(
-            boundary_edges=True, feature_edges=False, manifold_edges=False, non_manifold_edges=False)
-        if outline.n_points:
-            plotter.add_mesh(outline, color="#999999", line_width=1.0)
-        plotter.add_mesh(warped, scalars=scalar_name, cmap=options["cmap"], show_edges=True, edge_color="#595959",
-                         line_width=0.3, scalar_bar_args={"title": scalar_name, "color": "black", "vertical": False,
-                                                          "position_x": 0.25, "position_y": 0.03, "width": 0.5,
-                                                          "height": 0.08, "fmt": "%.3g"})
-        if "crack_points_mm" in arrays:
-            from scipy.spatial import cKDTree
+        _, nearest = cKDTree(grid.points[:, :2]).query(arrays["crack_points_mm"])
+        crack = warped.points[nearest] + np.array([0.0, 0.0, 0.01])  # in front of the surface
+    tools = [np.column_stack([line, np.full(len(line), 0.02)])
+             for key, line in sorted(arrays.items()) if key.startswith("tool_outline_mm_")]
+    close_up = options["close_up_mm"]
+    width, height = options["window_size"]
 
-            _, nearest = cKDTree(grid.points[:, :2]).query(arrays["crack_points_mm"])
-            current = warped.points[nearest] + np.array([0.0, 0.0, 0.01])  # in front of the surface
-            plotter.add_points(current, color="red", point_size=9, render_points_as_spheres=True)
-            if len(current) > 1:
-                plotter.add_mesh(pyvista.lines_from_points(current), color="red", line_width=3)
-        if "tool_outline_mm" in arrays:
-            outline_points = arrays["tool_outline_mm"]
-            tool = np.column_stack([outline_points, np.full(len(outline_points), 0.02)])
-            plotter.add_mesh(pyvista.lines_from_points(tool), color="black", line_width=2.5)
-        if options["title"]:
-            plotter.add_text(options["title"], font_size=11, color="black", position="upper_left")
+    def scene(bounds, bar: bool, clip: bool):
+        shown = warped.clip_box(bounds, invert=False) if clip else warped.copy()
+        edges = boundary.clip_box(bounds, invert=False) if clip and boundary.n_points else boundary.copy()
+        if edges.n_points:
+            plotter.add_mesh(edges, color="#999999", line_width=1.0)
+        plotter.add_mesh(shown, scalars=scalar_name, cmap=options["cmap"], clim=clim, log_scale=log_scale,
+                         show_edges=True, edge_color="#595959", line_width=0.3, show_scalar_bar=bar,
+                         scalar_bar_args={"title": bar_title, "color": "black", "vertical": False,
+                                          "position_x": 0.15, "position_y": 0.02, "width": 0.7, "height": 0.08,
+                                          "fmt": "%.3g", "title_font_size": 14, "label_font_size": 12})
+        if crack is not None:
+            plotter.add_points(crack.copy(), color="red", point_size=9, render_points_as_spheres=True)
+            if len(crack) > 1:
+                plotter.add_mesh(pyvista.lines_from_points(crack), color="red", line_width=3)
+        for tool in tools:
+            plotter.add_mesh(pyvista.lines_from_points(tool), color="black", line_width=3.0,
+                             render_lines_as_tubes=True)
+        if clip:  # a second renderer's cube axes lose their labels: rulers along the window's lower and left edges
+            x0, x1, y0, y1 = bounds[:4]
+            for a, b, title in (([x0, y0, 0.0], [x1, y0, 0.0], "x (mm)"), ([x0, y1, 0.0], [x0, y0, 0.0], "y (mm)")):
+                ruler = plotter.add_ruler(a, b, title=title, label_color="black", tick_color="black",
+                                          font_size_factor=0.6, label_size_factor=0.8)
+                ruler.SetRange(a[0], b[0]) if a[1] == b[1] else ruler.SetRange(a[1], b[1])  # coordinates, not lengths
+        else:
+            plotter.show_bounds(mesh=shown, xtitle="x (mm)", ytitle="y (mm)", show_zaxis=False,
+                                show_zlabels=False, location="front", color="black", font_size=10, use_2d=True)
         plotter.view_xy()
         plotter.enable_parallel_projection()
-        plotter.reset_camera()
-        plotter.camera.zoom(0.85)  # room for the colour bar below and the title above
+        x0, x1, y0, y1 = bounds[:4]
+        aspect = (width / (2 if close_up else 1)) / height
+        camera = plotter.camera
+        # room for the scale's labels and the colour bar below, the title above
+        scale = 0.7 * max(y1 - y0, (x1 - x0) / aspect)
+        centre = (0.5 * (x0 + x1), 0.5 * (y0 + y1) - 0.14 * scale)
+        camera.focal_point = (*centre, 0.0)
+        camera.position = (*centre, 10.0 * max(x1 - x0, y1 - y0))
+        camera.up = (0.0, 1.0, 0.0)
+        camera.parallel_scale = scale
+
+    whole = list(warped.bounds)
+    plotter = pyvista.Plotter(off_screen=True, window_size=options["window_size"], shape=(1, 2) if close_up else (1, 1),
+                              border=False)
+    try:
+        plotter.set_background("white")
+        scene(whole, bar=True, clip=False)
+        if options["title"]:
+            plotter.add_text(options["title"], font_size=11, color="black", position="upper_left")
+        if close_up:
+            plotter.subplot(0, 1)
+            x0, x1, y0, y1 = close_up
+            scene([x0, x1, y0, y1, -1.0, 1.0], bar=False, clip=True)
+            plotter.add_text("close-up", font_size=11, color="black", position="upper_left")
         _atomic(path, lambda name: plotter.screenshot(name))
     finally:
         plotter.close()

@@ -22,9 +22,10 @@ def test_quick_demo_writes_its_outputs(tmp_path):
     assert Scenario.from_toml(tmp_path / "scenario.toml").to_dict() == written["scenario"]
     assert set(written["provenance"]["versions"]) >= {"liverfx", "dolfinx", "petsc", "gmsh", "numpy"}
     assert written["provenance"]["command"] and "git_commit" in written["provenance"]
-    for key in ("peak_force_N", "puncture_depth_mm", "force_at_max_depth_N", "crack_length_mm",
+    for key in ("peak_force_N", "puncture_depth_mm", "force_at_max_depth_N", "mean_force_after_puncture_N",
+                "crack_length_mm",
                 "energy_balance_max_rel_error", "steps", "newton_iterations", "wall_time_s", "dofs", "ranks",
-                "dolfinx_version", "release_failures", "form_compile_s"):
+                "release_failures", "form_compile_s"):
         assert key in written, key
     assert written["ranks"] == MPI.COMM_WORLD.size
     with open(tmp_path / "insertion.csv") as handle:
@@ -35,7 +36,45 @@ def test_quick_demo_writes_its_outputs(tmp_path):
     assert summary["energy_balance_max_rel_error"] < 0.05
 
 
+def _needle_rows(peak_N, puncture_mm):
+    """An idealised force-depth record: linear to the peak at the puncture, a drop to a third, then flat."""
+    depth = [0.0, 0.5 * puncture_mm, puncture_mm - 0.1, puncture_mm, puncture_mm + 1.0, puncture_mm + 3.0]
+    force = [0.0, 0.5 * peak_N, peak_N, peak_N / 3, peak_N / 3, peak_N / 3]
+    released = [0, 0, 0, 2, 3, 5]
+    return [{"depth_mm": d, "force_N": f, "released_nodes": n} for d, f, n in zip(depth, force, released)]
+
+
+def test_the_needle_comparison_overlays_the_curves_and_tabulates_each_needle(tmp_path):
+    """--all-needles' overlay and table, from each needle's rows and summary (the runs themselves are the quick
+    demo's); the post-puncture force is averaged over depth, not over rows."""
+    out = MPI.COMM_WORLD.bcast(tmp_path, root=0)
+    rows = _needle_rows(2.0, 5.0)
+    rows[-1]["force_N"] = 1.0  # the last 2 mm of the 3 after puncture rise linearly from 2/3 N to 1 N
+    assert insertion.mean_force_after_puncture_N(rows) == pytest.approx((2 / 3 + 2 * (2 / 3 + 1.0) / 2) / 3)
+    assert insertion.mean_force_after_puncture_N([{**r, "released_nodes": 0} for r in rows]) is None
+    results = {}
+    for diameter, peak, puncture in ((2.0, 2.0, 5.0), (4.0, 3.0, 7.0)):
+        needle_rows = _needle_rows(peak, puncture)
+        summary = {"needle_diameter_mm": diameter, "tip_angle_deg": 6.0 * diameter, "toughness_J_m2": 100.0,
+                   "channel_radius_mm": 0.1 * diameter, "peak_force_N": peak, "puncture_depth_mm": puncture,
+                   "mean_force_after_puncture_N": insertion.mean_force_after_puncture_N(needle_rows),
+                   "force_at_max_depth_N": peak / 3, "crack_length_mm": 4.0}
+        results[diameter] = {"rows": needle_rows, "summary": summary}
+    printed = []
+    insertion.write_needle_comparison(results, out, MPI.COMM_WORLD, printed.append)
+    with open(out / "needles.csv") as handle:
+        table = list(csv.DictReader(handle))
+    assert list(table[0]) == list(insertion.NEEDLE_COLUMNS)
+    assert [float(r["needle_diameter_mm"]) for r in table] == [2.0, 4.0]
+    assert [float(r["mean_force_after_puncture_N"]) for r in table] == pytest.approx([2 / 3, 1.0])
+    assert [float(r["puncture_depth_mm"]) for r in table] == [5.0, 7.0]
+    assert (out / "needles.png").stat().st_size > 10_000
+    if MPI.COMM_WORLD.rank == 0:
+        assert any("needle mm" in line for line in printed) and any("   3.0000" in line for line in printed)
+
+
 @pytest.mark.serial
+@pytest.mark.slow
 def test_default_demo_shows_deformation_rupture_and_penetration(tmp_path):
     """The main job at its defaults (Gokgol animal #1 + Prony, 2 mm needle, 20 mm at 3 mm/s, axisymmetric, r0 from
     the 5 % channel-energy rule). Measured: peak 2.10 N at 19.36 mm, drop to 0.73 N, then rising to 0.85 N."""

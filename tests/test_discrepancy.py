@@ -170,6 +170,7 @@ def test_the_fractional_signature_is_the_fe_response_of_kobayashis_law():
 
 # -- the workflow on hidden effects -------------------------------------------------------------------------------
 @pytest.mark.serial  # about a minute and a half; the workflow on 2 ranks is the negative control's
+@pytest.mark.slow
 def test_hidden_relaxation_is_named_alone_and_closes_the_gap_in_the_demo(tmp_path):
     """The demo (python -m liverfx.demos.discrepancy) is this case: a Prony arm alpha = 0.3, tau = 1.5 s hidden
     in the punch's ramp (5 mm in 2 s) and hold (to 8 s), 1 % noise, diagnosed from the elastic model."""
@@ -217,6 +218,7 @@ SHIPPED_MESH = {"geometry.mesh_size_mm": 2.0, "geometry.refine_size_mm": 1.0}
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_hidden_stiffening_in_a_record_from_another_mesh_is_named_alone_and_closes_the_gap():
     """The record is computed on the shipped mesh, the workflow runs on the coarse one. Their difference is a
     stiffness scale (absorbed by C10) plus a remainder shown here to be far below the noise."""
@@ -236,6 +238,7 @@ def test_hidden_stiffening_in_a_record_from_another_mesh_is_named_alone_and_clos
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_relaxation_and_stiffening_hidden_together_are_both_named():
     """Neither alone pays here (a Prony arm bends the ramp too, and stiffening cannot relax the hold), so the
     pair is refitted together and named as one step."""
@@ -265,6 +268,7 @@ def kobayashi_slab_creep(**changes) -> Scenario:
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_hidden_relaxation_under_force_control_is_named_from_the_displacement():
     """A force-controlled record: the response is the probe's displacement, the residual and noise in mm, the
     tare a displacement offset, and the arm shows as creep in the hold."""

@@ -60,6 +60,7 @@ ONE_RANK_RUNS = pytest.mark.serial
 
 
 @ONE_RANK_RUNS
+@pytest.mark.slow
 def test_force_depth_shows_deformation_rupture_and_penetration(runs):
     run, rows = runs[110.0]
     force = np.array([r["force_N"] for r in rows])
@@ -75,6 +76,7 @@ def test_force_depth_shows_deformation_rupture_and_penetration(runs):
 
 
 @ONE_RANK_RUNS
+@pytest.mark.slow
 def test_energy_is_accounted_for_and_fracture_energy_is_J_times_area(runs):
     run, rows = runs[110.0]
     last = rows[-1]
@@ -89,6 +91,7 @@ def test_energy_is_accounted_for_and_fracture_energy_is_J_times_area(runs):
 
 
 @ONE_RANK_RUNS
+@pytest.mark.slow
 def test_the_crack_loop_shortcuts_change_no_decision(runs):
     """The calibrated one-substep prescreen and the 4-substep paths only save work: without them (every trial
     solved as a full 16-substep path) the same nodes are released at the same steps and the forces agree."""
@@ -115,6 +118,7 @@ def test_the_crack_loop_shortcuts_change_no_decision(runs):
 
 
 @ONE_RANK_RUNS
+@pytest.mark.slow
 def test_larger_toughness_delays_rupture_and_raises_the_peak(runs):
     def rupture(rows):
         released = np.array([r["released_nodes"] for r in rows])

@@ -17,6 +17,7 @@ def slopes():
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_larger_needle_raises_the_penetration_force_slope(slopes):
     small, large = slopes[2.0], slopes[4.0]
     for result in (small, large):
@@ -33,6 +34,7 @@ def test_larger_needle_raises_the_penetration_force_slope(slopes):
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_frictional_insertion_energy_balance_closes(slopes):
     for result in slopes.values():
         # Measured 2.2 % (at 2 mm depth, before rupture: 1 mm steps on the stiffening contact) and 1.4 % over the
@@ -43,6 +45,7 @@ def test_frictional_insertion_energy_balance_closes(slopes):
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_needle_size_penetration_slope_keeps_its_stored_figures(slopes, stored_figures):
     for diameter, result in slopes.items():
         stored_figures("needle_size_penetration_slope", str(diameter), result)

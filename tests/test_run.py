@@ -11,6 +11,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+import dolfinx
 import numpy as np
 import pytest
 import ufl
@@ -402,11 +403,11 @@ def test_run_command_writes_the_contract_files(tmp_path, capsys):
     assert summary["final_displacement_mm"] == pytest.approx(1.0)
     assert summary["steps"] == 3 and summary["ranks"] == MPI.COMM_WORLD.size
     assert summary["newton_iterations"] == int(values[:, -1].sum())
-    for key in ("wall_time_s", "dofs", "dolfinx_version"):
+    for key in ("wall_time_s", "dofs"):
         assert key in summary
     assert Scenario.from_dict(summary["scenario"], source=str(source)) == Scenario.from_toml(source)
     assert Scenario.from_toml(out / "scenario.toml") == Scenario.from_toml(source)
-    assert summary["provenance"]["versions"]["dolfinx"] == summary["dolfinx_version"]
+    assert summary["provenance"]["versions"]["dolfinx"] == dolfinx.__version__ and "dolfinx_version" not in summary
     assert summary["out_dir"] == str(out)
     assert (out / "force_depth.png").stat().st_size > 1000
     if MPI.COMM_WORLD.rank == 0:

@@ -13,7 +13,7 @@ from scipy.spatial import cKDTree
 from liverfx import _compat
 from liverfx.forms import compile_expression
 from liverfx.geometry.tools import (GOKGOL_NEEDLES, NUMPY_OPS, UFL_OPS, ChannelNeedle, FlatPunch, Needle, RoundProbe,
-                                    SmoothPunch, make_tool)
+                                    SmoothPunch, make_tool, outline_mm)
 
 
 def _sdf(tool, x, y, tip_y=0.0):
@@ -225,3 +225,21 @@ def test_rounded_needle_tip_is_the_sharp_core_swept_by_a_disc():
     assert sharp.signed_distance(x, y, 0.0)[0][0] == pytest.approx(0.0, abs=1e-6)
     with pytest.raises(ValueError, match="tip_radius_mm"):
         Needle(2.0, 12.0, tip_radius_mm=1.0)
+
+
+@pytest.mark.parametrize("tool", [Needle(2.0, 12.0), RoundProbe(6.0), ChannelNeedle(Needle(2.0, 12.0), 0.3)],
+                         ids=["needle", "probe", "channel needle"])
+def test_the_outline_for_a_picture_is_the_tools_zero_distance(tool):
+    tip_y = 5.0
+    lines = outline_mm(tool, tip_y, (0.0, 2.0 * tool.shaft_radius_mm), 25.0)
+    points = np.concatenate(lines)
+    gap, _, _ = tool.signed_distance(points[:, 0], points[:, 1], tip_y, NUMPY_OPS)
+    spacing = 2.0 * tool.shaft_radius_mm / 600
+    assert np.abs(gap).max() < spacing
+    assert points[:, 0].max() == pytest.approx(tool.shaft_radius_mm - getattr(tool, "channel_radius_mm", 0.0),
+                                               abs=spacing)
+    # a 12 degree tip is narrower than the sampling for spacing / tan(6 deg) = 10 spacings above its point
+    assert points[:, 1].min() == pytest.approx(tip_y, abs=10 * spacing) and points[:, 1].max() == pytest.approx(25.0)
+    with pytest.raises(ValueError, match="an empty box"):
+        outline_mm(tool, tip_y, (1.0, 1.0), 25.0)
+

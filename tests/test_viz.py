@@ -109,6 +109,37 @@ def test_render_deformed(tmp_path, comm):
     assert png_pixels(path)[:2] == (200, 150)
 
 
+def test_a_close_up_a_tool_outline_and_a_log_scale(tmp_path, comm):
+    """The insertion demo's picture: a second panel framing a window, the needle's outline (from its own signed
+    distance) in black, a scalar spanning four decades coloured by its logarithm."""
+    if not viz.render_available(comm):
+        pytest.skip(viz.render_unavailable_reason(comm))
+    from liverfx.geometry.tools import Needle, outline_mm
+
+    folder = shared_tmp(comm, tmp_path)
+    mesh, u = _beam(comm)
+    stress = dolfinx.fem.Function(_compat.function_space(mesh, "DG", 0))
+    stress.interpolate(lambda x: 10.0 ** (x[1] / 5.0))  # 1 to 10^4
+    needle = outline_mm(Needle(4.0, 30.0), 12.0, (0.0, 4.0), 24.0)
+    black = {}
+    for name, outline in (("with", needle), ("without", None)):
+        path = viz.render_deformed(mesh, u, stress, folder / f"{name}.png", scalar_name="stress (kPa)",
+                                   tool_outline_mm=outline, log_scale=True, close_up_mm=(0.0, 8.0, 8.0, 16.0),
+                                   window_size=(800, 300))
+        width, height, pixels = png_pixels(path)
+        assert (width, height) == (800, 300)
+        coloured = pixels.std(axis=2) > 30  # colour-map pixels, not the grey or black lines on white
+        assert coloured[:, :400].sum() > 1000 and coloured[:, 400:].sum() > 1000, "one panel is empty"
+        dark = pixels.max(axis=2) < 40  # the outline, and the labels of both drawings
+        black[name] = np.array([dark[:, :400].sum(), dark[:, 400:].sum()])
+    added = black["with"] - black["without"]
+    assert added[1] > added[0] > 50, "the needle is not drawn in both panels, larger in the close-up"
+    for bad, message in (({"clip_percentiles": (50.0, 10.0)}, "clip_percentiles"),
+                         ({"close_up_mm": (0.0, 8.0, 16.0, 8.0)}, "close_up_mm")):
+        with pytest.raises(ValueError, match=message):
+            viz.render_deformed(mesh, u, stress, folder / "never.png", **bad)
+
+
 def test_local_pieces_carry_the_right_values(comm):
     """What rank 0 draws: P1 points with the displacement there, the scalar on cells or points, and all the
     owned cells of every rank exactly once (needs no pyvista)."""

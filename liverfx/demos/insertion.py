@@ -22,6 +22,9 @@ refinement, so no mesh study could converge. summary.json reports r0 and the cha
 Outputs in ``--out``: insertion.csv, summary.json (with the versions, git commit and command line),
 scenario.toml (the scenario as run, every default filled in), force_depth.png, fields.xdmf (+ fields.h5) for
 ParaView and deformed.png (pyvista, off-screen, coloured by von Mises stress, crack marked) when an off-screen renderer exists.
+With ``--all-needles`` each needle has its folder (needle_2mm, ...) and ``--out`` holds needles.png, the four
+force-depth curves over one another, and needles.csv, a row per needle of peak force, puncture depth and the force
+after puncture.
 """
 
 # %% [markdown]
@@ -207,7 +210,9 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         "refine_size_mm": g.refine_size_mm, "crack_increment_mm": fracture.increment_mm,
         "peak_force_N": float(forces[:first + 1].max()) if first is not None else float(forces.max()),
         "puncture_depth_mm": rows[first]["depth_mm"] if first is not None else None,
-        "force_at_max_depth_N": float(forces[-1]), "crack_length_mm": rows[-1]["crack_length_mm"],
+        "force_at_max_depth_N": float(forces[-1]),
+        "mean_force_after_puncture_N": mean_force_after_puncture_N(rows),
+        "crack_length_mm": rows[-1]["crack_length_mm"],
         # Over the steps where the tool has done at least 1 % of its final work: at first contact the work is
         # a few nano-joules and any ratio to it is noise.
         "energy_balance_max_rel_error": float(max(r["energy_balance_rel_error"] for r in rows
@@ -215,7 +220,6 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         "max_penetration_mm": float(max(r["max_penetration_mm"] for r in rows)),
         "steps": len(rows), "newton_iterations": int(sum(r["newton_iterations"] for r in rows)),
         "wall_time_s": wall, "dofs": model.prepared.dofs, "ranks": comm.size,
-        "dolfinx_version": _compat.DOLFINX_VERSION,
         "time_shares": {"assembly": (solver.residual_assembly + solver.jacobian_assembly) / wall,
                         "linear_solve_and_overhead": solver.linear_solve_and_overhead / wall,
                         "crack_loop": run.timings["crack_loop_s"] / wall},
@@ -238,6 +242,21 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
     return {"rows": rows, "summary": summary, "run": run, "scenario": scenario}
 
 
+def mean_force_after_puncture_N(rows) -> float | None:
+    """The force averaged over depth from the first rupture to the last row (the penetration phase, whose rows
+    are not evenly spaced: the steps are split near rupture); None without a rupture or with no depth after it."""
+    from scipy.integrate import trapezoid
+
+    released = np.array([r["released_nodes"] for r in rows])
+    if not released.any():
+        return None
+    after = rows[int(np.argmax(released > 0)):]
+    depth = np.array([r["depth_mm"] for r in after])
+    if depth[-1] - depth[0] <= 0.0:
+        return None
+    return float(trapezoid([r["force_N"] for r in after], depth) / (depth[-1] - depth[0]))
+
+
 # %% [markdown]
 # ## Outputs
 
@@ -257,14 +276,60 @@ def write_outputs(result, out: Path, comm, say) -> None:
     _write_xdmf(out / "fields.xdmf", problem.mesh, displacement)
     crack = run.crack
     crack_points = np.array([[summary["channel_radius_mm"], y] for y in crack.stations_y_mm[:crack.front_index + 1]])
+    height_mm, radius_mm = result["scenario"].geometry.height_mm, run.tool.shaft_radius_mm
+    needle = run.contact.tool_outline_mm((0.0, 2.0 * radius_mm), 1.1 * height_mm)
+    tip_y_mm = height_mm - rows[-1]["depth_mm"]
+    # the close-up, a square: from below the crack front (or the tip) to 6 needle radii above the tip
+    bottom_mm = min([tip_y_mm, *crack_points[:, 1]]) - 2.0 * radius_mm
+    top_mm = min(tip_y_mm + 6.0 * radius_mm, height_mm + radius_mm)
+    close_up = (0.0, min(top_mm - bottom_mm, result["scenario"].geometry.radius_mm), bottom_mm, top_mm)
     try:
         viz.render_deformed(problem.mesh, problem.unknown, von_mises_per_cell_kPa(problem), out / "deformed.png",
-                            scalar_name="von Mises (kPa)", crack_points_mm=crack_points,
-                            title=f"depth {rows[-1]['depth_mm']:.1f} mm", comm=comm)
+                            scalar_name="von Mises (kPa)", crack_points_mm=crack_points, tool_outline_mm=needle,
+                            log_scale=True, close_up_mm=close_up, window_size=(1600, 900),
+                            title=f"needle {summary['needle_diameter_mm']:g} mm at {rows[-1]['depth_mm']:.1f} mm "
+                            "(crack in red)", comm=comm)
         summary["picture"] = "deformed.png"
     except viz.RenderUnavailable as missing:
         summary["picture"] = f"not rendered: {missing}"
         say(f"(no picture: {missing})")
+
+
+#: The per-needle comparison of --all-needles (needles.csv), from each needle's summary.
+NEEDLE_COLUMNS = ("needle_diameter_mm", "tip_angle_deg", "toughness_J_m2", "channel_radius_mm", "peak_force_N",
+                  "puncture_depth_mm", "mean_force_after_puncture_N", "force_at_max_depth_N", "crack_length_mm")
+
+
+def write_needle_comparison(results: dict, out: Path, comm, say) -> None:
+    """For --all-needles: the four force-depth curves over one another (needles.png) and a row per needle of
+    peak, puncture depth and post-puncture force (needles.csv, printed), the comparison of Gokgol's Fig. 12."""
+    from liverfx import viz
+
+    summaries = [results[d]["summary"] for d in sorted(results)]
+    table = [[s[c] if s[c] is not None else float("nan") for c in NEEDLE_COLUMNS] for s in summaries]
+    write_csv(out / "needles.csv", list(NEEDLE_COLUMNS), table, comm)
+    markers = {}
+    for diameter in sorted(results):
+        rows, summary = results[diameter]["rows"], results[diameter]["summary"]
+        if summary["puncture_depth_mm"] is not None:  # the peak: the largest force up to the first release
+            first = next(i for i, r in enumerate(rows) if r["released_nodes"] > 0)
+            peak = max(rows[:first + 1], key=lambda r: r["force_N"])
+            markers[f"{summary['needle_diameter_mm']:g} mm peak"] = (peak["depth_mm"], peak["force_N"])
+    viz.plot_force_depth({f"{results[d]['summary']['needle_diameter_mm']:g} mm needle": results[d]["rows"]
+                          for d in sorted(results)}, out / "needles.png",
+                         title="Needles of 2-5 mm into liver (Gokgol animal #1, Fig. 12)", markers=markers,
+                         legend_location="upper left", comm=comm)
+
+    def cell(value, spec):
+        return f"{value:{spec}}" if value is not None else f"{'none':>{spec.split('.')[0]}}"
+
+    say(f"\n{'needle mm':>10}{'tip deg':>9}{'J J/m^2':>9}{'peak N':>9}{'puncture mm':>13}{'after N':>9}")
+    for s in summaries:
+        say(f"{s['needle_diameter_mm']:10g}{s['tip_angle_deg']:9g}{s['toughness_J_m2']:9g}"
+            f"{s['peak_force_N']:9.4f}{cell(s['puncture_depth_mm'], '13.2f')}"
+            f"{cell(s['mean_force_after_puncture_N'], '9.4f')}")
+    say(f"(after: the force averaged over depth after the puncture) -> {out / 'needles.csv'}, "
+        f"{out / 'needles.png'}")
 
 
 def regularisation_study(args, diameter_mm: float | None, base: dict, comm, say) -> dict:
@@ -303,7 +368,7 @@ def main(argv=None) -> dict:
     say = print if comm.rank == 0 else (lambda *a, **k: None)
     say(__doc__.split("\n")[0].lstrip("# "))
     diameters = sorted(GOKGOL_TIP_ANGLE_DEG) if args.all_needles else [args.needle_diameter_mm]
-    summaries = {}
+    results = {}
     for diameter in diameters:
         out = args.out / f"needle_{diameter:g}mm" if args.all_needles else args.out  # diameter None: the file's
         result = insert(args, diameter, comm, say)
@@ -311,13 +376,16 @@ def main(argv=None) -> dict:
             result["summary"]["regularisation"] = regularisation_study(args, diameter, result["summary"], comm, say)
         write_outputs(result, out, comm, say)
         write_json(out / "summary.json", result["summary"], comm)
-        summaries[diameter] = result["summary"]
+        results[diameter] = result
         s = result["summary"]
         say(f"peak {s['peak_force_N']:.4f} N, puncture at {s['puncture_depth_mm']} mm, force at max depth "
             f"{s['force_at_max_depth_N']:.4f} N, crack {s['crack_length_mm']:.2f} mm, energy balance "
             f"{s['energy_balance_max_rel_error']:.2e}, {s['wall_time_s']:.1f} s, {s['dofs']} dofs, "
             f"{s['ranks']} rank(s) -> {out}")
-    return summaries if args.all_needles else summaries[diameters[0]]
+    if args.all_needles:
+        write_needle_comparison(results, args.out, comm, say)
+        return {d: r["summary"] for d, r in results.items()}
+    return results[diameters[0]]["summary"]
 
 
 if __name__ == "__main__":

@@ -618,7 +618,6 @@ class PreparedRun:
             "newton_iterations": int(sum(r["newton_iterations"] for r in rows)),
             "wall_time_s": wall_time_s, "dofs": self.dofs, "ranks": self.comm.size,
             "cells": int(mesh.topology.index_map(tdim).size_global),
-            "dolfinx_version": _compat.DOLFINX_VERSION,
             "symmetry_factor": self.layout.symmetry_factor,
             "columns": self.columns,
             **self.driver.summary(rows),

@@ -365,3 +365,25 @@ def make_tool(kind: str, **params):
     if missing:
         raise ValueError(f"{kind}: missing parameter(s) {missing}")
     return cls(**params)
+
+
+def outline_mm(tool, tip_y_mm: float, x_range_mm: tuple[float, float], y_top_mm: float,
+               samples: int = 600) -> list[np.ndarray]:
+    """The tool's surface for a picture: the zero contour of its own :meth:`signed_distance` (so it cannot
+    disagree with the contact), in the tool's frame (x from its axis), for x in ``x_range_mm`` and y from a
+    little below the tip to ``y_top_mm``. A list of polylines, each an (n, 2) array; the sharp tip is rounded by
+    the sampling, about (the box's width) / ``samples``."""
+    import contourpy
+
+    if not (x_range_mm[1] > x_range_mm[0] and y_top_mm > tip_y_mm):
+        raise ValueError(f"outline_mm: an empty box, x in {x_range_mm}, y from {tip_y_mm} to {y_top_mm}")
+    width = x_range_mm[1] - x_range_mm[0]
+    x = np.linspace(x_range_mm[0], x_range_mm[1], samples)
+    # fine over the tip, where the outline bends; the shaft above is straight
+    tip_end = min(y_top_mm, tip_y_mm + 1.2 * tool.tip_length_mm + 0.05 * width)
+    y = np.linspace(tip_y_mm - 0.05 * width, tip_end, samples)
+    if y_top_mm > tip_end:
+        y = np.concatenate([y, np.linspace(tip_end, y_top_mm, 50)[1:]])
+    X, Y = np.meshgrid(x, y)
+    gap, _, _ = tool.signed_distance(X, Y, tip_y_mm, NUMPY_OPS)
+    return [line for line in contourpy.contour_generator(x, y, gap).lines(0.0) if len(line) > 1]

@@ -73,6 +73,9 @@ class CrackPath:
         all_y = np.concatenate(mesh.comm.allgather(local_y))
         if all_y.size < 2:
             raise ValueError(f"crack: facet group {group!r} has fewer than two vertices")
+        #: x of the crack's line (mm), for pictures
+        self.line_x_mm = float(np.round(np.mean(np.concatenate(mesh.comm.allgather(
+            vertex_space.tabulate_dof_coordinates()[vertex_dofs, 0]))), 9)) + 0.0  # + 0.0: no -0.0
         stations = np.unique(np.round(all_y, 9))[::-1]  # from the front (largest y) inwards
         if start_y_mm is not None:
             stations = stations[stations <= start_y_mm + 1e-9]
@@ -90,6 +93,11 @@ class CrackPath:
         self._bc_lists = [problem.bcs]
 
     # -- geometry of the crack -------------------------------------------------------------------------------
+    def opened_points_mm(self) -> np.ndarray:
+        """Reference positions (x, y) of the stations from the crack's mouth to its front."""
+        y = self.stations_y_mm[:self.front_index + 1]
+        return np.column_stack([np.full(len(y), self.line_x_mm), y])
+
     @property
     def front_y_mm(self) -> float:
         return float(self.stations_y_mm[self.front_index])

@@ -160,6 +160,9 @@ class Model:
         self.comm = comm
         #: solves of the whole load history so far (an evaluation with finite differences makes several)
         self.forward_runs = 0
+        #: {path: why}: values derived once from the starting scenario and held while parameters change (a fit
+        #: report says so); a value set by name is no longer held
+        self.held: dict[str, str] = {}
         self._build(scenario)
 
     def _build(self, scenario: Scenario) -> None:
@@ -167,8 +170,13 @@ class Model:
         if fracture is not None and fracture.channel_energy_fraction is not None:
             # r0 shapes the mesh: evaluated once here and held, so that new material values or a new J do not
             # move it (set geometry.channel_radius_mm to change it)
+            r0 = scenario.geometry.channel_radius_mm
+            self.held["geometry.channel_radius_mm"] = (
+                f"{r0:.6g} mm, derived from fracture.channel_energy_fraction = {fracture.channel_energy_fraction:g} "
+                "at the starting values and held (it shapes the mesh): new material values or a new J do not move "
+                "it, so the fitted model's channel stores another fraction of the fracture energy")
             scenario = scenario.with_changes({"fracture.channel_energy_fraction": None,
-                                              "geometry.channel_radius_mm": scenario.geometry.channel_radius_mm})
+                                              "geometry.channel_radius_mm": r0})
         self.scenario = scenario
         self.prepared = prepare_run(scenario, comm=self.comm)
         self._sensitivity_forms: dict = {}
@@ -293,17 +301,19 @@ class Model:
         scenario = self.scenario.with_changes(changes)  # raises ScenarioError before anything changes
         if rebuild:
             self._build(scenario)
-            return
-        try:
-            self._apply(scenario)
-        except RebuildNeeded:
-            self._build(scenario)
-            return
-        except ScenarioError:
-            self._apply(self.scenario)  # what the prepared model cannot take leaves it as it was
-            raise
-        self.scenario = scenario
-        self._parameters = self._declare()
+        else:
+            try:
+                self._apply(scenario)
+            except RebuildNeeded:
+                self._build(scenario)
+            except ScenarioError:
+                self._apply(self.scenario)  # what the prepared model cannot take leaves it as it was
+                raise
+            else:
+                self.scenario = scenario
+                self._parameters = self._declare()
+        for path in changes:  # set by name now, no longer a held derived value
+            self.held.pop(path, None)
 
     def _apply(self, s: Scenario) -> None:
         """Push the scenario's values into the live Constants and driver floats."""

@@ -243,6 +243,22 @@ class SolidProblem:
                              f"{type(self.law).__name__}")
         return self.unknown.sub(1).collapse()
 
+    def von_mises_per_cell_kPa(self) -> np.ndarray:
+        """Cell averages (this rank's owned cells) of the von Mises stress of the Cauchy stress, from the law's
+        quadrature points (a viscous law's internal variables live there, so the stress exists nowhere else)."""
+        stress = self.stress()
+        if getattr(self.law, "finite_strain", True):
+            F = ufl.Identity(3) + self.H
+            stress = stress * F.T / ufl.det(F)
+        deviator = ufl.dev(stress)
+        if not hasattr(self, "_von_mises_probe"):
+            self._von_mises_field = self.store.field("von_mises_MPa")
+            self._von_mises_probe = self.store.compile(ufl.sqrt(1.5 * ufl.inner(deviator, deviator)))
+        values = self.store.evaluate(self._von_mises_probe, self._von_mises_field)
+        index_map = self.mesh.topology.index_map(self.mesh.topology.dim)
+        per_cell = values.reshape(index_map.size_local + index_map.num_ghosts, -1).mean(axis=1)
+        return 1e3 * per_cell[:index_map.size_local]  # MPa (N/mm^2) to kPa
+
     def minimum_jacobian(self) -> float:
         """Smallest det F over all quadrature points (finite strain): <= 0 means an inverted element."""
         if not hasattr(self, "_jacobian_probe"):

@@ -258,11 +258,11 @@ def test_relaxation_and_stiffening_hidden_together_are_both_named():
 
 
 def kobayashi_slab_creep(**changes) -> Scenario:
-    """Kobayashi's in vitro slab under force control (the load spread over the probe's footprint), coarse, its
-    ramp shortened to 2 s to 0.045 N and held to 8 s, with a linear elastic tissue of his E0 and nu (3.8 mm at
-    the probe)."""
+    """Kobayashi's in vitro slab under force control (the load spread over the probe's footprint), coarse (3,128
+    dofs, 0.3 s an evaluation), its ramp shortened to 2 s to 0.045 N and held to 8 s, with a linear elastic tissue
+    of his E0 and nu (3.7 mm at the probe)."""
     return Scenario.from_toml(DEMOS / "kobayashi_in_vitro_creep.toml").with_changes({
-        "geometry.mesh_size_mm": 10.0, "geometry.refine_size_mm": 2.0, "loading.steps": 24,
+        "geometry.mesh_size_mm": 10.0, "geometry.refine_size_mm": 4.0, "loading.steps": 24,
         "loading.time_s": [0.0, 2.0, 8.0], "loading.value": [0.0, 0.045, 0.045],
         "material": {"model": "linear_elastic", "E_Pa": 2600.0, "poisson": 0.49}, **changes})
 

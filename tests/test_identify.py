@@ -156,6 +156,8 @@ class JumpyModel:
         self.comm = SimpleNamespace(size=1)
         self.forward_runs = 0
         self.response = "force_N"
+        #: as a Model with a derived channel radius holds it (Model.held)
+        self.held = {"geometry.channel_radius_mm": "0.286 mm, derived once and held"}
         self._parameters = {"tool.p": ModelParameter("tool.p", self.p, "a number", 0.0, 10.0)}
         times = np.linspace(0.1, 1.0, 10)
         self.scenario = SimpleNamespace(source="jumpy.toml", loading=SimpleNamespace(step_times_s=lambda: times))
@@ -189,3 +191,7 @@ def test_an_undefined_sensitivity_is_replaced_by_a_secant_and_reported():
     result = fit(model, record, ["tool.p"], tare=0.0)
     assert result.value("tool.p") == pytest.approx(3.0, abs=3 * result.estimates["tool.p"].stderr)
     assert any("tool.p: from 0.5 s a release decision changed" in w for w in result.warnings), result.warnings
+    # what the model held while p moved is in the report and the numbers
+    assert result.held == ["geometry.channel_radius_mm = 0.286 mm, derived once and held"]
+    assert "held: geometry.channel_radius_mm = 0.286 mm" in result.report()
+    assert result.as_dict()["held"] == result.held

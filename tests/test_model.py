@@ -237,6 +237,9 @@ def test_the_channel_radius_is_evaluated_once_and_held(comm):
     assert gmsh_model.gmsh_builds["count"] == builds
     assert model.scenario.geometry.channel_radius_mm == r0 and model.scenario.fracture.channel_energy_fraction is None
     assert scenario.with_changes({"fracture.toughness_J_m2": 50.0}).geometry.channel_radius_mm != r0
+    assert "fracture.channel_energy_fraction" in model.held["geometry.channel_radius_mm"]
+    model.set_parameters({"geometry.channel_radius_mm": 0.3})  # a rebuild: now a value of its own
+    assert model.held == {} and model.scenario.geometry.channel_radius_mm == 0.3
 
 
 def test_with_changes_is_checked_like_a_file_and_keeps_every_key():

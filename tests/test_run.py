@@ -332,6 +332,32 @@ def test_needle_in_a_half_slab_fills_the_crack_columns():
     assert rows[0]["released_nodes"] == 0 and rows[0]["force_N"] > 0
 
 
+def test_the_stress_picture_of_a_needle_in_a_half_slab_shows_the_crack_and_the_needle(tmp_path):
+    """deformed.png of a run with a crack and a contact tool: the crack's stations from its mouth to its front,
+    the needle's outline where the needle is, and a close-up panel (1600 px wide) of the tip."""
+    from test_viz import png_pixels
+
+    from liverfx import viz
+    from liverfx.drivers.run import render_stress_picture
+
+    run = prepare_run(Scenario.from_dict(HALF_SLAB_NEEDLE))
+    rows = run.run()
+    crack = run.driver.insertion.crack.opened_points_mm()
+    assert len(crack) == rows[-1]["released_nodes"] + 1 and np.all(crack[:, 0] == 0.0)
+    assert crack[0, 1] == pytest.approx(run.scenario.geometry.height_mm) and np.all(np.diff(crack[:, 1]) < 0)
+    needle = np.concatenate(run.driver.insertion.contact.tool_outline_mm((0.0, 4.0), 30.0))
+    tip_y = run.scenario.geometry.height_mm - rows[-1]["displacement_mm"]
+    assert needle[:, 1].min() == pytest.approx(tip_y, abs=0.1) and needle[:, 0].min() >= 0.0
+    if not viz.render_available():
+        pytest.skip(viz.render_unavailable_reason())
+    folder = shared_dir(tmp_path)
+    path = render_stress_picture(run, folder / "deformed.png", title="half slab")
+    width, height, pixels = png_pixels(path)
+    assert (width, height) == (1600, 900)
+    red = (pixels[:, :, 0] > 200) & (pixels[:, :, 1] < 60) & (pixels[:, :, 2] < 60)
+    assert red[:, :800].sum() > 20 and red[:, 800:].sum() > 20, "the crack is not drawn in both panels"
+
+
 def test_tip_radius_side_roller_and_release_numerics_reach_the_contact_driver():
     data = {**HALF_SLAB_NEEDLE, "geometry": {**HALF_SLAB_NEEDLE["geometry"], "side_condition": "roller"},
             "tool": {**HALF_SLAB_NEEDLE["tool"], "tip_radius_mm": 0.1},
@@ -410,6 +436,11 @@ def test_run_command_writes_the_contract_files(tmp_path, capsys):
     assert summary["provenance"]["versions"]["dolfinx"] == dolfinx.__version__ and "dolfinx_version" not in summary
     assert summary["out_dir"] == str(out)
     assert (out / "force_depth.png").stat().st_size > 1000
+    from liverfx import viz
+    if viz.render_available():
+        assert summary["picture"] == "deformed.png" and (out / "deformed.png").stat().st_size > 10_000
+    else:
+        assert summary["picture"].startswith("not rendered: ")
     if MPI.COMM_WORLD.rank == 0:
         assert "peak force" in capsys.readouterr().out
 

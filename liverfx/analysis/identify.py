@@ -131,6 +131,8 @@ class Fit:
     starts: int
     success: bool
     message: str
+    #: what the models held while the parameters moved (:attr:`liverfx.model.Model.held`), as sentences
+    held: list[str] = field(default_factory=list)
 
     @property
     def names(self) -> list[str]:
@@ -161,6 +163,7 @@ class Fit:
         lines.append(f"covariance: {self.covariance_method}; singular values cut: {self.cut_singular_values}; "
                      f"collinearity index {self.collinearity_index:.3g}; {self.forward_runs} forward runs over "
                      f"{self.starts} start(s); {self.message}")
+        lines.extend(f"held: {h}" for h in self.held)
         lines.extend(f"warning: {w}" for w in self.warnings)
         return "\n".join(lines)
 
@@ -171,7 +174,8 @@ class Fit:
                 "bic": self.bic, "durbin_watson": self.durbin_watson, "ljung_box_p": self.ljung_box_p,
                 "covariance_method": self.covariance_method, "collinearity_index": self.collinearity_index,
                 "cut_singular_values": self.cut_singular_values, "warnings": list(self.warnings),
-                "forward_runs": self.forward_runs, "success": self.success, "message": self.message}
+                "forward_runs": self.forward_runs, "success": self.success, "message": self.message,
+                "held": list(self.held)}
 
 
 class _Problem:
@@ -506,8 +510,10 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
         if e.at_bound:
             warnings.append(f"{name} ended on a bound of its range [{e.low:g}, {e.high:g}]: its standard error "
                             "does not describe it")
+    held = list(dict.fromkeys(f"{path} = {why}" for model, _ in problem.pairs
+                              for path, why in model.held.items()))
     return Fit(estimates, correlation, covariance, records, rmse, r2, aic, bic, float(durbin_watson(residual)),
-               ljung, method, singular, cut, collinearity, warnings, forward_runs, starts, success, message)
+               ljung, method, singular, cut, collinearity, warnings, forward_runs, starts, success, message, held)
 
 
 def predict(model, times_s, response: str | None = None, tare: float = 0.0) -> np.ndarray:

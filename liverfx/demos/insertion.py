@@ -42,13 +42,13 @@ from pathlib import Path
 
 import dolfinx.fem
 import numpy as np
-import ufl
 from mpi4py import MPI
 
 from liverfx import _compat
 from liverfx.forms import compile_seconds
 from liverfx.fracture import J_M2_TO_N_MM, channel_opening_energy_N
 from liverfx.io import atomic_write_text, write_csv, write_json, write_xdmf_atomically
+from liverfx.drivers.run import STRESS_PICTURE_FILE, render_stress_picture
 from liverfx.model import Model
 from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
 from liverfx.progress import StepProgress
@@ -157,21 +157,6 @@ def demo_scenario(args, diameter_mm: float | None = None) -> Scenario:
 # %% [markdown]
 # ## One insertion
 
-def von_mises_per_cell_kPa(problem) -> np.ndarray:
-    """Cell averages (owned cells) of the von Mises stress, from the law's quadrature points (the Prony
-    internal variables live there, so the stress cannot be evaluated anywhere else)."""
-    F = ufl.Identity(3) + problem.H
-    sigma = problem.stress() * F.T / ufl.det(F)
-    deviator = ufl.dev(sigma)
-    store = problem.store
-    values = store.evaluate(store.compile(ufl.sqrt(1.5 * ufl.inner(deviator, deviator))),
-                            store.field("von_mises_MPa"))
-    tdim = problem.mesh.topology.dim
-    index_map = problem.mesh.topology.index_map(tdim)
-    per_cell = values.reshape(index_map.size_local + index_map.num_ghosts, -1).mean(axis=1)
-    return 1e3 * per_cell[:index_map.size_local]
-
-
 def insert(args, diameter_mm: float | None, comm, say) -> dict:
     scenario = demo_scenario(args, diameter_mm)
     g, tool, fracture = scenario.geometry, scenario.tool, scenario.fracture
@@ -239,7 +224,7 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         "ruptured": first is not None,
     }
     summary["provenance"] = provenance(comm)
-    return {"rows": rows, "summary": summary, "run": run, "scenario": scenario}
+    return {"rows": rows, "summary": summary, "run": run, "scenario": scenario, "model": model}
 
 
 def mean_force_after_puncture_N(rows) -> float | None:
@@ -274,22 +259,11 @@ def write_outputs(result, out: Path, comm, say) -> None:
     displacement = dolfinx.fem.Function(space, name="displacement_mm")
     displacement.interpolate(problem.unknown)
     _write_xdmf(out / "fields.xdmf", problem.mesh, displacement)
-    crack = run.crack
-    crack_points = np.array([[summary["channel_radius_mm"], y] for y in crack.stations_y_mm[:crack.front_index + 1]])
-    height_mm, radius_mm = result["scenario"].geometry.height_mm, run.tool.shaft_radius_mm
-    needle = run.contact.tool_outline_mm((0.0, 2.0 * radius_mm), 1.1 * height_mm)
-    tip_y_mm = height_mm - rows[-1]["depth_mm"]
-    # the close-up, a square: from below the crack front (or the tip) to 6 needle radii above the tip
-    bottom_mm = min([tip_y_mm, *crack_points[:, 1]]) - 2.0 * radius_mm
-    top_mm = min(tip_y_mm + 6.0 * radius_mm, height_mm + radius_mm)
-    close_up = (0.0, min(top_mm - bottom_mm, result["scenario"].geometry.radius_mm), bottom_mm, top_mm)
     try:
-        viz.render_deformed(problem.mesh, problem.unknown, von_mises_per_cell_kPa(problem), out / "deformed.png",
-                            scalar_name="von Mises (kPa)", crack_points_mm=crack_points, tool_outline_mm=needle,
-                            log_scale=True, close_up_mm=close_up, window_size=(1600, 900),
-                            title=f"needle {summary['needle_diameter_mm']:g} mm at {rows[-1]['depth_mm']:.1f} mm "
-                            "(crack in red)", comm=comm)
-        summary["picture"] = "deformed.png"
+        render_stress_picture(result["model"].prepared, out / STRESS_PICTURE_FILE,
+                              title=f"needle {summary['needle_diameter_mm']:g} mm at {rows[-1]['depth_mm']:.1f} mm "
+                              "(crack in red)")
+        summary["picture"] = STRESS_PICTURE_FILE
     except viz.RenderUnavailable as missing:
         summary["picture"] = f"not rendered: {missing}"
         say(f"(no picture: {missing})")

@@ -9,6 +9,8 @@ without solving anything; :func:`run_scenario` runs it and writes, in the output
 - ``summary.json``: the resolved scenario, ``status`` ("completed" or "failed" with ``error``), peak force, final
   displacement, steps, Newton iterations, wall time, dofs, ranks, the dolfinx version and the driver's figures;
 - ``force_depth.png``: the force against the displacement;
+- ``deformed.png``: the deformed mesh coloured by the von Mises stress, the crack and the tool drawn
+  (:func:`render_stress_picture`; when pyvista and an off-screen OpenGL exist, else ``summary.json`` says why not);
 - ``scenario.toml``: the scenario as run, every default filled in (``liverfx run`` reads it back to the same run).
 
 ``summary.json``'s ``provenance`` holds the versions (liverfx, dolfinx, PETSc, gmsh, numpy, Python), the git
@@ -79,6 +81,7 @@ from liverfx.solve.snes import SolverDivergedError
 from liverfx.solve.stepper import StepFailedError, Stepper
 
 HISTORY_FILE, SUMMARY_FILE, PLOT_FILE = "history.csv", "summary.json", "force_depth.png"
+STRESS_PICTURE_FILE = "deformed.png"
 SCENARIO_FILE = "scenario.toml"
 LEADING_COLUMNS = ["time_s", "displacement_mm", "force_N"]
 TRAILING_COLUMNS = ["crack_length_mm", "released_nodes", "newton_iterations"]
@@ -634,6 +637,39 @@ def prepare_run(scenario: Scenario, *, comm=MPI.COMM_WORLD) -> PreparedRun:
     return PreparedRun(scenario, comm)
 
 
+def render_stress_picture(prepared: PreparedRun, path, *, title: str) -> Path:
+    """The deformed mesh coloured by the von Mises stress (log scale over percentiles 1-99: a contact tip's
+    stress is hundreds of times the field's), with the crack in red and the tool's outline in black; for a contact
+    tool a close-up panel of its tip, the crack below it and six tool radii above. Collective; raises
+    :class:`liverfx.viz.RenderUnavailable` without pyvista or an off-screen OpenGL."""
+    from liverfx import viz
+
+    problem = prepared.problem
+    insertion = getattr(prepared.driver, "insertion", None)
+    options: dict = {}
+    if insertion is not None:
+        g = prepared.scenario.geometry
+        radius_mm = insertion.tool.shaft_radius_mm
+        x_axis = float(np.asarray(insertion.contact.offset_mm.value)[0])
+        x_low = problem.mesh.comm.allreduce(float(problem.mesh.geometry.x[:, 0].min(initial=np.inf)), op=MPI.MIN)
+        middle = x_low < x_axis - 1e-9  # the tool in the middle of a full slab, not at an axis or symmetry line
+        options["tool_outline_mm"] = insertion.contact.tool_outline_mm(
+            (x_axis - 2.0 * radius_mm if middle else 0.0, x_axis + 2.0 * radius_mm), 1.1 * g.height_mm)
+        crack = insertion.crack.opened_points_mm() if insertion.crack is not None else np.zeros((0, 2))
+        options["crack_points_mm"] = crack
+        tip_y_mm = insertion.contact.tip_y_mm + float(np.asarray(insertion.contact.offset_mm.value)[1])
+        bottom = min([tip_y_mm, *crack[:, 1]]) - 2.0 * radius_mm
+        top = min(tip_y_mm + 6.0 * radius_mm, g.height_mm + radius_mm)
+        span = top - bottom  # a square window
+        if middle:
+            options["close_up_mm"] = (x_axis - 0.5 * span, x_axis + 0.5 * span, bottom, top)
+        else:  # at the axis or the symmetry line
+            options["close_up_mm"] = (0.0, min(span, g.lateral_half_size_mm), bottom, top)
+    return viz.render_deformed(problem.mesh, problem.unknown, problem.von_mises_per_cell_kPa(), path,
+                               scalar_name="von Mises (kPa)", title=title, log_scale=True,
+                               window_size=(1600, 900) if "close_up_mm" in options else (1200, 900), **options)
+
+
 def write_outputs(prepared: PreparedRun, summary: dict, out: Path) -> None:
     from liverfx import viz
 
@@ -648,6 +684,13 @@ def write_outputs(prepared: PreparedRun, summary: dict, out: Path) -> None:
             summary["plot"] = PLOT_FILE
         except Exception as error:  # a missing plotting backend must not lose the results
             summary["plot"] = f"not drawn: {error}"
+        try:
+            render_stress_picture(prepared, out / STRESS_PICTURE_FILE,
+                                  title=f"{prepared.scenario.title or prepared.scenario.name} at "
+                                  f"{rows[-1]['displacement_mm']:.2f} mm")
+            summary["picture"] = STRESS_PICTURE_FILE
+        except Exception as error:  # viz.RenderUnavailable, or a failed render: the results stay
+            summary["picture"] = f"not rendered: {error}"
     write_json(out / SUMMARY_FILE, summary, comm)
 
 

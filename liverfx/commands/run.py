@@ -13,16 +13,31 @@ EXAMPLE = "liverfx run demos/gokgol_needle_2mm.toml --out results/needle --quick
 
 
 def add_arguments(parser) -> None:
+    from liverfx.drivers.run import CHECKPOINT_DIR, CHECKPOINT_EVERY_STEPS
+
     add_scenario_arguments(parser, quick_help="smoke test: coarser mesh, the first quarter of the load history, at "
                                               "most 8 steps")
+    parser.add_argument("--checkpoint-every", type=int, default=CHECKPOINT_EVERY_STEPS, metavar="STEPS",
+                        help=f"save the state in OUT/{CHECKPOINT_DIR} every STEPS output steps and on SIGTERM "
+                        f"(default {CHECKPOINT_EVERY_STEPS}; 0: only on SIGTERM; punches and force control, not "
+                        "yet insertions)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the interrupted run in --out (the same scenario file, as many ranks)")
 
 
 def handle(args) -> int:
     from mpi4py import MPI
 
+    from liverfx.checkpoint import CheckpointError
     from liverfx.scenario import ScenarioError
 
     comm = MPI.COMM_WORLD
+    if args.checkpoint_every < 0:
+        say(f"liverfx run: --checkpoint-every must be >= 0, got {args.checkpoint_every}", sys.stderr)
+        return 2
+    if args.resume and args.out is None:
+        say("liverfx run: --resume needs --out, the folder of the interrupted run", sys.stderr)
+        return 2
     try:
         from liverfx.drivers.run import RunFailedError, run_scenario
 
@@ -36,8 +51,9 @@ def handle(args) -> int:
                          f"{row['crack_length_mm']:10.3f}{row['newton_iterations']:8d}")
                 bar.advance(row["time_s"])
 
-            result = run_scenario(scenario, out_dir=args.out, comm=comm, progress=progress)
-    except ScenarioError as error:
+            result = run_scenario(scenario, out_dir=args.out, comm=comm, progress=progress,
+                                  checkpoint_every=args.checkpoint_every, resume=args.resume)
+    except (ScenarioError, CheckpointError, ValueError) as error:
         say(f"liverfx run: {error}", sys.stderr)
         return 2
     except RunFailedError as failure:

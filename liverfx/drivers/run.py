@@ -52,6 +52,7 @@ How each part of a scenario is modelled:
 from __future__ import annotations
 
 import math
+import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -124,6 +125,57 @@ class RunFailedError(RuntimeError):
         self.result, self.cause = result, cause
         super().__init__(f"{result.summary.get('source', 'scenario')}: the run failed after "
                          f"{len(result.rows)} step(s): {cause}")
+
+
+class RunInterrupted(RuntimeError):
+    """SIGTERM (or SIGUSR1) arrived: the state after the last step was saved (``liverfx run S.toml --resume DIR`` continues)."""
+
+
+#: liverfx run's checkpoints: in the results folder, every this many output steps, and when SIGTERM arrives
+CHECKPOINT_DIR, CHECKPOINT_EVERY_STEPS = "checkpoint", 10
+#: The signals that save the state and stop a run: SIGTERM (a scheduler's stop; srun passes it to every rank) and
+#: SIGUSR1, which Open MPI's mpirun forwards to the ranks (on SIGTERM it kills them at once).
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGUSR1)
+
+
+class Checkpointing:
+    """When a stepped run saves its state (:mod:`liverfx.checkpoint`): after every ``every_steps``-th output step
+    (0: none) and after the step during which SIGTERM arrived on any rank, which then ends the run with
+    :class:`RunInterrupted`. :meth:`catching_sigterm` installs the handler (main thread only)."""
+
+    def __init__(self, directory, every_steps: int = CHECKPOINT_EVERY_STEPS):
+        if not (isinstance(every_steps, int) and every_steps >= 0):
+            raise ValueError(f"checkpoints: every_steps must be an integer >= 0, got {every_steps!r}")
+        self.directory, self.every_steps = Path(directory), every_steps
+        self.terminate = False
+        self.saved_after_steps: int | None = None
+
+    def catching_sigterm(self):
+        import contextlib
+
+        @contextlib.contextmanager
+        def handler():
+            def note(signum, frame):
+                self.terminate = True  # acted on after the current step, when the state is consistent
+
+            previous = {number: signal.signal(number, note) for number in STOP_SIGNALS}
+            try:
+                yield self
+            finally:
+                for number, handler_before in previous.items():
+                    signal.signal(number, handler_before)
+
+        return handler()
+
+    def after_step(self, prepared: "PreparedRun") -> None:
+        steps = len(prepared.rows)
+        stop = prepared.comm.allreduce(self.terminate, op=MPI.LOR)
+        if stop or (self.every_steps and steps % self.every_steps == 0):
+            prepared.save_checkpoint(self.directory)
+            self.saved_after_steps = steps
+        if stop:
+            raise RunInterrupted(f"stopped by a signal after {steps} step(s); the state is saved in "
+                                 f"{self.directory}")
 
 
 class RebuildNeeded(ScenarioError):
@@ -597,11 +649,68 @@ class PreparedRun:
         if progress is not None:
             progress(row)
 
-    def run(self, progress: Callable[[dict], None] | None = None) -> list[dict]:
-        """Step through the load history; raises StepFailedError (``rows`` keeps the steps done)."""
+    def run(self, progress: Callable[[dict], None] | None = None,
+            checkpointing: Checkpointing | None = None) -> list[dict]:
+        """Step through the load history from where the problem is (its start, or a resumed checkpoint); raises
+        StepFailedError (``rows`` keeps the steps done) or, with ``checkpointing``, RunInterrupted."""
         times = self.scenario.loading.step_times_s()
-        self.driver.run(times, lambda row: self._on_row(row, progress))
+        start = float(self.problem.time.value)
+        times = times[times > start + 1e-12 * max(1.0, abs(start))]
+
+        def on_row(row):
+            self._on_row(row, progress)
+            if checkpointing is not None:
+                checkpointing.after_step(self)
+
+        self.driver.run(times, on_row)
         return self.rows
+
+    @property
+    def checkpoint_unavailable(self) -> str | None:
+        """Why this run cannot be checkpointed, or None."""
+        if not hasattr(self.driver, "stepper"):
+            return ("a contact insertion cannot be checkpointed yet (its crack, energy ledger, release controller "
+                    "and contact state are not saved)")
+        return None
+
+    def save_checkpoint(self, directory) -> Path:
+        """The problem, its Stepper and the rows so far to ``directory`` (collective; atomic)."""
+        from liverfx.checkpoint import save_checkpoint
+
+        reason = self.checkpoint_unavailable
+        if reason is not None:
+            raise ValueError(f"{self.scenario.source}: {reason}")
+        return save_checkpoint(directory, self.problem, stepper=self.driver.stepper,
+                               extra={"rows": self.rows, "scenario": self.scenario.to_dict()})
+
+    def resume(self, directory) -> None:
+        """Continue from the checkpoint in ``directory``: the same scenario, on as many ranks as saved it; raises
+        ValueError naming what differs (liverfx.checkpoint's errors name the file and key)."""
+        from liverfx.checkpoint import CheckpointError, load_checkpoint, read_metadata
+
+        reason = self.checkpoint_unavailable
+        if reason is not None:
+            raise ValueError(f"{self.scenario.source}: cannot resume: {reason}")
+        found = None
+        if self.comm.rank == 0:
+            try:
+                found = read_metadata(directory)
+            except CheckpointError as error:  # shared, so that no rank waits for the others
+                found = error
+        found = self.comm.bcast(found, root=0)
+        if isinstance(found, Exception):
+            raise found
+        metadata = found
+        saved_ranks = metadata.get("num_ranks")
+        if saved_ranks != self.comm.size:
+            raise ValueError(f"{directory}: the checkpoint was written on {saved_ranks} rank(s); resume it on as "
+                             f"many (mpirun -n {saved_ranks}), not {self.comm.size}")
+        saved = metadata.get("extra", {}).get("scenario")
+        if saved != self.scenario.to_dict():
+            raise ValueError(f"{directory}: the checkpoint is of another scenario than {self.scenario.source} "
+                             "(resume with the scenario.toml the run wrote)")
+        extra = load_checkpoint(directory, self.problem, stepper=self.driver.stepper)
+        self.rows = [dict(row) for row in extra["rows"]]
 
     def summary(self, *, status: str, wall_time_s: float, error: str | None = None) -> dict:
         s, rows = self.scenario, self.rows
@@ -695,23 +804,50 @@ def write_outputs(prepared: PreparedRun, summary: dict, out: Path) -> None:
 
 
 def run_scenario(scenario: Scenario, *, out_dir=None, comm=MPI.COMM_WORLD,
-                 progress: Callable[[dict], None] | None = None) -> RunResult:
-    """Run ``scenario`` and write history.csv, summary.json and force_depth.png to ``out_dir`` (default: the
+                 progress: Callable[[dict], None] | None = None, checkpoint_every: int = CHECKPOINT_EVERY_STEPS,
+                 resume: bool = False) -> RunResult:
+    """Run ``scenario`` and write history.csv, summary.json and the pictures to ``out_dir`` (default: the
     scenario's [output] dir). A failed step still writes what was computed, with ``status`` = "failed", and then
-    raises :class:`RunFailedError`."""
+    raises :class:`RunFailedError`.
+
+    Stepped runs (punches, force control) save their state in ``out_dir``/checkpoint every ``checkpoint_every``
+    output steps (0: only on SIGTERM) and on SIGTERM (then ``status`` = "interrupted" and RunFailedError); ``resume``
+    continues from that checkpoint (ValueError when there is none to continue or it is of another scenario or
+    rank count). A completed run removes its checkpoint."""
+    import shutil
+
     start = time.perf_counter()
     out = Path(comm.bcast(str(out_dir if out_dir is not None else scenario.output.dir), root=0))
     prepared = prepare_run(scenario, comm=comm)
-    failure = None
+    if resume:
+        prepared.resume(out / CHECKPOINT_DIR)
+    checkpointing = None
+    if prepared.checkpoint_unavailable is None:
+        checkpointing = Checkpointing(out / CHECKPOINT_DIR, checkpoint_every)
+    atomic_write_text(out / SCENARIO_FILE, scenario.to_toml(), comm)  # before the steps: a killed run says what
+    failure, status = None, "completed"
     try:
-        prepared.run(progress)
+        if checkpointing is None:
+            prepared.run(progress)
+        else:
+            with checkpointing.catching_sigterm():
+                prepared.run(progress, checkpointing)
     except (StepFailedError, SolverDivergedError) as error:
-        failure = error
-    status = "completed" if failure is None else "failed"
+        failure, status = error, "failed"
+    except RunInterrupted as error:
+        failure, status = error, "interrupted"
     summary = prepared.summary(status=status, wall_time_s=time.perf_counter() - start,
                                error=None if failure is None else str(failure))
     summary["out_dir"] = str(out)
+    summary["checkpoint"] = (prepared.checkpoint_unavailable if checkpointing is None else
+                             None if checkpointing.saved_after_steps is None else
+                             {"directory": CHECKPOINT_DIR, "after_steps": checkpointing.saved_after_steps})
+    if resume:
+        summary["resumed"] = True
     write_outputs(prepared, summary, out)
+    if status == "completed" and comm.rank == 0:
+        shutil.rmtree(out / CHECKPOINT_DIR, ignore_errors=True)
+    comm.barrier()
     result = RunResult(rows=prepared.rows, summary=summary, columns=prepared.columns, out_dir=out)
     if failure is not None:
         raise RunFailedError(result, failure) from failure

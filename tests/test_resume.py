@@ -1,0 +1,130 @@
+"""Resumable runs: a stepped run killed in the middle continues from its last checkpoint to the history of an
+uninterrupted run, bit for bit; a signal (SIGTERM, or SIGUSR1 through mpirun) saves the state and ends the run,
+serially and on 2 ranks."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from liverfx.drivers.run import CHECKPOINT_DIR, RunFailedError, run_scenario
+from liverfx.scenario import Scenario
+
+#: Gokgol's animal #1 with its Prony series in a small block, a ramp and a hold: the viscous state (the Prony
+#: arms' internal variables) must come back with the displacement for the hold to relax as it would have.
+VISCOUS_PUNCH = {
+    "title": "viscous smooth punch",
+    "geometry": {"kind": "axisymmetric_block", "radius_mm": 10.0, "height_mm": 10.0, "mesh_size_mm": 2.5},
+    "material": {"preset": "gokgol2012.animal1", "viscous": True},
+    "tool": {"kind": "smooth_punch", "radius_mm": 4.0},
+    "loading": {"time_s": [0.0, 1.0, 3.0], "value": [0.0, 1.5, 1.5], "steps": 12},
+}
+
+
+def shared(tmp_path) -> Path:
+    return Path(MPI.COMM_WORLD.bcast(str(tmp_path), root=0))
+
+
+class Killed(Exception):
+    """Stands in for the process dying: nothing after it runs (no outputs, no clean-up)."""
+
+
+#: On 2 ranks dolfinx may partition the same mesh differently from one build to the next (measured here: within
+#: one process too), and a checkpoint refuses another partition, so a 2-rank resume works only when the
+#: partition happens to repeat; the 2-rank case is test_a_signal_saves_the_state_and_liverfx_run_resume_finishes.
+ONE_RANK_RESUME = pytest.mark.serial
+
+
+@ONE_RANK_RESUME
+def test_a_run_killed_after_a_checkpoint_resumes_to_the_uninterrupted_history(tmp_path):
+    scenario = Scenario.from_dict(VISCOUS_PUNCH, source="viscous_punch.toml")
+    folder = shared(tmp_path)
+    whole = run_scenario(scenario, out_dir=folder / "whole", checkpoint_every=0).rows
+
+    def die_at_step_7(row):
+        if row["time_s"] > 7 * 0.25 - 1e-9:
+            raise Killed
+
+    with pytest.raises(Killed):
+        run_scenario(scenario, out_dir=folder / "killed", checkpoint_every=3, progress=die_at_step_7)
+    saved = json.loads((folder / "killed" / CHECKPOINT_DIR / "checkpoint.json").read_text())
+    assert len(saved["extra"]["rows"]) == 6  # the last checkpoint, after step 6 of 12
+    resumed = run_scenario(scenario, out_dir=folder / "killed", checkpoint_every=3, resume=True)
+    assert resumed.rows == whole  # every number, bit for bit
+    assert resumed.summary["status"] == "completed" and resumed.summary["resumed"]
+    assert not (folder / "killed" / CHECKPOINT_DIR).exists()  # a completed run keeps no checkpoint
+
+
+@ONE_RANK_RESUME
+def test_a_resume_refuses_another_scenario_and_a_missing_checkpoint(tmp_path):
+    scenario = Scenario.from_dict(VISCOUS_PUNCH, source="viscous_punch.toml")
+    folder = shared(tmp_path)
+    with pytest.raises(Exception, match=r"checkpoint"):
+        run_scenario(scenario, out_dir=folder / "nothing", resume=True)
+
+    def die_at_step_4(row):
+        if row["time_s"] > 4 * 0.25 - 1e-9:
+            raise Killed
+
+    with pytest.raises(Killed):
+        run_scenario(scenario, out_dir=folder / "run", checkpoint_every=2, progress=die_at_step_4)
+    other = scenario.with_changes({"material.C10_Pa": 500.0})
+    with pytest.raises(ValueError, match="the checkpoint is of another scenario than viscous_punch.toml"):
+        run_scenario(other, out_dir=folder / "run", resume=True)
+
+
+@pytest.mark.serial  # spawns liverfx run, serially and on 2 ranks
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_a_signal_saves_the_state_and_liverfx_run_resume_finishes(tmp_path, ranks):
+    """The way a cluster's scheduler stops a job: a signal, a checkpoint, exit code 1 with the folder named; then
+    ``liverfx run S.toml --resume --out DIR`` on as many ranks, and the same history as a run never stopped. A
+    resume on another rank count is refused with exit code 2."""
+    scenario_file = tmp_path / "punch.toml"
+    long_run = {**VISCOUS_PUNCH, "loading": {**VISCOUS_PUNCH["loading"], "steps": 120}}
+    scenario_file.write_text(Scenario.from_dict(long_run, source=str(scenario_file)).to_toml())
+    environment = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+                   "OMPI_MCA_btl_vader_single_copy_mechanism": "none", "OMP_NUM_THREADS": "1"}
+
+    def command(out, *options, n=ranks):
+        launcher = ["mpirun", "-n", str(n), "--oversubscribe"] if n > 1 else []
+        return [*launcher, sys.executable, "-m", "liverfx", "run", str(scenario_file), "--out", str(out),
+                "--checkpoint-every", "0", *options]
+
+    out = tmp_path / "stopped"
+    job = subprocess.Popen(command(out), env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "scenario.toml").exists() and job.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)  # written once the model is built, before the first step
+    time.sleep(0.5)
+    # a scheduler's stop: SIGTERM to a process of its own; mpirun kills its ranks on SIGTERM but forwards SIGUSR1
+    job.send_signal(signal.SIGUSR1 if ranks > 1 else signal.SIGTERM)
+    _, stderr = job.communicate(timeout=120)
+    assert job.returncode == 1, stderr
+    assert "stopped by a signal after" in stderr and str(out) in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and 0 < summary["steps"] < 120
+    assert summary["checkpoint"]["after_steps"] == summary["steps"]
+
+    other = 3 - ranks
+    refused = subprocess.run(command(out, "--resume", n=other), env=environment, capture_output=True, text=True,
+                             timeout=300)
+    assert refused.returncode == 2 and f"resume it on as many (mpirun -n {ranks})" in refused.stderr
+    done = subprocess.run(command(out, "--resume"), env=environment, capture_output=True, text=True, timeout=300)
+    if ranks > 1 and done.returncode == 2:  # another partition of the same mesh (ONE_RANK_RESUME): refused
+        assert "the partition of the mesh among ranks" in done.stderr, done.stderr
+        return
+    assert done.returncode == 0, done.stderr
+    reference = tmp_path / "whole"
+    subprocess.run(command(reference), env=environment, capture_output=True, text=True, timeout=300, check=True)
+    resumed, whole = (np.loadtxt(folder / "history.csv", delimiter=",", skiprows=1) for folder in (out, reference))
+    if ranks == 1:
+        assert (out / "history.csv").read_text() == (reference / "history.csv").read_text()
+    else:  # two 2-rank runs of one scenario differ in the last digits (MUMPS's parallel round-off)
+        np.testing.assert_allclose(resumed, whole, rtol=1e-9, atol=1e-12)

@@ -51,8 +51,10 @@ How each part of a scenario is modelled:
 
 from __future__ import annotations
 
+import contextlib
 import math
 import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -141,7 +143,7 @@ STOP_SIGNALS = (signal.SIGTERM, signal.SIGUSR1)
 class Checkpointing:
     """When a stepped run saves its state (:mod:`liverfx.checkpoint`): after every ``every_steps``-th output step
     (0: none) and after the step during which SIGTERM arrived on any rank, which then ends the run with
-    :class:`RunInterrupted`. :meth:`catching_sigterm` installs the handler (main thread only)."""
+    :class:`RunInterrupted`. :meth:`catching_sigterm` installs the handler."""
 
     def __init__(self, directory, every_steps: int = CHECKPOINT_EVERY_STEPS):
         if not (isinstance(every_steps, int) and every_steps >= 0):
@@ -150,22 +152,22 @@ class Checkpointing:
         self.terminate = False
         self.saved_after_steps: int | None = None
 
+    @contextlib.contextmanager
     def catching_sigterm(self):
-        import contextlib
+        """Within: SIGTERM and SIGUSR1 only set a flag, acted on after the current step (when the state is
+        consistent). Outside the main thread, which alone may take signals, the host keeps them."""
+        def note(signum, frame):
+            self.terminate = True
 
-        @contextlib.contextmanager
-        def handler():
-            def note(signum, frame):
-                self.terminate = True  # acted on after the current step, when the state is consistent
-
-            previous = {number: signal.signal(number, note) for number in STOP_SIGNALS}
-            try:
-                yield self
-            finally:
-                for number, handler_before in previous.items():
-                    signal.signal(number, handler_before)
-
-        return handler()
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+        previous = {number: signal.signal(number, note) for number in STOP_SIGNALS}
+        try:
+            yield self
+        finally:
+            for number, handler_before in previous.items():
+                signal.signal(number, handler_before)
 
     def after_step(self, prepared: "PreparedRun") -> None:
         steps = len(prepared.rows)

@@ -91,7 +91,8 @@ def test_a_signal_saves_the_state_and_liverfx_run_resume_finishes(tmp_path, rank
     scenario_file.write_text(Scenario.from_dict(long_run, source=str(scenario_file)).to_toml())
     # A pytest-xdist worker inherits the MPI singleton environment of the pytest process that started it (PMIx's
     # and Open MPI's variables): an mpirun started with it believes it runs inside a job and exits 1 silently.
-    inherited = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "PMI_", "ORTE_", "OPAL_", "PRTE_"))}
+    singleton = ("OMPI_", "PMIX_", "PMI_", "ORTE_", "OPAL_", "PRTE_")
+    inherited = {k: v for k, v in os.environ.items() if not k.startswith(singleton)}
     environment = {**inherited, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
                    "OMPI_MCA_btl_vader_single_copy_mechanism": "none", "OMP_NUM_THREADS": "1"}
 

@@ -761,14 +761,14 @@ def render_stress_picture(prepared: PreparedRun, path, *, title: str) -> Path:
     if insertion is not None:
         g = prepared.scenario.geometry
         radius_mm = insertion.tool.shaft_radius_mm
-        x_axis = float(np.asarray(insertion.contact.offset_mm.value)[0])
+        x_axis, y_offset = (float(v) for v in np.asarray(insertion.contact.offset_mm.value)[:2])
         x_low = problem.mesh.comm.allreduce(float(problem.mesh.geometry.x[:, 0].min(initial=np.inf)), op=MPI.MIN)
         middle = x_low < x_axis - 1e-9  # the tool in the middle of a full slab, not at an axis or symmetry line
         options["tool_outline_mm"] = insertion.contact.tool_outline_mm(
             (x_axis - 2.0 * radius_mm if middle else 0.0, x_axis + 2.0 * radius_mm), 1.1 * g.height_mm)
         crack = insertion.crack.opened_points_mm() if insertion.crack is not None else np.zeros((0, 2))
         options["crack_points_mm"] = crack
-        tip_y_mm = insertion.contact.tip_y_mm + float(np.asarray(insertion.contact.offset_mm.value)[1])
+        tip_y_mm = insertion.contact.tip_y_mm + y_offset
         bottom = min([tip_y_mm, *crack[:, 1]]) - 2.0 * radius_mm
         top = min(tip_y_mm + 6.0 * radius_mm, g.height_mm + radius_mm)
         span = top - bottom  # a square window
@@ -786,7 +786,6 @@ def write_outputs(prepared: PreparedRun, summary: dict, out: Path) -> None:
 
     comm = prepared.comm
     rows = prepared.rows
-    atomic_write_text(out / SCENARIO_FILE, prepared.scenario.to_toml(), comm)
     write_csv(out / HISTORY_FILE, prepared.columns, [[r[c] for c in prepared.columns] for r in rows], comm)
     if rows:
         try:
@@ -826,7 +825,8 @@ def run_scenario(scenario: Scenario, *, out_dir=None, comm=MPI.COMM_WORLD,
     checkpointing = None
     if prepared.checkpoint_unavailable is None:
         checkpointing = Checkpointing(out / CHECKPOINT_DIR, checkpoint_every)
-    atomic_write_text(out / SCENARIO_FILE, scenario.to_toml(), comm)  # before the steps: a killed run says what
+    # before the steps (and only here): a killed run's folder says what ran
+    atomic_write_text(out / SCENARIO_FILE, prepared.scenario.to_toml(), comm)
     failure, status = None, "completed"
     try:
         if checkpointing is None:

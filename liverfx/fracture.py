@@ -3,10 +3,11 @@
 The crack runs along a straight facet group (the symmetry line of a half slab, or the axis / channel wall of the
 axisymmetric block) from the tissue's front surface inwards. Until released, the dofs of that line are held by a
 symmetry condition (the normal displacement component is zero). The crack *front* is the outermost vertex still
-held; the crack length is the distance from the surface to it. Releasing the next node frees every dof between
-the current front and the next vertex (vertex and P2 mid-edge dofs alike) and moves the front there, which adds
-``area_per_length_mm`` x (vertex spacing) of crack area (thickness in the plane case, needle circumference pi d
-in axisymmetry).
+held; the crack length is the distance from the surface to it. A release moves the front to the next station
+(:meth:`CrackPath._next_index`: the next vertex, or with ``increment_mm`` the first vertex at least that far
+inwards, so one release may pass several vertices) and frees every dof between the old and the new front (vertex
+and P2 mid-edge dofs alike), which adds ``area_per_length_mm`` x (the distance moved) of crack area (thickness in
+the plane case, needle circumference pi d in axisymmetry).
 
 How the rule maps onto the paper. Gokgol writes W_f = J x (crack area) and W_v = (total work) - W_f and
 releases "when W_f exceeds W_v". Read literally that compares two works that are not energies of the same
@@ -158,7 +159,7 @@ class CrackPath:
         self._update_indicator()
 
     def release_next(self):
-        """Move the front one vertex inwards; returns a token for :meth:`undo`."""
+        """Move the front to the next station (:meth:`_next_index`); returns a token for :meth:`undo`."""
         if self.exhausted:
             raise RuntimeError("crack: every node of the path is already released")
         token = (self.front_index, self.bc)
@@ -179,7 +180,7 @@ class CrackPath:
 
     # -- the decision ----------------------------------------------------------------------------------------
     def trial_cost_Nmm(self) -> float:
-        """J x the area added by the release just tried (the front has moved one station inwards)."""
+        """J x the area added by the release just tried (the front has moved to the next station)."""
         area = (float(self.stations_y_mm[self._token_front]) - self.front_y_mm) * self.area_per_length_mm
         return self.toughness_J_m2 * J_M2_TO_N_MM * area
 

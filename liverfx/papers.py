@@ -21,7 +21,7 @@ KOBAYASHI_COARSE_DIVISIONS = 10
 #: (N/m and N s/m^2): parameter -> (mean, standard deviation).
 OKAMURA_KARNOPP_TABLE1 = {"D_p": (18.45, 5.42), "D_n": (-18.23, 4.30), "b_p": (212.31, 45.70),
                           "b_n": (-293.08, 30.73), "C_p": (10.57, 4.34), "C_n": (-11.96, 4.40)}
-#: Okamura 2004 section III-B: velocities below this (mm/s) count as zero (Delta v / 2).
+#: Okamura 2004 section III-C: velocities below this (mm/s) count as zero (Delta v / 2).
 OKAMURA_KARNOPP_HALF_BAND_MM_S = 0.005
 #: The Table I means in liverfx's units, as the keys of [tool.shaft_friction] name them (N/mm: N/m / 1000;
 #: N s/mm^2: N s/m^2 / 10^6).

@@ -40,8 +40,8 @@ def global_dof_count(space) -> int:
 
 def default_quadrature_degree(degree: int, mode: str) -> int:
     """Degree 2(p-1) integrates a linear-elastic stiffness exactly; nonlinear laws and the axisymmetric u_r/r
-    and 2 pi r factors need more: 2p is used, and tests/test_convergence.py checks that results change by less than
-    1e-6 when it is raised."""
+    and 2 pi r factors need more: 2p is used (2p + 1 in axisymmetry, for the extra factor r), and
+    tests/test_convergence.py checks that results change by less than 1e-6 when it is raised."""
     return 2 * degree if mode != "axisymmetric" else 2 * degree + 1
 
 

@@ -110,16 +110,19 @@ max_step_s              none                         > 0: more steps if needed s
 track_points_mm         []                           [[x, y], ...] reference points whose displacement is
                                                      recorded; each inside the geometry
 [solver] formulation    ``displacement``             ``displacement`` | ``mixed`` (Taylor-Hood u-p; laws with an
-                                                     isochoric/volumetric split)
+                                                     isochoric/volumetric split; its volumetric energy is
+                                                     always k/2 (J - 1)^2, the law's ``quadratic`` option)
 degree                  2                            displacement degree (>= 2 for mixed)
 quadrature_degree       none                         none: liverfx.problem.default_quadrature_degree
 max_cutbacks            6                            step halvings allowed before a step fails
 [solver.snes]           {}                           PETSc options without the leading '-' and the prefix
                                                      (snes_rtol = 1e-8, ksp_type = "preonly", ...)
 [solver.contact]        see ContactSpec              penalty_scale = 100.0 (penalty stiffness = scale * initial
-                                                     shear modulus / element size), augmentations = 0 (augmented
-                                                     Lagrangian updates per step; 0 = pure penalty),
-                                                     penetration_tolerance_mm = 0.01, friction_slip_mm = 0.01
+                                                     shear modulus / the mesh's smallest cell diameter),
+                                                     augmentations = 0 (augmented Lagrangian updates
+                                                     per step; only 0, the pure penalty, runs today),
+                                                     penetration_tolerance_mm = 0.01 (reported against the
+                                                     largest penetration, not enforced), friction_slip_mm = 0.01
                                                      (regularisation slip of Coulomb friction),
                                                      penalty_smoothing_mm = 0 (penetration over which the
                                                      pressure is C1-smoothed; 0: the plain penalty)
@@ -172,7 +175,7 @@ SHAFT_FRICTION_SIGNS = {"C_p_N_mm": 1, "D_p_N_mm": 1, "b_p_Ns_mm2": 1, "C_n_N_mm
                         "b_n_Ns_mm2": -1, "half_band_mm_s": 1}
 SHAFT_FRICTION_PRESETS = {"okamura2004.bovine_liver": OKAMURA_KARNOPP_BOVINE_LIVER}
 SHAFT_FRICTION_SOURCES = {"okamura2004.bovine_liver": "Okamura et al. 2004, Table I (bovine liver, the means), per mm of "
-                                                      "contact length; the dead band dv/2 of section III-B"}
+                                                      "contact length; the dead band dv/2 of section III-C"}
 FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm", "release_substeps", "release_ratio_step",
                  "channel_energy_fraction")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s")
@@ -1121,6 +1124,11 @@ def _check_solver_fits(solver: SolverSpec, material: MaterialSpec) -> None:
         raise ScenarioError.at("solver", "formulation", f"'mixed' needs a law with an isochoric/volumetric split; "
                                f"model {material.model!r}" + (" with a Prony series" if material.viscous else "")
                                + " has none", solver.formulation)
+    if solver.formulation == "mixed" and material.options.get("volumetric", "quadratic") != "quadratic":
+        # the u-p form p (J - 1) - p^2 / 2k is the quadratic energy once p is eliminated, whatever the option says
+        raise ScenarioError.at("material.options", "volumetric", "must be 'quadratic' (or left out) with [solver] "
+                               "formulation = 'mixed': its pressure field enforces k/2 (J - 1)^2",
+                               material.options["volumetric"])
 
 
 @dataclass(frozen=True)

@@ -332,6 +332,19 @@ def test_needle_in_a_half_slab_fills_the_crack_columns():
     assert rows[0]["released_nodes"] == 0 and rows[0]["force_N"] > 0
 
 
+@pytest.mark.parametrize("history", ["fast", "full"])
+def test_kobayashis_law_ruptures_under_a_needle_with_either_history(history):
+    """A release path is a step of a thousandth of the load step, split in substeps: the fast history's kernel
+    is fitted down to the shortest step the run can take (liverfx.drivers.run.smallest_step_s), so both histories
+    go through the rupture and agree."""
+    data = dict(HALF_SLAB_NEEDLE, material={"preset": "kobayashi2009.table1b", "options": {"history": history}},
+                fracture={"toughness_J_m2": 0.5})
+    rows = prepare_run(Scenario.from_dict(data)).run()
+    assert [r["released_nodes"] for r in rows] == [0, 0, 1, 1]
+    # measured (fast and full alike): 0.0074, 0.0184, 0.0012 (just after the release), 0.0246 N
+    np.testing.assert_allclose([r["force_N"] for r in rows], [0.0074, 0.0184, 0.0012, 0.0246], rtol=0.02)
+
+
 def test_the_stress_picture_of_a_needle_in_a_half_slab_shows_the_crack_and_the_needle(tmp_path):
     """deformed.png of a run with a crack and a contact tool: the crack's stations from its mouth to its front,
     the needle's outline where the needle is, and a close-up panel (1600 px wide) of the tip."""
@@ -481,6 +494,25 @@ def test_a_failed_run_writes_what_it_computed(tmp_path):
     assert summary["steps"] == len(failure.value.result.rows) == 1
     with open(out / "history.csv") as stream:
         assert len(list(csv.reader(stream))) == 2
+
+
+def test_a_fault_inside_the_run_still_writes_what_it_computed(tmp_path):
+    """Not a step failure but an exception of another kind (here from the progress callback after the first
+    step): the step done is written, the summary names the exception's type, and the error says it is unexpected
+    (the command line then prints its traceback)."""
+    def progress(row):
+        if row["time_s"] > 0.6:
+            raise RuntimeError("the callback broke")
+
+    data = dict(SMALL_PUNCH, loading={"time_s": [0.0, 1.0, 2.0], "value": [0.0, 0.5, 1.0], "steps": 2})
+    out = shared_dir(tmp_path) / "fault"
+    with pytest.raises(RunFailedError) as failure:
+        run_scenario(Scenario.from_dict(data, source="fault.toml"), out_dir=out, progress=progress)
+    assert failure.value.unexpected and isinstance(failure.value.cause, RuntimeError)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and summary["error"] == "RuntimeError: the callback broke"
+    with open(out / "history.csv") as stream:
+        assert len(list(csv.reader(stream))) == 2  # the header and the step before the fault
 
 
 @pytest.mark.parametrize("change, where", [

@@ -349,6 +349,9 @@ CASES = [
      ["[solver] formulation", "Prony", "got 'mixed'"]),
     ("mixed degree", _set("solver", "degree", 1, _set("solver", "formulation", "mixed")),
      ["[solver] degree", "Taylor-Hood", "got 1"]),
+    ("mixed with a log barrier", _set("material.options", "volumetric", "log_barrier", _set(
+        "material", "viscous", False, _set("solver", "formulation", "mixed"))),
+     ["[material.options] volumetric", "quadratic", "got 'log_barrier'"]),
     ("snes dash", _set("solver.snes", "-snes_rtol", 1e-8), ["[solver.snes] -snes_rtol", "leading '-'", "1e-08"]),
     ("snes value", _set("solver.snes", "snes_rtol", [1e-8]), ["[solver.snes] snes_rtol", "got [1e-08]"]),
     ("contact key", _set("solver.contact", "penalty", 10.0), ["[solver.contact] penalty", "penalty_scale", "10.0"]),

@@ -7,9 +7,10 @@ penetration from the force record; see :mod:`liverfx.analysis.needle_force`.)
 
 In each phase the residual (measured minus fitted, at the fit's times) is tested against the noise the record
 itself shows (:meth:`~liverfx.analysis.data.Record.noise`): its bias and RMSE, the Ljung-Box test of
-autocorrelation, the Wald-Wolfowitz runs test of its signs and the Durbin-Watson statistic (statsmodels), and the
-chi-square test of its size against that noise. A phase is *systematic* when any test rejects at ``ALPHA``:
-the model misses something there.
+autocorrelation, the Wald-Wolfowitz runs test of its signs (statsmodels), and the chi-square test of its size
+against that noise. A phase is *systematic* when any of these three rejects at ``ALPHA``: the model misses
+something there. The Durbin-Watson statistic is reported beside them (near 2 for noise) but not tested: it has
+no p-value without a regression design, and Ljung-Box already tests the lag-one autocorrelation it measures.
 """
 
 from __future__ import annotations

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import traceback
 
 from liverfx.commands._output import add_scenario_arguments, read_scenario, say
 from liverfx.progress import StepProgress
@@ -57,6 +58,8 @@ def handle(args) -> int:
         say(f"liverfx run: {error}", sys.stderr)
         return 2
     except RunFailedError as failure:
+        if failure.unexpected and comm.rank == 0:
+            traceback.print_exception(failure.cause)
         say(f"liverfx run: {failure}; partial results in {failure.result.out_dir}", sys.stderr)
         return 1
     s = result.summary

@@ -121,16 +121,22 @@ class RunResult:
 
 
 class RunFailedError(RuntimeError):
-    """A step failed; ``result`` holds what was computed (already written, with ``status`` = "failed")."""
+    """A step failed, or the run was stopped (``status`` = "interrupted"), or liverfx itself raised (``unexpected``:
+    a fault to report, with its traceback); ``result`` holds what was computed, already written."""
 
     def __init__(self, result: RunResult, cause: BaseException):
         self.result, self.cause = result, cause
+        self.unexpected = not isinstance(cause, EXPECTED_FAILURES)
         super().__init__(f"{result.summary.get('source', 'scenario')}: the run failed after "
                          f"{len(result.rows)} step(s): {cause}")
 
 
 class RunInterrupted(RuntimeError):
     """SIGTERM (or SIGUSR1) arrived: the state after the last step was saved (``liverfx run S.toml --resume DIR`` continues)."""
+
+
+#: How a run may end early without a fault of liverfx's own.
+EXPECTED_FAILURES = (StepFailedError, SolverDivergedError, RunInterrupted)
 
 
 #: liverfx run's checkpoints: in the results folder, every this many output steps, and when SIGTERM arrives
@@ -235,14 +241,27 @@ def write_mesh_file(scenario: Scenario, path) -> dict:
     return write_msh(name, build, path)
 
 
+def smallest_step_s(scenario: Scenario) -> float:
+    """The shortest time step a run of ``scenario`` can take: a load step halved ``max_cutbacks`` times and, with a
+    crack, split before the first rupture and shortened to a substep of a release path (:class:`ReleaseSettings`)."""
+    step_s = scenario.loading.end_time_s / scenario.loading.num_steps
+    if scenario.has_crack:
+        release = ReleaseSettings(release_substeps=scenario.fracture.release_substeps)
+        step_s *= release.release_fraction / (release.max_ratio_substeps * release.release_substeps)
+    return step_s / 2 ** scenario.solver.max_cutbacks
+
+
 def build_law(scenario: Scenario, tagged):
     """The tissue's law; with a meshed inclusion a CellwiseLaw that gives the inclusion's cells their own, with a
     soft inclusion the law scaled in its region (:mod:`liverfx.materials.inclusion`)."""
     m = scenario.material
     options = {}
-    if m.model == "kobayashi_fractional" and "history_max_time_s" not in m.options:
-        # the fast history's kernel is fitted up to this time: cover the whole load history
-        options["history_max_time_s"] = max(100.0, 1.01 * scenario.loading.end_time_s)
+    if m.model == "kobayashi_fractional":
+        # the fast history's kernel is fitted on [min_step_s / 2, max_time_s]: cover every step the run can take
+        if "history_max_time_s" not in m.options:
+            options["history_max_time_s"] = max(100.0, 1.01 * scenario.loading.end_time_s)
+        if "history_min_step_s" not in m.options:
+            options["history_min_step_s"] = smallest_step_s(scenario)
     law = m.build(**options)
     if m.soft_inclusion is not None:
         return SoftInclusion(law, **m.soft_inclusion.law_values(scenario.geometry))
@@ -838,8 +857,12 @@ def run_scenario(scenario: Scenario, *, out_dir=None, comm=MPI.COMM_WORLD,
         failure, status = error, "failed"
     except RunInterrupted as error:
         failure, status = error, "interrupted"
-    summary = prepared.summary(status=status, wall_time_s=time.perf_counter() - start,
-                               error=None if failure is None else str(failure))
+    except Exception as error:  # a fault of liverfx's own: the steps done are still written, then it is raised
+        failure, status = error, "failed"
+    error = None if failure is None else str(failure)
+    if failure is not None and not isinstance(failure, EXPECTED_FAILURES):
+        error = f"{type(failure).__name__}: {failure}"
+    summary = prepared.summary(status=status, wall_time_s=time.perf_counter() - start, error=error)
     summary["out_dir"] = str(out)
     summary["checkpoint"] = (prepared.checkpoint_unavailable if checkpointing is None else
                              None if checkpointing.saved_after_steps is None else

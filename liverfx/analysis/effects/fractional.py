@@ -18,7 +18,7 @@ import numpy as np
 from liverfx.analysis.effects.base import Context, Effect, Signature, late_halves_of_holds, regression_gain
 from liverfx.analysis.residuals import MIN_PHASE_POINTS, loading_phases
 
-#: Orders the signature tries (Kobayashi's in-vivo liver: k = 0.0825 to 0.29, Table 1).
+#: Orders the signature tries (Kobayashi 2009 reads k of about 0.1 off the slopes of his creep curves).
 ORDERS = np.linspace(0.02, 0.6, 30)
 #: The starting order when the signature suggests none.
 ORDER_START = 0.1

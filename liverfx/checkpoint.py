@@ -248,11 +248,13 @@ def _rank_file_name(rank: int) -> str:
 
 
 # -- save -----------------------------------------------------------------------------------------------------------
-def save_checkpoint(path, problem, *, stepper=None, extra: dict | None = None) -> Path:
+def save_checkpoint(path, problem, *, stepper=None, extra: dict | None = None, functions: dict | None = None) -> Path:
     """Write a checkpoint of ``problem`` (and ``stepper``) to the directory ``path``; collective, returns path.
 
     ``extra`` is any JSON-serialisable dict of the caller's (a force history, the load schedule's position);
-    :func:`load_checkpoint` returns it. Replaces an earlier checkpoint in ``path`` atomically.
+    :func:`load_checkpoint` returns it. ``functions`` ({name: dolfinx Function}) are the caller's own fields
+    (a contact's slip reference), saved rank by rank like the problem's and restored by :func:`load_checkpoint`
+    given the same names. Replaces an earlier checkpoint in ``path`` atomically.
     """
     comm = problem.mesh.comm
     path = Path(path)
@@ -271,6 +273,8 @@ def save_checkpoint(path, problem, *, stepper=None, extra: dict | None = None) -
     arrays = {"unknown": problem.unknown.x.array.copy()}
     for name, function in fields.items():
         arrays[f"field/{name}"] = function.x.array.copy()
+    for name, function in (functions or {}).items():
+        arrays[f"function/{name}"] = function.x.array.copy()
     state = problem.state
     if state is not None:
         if not hasattr(state, "state"):
@@ -288,6 +292,7 @@ def save_checkpoint(path, problem, *, stepper=None, extra: dict | None = None) -
         "problem": _problem_settings(problem),
         "law": describe_law(problem.law),
         "quadrature_fields": {name: int(f.function_space.dofmap.index_map_bs) for name, f in fields.items()},
+        "functions": sorted(functions or {}),
         "has_viscous_state": state is not None,
         "time_s": float(problem.time.value),
         "dt_s": float(problem.dt.value),
@@ -409,7 +414,7 @@ def _read_rank_file(path: Path, metadata: dict, rank: int) -> dict:
         raise CheckpointCorruptError(f"{file}: unreadable ({type(error).__name__}: {error})") from error
 
 
-def _check_rank_arrays(file: Path, arrays: dict, problem, fields: dict) -> None:
+def _check_rank_arrays(file: Path, arrays: dict, problem, fields: dict, functions: dict) -> None:
     def mismatch(key, saved, current):
         raise CheckpointMismatchError(f"{file}: {key} = {saved!r} in the checkpoint but {current!r} in the "
                                       "problem it is loaded into")
@@ -420,19 +425,21 @@ def _check_rank_arrays(file: Path, arrays: dict, problem, fields: dict) -> None:
                  _local_partition_hash(problem.mesh)[:12] + "...")
     if arrays["unknown"].shape != problem.unknown.x.array.shape:
         mismatch("unknown.shape", arrays["unknown"].shape, problem.unknown.x.array.shape)
-    for name, function in fields.items():
-        key = f"field/{name}"
-        if key not in arrays:
-            mismatch(key, "<absent>", f"a field of {function.x.array.size} values")
-        if arrays[key].shape != function.x.array.shape:
-            mismatch(f"{key}.shape", arrays[key].shape, function.x.array.shape)
+    for kind, named in (("field", fields), ("function", functions)):
+        for name, function in named.items():
+            key = f"{kind}/{name}"
+            if key not in arrays:
+                mismatch(key, "<absent>", f"a {kind} of {function.x.array.size} values")
+            if arrays[key].shape != function.x.array.shape:
+                mismatch(f"{key}.shape", arrays[key].shape, function.x.array.shape)
 
 
-def load_checkpoint(path, problem, *, stepper=None) -> dict:
+def load_checkpoint(path, problem, *, stepper=None, functions: dict | None = None) -> dict:
     """Restore ``problem`` (and ``stepper``) from the checkpoint in ``path``; collective; returns ``extra``.
 
     Refuses (CheckpointMismatchError, naming the file and the key) a checkpoint of another format version,
-    rank count, dof count, mesh, partition, problem setting or law; a missing or damaged file raises
+    rank count, dof count, mesh, partition, problem setting, law or set of ``functions`` (those given to
+    :func:`save_checkpoint`, restored in place); a missing or damaged file raises
     CheckpointNotFoundError / CheckpointCorruptError naming it. Nothing is changed unless all checks pass.
     """
     comm = problem.mesh.comm
@@ -459,7 +466,8 @@ def load_checkpoint(path, problem, *, stepper=None) -> dict:
     arrays = _collective(comm, lambda: _read_rank_file(path, metadata, comm.rank),
                          failure_kind="CheckpointCorruptError", prefix=f"{file}: ")
     rank_file = path / str(metadata["generation"]) / _rank_file_name(comm.rank)
-    _collective(comm, lambda: _check_rank_arrays(rank_file, arrays, problem, fields),
+    functions = functions or {}
+    _collective(comm, lambda: _check_rank_arrays(rank_file, arrays, problem, fields, functions),
                 failure_kind="CheckpointCorruptError", prefix=f"{rank_file}: ")
 
     if problem.state is not None:
@@ -468,6 +476,8 @@ def load_checkpoint(path, problem, *, stepper=None) -> dict:
     problem.unknown.x.array[:] = arrays["unknown"]
     for name, function in fields.items():
         function.x.array[:] = arrays[f"field/{name}"]
+    for name, function in functions.items():
+        function.x.array[:] = arrays[f"function/{name}"]
     problem.time.value = metadata["time_s"]
     problem.dt.value = metadata["dt_s"]
     if stepper is not None:

@@ -190,6 +190,23 @@ class RigidToolContact:
         self._committed = None
         self._reference_before = None
 
+    def checkpoint_state(self) -> dict:
+        """The tool's position and the slip reference's (JSON); the reference field itself is
+        :attr:`previous_state`, saved as a function of the checkpoint. Only between steps (after a commit)."""
+        return {"offset_mm": np.asarray(self.offset_mm.value, dtype=float).tolist(),
+                "offset_previous_mm": np.asarray(self.offset_previous_mm.value, dtype=float).tolist(),
+                "committed": getattr(self, "_committed", None) is not None}
+
+    def restore_checkpoint_state(self, state: dict) -> None:
+        """After the problem's unknown and :attr:`previous_state` are restored: the tool where it was, and the
+        committed state the next step starts its slip from."""
+        self.offset_mm.value[:] = state["offset_mm"]
+        self.offset_previous_mm.value[:] = state["offset_previous_mm"]
+        self._committed = None
+        self._reference_before = None
+        if state["committed"]:
+            self.commit()
+
     def rollback(self) -> None:
         before = getattr(self, "_reference_before", None)
         if before is not None and self._committed is None:

@@ -24,6 +24,7 @@ All values are for the modelled body (a symmetric half counts once); ``symmetry_
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import dolfinx.fem
@@ -205,6 +206,19 @@ class EnergyLedger:
         totals.history.append({"time_s": t_s, **step})
         self.snapshot()
         return step
+
+    def checkpoint_state(self) -> dict:
+        """The totals booked so far (JSON); the reference state is measured again on restoring."""
+        if self._pending is not None:
+            raise RuntimeError("energy ledger: a release path is pending; checkpoint between steps")
+        return dataclasses.asdict(self.totals)
+
+    def restore_checkpoint_state(self, state: dict) -> None:
+        """The totals of :meth:`checkpoint_state`, and the restored problem (and contact) as the reference of
+        the next increment: the same measure the uninterrupted run took after its commit."""
+        self.totals = EnergyTotals(**{**state, "history": [dict(h) for h in state["history"]]})
+        self._pending = None
+        self.snapshot()
 
     def scaled(self) -> dict:
         """Totals for the whole body (N mm)."""

@@ -150,6 +150,23 @@ class CrackPath:
         self.fracture_energy_Nmm = 0.0
         self.releases = []
 
+    def checkpoint_state(self) -> dict:
+        """Where the crack is and what it cost (JSON), for :meth:`restore_checkpoint_state`."""
+        return {"front_index": int(self.front_index), "surplus_Nmm": float(self.surplus_Nmm),
+                "fracture_energy_Nmm": float(self.fracture_energy_Nmm), "releases": list(self.releases)}
+
+    def restore_checkpoint_state(self, state: dict) -> None:
+        """The crack of :meth:`checkpoint_state`: its front (the held condition rebuilt) and its books."""
+        front = int(state["front_index"])
+        if not 0 <= front < len(self.stations_y_mm):
+            raise ValueError(f"crack: front_index = {front} is outside this path's {len(self.stations_y_mm)} "
+                             "stations (another mesh or crack path)")
+        self.front_index = self._token_front = front
+        self._swap(self._make_bc())
+        self.surplus_Nmm = float(state["surplus_Nmm"])
+        self.fracture_energy_Nmm = float(state["fracture_energy_Nmm"])
+        self.releases = [dict(r) for r in state["releases"]]
+
     def _swap(self, new_bc) -> None:
         for bcs in self._bc_lists:
             for i, bc in enumerate(bcs):

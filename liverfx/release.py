@@ -11,6 +11,7 @@ trials before the first rupture and splits the steps near it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -102,6 +103,20 @@ class ReleaseController:
         self._trial_is_new = False
         self._ratio_history: list[tuple[float, float]] = []
         self._steps_since_trial = 0
+
+    def checkpoint_state(self) -> dict:
+        """The trials remembered (JSON), for :meth:`restore_checkpoint_state`."""
+        return {"trial_log": [dataclasses.asdict(t) for t in self.trial_log],
+                "last_trial": dataclasses.asdict(self.last_trial), "trial_is_new": self._trial_is_new,
+                "ratio_history": [list(pair) for pair in self._ratio_history],
+                "steps_since_trial": self._steps_since_trial}
+
+    def restore_checkpoint_state(self, state: dict) -> None:
+        self.trial_log = [TrialRecord(**t) for t in state["trial_log"]]
+        self.last_trial = TrialRelease(**state["last_trial"])
+        self._trial_is_new = bool(state["trial_is_new"])
+        self._ratio_history = [(float(t), float(r)) for t, r in state["ratio_history"]]
+        self._steps_since_trial = int(state["steps_since_trial"])
 
     @property
     def prescreens(self) -> bool:

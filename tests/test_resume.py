@@ -32,8 +32,9 @@ def shared(tmp_path) -> Path:
     return Path(MPI.COMM_WORLD.bcast(str(tmp_path), root=0))
 
 
-class Killed(Exception):
-    """Stands in for the process dying: nothing after it runs (no outputs, no clean-up)."""
+class Killed(BaseException):
+    """Stands in for the process dying: nothing after it runs (no outputs, no clean-up; a run writes what it
+    computed on any Exception, so this is not one)."""
 
 
 #: On 2 ranks dolfinx may partition the same mesh differently from one build to the next (measured here: within
@@ -60,6 +61,44 @@ def test_a_run_killed_after_a_checkpoint_resumes_to_the_uninterrupted_history(tm
     assert resumed.rows == whole  # every number, bit for bit
     assert resumed.summary["status"] == "completed" and resumed.summary["resumed"]
     assert not (folder / "killed" / CHECKPOINT_DIR).exists()  # a completed run keeps no checkpoint
+
+
+#: A needle in the plane crack model (half slab, 1 mm grid) with Coulomb friction on the opened faces: ruptures
+#: at 1.8 mm (in a substep of the interval to 2 mm) and again at 3 mm, so a resume at 2.5 mm needs the crack's front and books, the energy ledger, the
+#: release controller's memory and the contact's slip reference as they were.
+NEEDLE_IN_SLAB = {
+    "title": "needle in a half slab",
+    "geometry": {"kind": "plane_slab", "mode": "plane_strain", "width_mm": 20.0, "height_mm": 16.0,
+                 "thickness_mm": 20.0, "mesh_size_mm": 1.0, "structured": True, "half": True},
+    "material": {"model": "neo_hookean", "shear_modulus_Pa": 20000.0, "bulk_modulus_Pa": 2.0e6},
+    "tool": {"kind": "needle", "diameter_mm": 2.0, "friction_coefficient": 0.3},
+    "fracture": {"toughness_J_m2": 8.0, "release_substeps": 4},  # 4 instead of 16: half the time, same decisions
+    "solver": {"contact": {"penalty_scale": 1000.0}},
+    "loading": {"time_s": [0.0, 4.0], "value": [0.0, 4.0], "steps": 8},
+}
+
+
+@ONE_RANK_RESUME
+def test_a_needle_insertion_killed_after_its_rupture_resumes_to_the_uninterrupted_history(tmp_path):
+    scenario = Scenario.from_dict(NEEDLE_IN_SLAB, source="needle_in_slab.toml")
+    folder = shared(tmp_path)
+    whole = run_scenario(scenario, out_dir=folder / "whole", checkpoint_every=0).rows
+    released_by = {round(r["time_s"], 1): r["released_nodes"] for r in whole}
+    assert 0 < released_by[2.5] < whole[-1]["released_nodes"]  # releases before and after the checkpoint
+    assert len(whole) > 8  # and rows of substeps near the first rupture, where no checkpoint is taken
+
+    def die_after_2_5_s(row):
+        if row["time_s"] > 2.6:
+            raise Killed
+
+    with pytest.raises(Killed):
+        run_scenario(scenario, out_dir=folder / "killed", checkpoint_every=1, progress=die_after_2_5_s)
+    saved = json.loads((folder / "killed" / CHECKPOINT_DIR / "checkpoint.json").read_text())
+    assert saved["extra"]["rows"][-1]["time_s"] == pytest.approx(2.5)
+    assert saved["extra"]["driver"]["crack"]["front_index"] > 0
+    resumed = run_scenario(scenario, out_dir=folder / "killed", checkpoint_every=1, resume=True)
+    assert resumed.rows == whole  # every number, the energies and the release trials too, bit for bit
+    assert resumed.summary["status"] == "completed" and resumed.summary["resumed"]
 
 
 @ONE_RANK_RESUME

@@ -20,8 +20,7 @@ def add_arguments(parser) -> None:
                                               "most 8 steps")
     parser.add_argument("--checkpoint-every", type=int, default=CHECKPOINT_EVERY_STEPS, metavar="STEPS",
                         help=f"save the state in OUT/{CHECKPOINT_DIR} every STEPS output steps and on SIGTERM "
-                        f"(default {CHECKPOINT_EVERY_STEPS}; 0: only on SIGTERM; punches and force control, not "
-                        "yet insertions)")
+                        f"(default {CHECKPOINT_EVERY_STEPS}; 0: only on SIGTERM)")
     parser.add_argument("--resume", action="store_true",
                         help="continue the interrupted run in --out (the same scenario file, as many ranks)")
 

@@ -185,6 +185,8 @@ class _ReleasePath:
 
 #: A converged state with the tissue deeper inside the tool than this fraction of the tool's radius is refused.
 PASS_THROUGH_FRACTION = 0.5
+#: How often a release path's substep may be halved when its solve diverges.
+MAX_RELEASE_HALVINGS = 8
 
 
 class ContactInsertion:
@@ -236,6 +238,8 @@ class ContactInsertion:
         #: Release paths that did not converge (time, front, solver message): reported, never silent.
         self.release_failures: list[dict] = []
         self.rows: list[dict] = []
+        #: output times reached (a row may also end a substep near rupture: ``last_row_ends_output_step``)
+        self.output_steps_done, self.last_row_ends_output_step = 0, True
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
         self._pending_iterations = 0  # Newton iterations of substeps that have no row of their own
 
@@ -270,9 +274,47 @@ class ContactInsertion:
         self.path = None
         self.release_failures = []
         self.rows = []
+        self.output_steps_done, self.last_row_ends_output_step = 0, True
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
         self.release_controller.reset()
         self._pending_iterations = 0
+
+    # -- checkpoints -----------------------------------------------------------------------------------------
+    @property
+    def checkpoint_functions(self) -> dict:
+        """The fields of the insertion's own that a checkpoint saves beside the problem's."""
+        return {"contact_committed_state": self.contact.previous_state}
+
+    def checkpoint_state(self) -> dict:
+        """Everything else the insertion carries between output steps (JSON): rows, the crack, the energy
+        books, the release controller's memory, the tool's position. Only between steps."""
+        if not self.last_row_ends_output_step:
+            raise RuntimeError("insertion: the last row ends a substep; checkpoint at an output step")
+        return {"rows": self.rows, "output_steps_done": self.output_steps_done,
+                "release_failures": self.release_failures, "timings": dict(self.timings),
+                "pending_iterations": self._pending_iterations, "last_dt_s": getattr(self, "_last_dt", None),
+                "contact": self.contact.checkpoint_state(),
+                "crack": None if self.crack is None else self.crack.checkpoint_state(),
+                "ledger": self.ledger.checkpoint_state(),
+                "release_controller": self.release_controller.checkpoint_state()}
+
+    def restore_checkpoint_state(self, state: dict) -> None:
+        """Continue from :meth:`checkpoint_state`, once the problem and :attr:`checkpoint_functions` are
+        restored (:func:`liverfx.checkpoint.load_checkpoint`)."""
+        if (state["crack"] is None) != (self.crack is None):
+            raise ValueError("insertion: the checkpoint's crack and this insertion's differ (one has none)")
+        self.contact.restore_checkpoint_state(state["contact"])
+        if self.crack is not None:
+            self.crack.restore_checkpoint_state(state["crack"])
+        self.ledger.restore_checkpoint_state(state["ledger"])  # measured with the tool and crack restored
+        self.release_controller.restore_checkpoint_state(state["release_controller"])
+        self.rows = [dict(r) for r in state["rows"]]
+        self.output_steps_done, self.last_row_ends_output_step = int(state["output_steps_done"]), True
+        self.release_failures = [dict(f) for f in state["release_failures"]]
+        self.timings = dict(state["timings"])
+        self._pending_iterations = int(state["pending_iterations"])
+        if state["last_dt_s"] is not None:
+            self._last_dt = float(state["last_dt_s"])
 
     # -- helpers ---------------------------------------------------------------------------------------------
     def smallest_cell_size_mm(self) -> float:
@@ -331,7 +373,7 @@ class ContactInsertion:
                     iterations += stepper.attempt(snapshot.time_s, trial_fraction * dt_release)
                 except SolverDivergedError:
                     halvings += 1
-                    if halvings > 8:
+                    if halvings > MAX_RELEASE_HALVINGS:
                         raise
                     step *= 0.5
                     continue
@@ -403,7 +445,7 @@ class ContactInsertion:
                 return path, iterations
             self._undo_release(path.crack_token, path.snapshot)
 
-    def _advance(self, t: float, progress) -> None:
+    def _advance(self, t: float, progress, ends_output_step: bool) -> None:
         start = time.perf_counter()
         self._last_dt = float(t) - self.stepper.time_s
         iterations = self.stepper.step_to(float(t)).newton_iterations + self._pending_iterations
@@ -416,6 +458,8 @@ class ContactInsertion:
             self.release_controller.close_step(float(t))
         row = self.row(self.stepper.time_s, iterations)
         self.rows.append(row)
+        self.output_steps_done += ends_output_step
+        self.last_row_ends_output_step = ends_output_step
         if progress is not None:
             progress(row)
 
@@ -439,8 +483,8 @@ class ContactInsertion:
             pieces = 1 if self.crack is None else self.release_controller.interval_substeps(
                 float(t), self.crack.released_nodes)
             for t_sub in np.linspace(self.stepper.time_s, float(t), pieces + 1)[1:-1]:
-                self._advance(float(t_sub), progress)
+                self._advance(float(t_sub), progress, ends_output_step=False)
                 if self.crack.released_nodes > 0:
                     break
-            self._advance(float(t), progress)
+            self._advance(float(t), progress, ends_output_step=True)
         return self.rows

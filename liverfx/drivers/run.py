@@ -68,8 +68,8 @@ from mpi4py import MPI
 from liverfx import _compat
 from liverfx.boundary import constant
 from liverfx.contact import KarnoppShaftFriction, ToolFormChanged
-from liverfx.drivers.insertion import (ContactInsertion, ContactSettings, CrackSpec, Discretisation, InsertionLayout,
-                                       SolverSettings, ToolPath)
+from liverfx.drivers.insertion import (MAX_RELEASE_HALVINGS, ContactInsertion, ContactSettings, CrackSpec,
+                                       Discretisation, InsertionLayout, SolverSettings, ToolPath)
 from liverfx.forms import compile_form
 from liverfx.geometry import groups
 from liverfx.geometry.tools import ChannelNeedle, Needle, make_tool
@@ -176,7 +176,9 @@ class Checkpointing:
                 signal.signal(number, handler_before)
 
     def after_step(self, prepared: "PreparedRun") -> None:
-        steps = len(prepared.rows)
+        steps = prepared.output_steps_done()
+        if steps is None:  # an insertion's substep: a signal waits for the output step that ends it
+            return
         stop = prepared.comm.allreduce(self.terminate, op=MPI.LOR)
         if stop or (self.every_steps and steps % self.every_steps == 0):
             prepared.save_checkpoint(self.directory)
@@ -243,12 +245,15 @@ def write_mesh_file(scenario: Scenario, path) -> dict:
 
 def smallest_step_s(scenario: Scenario) -> float:
     """The shortest time step a run of ``scenario`` can take: a load step halved ``max_cutbacks`` times and, with a
-    crack, split before the first rupture and shortened to a substep of a release path (:class:`ReleaseSettings`)."""
+    crack, a step split before the first rupture, shortened to a release path and its substep, and that halved
+    as often as a release path may halve it (:class:`ReleaseSettings`, ``MAX_RELEASE_HALVINGS``)."""
     step_s = scenario.loading.end_time_s / scenario.loading.num_steps
+    shortest_s = step_s / 2 ** scenario.solver.max_cutbacks
     if scenario.has_crack:
         release = ReleaseSettings(release_substeps=scenario.fracture.release_substeps)
-        step_s *= release.release_fraction / (release.max_ratio_substeps * release.release_substeps)
-    return step_s / 2 ** scenario.solver.max_cutbacks
+        path_s = step_s / release.max_ratio_substeps * release.release_fraction
+        shortest_s = min(shortest_s, path_s / release.release_substeps / 2 ** MAX_RELEASE_HALVINGS)
+    return shortest_s
 
 
 def build_law(scenario: Scenario, tagged):
@@ -417,6 +422,24 @@ class _ContactDriver:
             insertion.crack.toughness_J_m2 = float(self.crack.toughness_J_m2)
             insertion.crack.area_per_length_mm = self.crack.area_per_length_mm
 
+    @property
+    def stepper(self) -> Stepper:
+        return self.insertion.stepper
+
+    def output_steps_done(self, rows) -> int | None:
+        insertion = self.insertion
+        return insertion.output_steps_done if insertion.last_row_ends_output_step else None
+
+    @property
+    def checkpoint_functions(self) -> dict:
+        return self.insertion.checkpoint_functions
+
+    def checkpoint_state(self) -> dict:
+        return self.insertion.checkpoint_state()
+
+    def restore_checkpoint_state(self, state: dict) -> None:
+        self.insertion.restore_checkpoint_state(state)
+
     def run(self, times_s, on_row: Callable[[dict], None]) -> None:
         ld = self.scenario.loading
         path = ToolPath(tuple(ld.time_s), tuple(ld.value))
@@ -501,6 +524,18 @@ class _SteppedDriver:
 
     def summary(self, rows: list[dict]) -> dict:
         return {}
+
+    #: a stepped driver's state is its problem's and its Stepper's
+    checkpoint_functions: dict = {}
+
+    def output_steps_done(self, rows) -> int:
+        return len(rows)  # a row per output step
+
+    def checkpoint_state(self) -> None:
+        return None
+
+    def restore_checkpoint_state(self, state) -> None:
+        pass
 
 
 class _FlatPunchDriver(_SteppedDriver):
@@ -686,32 +721,26 @@ class PreparedRun:
         self.driver.run(times, on_row)
         return self.rows
 
-    @property
-    def checkpoint_unavailable(self) -> str | None:
-        """Why this run cannot be checkpointed, or None."""
-        if not hasattr(self.driver, "stepper"):
-            return ("a contact insertion cannot be checkpointed yet (its crack, energy ledger, release controller "
-                    "and contact state are not saved)")
-        return None
+    def output_steps_done(self) -> int | None:
+        """How many of the load's output steps are done when the last row ends one; None after a row of an
+        insertion's substep (near rupture), which is not a state to continue from: the split of its interval
+        was decided at the interval's start."""
+        return self.driver.output_steps_done(self.rows)
 
     def save_checkpoint(self, directory) -> Path:
         """The problem, its Stepper and the rows so far to ``directory`` (collective; atomic)."""
         from liverfx.checkpoint import save_checkpoint
 
-        reason = self.checkpoint_unavailable
-        if reason is not None:
-            raise ValueError(f"{self.scenario.source}: {reason}")
         return save_checkpoint(directory, self.problem, stepper=self.driver.stepper,
-                               extra={"rows": self.rows, "scenario": self.scenario.to_dict()})
+                               functions=self.driver.checkpoint_functions,
+                               extra={"rows": self.rows, "scenario": self.scenario.to_dict(),
+                                      "driver": self.driver.checkpoint_state()})
 
     def resume(self, directory) -> None:
         """Continue from the checkpoint in ``directory``: the same scenario, on as many ranks as saved it; raises
         ValueError naming what differs (liverfx.checkpoint's errors name the file and key)."""
         from liverfx.checkpoint import CheckpointError, load_checkpoint, read_metadata
 
-        reason = self.checkpoint_unavailable
-        if reason is not None:
-            raise ValueError(f"{self.scenario.source}: cannot resume: {reason}")
         found = None
         if self.comm.rank == 0:
             try:
@@ -730,7 +759,9 @@ class PreparedRun:
         if saved != self.scenario.to_dict():
             raise ValueError(f"{directory}: the checkpoint is of another scenario than {self.scenario.source} "
                              "(resume with the scenario.toml the run wrote)")
-        extra = load_checkpoint(directory, self.problem, stepper=self.driver.stepper)
+        extra = load_checkpoint(directory, self.problem, stepper=self.driver.stepper,
+                                functions=self.driver.checkpoint_functions)
+        self.driver.restore_checkpoint_state(extra.get("driver"))
         self.rows = [dict(row) for row in extra["rows"]]
 
     def summary(self, *, status: str, wall_time_s: float, error: str | None = None) -> dict:
@@ -830,7 +861,7 @@ def run_scenario(scenario: Scenario, *, out_dir=None, comm=MPI.COMM_WORLD,
     scenario's [output] dir). A failed step still writes what was computed, with ``status`` = "failed", and then
     raises :class:`RunFailedError`.
 
-    Stepped runs (punches, force control) save their state in ``out_dir``/checkpoint every ``checkpoint_every``
+    Every run (punches, force control, insertions) saves its state in ``out_dir``/checkpoint every ``checkpoint_every``
     output steps (0: only on SIGTERM) and on SIGTERM (then ``status`` = "interrupted" and RunFailedError); ``resume``
     continues from that checkpoint (ValueError when there is none to continue or it is of another scenario or
     rank count). A completed run removes its checkpoint."""
@@ -841,18 +872,13 @@ def run_scenario(scenario: Scenario, *, out_dir=None, comm=MPI.COMM_WORLD,
     prepared = prepare_run(scenario, comm=comm)
     if resume:
         prepared.resume(out / CHECKPOINT_DIR)
-    checkpointing = None
-    if prepared.checkpoint_unavailable is None:
-        checkpointing = Checkpointing(out / CHECKPOINT_DIR, checkpoint_every)
+    checkpointing = Checkpointing(out / CHECKPOINT_DIR, checkpoint_every)
     # before the steps (and only here): a killed run's folder says what ran
     atomic_write_text(out / SCENARIO_FILE, prepared.scenario.to_toml(), comm)
     failure, status = None, "completed"
     try:
-        if checkpointing is None:
-            prepared.run(progress)
-        else:
-            with checkpointing.catching_sigterm():
-                prepared.run(progress, checkpointing)
+        with checkpointing.catching_sigterm():
+            prepared.run(progress, checkpointing)
     except (StepFailedError, SolverDivergedError) as error:
         failure, status = error, "failed"
     except RunInterrupted as error:
@@ -864,8 +890,7 @@ def run_scenario(scenario: Scenario, *, out_dir=None, comm=MPI.COMM_WORLD,
         error = f"{type(failure).__name__}: {failure}"
     summary = prepared.summary(status=status, wall_time_s=time.perf_counter() - start, error=error)
     summary["out_dir"] = str(out)
-    summary["checkpoint"] = (prepared.checkpoint_unavailable if checkpointing is None else
-                             None if checkpointing.saved_after_steps is None else
+    summary["checkpoint"] = (None if checkpointing.saved_after_steps is None else
                              {"directory": CHECKPOINT_DIR, "after_steps": checkpointing.saved_after_steps})
     if resume:
         summary["resumed"] = True

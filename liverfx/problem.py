@@ -193,6 +193,11 @@ class SolidProblem:
         return self.law.isochoric_energy(I1b, I2b) + p * (J - 1.0) - p * p / (2.0 * self.law.bulk_modulus_symbol_MPa(J))
 
     # -- outputs ------------------------------------------------------------------------------------------------
+    def displacement_function(self):
+        """u (mm) as a Function of its own space: the unknown itself, or a copy of its first part (mixed u-p, or
+        plane stress's thickness strain)."""
+        return self.unknown if self.displacement_space is self.space else self.unknown.sub(0).collapse()
+
     def reaction_force_N(self, group: str, component: int) -> float:
         """Force (N) the constraint on ``group`` exerts on the body in direction ``component``: the internal
         virtual work against a field that is 1 on the group's dofs of that component and 0 elsewhere."""

@@ -449,6 +449,11 @@ def test_run_command_writes_the_contract_files(tmp_path, capsys):
     assert summary["provenance"]["versions"]["dolfinx"] == dolfinx.__version__ and "dolfinx_version" not in summary
     assert summary["out_dir"] == str(out)
     assert (out / "force_depth.png").stat().st_size > 1000
+    # the last step's displacement for ParaView, under its final names (no .partial left)
+    assert summary["fields"] == "fields.xdmf" and (out / "fields.h5").stat().st_size > 1000
+    fields = (out / "fields.xdmf").read_text()
+    assert "fields.h5:/" in fields and 'Name="displacement_mm"' in fields and 'Time Value="1"' in fields
+    assert not list(out.glob("*partial*"))
     from liverfx import viz
     if viz.render_available():
         assert summary["picture"] == "deformed.png" and (out / "deformed.png").stat().st_size > 10_000

@@ -47,8 +47,8 @@ from mpi4py import MPI
 from liverfx import _compat
 from liverfx.forms import compile_seconds
 from liverfx.fracture import J_M2_TO_N_MM, channel_opening_energy_N
-from liverfx.io import atomic_write_text, write_csv, write_json, write_xdmf_atomically
-from liverfx.drivers.run import STRESS_PICTURE_FILE, render_stress_picture
+from liverfx.io import atomic_write_text, write_csv, write_json
+from liverfx.drivers.run import FIELDS_FILE, STRESS_PICTURE_FILE, render_stress_picture, write_fields
 from liverfx.model import Model
 from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
 from liverfx.progress import StepProgress
@@ -182,9 +182,7 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         start = time.perf_counter()
         rows = model.evaluate(progress=progress).rows
         wall = time.perf_counter() - start
-    forces = np.array([r["force_N"] for r in rows])
-    released = np.array([r["released_nodes"] for r in rows])
-    first = int(np.argmax(released > 0)) if released.any() else None
+    first = first_release_index(rows)
     solver = run.stepper.solver.timings
     release = run.release_controller
     trials = release.trial_log
@@ -193,9 +191,9 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         "needle_diameter_mm": tool.diameter_mm, "tip_angle_deg": tool.tip_angle_deg,
         "toughness_J_m2": fracture.toughness_J_m2, "channel_radius_mm": r0, "mesh_size_mm": g.mesh_size_mm,
         "refine_size_mm": g.refine_size_mm, "crack_increment_mm": fracture.increment_mm,
-        "peak_force_N": float(forces[:first + 1].max()) if first is not None else float(forces.max()),
+        "peak_force_N": peak_row(rows)["force_N"],
         "puncture_depth_mm": rows[first]["depth_mm"] if first is not None else None,
-        "force_at_max_depth_N": float(forces[-1]),
+        "force_at_max_depth_N": float(rows[-1]["force_N"]),
         "mean_force_after_puncture_N": mean_force_after_puncture_N(rows),
         "crack_length_mm": rows[-1]["crack_length_mm"],
         # Over the steps where the tool has done at least 1 % of its final work: at first contact the work is
@@ -227,15 +225,26 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
     return {"rows": rows, "summary": summary, "run": run, "scenario": scenario, "model": model}
 
 
+def first_release_index(rows) -> int | None:
+    """The row of the first rupture (the first with a released node), or None."""
+    return next((i for i, r in enumerate(rows) if r["released_nodes"] > 0), None)
+
+
+def peak_row(rows) -> dict:
+    """The row of the peak force: the largest up to the first rupture (or of the whole run without one)."""
+    first = first_release_index(rows)
+    return max(rows if first is None else rows[:first + 1], key=lambda r: r["force_N"])
+
+
 def mean_force_after_puncture_N(rows) -> float | None:
     """The force averaged over depth from the first rupture to the last row (the penetration phase, whose rows
     are not evenly spaced: the steps are split near rupture); None without a rupture or with no depth after it."""
     from scipy.integrate import trapezoid
 
-    released = np.array([r["released_nodes"] for r in rows])
-    if not released.any():
+    first = first_release_index(rows)
+    if first is None:
         return None
-    after = rows[int(np.argmax(released > 0)):]
+    after = rows[first:]
     depth = np.array([r["depth_mm"] for r in after])
     if depth[-1] - depth[0] <= 0.0:
         return None
@@ -254,11 +263,7 @@ def write_outputs(result, out: Path, comm, say) -> None:
     viz.plot_force_depth(rows, out / "force_depth.png",
                          title=f"Needle {summary['needle_diameter_mm']:g} mm into liver (Gokgol animal #1)",
                          comm=comm)
-    problem = run.problem
-    space = _compat.vector_space(problem.mesh, 1)
-    displacement = dolfinx.fem.Function(space, name="displacement_mm")
-    displacement.interpolate(problem.unknown)
-    _write_xdmf(out / "fields.xdmf", problem.mesh, displacement)
+    write_fields(run.problem, out / FIELDS_FILE)
     try:
         render_stress_picture(result["model"].prepared, out / STRESS_PICTURE_FILE,
                               title=f"needle {summary['needle_diameter_mm']:g} mm at {rows[-1]['depth_mm']:.1f} mm "
@@ -285,9 +290,8 @@ def write_needle_comparison(results: dict, out: Path, comm, say) -> None:
     markers = {}
     for diameter in sorted(results):
         rows, summary = results[diameter]["rows"], results[diameter]["summary"]
-        if summary["puncture_depth_mm"] is not None:  # the peak: the largest force up to the first release
-            first = next(i for i, r in enumerate(rows) if r["released_nodes"] > 0)
-            peak = max(rows[:first + 1], key=lambda r: r["force_N"])
+        if summary["puncture_depth_mm"] is not None:
+            peak = peak_row(rows)
             markers[f"{summary['needle_diameter_mm']:g} mm peak"] = (peak["depth_mm"], peak["force_N"])
     viz.plot_force_depth({f"{results[d]['summary']['needle_diameter_mm']:g} mm needle": results[d]["rows"]
                           for d in sorted(results)}, out / "needles.png",
@@ -326,14 +330,6 @@ def regularisation_study(args, diameter_mm: float | None, base: dict, comm, say)
             k: (summary[k] / base[k] - 1.0) if base[k] not in (None, 0) and summary[k] is not None else None
             for k in ("peak_force_N", "force_at_max_depth_N")}
     return study
-
-
-def _write_xdmf(path: Path, mesh, function) -> None:
-    def write(xdmf):
-        xdmf.write_mesh(mesh)
-        _compat.write_function_xdmf(xdmf, function, 0.0)
-
-    write_xdmf_atomically(path, mesh.comm, write)
 
 
 def main(argv=None) -> dict:

@@ -73,7 +73,7 @@ from liverfx.drivers.insertion import (MAX_RELEASE_HALVINGS, ContactInsertion, C
 from liverfx.forms import compile_form
 from liverfx.geometry import groups
 from liverfx.geometry.tools import ChannelNeedle, Needle, make_tool
-from liverfx.io import atomic_write_text, write_csv, write_json
+from liverfx.io import atomic_write_text, write_csv, write_json, write_xdmf_atomically
 from liverfx.materials.cellwise import CellwiseLaw
 from liverfx.materials.inclusion import SoftInclusion
 from liverfx.problem import SolidProblem
@@ -84,6 +84,8 @@ from liverfx.solve.snes import SolverDivergedError
 from liverfx.solve.stepper import StepFailedError, Stepper
 
 HISTORY_FILE, SUMMARY_FILE, PLOT_FILE = "history.csv", "summary.json", "force_depth.png"
+#: The displacement at the last step for ParaView (XDMF, its data in fields.h5 beside it).
+FIELDS_FILE = "fields.xdmf"
 STRESS_PICTURE_FILE = "deformed.png"
 SCENARIO_FILE = "scenario.toml"
 LEADING_COLUMNS = ["time_s", "displacement_mm", "force_N"]
@@ -304,9 +306,7 @@ class PointProbe:
         """(points, 2) array of u."""
         local = np.zeros((self.points.shape[0], 2))
         if self._mine.any():
-            problem = self.problem
-            u = problem.unknown if problem.displacement_space is problem.space else problem.unknown.sub(0).collapse()
-            values = u.eval(self.points[self._mine], self._cells[self._mine])
+            values = self.problem.displacement_function().eval(self.points[self._mine], self._cells[self._mine])
             local[self._mine] = np.asarray(values).reshape(-1, 2)
         total = np.zeros_like(local)
         self.comm.Allreduce(local, total, op=MPI.SUM)
@@ -831,6 +831,20 @@ def render_stress_picture(prepared: PreparedRun, path, *, title: str) -> Path:
                                window_size=(1600, 900) if "close_up_mm" in options else (1200, 900), **options)
 
 
+def write_fields(problem, path: Path) -> None:
+    """The displacement (mm, interpolated to degree 1 so that any XDMF reader draws it) on the reference mesh,
+    as XDMF with its HDF5 beside it, both under their final names only once complete."""
+    space = _compat.vector_space(problem.mesh, 1)
+    displacement = dolfinx.fem.Function(space, name="displacement_mm")
+    displacement.interpolate(problem.displacement_function())
+
+    def write(xdmf):
+        xdmf.write_mesh(problem.mesh)
+        _compat.write_function_xdmf(xdmf, displacement, float(problem.time.value))
+
+    write_xdmf_atomically(path, problem.mesh.comm, write)
+
+
 def write_outputs(prepared: PreparedRun, summary: dict, out: Path) -> None:
     from liverfx import viz
 
@@ -838,6 +852,8 @@ def write_outputs(prepared: PreparedRun, summary: dict, out: Path) -> None:
     rows = prepared.rows
     write_csv(out / HISTORY_FILE, prepared.columns, [[r[c] for c in prepared.columns] for r in rows], comm)
     if rows:
+        write_fields(prepared.problem, out / FIELDS_FILE)
+        summary["fields"] = FIELDS_FILE
         try:
             viz.plot_force_depth(rows, out / PLOT_FILE, title=prepared.scenario.title or prepared.scenario.name,
                                  comm=comm)

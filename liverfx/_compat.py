@@ -179,20 +179,78 @@ def set_bc(b: PETSc.Vec, bcs: list, x0: PETSc.Vec | None, scale: float) -> None:
 
 # --- meshes ------------------------------------------------------------------------------------------------------------
 
-def model_to_mesh(model, comm, rank: int, gdim: int):
-    """(mesh, cell_tags, facet_tags) from the gmsh model that lives on ``rank``.
+def _owner_partitioner(comm, cell_owners):
+    """A graph partitioner (dolfinx's signature) that gives each cell the owner ``cell_owners[i]`` (its input
+    index i; the array on the rank that holds the cells), or SCOTCH's owner without one, and ghosts it on the
+    owners of its facet neighbours. The same owners then give the same distribution and local numbering, which
+    is what a restart from a checkpoint needs (SCOTCH alone swaps its parts' numbers between builds)."""
+    import dolfinx.cpp.graph
+    import dolfinx.graph
+    from mpi4py import MPI
+
+    scotch = dolfinx.graph.partitioner_scotch(0.025, 0)
+
+    def partition(graph_comm, parts: int, graph, ghosting: bool):
+        offsets, links = np.asarray(graph.offsets), np.asarray(graph.array, dtype=np.int64)
+        nodes = offsets.size - 1
+        start = comm.exscan(nodes) or 0
+        if not comm.allreduce(cell_owners is not None, op=MPI.LOR):  # SCOTCH is collective: all ranks or none
+            owners = np.asarray(scotch(graph_comm, parts, graph, False).array, dtype=np.int32)
+        else:
+            owners = np.asarray([] if cell_owners is None else cell_owners[start:start + nodes], dtype=np.int32)
+            if owners.size != nodes:
+                raise ValueError(f"cell owners: {owners.size} for the {nodes} cells on rank {comm.rank}")
+        if not ghosting:
+            return dolfinx.cpp.graph.AdjacencyList_int32(owners, np.arange(nodes + 1, dtype=np.int32))
+        every_owner = np.concatenate(comm.allgather(owners))
+        node = np.repeat(np.arange(nodes), np.diff(offsets))
+        neighbour_owner = every_owner[links]
+        foreign = neighbour_owner != owners[node]
+        pairs = np.unique(np.column_stack([node[foreign], neighbour_owner[foreign]]), axis=0).reshape(-1, 2)
+        ghosts = np.bincount(pairs[:, 0], minlength=nodes)
+        new_offsets = np.concatenate([[0], np.cumsum(1 + ghosts)]).astype(np.int32)
+        destinations = np.empty(new_offsets[-1], dtype=np.int32)
+        destinations[new_offsets[:-1]] = owners  # the owner first, then the ranks that ghost the cell
+        rank_in_node = np.arange(pairs.shape[0]) - np.concatenate([[0], np.cumsum(ghosts)])[pairs[:, 0]]
+        destinations[new_offsets[pairs[:, 0]] + 1 + rank_in_node] = pairs[:, 1]
+        return dolfinx.cpp.graph.AdjacencyList_int32(destinations, new_offsets)
+
+    return partition
+
+
+def model_to_mesh(model, comm, rank: int, gdim: int, cell_owners=None):
+    """(mesh, cell_tags, facet_tags) from the gmsh model that lives on ``rank``. On several ranks the cells go
+    to ``cell_owners`` (by gmsh's cell order, the array on ``rank``; a checkpoint's, to restart on the same
+    distribution) or to SCOTCH's parts.
 
     The cells on the far side of every shared facet are ghosted in both versions (0.5's default; 0.9 ghosts
     nothing unless asked), so that interior-facet integrals (``dS`` over an inclusion wall) are complete in
     parallel.
     """
-    kwargs = {}
-    if "partitioner" in inspect.signature(_gmshio.model_to_mesh).parameters and comm.size > 1:
-        kwargs["partitioner"] = dolfinx.mesh.create_cell_partitioner(dolfinx.mesh.GhostMode.shared_facet)
-    result = _gmshio.model_to_mesh(model, comm, rank, gdim=gdim, **kwargs)
+    if comm.size == 1:
+        result = _gmshio.model_to_mesh(model, comm, rank, gdim=gdim)
+    elif "partitioner" in inspect.signature(_gmshio.model_to_mesh).parameters:
+        partitioner = dolfinx.mesh.create_cell_partitioner(_owner_partitioner(comm, cell_owners),
+                                                           dolfinx.mesh.GhostMode.shared_facet)
+        result = _gmshio.model_to_mesh(model, comm, rank, gdim=gdim, partitioner=partitioner)
+    else:
+        # 0.5's model_to_mesh takes no partitioner: its call of create_mesh is given one for the duration
+        partitioner = dolfinx.mesh.create_cell_partitioner(_owner_partitioner(comm, cell_owners))
+        create_mesh = _gmshio.create_mesh
+        _gmshio.create_mesh = lambda *args, **kwargs: create_mesh(*args, partitioner=partitioner, **kwargs)
+        try:
+            result = _gmshio.model_to_mesh(model, comm, rank, gdim=gdim)
+        finally:
+            _gmshio.create_mesh = create_mesh
     if isinstance(result, tuple):
         return result[0], result[1], result[2]
     return result.mesh, result.cell_tags, result.facet_tags  # dolfinx >= 0.10 returns a MeshData
+
+
+def owned_original_cells(mesh) -> np.ndarray:
+    """The input (gmsh) indices of the cells this rank owns."""
+    count = mesh.topology.index_map(mesh.topology.dim).size_local
+    return np.asarray(mesh.topology.original_cell_index[:count], dtype=np.int64)
 
 
 def gmsh_is_initialized(gmsh) -> bool:

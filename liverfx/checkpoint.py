@@ -18,7 +18,9 @@ order, ghosts included; saving them as they are needs no renumbering (of dofs, o
 original cell index), no rank-0 memory proportional to the global problem, and each rank writes in parallel.
 The price is that a restart needs the same number of ranks and the same partition, which is checked: the rank
 count and, per rank, a hash of the local geometry array, so a different partition of the same mesh is refused
-rather than loaded into the wrong points. (It also needs ``path`` on a file system every rank sees.)
+rather than loaded into the wrong points. (It also needs ``path`` on a file system every rank sees.) Rank 0's
+file holds the owner of every cell by its input index (``CELL_OWNERS_KEY``, one int32 per cell):
+:func:`read_cell_owners` gives them to the mesh builder of a restart, which then distributes the mesh as it was.
 
 **Atomicity.** A save writes a *new* generation directory, fsyncs each rank file, records every file's size
 and sha256 in the metadata, and only then replaces ``checkpoint.json`` atomically (temporary file, fsync,
@@ -133,6 +135,41 @@ def mesh_fingerprint(mesh) -> dict:
 def _local_partition_hash(mesh) -> str:
     """Order-sensitive hash of this rank's geometry array: equal only for the same partition and numbering."""
     return hashlib.sha256(np.ascontiguousarray(mesh.geometry.x, dtype=np.float64).tobytes()).hexdigest()
+
+
+#: Rank 0's array of the owner rank of every cell, by the mesh's input (gmsh) cell order.
+CELL_OWNERS_KEY = "global/cell_owners"
+
+
+def _cell_owners(mesh) -> np.ndarray | None:
+    """On rank 0 the owner of every cell by input index (collective; None on the other ranks)."""
+    from liverfx import _compat
+
+    comm = mesh.comm
+    pieces = comm.gather(_compat.owned_original_cells(mesh), root=0)
+    if comm.rank != 0:
+        return None
+    owners = np.full(sum(piece.size for piece in pieces), -1, dtype=np.int32)
+    for rank, piece in enumerate(pieces):
+        owners[piece] = rank
+    return owners
+
+
+def read_cell_owners(path, comm) -> np.ndarray | None:
+    """On rank 0 the cell owners the checkpoint in ``path`` was written with, when it was written on as many
+    ranks as ``comm`` has (None otherwise, and on the other ranks): build the mesh on them and the checkpoint
+    finds its partition. A missing or damaged checkpoint gives None here; :func:`load_checkpoint` then names
+    the problem."""
+    if comm.rank != 0:
+        return None
+    path = Path(path)
+    try:
+        metadata = read_metadata(path)
+        if metadata.get("num_ranks") != comm.size:
+            return None
+        return _read_rank_file(path, metadata, 0).get(CELL_OWNERS_KEY)
+    except (CheckpointError, KeyError, TypeError):
+        return None
 
 
 def _jsonable(value):
@@ -282,6 +319,9 @@ def save_checkpoint(path, problem, *, stepper=None, extra: dict | None = None, f
                                   "has no state() method, so it cannot be checkpointed")
         _collective(comm, lambda: _flatten("state", state.state(), arrays))
     arrays["local/partition_sha256"] = np.asarray(_local_partition_hash(problem.mesh))
+    owners = _cell_owners(problem.mesh)  # rank 0 keeps the distribution, so that a restart can rebuild it
+    if owners is not None:
+        arrays[CELL_OWNERS_KEY] = owners
 
     metadata = {
         "format": FORMAT,

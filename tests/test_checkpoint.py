@@ -241,3 +241,28 @@ def test_bad_extra_is_refused_before_anything_is_written(shared_dir):
     with pytest.raises(TypeError, match=r"extra\['forces'\] is not JSON-serialisable"):
         save_checkpoint(shared_dir, problem, extra={"forces": np.zeros(3)})
     assert not shared_dir.joinpath("checkpoint.json").exists()
+
+
+def test_a_mesh_built_on_a_checkpoints_cell_owners_is_distributed_as_it_was():
+    """The owners a checkpoint keeps (checkpoint._cell_owners) rebuild the same distribution and local numbering;
+    other owners (the ranks swapped) put every cell where they say."""
+    from liverfx import _compat
+    from liverfx.checkpoint import _cell_owners, _local_partition_hash
+    from liverfx.drivers.run import build_mesh
+    from liverfx.scenario import Scenario
+
+    comm = MPI.COMM_WORLD
+    scenario = Scenario.from_dict({
+        "geometry": {"kind": "plane_slab", "width_mm": 20.0, "height_mm": 10.0, "thickness_mm": 5.0,
+                     "mesh_size_mm": 2.0},
+        "material": {"model": "neo_hookean", "shear_modulus_Pa": 1000.0, "bulk_modulus_Pa": 1.0e5},
+        "tool": {"kind": "smooth_punch", "radius_mm": 4.0}, "loading": {"time_s": [0.0, 1.0], "value": [0.0, 1.0]}})
+    first = build_mesh(scenario, comm).mesh
+    owners = _cell_owners(first)  # rank 0's array, None elsewhere
+    again = build_mesh(scenario, comm, cell_owners=owners).mesh
+    assert _local_partition_hash(again) == _local_partition_hash(first)
+    swapped = None if owners is None else (comm.size - 1 - owners).astype(np.int32)
+    other = build_mesh(scenario, comm, cell_owners=swapped).mesh
+    mine = _compat.owned_original_cells(other)
+    everyone = comm.bcast(swapped, root=0)
+    assert np.all(everyone[mine] == comm.rank) and comm.allreduce(mine.size) == everyone.size

@@ -1,6 +1,7 @@
-"""Resumable runs: a stepped run killed in the middle continues from its last checkpoint to the history of an
-uninterrupted run, bit for bit; a signal (SIGTERM, or SIGUSR1 through mpirun) saves the state and ends the run,
-serially and on 2 ranks."""
+"""Resumable runs: a punch or a needle insertion killed in the middle continues from its last checkpoint to the
+history of an uninterrupted run (bit for bit on one rank, to round-off on 2), its mesh rebuilt on the ranks that
+wrote the checkpoint; a signal (SIGTERM, or SIGUSR1 through mpirun) saves the state and ends the run. Serially
+and on 2 ranks."""
 
 import json
 import os
@@ -32,18 +33,27 @@ def shared(tmp_path) -> Path:
     return Path(MPI.COMM_WORLD.bcast(str(tmp_path), root=0))
 
 
+def assert_same_history(resumed, whole):
+    """Bit for bit on one rank. On 2 ranks to round-off: the uninterrupted run's mesh may have gone to the ranks
+    the other way round (SCOTCH numbers its parts differently from one build to the next; a resume rebuilds the
+    checkpoint's distribution), and the counts (steps, released nodes, Newton iterations) agree exactly."""
+    if MPI.COMM_WORLD.size == 1:
+        assert resumed == whole
+        return
+    assert [list(r) for r in resumed] == [list(r) for r in whole]
+    for key in whole[0]:
+        values = [[r[key] for r in rows] for rows in (resumed, whole)]
+        if isinstance(whole[0][key], int):
+            assert values[0] == values[1], key
+        else:
+            np.testing.assert_allclose(values[0], values[1], rtol=1e-9, atol=1e-12, err_msg=key)
+
+
 class Killed(BaseException):
     """Stands in for the process dying: nothing after it runs (no outputs, no clean-up; a run writes what it
     computed on any Exception, so this is not one)."""
 
 
-#: On 2 ranks dolfinx may partition the same mesh differently from one build to the next (measured here: within
-#: one process too), and a checkpoint refuses another partition, so a 2-rank resume works only when the
-#: partition happens to repeat; the 2-rank case is test_a_signal_saves_the_state_and_liverfx_run_resume_finishes.
-ONE_RANK_RESUME = pytest.mark.serial
-
-
-@ONE_RANK_RESUME
 def test_a_run_killed_after_a_checkpoint_resumes_to_the_uninterrupted_history(tmp_path):
     scenario = Scenario.from_dict(VISCOUS_PUNCH, source="viscous_punch.toml")
     folder = shared(tmp_path)
@@ -58,7 +68,7 @@ def test_a_run_killed_after_a_checkpoint_resumes_to_the_uninterrupted_history(tm
     saved = json.loads((folder / "killed" / CHECKPOINT_DIR / "checkpoint.json").read_text())
     assert len(saved["extra"]["rows"]) == 6  # the last checkpoint, after step 6 of 12
     resumed = run_scenario(scenario, out_dir=folder / "killed", checkpoint_every=3, resume=True)
-    assert resumed.rows == whole  # every number, bit for bit
+    assert_same_history(resumed.rows, whole)
     assert resumed.summary["status"] == "completed" and resumed.summary["resumed"]
     assert not (folder / "killed" / CHECKPOINT_DIR).exists()  # a completed run keeps no checkpoint
 
@@ -78,7 +88,6 @@ NEEDLE_IN_SLAB = {
 }
 
 
-@ONE_RANK_RESUME
 def test_a_needle_insertion_killed_after_its_rupture_resumes_to_the_uninterrupted_history(tmp_path):
     scenario = Scenario.from_dict(NEEDLE_IN_SLAB, source="needle_in_slab.toml")
     folder = shared(tmp_path)
@@ -97,11 +106,10 @@ def test_a_needle_insertion_killed_after_its_rupture_resumes_to_the_uninterrupte
     assert saved["extra"]["rows"][-1]["time_s"] == pytest.approx(2.5)
     assert saved["extra"]["driver"]["crack"]["front_index"] > 0
     resumed = run_scenario(scenario, out_dir=folder / "killed", checkpoint_every=1, resume=True)
-    assert resumed.rows == whole  # every number, the energies and the release trials too, bit for bit
+    assert_same_history(resumed.rows, whole)  # the energies and the release trials too
     assert resumed.summary["status"] == "completed" and resumed.summary["resumed"]
 
 
-@ONE_RANK_RESUME
 def test_a_resume_refuses_another_scenario_and_a_missing_checkpoint(tmp_path):
     scenario = Scenario.from_dict(VISCOUS_PUNCH, source="viscous_punch.toml")
     folder = shared(tmp_path)
@@ -160,9 +168,6 @@ def test_a_signal_saves_the_state_and_liverfx_run_resume_finishes(tmp_path, rank
                              timeout=300)
     assert refused.returncode == 2 and f"resume it on as many (mpirun -n {ranks})" in refused.stderr
     done = subprocess.run(command(out, "--resume"), env=environment, capture_output=True, text=True, timeout=300)
-    if ranks > 1 and done.returncode == 2:  # another partition of the same mesh (ONE_RANK_RESUME): refused
-        assert "the partition of the mesh among ranks" in done.stderr, done.stderr
-        return
     assert done.returncode == 0, done.stderr
     reference = tmp_path / "whole"
     subprocess.run(command(reference), env=environment, capture_output=True, text=True, timeout=300, check=True)

@@ -223,11 +223,12 @@ def _mesh_builders(scenario: Scenario):
                                               **({} if grid else refine))
 
 
-def build_mesh(scenario: Scenario, comm=MPI.COMM_WORLD):
-    """The scenario's TaggedMesh (a builder's refusal becomes a ScenarioError naming [geometry])."""
+def build_mesh(scenario: Scenario, comm=MPI.COMM_WORLD, cell_owners=None):
+    """The scenario's TaggedMesh (a builder's refusal becomes a ScenarioError naming [geometry]), its cells on
+    ``cell_owners`` when given (a checkpoint's)."""
     _, distributed, arguments = _mesh_builders(scenario)
     try:
-        return distributed(**arguments, comm=comm)
+        return distributed(**arguments, comm=comm, cell_owners=cell_owners)
     except ValueError as error:
         raise _error(scenario, "[geometry]", f"cannot be meshed: {error}") from None
 
@@ -642,12 +643,12 @@ class _ForceDriver(_SteppedDriver):
 class PreparedRun:
     """Everything of a scenario built and ready to step (meshes, law, tool, boundary conditions, solver)."""
 
-    def __init__(self, scenario: Scenario, comm=MPI.COMM_WORLD):
+    def __init__(self, scenario: Scenario, comm=MPI.COMM_WORLD, cell_owners=None):
         self.scenario = scenario
         self.comm = comm
         s = scenario
         self._check_supported()
-        self.tagged = build_mesh(s, comm)
+        self.tagged = build_mesh(s, comm, cell_owners)
         self.law = build_law(s, self.tagged)
         self.layout = layout = _Layout(s)
         if s.loading.control == "force":
@@ -793,9 +794,10 @@ class PreparedRun:
         return summary
 
 
-def prepare_run(scenario: Scenario, *, comm=MPI.COMM_WORLD) -> PreparedRun:
-    """Build a scenario's model without solving (raises ScenarioError for what cannot be built)."""
-    return PreparedRun(scenario, comm)
+def prepare_run(scenario: Scenario, *, comm=MPI.COMM_WORLD, cell_owners=None) -> PreparedRun:
+    """Build a scenario's model without solving (raises ScenarioError for what cannot be built); its mesh on
+    ``cell_owners`` when given (the distribution a checkpoint was written on)."""
+    return PreparedRun(scenario, comm, cell_owners)
 
 
 def render_stress_picture(prepared: PreparedRun, path, *, title: str) -> Path:
@@ -885,7 +887,11 @@ def run_scenario(scenario: Scenario, *, out_dir=None, comm=MPI.COMM_WORLD,
 
     start = time.perf_counter()
     out = Path(comm.bcast(str(out_dir if out_dir is not None else scenario.output.dir), root=0))
-    prepared = prepare_run(scenario, comm=comm)
+    owners = None
+    if resume:  # the mesh on the ranks that wrote the checkpoint, so that its partition is found again
+        from liverfx.checkpoint import read_cell_owners
+        owners = read_cell_owners(out / CHECKPOINT_DIR, comm)
+    prepared = prepare_run(scenario, comm=comm, cell_owners=owners)
     if resume:
         prepared.resume(out / CHECKPOINT_DIR)
     checkpointing = Checkpointing(out / CHECKPOINT_DIR, checkpoint_every)

@@ -144,7 +144,7 @@ def axisymmetric_block(radius_mm: float, height_mm: float, mesh_size_mm: float,
                        refine_size_mm: float | None = None, refine_depth_mm: float | None = None,
                        channel_radius_mm: float = 0.0, tool_radius_mm: float | None = None,
                        comm=MPI.COMM_WORLD, refine_band_mm: float | None = None,
-                       inclusion: Inclusion | None = None) -> TaggedMesh:
+                       inclusion: Inclusion | None = None, cell_owners=None) -> TaggedMesh:
     """The r-z block (see the module docstring for the groups, the channel and the refined axis).
 
     ``info`` has the load point (r0, H) and, when refined, ``refined_path`` (x = r0, top and bottom y, spacing
@@ -152,7 +152,7 @@ def axisymmetric_block(radius_mm: float, height_mm: float, mesh_size_mm: float,
     """
     name, build = axisymmetric_block_model(radius_mm, height_mm, mesh_size_mm, refine_size_mm, refine_depth_mm,
                                            channel_radius_mm, tool_radius_mm, refine_band_mm, inclusion)
-    mesh = build_with_gmsh(name, build, comm)
+    mesh = build_with_gmsh(name, build, comm, cell_owners=cell_owners)
     if tool_radius_mm is not None:
         mesh.facet_aliases[groups.TOP] = (groups.TOP_INNER, groups.TOP_OUTER)
     return mesh

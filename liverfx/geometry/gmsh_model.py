@@ -115,8 +115,10 @@ def write_msh(name: str, build: Callable, path) -> dict:
     return info
 
 
-def build_with_gmsh(name: str, build: Callable, comm=MPI.COMM_WORLD, gdim: int = 2) -> TaggedMesh:
-    """Run ``build(gmsh)`` on rank 0, mesh the model, and distribute it over ``comm``.
+def build_with_gmsh(name: str, build: Callable, comm=MPI.COMM_WORLD, gdim: int = 2,
+                    cell_owners=None) -> TaggedMesh:
+    """Run ``build(gmsh)`` on rank 0, mesh the model, and distribute it over ``comm`` (to ``cell_owners``, by
+    gmsh's cell order, when given on rank 0: a checkpoint's distribution; see ``_compat.model_to_mesh``).
 
     ``build`` creates the geometry, names every physical group, generates the mesh and returns a dict of figures
     for ``TaggedMesh.info``. Other ranks never touch gmsh.
@@ -144,7 +146,7 @@ def build_with_gmsh(name: str, build: Callable, comm=MPI.COMM_WORLD, gdim: int =
                 gmsh.model.remove()
             raise RuntimeError(error)
         model = gmsh.model if comm.rank == GMSH_RANK else None
-        mesh, cell_tags, facet_tags = _compat.model_to_mesh(model, comm, GMSH_RANK, gdim)
+        mesh, cell_tags, facet_tags = _compat.model_to_mesh(model, comm, GMSH_RANK, gdim, cell_owners)
         if comm.rank == GMSH_RANK:
             gmsh.model.remove()
     info, cell_names, facet_names = comm.bcast((info, cell_names, facet_names), root=GMSH_RANK)

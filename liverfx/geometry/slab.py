@@ -346,7 +346,7 @@ def plane_slab_model(width_mm: float = 60.0, height_mm: float = 60.0, mesh_size_
 def plane_slab(width_mm: float = 60.0, height_mm: float = 60.0, mesh_size_mm: float = 3.0,
                refine_size_mm: float | None = None, refine_depth_mm: float | None = None, coarse: bool = False,
                half: bool = False, inclusion: Inclusion | None = None, comm=MPI.COMM_WORLD,
-               refine_band_mm: float | None = None, structured: bool = False) -> TaggedMesh:
+               refine_band_mm: float | None = None, structured: bool = False, cell_owners=None) -> TaggedMesh:
     """Kobayashi's slab, W x H mm (see the module docstring for the groups and the refined tool path).
 
     ``coarse=True`` is the paper's mesh of 10 x 10 squares cut into 2 triangles each (121 nodes, 200 triangles on
@@ -360,7 +360,7 @@ def plane_slab(width_mm: float = 60.0, height_mm: float = 60.0, mesh_size_mm: fl
     """
     name, build = plane_slab_model(width_mm, height_mm, mesh_size_mm, refine_size_mm, refine_depth_mm, coarse,
                                    half, inclusion, refine_band_mm, structured)
-    return build_with_gmsh(name, build, comm)
+    return build_with_gmsh(name, build, comm, cell_owners=cell_owners)
 
 
 def kobayashi_in_vivo_slab(mesh_size_mm: float = 3.0, refine_size_mm: float | None = None,

@@ -781,6 +781,8 @@ class PreparedRun:
             "final_time_s": rows[-1]["time_s"] if rows else None,
             "steps": len(rows), "planned_steps": int(s.loading.num_steps),
             "newton_iterations": int(sum(r["newton_iterations"] for r in rows)),
+            # step halvings after a failed solve (the crack loop's release paths halve on their own, uncounted)
+            "cutbacks": int(sum(record.cutbacks for record in self.driver.stepper.records)),
             "wall_time_s": wall_time_s, "dofs": self.dofs, "ranks": self.comm.size,
             "cells": int(mesh.topology.index_map(tdim).size_global),
             "symmetry_factor": self.layout.symmetry_factor,

@@ -202,9 +202,12 @@ def _owner_partitioner(comm, cell_owners):
                 raise ValueError(f"cell owners: {owners.size} for the {nodes} cells on rank {comm.rank}")
         if not ghosting:
             return dolfinx.cpp.graph.AdjacencyList_int32(owners, np.arange(nodes + 1, dtype=np.int32))
-        every_owner = np.concatenate(comm.allgather(owners))
         node = np.repeat(np.arange(nodes), np.diff(offsets))
-        neighbour_owner = every_owner[links]
+        local = bool(np.all((links >= start) & (links < start + nodes)))
+        if comm.allreduce(local, op=MPI.LAND):  # gmsh's cells all on one rank: no owner needs sending
+            neighbour_owner = owners[links - start]
+        else:
+            neighbour_owner = np.concatenate(comm.allgather(owners))[links]
         foreign = neighbour_owner != owners[node]
         pairs = np.unique(np.column_stack([node[foreign], neighbour_owner[foreign]]), axis=0).reshape(-1, 2)
         ghosts = np.bincount(pairs[:, 0], minlength=nodes)

@@ -28,11 +28,10 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from liverfx.io import atomic_write_text
+from liverfx.scenario import Scenario
 
-from liverfx.io import atomic_write_text  # noqa: E402
-from liverfx.scenario import Scenario  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 #: The plane counterpart of the shipped block: the half slab as wide as the block's radius.
 SLAB_THICKNESS_MM = 20.0

@@ -40,11 +40,9 @@ import argparse
 import time
 from pathlib import Path
 
-import dolfinx.fem
 import numpy as np
 from mpi4py import MPI
 
-from liverfx import _compat
 from liverfx.forms import compile_seconds
 from liverfx.fracture import J_M2_TO_N_MM, channel_opening_energy_N
 from liverfx.io import atomic_write_text, write_csv, write_json

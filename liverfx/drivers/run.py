@@ -899,19 +899,13 @@ def run_scenario(scenario: Scenario, *, out_dir=None, comm=MPI.COMM_WORLD,
     checkpointing = Checkpointing(out / CHECKPOINT_DIR, checkpoint_every)
     # before the steps (and only here): a killed run's folder says what ran
     atomic_write_text(out / SCENARIO_FILE, prepared.scenario.to_toml(), comm)
-    failure, status = None, "completed"
+    failure, status, error = None, "completed", None
     try:
         with checkpointing.catching_sigterm():
             prepared.run(progress, checkpointing)
-    except (StepFailedError, SolverDivergedError) as error:
-        failure, status = error, "failed"
-    except RunInterrupted as error:
-        failure, status = error, "interrupted"
-    except Exception as error:  # a fault of liverfx's own: the steps done are still written, then it is raised
-        failure, status = error, "failed"
-    error = None if failure is None else str(failure)
-    if failure is not None and not isinstance(failure, EXPECTED_FAILURES):
-        error = f"{type(failure).__name__}: {failure}"
+    except Exception as raised:  # a failed step, a stop or a fault of liverfx's own: the steps done are written
+        failure, status = raised, "interrupted" if isinstance(raised, RunInterrupted) else "failed"
+        error = str(raised) if isinstance(raised, EXPECTED_FAILURES) else f"{type(raised).__name__}: {raised}"
     summary = prepared.summary(status=status, wall_time_s=time.perf_counter() - start, error=error)
     summary["out_dir"] = str(out)
     summary["checkpoint"] = (None if checkpointing.saved_after_steps is None else

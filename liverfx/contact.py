@@ -6,12 +6,20 @@ groups (the free surface and the crack faces), relative to the tool's current pl
 2-vector fem.Constant the driver moves in time). With <a> = max(a, 0):
 
 - normal pressure   p = kappa <-g>               (penalty, N/mm^3 times mm = MPa)
+  or, augmented,    p = kappa <lambda/kappa - g> (augmented Lagrangian: Uzawa updates of the nodal multiplier
+                                                  lambda between Newton solves, :meth:`RigidToolContact.augment`)
 - friction traction t_T = -mu p s / sqrt(s^2 + eps^2) tau,  s = ((u - u_n) - (o - o_n)) . tau
 
 where tau is the tool's tangent, (u_n, o_n) the last committed state and eps the slip regularisation (mm): a
 slip much larger than eps gives mu p (Coulomb), a slip much smaller sticks elastically. The traction on the body
 is p n + t_T; its virtual work enters the residual. Everything is integrated on the reference boundary with the
 mode's weight (2 pi R or the thickness), so the force and energies are totals in N and N mm.
+
+With the multiplier the penetration left after the updates is what the tolerance states, whatever the penalty:
+lambda converges to the contact pressure, kappa only sets how fast (each update cuts the penetration by about
+kappa / (kappa + the local tissue stiffness)). The multiplier is a nodal field of the displacement's element on
+the contact groups' nodes, updated there from the nodal gap, so the pressure between nodes is the interpolated
+multiplier plus the penalty on the local gap.
 
 Okamura's modified Karnopp law (eq. 4) is a *shaft* friction per unit contact length: :class:`KarnoppShaftFriction`,
 a force on the tool (not a traction in the form) times :meth:`RigidToolContact.contact_length_mm`, which the
@@ -21,13 +29,28 @@ scenario runner adds to the needle's force (``[tool.shaft_friction]``).
 from __future__ import annotations
 
 import dolfinx.fem
+import dolfinx.fem.petsc
 import numpy as np
 import ufl
 from mpi4py import MPI
+from petsc4py import PETSc
 
 from liverfx import _compat
 from liverfx.forms import compile_form
 from liverfx.geometry.tools import NUMPY_OPS, UFL_OPS
+
+
+def nodal_facet_quadrature(degree: int) -> dict:
+    """Measure metadata of a facet rule whose points are the facet's nodes of a Lagrange element of ``degree``
+    (Gauss-Lobatto: the vertices for 1, the vertices and the midpoint, Simpson's rule, for 2). The augmented
+    contact is integrated there, so its pressure is the nodal multiplier plus the penalty on the nodal gap and the
+    contact conditions Uzawa holds at the nodes hold wherever the integral looks. With Gauss points between the
+    nodes, the multiplier interpolated from a loaded node pressed where the gap was open (measured on the default
+    demo: the contact tractions did net work on the tissue, a quarter of the tool's work)."""
+    if degree not in (1, 2):
+        raise ValueError(f"contact: the augmented Lagrangian needs displacement degree 1 or 2 (Lagrange nodes that "
+                         f"are Gauss-Lobatto points), got {degree}")
+    return {"quadrature_degree": 2 * degree - 1, "quadrature_rule": "GLL"}
 
 
 class ToolFormChanged(ValueError):
@@ -38,17 +61,44 @@ def _positive_part(a):
     return ufl.conditional(ufl.gt(a, 0.0), a, 0.0)
 
 
+def _ramp(a, delta, ops):
+    """Pressure per unit penalty (mm) at the effective penetration ``a``: <a>, or, with a smoothing length
+    ``delta``, rising quadratically over the first delta (C1 at first touch)."""
+    if delta is None:
+        return ops["positive"](a)
+    a = ops["positive"](a)
+    return ops["where"](ops["lt"](a, delta), a ** 2 / (2 * delta), a - delta / 2)
+
+
+def _ramp_integral(a, delta, ops):
+    """The integral of :func:`_ramp` from 0 to ``a`` (mm^2): the contact's stored energy per unit penalty."""
+    if delta is None:
+        return ops["positive"](a) ** 2 / 2
+    a = ops["positive"](a)
+    return ops["where"](ops["lt"](a, delta), a ** 3 / (6 * delta), a ** 2 / 2 - delta * a / 2 + delta ** 2 / 6)
+
+
+_UFL_RAMP_OPS = {"positive": _positive_part, "where": ufl.conditional, "lt": ufl.lt}
+_NUMPY_RAMP_OPS = {"positive": lambda a: np.maximum(a, 0.0), "where": np.where, "lt": np.less}
+
+
 class RigidToolContact:
     """Penalty contact with regularised Coulomb friction between ``tool`` and facet ``groups`` of ``problem``.
 
     ``penalty_N_mm3`` is kappa; ``friction_coefficient`` mu (0: frictionless); ``slip_regularisation_mm`` eps.
     Pass it to the Stepper's ``states``: slip is measured from the last committed state, and that reference
     moves on only when the next step is prepared, so outputs evaluated after a step still see its friction.
+
+    ``augmented``: the pressure carries the nodal multiplier :attr:`multiplier` (MPa), and the contact is also one
+    of the Stepper's ``augmented`` constraints: after a converged solve :meth:`augmentation_needed` says whether
+    the penetration exceeds ``penetration_tolerance_mm``, :meth:`augment` updates the multiplier for the next
+    solve. The multiplier is committed and rolled back with the step, like the slip reference.
     """
 
     def __init__(self, problem, tool, groups, *, penalty_N_mm3: float, friction_coefficient: float = 0.0,
                  slip_regularisation_mm: float = 1e-3, tip_y_mm: float = 0.0, initial_offset_mm=(0.0, 0.0),
-                 friction_groups=None, friction_mask=None, penalty_smoothing_mm: float = 0.0):
+                 friction_groups=None, friction_mask=None, penalty_smoothing_mm: float = 0.0,
+                 augmented: bool = False, penetration_tolerance_mm: float = 0.01):
         for key, value, lower in (("penalty_N_mm3", penalty_N_mm3, 0.0),
                                   ("slip_regularisation_mm", slip_regularisation_mm, 0.0)):
             if not (np.isfinite(value) and value > lower):
@@ -81,22 +131,35 @@ class RigidToolContact:
         # With a smoothing length delta > 0 the pressure rises quadratically over the first delta of penetration
         # (C1 in the gap): the kink of the plain penalty at first touch otherwise stalls Newton's line search
         # where many facets touch and leave a sharp tip at once.
-        penetration = _positive_part(-gap)
         delta = float(penalty_smoothing_mm)
         if delta < 0 or not np.isfinite(delta):
             raise ValueError(f"contact: penalty_smoothing_mm must be >= 0, got {delta}")
-        if delta > 0:
-            # whether the penalty is smoothed shapes the form; the length itself is a Constant
-            self.penalty_smoothing_mm = delta = dolfinx.fem.Constant(mesh, _compat.ScalarType(delta))
-            shallow = ufl.lt(penetration, delta)
-            self.pressure = self.penalty * ufl.conditional(shallow, penetration ** 2 / (2 * delta),
-                                                           penetration - delta / 2)
-            energy_density = self.penalty * ufl.conditional(
-                shallow, penetration ** 3 / (6 * delta), penetration ** 2 / 2 - delta * penetration / 2 + delta ** 2 / 6)
+        tolerance = float(penetration_tolerance_mm)
+        if not (np.isfinite(tolerance) and tolerance > 0.0):
+            raise ValueError(f"contact: penetration_tolerance_mm must be positive, got {tolerance}")
+        self.penetration_tolerance_mm = tolerance
+        if augmented and delta / 2 > tolerance:
+            raise ValueError(f"contact: penalty_smoothing_mm {delta:g} must be at most twice "
+                             f"penetration_tolerance_mm {tolerance:g} with a multiplier (it presses across a gap of "
+                             "up to half its length)")
+        # whether the penalty is smoothed shapes the form; the length itself is a Constant
+        self.penalty_smoothing_mm = dolfinx.fem.Constant(mesh, _compat.ScalarType(delta)) if delta > 0 else None
+        self.augmented = bool(augmented)
+        self._setup_sampler()
+        if self.augmented:
+            self._setup_multiplier()
+            # The multiplier shifts the penetration (mm). A smoothed ramp is shifted by half its length as well:
+            # its pressure is then kappa (lambda / kappa - g) once loaded, so Uzawa's fixed point has g = 0, and
+            # it presses across a gap of at most delta / 2 (which the scenario keeps within the tolerance).
+            effective = self.multiplier / self.penalty - gap
+            if self.penalty_smoothing_mm is not None:
+                effective = effective + self.penalty_smoothing_mm / 2
+            energy_density = None
         else:
-            self.penalty_smoothing_mm = None
-            self.pressure = self.penalty * penetration
-            energy_density = 0.5 * self.penalty * penetration ** 2
+            self.multiplier = None
+            effective = -gap
+            energy_density = self.penalty * _ramp_integral(effective, self.penalty_smoothing_mm, _UFL_RAMP_OPS)
+        self.pressure = self.penalty * _ramp(effective, self.penalty_smoothing_mm, _UFL_RAMP_OPS)
         slip = ufl.dot((u - u_previous) - (self.offset_mm - self.offset_previous_mm), tangent)
         eps = self.slip_regularisation_mm
         # ``friction_mask`` (a scalar Function, 0..1) switches friction off where it is 0: on a crack path, the
@@ -109,12 +172,18 @@ class RigidToolContact:
 
         weight = problem.kinematics.weight
 
+        if self.augmented:
+            ds = ufl.Measure("ds", domain=mesh, subdomain_data=problem.tagged.facet_tags,
+                             metadata=nodal_facet_quadrature(problem.degree))
+        else:
+            ds = problem.ds
+
         def measure(groups):
             tags = []
             for group in groups:
                 tag = problem.tagged.facet_tag(group)
                 tags.extend(tag if isinstance(tag, tuple) else [tag])
-            return problem.ds(tuple(tags)) if len(tags) > 1 else problem.ds(tags[0])
+            return ds(tuple(tags)) if len(tags) > 1 else ds(tags[0])
 
         # Friction may act on a subset only (e.g. the crack faces along the shaft, not the free surface).
         self.friction_groups = list(friction_groups) if friction_groups is not None else list(self.groups)
@@ -136,7 +205,19 @@ class RigidToolContact:
             return compile_form(form, label="contact_force")
 
         self._force_forms = [force_component(i) for i in range(2)]
-        self._energy_form = compile_form(energy_density * weight * self.ds, label="contact_energy")
+        self._energy_form = None if energy_density is None else compile_form(energy_density * weight * self.ds,
+                                                                             label="contact_energy")
+        if self.augmented:
+            test = ufl.TestFunction(self.multiplier.function_space)
+            weights = dolfinx.fem.petsc.assemble_vector(compile_form(test * weight * self.ds,
+                                                                     label="contact_nodal_weights"))
+            weights.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            local = weights.getLocalSize()
+            self._multiplier_owned = self._multiplier_nodes < local
+            full = np.zeros(len(self.multiplier.x.array))
+            full[:local] = weights.array
+            self._multiplier_weights = full[self._multiplier_nodes]
+            weights.destroy()
         self._normal_form = compile_form(self.pressure * weight * self.ds, label="contact_normal")
         # Friction tractions as an assembled nodal vector and as a resultant: the ledger integrates the friction
         # dissipation with the same trapezoidal rule as every other work term.
@@ -150,8 +231,7 @@ class RigidToolContact:
         # Reference length of the friction faces the tool presses on (released ones only, with a mask): the
         # length Okamura's shaft friction per mm applies to.
         self._contact_length_form = None if self.ds_friction is None else compile_form(
-            mask * ufl.conditional(ufl.lt(gap, 0.0), 1.0, 0.0) * self.ds_friction, label="contact_length")
-        self._setup_sampler()
+            mask * ufl.conditional(ufl.gt(self.pressure, 0.0), 1.0, 0.0) * self.ds_friction, label="contact_length")
 
     def update_tool(self, tool) -> None:
         """Take ``tool``'s size and angle into the forms. It must have the shape the forms were built for (the
@@ -172,6 +252,8 @@ class RigidToolContact:
 
     def commit(self, t_s: float | None = None) -> None:
         self._committed = (self.problem.unknown.x.array.copy(), np.array(self.offset_mm.value, dtype=float))
+        if self.augmented:
+            self._multiplier_committed = self.multiplier_values()
 
     def prepare(self, t_next_s: float | None = None) -> None:
         committed = getattr(self, "_committed", None)
@@ -189,6 +271,9 @@ class RigidToolContact:
         self.previous_state.x.array[:] = 0.0
         self._committed = None
         self._reference_before = None
+        if self.augmented:
+            self.multiplier.x.array[:] = 0.0
+            self._multiplier_committed = self.multiplier_values()
 
     def checkpoint_state(self) -> dict:
         """The tool's position and the slip reference's (JSON); the reference field itself is
@@ -204,6 +289,8 @@ class RigidToolContact:
         self.offset_previous_mm.value[:] = state["offset_previous_mm"]
         self._committed = None
         self._reference_before = None
+        if self.augmented:  # the multiplier field itself is restored with the checkpoint's functions
+            self._multiplier_committed = self.multiplier_values()
         if state["committed"]:
             self.commit()
 
@@ -214,6 +301,78 @@ class RigidToolContact:
             self.offset_previous_mm.value[:] = before[1]
             self._committed = before[2]
         self._reference_before = None
+        if self.augmented:
+            self.restore_multiplier(self._multiplier_committed)
+
+    # -- augmented Lagrangian (the Stepper's ``augmented`` protocol) ----------------------------------------
+    def _setup_multiplier(self) -> None:
+        """The multiplier: a scalar field of the displacement's element, nonzero only at the contact groups'
+        nodes, with the maps from its dofs to the unknown's x and y displacement entries."""
+        displacement = self.problem.space if self._value_map is None else self.problem.space.sub(0)
+        space, x_map = displacement.sub(0).collapse()
+        _, y_map = displacement.sub(1).collapse()
+        self.multiplier = dolfinx.fem.Function(space, name="contact_multiplier")
+        self._multiplier_committed = self.multiplier_values()
+        fdim = self.problem.mesh.topology.dim - 1
+        facets = np.unique(np.concatenate([self.problem.tagged.facets(g) for g in self.groups]))
+        nodes = np.asarray(dolfinx.fem.locate_dofs_topological(space, fdim, facets), dtype=np.int64)
+        self._multiplier_nodes = nodes
+        self._multiplier_coordinates = space.tabulate_dof_coordinates()[nodes, :2]
+        self._multiplier_u_entries = (np.asarray(x_map)[nodes], np.asarray(y_map)[nodes])
+
+    def _multiplier_node_gaps_mm(self) -> np.ndarray:
+        values = self.problem.unknown.x.array
+        u = np.column_stack([values[self._multiplier_u_entries[0]], values[self._multiplier_u_entries[1]]])
+        position = self._multiplier_coordinates + u - np.asarray(self.offset_mm.value, dtype=float)[:2]
+        gap, _, _ = self.tool.signed_distance(position[:, 0], position[:, 1], self.tip_y_mm, NUMPY_OPS)
+        return np.asarray(gap, dtype=float)
+
+    def _updated_multiplier(self) -> np.ndarray:
+        """Uzawa's update at the contact nodes, lambda <- kappa ramp(lambda / kappa - g): the pressure the current
+        solution carries there."""
+        return self._nodal_pressure(self._multiplier_node_gaps_mm())
+
+    def _nodal_pressure(self, gap: np.ndarray) -> np.ndarray:
+        """The augmented pressure (MPa) at the contact nodes for their gaps ``gap``, as the form has it."""
+        kappa = float(self.penalty.value)
+        delta = None if self.penalty_smoothing_mm is None else float(self.penalty_smoothing_mm.value)
+        effective = self.multiplier.x.array[self._multiplier_nodes] / kappa - gap + (delta or 0.0) / 2
+        return kappa * _ramp(effective, delta, _NUMPY_RAMP_OPS)
+
+    def augmentation_needed(self) -> str | None:
+        """None if the contact conditions hold to the tolerance at every contact node (over all ranks), else what
+        is wrong. The measure is the update's change of lambda / kappa (mm): at a node in contact its penetration,
+        at a node that has opened the smaller of its gap and the pressure it still carries over kappa. So both
+        penetration and pressure across an open gap are held to ``penetration_tolerance_mm``."""
+        gap = self._multiplier_node_gaps_mm()
+        change = np.abs(self._nodal_pressure(gap) - self.multiplier.x.array[self._multiplier_nodes])
+        local = max(float(np.max(change)) / float(self.penalty.value), float(np.max(-gap))) if change.size else 0.0
+        error = self.problem.mesh.comm.allreduce(local, op=MPI.MAX)
+        if error > self.penetration_tolerance_mm:
+            return (f"the contact conditions hold to {error:.3g} mm (penetration {self.max_penetration_mm():.3g} "
+                    f"mm), not to the tolerance {self.penetration_tolerance_mm:g} mm")
+        return None
+
+    def augment(self) -> None:
+        """Take :meth:`_updated_multiplier` for the next solve."""
+        self.multiplier.x.array[self._multiplier_nodes] = self._updated_multiplier()
+
+    def multiplier_values(self) -> np.ndarray | None:
+        """What :meth:`restore_multiplier` takes back (None without a multiplier)."""
+        return None if self.multiplier is None else self.multiplier.x.array.copy()
+
+    def restore_multiplier(self, values: np.ndarray | None) -> None:
+        if values is not None:
+            self.multiplier.x.array[:] = values
+
+    def nodal_pressure_and_gap(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(weights in mm^2 of the modelled body's measure, pressure in MPa, gap in mm) at the contact nodes this
+        rank owns: the nodal rule the augmented contact is integrated with, so sum(weights * pressure) is the
+        normal force. The energy ledger integrates the work of the pressure on the gap from them."""
+        gap = self._multiplier_node_gaps_mm()
+        pressure = self._nodal_pressure(gap)
+        owned = self._multiplier_owned
+        return self._multiplier_weights[owned], pressure[owned], gap[owned]
 
     # -- outputs (totals over the modelled body, N and N mm) -------------------------------------------------
     def _sum(self, form) -> float:
@@ -228,6 +387,15 @@ class RigidToolContact:
         return self._sum(self._normal_form)
 
     def penalty_energy_Nmm(self) -> float:
+        """The energy stored in the penalty's penetration (a function of the state). With a multiplier there is
+        none: the contact traction is no function of the state alone, and the ledger integrates its work on the
+        penetration from step to step (:meth:`nodal_pressure_and_gap`). Integrating the potential at fixed
+        multiplier along the solves instead books the work of the algorithm's path (the tool moved with the body
+        held, then the body relaxed), which is not the trapezoidal path of the tool's work: measured on a plate
+        compression, a balance error 40 times the bound the tolerance sets."""
+        if self.augmented:
+            raise RuntimeError("contact: an augmented contact stores no penalty energy; integrate "
+                               "nodal_pressure_and_gap() along the steps")
         return self._sum(self._energy_form)
 
     def contact_length_mm(self) -> float:

@@ -10,7 +10,10 @@ At every committed (sub)step n -> n+1, with the unknown's change d = x_{n+1} - x
                     the residual at its dofs): zero work on fixed dofs, the punch's work on
                     prescribed dofs, and minus the energy a node release frees (the reaction relaxes from r to 0
                     while the node moves: the virtual-crack-closure estimate of the release energy)
-- penalty energy    U_c (exact, at the current state)
+- penalty energy    U_c (exact, at the current state); with an augmented Lagrangian, whose multiplier makes the
+                    contact traction no function of the state alone, the work done on the penetration instead:
+                    U_c += sum_i w_i (p_n + p_{n+1})_i / 2 (g_n - g_{n+1})_i over the contact nodes (the nodal
+                    rule the augmented contact is integrated with), trapezoidal like the rest
 - friction work     W_fric += -(q_n + q_{n+1}) . d / 2 + (Q_n + Q_{n+1}) . (o_{n+1} - o_n) / 2, q the assembled friction
                     tractions on the body, Q their resultant, o the tool's position: the work friction takes from
                     the tool minus what it gives to the body, trapezoidal like the rest
@@ -30,6 +33,7 @@ from dataclasses import dataclass, field
 import dolfinx.fem
 import dolfinx.fem.petsc
 import numpy as np
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from liverfx import _compat
@@ -62,6 +66,7 @@ class EnergyLedger:
 
     def __init__(self, problem, *, contact=None, tool_force_N=None, tool_depth_mm=None, symmetry_factor=1.0):
         self.problem, self.contact = problem, contact
+        self._integrates_contact = contact is not None and getattr(contact, "augmented", False)
         self.tool_force_N, self.tool_depth_mm = tool_force_N, tool_depth_mm
         self.symmetry_factor = float(symmetry_factor)
         self._internal_form = compile_form(problem.residual_internal_only(), label="internal_force")
@@ -73,7 +78,7 @@ class EnergyLedger:
         self._state = self._internal.duplicate()
         self._change = self._internal.duplicate()
         self.totals = EnergyTotals()
-        self._previous = None  # (internal vector, residual vector, state, tool force, depth)
+        self._previous = None  # (internal vector, residual vector, state, tool force, depth, friction, interface)
         self._pending = None  # increments along an uncommitted path of solves (a crack release)
         self.snapshot()
 
@@ -104,7 +109,8 @@ class EnergyLedger:
             vector = dolfinx.fem.petsc.create_vector(self.contact.friction_vector_form)
             friction = (self._assemble(self.contact.friction_vector_form, vector),
                         self.contact.friction_resultant_N(), np.array(self.contact.offset_mm.value, dtype=float))
-        return internal, residual, state, force, depth, friction
+        interface = self.contact.nodal_pressure_and_gap() if self._integrates_contact else None
+        return internal, residual, state, force, depth, friction, interface
 
     def reaction_at_reference(self, dofs: np.ndarray) -> np.ndarray:
         """What the constraints exert at the reference state (the whole residual without boundary conditions)
@@ -124,8 +130,8 @@ class EnergyLedger:
 
     def increment(self) -> dict:
         """Energy increments from the reference state to the current one (nothing is stored)."""
-        internal0, residual0, state0, force0, depth0, friction0 = self._previous
-        internal1, residual1, state1, force1, depth1, friction1 = self._measure()
+        internal0, residual0, state0, force0, depth0, friction0, interface0 = self._previous
+        internal1, residual1, state1, force1, depth1, friction1, interface1 = self._measure()
         change = state1.copy()
         change.axpy(-1.0, state0)
         internal_sum = internal0.copy()
@@ -136,7 +142,8 @@ class EnergyLedger:
             "tool_work_Nmm": 0.5 * (force0 + force1) * (depth1 - depth0),
             "internal_work_Nmm": 0.5 * internal_sum.dot(change),
             "constraint_work_Nmm": 0.5 * residual_sum.dot(change),
-            "penalty_energy_Nmm": self.contact.penalty_energy_Nmm() if self.contact else 0.0,
+            "penalty_energy_Nmm": (self._interface_work(interface0, interface1) if self._integrates_contact else
+                                   self.contact.penalty_energy_Nmm() if self.contact else 0.0),
             "friction_work_Nmm": self._friction_work(friction0, friction1, change),
             "tool_force_N": force1,
             "depth_mm": depth1,
@@ -146,6 +153,11 @@ class EnergyLedger:
         if friction1 is not None:
             friction1[0].destroy()
         return result
+
+    def _interface_work(self, interface0, interface1) -> float:
+        (weights, p0, g0), (_, p1, g1) = interface0, interface1
+        local = float(np.sum(weights * 0.5 * (p0 + p1) * (g0 - g1)))
+        return self.problem.mesh.comm.allreduce(local, op=MPI.SUM)
 
     @staticmethod
     def _friction_work(friction0, friction1, change) -> float:
@@ -166,7 +178,8 @@ class EnergyLedger:
         """Book the increment since the last path step as pending and move the reference to the current state."""
         step = self.increment()
         total = self._pending["sum"]
-        for key in ("tool_work_Nmm", "internal_work_Nmm", "constraint_work_Nmm", "friction_work_Nmm"):
+        for key in ("tool_work_Nmm", "internal_work_Nmm", "constraint_work_Nmm", "friction_work_Nmm") + \
+                (("penalty_energy_Nmm",) if self._integrates_contact else ()):
             total[key] = total.get(key, 0.0) + step[key]
         self.snapshot()
         return dict(total)
@@ -201,7 +214,10 @@ class EnergyLedger:
         totals.tool_work_Nmm += step["tool_work_Nmm"]
         totals.internal_work_Nmm += step["internal_work_Nmm"]
         totals.constraint_work_Nmm += step["constraint_work_Nmm"]
-        totals.penalty_energy_Nmm = step["penalty_energy_Nmm"]
+        if self._integrates_contact:
+            totals.penalty_energy_Nmm += step["penalty_energy_Nmm"]
+        else:
+            totals.penalty_energy_Nmm = step["penalty_energy_Nmm"]
         totals.friction_work_Nmm += step["friction_work_Nmm"]
         totals.history.append({"time_s": t_s, **step})
         self.snapshot()

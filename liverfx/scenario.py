@@ -926,6 +926,10 @@ class ContactSpec:
         check.check_number("penetration_tolerance_mm", self.penetration_tolerance_mm, low=0.0, low_open=True)
         check.check_number("friction_slip_mm", self.friction_slip_mm, low=0.0, low_open=True)
         check.check_number("penalty_smoothing_mm", self.penalty_smoothing_mm, low=0.0)
+        if self.augmentations > 0 and self.penalty_smoothing_mm > 2.0 * self.penetration_tolerance_mm:
+            raise check.error("penalty_smoothing_mm", "must be at most twice penetration_tolerance_mm "
+                              f"({self.penetration_tolerance_mm:g} mm) with augmentations: the smoothed augmented "
+                              "contact presses across a gap of up to half its length", self.penalty_smoothing_mm)
 
 
 @dataclass(frozen=True)

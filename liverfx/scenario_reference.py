@@ -147,13 +147,16 @@ KEYS: tuple[Key, ...] = (
        "prefix (snes_rtol = 1e-8, ksp_type = \"preonly\", ...)"),
     _k("solver.contact", "penalty_scale", 100.0, "penalty stiffness = scale x initial shear modulus / the mesh's "
        "smallest cell diameter"),
-    _k("solver.contact", "augmentations", 0, "augmented Lagrangian updates per step; only 0, the pure penalty, runs "
-       "today"),
-    _k("solver.contact", "penetration_tolerance_mm", 0.01, "reported against the largest penetration, not "
-       "enforced"),
+    _k("solver.contact", "augmentations", 0, "augmented Lagrangian: at most this many Uzawa updates of the contact "
+       "multiplier per solve, until the contact conditions hold to the tolerance at every contact node (a solve "
+       "still outside it is cut back); the contact is then integrated at the nodes. 0: the pure penalty. Across a "
+       "crack's node releases its energy balance does not close yet (issue 15)"),
+    _k("solver.contact", "penetration_tolerance_mm", 0.01, "with augmentations: the largest penetration, and the "
+       "largest gap still pressed, the augmented Lagrangian accepts; without: only reported against the largest "
+       "penetration"),
     _k("solver.contact", "friction_slip_mm", 0.01, "regularisation slip of Coulomb friction"),
     _k("solver.contact", "penalty_smoothing_mm", 0.0, "penetration over which the pressure is C1-smoothed; 0: the "
-       "plain penalty"),
+       "plain penalty; with augmentations at most twice the tolerance"),
 )
 
 _APPLIES = {"block": "axisymmetric_block only", "slab": "plane_slab only", "needle": "needle only",

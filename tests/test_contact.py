@@ -3,12 +3,14 @@
 import numpy as np
 import pytest
 import ufl
+from mpi4py import MPI
 
 from liverfx.contact import KarnoppShaftFriction, RigidToolContact
 from liverfx.energy import EnergyLedger
 from liverfx.geometry.shapes import rectangle
 from liverfx.materials.hyperelastic import LinearElastic, NeoHookean
 from liverfx.problem import SolidProblem
+from liverfx.solve.snes import SolverDivergedError
 from liverfx.solve.stepper import Stepper
 
 
@@ -23,15 +25,24 @@ class FlatPlate:
 
 
 def compressed_block(comm, law, penalty, friction=0.0, fix_bottom_x=False, slip_regularisation_mm=1e-4,
-                     penalty_smoothing_mm=0.0):
+                     penalty_smoothing_mm=0.0, degree=2, **augmentation):
     tagged = rectangle(0.0, 0.0, 10.0, 10.0, 2.0, comm=comm, structured_cells=(4, 4))
-    problem = SolidProblem(tagged, "plane_strain", law, thickness_mm=2.0, degree=2)
+    problem = SolidProblem(tagged, "plane_strain", law, thickness_mm=2.0, degree=degree)
     problem.fix("bottom", 1)
     problem.fix("bottom" if fix_bottom_x else "left", 0)
     contact = RigidToolContact(problem, FlatPlate(), ["top"], penalty_N_mm3=penalty,
                                friction_coefficient=friction, slip_regularisation_mm=slip_regularisation_mm,
-                               tip_y_mm=10.0, penalty_smoothing_mm=penalty_smoothing_mm)
+                               tip_y_mm=10.0, penalty_smoothing_mm=penalty_smoothing_mm, **augmentation)
     return problem, contact
+
+
+def largest(comm, values) -> float:
+    """The largest magnitude over all ranks (a rank may hold no contact node)."""
+    return comm.allreduce(float(np.max(np.abs(values), initial=0.0)), op=MPI.MAX)
+
+
+def augmented_stepper(problem, contact, max_augmentations=50, **options):
+    return Stepper(problem, states=[contact], augmented=[contact], max_augmentations=max_augmentations, **options)
 
 
 def test_frictionless_plate_matches_uniaxial_plane_strain_and_penetration_falls_with_penalty(comm):
@@ -146,3 +157,105 @@ def test_smoothed_penalty_shifts_the_penetration_by_half_the_smoothing_length(co
     assert -contact.force_on_body_N()[1] == pytest.approx(block * (depth - a) * 10.0 * 2.0, rel=1e-8)
     energy = penalty * (a ** 2 / 2 - delta * a / 2 + delta ** 2 / 6) * 10.0 * 2.0
     assert contact.penalty_energy_Nmm() == pytest.approx(energy, rel=1e-8)
+
+
+# -- augmented Lagrangian -----------------------------------------------------------------------------------------
+E_PLATE_PA, NU_PLATE, DEPTH_PLATE_MM = 5000.0, 0.3, 0.05
+#: N per mm of plate travel of the rigid-contact block (plane strain, laterally free, 10 mm wide and high, 2 thick)
+PLATE_STIFFNESS_N_MM = E_PLATE_PA * 1e-6 / (1.0 - NU_PLATE ** 2) / 10.0 * 10.0 * 2.0
+
+
+@pytest.mark.parametrize("penalty", [1e-2, 1e-1])
+@pytest.mark.parametrize("degree", [1, 2])
+def test_augmented_plate_gives_the_rigid_contact_force_to_its_tolerance_whatever_the_penalty(comm, penalty, degree):
+    law = LinearElastic(E_Pa=E_PLATE_PA, poisson=NU_PLATE)
+    tolerance = 1e-5
+    problem, contact = compressed_block(comm, law, penalty, degree=degree, augmented=True,
+                                        penetration_tolerance_mm=tolerance)
+    contact.move_to([0.0, -DEPTH_PLATE_MM])
+    stepper = augmented_stepper(problem, contact)
+    stepper.step_to(1.0)
+    force = -contact.force_on_body_N()[1]
+    # the pure penalty gives the springs in series, 5 % (penalty 1e-2) or 0.5 % below the rigid contact's force
+    assert force == pytest.approx(PLATE_STIFFNESS_N_MM * DEPTH_PLATE_MM, rel=tolerance / DEPTH_PLATE_MM)
+    assert force < PLATE_STIFFNESS_N_MM * DEPTH_PLATE_MM
+    assert 0.0 < contact.max_penetration_mm() <= tolerance
+    assert contact.augmentation_needed() is None
+    assert stepper.augmentations_done >= 1
+    # Uzawa's penetration falls by kappa_block / (kappa_block + kappa) per update: a stiffer penalty needs fewer
+    assert stepper.augmentations_done <= (6 if penalty == 1e-2 else 3)
+
+
+def test_augmented_contact_lets_go_of_a_plate_that_moves_away(comm):
+    """The multiplier of the pressed state pushes at the first solve after the plate has left; the updates take
+    it back to zero, so no pressure acts across the open gap."""
+    law = LinearElastic(E_Pa=E_PLATE_PA, poisson=NU_PLATE)
+    problem, contact = compressed_block(comm, law, 1e-2, augmented=True, penetration_tolerance_mm=1e-6)
+    stepper = augmented_stepper(problem, contact, update_loads=lambda t: contact.move_to(
+        [0.0, -DEPTH_PLATE_MM if t <= 1.0 else 0.02]))
+    stepper.step_to(1.0)
+    pressed = largest(comm, contact.multiplier.x.array)
+    assert pressed > 0.0
+    stepper.step_to(2.0)
+    assert largest(comm, contact.multiplier.x.array) < 1e-6 * pressed
+    assert abs(contact.force_on_body_N()[1]) < 1e-6 * PLATE_STIFFNESS_N_MM * DEPTH_PLATE_MM
+    assert largest(comm, problem.unknown.x.array) < 1e-6
+
+
+def test_a_rejected_trial_takes_the_multiplier_back_to_its_committed_values(comm):
+    law = LinearElastic(E_Pa=E_PLATE_PA, poisson=NU_PLATE)
+    problem, contact = compressed_block(comm, law, 1e-2, augmented=True, penetration_tolerance_mm=1e-6)
+    depth = {"mm": DEPTH_PLATE_MM}
+    stepper = augmented_stepper(problem, contact, update_loads=lambda t: contact.move_to([0.0, -depth["mm"]]))
+    stepper.step_to(1.0)
+    committed = contact.multiplier.x.array.copy()
+    snapshot = stepper.snapshot()
+    depth["mm"] = 2 * DEPTH_PLATE_MM
+    stepper.attempt(1.0, 0.5)
+    assert largest(comm, contact.multiplier.x.array) > 1.5 * largest(comm, committed)
+    stepper.reject(snapshot)
+    assert comm.allreduce(np.array_equal(contact.multiplier.x.array, committed), op=MPI.LAND)
+
+
+def test_a_solve_that_cannot_reach_the_tolerance_fails_and_leaves_the_multiplier_as_it_was(comm):
+    law = LinearElastic(E_Pa=E_PLATE_PA, poisson=NU_PLATE)
+    problem, contact = compressed_block(comm, law, 1e-2, augmented=True, penetration_tolerance_mm=1e-9)
+    contact.move_to([0.0, -DEPTH_PLATE_MM])
+    stepper = augmented_stepper(problem, contact, max_augmentations=2)
+    with pytest.raises(SolverDivergedError, match="after 2 augmentations"):
+        stepper.attempt(0.0, 1.0)
+    assert largest(comm, contact.multiplier.x.array) == 0.0
+    assert largest(comm, problem.unknown.x.array) == 0.0
+
+
+def test_energy_ledger_closes_with_the_augmented_contact_and_the_penetration_takes_little_work(comm):
+    law = NeoHookean(shear_modulus_Pa=1700.0, bulk_modulus_Pa=170000.0)
+    tolerance = 1e-4
+    problem, contact = compressed_block(comm, law, 0.05, augmented=True, penetration_tolerance_mm=tolerance)
+    ledger = EnergyLedger(problem, contact=contact, tool_force_N=lambda: -contact.force_on_body_N()[1],
+                          tool_depth_mm=lambda: -float(contact.offset_mm.value[1]))
+    stepper = augmented_stepper(problem, contact, on_commit=[ledger.commit])
+    for k, d in enumerate(np.linspace(0.0, 2.0, 11)[1:], start=1):
+        contact.move_to([0.0, -d])
+        stepper.step_to(float(k))
+    t = ledger.totals
+    assert abs(t.balance_error_Nmm) < 1e-3 * t.tool_work_Nmm
+    stored = problem.integrate(law.strain_energy(problem.H))
+    assert t.internal_work_Nmm == pytest.approx(stored, rel=2e-3)
+    force = -contact.force_on_body_N()[1]
+    # the work on the penetration is at most the force over the tolerance (either sign: Uzawa leaves pressure
+    # within the tolerance across a gap as well as penetration)
+    assert abs(t.penalty_energy_Nmm) <= force * tolerance
+    with pytest.raises(RuntimeError, match="no penalty energy"):
+        contact.penalty_energy_Nmm()
+
+
+def test_the_augmented_contact_refuses_what_it_cannot_do(comm):
+    law = LinearElastic(E_Pa=E_PLATE_PA, poisson=NU_PLATE)
+    with pytest.raises(ValueError, match="degree 1 or 2"):
+        compressed_block(comm, law, 1e-2, degree=3, augmented=True)
+    with pytest.raises(ValueError, match="penetration_tolerance_mm"):
+        compressed_block(comm, law, 1e-2, augmented=True, penetration_tolerance_mm=0.0)
+    problem, contact = compressed_block(comm, law, 1e-2, augmented=True)
+    with pytest.raises(ValueError, match="max_augmentations"):
+        Stepper(problem, states=[contact], augmented=[contact])

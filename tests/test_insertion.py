@@ -1,6 +1,7 @@
 """Needle insertion into a half slab with node-release crack advance: phases, energy, trends, ranks."""
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -180,3 +181,62 @@ def test_a_round_probe_on_a_coarse_mesh_pushes_the_tissue_instead_of_passing_thr
     force = model.evaluate().force_N
     assert np.all(np.diff(force) > 0), force
     assert max(r["max_penetration_mm"] for r in model.prepared.rows) < PASS_THROUGH_FRACTION * 3.0
+
+
+# -- the augmented Lagrangian through a scenario -----------------------------------------------------------------
+NEEDLE_PRESSING_A_SLAB = {
+    "title": "needle pressing a half slab, no crack",
+    "geometry": {"kind": "plane_slab", "mode": "plane_strain", "width_mm": 20.0, "height_mm": 16.0,
+                 "thickness_mm": 20.0, "mesh_size_mm": 1.0, "structured": True, "half": True},
+    "material": {"model": "neo_hookean", "shear_modulus_Pa": 20000.0, "bulk_modulus_Pa": 2.0e6},
+    "tool": {"kind": "needle", "diameter_mm": 2.0},
+    "fracture": {"enabled": False},
+    "loading": {"time_s": [0.0, 1.5], "value": [0.0, 1.5], "steps": 3},
+}
+
+
+def pressing(contact: dict, folder, **options):
+    from liverfx.drivers.run import run_scenario
+    from liverfx.scenario import Scenario
+
+    spec = {**NEEDLE_PRESSING_A_SLAB, "solver": {"contact": contact}}
+    name = "-".join(f"{key}={value}" for key, value in contact.items())
+    return run_scenario(Scenario.from_dict(spec, source="pressing.toml"), out_dir=folder / name,
+                        **{"checkpoint_every": 0, **options})
+
+
+def test_the_augmented_contact_holds_its_tolerance_and_the_force_does_not_depend_on_the_penalty(tmp_path):
+    """The needle's sharp tip meets the surface at the node on the symmetry line: the augmented contact, integrated
+    at the nodes, pushes that node down with the tip, whatever the penalty. (The pure penalty, integrated at Gauss
+    points, lets the tip slip in between them: no force at 0.5 and 1 mm here.)"""
+    folder = Path(MPI.COMM_WORLD.bcast(str(tmp_path), root=0))
+    tolerance = 0.002
+    forces = {}
+    for scale in (100.0, 1000.0):
+        result = pressing({"penalty_scale": scale, "augmentations": 30, "penetration_tolerance_mm": tolerance},
+                          folder)
+        assert result.summary["status"] == "completed"
+        assert all(r["max_penetration_mm"] <= tolerance for r in result.rows)
+        assert result.summary["penetration_within_tolerance"]
+        assert result.summary["energy_balance_max_rel_error"] < 0.01
+        forces[scale] = np.array([r["force_N"] for r in result.rows])
+    assert np.all(forces[1000.0] > 0.2)
+    assert np.allclose(forces[100.0], forces[1000.0], rtol=0.02)  # the penetrations differ by up to the tolerance
+
+
+def test_an_augmented_insertion_killed_midway_resumes_to_the_uninterrupted_history(tmp_path):
+    from test_resume import Killed, assert_same_history
+
+    folder = Path(MPI.COMM_WORLD.bcast(str(tmp_path), root=0))
+    contact = {"penalty_scale": 1000.0, "augmentations": 30, "penetration_tolerance_mm": 0.002}
+    whole = pressing(contact, folder / "whole").rows
+
+    def die_after_the_second_step(row):
+        if row["time_s"] > 1.01:
+            raise Killed
+
+    with pytest.raises(Killed):
+        pressing(contact, folder / "killed", checkpoint_every=1, progress=die_after_the_second_step)
+    resumed = pressing(contact, folder / "killed", checkpoint_every=1, resume=True)
+    assert resumed.summary["resumed"]
+    assert_same_history(resumed.rows, whole)

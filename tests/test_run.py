@@ -528,6 +528,9 @@ def test_a_fault_inside_the_run_still_writes_what_it_computed(tmp_path):
       "tool": {"kind": "needle", "diameter_mm": 2.0}}, "[fracture] enabled"),
     ({"solver": {"contact": {"augmentations": 2}}}, "[solver.contact] augmentations"),
     ({"geometry": {"kind": "axisymmetric_block", "radius_mm": 10.0, "height_mm": 10.0, "channel_radius_mm": 0.5},
+      "tool": {"kind": "needle", "diameter_mm": 2.0}, "solver": {"degree": 3, "contact": {"augmentations": 2}}},
+     "[solver] degree"),
+    ({"geometry": {"kind": "axisymmetric_block", "radius_mm": 10.0, "height_mm": 10.0, "channel_radius_mm": 0.5},
       "tool": {"kind": "needle", "diameter_mm": 2.0, "tip_radius_mm": 0.6}}, "[tool] tip_radius_mm"),
     ({"output": {"track_points_mm": [[10.0, 10.0]]}}, None),
 ])

@@ -389,6 +389,11 @@ def test_channel_energy_fraction_and_penalty_smoothing_keys():
     assert "channel_radius_mm" not in s.to_dict()["geometry"] and Scenario.from_dict(s.to_dict()) == s
     smoothed = s.with_changes({"solver.contact.penalty_smoothing_mm": 0.02})
     assert smoothed.solver.contact.penalty_smoothing_mm == 0.02
+    augmented = smoothed.with_changes({"solver.contact.augmentations": 10})  # 0.02 = twice the tolerance
+    assert augmented.solver.contact.augmentations == 10
+    with pytest.raises(ScenarioError, match=r"\[solver.contact\] penalty_smoothing_mm must be at most twice "
+                                            r"penetration_tolerance_mm \(0.005 mm\).*got 0.02"):
+        augmented.with_changes({"solver.contact.penetration_tolerance_mm": 0.005})
     with pytest.raises(ScenarioError, match=r"\[fracture\] channel_energy_fraction and \[geometry\] channel_radius_mm"):
         s.with_changes({"geometry.channel_radius_mm": 0.3})
     with pytest.raises(ScenarioError, match=r"\[fracture\] channel_energy_fraction must be < 1"):

@@ -124,7 +124,9 @@ class ContactSettings:
     material parameters, unless ``penalty_N_mm3`` gives it. ``penalty_smoothing_mm``: the penetration over which
     the pressure is C1-smoothed (0: plain penalty). Friction acts on ``friction_groups`` (None: every contact
     group; the crack path alone: only its released part), regularised over a slip of ``slip_regularisation_mm``
-    (None: 1e-3 x the smallest cell size)."""
+    (None: 1e-3 x the smallest cell size). ``augmentations`` > 0: an augmented Lagrangian, up to that many Uzawa
+    updates of the contact multiplier per solve until no contact node is deeper in the tool than
+    ``penetration_tolerance_mm`` (0: the pure penalty, whose penetration is only reported)."""
 
     penalty_factor: float = 100.0
     penalty_N_mm3: float | None = None
@@ -132,11 +134,15 @@ class ContactSettings:
     friction_coefficient: float = 0.0
     slip_regularisation_mm: float | None = None
     friction_groups: tuple[str, ...] | None = None
+    augmentations: int = 0
+    penetration_tolerance_mm: float = 0.01
 
     def __post_init__(self):
         check_real(self, "penalty_factor", positive=True)
         check_real(self, "penalty_N_mm3", positive=True, optional=True)
         check_real(self, "penalty_smoothing_mm", minimum=0.0)
+        check_integer(self, "augmentations", minimum=0)
+        check_real(self, "penetration_tolerance_mm", positive=True)
         check_real(self, "friction_coefficient", minimum=0.0)
         check_real(self, "slip_regularisation_mm", positive=True, optional=True)
         check_names(self, "friction_groups", optional=True)
@@ -223,13 +229,15 @@ class ContactInsertion:
             friction_coefficient=contact.friction_coefficient,
             slip_regularisation_mm=(1e-3 * size if contact.slip_regularisation_mm is None
                                     else contact.slip_regularisation_mm),
-            tip_y_mm=layout.surface_y_mm)
+            tip_y_mm=layout.surface_y_mm, augmented=contact.augmentations > 0,
+            penetration_tolerance_mm=contact.penetration_tolerance_mm)
         self.ledger = EnergyLedger(problem, contact=self.contact, tool_force_N=self._model_force_N,
                                    tool_depth_mm=self._depth_mm, symmetry_factor=layout.symmetry_factor)
         self.path: ToolPath | None = None
         self.stepper = Stepper(problem, update_loads=self._move_tool, solver_options=solver.options_with_defaults(),
                                max_cutbacks=solver.max_cutbacks, on_commit=[self.ledger.commit],
-                               states=[self.contact])
+                               states=[self.contact], augmented=[self.contact] if self.contact.augmented else None,
+                               max_augmentations=contact.augmentations)
         if self.crack is None:  # with a crack, released wall nodes start inside the tool by design (r0 < R)
             self.stepper.acceptance_checks.append(self._tissue_outside_the_tool)
         if self.crack is not None:
@@ -283,7 +291,10 @@ class ContactInsertion:
     @property
     def checkpoint_functions(self) -> dict:
         """The fields of the insertion's own that a checkpoint saves beside the problem's."""
-        return {"contact_committed_state": self.contact.previous_state}
+        functions = {"contact_committed_state": self.contact.previous_state}
+        if self.contact.augmented:
+            functions["contact_multiplier"] = self.contact.multiplier
+        return functions
 
     def checkpoint_state(self) -> dict:
         """Everything else the insertion carries between output steps (JSON): rows, the crack, the energy

@@ -365,6 +365,7 @@ class _ContactDriver:
                                                        s.solver.quadrature_degree),
             contact=ContactSettings(
                 penalty_factor=c.penalty_scale, penalty_smoothing_mm=c.penalty_smoothing_mm,
+                augmentations=c.augmentations, penetration_tolerance_mm=c.penetration_tolerance_mm,
                 friction_coefficient=tool_spec.friction_coefficient, slip_regularisation_mm=c.friction_slip_mm,
                 # Shaft friction acts on the crack faces the needle slides along (released part only); on the
                 # free surface it would stick the tissue to the tip and keep the crack from opening.
@@ -409,6 +410,12 @@ class _ContactDriver:
             insertion.contact.update_tool(tool)
         except ToolFormChanged as error:
             raise RebuildNeeded(f"{scenario.source}: [tool] {error}") from None
+        if (c.augmentations > 0) != insertion.contact.augmented:
+            raise RebuildNeeded(f"{scenario.source}: [solver.contact] augmentations {c.augmentations}: the contact "
+                                "forms were built " + ("with" if insertion.contact.augmented else "without") +
+                                " a multiplier")
+        insertion.contact.penetration_tolerance_mm = c.penetration_tolerance_mm
+        insertion.stepper.max_augmentations = c.augmentations
         self.tool = tool
         self.scenario, self.layout = scenario, layout
         self.shaft_friction = self._karnopp(scenario)
@@ -678,9 +685,13 @@ class PreparedRun:
         if s.has_crack and s.geometry.kind == "plane_slab" and not s.geometry.half:
             raise _error(s, "[fracture] enabled", "needs a crack path, and the full plane_slab has none: set "
                          "[geometry] half = true (the plane crack model) or [fracture] enabled = false", True)
-        if s.solver.contact.augmentations != 0:
-            raise _error(s, "[solver.contact] augmentations", "must be 0: the contact driver is a pure penalty "
-                         "method (no augmented Lagrangian updates yet)", s.solver.contact.augmentations)
+        if s.solver.contact.augmentations > 0 and s.tool.kind not in ("needle", "round_probe"):
+            raise _error(s, "[solver.contact] augmentations", "apply to a tool in contact (needle or round_probe); "
+                         f"a {s.tool.kind} prescribes the surface's displacement", s.solver.contact.augmentations)
+        if s.solver.contact.augmentations > 0 and s.solver.degree > 2:
+            raise _error(s, "[solver] degree", "must be 1 or 2 with [solver.contact] augmentations: the augmented "
+                         "contact is integrated at the nodes, which are Gauss-Lobatto points only up to degree 2",
+                         s.solver.degree)
         if s.geometry.has_inclusion and s.solver.formulation == "mixed":
             raise _error(s, "[solver] formulation", "'mixed' does not support an inclusion (the cellwise law has no "
                          "isochoric/volumetric split)", "mixed")

@@ -110,6 +110,9 @@ class SNESSolver:
         self.snes.setJacobian(self._assemble_jacobian, self._A)
         self.snes.setFromOptions()
         self.snes.getKSP().setFromOptions()
+        self.snes.setConvergenceHistory(reset=True)
+        #: the residual norm the last solve started from
+        self.initial_residual_norm = float("nan")
 
     def _set_options(self, options: dict) -> None:
         database = PETSc.Options()
@@ -165,15 +168,26 @@ class SNESSolver:
         self._extra_load_on = False
 
     # -- solve -----------------------------------------------------------------------------------------------
-    def solve(self, label: str = "solve") -> int:
+    def solve(self, label: str = "solve", *, absolute_tolerance: float | None = None) -> int:
         """Solve from the current ``u``; returns the Newton iterations, raises if SNES did not converge.
 
+        ``absolute_tolerance``: a residual norm that counts as converged in this solve, when larger than the
+        options' snes_atol. A solve that starts next to a solution (after a contact multiplier update) would
+        otherwise be asked for rtol times its own small initial residual, below round-off.
         On failure ``u`` is left at the last iterate; callers that retry (the stepper) restore it themselves.
         """
         start = time.perf_counter()
         _compat.petsc_vec(self.u).copy(self._x)
         self._lifting = self._boundary_values_change()
-        self.snes.solve(None, self._x)
+        tolerances = self.snes.getTolerances()
+        if absolute_tolerance is not None and absolute_tolerance > tolerances[1]:
+            self.snes.setTolerances(atol=float(absolute_tolerance))
+        try:
+            self.snes.solve(None, self._x)
+        finally:
+            self.snes.setTolerances(*tolerances)
+        history = self.snes.getConvergenceHistory()[0]
+        self.initial_residual_norm = float(history[0]) if len(history) else float("nan")
         # Everything (MUMPS options included) has been read by the first solve's set-up: give the options back,
         # so that hundreds of solvers in one process (fitting, tests) do not fill PETSc's database (512 entries
         # in PETSc 3.18).

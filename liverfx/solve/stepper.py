@@ -51,7 +51,7 @@ class Stepper:
     def __init__(self, problem, *, update_loads: Callable[[float], None] | None = None,
                  solver_options: dict | None = None, max_cutbacks: int = 6, check_inversion: bool | None = None,
                  prefix: str | None = None, on_commit: list[Callable[[float], None]] | None = None,
-                 states: list | None = None):
+                 states: list | None = None, augmented: list | None = None, max_augmentations: int = 0):
         self.problem = problem
         self.update_loads = update_loads or (lambda t_s: None)
         #: Called with the time after each converged (sub)step, after the law's own commit: contact slip
@@ -68,8 +68,20 @@ class Stepper:
         #: Checks of a converged solve, each returning None or what is wrong with it: a solve that fails one is
         #: treated as one that did not converge (cut back, then raised), as an inverted element is.
         self.acceptance_checks: list[Callable[[], str | None]] = []
+        #: Constraints enforced by multiplier updates between Newton solves (augmented Lagrangian contact): each
+        #: has augmentation_needed() -> None or what is violated, augment(), multiplier_values() and
+        #: restore_multiplier(values). A solve is repeated after an update up to ``max_augmentations`` times; a
+        #: constraint still violated then fails the solve, which is cut back like one that did not converge.
+        self.augmented = list(augmented or [])
+        self.max_augmentations = int(max_augmentations)
+        if self.max_augmentations < 0:
+            raise ValueError(f"stepper: max_augmentations must be >= 0, got {max_augmentations}")
+        if self.augmented and self.max_augmentations == 0:
+            raise ValueError("stepper: augmented constraints need max_augmentations >= 1")
         self.step_count = 0
         self.records: list[StepRecord] = []
+        #: multiplier updates solved so far (each one more Newton solve)
+        self.augmentations_done = 0
 
     def reset(self) -> None:
         """Time 0, no steps taken, every internal-variable holder at its start; the caller zeroes the unknown
@@ -78,6 +90,7 @@ class Stepper:
         self.problem.dt.value = 1.0
         self.step_count = 0
         self.records = []
+        self.augmentations_done = 0
         for state in self.states:
             state.reset()
 
@@ -97,20 +110,43 @@ class Stepper:
             if hasattr(state, "prepare"):
                 state.prepare(t_start + dt)
         label = f"step {self.step_count + 1} (t = {t_start:.6g} -> {t_start + dt:.6g} s)"
+        multipliers = [constraint.multiplier_values() for constraint in self.augmented]
         try:
-            iterations = self.solver.solve(label=label)
-            if self.check_inversion:
-                jacobian = problem.minimum_jacobian()
-                if not jacobian > 0.0:
-                    raise SolverDivergedError(f"{label}: inverted element, min det F = {jacobian:.3e}", 0,
-                                              iterations, float("nan"))
-            for check in self.acceptance_checks:
-                problem_found = check()
-                if problem_found:
-                    raise SolverDivergedError(f"{label}: {problem_found}", 0, iterations, float("nan"))
+            iterations = self._solve_and_check(label)
+            # the accuracy the step's first solve was asked for, as an absolute residual: the solves after an
+            # update start next to it and are held to the same, not to rtol times their own start
+            rtol = self.solver.snes.getTolerances()[0]
+            step_accuracy = rtol * self.solver.initial_residual_norm
+            for update in range(1, self.max_augmentations + 1):
+                violated = [found for found in (c.augmentation_needed() for c in self.augmented) if found]
+                if not violated:
+                    break
+                for constraint in self.augmented:
+                    constraint.augment()
+                iterations += self._solve_and_check(f"{label}, augmentation {update}", step_accuracy)
+                self.augmentations_done += 1
+            violated = [found for found in (c.augmentation_needed() for c in self.augmented) if found]
+            if violated:
+                raise SolverDivergedError(f"{label}: {violated[0]} after {self.max_augmentations} augmentations",
+                                          0, iterations, float("nan"))
         except SolverDivergedError:
             problem.unknown.x.array[:] = saved
+            for constraint, values in zip(self.augmented, multipliers):
+                constraint.restore_multiplier(values)
             raise
+        return iterations
+
+    def _solve_and_check(self, label: str, absolute_tolerance: float | None = None) -> int:
+        iterations = self.solver.solve(label=label, absolute_tolerance=absolute_tolerance)
+        if self.check_inversion:
+            jacobian = self.problem.minimum_jacobian()
+            if not jacobian > 0.0:
+                raise SolverDivergedError(f"{label}: inverted element, min det F = {jacobian:.3e}", 0,
+                                          iterations, float("nan"))
+        for check in self.acceptance_checks:
+            problem_found = check()
+            if problem_found:
+                raise SolverDivergedError(f"{label}: {problem_found}", 0, iterations, float("nan"))
         return iterations
 
     def _commit(self, t_s: float) -> None:

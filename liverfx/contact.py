@@ -18,8 +18,8 @@ mode's weight (2 pi R or the thickness), so the force and energies are totals in
 With the multiplier the penetration left after the updates is what the tolerance states, whatever the penalty:
 lambda converges to the contact pressure, kappa only sets how fast (each update cuts the penetration by about
 kappa / (kappa + the local tissue stiffness)). The multiplier is a nodal field of the displacement's element on
-the contact groups' nodes, updated there from the nodal gap, so the pressure between nodes is the interpolated
-multiplier plus the penalty on the local gap.
+the contact groups' nodes, updated there from the nodal gap, and the augmented contact is integrated at those
+nodes (:func:`nodal_facet_quadrature`), so the conditions the updates hold are the ones the integral sees.
 
 Okamura's modified Karnopp law (eq. 4) is a *shaft* friction per unit contact length: :class:`KarnoppShaftFriction`,
 a force on the tool (not a traction in the form) times :meth:`RigidToolContact.contact_length_mm`, which the
@@ -91,8 +91,8 @@ class RigidToolContact:
 
     ``augmented``: the pressure carries the nodal multiplier :attr:`multiplier` (MPa), and the contact is also one
     of the Stepper's ``augmented`` constraints: after a converged solve :meth:`augmentation_needed` says whether
-    the penetration exceeds ``penetration_tolerance_mm``, :meth:`augment` updates the multiplier for the next
-    solve. The multiplier is committed and rolled back with the step, like the slip reference.
+    the contact conditions hold to ``penetration_tolerance_mm``, :meth:`augment` updates the multiplier for the
+    next solve. The multiplier is committed and rolled back with the step, like the slip reference.
     """
 
     def __init__(self, problem, tool, groups, *, penalty_N_mm3: float, friction_coefficient: float = 0.0,

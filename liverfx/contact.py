@@ -213,10 +213,10 @@ class RigidToolContact:
                                                                      label="contact_nodal_weights"))
             weights.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
             local = weights.getLocalSize()
-            self._multiplier_owned = self._multiplier_nodes < local
+            self._multiplier_owned = self._contact_nodes < local
             full = np.zeros(len(self.multiplier.x.array))
             full[:local] = weights.array
-            self._multiplier_weights = full[self._multiplier_nodes]
+            self._multiplier_weights = full[self._contact_nodes]
             weights.destroy()
         self._normal_form = compile_form(self.pressure * weight * self.ds, label="contact_normal")
         # Friction tractions as an assembled nodal vector and as a resultant: the ledger integrates the friction
@@ -306,37 +306,21 @@ class RigidToolContact:
 
     # -- augmented Lagrangian (the Stepper's ``augmented`` protocol) ----------------------------------------
     def _setup_multiplier(self) -> None:
-        """The multiplier: a scalar field of the displacement's element, nonzero only at the contact groups'
-        nodes, with the maps from its dofs to the unknown's x and y displacement entries."""
-        displacement = self.problem.space if self._value_map is None else self.problem.space.sub(0)
-        space, x_map = displacement.sub(0).collapse()
-        _, y_map = displacement.sub(1).collapse()
-        self.multiplier = dolfinx.fem.Function(space, name="contact_multiplier")
+        """The multiplier: a scalar field of the displacement's element (the sampler's node space), nonzero only
+        at the contact nodes."""
+        self.multiplier = dolfinx.fem.Function(self._node_space, name="contact_multiplier")
         self._multiplier_committed = self.multiplier_values()
-        fdim = self.problem.mesh.topology.dim - 1
-        facets = np.unique(np.concatenate([self.problem.tagged.facets(g) for g in self.groups]))
-        nodes = np.asarray(dolfinx.fem.locate_dofs_topological(space, fdim, facets), dtype=np.int64)
-        self._multiplier_nodes = nodes
-        self._multiplier_coordinates = space.tabulate_dof_coordinates()[nodes, :2]
-        self._multiplier_u_entries = (np.asarray(x_map)[nodes], np.asarray(y_map)[nodes])
-
-    def _multiplier_node_gaps_mm(self) -> np.ndarray:
-        values = self.problem.unknown.x.array
-        u = np.column_stack([values[self._multiplier_u_entries[0]], values[self._multiplier_u_entries[1]]])
-        position = self._multiplier_coordinates + u - np.asarray(self.offset_mm.value, dtype=float)[:2]
-        gap, _, _ = self.tool.signed_distance(position[:, 0], position[:, 1], self.tip_y_mm, NUMPY_OPS)
-        return np.asarray(gap, dtype=float)
 
     def _updated_multiplier(self) -> np.ndarray:
         """Uzawa's update at the contact nodes, lambda <- kappa ramp(lambda / kappa - g): the pressure the current
         solution carries there."""
-        return self._nodal_pressure(self._multiplier_node_gaps_mm())
+        return self._nodal_pressure(self._node_gaps_mm())
 
     def _nodal_pressure(self, gap: np.ndarray) -> np.ndarray:
         """The augmented pressure (MPa) at the contact nodes for their gaps ``gap``, as the form has it."""
         kappa = float(self.penalty.value)
         delta = None if self.penalty_smoothing_mm is None else float(self.penalty_smoothing_mm.value)
-        effective = self.multiplier.x.array[self._multiplier_nodes] / kappa - gap + (delta or 0.0) / 2
+        effective = self.multiplier.x.array[self._contact_nodes] / kappa - gap + (delta or 0.0) / 2
         return kappa * _ramp(effective, delta, _NUMPY_RAMP_OPS)
 
     def augmentation_needed(self) -> str | None:
@@ -344,8 +328,8 @@ class RigidToolContact:
         is wrong. The measure is the update's change of lambda / kappa (mm): at a node in contact its penetration,
         at a node that has opened the smaller of its gap and the pressure it still carries over kappa. So both
         penetration and pressure across an open gap are held to ``penetration_tolerance_mm``."""
-        gap = self._multiplier_node_gaps_mm()
-        change = np.abs(self._nodal_pressure(gap) - self.multiplier.x.array[self._multiplier_nodes])
+        gap = self._node_gaps_mm()
+        change = np.abs(self._nodal_pressure(gap) - self.multiplier.x.array[self._contact_nodes])
         local = max(float(np.max(change)) / float(self.penalty.value), float(np.max(-gap))) if change.size else 0.0
         error = self.problem.mesh.comm.allreduce(local, op=MPI.MAX)
         if error > self.penetration_tolerance_mm:
@@ -355,7 +339,7 @@ class RigidToolContact:
 
     def augment(self) -> None:
         """Take :meth:`_updated_multiplier` for the next solve."""
-        self.multiplier.x.array[self._multiplier_nodes] = self._updated_multiplier()
+        self.multiplier.x.array[self._contact_nodes] = self._updated_multiplier()
 
     def multiplier_values(self) -> np.ndarray | None:
         """What :meth:`restore_multiplier` takes back (None without a multiplier)."""
@@ -369,7 +353,7 @@ class RigidToolContact:
         """(weights in mm^2 of the modelled body's measure, pressure in MPa, gap in mm) at the contact nodes this
         rank owns: the nodal rule the augmented contact is integrated with, so sum(weights * pressure) is the
         normal force. The energy ledger integrates the work of the pressure on the gap from them."""
-        gap = self._multiplier_node_gaps_mm()
+        gap = self._node_gaps_mm()
         pressure = self._nodal_pressure(gap)
         owned = self._multiplier_owned
         return self._multiplier_weights[owned], pressure[owned], gap[owned]
@@ -407,27 +391,31 @@ class RigidToolContact:
             else np.zeros(2)
 
     def _setup_sampler(self) -> None:
+        """The contact groups' FE nodes on this rank: a scalar space of the displacement's element (the
+        multiplier's), the nodes' dofs in it, their reference coordinates and the unknown's x and y entries."""
         problem = self.problem
         fdim = problem.mesh.topology.dim - 1
         facets = np.unique(np.concatenate([problem.tagged.facets(g) for g in self.groups]))
-        if problem.displacement_ufl is problem.unknown:
-            space = problem.space
-            self._value_map = None
-        else:
-            space, parent = problem.space.sub(0).collapse()
-            self._value_map = np.asarray(parent).reshape(-1, 2)
-        nodes = dolfinx.fem.locate_dofs_topological(space, fdim, facets)
-        self._sample_nodes = np.asarray(nodes, dtype=np.int64)
-        self._sample_coordinates = space.tabulate_dof_coordinates()[self._sample_nodes, :2]
+        displacement = problem.space if problem.displacement_ufl is problem.unknown else problem.space.sub(0)
+        self._node_space, x_map = displacement.sub(0).collapse()
+        _, y_map = displacement.sub(1).collapse()
+        nodes = np.asarray(dolfinx.fem.locate_dofs_topological(self._node_space, fdim, facets), dtype=np.int64)
+        self._contact_nodes = nodes
+        self._node_coordinates = self._node_space.tabulate_dof_coordinates()[nodes, :2]
+        self._node_u_entries = (np.asarray(x_map)[nodes], np.asarray(y_map)[nodes])
 
     def boundary_displacements_mm(self) -> tuple[np.ndarray, np.ndarray]:
         """(reference coordinates, displacements) at the FE nodes of the contact groups on this rank."""
         values = self.problem.unknown.x.array
-        if self._value_map is None:
-            u = values.reshape(-1, 2)[self._sample_nodes]
-        else:
-            u = values[self._value_map[self._sample_nodes]]
-        return self._sample_coordinates, u
+        return self._node_coordinates, np.column_stack([values[self._node_u_entries[0]],
+                                                        values[self._node_u_entries[1]]])
+
+    def _node_gaps_mm(self) -> np.ndarray:
+        """The tool's signed distance at the contact nodes' current positions (this rank's)."""
+        X, u = self.boundary_displacements_mm()
+        position = X + u - np.asarray(self.offset_mm.value, dtype=float)[:2]
+        gap, _, _ = self.tool.signed_distance(position[:, 0], position[:, 1], self.tip_y_mm, NUMPY_OPS)
+        return np.asarray(gap, dtype=float)
 
     def tool_outline_mm(self, x_range_mm: tuple[float, float], y_top_mm: float) -> list[np.ndarray]:
         """The tool's surface where it is now, in mesh coordinates, for x in ``x_range_mm`` and y up to
@@ -441,14 +429,8 @@ class RigidToolContact:
 
     def max_penetration_mm(self) -> float:
         """Largest penetration of a boundary FE node into the tool (0 if none), over all ranks."""
-        X, u = self.boundary_displacements_mm()
-        offset = np.asarray(self.offset_mm.value, dtype=float)
-        if len(X):
-            position = X + u - offset
-            gap, _, _ = self.tool.signed_distance(position[:, 0], position[:, 1], self.tip_y_mm, NUMPY_OPS)
-            local = float(max(0.0, -np.min(gap)))
-        else:
-            local = 0.0
+        gap = self._node_gaps_mm() if len(self._contact_nodes) else np.zeros(0)
+        local = float(max(0.0, -np.min(gap, initial=0.0)))
         return self.problem.mesh.comm.allreduce(local, op=MPI.MAX)
 
 

@@ -117,15 +117,15 @@ class Stepper:
             # update start next to it and are held to the same, not to rtol times their own start
             rtol = self.solver.snes.getTolerances()[0]
             step_accuracy = rtol * self.solver.initial_residual_norm
+            violated = self._violated_constraints()
             for update in range(1, self.max_augmentations + 1):
-                violated = [found for found in (c.augmentation_needed() for c in self.augmented) if found]
                 if not violated:
                     break
                 for constraint in self.augmented:
                     constraint.augment()
                 iterations += self._solve_and_check(f"{label}, augmentation {update}", step_accuracy)
                 self.augmentations_done += 1
-            violated = [found for found in (c.augmentation_needed() for c in self.augmented) if found]
+                violated = self._violated_constraints()
             if violated:
                 raise SolverDivergedError(f"{label}: {violated[0]} after {self.max_augmentations} augmentations",
                                           0, iterations, float("nan"))
@@ -135,6 +135,9 @@ class Stepper:
                 constraint.restore_multiplier(values)
             raise
         return iterations
+
+    def _violated_constraints(self) -> list[str]:
+        return [found for found in (c.augmentation_needed() for c in self.augmented) if found]
 
     def _solve_and_check(self, label: str, absolute_tolerance: float | None = None) -> int:
         iterations = self.solver.solve(label=label, absolute_tolerance=absolute_tolerance)

@@ -7,7 +7,7 @@ import pytest
 
 import liverfx
 from liverfx.analysis.data import Record
-from liverfx.analysis.identify import fit
+from liverfx.analysis.identify import fit, linearised_covariance
 from liverfx.scenario import Scenario
 
 DEMOS = Path(__file__).resolve().parents[1] / "demos"
@@ -103,6 +103,46 @@ def test_prony_arm_recovered_from_a_ramp_and_hold():
     for name, value in truth.items():
         estimate = result.estimates[model.resolve(name)]
         assert estimate.log_scaled and within(estimate, value), result.report()
+
+
+def _straight_line_fits(rng, n: int, phi: float, replicates: int):
+    """Least-squares lines through AR(1) noise (lag-one correlation ``phi``): per replicate the slope's error, its
+    covariance from :func:`linearised_covariance`, the plain s^2 (X^T X)^-1 and the method."""
+    from scipy.signal import lfilter
+
+    design = np.c_[np.ones(n), np.linspace(0.0, 1.0, n)]
+    for _ in range(replicates):
+        y = design @ [1.0, 2.0] + lfilter([1.0], [1.0, -phi], rng.normal(0.0, 1.0, n))
+        coefficients, *_ = np.linalg.lstsq(design, y, rcond=None)
+        residual = y - design @ coefficients
+        covariance, method, *_ = linearised_covariance(residual, design)
+        plain = residual @ residual / (n - 2) * np.linalg.inv(design.T @ design)
+        yield coefficients[1] - 2.0, covariance, plain, method
+
+
+def _coverage(fits, n: int) -> tuple[float, float, float, float]:
+    """(coverage with the reported covariance, with the plain one, share of HAC methods, the most negative
+    eigenvalue of reported - plain relative to the plain trace)."""
+    from scipy.stats import t
+
+    quantile = t.ppf(0.975, n - 2)
+    rows = [(abs(e) <= quantile * np.sqrt(c[1, 1]), abs(e) <= quantile * np.sqrt(p[1, 1]), "HAC" in m,
+             np.linalg.eigvalsh(c - p).min() / np.trace(p)) for e, c, p, m in fits]
+    covered, plain, hac, excess = map(np.array, zip(*rows))
+    return covered.mean(), plain.mean(), hac.mean(), excess.min()
+
+
+def test_an_autocorrelated_residual_widens_the_intervals_and_never_narrows_them():
+    """Measured with this seed: AR(1) 0.6 on 60 points covers 77 % (plain 68 %), and the uncorrected, unbounded
+    sandwich was smaller than s^2 (X^T X)^-1 in some direction in 58 of 300 replicates; white noise covers 94 %."""
+    rng = np.random.default_rng(7)
+    covered, plain, hac, excess = _coverage(_straight_line_fits(rng, 60, 0.6, 300), 60)
+    assert hac > 0.8
+    assert covered > plain + 0.05
+    assert excess > -1e-12, "the reported covariance must not be below s^2 (X^T X)^-1 in any direction"
+    covered, plain, hac, excess = _coverage(_straight_line_fits(rng, 200, 0.0, 300), 200)
+    assert hac < 0.1, "white noise should rarely be taken for autocorrelation"
+    assert 0.9 <= covered <= 0.98
 
 
 def test_bad_requests_are_refused_by_name(punch_record):

@@ -24,7 +24,8 @@ s^2 (J^T J)^-1 from the SVD of the Jacobian with its columns
 scaled to the parameters' sizes, singular values below ``svd_cutoff`` x the largest cut (and said so), s^2 the
 weighted residual variance. When the residual is autocorrelated (Ljung-Box p < 0.05, statsmodels), which makes
 that covariance too optimistic, it is replaced by the Newey-West (HAC) sandwich of the linearised problem
-(statsmodels OLS with ``cov_type="HAC"``) and the report says so. Identifiability warnings name the parameter or
+(statsmodels OLS with ``cov_type="HAC"``, small-sample corrected), never smaller than s^2 (J^T J)^-1 in any
+direction (:func:`linearised_covariance`), and the report says so. Identifiability warnings name the parameter or
 pair when a correlation exceeds 0.95 in magnitude, the collinearity index (Brun et al. 2001) exceeds 20, a
 singular value was cut, a relative standard error exceeds 50 %, or a value ends on a bound.
 
@@ -402,8 +403,6 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
 
 def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: float, starts: int,
                forward_runs: int) -> Fit:
-    import statsmodels.api as sm
-    from statsmodels.stats.diagnostic import acorr_ljungbox
     from statsmodels.stats.stattools import durbin_watson
 
     residual, jacobian, curves = problem.evaluate(x, True)
@@ -417,21 +416,7 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
     n, k = scaled.shape
     dof = max(n - k, 1)
     s2 = float(residual @ residual) / dof
-    _, singular, vt = np.linalg.svd(scaled, full_matrices=False)
-    keep = singular > svd_cutoff * singular[0]
-    inverse = np.where(keep, 1.0 / np.where(keep, singular, 1.0) ** 2, 0.0)
-    covariance_scaled = s2 * (vt.T * inverse) @ vt
-    method = "s^2 (J^T J)^-1 by SVD"
-
-    # the residual is record by record in time order (the model's output steps): the order the tests need
-    lags = max(1, min(10, n // 5))
-    ljung = float(np.asarray(acorr_ljungbox(residual, lags=[lags], return_df=True)["lb_pvalue"])[0])
-    if ljung < LJUNG_BOX_ALPHA:
-        maxlags = int(math.floor(4 * (n / 100.0) ** (2.0 / 9.0))) or 1
-        hac = sm.OLS(residual, scaled).fit(cov_type="HAC", cov_kwds={"maxlags": maxlags})
-        covariance_scaled = np.asarray(hac.cov_params())
-        method = (f"Newey-West HAC sandwich ({maxlags} lags): the residual is autocorrelated (Ljung-Box "
-                  f"p = {ljung:.3g} < {LJUNG_BOX_ALPHA})")
+    covariance_scaled, method, singular, keep, ljung = linearised_covariance(residual, scaled, svd_cutoff)
     covariance = covariance_scaled * np.outer(size, size)
     stderr = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -514,6 +499,42 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
                               for path, why in model.held.items()))
     return Fit(estimates, correlation, covariance, records, rmse, r2, aic, bic, float(durbin_watson(residual)),
                ljung, method, singular, cut, collinearity, warnings, forward_runs, starts, success, message, held)
+
+
+def linearised_covariance(residual: np.ndarray, jacobian: np.ndarray, svd_cutoff: float = 1e-10):
+    """The covariance of a least-squares fit linearised at its solution: (covariance, method, singular values,
+    kept singular values, Ljung-Box p).
+
+    ``residual`` (n) is in time order, ``jacobian`` (n x k) its derivative with respect to the parameters (columns
+    scaled to the parameters' sizes). The covariance is s^2 (J^T J)^-1 by the SVD, singular values below
+    ``svd_cutoff`` x the largest cut, s^2 the residual variance on n - k degrees of freedom. When the residual is
+    autocorrelated (Ljung-Box p < ``LJUNG_BOX_ALPHA``) that covariance is too optimistic, and the Newey-West (HAC)
+    sandwich replaces it, with its small-sample factor n / (n - k). On the few points of an FE fit the sandwich can
+    itself come out smaller than s^2 (J^T J)^-1 (measured: four of 50 calibration fits on 12 points, each with
+    a parameter 6-8 standard errors off), so the covariance is the smallest one at least as large as both, in the
+    sense that every linear combination of the parameters gets the larger of the two variances or more:
+    C = C_iid + (C_HAC - C_iid)+, the positive part by eigendecomposition."""
+    import statsmodels.api as sm
+    from statsmodels.stats.diagnostic import acorr_ljungbox
+
+    n, k = jacobian.shape
+    s2 = float(residual @ residual) / max(n - k, 1)
+    _, singular, vt = np.linalg.svd(jacobian, full_matrices=False)
+    keep = singular > svd_cutoff * singular[0]
+    inverse = np.where(keep, 1.0 / np.where(keep, singular, 1.0) ** 2, 0.0)
+    covariance = s2 * (vt.T * inverse) @ vt
+    lags = max(1, min(10, n // 5))
+    ljung = float(np.asarray(acorr_ljungbox(residual, lags=[lags], return_df=True)["lb_pvalue"])[0])
+    if not ljung < LJUNG_BOX_ALPHA:
+        return covariance, "s^2 (J^T J)^-1 by SVD", singular, keep, ljung
+    maxlags = int(math.floor(4 * (n / 100.0) ** (2.0 / 9.0))) or 1
+    hac = np.asarray(sm.OLS(residual, jacobian).fit(
+        cov_type="HAC", cov_kwds={"maxlags": maxlags, "use_correction": True}).cov_params())
+    excess, directions = np.linalg.eigh(0.5 * (hac - covariance + (hac - covariance).T))
+    covariance = covariance + (directions * np.clip(excess, 0.0, None)) @ directions.T
+    method = (f"Newey-West HAC sandwich ({maxlags} lags, x n/(n-k)), never below s^2 (J^T J)^-1: the residual is "
+              f"autocorrelated (Ljung-Box p = {ljung:.3g} < {LJUNG_BOX_ALPHA})")
+    return covariance, method, singular, keep, ljung
 
 
 def predict(model, times_s, response: str | None = None, tare: float = 0.0) -> np.ndarray:

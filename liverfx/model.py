@@ -365,11 +365,14 @@ class Model:
         return [dict(row) for row in self.prepared.rows]
 
     def evaluate(self, values: Mapping[str, object] | None = None, *, sensitivities: Iterable[str] = (),
-                 relative_step: float = RELATIVE_STEP, differences: str = "central", progress=None) -> History:
+                 relative_step: float = RELATIVE_STEP, differences: str = "central", progress=None,
+                 tasks_comm=None) -> History:
         """Run the load history from the start (after :meth:`set_parameters` with ``values``) and return its
         :class:`History`; with ``sensitivities`` (paths or bare names) also d(response)/dp per output step.
         Where those are finite differences, ``differences="forward"`` takes one perturbed run per parameter
-        instead of two (an error of the order of ``relative_step``, enough for a Gauss-Newton step).
+        instead of two (an error of the order of ``relative_step``, enough for a Gauss-Newton step), and
+        ``tasks_comm`` shares their runs out over its ranks, each holding a model of its own (prepared on
+        ``MPI.COMM_SELF``): every rank gets every column, the numbers one rank alone computes.
         ``progress(row)`` is called after each output step of the evaluation itself (not of the perturbed ones)."""
         if differences not in ("central", "forward"):
             raise ValueError(f"evaluate: differences must be 'central' or 'forward', got {differences!r}")
@@ -384,7 +387,7 @@ class Model:
             return self._evaluate_direct(paths, progress)
         history = History(self.prepared.columns, self._run(progress), self.values, self.response)
         if paths:
-            self._finite_differences(history, paths, relative_step, differences == "forward")
+            self._finite_differences(history, paths, relative_step, differences == "forward", tasks_comm)
         return history
 
     # -- sensitivities ------------------------------------------------------------------------------------------
@@ -448,11 +451,12 @@ class Model:
         return History(self.prepared.columns, rows, self.values, self.response,
                        {path: np.array(d) for path, d in derivatives.items()}, "direct")
 
-    def _finite_differences(self, history: History, paths, relative_step: float, forward: bool = False) -> None:
+    def _finite_differences(self, history: History, paths, relative_step: float, forward: bool = False,
+                            tasks_comm=None) -> None:
         base_values = self.values
         response = self.response
         released = history.column("released_nodes")
-        methods = set()
+        plans = []
         for path in paths:
             value = base_values[path]
             parameter = self._parameters[path]
@@ -464,27 +468,58 @@ class Model:
             if not sides:
                 raise ValueError(f"sensitivity of {path}: its range [{parameter.low}, {parameter.high}] is narrower "
                                  f"than the difference step {step:g}")
-            runs = {0.0: history.rows}
-            for sign in sides:
-                self.set_parameters({path: value + sign * step})
-                runs[sign] = self._run()
-            self.set_parameters({path: value})
-            if any(len(run) != len(history.rows) for run in runs.values()):
+            plans.append((path, value, step, sides))
+        runs = self._perturbed_runs(plans, tasks_comm)
+        methods = set()
+        for path, value, step, sides in plans:
+            columns = {0.0: (history.column(response), released), **{sign: runs[path, sign] for sign in sides}}
+            if any(len(c[0]) != len(history.rows) for c in columns.values()):
                 raise RuntimeError(f"sensitivity of {path}: the perturbed runs have "
-                                   f"{[len(run) for run in runs.values()]} output steps, the base run "
+                                   f"{[len(c[0]) for c in columns.values()]} output steps, the base run "
                                    f"{len(history.rows)} (a release added a substep): the derivative is not defined")
-            high, low = max(runs), min(runs)
+            high, low = max(columns), min(columns)
             methods.add("central differences" if len(sides) == 2 else
                         "forward differences" if forward else "one-sided differences")
-            derivative = (np.array([r[response] for r in runs[high]]) - np.array([r[response] for r in runs[low]])) \
-                / ((high - low) * step)
-            changed = np.flatnonzero(np.any([np.array([r["released_nodes"] for r in runs[sign]]) != released
-                                             for sign in sides], axis=0))
+            derivative = (columns[high][0] - columns[low][0]) / ((high - low) * step)
+            changed = np.flatnonzero(np.any([columns[sign][1] != released for sign in sides], axis=0))
             if changed.size:
                 derivative[changed[0]:] = np.nan
                 history.sensitivity_undefined_from_s[path] = float(history.rows[changed[0]]["time_s"])
             history.sensitivities[path] = derivative
         history.sensitivity_method = " and ".join(sorted(methods))
+
+    def _perturbed_runs(self, plans, tasks_comm) -> dict:
+        """(path, side) -> (response, released nodes) per output step of the run with that parameter moved by
+        side x step. With ``tasks_comm`` the runs are shared out over its ranks (rank r runs r, r + size, ...),
+        each rank holding the whole model, and gathered on all of them: the same numbers as on one rank."""
+        tasks = [(path, value + sign * step, sign) for path, value, step, sides in plans for sign in sides]
+        rank, size = (tasks_comm.rank, tasks_comm.size) if tasks_comm is not None else (0, 1)
+        if size > 1 and self.comm.size != 1:
+            raise ValueError("evaluate: finite-difference runs shared over ranks need a model of its own on each "
+                             "rank (prepare it with comm=MPI.COMM_SELF)")
+        base = {path: value for path, value, _, _ in plans}
+        done, failure = {}, None
+        try:
+            for index, (path, moved, sign) in enumerate(tasks):
+                if index % size != rank:
+                    continue
+                self.set_parameters({path: moved})
+                rows = self._run()
+                self.set_parameters({path: base[path]})
+                done[path, sign] = (np.array([r[self.response] for r in rows]),
+                                    np.array([r["released_nodes"] for r in rows]))
+        except Exception as error:
+            if size == 1:
+                raise
+            failure = f"rank {rank}: {type(error).__name__}: {error}"
+        finally:
+            self.set_parameters(base)
+        if size > 1:
+            failures = [f for f in tasks_comm.allgather(failure) if f is not None]
+            if failures:
+                raise RuntimeError(f"a finite-difference run failed ({failures[0]})")
+            done = {key: run for part in tasks_comm.allgather(done) for key, run in part.items()}
+        return done
 
 
 def _diff_form(form: ufl.Form, variable) -> ufl.Form:

@@ -166,12 +166,37 @@ def test_starts_shared_over_ranks_give_the_single_rank_answer(punch_record):
     def fitted(starts_comm):
         model = liverfx.prepare(punch(), comm=MPI.COMM_SELF)
         model.set_parameters({"C10_Pa": 600.0})
-        return fit(model, punch_record, ["C10_Pa"], tare=0.01, starts=3, seed=4, starts_comm=starts_comm)
+        return fit(model, punch_record, ["C10_Pa"], tare=0.01, starts=3, seed=4, tasks_comm=starts_comm)
 
     shared, alone = fitted(MPI.COMM_WORLD), fitted(None)
     assert shared.value("material.C10_Pa") == alone.value("material.C10_Pa")
     assert shared.estimates["material.C10_Pa"].stderr == alone.estimates["material.C10_Pa"].stderr
     assert shared.starts == alone.starts == 3
+
+
+def test_difference_runs_shared_over_ranks_give_the_single_rank_answer():
+    """One start of a Prony fit (finite-difference sensitivities), each rank with a COMM_SELF model: the
+    Jacobians' perturbed runs shared over COMM_WORLD and all on this rank alone, the same fit to the bit."""
+    from mpi4py import MPI
+
+    scenario = punch(**{"material.viscous": True, "loading.time_s": [0.0, 1.0, 6.0],
+                        "loading.value": [0.0, 4.0, 4.0], "loading.steps": 12})
+    record = synthetic(scenario, noise_N=5e-4, tare_N=0.0, seed=5)
+    model = liverfx.prepare(scenario, comm=MPI.COMM_SELF)
+    start = {"alpha[0]": 0.8 * model.values["material.prony.alpha[0]"],
+             "tau_s[0]": 1.6 * model.values["material.prony.tau_s[0]"]}
+
+    def fitted(tasks_comm):
+        model.set_parameters(start)
+        return fit(model, record, ["alpha[0]", "tau_s[0]"], tare=0.0, tasks_comm=tasks_comm)
+
+    shared, alone = fitted(MPI.COMM_WORLD), fitted(None)
+    for name in ("material.prony.alpha[0]", "material.prony.tau_s[0]"):
+        assert shared.estimates[name].value == alone.estimates[name].value
+        assert shared.estimates[name].stderr == alone.estimates[name].stderr
+    # every rank runs the unperturbed evaluations, and the perturbed ones are shared
+    assert shared.forward_runs > alone.forward_runs or MPI.COMM_WORLD.size == 1
+    assert MPI.COMM_WORLD.allgather(shared.forward_runs) == [shared.forward_runs] * MPI.COMM_WORLD.size
 
 
 def test_starts_shared_over_ranks_refuse_a_model_spread_over_them(punch_record):
@@ -180,7 +205,7 @@ def test_starts_shared_over_ranks_refuse_a_model_spread_over_them(punch_record):
     if MPI.COMM_WORLD.size == 1:
         pytest.skip("one rank shares no starts: run under mpirun -n 2")
     with pytest.raises(ValueError, match="prepare them with comm=MPI.COMM_SELF"):
-        fit(liverfx.prepare(punch()), punch_record, ["C10_Pa"], starts=2, starts_comm=MPI.COMM_WORLD)
+        fit(liverfx.prepare(punch()), punch_record, ["C10_Pa"], starts=2, tasks_comm=MPI.COMM_WORLD)
 
 
 class JumpyModel:
@@ -212,7 +237,7 @@ class JumpyModel:
     def set_parameters(self, values):
         self.p = float(values["tool.p"])
 
-    def evaluate(self, values=None, sensitivities=(), differences="central"):
+    def evaluate(self, values=None, sensitivities=(), differences="central", tasks_comm=None):
         from liverfx.model import History
 
         if values:

@@ -140,6 +140,40 @@ def test_forward_differences_take_one_run_a_parameter_and_agree_with_central_one
         model.evaluate(sensitivities=paths, differences="backward")
 
 
+def test_difference_runs_shared_over_ranks_match_one_rank_and_a_failure_raises_everywhere(comm, monkeypatch):
+    """Each rank a COMM_SELF model: the perturbed runs shared over ``comm`` give every rank the columns one rank
+    computes alone; a run failing on one rank raises on every rank (none waits forever) and restores the values."""
+    from mpi4py import MPI
+
+    model = liverfx.prepare(viscous_ramp_hold(), comm=MPI.COMM_SELF)
+    paths = ["material.C10_Pa", "material.prony.tau_s[0]"]
+    before = model.forward_runs
+    shared = model.evaluate(sensitivities=paths, tasks_comm=comm)
+    # the base run here, and this rank's share of the four perturbed runs
+    assert model.forward_runs - before == 1 + len(range(comm.rank, 4, comm.size))
+    alone = model.evaluate(sensitivities=paths)
+    for path in paths:
+        assert np.array_equal(shared.sensitivity(path), alone.sensitivity(path))
+    if comm.size > 1:  # a model spread over the ranks cannot also share its runs over them
+        with pytest.raises(ValueError, match="prepare it with comm=MPI.COMM_SELF"):
+            liverfx.prepare(viscous_ramp_hold(), comm=comm).evaluate(sensitivities=paths, tasks_comm=comm)
+
+    values = dict(model.values)
+    original, calls = model._run, []
+
+    def failing(*callbacks):
+        calls.append(1)
+        if comm.rank == comm.size - 1 and len(calls) > 1:
+            raise RuntimeError("Newton diverged")
+        return original(*callbacks)
+
+    monkeypatch.setattr(model, "_run", failing)
+    expected = "a finite-difference run failed" if comm.size > 1 else "Newton diverged"
+    with pytest.raises(RuntimeError, match=expected):
+        model.evaluate(sensitivities=paths, tasks_comm=comm)
+    assert model.values == values
+
+
 def test_parameters_have_units_bounds_and_the_rebuild_flag(comm):
     model = liverfx.prepare(viscous_ramp_hold(), comm=comm)
     by_path = {p.path: p for p in model.parameters}

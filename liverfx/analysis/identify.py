@@ -216,6 +216,8 @@ class _Problem:
         self.tare_free = [i for i, t in enumerate(tares) if t is None]
         self._runs_before = [model.forward_runs for model, _ in pairs]
         self._cache = None
+        #: where the finite-difference runs of a Jacobian are shared out (:func:`fit`'s ``tasks_comm``)
+        self.tasks_comm = None
         #: path -> first time (s) from which its Jacobian column was a secant (undefined sensitivities)
         self.secants: dict[str, float] = {}
 
@@ -267,7 +269,7 @@ class _Problem:
         residuals, jacobians, curves = [], [], []
         for (model, _), data, tare in zip(self.pairs, self.data, tares):
             history = model.evaluate(dict(zip(self.paths, values)), sensitivities=self.paths if with_jacobian else (),
-                                     differences=self.differences)
+                                     differences=self.differences, tasks_comm=self.tasks_comm)
             times = history.time_s
             curve = np.interp(data["times"], times, history.column(data["response"]))
             curves.append(curve)
@@ -326,7 +328,7 @@ def _starts(problem: _Problem, starts: int, seed: int) -> list[np.ndarray]:
 
 
 def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, tare=None, starts: int = 1,
-        seed: int = 0, max_evaluations: int = 100, svd_cutoff: float = 1e-10, starts_comm=None,
+        seed: int = 0, max_evaluations: int = 100, svd_cutoff: float = 1e-10, tasks_comm=None,
         exclude_s: Sequence[tuple[float, float]] = (), differences: str = "central") -> Fit:
     """Fit ``parameters`` (paths or unique bare names of ``model.parameters``) to ``record``.
 
@@ -335,9 +337,11 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
     record's constant offset of the response; a number (or a list, one per record) holds it. The models are left
     at the fitted values.
 
-    ``starts_comm``: a communicator over which the starts are shared out as independent tasks (rank r runs starts
-    r, r + size, ...), each rank with models of its own (prepared on ``MPI.COMM_SELF``); the best start is
-    chosen from all of them, so the answer is the one a single rank running every start gives.
+    ``tasks_comm``: a communicator over which independent forward runs are shared out as tasks, each rank with
+    models of its own (prepared on ``MPI.COMM_SELF``): with several ``starts`` the starts (rank r runs starts r,
+    r + size, ...; the best is chosen from all of them), with one start the finite-difference runs of each
+    Jacobian (:meth:`Model.evaluate`'s ``tasks_comm``). Either way the answer is the one a single rank doing
+    everything gives, and ``forward_runs`` counts the runs of all ranks.
 
     ``exclude_s``: time windows ``(t0_s, t1_s)`` (inclusive) whose output steps the fit does not see, the held-out
     data of a validation (:func:`predict` gives the fitted model there). ``differences``: where the model's
@@ -365,14 +369,15 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
     problem = _Problem(pairs, paths, tares, windows, differences)
     low, high = problem.bounds()
 
-    if starts_comm is not None and starts_comm.size > 1:
-        shared = [m.comm.size for m, _ in pairs]
-        if any(size != 1 for size in shared):
-            raise ValueError("fit: starts shared over ranks need models of their own on each rank (prepare them "
+    if tasks_comm is not None and tasks_comm.size > 1:
+        if any(m.comm.size != 1 for m, _ in pairs):
+            raise ValueError("fit: runs shared over ranks need models of their own on each rank (prepare them "
                              "with comm=MPI.COMM_SELF)")
-        rank, size = starts_comm.rank, starts_comm.size
+        shared_starts = starts > 1
+        rank, size = (tasks_comm.rank, tasks_comm.size) if shared_starts else (0, 1)
+        problem.tasks_comm = None if shared_starts else tasks_comm
     else:
-        starts_comm, rank, size = None, 0, 1
+        tasks_comm, shared_starts, rank, size = None, False, 0, 1
 
     outcomes, last_error = [], None
     for index, x0 in enumerate(_starts(problem, starts, seed)):
@@ -389,15 +394,17 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
             last_error = f"{type(error).__name__}: {error}"
             continue
         outcomes.append((float(solution.cost), index, solution.x, bool(solution.success), str(solution.message)))
-    runs = problem.forward_runs
-    if starts_comm is not None:
-        outcomes = [o for part in starts_comm.allgather(outcomes) for o in part]
-        errors = [e for e in starts_comm.allgather(last_error) if e is not None]
+    if shared_starts:
+        outcomes = [o for part in tasks_comm.allgather(outcomes) for o in part]
+        errors = [e for e in tasks_comm.allgather(last_error) if e is not None]
         last_error = errors[0] if errors else None
-        runs = starts_comm.allreduce(runs)
+        problem.tasks_comm = tasks_comm  # every rank summarises the same best start
     if not outcomes:
         raise RuntimeError(f"fit: no start converged: {last_error}")
     cost, index, x, success, message = min(outcomes, key=lambda o: (o[0], o[1]))
+    runs = problem.forward_runs
+    if tasks_comm is not None:
+        runs = tasks_comm.allreduce(runs)
     return _summarise(problem, x, success, message, svd_cutoff, starts, runs)
 
 

@@ -19,6 +19,10 @@ def add_arguments(parser) -> None:
                         help="the load cell's offset, held at this value (default: fitted)")
     parser.add_argument("--starts", type=int, default=1,
                         help="starting points (the scenario's values first); under mpirun shared out over the ranks")
+    parser.add_argument("--tasks", action="store_true",
+                        help="with one start under mpirun: each rank holds the whole model and runs its share of "
+                             "each Jacobian's finite-difference runs (faster than spreading a model of a few "
+                             "thousand dofs over the ranks)")
     parser.add_argument("--max-evaluations", type=int, default=100, help="model evaluations per start")
     add_output_arguments(parser)
 
@@ -35,12 +39,12 @@ def handle(args) -> int:
         import liverfx
         from mpi4py import MPI
 
-        # several starts on several ranks: each rank its own model and its share of the starts; one start: the
-        # model spread over the ranks
-        shared = args.starts > 1 and MPI.COMM_WORLD.size > 1
+        # several starts (or --tasks) on several ranks: each rank its own model and its share of the starts (or of
+        # the finite-difference runs); otherwise the model spread over the ranks
+        shared = (args.starts > 1 or args.tasks) and MPI.COMM_WORLD.size > 1
         model = liverfx.prepare(scenario, comm=MPI.COMM_SELF if shared else MPI.COMM_WORLD)
         result = fit(model, record, args.params, tare=args.tare_N, starts=args.starts,
-                     max_evaluations=args.max_evaluations, starts_comm=MPI.COMM_WORLD if shared else None)
+                     max_evaluations=args.max_evaluations, tasks_comm=MPI.COMM_WORLD if shared else None)
         return record, scenario, offset, result
 
     computed, code = guarded(NAME, compute, failing="the model failed during the fit")

@@ -87,6 +87,12 @@ def test_fit_with_several_starts_shares_them_over_the_ranks(punch_files, folder)
     MPI.COMM_WORLD.barrier()
     data = json.loads((folder / "starts.json").read_text())
     assert data["success"] and data["parameters"]["material.C10_Pa"]["stderr"] > 0
+    # one start with --tasks: each rank the whole model (its sensitivities are direct here: nothing to share)
+    assert cli.main(["fit", str(record_path), "--scenario", str(scenario_path), "--params", "C10_Pa", "--tasks",
+                     "--tare-N", "0.01", "--json", str(folder / "tasks.json")]) == 0
+    MPI.COMM_WORLD.barrier()
+    tasks = json.loads((folder / "tasks.json").read_text())["parameters"]["material.C10_Pa"]
+    assert tasks["value"] == pytest.approx(data["parameters"]["material.C10_Pa"]["value"], rel=1e-6)
 
 
 def test_fit_refuses_bad_input_with_exit_code_2(punch_files, folder, capsys):

@@ -105,6 +105,34 @@ def test_prony_arm_recovered_from_a_ramp_and_hold():
         assert estimate.log_scaled and within(estimate, value), result.report()
 
 
+@pytest.mark.slow
+@pytest.mark.serial  # a 70 s fit; the fit on 2 ranks: test_difference_runs_shared_over_ranks_give_the_single_rank_answer
+def test_kobayashis_law_recovered_from_a_creep_record():
+    """Kobayashi's in vitro creep (0.025 N/s to 0.45 N, held 30 s) on a coarse slab, 24 steps: E0, eps0, a_eps and
+    k from the probe's displacement with 0.01 mm of noise (0.1 % of its 9.7 mm), from a start 15 % off, the
+    tracking's zero held. Measured: every value within 1.1 standard errors (seeds 3 and 4); eps0 and a_eps
+    correlate at +0.986, which the fit reports (the record sees the stiffening's combined effect)."""
+    scenario = Scenario.from_toml(DEMOS / "kobayashi_in_vitro_creep.toml").with_changes({
+        "geometry.mesh_size_mm": 10.0, "geometry.refine_size_mm": 4.0, "loading.steps": 24})
+    model = liverfx.prepare(scenario)
+    history = model.evaluate()
+    rng = np.random.default_rng(3)
+    time = np.concatenate([[0.0], history.time_s])
+    displacement = np.concatenate([[0.0], history.displacement_mm]) + rng.normal(0.0, 0.01, time.size)
+    record = Record("kobayashi-creep.csv", time, displacement, np.concatenate([[0.0], history.force_N]))
+    names = ("E0_Pa", "eps0", "a_eps", "k")
+    truth = {name: model.values[model.resolve(name)] for name in names}
+    model.set_parameters({name: value * (0.85 if name in ("E0_Pa", "a_eps") else 1.15)
+                          for name, value in truth.items()})
+    result = fit(model, record, list(names), tare=0.0, differences="forward")
+    assert model.response == "displacement_mm"
+    for name, value in truth.items():
+        assert within(result.estimates[model.resolve(name)], value), result.report()
+    assert abs(result.value("material.E0_Pa") / truth["E0_Pa"] - 1.0) < 0.03, result.report()
+    assert abs(result.value("material.k") / truth["k"] - 1.0) < 0.1, result.report()
+    assert any("material.eps0 and material.a_eps are correlated" in w for w in result.warnings), result.report()
+
+
 def _straight_line_fits(rng, n: int, phi: float, replicates: int):
     """Least-squares lines through AR(1) noise (lag-one correlation ``phi``): per replicate the slope's error, its
     covariance from :func:`linearised_covariance`, the plain s^2 (X^T X)^-1 and the method."""

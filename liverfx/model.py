@@ -90,6 +90,12 @@ class ModelParameter:
     high: float = math.inf
     source: str = "scenario"
     needs_rebuild: bool = False
+    #: a fit may take the logarithm of a positive value with a lower bound >= 0 (a modulus, a time); False for a
+    #: position such as the contact onset, whose natural value may be the bound itself
+    log_scalable: bool = True
+    #: the size below which a finite-difference step does not shrink with the value (0: the value's own size,
+    #: 1 at 0), for a value that may be near 0
+    difference_scale: float = 0.0
 
     @property
     def name(self) -> str:
@@ -200,8 +206,9 @@ class Model:
         (elastic, prony), _ = self._law_parts()
         declared: dict[str, ModelParameter] = {}
 
-        def add(path, value, description, low=-math.inf, high=math.inf, src="scenario", rebuild=False):
-            declared[path] = ModelParameter(path, value, description, low, high, src, rebuild)
+        def add(path, value, description, low=-math.inf, high=math.inf, src="scenario", rebuild=False, log=True,
+                difference_scale=0.0):
+            declared[path] = ModelParameter(path, value, description, low, high, src, rebuild, log, difference_scale)
 
         for p in type(elastic).parameters:
             add(f"material.{p.name}", float(elastic.values[p.name]), p.description, p.low, p.high, source)
@@ -229,6 +236,10 @@ class Model:
                         s.tool.shaft_friction_preset or "scenario")
         if s.has_crack:
             add("fracture.toughness_J_m2", s.fracture.toughness_J_m2, "fracture toughness J", 0.0)
+        if s.loading.control == "displacement":
+            add("loading.onset_mm", s.loading.onset_mm, "programmed displacement at which the tool meets the "
+                "tissue (the contact onset of a record that starts in the air)", 0.0, max(s.loading.value), log=False,
+                difference_scale=max(s.loading.value))
         written = s.to_dict()  # the keys a scenario of this kind has, as a file would hold them
 
         def numbers(section, keys):
@@ -460,7 +471,8 @@ class Model:
         for path in paths:
             value = base_values[path]
             parameter = self._parameters[path]
-            step = relative_step * (abs(value) if value != 0.0 else 1.0)
+            step = relative_step * max(abs(value), parameter.difference_scale) if value != 0.0 else relative_step * (
+                parameter.difference_scale or 1.0)
             # both sides where the range allows; at a bound (friction 0, say) the one side inside it
             sides = [sign for sign in (1.0, -1.0) if parameter.low <= value + sign * step <= parameter.high]
             if forward:

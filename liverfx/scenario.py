@@ -74,7 +74,7 @@ SHAFT_FRICTION_SOURCES = {"okamura2004.bovine_liver": "Okamura et al. 2004, Tabl
                                                       "contact length; the dead band dv/2 of section III-C"}
 FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm", "release_substeps", "release_ratio_step",
                  "channel_energy_fraction")
-LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s")
+LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s", "onset_mm")
 OUTPUT_KEYS = ("dir", "track_points_mm")
 SOLVER_KEYS = ("formulation", "degree", "quadrature_degree", "max_cutbacks", "snes", "contact")
 CONTACT_KEYS = ("penalty_scale", "augmentations", "penetration_tolerance_mm", "friction_slip_mm", "penalty_smoothing_mm")
@@ -840,6 +840,9 @@ class LoadingSpec:
     value: tuple[float, ...]
     steps: int = 50
     max_step_s: float | None = None
+    #: the programmed displacement at which the tool meets the tissue (a record that starts in the air): the
+    #: tissue sees value - onset_mm from then on (:meth:`tool_depth_mm_at`)
+    onset_mm: float = 0.0
 
     def __post_init__(self):
         check = _Table("loading")
@@ -861,6 +864,18 @@ class LoadingSpec:
         check.check_integer("steps", self.steps, low=1)
         if self.max_step_s is not None:
             check.check_number("max_step_s", self.max_step_s, low=0.0, low_open=True)
+        check.check_number("onset_mm", self.onset_mm, low=0.0)
+        if self.onset_mm > 0.0 and self.control != "displacement":
+            raise check.error("onset_mm", "applies to control = 'displacement' (under force control the tool "
+                              "carries the programmed force from the start)", self.onset_mm)
+        if self.onset_mm > 0.0 and self.onset_mm >= max(self.value):
+            raise check.error("onset_mm", f"must be below the largest value {max(self.value):g} mm, or the tool "
+                              "never meets the tissue", self.onset_mm)
+
+    def tool_depth_mm_at(self, t_s):
+        """The tool's depth into the tissue (mm) under displacement control: the programmed value less the
+        contact onset, negative while the tool is still in the air."""
+        return self.value_at(t_s) - self.onset_mm
 
     @property
     def value_unit(self) -> str:
@@ -995,7 +1010,7 @@ def _check_shaft_friction_has_crack(tool: ToolSpec, fracture: FractureSpec | Non
 
 
 def _check_loading_fits(loading: LoadingSpec, geometry: GeometrySpec) -> None:
-    reach = max(loading.value)
+    reach = max(loading.value) - loading.onset_mm
     if loading.control == "displacement" and reach >= geometry.height_mm:
         raise ScenarioError.at("loading", "value", f"reaches {reach:g} mm, through the whole height "
                                f"{geometry.height_mm:g} mm", list(loading.value))
@@ -1368,9 +1383,11 @@ def _read_loading(sec: _Section, geometry: GeometrySpec) -> LoadingSpec:
     time_s, value = sec.number_list("time_s"), sec.number_list("value")
     steps = sec.integer("steps", _default(LoadingSpec, "steps"))
     max_step = sec.number("max_step_s")
+    onset = sec.number("onset_mm", 0.0)
     sec.finish()
     with sec.reporting():
-        loading = LoadingSpec(control=control, time_s=time_s, value=value, steps=steps, max_step_s=max_step)
+        loading = LoadingSpec(control=control, time_s=time_s, value=value, steps=steps, max_step_s=max_step,
+                              onset_mm=onset)
         _check_loading_fits(loading, geometry)
     return loading
 

@@ -131,6 +131,9 @@ KEYS: tuple[Key, ...] = (
     _k("loading", "value", REQUIRED, "values at the breakpoints (piecewise linear), from 0"),
     _k("loading", "steps", 50, "number of evenly spaced load steps (t = 0 excluded)"),
     _k("loading", "max_step_s", None, "> 0: more steps if needed so that no step is longer"),
+    _k("loading", "onset_mm", 0.0, ">= 0, displacement control: the programmed displacement at which the tool meets "
+       "the tissue (a record that starts in the air); the tissue sees value - onset_mm, nothing before. A fit "
+       "parameter (`liverfx fit --params onset_mm ...`)"),
     # -- [output]
     _k("output", "dir", Rule("results/<file stem>"), "output folder (relative to the working directory)"),
     _k("output", "track_points_mm", [], "[[x, y], ...] reference points whose displacement is recorded; each inside "

@@ -58,6 +58,31 @@ def test_a_shear_coefficient_and_the_tare_are_recovered_within_three_standard_er
 
 
 @pytest.mark.serial  # the fit on 2 ranks is covered by the shear and shared-start tests
+def test_a_record_that_starts_in_the_air_gives_its_contact_onset():
+    """The robot travels 0.8 mm before the punch meets the tissue: the record (48 samples of the programmed
+    displacement, 1 mN noise, a 10 mN tare) gives back the onset, C10 and the tare, each within three standard
+    errors, from an onset guessed at 0.4 mm. The model's steps (0.25 mm) must resolve the onset's elbow: on 12
+    steps (0.5 mm) only one of them falls before it, and the fit slid along the onset-tare-C10 valley to onset 0.
+    Holding the onset at 0 instead fits three times worse."""
+    scenario = punch(**{"loading.steps": 24})
+    truth = liverfx.prepare(scenario.with_changes({"loading.steps": 48, "loading.onset_mm": 0.8})).evaluate()
+    rng = np.random.default_rng(21)
+    time = np.concatenate([[0.0], truth.time_s])
+    force = np.concatenate([[0.0], truth.force_N]) + 0.01 + rng.normal(0.0, 1e-3, time.size)
+    record = Record("in-the-air.csv", time, scenario.loading.value_at(time), force)
+    model = liverfx.prepare(scenario)
+    c10 = model.values["material.C10_Pa"]
+    model.set_parameters({"onset_mm": 0.4, "C10_Pa": 1.25 * c10})
+    result = fit(model, record, ["onset_mm", "C10_Pa"])
+    assert within(result.estimates["loading.onset_mm"], 0.8), result.report()
+    assert within(result.estimates["material.C10_Pa"], c10), result.report()
+    assert within(result.estimates["tare_N"], 0.01), result.report()
+    assert result.estimates["loading.onset_mm"].stderr < 0.05
+    model.set_parameters({"onset_mm": 0.0, "C10_Pa": c10})
+    ignored = fit(model, record, ["C10_Pa"])
+    assert ignored.rmse > 3 * result.rmse, (ignored.report(), result.report())
+
+
 def test_one_curve_cannot_tell_c10_from_c01_and_the_fit_says_so(punch_record):
     model = liverfx.prepare(punch())
     result = fit(model, punch_record, ["C10_Pa", "C01_Pa"], tare=0.01)

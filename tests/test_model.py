@@ -259,6 +259,33 @@ def test_insertion_sensitivities_are_one_sided_at_a_bound_and_undefined_after_a_
     assert model.values["tool.friction_coefficient"] == 0.0  # the model is back at its values
 
 
+@pytest.mark.parametrize("make, columns", [(viscous_ramp_hold, ("force_N",)),
+                                           (small_insertion, ("force_N", "released_nodes"))])
+def test_a_record_that_starts_in_the_air_is_the_same_history_later(comm, make, columns):
+    """An onset of one step's travel: the first step is in the air (no force), and every later step is the
+    onset-free history's step before it (the same depths at the same speed: a viscous law and a crack too)."""
+    scenario = make().with_changes({"loading.time_s": [0.0, 1.0], "loading.value": [0.0, 4.0],
+                                    "loading.steps": 4})
+    model = Model(scenario, comm=comm)
+    assert model._parameters["loading.onset_mm"].high == 4.0
+    free = model.evaluate()
+    late = model.evaluate({"onset_mm": 1.0})
+    np.testing.assert_allclose(late.displacement_mm, free.displacement_mm - 1.0, rtol=0, atol=1e-12)
+    assert abs(late.force_N[0]) < 1e-12
+    for column in columns:
+        np.testing.assert_allclose(late.column(column)[1:], free.column(column)[:-1], rtol=1e-9,
+                                   atol=1e-12 * np.abs(free.column(column)).max())
+    with pytest.raises(ScenarioError, match=r"\[loading\] onset_mm.*below the largest value 4 mm"):
+        model.set_parameters({"onset_mm": 4.0})
+    assert model.values["loading.onset_mm"] == 1.0
+
+
+def test_an_onset_under_force_control_is_refused():
+    with pytest.raises(ScenarioError, match=r"\[loading\] onset_mm.*applies to control = 'displacement'"):
+        kobayashi_creep().with_changes({"loading.onset_mm": 0.5})
+    assert "loading.onset_mm" not in liverfx.prepare(kobayashi_creep()).values
+
+
 def test_the_channel_radius_is_evaluated_once_and_held(comm):
     """r0 from channel_energy_fraction shapes the mesh: the model holds it when J or the law change."""
     scenario = Scenario.from_toml(DEMOS / "gokgol_needle_2mm.toml").with_changes({

@@ -14,7 +14,8 @@ divided by its own noise (:meth:`~liverfx.analysis.data.Record.noise`), so recor
 joint fit fairly. A constant offset of the measured response (the load cell's tare) is a parameter of each record
 unless it is given.
 
-Parameters that must be positive (a lower bound >= 0) are fitted as their logarithm; others scaled by their start.
+Parameters that must be positive (a lower bound >= 0) are fitted as their logarithm, unless they declare that their
+bound is a natural value (the contact onset); others are scaled by their start.
 The Jacobian is the model's own sensitivities (``Model.evaluate(sensitivities=...)``: direct for punches on
 elastic laws, finite differences otherwise); where those are undefined (an insertion whose perturbed runs released
 other nodes), a secant over a 1 % change, and the report says from when.
@@ -192,7 +193,8 @@ class _Problem:
             if missing:
                 raise KeyError(f"{model.scenario.source}: no parameter {', '.join(missing)} for the joint fit")
         self.start = np.array([first.values[p] for p in paths])
-        self.log = np.array([p.low >= 0.0 and v > 0.0 for p, v in zip(self.parameters, self.start)])
+        self.log = np.array([p.log_scalable and p.low >= 0.0 and v > 0.0
+                             for p, v in zip(self.parameters, self.start)])
         self.scale = np.where(self.start != 0.0, np.abs(self.start), 1.0)
         self.data = []
         for model, record in pairs:

@@ -53,7 +53,8 @@ def handle(args) -> int:
     record, scenario, offset, result = computed
     controlled = "displacement_mm" if scenario.loading.control == "displacement" else "force_N"
     say(f"{record.source}: {len(record)} rows; {controlled} follows {scenario.source}'s loading with an offset of "
-        f"{offset:.4g} {'mm (the contact onset)' if controlled == 'displacement_mm' else 'N'}")
+        f"{offset:.4g} {'mm' if controlled == 'displacement_mm' else 'N'} (a constant offset of its reading; a "
+        "record that starts in the air fits loading.onset_mm)")
     say(result.report())
     data = {**result.as_dict(), "record": record.source, "scenario": scenario.source,
             "controlled_offset": {"value": offset, "unit": "mm" if controlled == "displacement_mm" else "N"}}

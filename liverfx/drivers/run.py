@@ -450,7 +450,7 @@ class _ContactDriver:
 
     def run(self, times_s, on_row: Callable[[dict], None]) -> None:
         ld = self.scenario.loading
-        path = ToolPath(tuple(ld.time_s), tuple(ld.value))
+        path = ToolPath(tuple(ld.time_s), tuple(float(ld.tool_depth_mm_at(t)) for t in ld.time_s))
 
         def convert(row):
             row = {**row, "displacement_mm": row["depth_mm"]}
@@ -555,13 +555,16 @@ class _FlatPunchDriver(_SteppedDriver):
         self.depth = constant(self.problem.mesh, 0.0)
         self.problem.fix(self.GROUP, 0, 0.0)
         self.problem.fix(self.GROUP, 1, self.depth)
+        self._depth_mm = 0.0
         self._make_stepper()
 
     def update_loads(self, t_s: float) -> None:
-        self.depth.value = -self.scenario.loading.value_at(t_s)
+        # the punch is bonded to the surface: in the air (before the onset) it leaves the tissue alone
+        self._depth_mm = self.scenario.loading.tool_depth_mm_at(t_s)
+        self.depth.value = -max(self._depth_mm, 0.0)
 
     def measure(self, t_s: float):
-        return -float(self.depth.value), -self.problem.reaction_force_N(self.GROUP, 1)
+        return self._depth_mm, -self.problem.reaction_force_N(self.GROUP, 1)
 
 
 class _SmoothPunchDriver(_SteppedDriver):
@@ -584,8 +587,8 @@ class _SmoothPunchDriver(_SteppedDriver):
         self._set_tool(scenario)
 
     def update_loads(self, t_s: float) -> None:
-        self._depth_mm = self.scenario.loading.value_at(t_s)
-        self.profile.x.array[:] = self._depth_mm * self._unit_profile
+        self._depth_mm = self.scenario.loading.tool_depth_mm_at(t_s)
+        self.profile.x.array[:] = max(self._depth_mm, 0.0) * self._unit_profile
 
     def measure(self, t_s: float):
         force = -self.layout.symmetry_factor * self.problem.reaction_force_N(self.layout.surface, 1)

@@ -12,8 +12,9 @@ runs only once a file is known to be bad.
 
 :func:`check_against_scenario` says whether a record can come from a scenario's experiment: the scenario's loading
 covers the record's time span, and the record's controlled column (the displacement, or the force under force
-control) follows the scenario's loading up to a constant offset (the contact onset, the load cell's tare) within
-the record's own noise.
+control) follows the scenario's loading up to a constant offset (the zero of the displacement reading, the load
+cell's tare) within the record's own noise. A record that starts in the air follows the loading from its start,
+and the scenario's ``[loading] onset_mm`` says where the tool meets the tissue (a fit parameter).
 """
 
 from __future__ import annotations

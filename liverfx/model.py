@@ -377,13 +377,15 @@ class Model:
 
     def evaluate(self, values: Mapping[str, object] | None = None, *, sensitivities: Iterable[str] = (),
                  relative_step: float = RELATIVE_STEP, differences: str = "central", progress=None,
-                 tasks_comm=None) -> History:
+                 tasks_comm=None, base: History | None = None) -> History:
         """Run the load history from the start (after :meth:`set_parameters` with ``values``) and return its
         :class:`History`; with ``sensitivities`` (paths or bare names) also d(response)/dp per output step.
         Where those are finite differences, ``differences="forward"`` takes one perturbed run per parameter
         instead of two (an error of the order of ``relative_step``, enough for a Gauss-Newton step), and
         ``tasks_comm`` shares their runs out over its ranks, each holding a model of its own (prepared on
-        ``MPI.COMM_SELF``): every rank gets every column, the numbers one rank alone computes.
+        ``MPI.COMM_SELF``): every rank gets every column, the numbers one rank alone computes. ``base``: a
+        history this model gave at the same values (a fit's residual at the point where it now wants the
+        Jacobian); finite differences then take it as their unperturbed run instead of repeating it.
         ``progress(row)`` is called after each output step of the evaluation itself (not of the perturbed ones)."""
         if differences not in ("central", "forward"):
             raise ValueError(f"evaluate: differences must be 'central' or 'forward', got {differences!r}")
@@ -396,12 +398,20 @@ class Model:
                              "respect to them is not defined on one mesh")
         if paths and self._direct_possible(paths):
             return self._evaluate_direct(paths, progress)
-        history = History(self.prepared.columns, self._run(progress), self.values, self.response)
+        if paths and base is not None and base.parameters == self.values and not base.sensitivities:
+            history = History(base.columns, base.rows, dict(base.parameters), base.response)
+        else:
+            history = History(self.prepared.columns, self._run(progress), self.values, self.response)
         if paths:
             self._finite_differences(history, paths, relative_step, differences == "forward", tasks_comm)
         return history
 
     # -- sensitivities ------------------------------------------------------------------------------------------
+    def direct_sensitivities(self, names: Iterable[str]) -> bool:
+        """Whether :meth:`evaluate` gives these parameters' sensitivities directly (in the run itself, about half
+        a run's cost more) rather than by finite differences (a run or two more per parameter)."""
+        return self._direct_possible([self.resolve(name) for name in names])
+
     def _direct_possible(self, paths) -> bool:
         """Punches on one law without internal variables, for parameters of that law. An inclusion's law holds
         the same parameters scaled, in Constants of its own, which the direct method would not see."""

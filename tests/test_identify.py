@@ -290,7 +290,10 @@ class JumpyModel:
     def set_parameters(self, values):
         self.p = float(values["tool.p"])
 
-    def evaluate(self, values=None, sensitivities=(), differences="central", tasks_comm=None):
+    def direct_sensitivities(self, names):
+        return False
+
+    def evaluate(self, values=None, sensitivities=(), differences="central", tasks_comm=None, base=None):
         from liverfx.model import History
 
         if values:

@@ -174,6 +174,23 @@ def test_difference_runs_shared_over_ranks_match_one_rank_and_a_failure_raises_e
     assert model.values == values
 
 
+def test_differences_take_a_history_at_the_same_values_as_their_unperturbed_run(comm):
+    model = liverfx.prepare(viscous_ramp_hold(), comm=comm)
+    paths = ["material.prony.tau_s[0]"]
+    assert not model.direct_sensitivities(paths) and liverfx.prepare(smooth_punch(), comm=comm).direct_sensitivities(
+        ["C10_Pa"])
+    plain = model.evaluate()
+    runs = model.forward_runs
+    reused = model.evaluate(sensitivities=paths, base=plain)
+    assert model.forward_runs - runs == 2  # the two perturbed runs only
+    repeated = model.evaluate(sensitivities=paths)
+    assert np.array_equal(reused.sensitivity(paths[0]), repeated.sensitivity(paths[0]))
+    assert np.array_equal(reused.force_N, repeated.force_N)
+    runs = model.forward_runs
+    model.evaluate({"tau_s[0]": 1.1 * model.values[paths[0]]}, sensitivities=paths, base=plain)
+    assert model.forward_runs - runs == 3, "a history at other values is not the unperturbed run"
+
+
 def test_parameters_have_units_bounds_and_the_rebuild_flag(comm):
     model = liverfx.prepare(viscous_ramp_hold(), comm=comm)
     by_path = {p.path: p for p in model.parameters}

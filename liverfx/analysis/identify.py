@@ -262,27 +262,33 @@ class _Problem:
 
     def evaluate(self, x, with_jacobian: bool):
         """(weighted residual, its Jacobian in the parameters and tares or None, model curves) at x; the last one
-        is cached."""
-        key = (tuple(np.asarray(x, dtype=float)), with_jacobian)
-        if self._cache is not None and self._cache[0][0] == key[0] and (self._cache[0][1] or not with_jacobian):
-            return self._cache[1]
+        is cached. A model with direct sensitivities gives them with every residual (half a run more, instead of
+        a second run when the Jacobian is asked for at the same point); finite differences take the residual's
+        run at that point as their unperturbed one."""
+        point = tuple(np.asarray(x, dtype=float))
+        cached = self._cache if self._cache is not None and self._cache[0] == point else None
+        if cached is not None and (cached[1][1] is not None or not with_jacobian):
+            return cached[1]
         values = self.to_values(x)
         tares = self.tares(x)
-        residuals, jacobians, curves = [], [], []
-        for (model, _), data, tare in zip(self.pairs, self.data, tares):
-            history = model.evaluate(dict(zip(self.paths, values)), sensitivities=self.paths if with_jacobian else (),
-                                     differences=self.differences, tasks_comm=self.tasks_comm)
+        residuals, jacobians, curves, histories = [], [], [], []
+        for index, ((model, _), data, tare) in enumerate(zip(self.pairs, self.data, tares)):
+            slopes = self.paths if with_jacobian or model.direct_sensitivities(self.paths) else ()
+            history = model.evaluate(dict(zip(self.paths, values)), sensitivities=slopes,
+                                     differences=self.differences, tasks_comm=self.tasks_comm,
+                                     base=cached[2][index] if cached is not None else None)
+            histories.append(history)
             times = history.time_s
             curve = np.interp(data["times"], times, history.column(data["response"]))
             curves.append(curve)
             residuals.append((curve + tare - data["measured"]) / data["noise"])
-            if with_jacobian:
+            if slopes:
                 columns = [self._column(model, history, path, value, data)
                            for path, value in zip(self.paths, values)]
                 jacobians.append(np.column_stack(columns) / data["noise"])
         residual = np.concatenate(residuals)
         jacobian = None
-        if with_jacobian:
+        if len(jacobians) == len(self.pairs):
             model_part = np.vstack(jacobians)
             tare_part = np.zeros((residual.size, len(self.tare_free)))
             offset = 0
@@ -293,7 +299,7 @@ class _Problem:
                 offset += n
             jacobian = np.hstack([model_part, tare_part])
         result = (residual, jacobian, curves)
-        self._cache = (key, result)
+        self._cache = (point, result, histories)
         return result
 
     def _column(self, model, history, path: str, value: float, data) -> np.ndarray:

@@ -20,7 +20,6 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import time
 from collections import Counter
 from pathlib import Path
@@ -32,6 +31,7 @@ from liverfx.analysis.data import synthetic_record
 from liverfx.analysis.discrepancy import diagnose
 from liverfx.io import atomic_write_text
 from liverfx.model import prepare
+from liverfx.provenance import git_commit
 from liverfx.demos.discrepancy import LINEAR_ELASTIC, NO_HIGHER_TERMS, experiment as punch, fractional
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,8 +93,7 @@ def main():
     rng = np.random.default_rng(2026)
     plan = [(effect, 0.01, args.controls if effect == "nothing" else args.records) for effect in CASES]
     plan += [(effect, 0.05, args.noisy) for effect in CASES]
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip() or "unknown"
+    commit = git_commit() or "unknown"  # None without git (the Docker image)
     lines = [f"benchmarks/discrepancy.py --records {args.records} --controls {args.controls} --noisy {args.noisy}, "
              f"commit {commit}",
              f"machine: {platform.node()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, dolfinx "

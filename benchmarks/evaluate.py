@@ -25,7 +25,6 @@ import argparse
 import os
 import platform
 import statistics
-import subprocess
 import time
 from pathlib import Path
 
@@ -36,6 +35,7 @@ from liverfx import forms
 from liverfx.drivers.run import quick_variant
 from liverfx.geometry import gmsh_model
 from liverfx.model import Model
+from liverfx.provenance import git_commit
 from liverfx.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -145,8 +145,7 @@ def main():
     if args.repeats < 2:
         parser.error(f"--repeats must be at least 2, got {args.repeats}")
     rng = np.random.default_rng(1)
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip() or "unknown"
+    commit = git_commit() or "unknown"  # None without git (the Docker image)
     header = [f"benchmarks/evaluate.py{' --quick' if args.quick else ''}"
               f"{'' if args.against_fresh else ' --no-against-fresh'} --repeats {args.repeats} --problems "
               f"{' '.join(args.problems)}, commit {commit}",

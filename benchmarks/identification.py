@@ -29,7 +29,6 @@ import json
 import os
 import platform
 import statistics
-import subprocess
 import time
 from pathlib import Path
 
@@ -37,6 +36,7 @@ import numpy as np
 from mpi4py import MPI
 
 import liverfx
+from liverfx.provenance import git_commit
 from liverfx.analysis.data import Record
 from liverfx.analysis.identify import fit
 from liverfx.scenario import Scenario
@@ -63,8 +63,7 @@ def main():
     truth_steps = args.truth_steps or args.steps
     world = MPI.COMM_WORLD
     root = world.rank == 0
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip() or "unknown"
+    commit = git_commit() or "unknown"  # None without git (the Docker image)
     lines = [f"benchmarks/identification.py --replicates {replicates} --steps {args.steps} --truth-steps "
              f"{truth_steps}, commit {commit}",
              f"machine: {platform.node()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} at the start, "

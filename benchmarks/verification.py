@@ -10,14 +10,13 @@ the default cases those tests run (``plane_crack_penetration(1.0)``, ``needle_si
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
-from pathlib import Path
 
 import dolfinx
 from mpi4py import MPI
 
 from liverfx.io import write_json
+from liverfx.provenance import git_commit
 from liverfx.verification import needle_size_penetration_slope, plane_crack_penetration
 
 ROUNDED_TIP = {"tip_radius_mm": 0.05, "penalty_smoothing_mm": 0.02}
@@ -29,8 +28,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--rounded-tip", action="store_true",
                         help=f"also plane_crack_penetration(1.0, {', '.join(f'{k}={v}' for k, v in ROUNDED_TIP.items())})")
     args = parser.parse_args(argv)
-    commit = subprocess.run(["git", "-C", str(Path(__file__).parent), "rev-parse", "HEAD"], capture_output=True,
-                            text=True).stdout.strip()
+    commit = git_commit() or "unknown"  # None without git (the Docker image)
     plane = {"1.0": plane_crack_penetration(1.0)}
     if args.rounded_tip:
         plane["1.0 rounded tip"] = {"options": ROUNDED_TIP, **plane_crack_penetration(1.0, **ROUNDED_TIP)}

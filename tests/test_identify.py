@@ -57,7 +57,8 @@ def test_a_shear_coefficient_and_the_tare_are_recovered_within_three_standard_er
     assert inside.mean() >= 0.75
 
 
-@pytest.mark.serial  # the fit on 2 ranks is covered by the shear and shared-start tests
+@pytest.mark.slow
+@pytest.mark.serial  # a 60 s fit; the onset on 2 ranks: test_model's test_a_record_that_starts_in_the_air_is_the_same_history_later
 def test_a_record_that_starts_in_the_air_gives_its_contact_onset():
     """The robot travels 0.8 mm before the punch meets the tissue: the record (48 samples of the programmed
     displacement, 1 mN noise, a 10 mN tare) gives back the onset, C10 and the tare, each within three standard
@@ -83,6 +84,7 @@ def test_a_record_that_starts_in_the_air_gives_its_contact_onset():
     assert ignored.rmse > 3 * result.rmse, (ignored.report(), result.report())
 
 
+@pytest.mark.serial  # the fit on 2 ranks is covered by the shear and shared-start tests
 def test_one_curve_cannot_tell_c10_from_c01_and_the_fit_says_so(punch_record):
     model = liverfx.prepare(punch())
     result = fit(model, punch_record, ["C10_Pa", "C01_Pa"], tare=0.01)

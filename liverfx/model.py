@@ -481,8 +481,7 @@ class Model:
         for path in paths:
             value = base_values[path]
             parameter = self._parameters[path]
-            step = relative_step * max(abs(value), parameter.difference_scale) if value != 0.0 else relative_step * (
-                parameter.difference_scale or 1.0)
+            step = relative_step * (max(abs(value), parameter.difference_scale) or 1.0)
             # both sides where the range allows; at a bound (friction 0, say) the one side inside it
             sides = [sign for sign in (1.0, -1.0) if parameter.low <= value + sign * step <= parameter.high]
             if forward:

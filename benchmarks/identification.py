@@ -16,7 +16,7 @@ from the fitted model's own time grid. A finer ``--truth-steps`` adds the time-d
 model (0.75 mN, at the ramp's end, for 12 steps against 48) to the noise: a model error, which no interval can
 be expected to cover as the noise falls.
 
-Printed, and kept in benchmarks/results/identification-DATE-dolfinxVERSION.{txt,json}: for each parameter how often the 95 % interval covers the truth (goal
+Printed, and kept in benchmarks/results/identification-DATE-dolfinxVERSION[-truthN].{txt,json}: for each parameter how often the 95 % interval covers the truth (goal
 90-98 %) with the binomial 95 % interval of that fraction, the median relative error and relative standard error,
 the RMS of (error / standard error); the median fit time and forward runs per fit; how often each covariance method
 was used.
@@ -129,7 +129,8 @@ def main():
                    f"; {sum(not r['success'] for r in outcomes)} fit(s) stopped without convergence")
     print("\n".join(summary), flush=True)
     results = ROOT / "benchmarks" / "results"
-    stem = f"identification-{time.strftime('%Y-%m-%d')}-dolfinx{__import__('dolfinx').__version__}"
+    stem = (f"identification-{time.strftime('%Y-%m-%d')}-dolfinx{__import__('dolfinx').__version__}"
+            + (f"-truth{truth_steps}" if truth_steps != args.steps else ""))
     (results / f"{stem}.txt").write_text("\n".join(lines + summary) + "\n")
     (results / f"{stem}.json").write_text(json.dumps({"header": lines, "replicates": outcomes}, indent=1))
 

@@ -525,8 +525,8 @@ def linearised_covariance(residual: np.ndarray, jacobian: np.ndarray, svd_cutoff
     ``svd_cutoff`` x the largest cut, s^2 the residual variance on n - k degrees of freedom. When the residual is
     autocorrelated (Ljung-Box p < ``LJUNG_BOX_ALPHA``) that covariance is too optimistic, and the Newey-West (HAC)
     sandwich replaces it, with its small-sample factor n / (n - k). On the few points of an FE fit the sandwich can
-    itself come out smaller than s^2 (J^T J)^-1 (measured: four of 50 calibration fits on 12 points, each with
-    a parameter 6-8 standard errors off), so the covariance is the smallest one at least as large as both, in the
+    itself come out smaller than s^2 (J^T J)^-1 (measured: of 50 calibration fits on 12 points, the four that took
+    the sandwich left a parameter 4-8 standard errors off, three of them over 6), so the covariance is the smallest one at least as large as both, in the
     sense that every linear combination of the parameters gets the larger of the two variances or more:
     C = C_iid + (C_HAC - C_iid)+, the positive part by eigendecomposition."""
     import statsmodels.api as sm

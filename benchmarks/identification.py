@@ -14,12 +14,13 @@ share with models of its own (``MPI.COMM_SELF``) and the figures are the same as
 Coverage is a property of the statistics when the model family holds the truth, so by default the record comes
 from the fitted model's own time grid. A finer ``--truth-steps`` adds the time-discretisation error of the fitted
 model (0.75 mN, at the ramp's end, for 12 steps against 48) to the noise: a model error, which no interval can
-be expected to cover as the noise falls.
+be expected to cover as the noise falls. Measured at the default 24 steps against a 48-step truth (dolfinx 0.9, 60
+replicates): coverage 95-98 % still, that error being well inside the 1 mN noise.
 
-Printed, and kept in benchmarks/results/identification-DATE-dolfinxVERSION[-truthN].{txt,json}: for each parameter how often the 95 % interval covers the truth (goal
-90-98 %) with the binomial 95 % interval of that fraction, the median relative error and relative standard error,
-the RMS of (error / standard error); the median fit time and forward runs per fit; how often each covariance method
-was used.
+Printed, and kept in benchmarks/results/identification-DATE-dolfinxVERSION[-truthN].{txt,json}: for each parameter
+how often the 95 % interval covers the truth (goal 90-98 %) with the binomial 95 % interval of that fraction, the
+median relative error and relative standard error, the RMS of (error / standard error); the median fit time and
+forward runs per fit; how often each covariance method was used.
 """
 
 from __future__ import annotations

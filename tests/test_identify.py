@@ -223,6 +223,12 @@ def test_starts_shared_over_ranks_give_the_single_rank_answer(punch_record):
         model.set_parameters({"C10_Pa": 600.0})
         return fit(model, punch_record, ["C10_Pa"], tare=0.01, starts=3, seed=4, tasks_comm=starts_comm)
 
+    from liverfx.analysis.identify import _Problem, _starts
+
+    # the drawn starts are numbers (a log(0) bound is -inf, and inf - inf made them NaN, so they failed unseen)
+    model = liverfx.prepare(punch(), comm=MPI.COMM_SELF)
+    drawn = _starts(_Problem([(model, punch_record)], ["material.C10_Pa"], [None]), 3, 4)
+    assert len(drawn) == 3 and all(np.all(np.isfinite(x)) for x in drawn)
     shared, alone = fitted(MPI.COMM_WORLD), fitted(None)
     assert shared.value("material.C10_Pa") == alone.value("material.C10_Pa")
     assert shared.estimates["material.C10_Pa"].stderr == alone.estimates["material.C10_Pa"].stderr
@@ -252,6 +258,16 @@ def test_difference_runs_shared_over_ranks_give_the_single_rank_answer():
     # every rank runs the unperturbed evaluations, and the perturbed ones are shared
     assert shared.forward_runs > alone.forward_runs or MPI.COMM_WORLD.size == 1
     assert MPI.COMM_WORLD.allgather(shared.forward_runs) == [shared.forward_runs] * MPI.COMM_WORLD.size
+
+    # two starts shared over the ranks with this model: each rank summarises the best start alone (a shared
+    # evaluation there waited forever when only one rank's cache held the point)
+    def two_starts(tasks_comm):
+        model.set_parameters(start)
+        return fit(model, record, ["alpha[0]", "tau_s[0]"], tare=0.0, starts=2, seed=1, max_evaluations=6,
+                   tasks_comm=tasks_comm)
+
+    shared, alone = two_starts(MPI.COMM_WORLD), two_starts(None)
+    assert shared.estimates["material.prony.alpha[0]"].value == alone.estimates["material.prony.alpha[0]"].value
 
 
 def test_starts_shared_over_ranks_refuse_a_model_spread_over_them(punch_record):

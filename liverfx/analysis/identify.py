@@ -331,7 +331,10 @@ def _starts(problem: _Problem, starts: int, seed: int) -> list[np.ndarray]:
         x = points[0].copy()
         x[:n] = np.where(problem.log, x[:n] + rng.uniform(-math.log(2), math.log(2), n),
                          x[:n] * rng.uniform(0.5, 1.5, n))
-        points.append(np.clip(x, low + 1e-9 * np.abs(low), high - 1e-9 * np.abs(high)))
+        # strictly inside the finite bounds (an infinite one, a tare's or log(0), stays as it is: inf - inf is NaN)
+        margin_low = 1e-9 * np.abs(np.where(np.isfinite(low), low, 0.0))
+        margin_high = 1e-9 * np.abs(np.where(np.isfinite(high), high, 0.0))
+        points.append(np.clip(x, low + margin_low, high - margin_high))
     return points
 
 
@@ -406,7 +409,8 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
         outcomes = [o for part in tasks_comm.allgather(outcomes) for o in part]
         errors = [e for e in tasks_comm.allgather(last_error) if e is not None]
         last_error = errors[0] if errors else None
-        problem.tasks_comm = tasks_comm  # every rank summarises the same best start
+        # each rank summarises the best start alone: its cache may hold that point while another rank's does not,
+        # so a shared (collective) evaluation there could wait forever
     if not outcomes:
         raise RuntimeError(f"fit: no start converged: {last_error}")
     cost, index, x, success, message = min(outcomes, key=lambda o: (o[0], o[1]))

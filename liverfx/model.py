@@ -525,16 +525,16 @@ class Model:
                 if index % size != rank:
                     continue
                 self.set_parameters({path: moved})
-                rows = self._run()
-                self.set_parameters({path: base[path]})
+                try:
+                    rows = self._run()
+                finally:
+                    self.set_parameters({path: base[path]})
                 done[path, sign] = (np.array([r[self.response] for r in rows]),
                                     np.array([r["released_nodes"] for r in rows]))
         except Exception as error:
             if size == 1:
                 raise
             failure = f"rank {rank}: {type(error).__name__}: {error}"
-        finally:
-            self.set_parameters(base)
         if size > 1:
             failures = [f for f in tasks_comm.allgather(failure) if f is not None]
             if failures:

@@ -1383,7 +1383,7 @@ def _read_loading(sec: _Section, geometry: GeometrySpec) -> LoadingSpec:
     time_s, value = sec.number_list("time_s"), sec.number_list("value")
     steps = sec.integer("steps", _default(LoadingSpec, "steps"))
     max_step = sec.number("max_step_s")
-    onset = sec.number("onset_mm", 0.0)
+    onset = sec.number("onset_mm", _default(LoadingSpec, "onset_mm"))
     sec.finish()
     with sec.reporting():
         loading = LoadingSpec(control=control, time_s=time_s, value=value, steps=steps, max_step_s=max_step,

@@ -96,6 +96,9 @@ class ModelParameter:
     #: the size below which a finite-difference step does not shrink with the value (0: the value's own size,
     #: 1 at 0), for a value that may be near 0
     difference_scale: float = 0.0
+    #: the value enters only after the solve (a force added to the tool's, such as a shaft friction): a run that
+    #: differs from the last one in such values alone takes the last solution again instead of solving
+    acts_after_solve: bool = False
 
     @property
     def name(self) -> str:
@@ -187,6 +190,8 @@ class Model:
         self.prepared = prepare_run(scenario, comm=self.comm)
         self._sensitivity_forms: dict = {}
         self._parameters = self._declare()
+        #: (the solved values, the rows before the after-solve terms) of the last run, when there are such terms
+        self._last_solve = None
 
     # -- what can change --------------------------------------------------------------------------------------
     def _law_parts(self):
@@ -207,8 +212,9 @@ class Model:
         declared: dict[str, ModelParameter] = {}
 
         def add(path, value, description, low=-math.inf, high=math.inf, src="scenario", rebuild=False, log=True,
-                difference_scale=0.0):
-            declared[path] = ModelParameter(path, value, description, low, high, src, rebuild, log, difference_scale)
+                difference_scale=0.0, after_solve=False):
+            declared[path] = ModelParameter(path, value, description, low, high, src, rebuild, log, difference_scale,
+                                            after_solve)
 
         for p in type(elastic).parameters:
             add(f"material.{p.name}", float(elastic.values[p.name]), p.description, p.low, p.high, source)
@@ -233,7 +239,7 @@ class Model:
                 for key, value in s.tool.shaft_friction.items():
                     low, high = (0.0, math.inf) if SHAFT_FRICTION_SIGNS[key] > 0 else (-math.inf, 0.0)
                     add(f"tool.shaft_friction.{key}", value, "Okamura's Karnopp shaft friction (eq. 4)", low, high,
-                        s.tool.shaft_friction_preset or "scenario")
+                        s.tool.shaft_friction_preset or "scenario", after_solve=True)
         if s.has_crack:
             add("fracture.toughness_J_m2", s.fracture.toughness_J_m2, "fracture toughness J", 0.0)
         if s.loading.control == "displacement":
@@ -363,17 +369,30 @@ class Model:
     def response(self) -> str:
         return "displacement_mm" if self.scenario.loading.control == "force" else "force_N"
 
-    def _run(self, *callbacks) -> list[dict]:
-        self.reset()
-        self.forward_runs += 1
+    def _run(self, *callbacks, reuse: bool = False) -> list[dict]:
+        """The rows of a run from the start. ``reuse``: when only values that act after the solve changed since
+        the last run (:attr:`ModelParameter.acts_after_solve`), its solution with the new terms, without a solve
+        (the callbacks then see the rows only, not a solved state)."""
+        after = {p for p, parameter in self._parameters.items() if parameter.acts_after_solve}
+        solved = {p: v for p, v in self.values.items() if p not in after}
 
         def progress(row):
             for callback in callbacks:
                 if callback is not None:
                     callback(row)
 
+        if reuse and after and self._last_solve is not None and self._last_solve[0] == solved:
+            rows = self.prepared.driver.after_solve(self._last_solve[1])
+            self.prepared.rows = rows
+            for row in rows:
+                progress(row)
+            return [dict(row) for row in rows]
+        self.reset()
+        self.forward_runs += 1
         self.prepared.run(progress)
-        return [dict(row) for row in self.prepared.rows]
+        rows = [dict(row) for row in self.prepared.rows]
+        self._last_solve = (solved, self.prepared.driver.before_after_solve(rows)) if after else None
+        return rows
 
     def evaluate(self, values: Mapping[str, object] | None = None, *, sensitivities: Iterable[str] = (),
                  relative_step: float = RELATIVE_STEP, differences: str = "central", progress=None,
@@ -401,7 +420,7 @@ class Model:
         if paths and base is not None and base.parameters == self.values and not base.sensitivities:
             history = History(base.columns, base.rows, dict(base.parameters), base.response)
         else:
-            history = History(self.prepared.columns, self._run(progress), self.values, self.response)
+            history = History(self.prepared.columns, self._run(progress, reuse=True), self.values, self.response)
         if paths:
             self._finite_differences(history, paths, relative_step, differences == "forward", tasks_comm)
         return history
@@ -492,17 +511,29 @@ class Model:
             plans.append((path, value, step, sides))
         runs = self._perturbed_runs(plans, tasks_comm)
         methods = set()
+        times = history.time_s
         for path, value, step, sides in plans:
-            columns = {0.0: (history.column(response), released), **{sign: runs[path, sign] for sign in sides}}
-            if any(len(c[0]) != len(history.rows) for c in columns.values()):
-                raise RuntimeError(f"sensitivity of {path}: the perturbed runs have "
-                                   f"{[len(c[0]) for c in columns.values()]} output steps, the base run "
-                                   f"{len(history.rows)} (a release added a substep): the derivative is not defined")
+            columns = {0.0: (history.column(response), released)}
+            unlike = []  # where a perturbed run's rows stop matching the base run's
+            for sign in sides:
+                moved_times, moved_response, moved_released = runs[path, sign]
+                if moved_times.size == times.size and np.array_equal(moved_times, times):
+                    columns[sign] = (moved_response, moved_released)
+                    continue
+                # a release decision moved a substep near the rupture (the substeps follow the release
+                # ratio): compared at the base run's times, undefined from the first row that differs
+                n = min(moved_times.size, times.size)
+                differ = np.flatnonzero(moved_times[:n] != times[:n])
+                unlike.append(int(differ[0]) if differ.size else n)
+                at = np.clip(np.searchsorted(moved_times, times, side="right") - 1, 0, moved_times.size - 1)
+                columns[sign] = (np.interp(times, moved_times, moved_response), moved_released[at])
             high, low = max(columns), min(columns)
             methods.add("central differences" if len(sides) == 2 else
                         "forward differences" if forward else "one-sided differences")
             derivative = (columns[high][0] - columns[low][0]) / ((high - low) * step)
             changed = np.flatnonzero(np.any([columns[sign][1] != released for sign in sides], axis=0))
+            if unlike:
+                changed = np.union1d(changed, [min(unlike)])
             if changed.size:
                 derivative[changed[0]:] = np.nan
                 history.sensitivity_undefined_from_s[path] = float(history.rows[changed[0]]["time_s"])
@@ -510,7 +541,7 @@ class Model:
         history.sensitivity_method = " and ".join(sorted(methods))
 
     def _perturbed_runs(self, plans, tasks_comm) -> dict:
-        """(path, side) -> (response, released nodes) per output step of the run with that parameter moved by
+        """(path, side) -> (time, response, released nodes) per row of the run with that parameter moved by
         side x step. With ``tasks_comm`` the runs are shared out over its ranks (rank r runs r, r + size, ...),
         each rank holding the whole model, and gathered on all of them: the same numbers as on one rank."""
         tasks = [(path, value + sign * step, sign) for path, value, step, sides in plans for sign in sides]
@@ -526,10 +557,11 @@ class Model:
                     continue
                 self.set_parameters({path: moved})
                 try:
-                    rows = self._run()
+                    rows = self._run(reuse=True)
                 finally:
                     self.set_parameters({path: base[path]})
-                done[path, sign] = (np.array([r[self.response] for r in rows]),
+                done[path, sign] = (np.array([r["time_s"] for r in rows]),
+                                    np.array([r[self.response] for r in rows]),
                                     np.array([r["released_nodes"] for r in rows]))
         except Exception as error:
             if size == 1:

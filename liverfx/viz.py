@@ -225,7 +225,8 @@ def plot_diagnosis(diagnosis, path: str | Path, *, comm=None) -> Path:
     fit and the final fit, the phases shaded; below, both residuals with the record's noise band."""
     base, final = diagnosis.base_fit.records[0], diagnosis.final_fit.records[0]
     unit = diagnosis.unit
-    shades = {"ramp": "#DD8452", "hold": "#55A868", "unloading": "#8172B3"}
+    shades = {"ramp": "#DD8452", "hold": "#55A868", "unloading": "#8172B3", "deformation": "#DD8452",
+              "rupture": "#C44E52", "penetration": "#4C72B0"}
 
     def draw():
         figure = _new_figure((7.5, 6.0))

@@ -44,6 +44,40 @@ def test_phases_come_from_the_loading_table():
                                         Phase("unloading", 4.0, 5.0), Phase("hold", 5.0, 6.0)]
 
 
+#: A needle that cuts nothing: [fracture] off, with the keys that only a crack reads.
+UNCUT = {"fracture.enabled": False, **{f"fracture.{key}": None for key in (
+    "toughness_J_m2", "increment_mm", "release_substeps", "release_ratio_step", "channel_energy_fraction")}}
+
+
+def test_an_insertion_splits_its_advance_at_the_first_rupture():
+    """Deformation up to the peak before the first force drop, rupture down to its bottom, penetration while the
+    needle goes on; a force that relaxes in a hold is no rupture, and without a drop the advance is deformation."""
+    from liverfx.analysis.data import Record
+    from liverfx.analysis.residuals import insertion_phases
+
+    times = np.linspace(0.0, 3.0, 61)
+    rising = 0.05 * times ** 2
+    peak = 24  # 1.2 s
+    force = np.where(times <= times[peak], rising, np.where(times <= 2.0, rising - 0.06,
+                                                             rising[40] - 0.06 - 0.01 * (times - 2)))
+    table = [Phase("ramp", 0.0, 2.0), Phase("hold", 2.0, 3.0)]
+    assert insertion_phases(table, times, force) == [
+        Phase("deformation", 0.0, times[peak]), Phase("rupture", times[peak], times[peak + 1]),
+        Phase("penetration", times[peak + 1], 2.0), Phase("hold", 2.0, 3.0)]
+    relaxing = np.where(times <= 2.0, rising, rising[40] * np.exp(-(times - 2.0)))
+    assert insertion_phases(table, times, relaxing) == [Phase("deformation", 0.0, 2.0), Phase("hold", 2.0, 3.0)]
+    # a second ramp after the rupture is penetration too
+    twice = [Phase("ramp", 0.0, 2.0), Phase("hold", 2.0, 2.5), Phase("ramp", 2.5, 3.0)]
+    assert [p.name for p in insertion_phases(twice, times, force)] == ["deformation", "rupture", "penetration",
+                                                                       "hold", "penetration"]
+    # read from the record for a tool that cuts; a punch keeps its ramp
+    needle = Scenario.from_toml(DEMOS / "gokgol_needle_2mm.toml").with_changes(
+        {"loading.time_s": [0.0, 2.0, 3.0], "loading.value": [0.0, 6.0, 6.0]})
+    record = Record("needle.csv", times, np.interp(times, [0, 2, 3], [0, 6, 6]), force)
+    assert loading_phases(needle, record)[1] == Phase("rupture", times[peak], times[peak + 1])
+    assert loading_phases(needle.with_changes(UNCUT), record) == table
+
+
 def test_a_phase_of_noise_passes_and_a_structured_one_fails():
     rng = np.random.default_rng(4)
     times = np.linspace(0.0, 10.0, 40)
@@ -81,6 +115,41 @@ def test_signatures_tell_a_decay_in_the_hold_from_a_convex_ramp():
     assert relaxation.signature(on_noise).score < 15 and stiffening.signature(on_noise).score < 10
     # a concave ramp is softening, not stiffening
     assert stiffening.signature(_context(times, -convex + noise, load, phases)).score == 0.0
+
+
+def test_the_friction_signature_is_the_residual_per_length_of_shaft_in_the_cut():
+    """A residual c L while the needle advances (L the model's contact length) is a friction c per mm: the start
+    of C_p is c less Okamura's viscous term b_p v; noise, or a record weaker than the model there, shows none."""
+    from liverfx.scenario import SHAFT_FRICTION_PRESETS
+
+    needle = Scenario.from_toml(DEMOS / "gokgol_needle_2mm.toml").with_changes(
+        {"tool.friction_coefficient": 0.0, "loading.time_s": [0.0, 4.0, 5.0], "loading.value": [0.0, 12.0, 12.0]})
+    times = np.linspace(0.125, 5.0, 40)
+    length = np.clip(3.0 * (times - 2.0), 0.0, 6.0)  # the cut opens at 2 s; 6 mm of shaft in it at 4 s
+    phases = [Phase("deformation", 0.0, 2.0), Phase("rupture", 2.0, 2.1), Phase("penetration", 2.1, 4.0),
+              Phase("hold", 4.0, 5.0)]
+    noise = np.random.default_rng(6).normal(0.0, 0.001, times.size)
+    friction = np.where(times <= 4.0, 0.004 * length, 0.0)  # at rest the stick band carries no force
+
+    def context(residual):
+        return Context(needle, tuple(phases), times, needle.loading.value_at(times), residual, np.ones_like(times),
+                       0.001, {"contact_length_mm": length})
+
+    effect = CATALOGUE["shaft_friction"]
+    shown = effect.signature(context(friction + noise))
+    assert shown.score > 1000 and shown.dof == 1
+    b_p = SHAFT_FRICTION_PRESETS["okamura2004.bovine_liver"]["b_p_Ns_mm2"]
+    assert shown.hints["C_p_N_mm"] == pytest.approx(0.004 - 3.0 * b_p, rel=0.05)
+    assert [p.name for p in shown.where] == ["penetration"]
+    assert effect.signature(context(noise)).score < 10
+    assert effect.signature(context(noise - friction)).score == 0.0
+    # a model that reports no contact length (no cut) shows nothing
+    assert effect.signature(Context(needle, tuple(phases), times, times, friction, times, 0.001)).dof == 0
+    extended, start = effect.extend(needle, shown.hints)
+    spec = extended.tool.shaft_friction
+    assert start == {"tool.shaft_friction.C_p_N_mm": shown.hints["C_p_N_mm"]}
+    assert spec["C_p_N_mm"] == shown.hints["C_p_N_mm"] and spec["b_p_Ns_mm2"] == b_p
+    assert effect.held_out(phases) == [(pytest.approx(4.0 - 0.4 * 1.9), 4.0)]
 
 
 def test_a_rival_that_paid_nearly_as_well_is_reported_beside_the_named_effect():
@@ -139,6 +208,15 @@ def test_effects_say_which_models_they_cannot_extend():
     assert "already has second-order terms" in stiffening.cannot_extend(punch(2.0, 5.0))
     assert stiffening.cannot_extend(punch(2.0, 5.0, **NO_HIGHER_TERMS)) is None
     assert relaxation.cannot_extend(punch(2.0, 5.0)) is None
+    friction = CATALOGUE["shaft_friction"]
+    assert "not on a smooth_punch" in friction.cannot_extend(punch(2.0, 5.0))
+    needle = Scenario.from_toml(DEMOS / "gokgol_needle_2mm.toml")
+    assert "already has Coulomb friction on the shaft (friction_coefficient 0.8)" in friction.cannot_extend(needle)
+    sliding = needle.with_changes({"tool.friction_coefficient": 0.0})
+    assert friction.cannot_extend(sliding) is None
+    assert "cuts no crack" in friction.cannot_extend(sliding.with_changes(UNCUT))
+    assert "already has shaft friction" in friction.cannot_extend(sliding.with_changes(
+        {"tool.shaft_friction": {"preset": "okamura2004.bovine_liver"}}))
     creep = CATALOGUE["fractional_creep"]
     assert "not model = 'mooney_rivlin_5'" in creep.cannot_extend(punch(2.0, 5.0))
     assert creep.cannot_extend(punch(2.0, 5.0, **LINEAR_ELASTIC)) is None
@@ -285,6 +363,35 @@ def test_hidden_relaxation_under_force_control_is_named_from_the_displacement():
     alpha = diagnosis.final_fit.estimates["material.prony.alpha[0]"]
     assert abs(alpha.value - 0.3) < 3 * alpha.stderr, diagnosis.final_fit.report()
     assert "tare_mm" in diagnosis.final_fit.estimates
+
+
+@pytest.mark.serial
+@pytest.mark.slow
+def test_a_refit_that_takes_no_step_is_repeated_from_the_scenarios_values(monkeypatch):
+    """An insertion's base fit can end where a release decision changes, and the candidate's refit from there then
+    takes no step (Fit.stuck): the workflow refits it from the scenario's own values and keeps the better. Here
+    the first refit is declared stuck; the second starts from the scenario's C10 with the effect's own start."""
+    from liverfx.analysis import discrepancy
+
+    real, starts = discrepancy._Fitter.fit, []
+
+    def fit(self, model, paths, start, exclude_s=()):
+        result = real(self, model, paths, start, exclude_s)
+        starts.append((dict(start), tuple(exclude_s)))
+        if "material.C20_Pa" in paths and len(starts) == 2:
+            result.stuck = True
+        return result
+
+    monkeypatch.setattr(discrepancy._Fitter, "fit", fit)
+    base = punch(6.0, 10.0, **NO_HIGHER_TERMS, **{"loading.steps": 16})
+    record, noise = synthetic(base.with_changes({"material.C20_Pa": 2000.0}), seed=5)
+    diagnosis = diagnose(base, record)
+    (given, _), (first, _), (again, _) = starts[:3]
+    assert set(first) == {"material.C10_Pa", "material.C20_Pa"}
+    assert first["material.C10_Pa"] != given["material.C10_Pa"]  # the base fit moved it
+    assert again == {"material.C10_Pa": given["material.C10_Pa"], "material.C20_Pa": first["material.C20_Pa"]}
+    assert diagnosis.missing_effects == ["strain_stiffening"], diagnosis.story()
+    assert diagnosis.final_fit.rmse < 1.5 * noise
 
 
 def test_a_record_of_the_base_model_names_nothing():

@@ -334,3 +334,37 @@ def test_an_undefined_sensitivity_is_replaced_by_a_secant_and_reported():
     assert result.held == ["geometry.channel_radius_mm = 0.286 mm, derived once and held"]
     assert "held: geometry.channel_radius_mm = 0.286 mm" in result.report()
     assert result.as_dict()["held"] == result.held
+    assert not result.stuck
+
+
+class KinkedModel(JumpyModel):
+    """The response p t^2, falling by 1 for p above 2 (a release that comes earlier with a stiffer tissue), its
+    sensitivity the smooth part's: from p = 2 a record of p = 3 asks for a step up, and every step up is worse."""
+
+    def evaluate(self, values=None, sensitivities=(), differences="central", tasks_comm=None, base=None):
+        from liverfx.model import History
+
+        if values:
+            self.set_parameters(values)
+        self.forward_runs += 1
+        t = self.scenario.loading.step_times_s()
+        force = self.p * t ** 2 - (1.0 if self.p > 2.0 else 0.0)
+        rows = [{"time_s": ti, "force_N": fi} for ti, fi in zip(t, force)]
+        return History(["time_s", "force_N"], rows, self.values, "force_N",
+                       {"tool.p": t ** 2} if sensitivities else {})
+
+
+def test_a_fit_that_takes_no_step_from_its_start_says_so():
+    t = np.linspace(0.0, 1.0, 101)
+    noise = np.random.default_rng(1).normal(0.0, 1e-3, t.size)
+    stuck = fit(KinkedModel(), Record("kinked.csv", t, t, 3.0 * t ** 2 + noise), ["tool.p"], tare=0.0)
+    assert stuck.stuck and stuck.value("tool.p") == 2.0
+    assert any("no step from the start was accepted" in w for w in stuck.warnings), stuck.warnings
+    # it stops after STUCK_TRIALS worse trials, not at the step tolerance (about 15 more runs of an insertion)
+    from liverfx.analysis.identify import STUCK_TRIALS
+
+    assert stuck.message == f"{STUCK_TRIALS} trial steps from the start were all worse than it"
+    assert stuck.forward_runs <= STUCK_TRIALS + 3
+    # below the kink the fit moves, and is not stuck
+    moved = fit(KinkedModel(), Record("kinked.csv", t, t, 1.5 * t ** 2 + noise), ["tool.p"], tare=0.0)
+    assert not moved.stuck and moved.value("tool.p") == pytest.approx(1.5, abs=0.01)

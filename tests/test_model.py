@@ -161,11 +161,11 @@ def test_difference_runs_shared_over_ranks_match_one_rank_and_a_failure_raises_e
     values = dict(model.values)
     original, calls = model._run, []
 
-    def failing(*callbacks):
+    def failing(*callbacks, **options):
         calls.append(1)
         if comm.rank == comm.size - 1 and len(calls) > 1:
             raise RuntimeError("Newton diverged")
-        return original(*callbacks)
+        return original(*callbacks, **options)
 
     monkeypatch.setattr(model, "_run", failing)
     expected = "a finite-difference run failed" if comm.size > 1 else "Newton diverged"
@@ -274,6 +274,32 @@ def test_insertion_sensitivities_are_one_sided_at_a_bound_and_undefined_after_a_
         else:
             assert not np.any(np.isnan(slope))
     assert model.values["tool.friction_coefficient"] == 0.0  # the model is back at its values
+
+
+def test_a_perturbed_run_with_another_substep_gives_a_slope_undefined_from_that_row(comm, monkeypatch):
+    """Near an insertion's first rupture the substeps follow the release ratio, so a perturbed run may take one
+    more: it is compared at the base run's times, and the slope is undefined (NaN) from the first row that
+    differs, where the fit takes a secant, instead of the evaluation failing."""
+    model = Model(viscous_ramp_hold(), comm=comm)
+    path = "material.C10_Pa"
+    plain = model.evaluate(sensitivities=[path], differences="forward")
+    real = model._perturbed_runs
+
+    def with_extra_row(plans, tasks_comm):
+        runs = real(plans, tasks_comm)
+        times, response, released = runs[path, 1.0]
+        extra = 0.5 * (times[2] + times[3])
+        runs[path, 1.0] = (np.insert(times, 3, extra), np.insert(response, 3, 0.5 * (response[2] + response[3])),
+                           np.insert(released, 3, released[2]))
+        return runs
+
+    monkeypatch.setattr(model, "_perturbed_runs", with_extra_row)
+    history = model.evaluate(sensitivities=[path], differences="forward")
+    slope = history.sensitivity(path)
+    # on several ranks MUMPS's round-off (1e-14 N) over the difference step: 1e-9 relative
+    np.testing.assert_allclose(slope[:3], plain.sensitivity(path)[:3], rtol=1e-12 if comm.size == 1 else 1e-7)
+    assert np.all(np.isnan(slope[3:]))
+    assert history.sensitivity_undefined_from_s[path] == history.time_s[3]
 
 
 @pytest.mark.parametrize("make, columns", [(viscous_ramp_hold, ("force_N",)),

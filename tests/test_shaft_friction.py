@@ -67,11 +67,14 @@ def histories():
     model = Model(needle(**{"tool.shaft_friction": OKAMURA}))
     with_friction = model.evaluate()
     stronger = model.evaluate({"tool.shaft_friction.C_p_N_mm": 0.05})
-    return without, with_friction, stronger
+    assert model.forward_runs == 1  # the friction acts after the solve: the second evaluation reused the first
+    slope = model.evaluate(sensitivities=["C_p_N_mm"], differences="forward").sensitivity("C_p_N_mm")
+    assert model.forward_runs == 1
+    return without, with_friction, stronger, slope
 
 
 def test_shaft_friction_is_karnopps_law_times_the_contact_length(histories):
-    without, history, _ = histories
+    without, history, *_ = histories
     friction = history.column("shaft_friction_N")
     length = history.column("contact_length_mm")
     released = history.column("released_nodes") > 0
@@ -86,12 +89,17 @@ def test_shaft_friction_is_karnopps_law_times_the_contact_length(histories):
     ramp = released & (history.time_s <= RAMP_END_S)
     assert ramp.any() and (released & (history.time_s > RAMP_END_S)).any()
     np.testing.assert_allclose(friction[ramp], (0.01057 + 0.00021231 * SPEED_MM_S) * length[ramp], rtol=1e-12)
-    # the shaft friction is a force on the tool: the tissue's own response is the run without it
+    # the shaft friction is a force on the tool: the tissue's own response is the run without it, which reports
+    # the same contact length (what a friction fitted to it would act on)
     np.testing.assert_allclose(history.force_N - friction, without.force_N, rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(without.column("contact_length_mm"), length)
+    assert "shaft_friction_N" not in without.columns
 
 
 def test_a_new_dynamic_friction_reaches_the_force_without_a_new_model(histories):
-    _, history, stronger = histories
-    expected = history.force_N + (0.05 - 0.01057) * history.column("contact_length_mm") * \
-        (history.time_s <= RAMP_END_S + 1e-9)
+    _, history, stronger, slope = histories
+    advancing = history.time_s <= RAMP_END_S + 1e-9
+    expected = history.force_N + (0.05 - 0.01057) * history.column("contact_length_mm") * advancing
     np.testing.assert_allclose(stronger.force_N, expected, rtol=1e-12, atol=1e-14)
+    # the force is linear in C_p: its slope is the contact length while the needle advances
+    np.testing.assert_allclose(slope, history.column("contact_length_mm") * advancing, rtol=1e-6, atol=1e-12)

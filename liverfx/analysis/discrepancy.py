@@ -14,7 +14,9 @@
 3. Every catalogue effect (:mod:`liverfx.analysis.effects`) that can extend the model scores the residual by its
    signature (the drop of the residual's sum of squares, in noise variances, when its shape is regressed on it).
    Those whose score is significant (chi-square at ``residuals.ALPHA``) are refitted, in the order of their
-   scores, with the base parameters and their own.
+   scores, with the base parameters and their own, from the current fit's values; a refit that takes no step
+   (:attr:`Fit.stuck`: an insertion's fit that ended where a release decision changes) is repeated from the
+   scenario's own values and the better kept.
 4. An effect is named only when it pays on every count: the BIC falls by more than :data:`BIC_GAIN`; on its
    held-out data (the part of the record where it acts, :meth:`Effect.held_out`, left out of a fit of the model
    with and without it) the RMSE falls by at least :data:`HELD_OUT_GAIN`; and the phases that showed it are no
@@ -318,7 +320,7 @@ def _phase_residuals(phases, result: Fit, noise: float) -> list[PhaseResidual]:
 def _context(scenario, phases, result: Fit, noise: float) -> tuple[Context, list[PhaseResidual]]:
     band = result.records[0]
     context = Context(scenario, tuple(phases), band.time_s, np.asarray(scenario.loading.value_at(band.time_s)),
-                      band.residual, band.fitted, noise)
+                      band.residual, band.fitted, noise, band.model_columns)
     return context, _phase_residuals(phases, result, noise)
 
 
@@ -372,8 +374,9 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
     if not noise > 0:
         raise ValueError(f"{record.source}: its {response} shows no noise, so no disagreement can be judged "
                          "against it (a record of a model needs noise added)")
-    phases = loading_phases(scenario)
-    current = fitter.fit(model, paths, {path: model.values[path] for path in paths})
+    phases = loading_phases(scenario, record)
+    given = {path: model.values[path] for path in paths}  # the scenario's own values: a second start
+    current = fitter.fit(model, paths, given)
     context, stats = _context(model.scenario, phases, current, noise)
     base_fit, base_stats = current, stats
     base_label = f"{model_name}{'' if scenario.material.prony is None else ' + Prony'}"
@@ -417,6 +420,12 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
             new_start = {**{carried[p]: v for p, v in start.items()}, **added}
             try:
                 candidate.fit = fitter.fit(extended, new_paths, new_start)
+                if candidate.fit.stuck and any(given.get(p, v) != v for p, v in start.items()):
+                    # an insertion's fit can end on a release decision's edge, where no step of the extended
+                    # model's fit is taken either: the scenario's values are the other natural start
+                    again = fitter.fit(extended, new_paths,
+                                       {**{carried[p]: given.get(p, v) for p, v in start.items()}, **added})
+                    candidate.fit = min((candidate.fit, again), key=lambda f: f.bic)
             except Exception as error:  # the extended model does not converge at some trial values
                 candidate.failed.append(f"its fit failed: {type(error).__name__}: {error}")
                 return candidate, None, new_paths

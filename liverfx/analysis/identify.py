@@ -54,6 +54,14 @@ MAX_RELATIVE_STDERR = 0.5
 LJUNG_BOX_ALPHA = 0.05
 #: Relative change of a parameter for the secant that replaces an undefined sensitivity.
 SECANT_STEP = 1e-2
+#: Trial steps from the start, each worse than the start, after which a fit stops as stuck (the trust region has
+#: shrunk 4^8-fold): a smooth model takes a step long before; an insertion's fit that starts where a release
+#: decision changes never does, and would spend its evaluations down to the step tolerance.
+STUCK_TRIALS = 8
+
+
+class _NoStepTaken(Exception):
+    """Every trial step from the start was worse than the start (:data:`STUCK_TRIALS` of them)."""
 
 
 @dataclass
@@ -102,6 +110,8 @@ class RecordFit:
     #: half-width of the 95 % band of the fitted curve from the parameters' covariance alone, and with the noise
     confidence_half_width: np.ndarray = field(default_factory=lambda: np.zeros(0))
     prediction_half_width: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: every column of the fitted model's history at those times (``contact_length_mm``, ``crack_length_mm``...)
+    model_columns: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def residual(self) -> np.ndarray:
@@ -135,6 +145,9 @@ class Fit:
     message: str
     #: what the models held while the parameters moved (:attr:`liverfx.model.Model.held`), as sentences
     held: list[str] = field(default_factory=list)
+    #: the optimiser accepted no step from its start (every trial was worse): the start may sit where a release
+    #: decision of an insertion changes, a kink no least-squares step gets past
+    stuck: bool = False
 
     @property
     def names(self) -> list[str]:
@@ -218,6 +231,8 @@ class _Problem:
         self.tare_free = [i for i, t in enumerate(tares) if t is None]
         self._runs_before = [model.forward_runs for model, _ in pairs]
         self._cache = None
+        #: the start's point and cost and the trials worse than it, while no trial has been better
+        self._watch = None
         #: where the finite-difference runs of a Jacobian are shared out (:func:`fit`'s ``tasks_comm``)
         self.tasks_comm = None
         #: path -> first time (s) from which its Jacobian column was a secant (undefined sensitivities)
@@ -300,7 +315,27 @@ class _Problem:
             jacobian = np.hstack([model_part, tare_part])
         result = (residual, jacobian, curves)
         self._cache = (point, result, histories)
+        self._judge_trial(point, residual)
         return result
+
+    def watch_start(self, x0) -> None:
+        """Count the trial steps from ``x0`` that are worse than it, until one is better (:data:`STUCK_TRIALS`)."""
+        self._watch = {"point": tuple(np.asarray(x0, dtype=float)), "cost": None, "worse": 0}
+
+    def _judge_trial(self, point, residual) -> None:
+        watch = self._watch
+        if watch is None:
+            return
+        cost = 0.5 * float(residual @ residual)
+        if point == watch["point"]:
+            watch["cost"] = cost
+        elif watch["cost"] is not None and cost >= watch["cost"]:
+            watch["worse"] += 1
+            if watch["worse"] >= STUCK_TRIALS:
+                self._watch = None
+                raise _NoStepTaken(watch["cost"])
+        else:
+            self._watch = None  # a step was taken
 
     def _column(self, model, history, path: str, value: float, data) -> np.ndarray:
         """d(response)/dp at the record's times; where the model's sensitivity is undefined (a release decision
@@ -394,17 +429,25 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
     for index, x0 in enumerate(_starts(problem, starts, seed)):
         if index % size != rank:
             continue
+        x0 = np.clip(x0, low, high)
+        problem.watch_start(x0)
         try:
-            solution = least_squares(lambda x: problem.evaluate(x, False)[0], np.clip(x0, low, high),
+            solution = least_squares(lambda x: problem.evaluate(x, False)[0], x0,
                                      jac=lambda x: problem.evaluate(x, True)[1] * problem.dp_dx(x),
                                      bounds=(low, high), method="trf",
                                      x_scale="jac", ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max_evaluations)
+        except _NoStepTaken as stuck:
+            outcomes.append((float(stuck.args[0]), index, x0, False,
+                             f"{STUCK_TRIALS} trial steps from the start were all worse than it", True))
+            continue
         except Exception as error:  # a start whose model does not converge: the next start may
             if starts == 1:
                 raise
             last_error = f"{type(error).__name__}: {error}"
             continue
-        outcomes.append((float(solution.cost), index, solution.x, bool(solution.success), str(solution.message)))
+        outcomes.append((float(solution.cost), index, solution.x, bool(solution.success), str(solution.message),
+                         # trials were made (not the gradient test at the start) and none was taken
+                         bool(np.array_equal(solution.x, x0) and solution.nfev > 1 and solution.status != 1)))
     if shared_starts:
         outcomes = [o for part in tasks_comm.allgather(outcomes) for o in part]
         errors = [e for e in tasks_comm.allgather(last_error) if e is not None]
@@ -413,18 +456,19 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
         # so a shared (collective) evaluation there could wait forever
     if not outcomes:
         raise RuntimeError(f"fit: no start converged: {last_error}")
-    cost, index, x, success, message = min(outcomes, key=lambda o: (o[0], o[1]))
+    cost, index, x, success, message, stuck = min(outcomes, key=lambda o: (o[0], o[1]))
     runs = problem.forward_runs
     if tasks_comm is not None:
         runs = tasks_comm.allreduce(runs)
-    return _summarise(problem, x, success, message, svd_cutoff, starts, runs)
+    return _summarise(problem, x, success, message, svd_cutoff, starts, runs, stuck)
 
 
 def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: float, starts: int,
-               forward_runs: int) -> Fit:
+               forward_runs: int, stuck: bool = False) -> Fit:
     from statsmodels.stats.stattools import durbin_watson
 
     residual, jacobian, curves = problem.evaluate(x, True)
+    histories = problem._cache[2]  # the runs at x that gave the residual
     values = problem.to_values(x)
     tares = problem.tares(x)
     n_params = len(problem.paths)
@@ -460,14 +504,16 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
     t95 = _t_quantile(0.95, dof)
     records, offset = [], 0
     measured_all, fitted_all = [], []
-    for (model, record), data, curve, tare in zip(problem.pairs, problem.data, curves, tares):
+    for (model, record), data, curve, tare, history in zip(problem.pairs, problem.data, curves, tares, histories):
         m = data["times"].size
         rows = jacobian[offset:offset + m] * data["noise"]
         variance = np.einsum("ij,jk,ik->i", rows, covariance, rows)
         fitted = curve + tare
         noise_variance = s2 * data["noise"] ** 2
         records.append(RecordFit(record.source, data["response"], data["times"], data["measured"], fitted,
-                                 data["noise"], t95 * np.sqrt(variance), t95 * np.sqrt(variance + noise_variance)))
+                                 data["noise"], t95 * np.sqrt(variance), t95 * np.sqrt(variance + noise_variance),
+                                 {name: np.interp(data["times"], history.time_s, history.column(name))
+                                  for name in history.columns if name != "time_s"}))
         measured_all.append(data["measured"])
         fitted_all.append(fitted)
         offset += m
@@ -500,6 +546,10 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
         leading = ", ".join(f"{direction[i]:+.2f} {problem.paths[i]}" for i in np.argsort(-np.abs(direction))[:3])
         warnings.append(f"collinearity index {collinearity:.3g} > {MAX_COLLINEARITY_INDEX:g}: the response hardly "
                         f"changes along {leading}")
+    if stuck and len(x):
+        warnings.append("no step from the start was accepted (every trial was worse): the values are the start's; "
+                        "if the model is an insertion, the start may sit where a release decision changes, which "
+                        "no least-squares step gets past: start elsewhere (starts > 1)")
     for path, since in problem.secants.items():
         warnings.append(f"{path}: from {since:g} s a release decision changed between the perturbed runs; its "
                         f"Jacobian there is a secant over {100 * SECANT_STEP:g} % of its value")
@@ -517,7 +567,8 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
     held = list(dict.fromkeys(f"{path} = {why}" for model, _ in problem.pairs
                               for path, why in model.held.items()))
     return Fit(estimates, correlation, covariance, records, rmse, r2, aic, bic, float(durbin_watson(residual)),
-               ljung, method, singular, cut, collinearity, warnings, forward_runs, starts, success, message, held)
+               ljung, method, singular, cut, collinearity, warnings, forward_runs, starts, success, message, held,
+               stuck)
 
 
 def linearised_covariance(residual: np.ndarray, jacobian: np.ndarray, svd_cutoff: float = 1e-10):

@@ -2,8 +2,10 @@
 
 A record is split into phases from its scenario's loading, the piecewise-linear table of the controlled value
 against time: a segment whose value rises is ``ramp``, one that stays is ``hold``, one that falls is
-``unloading``; neighbouring segments of one kind are one phase. (Insertions add deformation, rupture and
-penetration from the force record; see :mod:`liverfx.analysis.needle_force`.)
+``unloading``; neighbouring segments of one kind are one phase. An insertion (a tool that cuts a crack) splits
+its advance at the record's first rupture, the first force drop larger than the noise (Okamura 2004's phases, the
+names :mod:`liverfx.viz` shades): ``deformation`` up to the peak, ``rupture`` down to the bottom of the drop,
+``penetration`` after it, while the tool advances; without a drop the whole advance is ``deformation``.
 
 In each phase the residual (measured minus fitted, at the fit's times) is tested against the noise the record
 itself shows (:meth:`~liverfx.analysis.data.Record.noise`): its bias and RMSE, the Ljung-Box test of
@@ -41,8 +43,57 @@ class Phase:
         return {"phase": self.name, "t0_s": self.t0_s, "t1_s": self.t1_s}
 
 
-def loading_phases(scenario) -> list[Phase]:
-    """The ramp, hold and unloading phases of ``scenario``'s loading table, in time order."""
+#: The phases in which the tool loads tissue that it has not cut: a ramp, or an insertion's deformation.
+UNCUT_LOADING = ("ramp", "deformation")
+#: A force drop counts as the rupture when it is larger than this many noise standard deviations (the toughness
+#: analysis's rule).
+RUPTURE_NOISE_FACTOR = 10.0
+
+
+def loading_phases(scenario, record=None) -> list[Phase]:
+    """The phases of ``scenario``'s loading table, in time order: ramp, hold and unloading, and for an insertion
+    with ``record`` (a :class:`~liverfx.analysis.data.Record` of it) deformation, rupture and penetration in
+    place of its ramps."""
+    phases = _table_phases(scenario)
+    from liverfx.drivers.run import cuts_a_shaft_channel
+
+    if record is None or not cuts_a_shaft_channel(scenario):
+        return phases
+    return insertion_phases(phases, record.time_s, record.force_N)
+
+
+def insertion_phases(phases: list[Phase], time_s, force_N) -> list[Phase]:
+    """``phases`` with every ``ramp`` renamed for an insertion whose force is ``force_N`` at ``time_s``: the ramps
+    before the first rupture are ``deformation``, the one where the force first drops (while the tool advances:
+    a relaxing hold is no rupture) is split at the peak and the bottom of the drop, the ramps after it are
+    ``penetration``."""
+    from liverfx.analysis.records import drop_threshold_N, first_drop
+
+    time_s, force_N = np.asarray(time_s, dtype=float), np.asarray(force_N, dtype=float)
+    threshold = drop_threshold_N(force_N, RUPTURE_NOISE_FACTOR)
+    renamed: list[Phase] = []
+    ruptured = False
+    for phase in phases:
+        if phase.name != "ramp":
+            renamed.append(phase)
+            continue
+        if ruptured:
+            renamed.append(Phase("penetration", phase.t0_s, phase.t1_s))
+            continue
+        inside = np.flatnonzero(phase.contains(time_s))
+        drop = first_drop(force_N[inside], threshold) if inside.size else None
+        if drop is None:
+            renamed.append(Phase("deformation", phase.t0_s, phase.t1_s))
+            continue
+        ruptured = True
+        peak_s, bottom_s = float(time_s[inside[drop.peak_index]]), float(time_s[inside[drop.bottom_index]])
+        pieces = [("deformation", phase.t0_s, peak_s), ("rupture", peak_s, bottom_s),
+                  ("penetration", bottom_s, phase.t1_s)]
+        renamed.extend(Phase(name, t0, t1) for name, t0, t1 in pieces if t1 > t0)
+    return renamed
+
+
+def _table_phases(scenario) -> list[Phase]:
     times, values = scenario.loading.time_s, scenario.loading.value
     scale = max(abs(v) for v in values) or 1.0
     phases: list[Phase] = []

@@ -103,15 +103,24 @@ def point_columns(index: int) -> list[str]:
     return [f"point{index}_ux_mm", f"point{index}_uy_mm"]
 
 
-#: With [tool.shaft_friction]: Okamura's shaft friction (included in force_N) and the length it acts on.
-SHAFT_FRICTION_COLUMNS = ["shaft_friction_N", "contact_length_mm"]
+#: With [tool.shaft_friction]: Okamura's shaft friction (included in force_N).
+SHAFT_FRICTION_COLUMNS = ["shaft_friction_N"]
+#: A tool in contact that cuts a crack: the length of opened crack face the shaft touches (what a shaft friction
+#: acts on; :meth:`liverfx.contact.RigidToolContact.contact_length_mm`).
+SHAFT_CONTACT_COLUMNS = ["contact_length_mm"]
+
+
+def cuts_a_shaft_channel(scenario: Scenario) -> bool:
+    """A tool in contact whose crack faces it slides along: where the shaft's contact length is measured."""
+    return scenario.has_crack and scenario.tool.kind in ("needle", "round_probe")
 
 
 def history_columns(scenario: Scenario) -> list[str]:
     """The columns of history.csv, in order."""
     tracked = [c for i in range(len(scenario.output.track_points_mm)) for c in point_columns(i)]
     shaft = SHAFT_FRICTION_COLUMNS if scenario.tool.shaft_friction is not None else []
-    return LEADING_COLUMNS + tracked + TRAILING_COLUMNS + shaft
+    contact = SHAFT_CONTACT_COLUMNS if cuts_a_shaft_channel(scenario) else []
+    return LEADING_COLUMNS + tracked + TRAILING_COLUMNS + shaft + contact
 
 
 @dataclass
@@ -454,6 +463,8 @@ class _ContactDriver:
 
         def convert(row):
             row = {**row, "displacement_mm": row["depth_mm"]}
+            if self.crack is not None:
+                row["contact_length_mm"] = self.insertion.contact.contact_length_mm()
             if self.shaft_friction is not None:
                 row.update(self._shaft_friction(row))
             on_row(row)
@@ -465,14 +476,25 @@ class _ContactDriver:
         spec = scenario.tool.shaft_friction
         return None if spec is None else KarnoppShaftFriction(**spec)
 
+    def before_after_solve(self, rows: list[dict]) -> list[dict]:
+        """``rows`` without the shaft friction: the solve's own rows, to which :meth:`after_solve` adds it."""
+        if self.shaft_friction is None:
+            return [dict(row) for row in rows]
+        return [{**row, "force_N": row["force_N"] - row["shaft_friction_N"], "shaft_friction_N": 0.0}
+                for row in rows]
+
+    def after_solve(self, rows: list[dict]) -> list[dict]:
+        """The solve's ``rows`` (:meth:`before_after_solve`) with the shaft friction at its current values."""
+        solved = [dict(row) for row in rows]
+        return solved if self.shaft_friction is None else [{**row, **self._shaft_friction(row)} for row in solved]
+
     def _shaft_friction(self, row: dict) -> dict:
         """Okamura's shaft friction at this row: the needle's speed (the tissue along the shaft taken at rest)
         times the contact length, added to the force. Under displacement control the stick band's applied force
         is unknown and taken as 0, so a needle at rest carries no shaft friction."""
-        length = self.insertion.contact.contact_length_mm()
         speed = self.scenario.loading.rate_at(row["time_s"])
-        friction = float(self.shaft_friction.force_N(speed, length))
-        return {"shaft_friction_N": friction, "contact_length_mm": length, "force_N": row["force_N"] + friction}
+        friction = float(self.shaft_friction.force_N(speed, row["contact_length_mm"]))
+        return {"shaft_friction_N": friction, "force_N": row["force_N"] + friction}
 
     def summary(self, rows: list[dict]) -> dict:
         c = self.scenario.solver.contact

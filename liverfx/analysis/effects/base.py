@@ -24,6 +24,8 @@ class Context:
     #: the fitted response there (the residual is measured minus this)
     fitted: np.ndarray
     noise: float
+    #: the fitted model's other history columns there (``contact_length_mm`` of a needle that cuts, ...)
+    columns: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

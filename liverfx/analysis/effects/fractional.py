@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from liverfx.analysis.effects.base import Context, Effect, Signature, late_halves_of_holds, regression_gain
-from liverfx.analysis.residuals import MIN_PHASE_POINTS, loading_phases
+from liverfx.analysis.residuals import MIN_PHASE_POINTS, UNCUT_LOADING, loading_phases
 
 #: Orders the signature tries (Kobayashi 2009 reads k of about 0.1 off the slopes of his creep curves).
 ORDERS = np.linspace(0.02, 0.6, 30)
@@ -67,7 +67,7 @@ class FractionalCreep(Effect):
         """The residual regressed on the fractional model's shape over the ramps and holds, beside the elastic
         model's (the loading itself) and the tare; the order with the largest gain."""
         loading = context.scenario.loading
-        where = tuple(p for p in context.phases if p.name in ("ramp", "hold")
+        where = tuple(p for p in context.phases if p.name in (*UNCUT_LOADING, "hold")
                       and np.count_nonzero(p.contains(context.time_s)) >= MIN_PHASE_POINTS)
         inside = np.zeros(context.time_s.size, dtype=bool)
         for phase in where:

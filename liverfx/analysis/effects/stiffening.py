@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from liverfx.analysis.effects.base import Context, Effect, Signature, regression_gain
-from liverfx.analysis.residuals import MIN_PHASE_POINTS, loading_phases
+from liverfx.analysis.residuals import MIN_PHASE_POINTS, UNCUT_LOADING, loading_phases
 
 #: The starting C20 as a fraction of the fitted C10 (Gokgol's animals: C20 / C10 between 0.5 and 1.5).
 C20_START_FRACTION = 0.5
@@ -29,12 +29,12 @@ class StrainStiffening(Effect):
         return None
 
     def signature(self, context: Context) -> Signature:
-        """A residual convex in the load over each ramp (it grows with depth squared beyond a straight line);
+        """A residual convex in the load over each ramp (or an insertion's deformation) (it grows with depth squared beyond a straight line);
         a concave one is softening, which this effect does not describe, and scores 0."""
         total, where = 0.0, []
         for phase in context.phases:
             inside = phase.contains(context.time_s)
-            if phase.name != "ramp" or np.count_nonzero(inside) < MIN_PHASE_POINTS:
+            if phase.name not in UNCUT_LOADING or np.count_nonzero(inside) < MIN_PHASE_POINTS:
                 continue
             load = context.load[inside]
             span = float(np.ptp(load)) or 1.0
@@ -51,4 +51,4 @@ class StrainStiffening(Effect):
         return scenario.with_changes({"material.C20_Pa": start}), {"material.C20_Pa": start}
 
     def held_out(self, phases):
-        return [(p.t1_s - HELD_OUT_FRACTION * (p.t1_s - p.t0_s), p.t1_s) for p in phases if p.name == "ramp"]
+        return [(p.t1_s - HELD_OUT_FRACTION * (p.t1_s - p.t0_s), p.t1_s) for p in phases if p.name in UNCUT_LOADING]

@@ -11,7 +11,9 @@ itself, at 1 % (and ``--noisy`` at 5 %). Each record is diagnosed from the base 
 of the controls, and the time and forward runs per diagnosis; ``--out`` keeps the text and a JSON beside it.
 
 The experiments are those of ``tests/test_discrepancy.py``: the coarse smooth punch (640 dofs, 24 steps) ramped
-and held. Effects not yet in the catalogue (soft inclusion, shaft friction, puncture) are not benchmarked.
+and held. The needle's effect in the catalogue, shaft friction, is not benchmarked yet: one diagnosis of a coarse
+needle took 965 s and 108 forward runs, and did not name it (the README's catalogue says why). Soft inclusion and
+puncture are not in the catalogue.
 """
 
 from __future__ import annotations

@@ -111,6 +111,23 @@ def test_a_record_of_the_scenarios_experiment_matches_up_to_its_tare():
     assert check_against_scenario(creep_record(offset_N=0.02), kobayashi_creep()) == pytest.approx(0.02, abs=2e-4)
 
 
+def test_a_synthetic_record_ends_with_its_loading_when_a_release_ends_the_run(comm):
+    """A release path takes a sliver of a step after its step: at the last step it ends the run 0.25 ms past
+    the loading's end (a coarse needle, 8 mm in 2 s, releasing 0.5 mm at a time); the record stops at the end."""
+    from test_shaft_friction import needle
+
+    from liverfx.analysis.data import synthetic_record
+    from liverfx.model import prepare
+
+    scenario = needle(**{"loading.time_s": [0.0, 2.0], "loading.value": [0.0, 8.0], "loading.steps": 8,
+                         "geometry.mesh_size_mm": 3.0, "geometry.refine_size_mm": 0.75,
+                         "fracture.increment_mm": 0.5})
+    assert prepare(scenario, comm=comm).evaluate().time_s[-1] > 2.0 + 1e-4
+    record, _ = synthetic_record(scenario, noise_fraction=0.01, seed=1, samples=8, comm=comm)
+    assert record.time_s[-1] == 2.0 and np.all(np.diff(record.time_s) > 0)
+    check_against_scenario(record, scenario)
+
+
 @pytest.mark.parametrize("record, message", [
     (creep_record(end_s=60.0), r"creep.csv and .*kobayashi_in_vitro_creep.toml: the record spans 0 to 60 s, the "
                                r"scenario's \[loading\] 0 to 48 s"),

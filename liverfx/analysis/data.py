@@ -220,6 +220,9 @@ def synthetic_record(scenario, *, noise_fraction: float, seed: int, samples: int
     history = model.evaluate()
     columns = {name: np.concatenate([[0.0], history.column(name)]) for name in ("time_s", "displacement_mm",
                                                                                  "force_N")}
+    # a release path takes a sliver of time (a fraction of a step) after its step: one at the last step would put
+    # the record's end past the loading's
+    columns["time_s"] = np.minimum(columns["time_s"], float(scenario.loading.end_time_s))
     response = columns[model.response]
     noise = noise_fraction * float(np.max(np.abs(response)))
     rng = np.random.default_rng(seed)

@@ -184,8 +184,11 @@ def test_differences_take_a_history_at_the_same_values_as_their_unperturbed_run(
     reused = model.evaluate(sensitivities=paths, base=plain)
     assert model.forward_runs - runs == 2  # the two perturbed runs only
     repeated = model.evaluate(sensitivities=paths)
-    assert np.array_equal(reused.sensitivity(paths[0]), repeated.sensitivity(paths[0]))
-    assert np.array_equal(reused.force_N, repeated.force_N)
+    if comm.size == 1:
+        assert np.array_equal(reused.sensitivity(paths[0]), repeated.sensitivity(paths[0]))
+    else:  # MUMPS's parallel round-off (assert_same) over the difference step; seen once in a loaded 2-rank run
+        np.testing.assert_allclose(reused.sensitivity(paths[0]), repeated.sensitivity(paths[0]), rtol=1e-6)
+    assert_same(reused.force_N, repeated.force_N, comm)
     runs = model.forward_runs
     model.evaluate({"tau_s[0]": 1.1 * model.values[paths[0]]}, sensitivities=paths, base=plain)
     assert model.forward_runs - runs == 3, "a history at other values is not the unperturbed run"

@@ -517,7 +517,7 @@ class Model:
             unlike = []  # where a perturbed run's rows stop matching the base run's
             for sign in sides:
                 moved_times, moved_response, moved_released = runs[path, sign]
-                if moved_times.size == times.size and np.array_equal(moved_times, times):
+                if np.array_equal(moved_times, times):
                     columns[sign] = (moved_response, moved_released)
                     continue
                 # a release decision moved a substep near the rupture (the substeps follow the release

@@ -276,8 +276,8 @@ class _Problem:
         return np.concatenate([np.where(self.log, self.to_values(x), self.scale), np.ones(len(self.tare_free))])
 
     def evaluate(self, x, with_jacobian: bool):
-        """(weighted residual, its Jacobian in the parameters and tares or None, model curves) at x; the last one
-        is cached. A model with direct sensitivities gives them with every residual (half a run more, instead of
+        """(weighted residual, its Jacobian in the parameters and tares or None, model curves, the models'
+        histories) at x; the last one is cached. A model with direct sensitivities gives them with every residual (half a run more, instead of
         a second run when the Jacobian is asked for at the same point); finite differences take the residual's
         run at that point as their unperturbed one."""
         point = tuple(np.asarray(x, dtype=float))
@@ -291,7 +291,7 @@ class _Problem:
             slopes = self.paths if with_jacobian or model.direct_sensitivities(self.paths) else ()
             history = model.evaluate(dict(zip(self.paths, values)), sensitivities=slopes,
                                      differences=self.differences, tasks_comm=self.tasks_comm,
-                                     base=cached[2][index] if cached is not None else None)
+                                     base=cached[1][3][index] if cached is not None else None)
             histories.append(history)
             times = history.time_s
             curve = np.interp(data["times"], times, history.column(data["response"]))
@@ -313,8 +313,8 @@ class _Problem:
                     tare_part[offset:offset + n, self.tare_free.index(i)] = 1.0 / data["noise"]
                 offset += n
             jacobian = np.hstack([model_part, tare_part])
-        result = (residual, jacobian, curves)
-        self._cache = (point, result, histories)
+        result = (residual, jacobian, curves, histories)
+        self._cache = (point, result)
         self._judge_trial(point, residual)
         return result
 
@@ -467,8 +467,7 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
                forward_runs: int, stuck: bool = False) -> Fit:
     from statsmodels.stats.stattools import durbin_watson
 
-    residual, jacobian, curves = problem.evaluate(x, True)
-    histories = problem._cache[2]  # the runs at x that gave the residual
+    residual, jacobian, curves, histories = problem.evaluate(x, True)
     values = problem.to_values(x)
     tares = problem.tares(x)
     n_params = len(problem.paths)

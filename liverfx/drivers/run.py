@@ -476,17 +476,15 @@ class _ContactDriver:
         spec = scenario.tool.shaft_friction
         return None if spec is None else KarnoppShaftFriction(**spec)
 
+    # Model reuses a solve when only the shaft friction changed (the parameters that act after the solve)
     def before_after_solve(self, rows: list[dict]) -> list[dict]:
         """``rows`` without the shaft friction: the solve's own rows, to which :meth:`after_solve` adds it."""
-        if self.shaft_friction is None:
-            return [dict(row) for row in rows]
         return [{**row, "force_N": row["force_N"] - row["shaft_friction_N"], "shaft_friction_N": 0.0}
                 for row in rows]
 
     def after_solve(self, rows: list[dict]) -> list[dict]:
         """The solve's ``rows`` (:meth:`before_after_solve`) with the shaft friction at its current values."""
-        solved = [dict(row) for row in rows]
-        return solved if self.shaft_friction is None else [{**row, **self._shaft_friction(row)} for row in solved]
+        return [{**row, **self._shaft_friction(row)} for row in rows]
 
     def _shaft_friction(self, row: dict) -> dict:
         """Okamura's shaft friction at this row: the needle's speed (the tissue along the shaft taken at rest)

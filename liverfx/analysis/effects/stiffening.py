@@ -29,8 +29,8 @@ class StrainStiffening(Effect):
         return None
 
     def signature(self, context: Context) -> Signature:
-        """A residual convex in the load over each ramp (or an insertion's deformation) (it grows with depth squared beyond a straight line);
-        a concave one is softening, which this effect does not describe, and scores 0."""
+        """A residual convex in the load over each ramp or insertion's deformation (it grows with depth squared
+        beyond a straight line); a concave one is softening, which this effect does not describe, and scores 0."""
         total, where = 0.0, []
         for phase in context.phases:
             inside = phase.contains(context.time_s)

@@ -50,6 +50,8 @@ from liverfx.papers import (GOKGOL_TIP_ANGLE_DEG, GOKGOL_TOUGHNESS_J_M2, KOBAYAS
 GEOMETRY_KINDS = ("axisymmetric_block", "plane_slab")
 MODES_BY_KIND = {"axisymmetric_block": ("axisymmetric",), "plane_slab": ("plane_stress", "plane_strain")}
 TOOL_KINDS = ("flat_punch", "smooth_punch", "round_probe", "needle")
+#: The tools that touch the tissue through contact (a punch prescribes the top face's displacement instead).
+CONTACT_TOOLS = ("round_probe", "needle")
 CONTROLS = ("displacement", "force")
 FORMULATIONS = ("displacement", "mixed")
 
@@ -721,7 +723,7 @@ def _check_radius(check: _Table, radius_mm) -> None:
 
 def _radius_as_written(tool) -> dict:
     """Needles and probes are sized by their diameter (Gokgol's tables), punches by their radius."""
-    if tool.kind in ("needle", "round_probe"):
+    if tool.kind in CONTACT_TOOLS:
         return {"diameter_mm": tool.diameter_mm}
     return {"radius_mm": tool.radius_mm}
 

@@ -394,6 +394,31 @@ def test_a_refit_that_takes_no_step_is_repeated_from_the_scenarios_values(monkey
     assert diagnosis.final_fit.rmse < 1.5 * noise
 
 
+@pytest.mark.serial
+@pytest.mark.slow
+def test_an_effect_with_nothing_to_hold_out_is_not_named_and_says_why(monkeypatch):
+    """A candidate whose held-out windows are empty here (a needle effect on a record without its phase) fails
+    that count with the reason, and no validation fit is spent on it."""
+    from liverfx.analysis import discrepancy
+    from liverfx.analysis.effects.stiffening import StrainStiffening
+
+    class NowhereToHoldOut(StrainStiffening):
+        def held_out(self, phases):
+            return []
+
+    fits = []
+    real = discrepancy._Fitter.fit
+    monkeypatch.setattr(discrepancy._Fitter, "fit", lambda self, *a, **k: fits.append(a) or real(self, *a, **k))
+    base = punch(6.0, 10.0, **NO_HIGHER_TERMS, **{"loading.steps": 16})
+    record, _ = synthetic(base.with_changes({"material.C20_Pa": 2000.0}), seed=5)
+    diagnosis = diagnose(base, record, catalogue={"strain_stiffening": NowhereToHoldOut()})
+    assert diagnosis.missing_effects == [], diagnosis.story()
+    (candidate,) = diagnosis.rejected
+    assert candidate.failed == ["strain_stiffening has no held-out data here: the record has no phase where it "
+                                "acts"], candidate.failed
+    assert candidate.fit is not None and len(fits) == 2  # the base fit and the candidate's, no validation fit
+
+
 def test_a_record_of_the_base_model_names_nothing():
     scenario = punch(6.0, 10.0, **NO_HIGHER_TERMS)
     record, noise = synthetic(scenario, seed=7)

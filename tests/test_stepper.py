@@ -44,6 +44,30 @@ def test_bounded_cutbacks_then_a_clear_error():
     assert stepper.time_s == 0.0
 
 
+def test_no_substep_is_shorter_than_the_step_halved_max_cutbacks_times():
+    """A remainder of the step is split no further than the shortest substep either (a fast fractional history is
+    fitted down to it): failures at (0, 1), (0.5, 0.5) and (0.75, 0.25) leave a remainder of 0.25 that fails at the
+    shortest size, and the step fails there instead of trying 0.125."""
+    problem, stepper = punch(max_it=25, max_cutbacks=2)
+    solve, tried = stepper.attempt, []
+    refused = {(0.0, 1.0), (0.5, 0.5), (0.75, 0.25)}
+
+    def attempt(t, dt):
+        tried.append((t, dt))
+        if (round(t, 12), round(dt, 12)) in refused:
+            raise SolverDivergedError("refused", 0, 0, float("nan"))
+        return solve(t, dt)
+
+    stepper.attempt = attempt
+    with pytest.raises(StepFailedError, match=r"from t = 0.75 s failed with dt = 0.25 s"):
+        stepper.step_to(1.0)
+    assert tried == [(0.0, 1.0), (0.0, 0.5), (0.5, 0.5), (0.5, 0.25), (0.75, 0.25)]
+    assert stepper.time_s == 0.75  # the converged substeps stay committed
+    refused.remove((0.75, 0.25))
+    record = stepper.step_to(1.0)
+    assert (record.substeps, record.cutbacks, tried[-1]) == (1, 0, (0.75, 0.25))
+
+
 def test_a_converged_solve_that_fails_an_acceptance_check_is_cut_back_like_a_divergence():
     problem, stepper = punch(max_it=25, max_cutbacks=3)
     checked = []

@@ -286,8 +286,8 @@ class _Fitter:
         return result
 
     def held_out_rmse(self, model, paths, start, windows) -> float:
-        """The RMSE, on the windows' output steps, of ``model`` fitted without them."""
-        result = self.fit(model, paths, start, exclude_s=windows)
+        """The RMSE, on the windows' output steps, of ``model`` fitted without them (NaN, with no fit, when the
+        windows hold none of the output steps inside the record)."""
         times = model.scenario.loading.step_times_s()
         times = times[(times >= self.record.time_s[0]) & (times <= self.record.time_s[-1])]
         inside = np.zeros(times.size, dtype=bool)
@@ -296,6 +296,7 @@ class _Fitter:
         if not inside.any():
             return math.nan
         times = times[inside]
+        result = self.fit(model, paths, start, exclude_s=windows)
         tare = _tare(result)
         predicted = predict(model, times, tare=tare)
         self.forward_runs += 1
@@ -437,13 +438,21 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
                 return candidate, extended, new_paths  # it cannot pay: its validation fits would be wasted
             for _, effect in group:
                 windows = tuple(effect.held_out(phases))
+                if not windows:
+                    candidate.failed.append(f"{effect.name} has no held-out data here: the record has no phase "
+                                            "where it acts")
+                    continue
                 if windows not in held_out_base:
                     held_out_base[windows] = fitter.held_out_rmse(model, paths, start, list(windows))
                 before = held_out_base[windows]
                 # from the full fit's values: the validation fit moves them a little, in a few iterations
                 after = fitter.held_out_rmse(extended, new_paths, fitted_values, list(windows))
                 candidate.held_out[effect.name] = (before, after)
-                if not after <= (1.0 - HELD_OUT_GAIN) * before:
+                if math.isnan(before):
+                    candidate.failed.append(f"{effect.name} has no held-out data here: its windows "
+                                            f"{', '.join(f'{t0:g}-{t1:g} s' for t0, t1 in windows)} hold none of "
+                                            "the model's output steps")
+                elif not after <= (1.0 - HELD_OUT_GAIN) * before:
                     candidate.failed.append(f"{effect.name}'s held-out RMSE {before:.4g} -> {after:.4g} falls by "
                                             f"less than {100 * HELD_OUT_GAIN:.0f} %")
             extended.set_parameters(fitted_values)

@@ -189,6 +189,9 @@ class _ReleasePath:
     substeps: int
 
 
+#: An output interval that starts without contact is split into this many steps (contact may start inside it).
+FIRST_INTERVAL_SUBSTEPS = 8
+
 #: A converged state with the tissue deeper inside the tool than this fraction of the tool's radius is refused.
 PASS_THROUGH_FRACTION = 0.5
 #: How often a release path's substep may be halved when its solve diverges.
@@ -474,7 +477,8 @@ class ContactInsertion:
         if progress is not None:
             progress(row)
 
-    def run(self, path: ToolPath, times_s, progress=None, first_interval_substeps: int = 8) -> list[dict]:
+    def run(self, path: ToolPath, times_s, progress=None,
+            first_interval_substeps: int = FIRST_INTERVAL_SUBSTEPS) -> list[dict]:
         """Follow ``path`` through the output times ``times_s`` (increasing, after the current time); returns
         one row per output time plus one per extra substep taken near rupture.
 

@@ -68,7 +68,7 @@ from mpi4py import MPI
 from liverfx import _compat
 from liverfx.boundary import constant
 from liverfx.contact import KarnoppShaftFriction, ToolFormChanged
-from liverfx.drivers.insertion import (MAX_RELEASE_HALVINGS, ContactInsertion, ContactSettings, CrackSpec,
+from liverfx.drivers.insertion import (FIRST_INTERVAL_SUBSTEPS, MAX_RELEASE_HALVINGS, ContactInsertion, ContactSettings, CrackSpec,
                                        Discretisation, InsertionLayout, SolverSettings, ToolPath)
 from liverfx.forms import compile_form
 from liverfx.geometry import groups
@@ -79,7 +79,7 @@ from liverfx.materials.inclusion import SoftInclusion
 from liverfx.problem import SolidProblem
 from liverfx.provenance import provenance
 from liverfx.release import ReleaseSettings
-from liverfx.scenario import Scenario, ScenarioError
+from liverfx.scenario import CONTACT_TOOLS, Scenario, ScenarioError
 from liverfx.solve.snes import SolverDivergedError
 from liverfx.solve.stepper import StepFailedError, Stepper
 
@@ -112,7 +112,7 @@ SHAFT_CONTACT_COLUMNS = ["contact_length_mm"]
 
 def cuts_a_shaft_channel(scenario: Scenario) -> bool:
     """A tool in contact whose crack faces it slides along: where the shaft's contact length is measured."""
-    return scenario.has_crack and scenario.tool.kind in ("needle", "round_probe")
+    return scenario.has_crack and scenario.tool.kind in CONTACT_TOOLS
 
 
 def history_columns(scenario: Scenario) -> list[str]:
@@ -256,11 +256,13 @@ def write_mesh_file(scenario: Scenario, path) -> dict:
 
 
 def smallest_step_s(scenario: Scenario) -> float:
-    """The shortest time step a run of ``scenario`` can take: a load step halved ``max_cutbacks`` times and, with a
+    """The shortest time step a run of ``scenario`` can take: a load step (for a needle or probe, the first
+    interval's split before contact, ``FIRST_INTERVAL_SUBSTEPS``) halved ``max_cutbacks`` times and, with a
     crack, a step split before the first rupture, shortened to a release path and its substep, and that halved
     as often as a release path may halve it (:class:`ReleaseSettings`, ``MAX_RELEASE_HALVINGS``)."""
     step_s = scenario.loading.end_time_s / scenario.loading.num_steps
-    shortest_s = step_s / 2 ** scenario.solver.max_cutbacks
+    first_s = step_s / FIRST_INTERVAL_SUBSTEPS if scenario.tool.kind in CONTACT_TOOLS else step_s
+    shortest_s = first_s / 2 ** scenario.solver.max_cutbacks
     if scenario.has_crack:
         release = ReleaseSettings(release_substeps=scenario.fracture.release_substeps)
         path_s = step_s / release.max_ratio_substeps * release.release_fraction
@@ -683,7 +685,7 @@ class PreparedRun:
         self.layout = layout = _Layout(s)
         if s.loading.control == "force":
             self.driver = _ForceDriver(s, self.tagged, self.law, layout)
-        elif s.tool.kind in ("needle", "round_probe"):
+        elif s.tool.kind in CONTACT_TOOLS:
             self.driver = _ContactDriver(s, self.tagged, self.law, layout)
         elif s.tool.kind == "flat_punch":
             self.driver = _FlatPunchDriver(s, self.tagged, self.law, layout)
@@ -708,7 +710,7 @@ class PreparedRun:
         if s.has_crack and s.geometry.kind == "plane_slab" and not s.geometry.half:
             raise _error(s, "[fracture] enabled", "needs a crack path, and the full plane_slab has none: set "
                          "[geometry] half = true (the plane crack model) or [fracture] enabled = false", True)
-        if s.solver.contact.augmentations > 0 and s.tool.kind not in ("needle", "round_probe"):
+        if s.solver.contact.augmentations > 0 and s.tool.kind not in CONTACT_TOOLS:
             raise _error(s, "[solver.contact] augmentations", "apply to a tool in contact (needle or round_probe); "
                          f"a {s.tool.kind} prescribes the surface's displacement", s.solver.contact.augmentations)
         if s.solver.contact.augmentations > 0 and s.solver.degree > 2:

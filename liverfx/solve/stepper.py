@@ -4,8 +4,8 @@ A step from t to t + dt sets the problem's ``time`` and ``dt`` Constants, calls 
 sets the caller's load and displacement Constants) and the law's ``prepare``, and solves. A step fails when SNES
 diverges or, in finite strain, when an element inverts (det F <= 0 at a quadrature point: an energy written in C
 cannot see the inversion, so Newton may "converge" to a meaningless state). A failed step restores the unknown,
-halves dt and tries again, at most ``max_cutbacks`` times in a row; after a success dt grows back (doubling)
-toward the requested step. Only converged states are committed to the law's history.
+halves dt and tries again, down to the step halved ``max_cutbacks`` times; after a success dt grows back
+(doubling) toward the requested step. Only converged states are committed to the law's history.
 """
 
 from __future__ import annotations
@@ -195,32 +195,39 @@ class Stepper:
                 state.rollback()
 
     def step_to(self, t_end_s: float) -> StepRecord:
-        """Advance from the current time to ``t_end_s``, cutting back as needed."""
+        """Advance from the current time to ``t_end_s``, cutting back as needed.
+
+        Substeps are whole multiples of the shortest one, the step halved ``max_cutbacks`` times, so that no
+        substep is ever shorter (a law fitted to a range of steps, such as the fast fractional history, relies
+        on it): a remainder of the step is never split below it either, and a failure at that size fails the
+        step."""
         start_wall = _time.perf_counter()
-        t = self.time_s
-        if not t_end_s > t:
-            raise ValueError(f"step_to: t_end_s = {t_end_s} must be after the current time {t}")
-        dt_target = t_end_s - t
-        dt = dt_target
-        iterations = substeps = cutbacks = consecutive = 0
-        while t < t_end_s - 1e-12 * max(1.0, abs(t_end_s)):
-            dt = min(dt, t_end_s - t)
+        t_start = self.time_s
+        if not t_end_s > t_start:
+            raise ValueError(f"step_to: t_end_s = {t_end_s} must be after the current time {t_start}")
+        units = 2 ** self.max_cutbacks
+        unit_s = (t_end_s - t_start) / units
+        done = 0
+        size = units
+        iterations = substeps = cutbacks = 0
+        while done < units:
+            size = min(size, units - done)
+            t = t_start + done * unit_s
+            dt = t_end_s - t if done + size == units else size * unit_s
             try:
                 iterations += self.attempt(t, dt)
             except SolverDivergedError as failure:
                 self.problem.time.value = t
                 self._rollback()
                 cutbacks += 1
-                consecutive += 1
-                if consecutive > self.max_cutbacks:
+                if size == 1:
                     raise StepFailedError(self.step_count + 1, t, dt, str(failure)) from failure
-                dt *= 0.5
+                size //= 2
                 continue
-            t += dt
-            self._commit(t)
+            done += size
+            self._commit(t + dt)
             substeps += 1
-            consecutive = 0
-            dt = min(2.0 * dt, dt_target)
+            size = min(2 * size, units)
         self.problem.time.value = t_end_s
         self.step_count += 1
         record = StepRecord(self.step_count, t_end_s, iterations, substeps, cutbacks,

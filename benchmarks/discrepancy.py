@@ -11,9 +11,10 @@ itself, at 1 % (and ``--noisy`` at 5 %). Each record is diagnosed from the base 
 of the controls, and the time and forward runs per diagnosis; ``--out`` keeps the text and a JSON beside it.
 
 The experiments are those of ``tests/test_discrepancy.py``: the coarse smooth punch (640 dofs, 24 steps) ramped
-and held. The needle's effect in the catalogue, shaft friction, is not benchmarked yet: one diagnosis of a coarse
-needle took 965 s and 108 forward runs, and did not name it (the README's catalogue says why). Soft inclusion and
-puncture are not in the catalogue.
+and held; a soft inclusion, which one punch record cannot show, is diagnosed from two records of the same tissue
+under punches of 3 and 10 mm radius (and so is its control, ``nothing_two_widths``). The needle's effect in the
+catalogue, shaft friction, is not benchmarked yet: one diagnosis of a coarse needle took 965 s and 108 forward
+runs, and did not name it (the README's catalogue says why). Puncture is not in the catalogue.
 """
 
 from __future__ import annotations
@@ -54,31 +55,51 @@ def _stiffening(rng):
     return {"material.C20_Pa": rng.uniform(1000.0, 4000.0)}
 
 
-#: true effect -> (the base model's scenario, a random draw of the changes that hide the effect in it)
+def _soft_inclusion(rng):
+    return {"material.soft_inclusion": {"y_mm": rng.uniform(22.0, 34.0), "radius_mm": rng.uniform(3.0, 8.0),
+                                        "stiffness_ratio": rng.uniform(0.05, 0.5)}}
+
+
+def _two_widths():
+    return [punch(6.0, 10.0, **NO_HIGHER_TERMS, **{"tool.radius_mm": radius}) for radius in (3.0, 10.0)]
+
+
+#: true effect -> (the base model's scenarios, one per record, and a random draw of the changes that hide the
+#: effect in them)
 CASES = {
-    "viscoelastic_relaxation": (lambda: punch(2.0, 5.0), _relaxation),
-    "fractional_creep": (lambda: punch(2.0, 5.0, **LINEAR_ELASTIC), _fractional_creep),
-    "strain_stiffening": (lambda: punch(6.0, 10.0, **NO_HIGHER_TERMS), _stiffening),
-    "nothing": (lambda: punch(4.0, 8.0, **NO_HIGHER_TERMS), lambda rng: {}),
+    "viscoelastic_relaxation": (lambda: [punch(2.0, 5.0)], _relaxation),
+    "fractional_creep": (lambda: [punch(2.0, 5.0, **LINEAR_ELASTIC)], _fractional_creep),
+    "strain_stiffening": (lambda: [punch(6.0, 10.0, **NO_HIGHER_TERMS)], _stiffening),
+    "soft_inclusion": (_two_widths, _soft_inclusion),
+    "nothing": (lambda: [punch(4.0, 8.0, **NO_HIGHER_TERMS)], lambda rng: {}),
+    "nothing_two_widths": (_two_widths, lambda rng: {}),
 }
 
 
-def one_record(effect: str, noise_fraction: float, rng, seed: int):
-    """(record, noise, the drawn changes, effect size in noise RMSEs): drawn again until the effect matters."""
-    make_base, draw = CASES[effect]
-    base = make_base()
-    clean_base = prepare(base.with_changes({"loading.steps": 96})).evaluate().force_N
+def one_experiment(effect: str, noise_fraction: float, rng, seed: int):
+    """(pairs (base scenario, record), their noises, the drawn changes, effect size in noise RMSEs, the largest
+    over the records): drawn again until the effect matters."""
+    make_bases, draw = CASES[effect]
+    bases = make_bases()
+    clean_bases = [prepare(base.with_changes({"loading.steps": 96})).evaluate().force_N for base in bases]
     for _ in range(20):
         changes = draw(rng)
         size = 0.0
-        if changes:  # judged on the noise-free record first: a draw too small costs one run, not two
-            clean = prepare(base.with_changes({**changes, "loading.steps": 96})).evaluate().force_N
-            size = float(np.sqrt(np.mean((clean - clean_base) ** 2))) / (noise_fraction * np.max(np.abs(clean)))
+        if changes:  # judged on the noise-free records first: a draw too small costs runs, not a diagnosis
+            for base, clean_base in zip(bases, clean_bases):
+                clean = prepare(base.with_changes({**changes, "loading.steps": 96})).evaluate().force_N
+                size = max(size, float(np.sqrt(np.mean((clean - clean_base) ** 2)))
+                           / (noise_fraction * np.max(np.abs(clean))))
             if size < MIN_EFFECT_NOISES:
                 continue
-        record, noise = synthetic_record(base.with_changes(changes), noise_fraction=noise_fraction, seed=seed,
-                                         tare=2e-3, source=f"{effect}-{seed}.csv")
-        return record, noise, changes, size
+        pairs, noises = [], []
+        for index, base in enumerate(bases):
+            record, noise = synthetic_record(base.with_changes(changes), noise_fraction=noise_fraction,
+                                             seed=seed + 1000 * index, tare=2e-3,
+                                             source=f"{effect}-{seed}-{index}.csv")
+            pairs.append((base, record))
+            noises.append(noise)
+        return pairs, noises, changes, size
     raise RuntimeError(f"{effect}: no draw in 20 changed the record by {MIN_EFFECT_NOISES} noise levels")
 
 
@@ -93,7 +114,7 @@ def main():
     if args.quick:
         args.records, args.controls, args.noisy = 1, 1, 0
     rng = np.random.default_rng(2026)
-    plan = [(effect, 0.01, args.controls if effect == "nothing" else args.records) for effect in CASES]
+    plan = [(effect, 0.01, args.controls if effect.startswith("nothing") else args.records) for effect in CASES]
     plan += [(effect, 0.05, args.noisy) for effect in CASES]
     commit = git_commit() or "unknown"  # None without git (the Docker image)
     lines = [f"benchmarks/discrepancy.py --records {args.records} --controls {args.controls} --noisy {args.noisy}, "
@@ -107,16 +128,18 @@ def main():
     for effect, noise_fraction, count in plan:
         for _ in range(count):
             seed += 1
-            record, noise, changes, size = one_record(effect, noise_fraction, rng, seed)
-            base = CASES[effect][0]()
+            pairs, noises, changes, size = one_experiment(effect, noise_fraction, rng, seed)
             start = time.perf_counter()
-            diagnosis = diagnose(base, record)
+            diagnosis = diagnose(pairs)
             seconds = time.perf_counter() - start
             named = sorted(diagnosis.missing_effects)
-            truth = [] if effect == "nothing" else [effect]
+            truth = [] if effect.startswith("nothing") else [effect]
+            final = np.concatenate([band.residual / noise for band, noise in zip(diagnosis.final_fit.records,
+                                                                                  noises)])
             row = {"effect": effect, "noise_percent": 100 * noise_fraction, "seed": seed,
                    "changes": {k: v for k, v in changes.items() if v is not None}, "effect_size_noises": size,
-                   "named": named, "correct": named == truth, "final_rmse_over_noise": diagnosis.final_fit.rmse / noise,
+                   "named": named, "correct": named == truth,
+                   "final_rmse_over_noise": float(np.sqrt(np.mean(final ** 2))),
                    "seconds": seconds, "forward_runs": diagnosis.forward_runs}
             results.append(row)
             say(f"{effect:24s} {100 * noise_fraction:3.0f} % seed {seed:3d}: named {named or 'nothing'}"
@@ -132,8 +155,8 @@ def main():
             counts = Counter(" + ".join(r["named"]) or "nothing" for r in rows if r["effect"] == effect)
             if counts:
                 summary.append(f"  {effect:24s} " + ", ".join(f"{k}: {v}" for k, v in sorted(counts.items())))
-        effects = [r for r in rows if r["effect"] != "nothing"]
-        controls = [r for r in rows if r["effect"] == "nothing"]
+        effects = [r for r in rows if not r["effect"].startswith("nothing")]
+        controls = [r for r in rows if r["effect"].startswith("nothing")]
         if effects:
             accuracy = np.mean([r["correct"] for r in effects])
             summary.append(f"  naming accuracy {100 * accuracy:.0f} % of {len(effects)} records"

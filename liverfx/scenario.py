@@ -563,6 +563,10 @@ def _has_inclusion(_spec, scenario) -> bool:
     return scenario.geometry.has_inclusion
 
 
+#: A vessel's stiffness over the tissue's: Kobayashi 2009's vena cava, "approximately 0 Pa" (the meshed inclusion's
+#: default, and the stiffness the discrepancy workflow's soft_inclusion holds while it fits position and size).
+VESSEL_STIFFNESS_RATIO = 1e-3
+
 #: The soft inclusion's edge width when none is given, as a fraction of [geometry] mesh_size_mm: the edge spread
 #: over about an element, which the mesh can represent (and independent of the radius, which may be fitted).
 SOFT_INCLUSION_TRANSITION_FRACTION = 0.5
@@ -606,7 +610,7 @@ class MaterialSpec:
     preset: str | None = field(default=None, metadata=_written_as(_preset_and_viscous))
     options: Mapping[str, Any] = field(default_factory=lambda: types.MappingProxyType({}),
                                        metadata=_stated_when(lambda m, _: bool(m.options)))
-    inclusion_stiffness_ratio: float = field(default=1e-3, metadata=_stated_when(_has_inclusion))
+    inclusion_stiffness_ratio: float = field(default=VESSEL_STIFFNESS_RATIO, metadata=_stated_when(_has_inclusion))
     soft_inclusion: SoftInclusionSpec | None = None
 
     def __post_init__(self):

@@ -222,41 +222,47 @@ def plot_fit(x, measured, fitted, path: str | Path, *, title: str, xlabel: str, 
 
 def plot_diagnosis(diagnosis, path: str | Path, *, comm=None) -> Path:
     """The picture of a model-discrepancy diagnosis (:mod:`liverfx.analysis.discrepancy`): the record, the base
-    fit and the final fit, the phases shaded; below, both residuals with the record's noise band."""
-    base, final = diagnosis.base_fit.records[0], diagnosis.final_fit.records[0]
+    fit and the final fit, the phases shaded; below, both residuals with the record's noise band. A diagnosis of
+    several records has one column per record."""
     unit = diagnosis.unit
     shades = {"ramp": "#DD8452", "hold": "#55A868", "unloading": "#8172B3", "deformation": "#DD8452",
               "rupture": "#C44E52", "penetration": "#4C72B0"}
+    count = len(diagnosis.record_sources)
 
     def draw():
-        figure = _new_figure((7.5, 6.0))
-        top, bottom = figure.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": (3, 2)})
-        for axes in (top, bottom):
-            for phase in diagnosis.phases:
-                axes.axvspan(phase.t0_s, phase.t1_s, color=shades.get(phase.name, "0.8"), alpha=0.08, lw=0)
-            axes.grid(True, lw=0.4, alpha=0.5)
-        for phase in diagnosis.phases:
-            top.text(0.5 * (phase.t0_s + phase.t1_s), 1.0, phase.name, transform=top.get_xaxis_transform(),
-                     ha="center", va="bottom", fontsize=8, color="0.3")
-        top.plot(base.time_s, base.measured, "o", color="0.3", ms=3, label="measured")
-        top.plot(base.time_s, base.fitted, lw=1.4, color="#C44E52", label=f"base fit: {diagnosis.base_model}")
+        figure = _new_figure((7.5 * count, 6.0))
+        axes_grid = np.asarray(figure.subplots(2, count, sharex="col", gridspec_kw={"height_ratios": (3, 2)}),
+                               dtype=object).reshape(2, count)
         added = " + ".join(diagnosis.missing_effects)
-        if added:
-            top.plot(final.time_s, final.fitted, lw=1.6, color="#4C72B0", label=f"final fit: + {added}")
-        top.set_ylabel(diagnosis.response)
-        top.legend(fontsize=8)
-        top.set_title(f"{Path(diagnosis.record_source).name}: missing "
-                      f"{', '.join(diagnosis.missing_effects) or 'nothing'}", fontsize=10, pad=14)
-        bottom.axhspan(-2 * diagnosis.noise, 2 * diagnosis.noise, color="0.6", alpha=0.25, lw=0,
-                       label="+-2 x the record's noise")
-        bottom.plot(base.time_s, base.residual, "o-", color="#C44E52", ms=3, lw=0.8,
-                    label=f"base (RMSE {diagnosis.base_fit.rmse:.3g} {unit})")
-        if added:
-            bottom.plot(final.time_s, final.residual, "o-", color="#4C72B0", ms=3, lw=0.8,
-                        label=f"final (RMSE {diagnosis.final_fit.rmse:.3g} {unit})")
-        bottom.set_xlabel("time_s")
-        bottom.set_ylabel(f"residual ({unit})")
-        bottom.legend(fontsize=8)
+        for index in range(count):
+            top, bottom = axes_grid[:, index]
+            base, final = diagnosis.base_fit.records[index], diagnosis.final_fit.records[index]
+            noise = diagnosis.noises[index]
+            phases = [phase for phase in diagnosis.phases if phase.record == index]
+            for axes in (top, bottom):
+                for phase in phases:
+                    axes.axvspan(phase.t0_s, phase.t1_s, color=shades.get(phase.name, "0.8"), alpha=0.08, lw=0)
+                axes.grid(True, lw=0.4, alpha=0.5)
+            for phase in phases:
+                top.text(0.5 * (phase.t0_s + phase.t1_s), 1.0, phase.name, transform=top.get_xaxis_transform(),
+                         ha="center", va="bottom", fontsize=8, color="0.3")
+            top.plot(base.time_s, base.measured, "o", color="0.3", ms=3, label="measured")
+            top.plot(base.time_s, base.fitted, lw=1.4, color="#C44E52", label=f"base fit: {diagnosis.base_model}")
+            if added:
+                top.plot(final.time_s, final.fitted, lw=1.6, color="#4C72B0", label=f"final fit: + {added}")
+            top.set_ylabel(diagnosis.response)
+            top.legend(fontsize=8)
+            top.set_title(f"{Path(diagnosis.record_sources[index]).name}: missing "
+                          f"{', '.join(diagnosis.missing_effects) or 'nothing'}", fontsize=10, pad=14)
+            bottom.axhspan(-2 * noise, 2 * noise, color="0.6", alpha=0.25, lw=0, label="+-2 x the record's noise")
+            bottom.plot(base.time_s, base.residual, "o-", color="#C44E52", ms=3, lw=0.8,
+                        label=f"base (RMSE {base.rmse:.3g} {unit})")
+            if added:
+                bottom.plot(final.time_s, final.residual, "o-", color="#4C72B0", ms=3, lw=0.8,
+                            label=f"final (RMSE {final.rmse:.3g} {unit})")
+            bottom.set_xlabel("time_s")
+            bottom.set_ylabel(f"residual ({unit})")
+            bottom.legend(fontsize=8)
         figure.tight_layout()
         return str(_save_figure(figure, path))
 

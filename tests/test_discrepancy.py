@@ -419,6 +419,70 @@ def test_an_effect_with_nothing_to_hold_out_is_not_named_and_says_why(monkeypatc
     assert candidate.fit is not None and len(fits) == 2  # the base fit and the candidate's, no validation fit
 
 
+def test_the_inclusion_signature_is_the_spread_of_the_records_moduli():
+    """Records that want different moduli (one residual along its fitted curve, the other against it) score; a
+    residual that one modulus for all removes, or a single record, does not."""
+    times = np.linspace(0.0, 6.0, 40)
+    fitted = 0.01 * times ** 1.5
+    rng = np.random.default_rng(1)
+    scenario = punch(6.0, 10.0)
+    phases = (Phase("ramp", 0.0, 6.0),)
+    effect = CATALOGUE["soft_inclusion"]
+
+    def contexts(scale_a, scale_b):
+        return [Context(scenario, phases, times, times, scale * fitted + 1e-3 * rng.standard_normal(times.size),
+                        fitted, 1e-3) for scale in (scale_a, scale_b)]
+
+    spread = effect.joint_signature(contexts(0.1, -0.1))
+    assert spread.dof == 1 and spread.score > 100
+    assert spread.hints == {"y_mm": 40.0 - 10.0, "radius_mm": 5.0}  # the widest tool's radius below the top
+    assert effect.joint_signature(contexts(0.1, 0.1)).score < 10  # one modulus for all: no inclusion
+    assert effect.joint_signature(contexts(0.1, -0.1)[:1]).dof == 0
+    assert effect.cannot_extend(scenario) is None
+    assert "already has a soft inclusion" in effect.cannot_extend(scenario.with_changes(
+        {"material.soft_inclusion": {"y_mm": 30.0, "radius_mm": 5.0, "stiffness_ratio": 0.5}}))
+
+
+def two_widths(truth_changes: dict, seed: int = 3):
+    """(the pairs (scenario, record) of the coarse punch at 3 and 10 mm radius, ramped to 10 mm in 6 s and held
+    to 8 s, from the elastic base model; the records' noises), the records made with ``truth_changes``."""
+    pairs, noises = [], []
+    for index, radius in enumerate((3.0, 10.0)):
+        base = punch(6.0, 10.0, **NO_HIGHER_TERMS, **{"tool.radius_mm": radius})
+        record, noise = synthetic(base.with_changes(truth_changes), seed=seed + index)
+        pairs.append((base, record))
+        noises.append(noise)
+    return pairs, noises
+
+
+@pytest.mark.serial
+@pytest.mark.slow
+def test_a_hidden_soft_region_is_named_from_two_punch_widths_and_closes_the_gap():
+    """A region at a third of the tissue's stiffness (radius 8 mm, centre 10 mm under the top) in both records:
+    the joint fit of one C10 cannot serve the narrow and the wide punch, the inclusion with a vessel's stiffness
+    (position and size fitted) can, and each record's residual ends at its noise (measured: 59 s, 90 runs)."""
+    pairs, noises = two_widths({"material.soft_inclusion": {"y_mm": 30.0, "radius_mm": 8.0,
+                                                            "stiffness_ratio": 0.3}})
+    diagnosis = diagnose(pairs)
+    assert diagnosis.missing_effects == ["soft_inclusion"], diagnosis.story()
+    assert diagnosis.steps[0].weight > 0.99
+    for band, noise in zip(diagnosis.final_fit.records, noises):
+        assert band.rmse < 1.5 * noise
+    assert not any(s.systematic for s in diagnosis.final_phases)
+    assert {p.record for p in diagnosis.phases} == {0, 1}
+    depth = diagnosis.final_fit.estimates["material.soft_inclusion.y_mm"]
+    assert 25.0 < depth.value < 38.0 and depth.stderr < 2.0, diagnosis.final_fit.report()
+
+
+@pytest.mark.serial
+@pytest.mark.slow
+def test_two_punch_widths_of_the_base_model_name_nothing():
+    pairs, noises = two_widths({}, seed=11)
+    diagnosis = diagnose(pairs)
+    assert diagnosis.missing_effects == [], diagnosis.story()
+    assert diagnosis.noises == pytest.approx(noises, rel=0.3)
+
+
 def test_a_record_of_the_base_model_names_nothing():
     scenario = punch(6.0, 10.0, **NO_HIGHER_TERMS)
     record, noise = synthetic(scenario, seed=7)
@@ -454,3 +518,7 @@ def test_the_command_writes_the_report_and_refuses_bad_input(tmp_path):
     bad = subprocess.run([*command[:6], str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o2")],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "missing.toml" in bad.stderr
+    assert report["records"] == [{"record": str(data), "scenario": str(toml), "noise_rmse_N": report["noise_rmse_N"]}]
+    unpaired = subprocess.run([*command[:5], str(data), "--scenario", str(toml), "--out", str(tmp_path / "o3")],
+                              capture_output=True, text=True, timeout=120)
+    assert unpaired.returncode == 2 and "give one scenario per record" in unpaired.stderr, unpaired.stderr

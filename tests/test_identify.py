@@ -227,7 +227,7 @@ def test_starts_shared_over_ranks_give_the_single_rank_answer(punch_record):
 
     # the drawn starts are numbers (a log(0) bound is -inf, and inf - inf made them NaN, so they failed unseen)
     model = liverfx.prepare(punch(), comm=MPI.COMM_SELF)
-    drawn = _starts(_Problem([(model, punch_record)], ["material.C10_Pa"], [None]), 3, 4)
+    drawn = _starts(_Problem([(model, punch_record)], ["material.C10_Pa"], [None], [()]), 3, 4)
     assert len(drawn) == 3 and all(np.all(np.isfinite(x)) for x in drawn)
     shared, alone = fitted(MPI.COMM_WORLD), fitted(None)
     assert shared.value("material.C10_Pa") == alone.value("material.C10_Pa")

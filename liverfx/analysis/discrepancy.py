@@ -33,7 +33,7 @@ from __future__ import annotations
 import json
 import math
 from itertools import combinations
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -119,7 +119,9 @@ class Step:
 class Diagnosis:
     base_model: str
     response: str
-    noise: float
+    #: each record's noise (the standard deviation its own scatter shows)
+    noises: list[float]
+    #: every record's phases, each tagged with its record
     phases: list[Phase]
     base_fit: Fit
     base_phases: list[PhaseResidual]
@@ -130,9 +132,22 @@ class Diagnosis:
     stopped: str
     #: the candidates of the step that named nothing (empty when the loop stopped on a noise-like residual)
     rejected: list[Candidate]
-    record_source: str
-    scenario_source: str
+    record_sources: list[str]
+    scenario_sources: list[str]
     forward_runs: int
+
+    @property
+    def noise(self) -> float:
+        """The first record's noise (the only one's, usually)."""
+        return self.noises[0]
+
+    @property
+    def record_source(self) -> str:
+        return self.record_sources[0]
+
+    @property
+    def scenario_source(self) -> str:
+        return self.scenario_sources[0]
 
     @property
     def missing_effects(self) -> list[str]:
@@ -144,7 +159,7 @@ class Diagnosis:
 
     def as_dict(self) -> dict:
         u = self.unit
-        phase_rmse = lambda stats: {s.phase.name: s.rmse for s in stats}  # noqa: E731
+        phase_rmse = lambda stats: {s.phase.label: s.rmse for s in stats}  # noqa: E731
         steps = []
         for step in self.steps:
             steps.append({
@@ -158,6 +173,8 @@ class Diagnosis:
                 "rivals": [c.name for c in step.rivals]})
         return {"base_model": self.base_model, "record": self.record_source, "scenario": self.scenario_source,
                 "response": self.response, f"noise_rmse_{u}": self.noise,
+                "records": [{"record": r, "scenario": sc, f"noise_rmse_{u}": n}
+                            for r, sc, n in zip(self.record_sources, self.scenario_sources, self.noises)],
                 "phases": [p.as_dict() for p in self.phases],
                 "base_fit": {f"rmse_{u}": self.base_fit.rmse, "bic": self.base_fit.bic,
                              "parameters": _parameters(self.base_fit),
@@ -169,9 +186,10 @@ class Diagnosis:
     def story(self) -> str:
         """The diagnosis in a few lines, as the command prints it."""
         u = self.unit
+        noises = ", ".join(f"{n:.3g}" for n in self.noises)
         lines = [f"base model {self.base_model}: RMSE {self.base_fit.rmse:.4g} {u} against a noise of "
-                 f"{self.noise:.3g} {u} (from the record)"]
-        systematic = [s.phase.name for s in self.base_phases if s.systematic]
+                 f"{noises} {u} (from the record{'s' if len(self.noises) > 1 else ''})"]
+        systematic = [s.phase.label for s in self.base_phases if s.systematic]
         lines.append("systematic disagreement in: " + (", ".join(systematic) if systematic else "no phase"))
         for step in self.steps:
             described = "; ".join(f"{e}: {CATALOGUE[e].description}" if len(step.effects) > 1 else
@@ -188,21 +206,24 @@ class Diagnosis:
         for candidate in self.rejected:
             if candidate.fit is not None:
                 lines.append(f"  not named: {candidate.name}: {'; '.join(candidate.failed)}")
-        lines.append(f"final RMSE {self.final_fit.rmse:.4g} {u} ({self.final_fit.rmse / self.noise:.2f} x the "
+        lines.append(f"final RMSE {self.final_fit.rmse:.4g} {u} ({_noise_units(self.final_fit):.2f} x the "
                      f"noise); {self.stopped}")
         return "\n".join(lines)
 
     def markdown(self) -> str:
         u = self.unit
-        lines = [f"# Model discrepancy: {Path(self.record_source).name}", "",
-                 f"Record `{self.record_source}`, scenario `{self.scenario_source}`, base model "
-                 f"`{self.base_model}`, response `{self.response}`, noise {self.noise:.3g} {u} (estimated from the "
-                 "record's sample-to-sample scatter).", "",
+        described = "; ".join(
+            f"{'record ' + str(i + 1) + ' ' if len(self.noises) > 1 else 'Record '}`{r}`, scenario `{sc}`, noise "
+            f"{n:.3g} {u}" for i, (r, sc, n) in enumerate(zip(self.record_sources, self.scenario_sources,
+                                                              self.noises)))
+        lines = [f"# Model discrepancy: {', '.join(Path(r).name for r in self.record_sources)}", "",
+                 f"{described} (each noise estimated from its record's sample-to-sample scatter); base model "
+                 f"`{self.base_model}`, response `{self.response}`.", "",
                  "**Missing effects: " + (", ".join(f"`{e}`" for e in self.missing_effects) or "none") + "**", "",
                  "## Phases", "", f"| phase | t0 (s) | t1 (s) | base RMSE ({u}) | final RMSE ({u}) | base systematic |",
                  "|---|---|---|---|---|---|"]
         for before, after in zip(self.base_phases, self.final_phases):
-            lines.append(f"| {before.phase.name} | {before.phase.t0_s:g} | {before.phase.t1_s:g} | "
+            lines.append(f"| {before.phase.label} | {before.phase.t0_s:g} | {before.phase.t1_s:g} | "
                          f"{before.rmse:.4g} | {after.rmse:.4g} | {'yes' if before.systematic else 'no'} |")
         lines += ["", "## Steps", ""]
         for i, step in enumerate(self.steps, 1):
@@ -266,63 +287,88 @@ def _candidate_row(c: Candidate) -> str:
 
 
 class _Fitter:
-    """Models built once per model structure and fits of them to one record."""
+    """Models built once per model structure and fits of them to the records (jointly, when several)."""
 
-    def __init__(self, record: Record, tare, max_evaluations: int, comm):
-        self.record, self.tare, self.max_evaluations, self.comm = record, tare, max_evaluations, comm
+    def __init__(self, records: Sequence[Record], tare, max_evaluations: int, comm):
+        self.records, self.max_evaluations, self.comm = list(records), max_evaluations, comm
+        self.tare = tare if len(self.records) == 1 or tare is None else [tare] * len(self.records)
         self.forward_runs = 0
 
-    def prepare(self, scenario):
+    def prepare(self, scenarios) -> list:
         from liverfx.model import prepare
 
-        return prepare(scenario, comm=self.comm)
+        return [prepare(scenario, comm=self.comm) for scenario in scenarios]
 
-    def fit(self, model, paths: Sequence[str], start: Mapping[str, float], exclude_s=()) -> Fit:
-        model.set_parameters(dict(start))
+    def fit(self, models, paths: Sequence[str], start: Mapping[str, float], exclude_s=None) -> Fit:
+        """``exclude_s``: one list of windows per record (None: none)."""
+        for model in models:
+            model.set_parameters(dict(start))
         # forward differences: the workflow refits many candidates, and a model comparison needs no better
-        result = fit(model, self.record, list(paths), tare=self.tare, max_evaluations=self.max_evaluations,
-                     exclude_s=exclude_s, differences="forward")
+        result = fit(list(zip(models, self.records)), parameters=list(paths), tare=self.tare,
+                     max_evaluations=self.max_evaluations, differences="forward",
+                     exclude_s_by_record=None if exclude_s is None else [list(w) for w in exclude_s])
         self.forward_runs += result.forward_runs
         return result
 
-    def held_out_rmse(self, model, paths, start, windows) -> float:
-        """The RMSE, on the windows' output steps, of ``model`` fitted without them (NaN, with no fit, when the
-        windows hold none of the output steps inside the record)."""
-        times = model.scenario.loading.step_times_s()
-        times = times[(times >= self.record.time_s[0]) & (times <= self.record.time_s[-1])]
-        inside = np.zeros(times.size, dtype=bool)
-        for t0, t1 in windows:
-            inside |= (times >= t0) & (times <= t1)
-        if not inside.any():
+    def held_out_rmse(self, models, paths, start, windows) -> float:
+        """The RMSE, on the windows' output steps (one list of windows per record), of ``models`` fitted without
+        them: in the first record's units, each record's residual scaled by the ratio of the noises (the plain
+        RMSE for one record). NaN, with no fit, when the windows hold none of the output steps."""
+        chosen = []
+        for model, record, record_windows in zip(models, self.records, windows):
+            times = model.scenario.loading.step_times_s()
+            times = times[(times >= record.time_s[0]) & (times <= record.time_s[-1])]
+            inside = np.zeros(times.size, dtype=bool)
+            for t0, t1 in record_windows:
+                inside |= (times >= t0) & (times <= t1)
+            chosen.append(times[inside])
+        if not any(times.size for times in chosen):
             return math.nan
-        times = times[inside]
-        result = self.fit(model, paths, start, exclude_s=windows)
-        tare = _tare(result)
-        predicted = predict(model, times, tare=tare)
-        self.forward_runs += 1
-        measured = self.record.at(times, model.response)
-        return float(np.sqrt(np.mean((measured - predicted) ** 2)))
+        result = self.fit(models, paths, start, exclude_s=windows)
+        tares = _tares(result, len(models))
+        unit_noise = self.records[0].noise(models[0].response)
+        squares = []
+        for model, record, times, tare in zip(models, self.records, chosen, tares):
+            if not times.size:
+                continue
+            predicted = predict(model, times, tare=tare)
+            self.forward_runs += 1
+            measured = record.at(times, model.response)
+            squares.append(((measured - predicted) * unit_noise / record.noise(model.response)) ** 2)
+        return float(np.sqrt(np.mean(np.concatenate(squares))))
 
 
-def _tare(result: Fit) -> float:
-    tares = [e.value for name, e in result.estimates.items() if name.startswith("tare")]
-    return tares[0] if tares else 0.0
+def _tares(result: Fit, count: int) -> list[float]:
+    """Each record's fitted (or held) tare."""
+    if count == 1:
+        tares = [e.value for name, e in result.estimates.items() if name.startswith("tare")]
+        return [tares[0] if tares else 0.0]
+    return [next((e.value for name, e in result.estimates.items() if name.startswith(f"tare[{i}]")), 0.0)
+            for i in range(count)]
 
 
 def _model_values(result: Fit, paths) -> dict:
     return {path: result.estimates[path].value for path in paths}
 
 
-def _phase_residuals(phases, result: Fit, noise: float) -> list[PhaseResidual]:
-    band = result.records[0]
-    return phase_residuals(phases, band.time_s, band.residual, noise)
+def _phase_residuals(phases, result: Fit, noises) -> list[PhaseResidual]:
+    """Every record's phases' statistics, in record order."""
+    stats = []
+    for index, (band, noise) in enumerate(zip(result.records, noises)):
+        stats += phase_residuals([p for p in phases if p.record == index], band.time_s, band.residual, noise)
+    return stats
 
 
-def _context(scenario, phases, result: Fit, noise: float) -> tuple[Context, list[PhaseResidual]]:
-    band = result.records[0]
-    context = Context(scenario, tuple(phases), band.time_s, np.asarray(scenario.loading.value_at(band.time_s)),
-                      band.residual, band.fitted, noise, band.model_columns)
-    return context, _phase_residuals(phases, result, noise)
+def _contexts(models, phases, result: Fit, noises) -> list[Context]:
+    return [Context(model.scenario, tuple(p for p in phases if p.record == index), band.time_s,
+                    np.asarray(model.scenario.loading.value_at(band.time_s)), band.residual, band.fitted, noise,
+                    band.model_columns)
+            for index, (model, band, noise) in enumerate(zip(models, result.records, noises))]
+
+
+def _noise_units(result: Fit) -> float:
+    """The RMSE of a fit in units of each record's noise (the RMSE over the noise, for one record)."""
+    return float(np.sqrt(np.mean(np.concatenate([(band.residual / band.noise) ** 2 for band in result.records]))))
 
 
 def _bic_weights(bics: Sequence[float]) -> np.ndarray:
@@ -352,35 +398,52 @@ def extend_together(scenario, group, paths: Sequence[str]) -> tuple[object, dict
     return extended, added, carried
 
 
-def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = None, tare: float | None = None,
-             catalogue: Mapping[str, Effect] | None = None, max_effects: int = MAX_EFFECTS,
-             max_evaluations: int = 60, comm=MPI.COMM_WORLD) -> Diagnosis:
-    """The workflow of the module docstring on one record of ``scenario``'s experiment."""
+def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str] | None = None,
+             tare: float | None = None, catalogue: Mapping[str, Effect] | None = None,
+             max_effects: int = MAX_EFFECTS, max_evaluations: int = 60, comm=MPI.COMM_WORLD) -> Diagnosis:
+    """The workflow of the module docstring on one record of ``scenario``'s experiment, or, with ``scenario`` a
+    list of (scenario, record) pairs and no ``record``, on several records of one tissue at once (each from its
+    own experiment: two punch widths, say): the models share their parameters, each record keeps its tare, and
+    the effects are judged on all records together (an inclusion shows only between them)."""
     from scipy.stats import chi2
 
     from liverfx.analysis.data import check_against_scenario
 
+    pairs = list(scenario) if record is None else [(scenario, record)]
+    if not pairs:
+        raise ValueError("diagnose: no records")
+    scenarios, records = [s for s, _ in pairs], [r for _, r in pairs]
     catalogue = dict(CATALOGUE if catalogue is None else catalogue)
-    check_against_scenario(record, scenario)
-    model_name = scenario.material.model
+    for s, r in pairs:
+        check_against_scenario(r, s)
+    model_names = {s.material.model for s in scenarios}
+    if len(model_names) > 1:
+        raise ValueError(f"diagnose: the records' scenarios have different models {sorted(model_names)}; a joint "
+                         "diagnosis starts from one model of one tissue")
+    model_name = scenarios[0].material.model
     if parameters is None:
         if model_name not in BASE_PARAMETERS:
             raise ValueError(f"diagnose: no default parameters for model {model_name!r}; name them")
         parameters = BASE_PARAMETERS[model_name]
-    fitter = _Fitter(record, tare, max_evaluations, comm)
-    model = fitter.prepare(scenario)
-    paths = [model.resolve(name) for name in parameters]
-    response = model.response
-    noise = record.noise(response)
-    if not noise > 0:
-        raise ValueError(f"{record.source}: its {response} shows no noise, so no disagreement can be judged "
-                         "against it (a record of a model needs noise added)")
-    phases = loading_phases(scenario, record)
-    given = {path: model.values[path] for path in paths}  # the scenario's own values: a second start
-    current = fitter.fit(model, paths, given)
-    context, stats = _context(model.scenario, phases, current, noise)
+    fitter = _Fitter(records, tare, max_evaluations, comm)
+    models = fitter.prepare(scenarios)
+    responses = {model.response for model in models}
+    if len(responses) > 1:
+        raise ValueError(f"diagnose: the records' responses differ ({sorted(responses)}): one control for all")
+    response = models[0].response
+    paths = [models[0].resolve(name) for name in parameters]
+    noises = [r.noise(response) for r in records]
+    for r, noise in zip(records, noises):
+        if not noise > 0:
+            raise ValueError(f"{r.source}: its {response} shows no noise, so no disagreement can be judged "
+                             "against it (a record of a model needs noise added)")
+    phases = [replace(phase, record=index) for index, (s, r) in enumerate(pairs) for phase in loading_phases(s, r)]
+    given = {path: models[0].values[path] for path in paths}  # the scenario's own values: a second start
+    current = fitter.fit(models, paths, given)
+    contexts = _contexts(models, phases, current, noises)
+    stats = _phase_residuals(phases, current, noises)
     base_fit, base_stats = current, stats
-    base_label = f"{model_name}{'' if scenario.material.prony is None else ' + Prony'}"
+    base_label = f"{model_name}{'' if scenarios[0].material.prony is None else ' + Prony'}"
     steps: list[Step] = []
     rejected: list[Candidate] = []
     stopped = ""
@@ -394,9 +457,9 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
             break
         candidates = []
         for effect in catalogue.values():
-            if effect.name in named or effect.cannot_extend(model.scenario) is not None:
+            if effect.name in named or any(effect.cannot_extend(m.scenario) is not None for m in models):
                 continue
-            signature = effect.signature(context)
+            signature = effect.joint_signature(contexts)
             if signature.dof > 0 and signature.score > chi2.ppf(1.0 - ALPHA, signature.dof):
                 candidates.append((signature, effect))
         candidates.sort(key=lambda pair: -pair[0].score)
@@ -407,17 +470,18 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
         start = _model_values(current, paths)
 
         def refit(group) -> tuple[Candidate, object, list[str]]:
-            """The model with every effect of ``group`` ((signature, effect) pairs) added, fitted and judged."""
+            """The models with every effect of ``group`` ((signature, effect) pairs) added, fitted and judged."""
             candidate = Candidate(tuple(e.name for _, e in group), sum(sig.score for sig, _ in group),
                                   tuple(p for sig, _ in group for p in sig.where))
             try:
-                extended_scenario, added, carried = extend_together(model.scenario, group, paths)
+                extensions = [extend_together(m.scenario, group, paths) for m in models]
             except CannotJoin as refusal:
                 candidate.failed.append(str(refusal))
                 return candidate, None, []
-            extended = fitter.prepare(extended_scenario)
-            new_paths = [extended.resolve(carried[p]) for p in paths]
-            new_paths += [p for p in (extended.resolve(p) for p in added) if p not in new_paths]
+            _, added, carried = extensions[0]
+            extended = fitter.prepare([scenario for scenario, _, _ in extensions])
+            new_paths = [extended[0].resolve(carried[p]) for p in paths]
+            new_paths += [p for p in (extended[0].resolve(p) for p in added) if p not in new_paths]
             new_start = {**{carried[p]: v for p, v in start.items()}, **added}
             try:
                 candidate.fit = fitter.fit(extended, new_paths, new_start)
@@ -431,33 +495,35 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
                 candidate.failed.append(f"its fit failed: {type(error).__name__}: {error}")
                 return candidate, None, new_paths
             fitted_values = _model_values(candidate.fit, new_paths)
-            candidate.phases_after = _phase_residuals(phases, candidate.fit, noise)
+            candidate.phases_after = _phase_residuals(phases, candidate.fit, noises)
             if not current.bic - candidate.fit.bic > BIC_GAIN:
                 candidate.failed.append(f"BIC {current.bic:.1f} -> {candidate.fit.bic:.1f} falls by no more "
                                         f"than {BIC_GAIN:g} (held-out data not tried)")
                 return candidate, extended, new_paths  # it cannot pay: its validation fits would be wasted
             for _, effect in group:
-                windows = tuple(effect.held_out(phases))
-                if not windows:
+                windows = tuple(tuple(effect.held_out([p for p in phases if p.record == index]))
+                                for index in range(len(pairs)))
+                if not any(windows):
                     candidate.failed.append(f"{effect.name} has no held-out data here: the record has no phase "
                                             "where it acts")
                     continue
                 if windows not in held_out_base:
-                    held_out_base[windows] = fitter.held_out_rmse(model, paths, start, list(windows))
+                    held_out_base[windows] = fitter.held_out_rmse(models, paths, start, windows)
                 before = held_out_base[windows]
                 # from the full fit's values: the validation fit moves them a little, in a few iterations
-                after = fitter.held_out_rmse(extended, new_paths, fitted_values, list(windows))
+                after = fitter.held_out_rmse(extended, new_paths, fitted_values, windows)
                 candidate.held_out[effect.name] = (before, after)
                 if math.isnan(before):
-                    candidate.failed.append(f"{effect.name} has no held-out data here: its windows "
-                                            f"{', '.join(f'{t0:g}-{t1:g} s' for t0, t1 in windows)} hold none of "
-                                            "the model's output steps")
+                    spans = ", ".join(f"{t0:g}-{t1:g} s" for record_windows in windows for t0, t1 in record_windows)
+                    candidate.failed.append(f"{effect.name} has no held-out data here: its windows {spans} hold "
+                                            "none of the model's output steps")
                 elif not after <= (1.0 - HELD_OUT_GAIN) * before:
                     candidate.failed.append(f"{effect.name}'s held-out RMSE {before:.4g} -> {after:.4g} falls by "
                                             f"less than {100 * HELD_OUT_GAIN:.0f} %")
-            extended.set_parameters(fitted_values)
-            names = {p.name for p in candidate.where}
-            still = sorted({s.phase.name for s in candidate.phases_after if s.phase.name in names and s.systematic})
+            for model in extended:
+                model.set_parameters(fitted_values)
+            shown = set(candidate.where)
+            still = sorted({s.phase.label for s in candidate.phases_after if s.phase in shown and s.systematic})
             if still:
                 candidate.failed.append(f"the residual of {', '.join(still)} is still systematic")
             return candidate, extended, new_paths
@@ -474,7 +540,7 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
             stopped = "no candidate pays for its parameters"
             rejected = [c for c, _, _ in evaluated]
             break
-        winner, winner_model, winner_paths = min(paying, key=lambda item: item[0].fit.bic)
+        winner, winner_models, winner_paths = min(paying, key=lambda item: item[0].fit.bic)
         warnings = []
         for path in paths:
             if path not in winner.fit.estimates:
@@ -483,10 +549,12 @@ def diagnose(scenario, record: Record, *, parameters: Sequence[str] | None = Non
             if abs(after.value - before.value) > before.stderr:
                 warnings.append(f"{path} moved from {before.value:.6g} to {after.value:.6g} {before.unit}, more "
                                 f"than its standard error {before.stderr:.3g}: without {winner.name} its value "
-                                "stood in for it (the two are confounded in this record)")
+                                f"stood in for it (the two are confounded in {'these records' if len(pairs) > 1 else 'this record'})")
         steps.append(Step(winner.effects, winner.where, current, winner.fit, stats, winner.phases_after,
                           [c for c, _, _ in evaluated], warnings))
-        model, paths, current = winner_model, winner_paths, winner.fit
-        context, stats = _context(model.scenario, phases, current, noise)
-    return Diagnosis(base_label, response, noise, phases, base_fit, base_stats, steps, current, stats, stopped,
-                     rejected, record.source, str(scenario.source), fitter.forward_runs)
+        models, paths, current = winner_models, winner_paths, winner.fit
+        contexts = _contexts(models, phases, current, noises)
+        stats = _phase_residuals(phases, current, noises)
+    return Diagnosis(base_label, response, noises, phases, base_fit, base_stats, steps, current, stats, stopped,
+                     rejected, [r.source for r in records], [str(s.source) for s in scenarios],
+                     fitter.forward_runs)

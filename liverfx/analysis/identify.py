@@ -196,7 +196,7 @@ class Fit:
 class _Problem:
     """The weighted residual of all records as a function of the scaled parameter vector x."""
 
-    def __init__(self, pairs, paths, tares, exclude_s=(), differences="central"):
+    def __init__(self, pairs, paths, tares, exclude_s_by_record, differences="central"):
         self.differences = differences
         self.pairs, self.paths = pairs, paths
         first = pairs[0][0]
@@ -210,7 +210,7 @@ class _Problem:
                              for p, v in zip(self.parameters, self.start)])
         self.scale = np.where(self.start != 0.0, np.abs(self.start), 1.0)
         self.data = []
-        for model, record in pairs:
+        for (model, record), exclude_s in zip(pairs, exclude_s_by_record):
             response = model.response
             times = model.scenario.loading.step_times_s()
             times = times[(times >= record.time_s[0]) & (times <= record.time_s[-1] * (1 + 1e-12))]
@@ -375,7 +375,8 @@ def _starts(problem: _Problem, starts: int, seed: int) -> list[np.ndarray]:
 
 def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, tare=None, starts: int = 1,
         seed: int = 0, max_evaluations: int = 100, svd_cutoff: float = 1e-10, tasks_comm=None,
-        exclude_s: Sequence[tuple[float, float]] = (), differences: str = "central") -> Fit:
+        exclude_s: Sequence[tuple[float, float]] = (), differences: str = "central",
+        exclude_s_by_record: Sequence[Sequence[tuple[float, float]]] | None = None) -> Fit:
     """Fit ``parameters`` (paths or unique bare names of ``model.parameters``) to ``record``.
 
     ``model`` may instead be a list of (model, record) pairs for a joint fit of several records (each model
@@ -390,7 +391,8 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
     everything gives, and ``forward_runs`` counts the runs of all ranks.
 
     ``exclude_s``: time windows ``(t0_s, t1_s)`` (inclusive) whose output steps the fit does not see, the held-out
-    data of a validation (:func:`predict` gives the fitted model there). ``differences``: where the model's
+    data of a validation (:func:`predict` gives the fitted model there), in every record; ``exclude_s_by_record``
+    instead: one list of windows per record of a joint fit. ``differences``: where the model's
     sensitivities are finite differences, ``"forward"`` halves their runs (:meth:`Model.evaluate`)."""
     from scipy.optimize import least_squares
 
@@ -409,9 +411,17 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
     tares = list(tare) if isinstance(tare, (list, tuple)) else [tare] * len(pairs)
     if len(tares) != len(pairs):
         raise ValueError(f"fit: {len(tares)} tares for {len(pairs)} records")
-    windows = [(float(t0), float(t1)) for t0, t1 in exclude_s]
-    if any(not t0 <= t1 for t0, t1 in windows):
-        raise ValueError(f"fit: an excluded window must be (t0_s, t1_s) with t0_s <= t1_s, got {list(exclude_s)}")
+    if exclude_s_by_record is None:
+        exclude_s_by_record = [exclude_s] * len(pairs)
+    elif exclude_s:
+        raise ValueError("fit: give exclude_s or exclude_s_by_record, not both")
+    elif len(exclude_s_by_record) != len(pairs):
+        raise ValueError(f"fit: {len(exclude_s_by_record)} lists of excluded windows for {len(pairs)} records")
+    windows = []
+    for given in exclude_s_by_record:
+        windows.append([(float(t0), float(t1)) for t0, t1 in given])
+        if any(not t0 <= t1 for t0, t1 in windows[-1]):
+            raise ValueError(f"fit: an excluded window must be (t0_s, t1_s) with t0_s <= t1_s, got {list(given)}")
     problem = _Problem(pairs, paths, tares, windows, differences)
     low, high = problem.bounds()
 

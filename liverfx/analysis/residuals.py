@@ -34,13 +34,20 @@ class Phase:
     name: str
     t0_s: float
     t1_s: float
+    #: which record of a diagnosis of several (0 for the first or only one)
+    record: int = 0
+
+    @property
+    def label(self) -> str:
+        """The name, and in a diagnosis of several records which one (counted from 1)."""
+        return self.name if self.record == 0 else f"{self.name} (record {self.record + 1})"
 
     def contains(self, times_s) -> np.ndarray:
         times = np.asarray(times_s, dtype=float)
         return (times >= self.t0_s) & (times <= self.t1_s)
 
     def as_dict(self) -> dict:
-        return {"phase": self.name, "t0_s": self.t0_s, "t1_s": self.t1_s}
+        return {"phase": self.name, "t0_s": self.t0_s, "t1_s": self.t1_s, "record": self.record}
 
 
 #: The phases in which the tool loads tissue that it has not cut: a ramp, or an insertion's deformation.
@@ -128,7 +135,7 @@ class PhaseResidual:
         return min(self.ljung_box_p, self.runs_p, self.chi2_p) < ALPHA
 
     def as_dict(self, unit: str) -> dict:
-        return {"phase": self.phase.name, "t0_s": self.phase.t0_s, "t1_s": self.phase.t1_s, "points": self.points,
+        return {**self.phase.as_dict(), "points": self.points,
                 f"bias_{unit}": self.bias, f"rmse_{unit}": self.rmse, "ljung_box_p": self.ljung_box_p,
                 "runs_p": self.runs_p, "durbin_watson": self.durbin_watson, "chi2_p": self.chi2_p,
                 "systematic": self.systematic}

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
-from liverfx.analysis.residuals import Phase
+from liverfx.analysis.residuals import UNCUT_LOADING, Phase
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,15 @@ class Effect(abc.ABC):
     def signature(self, context: Context) -> Signature:
         """The effect's shape regressed on the residual."""
 
+    def joint_signature(self, contexts: Sequence[Context]) -> Signature:
+        """The signature over the records of a diagnosis of several (one context each): by default the sum of
+        each record's (independent likelihood-ratio statistics add, and so do their degrees of freedom), with the
+        hints of the strongest. An effect that only shows between records overrides it."""
+        signatures = [self.signature(context) for context in contexts]
+        strongest = max(signatures, key=lambda s: s.score)
+        return Signature(sum(s.score for s in signatures), sum(s.dof for s in signatures),
+                         tuple(p for s in signatures for p in s.where), strongest.hints)
+
     @abc.abstractmethod
     def extend(self, scenario, hints: dict) -> tuple[object, dict]:
         """(the scenario with the effect, {parameter path: starting value} of the parameters it adds)."""
@@ -69,6 +79,16 @@ class Effect(abc.ABC):
         """The path, in the extended model, of the base model's parameter ``path``: the same unless the effect
         replaces the law by one that nests it (its start value then comes with :meth:`extend`'s)."""
         return path
+
+
+#: The deepest fraction of each ramp (or insertion's deformation) that a validation fit does not see.
+DEEPEST_FRACTION = 0.3
+
+
+def deepest_parts_of_ramps(phases, fraction: float = DEEPEST_FRACTION) -> list[tuple[float, float]]:
+    """The last ``fraction`` of every ramp or uncut deformation: where an effect that grows with depth differs
+    most from the model without it, and what a fit over the shallower part has to predict."""
+    return [(p.t1_s - fraction * (p.t1_s - p.t0_s), p.t1_s) for p in phases if p.name in UNCUT_LOADING]
 
 
 def late_halves_of_holds(phases) -> list[tuple[float, float]]:

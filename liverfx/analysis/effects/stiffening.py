@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from liverfx.analysis.effects.base import Context, Effect, Signature, regression_gain
+from liverfx.analysis.effects.base import Context, Effect, Signature, deepest_parts_of_ramps, regression_gain
 from liverfx.analysis.residuals import MIN_PHASE_POINTS, UNCUT_LOADING, loading_phases
 
 #: The starting C20 as a fraction of the fitted C10 (Gokgol's animals: C20 / C10 between 0.5 and 1.5).
 C20_START_FRACTION = 0.5
-#: The deepest fraction of each ramp that the validation fit does not see.
-HELD_OUT_FRACTION = 0.3
 _HIGHER_TERMS = ("C20_Pa", "C11_Pa", "C02_Pa")
 
 
@@ -51,4 +49,4 @@ class StrainStiffening(Effect):
         return scenario.with_changes({"material.C20_Pa": start}), {"material.C20_Pa": start}
 
     def held_out(self, phases):
-        return [(p.t1_s - HELD_OUT_FRACTION * (p.t1_s - p.t0_s), p.t1_s) for p in phases if p.name in UNCUT_LOADING]
+        return deepest_parts_of_ramps(phases)

@@ -224,8 +224,12 @@ class Model:
                 add(f"material.prony.tau_s[{j}]", tau, f"time constant of Prony arm {j}", 0.0, math.inf, source)
         soft = self.prepared.law if isinstance(self.prepared.law, SoftInclusion) else None
         if soft is not None:
+            # the centre stays inside the geometry, as the scenario requires of it (a fit moves it)
+            inside = {"x_mm": s.geometry.x_range_mm, "y_mm": (0.0, s.geometry.height_mm)}
             for p in type(soft).parameters:
-                add(f"material.soft_inclusion.{p.name}", float(soft.values[p.name]), p.description, p.low, p.high)
+                low, high = inside.get(p.name, (p.low, p.high))
+                add(f"material.soft_inclusion.{p.name}", float(soft.values[p.name]), p.description, low, high,
+                    log=p.name not in inside)
         if s.geometry.has_inclusion:
             add("material.inclusion_stiffness_ratio", m.inclusion_stiffness_ratio,
                 "inclusion stiffness / tissue stiffness", 0.0, 1.0)

@@ -75,3 +75,15 @@ def test_the_scenario_checks_the_region():
         with_region(meshed)
     written = with_region(smooth_punch()).to_dict()["material"]["soft_inclusion"]
     assert written == {**REGION, "x_mm": 0.0}  # the edge left out: it follows the mesh
+
+
+def test_a_fit_keeps_the_regions_centre_inside_the_geometry(comm):
+    """The scenario refuses a centre outside the body, so the model's bounds keep a fit's trial values inside, and
+    a position is not log-scaled (the axis, x = 0, is a natural value)."""
+    model = liverfx.prepare(with_region(smooth_punch()), comm=comm)
+    declared = {p.name: p for p in model.parameters if p.path.startswith("material.soft_inclusion.")}
+    geometry = model.scenario.geometry
+    assert (declared["y_mm"].low, declared["y_mm"].high) == (0.0, geometry.height_mm)
+    assert (declared["x_mm"].low, declared["x_mm"].high) == geometry.x_range_mm
+    assert not declared["y_mm"].log_scalable and declared["radius_mm"].log_scalable
+    assert declared["radius_mm"].low == 0.0

@@ -78,7 +78,8 @@ class SoftInclusion(Effect):
         depth = START_DEPTH_RADII * scenario.tool.radius_mm
         y = float(hints.get("y_mm", scenario.geometry.height_mm - depth))
         radius = float(hints.get("radius_mm", START_RADIUS_FRACTION * depth))
-        region = {"x_mm": 0.0, "y_mm": y, "radius_mm": radius, "stiffness_ratio": VESSEL_STIFFNESS_RATIO}
+        axis = max(0.0, scenario.geometry.x_range_mm[0])  # a needle's channel wall, in a block with a channel
+        region = {"x_mm": axis, "y_mm": y, "radius_mm": radius, "stiffness_ratio": VESSEL_STIFFNESS_RATIO}
         return (scenario.with_changes({_PATH: region}),
                 {f"{_PATH}.y_mm": y, f"{_PATH}.radius_mm": radius})
 

@@ -159,7 +159,7 @@ def main():
         controls = [r for r in rows if r["effect"].startswith("nothing")]
         if effects:
             accuracy = np.mean([r["correct"] for r in effects])
-            summary.append(f"  naming accuracy {100 * accuracy:.0f} % of {len(effects)} records"
+            summary.append(f"  naming accuracy {100 * accuracy:.0f} % of {len(effects)} diagnoses"
                            + (f" (goal >= 95 %: {'met' if accuracy >= 0.95 else 'MISSED'})" if noise_percent == 1.0
                               else ""))
         if controls:

@@ -224,6 +224,8 @@ def plot_diagnosis(diagnosis, path: str | Path, *, comm=None) -> Path:
     """The picture of a model-discrepancy diagnosis (:mod:`liverfx.analysis.discrepancy`): the record, the base
     fit and the final fit, the phases shaded; below, both residuals with the record's noise band. A diagnosis of
     several records has one column per record."""
+    from liverfx.analysis.residuals import phases_of
+
     unit = diagnosis.unit
     shades = {"ramp": "#DD8452", "hold": "#55A868", "unloading": "#8172B3", "deformation": "#DD8452",
               "rupture": "#C44E52", "penetration": "#4C72B0"}
@@ -238,7 +240,7 @@ def plot_diagnosis(diagnosis, path: str | Path, *, comm=None) -> Path:
             top, bottom = axes_grid[:, index]
             base, final = diagnosis.base_fit.records[index], diagnosis.final_fit.records[index]
             noise = diagnosis.noises[index]
-            phases = [phase for phase in diagnosis.phases if phase.record == index]
+            phases = phases_of(diagnosis.phases, index)
             for axes in (top, bottom):
                 for phase in phases:
                     axes.axvspan(phase.t0_s, phase.t1_s, color=shades.get(phase.name, "0.8"), alpha=0.08, lw=0)

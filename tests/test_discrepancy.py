@@ -375,9 +375,9 @@ def test_a_refit_that_takes_no_step_is_repeated_from_the_scenarios_values(monkey
 
     real, starts = discrepancy._Fitter.fit, []
 
-    def fit(self, model, paths, start, exclude_s=()):
+    def fit(self, model, paths, start, exclude_s=None):
         result = real(self, model, paths, start, exclude_s)
-        starts.append((dict(start), tuple(exclude_s)))
+        starts.append((dict(start), tuple(exclude_s or ())))
         if "material.C20_Pa" in paths and len(starts) == 2:
             result.stuck = True
         return result
@@ -414,7 +414,7 @@ def test_an_effect_with_nothing_to_hold_out_is_not_named_and_says_why(monkeypatc
     diagnosis = diagnose(base, record, catalogue={"strain_stiffening": NowhereToHoldOut()})
     assert diagnosis.missing_effects == [], diagnosis.story()
     (candidate,) = diagnosis.rejected
-    assert candidate.failed == ["strain_stiffening has no held-out data here: the record has no phase where it "
+    assert candidate.failed == ["strain_stiffening has no held-out data here: no record has a phase where it "
                                 "acts"], candidate.failed
     assert candidate.fit is not None and len(fits) == 2  # the base fit and the candidate's, no validation fit
 
@@ -470,6 +470,7 @@ def test_a_hidden_soft_region_is_named_from_two_punch_widths_and_closes_the_gap(
         assert band.rmse < 1.5 * noise
     assert not any(s.systematic for s in diagnosis.final_phases)
     assert {p.record for p in diagnosis.phases} == {0, 1}
+    assert diagnosis.phases[0].label == "ramp (record 1)"
     depth = diagnosis.final_fit.estimates["material.soft_inclusion.y_mm"]
     assert 25.0 < depth.value < 38.0 and depth.stderr < 2.0, diagnosis.final_fit.report()
 

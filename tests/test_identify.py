@@ -368,3 +368,31 @@ def test_a_fit_that_takes_no_step_from_its_start_says_so():
     # below the kink the fit moves, and is not stuck
     moved = fit(KinkedModel(), Record("kinked.csv", t, t, 1.5 * t ** 2 + noise), ["tool.p"], tare=0.0)
     assert not moved.stuck and moved.value("tool.p") == pytest.approx(1.5, abs=0.01)
+
+
+class SmoothModel(JumpyModel):
+    """p t^2 with its sensitivity everywhere."""
+
+    def evaluate(self, values=None, sensitivities=(), differences="central", tasks_comm=None, base=None):
+        history = super().evaluate(values, sensitivities, differences, tasks_comm, base)
+        if sensitivities:
+            history.sensitivities["tool.p"] = self.scenario.loading.step_times_s() ** 2
+        return history
+
+
+def test_a_joint_fit_leaves_out_each_records_own_windows():
+    """exclude_s_by_record: one list of windows per record, each applied to its record only (the discrepancy
+    workflow's held-out data of several records); given with exclude_s, or one list short, it is refused."""
+    t = np.linspace(0.0, 1.0, 101)
+    rng = np.random.default_rng(3)
+    pairs = [(SmoothModel(), Record(f"r{i}.csv", t, t, 3.0 * t ** 2 + rng.normal(0.0, 1e-3, t.size)))
+             for i in range(2)]
+    result = fit(pairs, parameters=["tool.p"], tare=0.0, exclude_s_by_record=[[(0.25, 0.55)], []])
+    first, second = result.records
+    assert not np.any((first.time_s >= 0.25) & (first.time_s <= 0.55)) and first.time_s.size == 7
+    assert second.time_s.size == 10
+    assert result.value("tool.p") == pytest.approx(3.0, abs=3 * result.estimates["tool.p"].stderr)
+    with pytest.raises(ValueError, match="not both"):
+        fit(pairs, parameters=["tool.p"], tare=0.0, exclude_s=[(0.1, 0.2)], exclude_s_by_record=[[], []])
+    with pytest.raises(ValueError, match="1 lists of excluded windows for 2 records"):
+        fit(pairs, parameters=["tool.p"], tare=0.0, exclude_s_by_record=[[]])

@@ -23,6 +23,12 @@
    longer systematic. Of those that pay, the one with the lowest BIC is added, and the loop goes on from the
    extended model until the residual is noise or nothing pays.
 
+Several records of one tissue, each from its own experiment (punches of two widths, say), are diagnosed
+together with ``diagnose([(scenario, record), ...])``: one joint fit with a tare per record, phases and their
+tests per record, held-out windows per record, and each effect's signature over all records
+(:meth:`Effect.joint_signature`), which is how an effect that shows only between records (``soft_inclusion``)
+is found.
+
 How sure the naming is: the BIC weights of the current model and each refitted candidate. A parameter of the
 model before an addition that moves by more than its standard error is reported (the effect and that parameter
 are confounded).
@@ -43,7 +49,8 @@ from mpi4py import MPI
 from liverfx.analysis.data import Record
 from liverfx.analysis.effects import CATALOGUE, Context, Effect
 from liverfx.analysis.identify import Fit, fit, predict
-from liverfx.analysis.residuals import ALPHA, Phase, PhaseResidual, loading_phases, phase_residuals
+from liverfx.analysis.residuals import ALPHA, Phase, PhaseResidual, loading_phases, phase_residuals, phases_of
+from liverfx.scenario import Scenario, ScenarioError
 
 #: The parameters the base fit varies when none are named: each law's overall stiffness (the shapes are what the
 #: catalogue's effects add).
@@ -291,7 +298,8 @@ class _Fitter:
 
     def __init__(self, records: Sequence[Record], tare, max_evaluations: int, comm):
         self.records, self.max_evaluations, self.comm = list(records), max_evaluations, comm
-        self.tare = tare if len(self.records) == 1 or tare is None else [tare] * len(self.records)
+        #: each record's tare held at a value, or None where it is fitted
+        self.held_tares = [tare] * len(self.records)
         self.forward_runs = 0
 
     def prepare(self, scenarios) -> list:
@@ -304,9 +312,9 @@ class _Fitter:
         for model in models:
             model.set_parameters(dict(start))
         # forward differences: the workflow refits many candidates, and a model comparison needs no better
-        result = fit(list(zip(models, self.records)), parameters=list(paths), tare=self.tare,
+        result = fit(list(zip(models, self.records)), parameters=list(paths), tare=self.held_tares,
                      max_evaluations=self.max_evaluations, differences="forward",
-                     exclude_s_by_record=None if exclude_s is None else [list(w) for w in exclude_s])
+                     exclude_s_by_record=[list(w) for w in exclude_s] if exclude_s else None)
         self.forward_runs += result.forward_runs
         return result
 
@@ -325,7 +333,7 @@ class _Fitter:
         if not any(times.size for times in chosen):
             return math.nan
         result = self.fit(models, paths, start, exclude_s=windows)
-        tares = _tares(result, len(models))
+        tares = _tares(result, self.held_tares)
         unit_noise = self.records[0].noise(models[0].response)
         squares = []
         for model, record, times, tare in zip(models, self.records, chosen, tares):
@@ -338,13 +346,12 @@ class _Fitter:
         return float(np.sqrt(np.mean(np.concatenate(squares))))
 
 
-def _tares(result: Fit, count: int) -> list[float]:
-    """Each record's fitted (or held) tare."""
-    if count == 1:
-        tares = [e.value for name, e in result.estimates.items() if name.startswith("tare")]
-        return [tares[0] if tares else 0.0]
-    return [next((e.value for name, e in result.estimates.items() if name.startswith(f"tare[{i}]")), 0.0)
-            for i in range(count)]
+def _tares(result: Fit, held: Sequence[float | None]) -> list[float]:
+    """Each record's tare: ``held[i]`` where the fit held it, else the fitted one."""
+    prefix = (lambda i: "tare") if len(held) == 1 else (lambda i: f"tare[{i}]")  # noqa: E731
+    return [value if value is not None else
+            next(e.value for name, e in result.estimates.items() if name.startswith(prefix(i)))
+            for i, value in enumerate(held)]
 
 
 def _model_values(result: Fit, paths) -> dict:
@@ -355,12 +362,12 @@ def _phase_residuals(phases, result: Fit, noises) -> list[PhaseResidual]:
     """Every record's phases' statistics, in record order."""
     stats = []
     for index, (band, noise) in enumerate(zip(result.records, noises)):
-        stats += phase_residuals([p for p in phases if p.record == index], band.time_s, band.residual, noise)
+        stats += phase_residuals(phases_of(phases, index), band.time_s, band.residual, noise)
     return stats
 
 
 def _contexts(models, phases, result: Fit, noises) -> list[Context]:
-    return [Context(model.scenario, tuple(p for p in phases if p.record == index), band.time_s,
+    return [Context(model.scenario, tuple(phases_of(phases, index)), band.time_s,
                     np.asarray(model.scenario.loading.value_at(band.time_s)), band.residual, band.fitted, noise,
                     band.model_columns)
             for index, (model, band, noise) in enumerate(zip(models, result.records, noises))]
@@ -409,6 +416,8 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
 
     from liverfx.analysis.data import check_against_scenario
 
+    if record is None and isinstance(scenario, Scenario):
+        raise ValueError(f"diagnose: {scenario.source}: give its record, or a list of (scenario, record) pairs")
     pairs = list(scenario) if record is None else [(scenario, record)]
     if not pairs:
         raise ValueError("diagnose: no records")
@@ -416,10 +425,11 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
     catalogue = dict(CATALOGUE if catalogue is None else catalogue)
     for s, r in pairs:
         check_against_scenario(r, s)
-    model_names = {s.material.model for s in scenarios}
-    if len(model_names) > 1:
-        raise ValueError(f"diagnose: the records' scenarios have different models {sorted(model_names)}; a joint "
-                         "diagnosis starts from one model of one tissue")
+    tissue = scenarios[0].to_dict()["material"]
+    others = [str(s.source) for s in scenarios[1:] if s.to_dict()["material"] != tissue]
+    if others:
+        raise ValueError(f"diagnose: the [material] of {', '.join(others)} differs from that of "
+                         f"{scenarios[0].source}: a joint diagnosis is of one tissue, one base model")
     model_name = scenarios[0].material.model
     if parameters is None:
         if model_name not in BASE_PARAMETERS:
@@ -437,7 +447,8 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
         if not noise > 0:
             raise ValueError(f"{r.source}: its {response} shows no noise, so no disagreement can be judged "
                              "against it (a record of a model needs noise added)")
-    phases = [replace(phase, record=index) for index, (s, r) in enumerate(pairs) for phase in loading_phases(s, r)]
+    phases = [replace(phase, record=index if len(pairs) > 1 else None)
+              for index, (s, r) in enumerate(pairs) for phase in loading_phases(s, r)]
     given = {path: models[0].values[path] for path in paths}  # the scenario's own values: a second start
     current = fitter.fit(models, paths, given)
     contexts = _contexts(models, phases, current, noises)
@@ -475,7 +486,7 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
                                   tuple(p for sig, _ in group for p in sig.where))
             try:
                 extensions = [extend_together(m.scenario, group, paths) for m in models]
-            except CannotJoin as refusal:
+            except (CannotJoin, ScenarioError) as refusal:  # a partner's veto, or a start the scenario refuses
                 candidate.failed.append(str(refusal))
                 return candidate, None, []
             _, added, carried = extensions[0]
@@ -501,10 +512,10 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
                                         f"than {BIC_GAIN:g} (held-out data not tried)")
                 return candidate, extended, new_paths  # it cannot pay: its validation fits would be wasted
             for _, effect in group:
-                windows = tuple(tuple(effect.held_out([p for p in phases if p.record == index]))
+                windows = tuple(tuple(effect.held_out(phases_of(phases, index)))
                                 for index in range(len(pairs)))
                 if not any(windows):
-                    candidate.failed.append(f"{effect.name} has no held-out data here: the record has no phase "
+                    candidate.failed.append(f"{effect.name} has no held-out data here: no record has a phase "
                                             "where it acts")
                     continue
                 if windows not in held_out_base:
@@ -547,9 +558,10 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
                 continue  # carried into a nesting law under another name and scale: not comparable
             before, after = current.estimates[path], winner.fit.estimates[path]
             if abs(after.value - before.value) > before.stderr:
+                where = "these records" if len(pairs) > 1 else "this record"
                 warnings.append(f"{path} moved from {before.value:.6g} to {after.value:.6g} {before.unit}, more "
                                 f"than its standard error {before.stderr:.3g}: without {winner.name} its value "
-                                f"stood in for it (the two are confounded in {'these records' if len(pairs) > 1 else 'this record'})")
+                                f"stood in for it (the two are confounded in {where})")
         steps.append(Step(winner.effects, winner.where, current, winner.fit, stats, winner.phases_after,
                           [c for c, _, _ in evaluated], warnings))
         models, paths, current = winner_models, winner_paths, winner.fit

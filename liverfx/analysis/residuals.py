@@ -34,13 +34,13 @@ class Phase:
     name: str
     t0_s: float
     t1_s: float
-    #: which record of a diagnosis of several (0 for the first or only one)
-    record: int = 0
+    #: which record of a diagnosis of several (from 0; None in a diagnosis of one)
+    record: int | None = None
 
     @property
     def label(self) -> str:
         """The name, and in a diagnosis of several records which one (counted from 1)."""
-        return self.name if self.record == 0 else f"{self.name} (record {self.record + 1})"
+        return self.name if self.record is None else f"{self.name} (record {self.record + 1})"
 
     def contains(self, times_s) -> np.ndarray:
         times = np.asarray(times_s, dtype=float)
@@ -48,6 +48,11 @@ class Phase:
 
     def as_dict(self) -> dict:
         return {"phase": self.name, "t0_s": self.t0_s, "t1_s": self.t1_s, "record": self.record}
+
+
+def phases_of(phases, index: int) -> list[Phase]:
+    """The phases of record ``index`` (0 for the only one) among a diagnosis's."""
+    return [p for p in phases if (p.record or 0) == index]
 
 
 #: The phases in which the tool loads tissue that it has not cut: a ramp, or an insertion's deformation.

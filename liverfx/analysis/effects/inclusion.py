@@ -1,7 +1,7 @@
 """``soft_inclusion``: a compliant region of the tissue (a vessel), its position and size fitted on the fixed mesh.
 
 The region is ``[material.soft_inclusion]`` (:mod:`liverfx.materials.inclusion`): a disc on the tool's axis (a
-sphere in the axisymmetric block, a cylinder in the plane slab) whose stiffness is a vessel's,
+sphere in the axisymmetric block, a ring hugging a needle's channel, a cylinder in the plane slab) whose stiffness is a vessel's,
 :data:`~liverfx.scenario.VESSEL_STIFFNESS_RATIO` of the tissue's (Kobayashi 2009's vena cava), with its depth
 ``y_mm`` and ``radius_mm`` fitted. Its centre, size and stiffness are ``fem.Constant``s, so a fit builds no mesh.
 
@@ -26,9 +26,10 @@ import numpy as np
 
 from liverfx.analysis.effects.base import Context, Effect, Signature, deepest_parts_of_ramps, regression_gain
 
-#: Where the fit starts: the region's centre this many times the widest tool's radius below the surface, and its
-#: radius half that depth.
+#: Where the fit starts: the region's centre this many times the widest tool's radius below the surface (at most
+#: this fraction of the lowest block's height), and its radius half that depth.
 START_DEPTH_RADII = 1.0
+MAX_START_DEPTH_FRACTION = 0.5
 START_RADIUS_FRACTION = 0.5
 _PATH = "material.soft_inclusion"
 
@@ -65,9 +66,9 @@ class SoftInclusion(Effect):
             own[a:b, i] = c.fitted / c.noise
         common = own.sum(axis=1, keepdims=True)
         gain, _ = regression_gain(residual, np.column_stack([tares, common]), own[:, 1:])
-        deepest = max(c.scenario.tool.radius_mm for c in contexts)
-        depth = START_DEPTH_RADII * deepest
-        surface = contexts[0].scenario.geometry.height_mm
+        widest = max(c.scenario.tool.radius_mm for c in contexts)
+        surface = min(c.scenario.geometry.height_mm for c in contexts)
+        depth = min(START_DEPTH_RADII * widest, MAX_START_DEPTH_FRACTION * surface)
         where = tuple(p for c in contexts for p in c.phases)
         return Signature(gain, len(contexts) - 1, where,
                          {"y_mm": surface - depth, "radius_mm": START_RADIUS_FRACTION * depth})

@@ -203,8 +203,9 @@ def test_effects_say_which_models_they_cannot_extend():
     viscous = punch(2.0, 5.0, **{"material.viscous": None, "material.prony.alpha": [0.3],
                                  "material.prony.tau_s": [1.0]})
     assert "already relaxes" in relaxation.cannot_extend(viscous)
-    assert "holds nowhere" in relaxation.cannot_extend(punch(2.0, 5.0).with_changes(
-        {"loading.time_s": [0.0, 1.0], "loading.value": [0.0, 5.0]}))
+    ramp_only = punch(2.0, 5.0).with_changes({"loading.time_s": [0.0, 1.0], "loading.value": [0.0, 5.0]})
+    assert "holds nowhere" in relaxation.cannot_show(ramp_only) and relaxation.cannot_extend(ramp_only) is None
+    assert relaxation.cannot_show(punch(2.0, 5.0)) is None
     assert "already has second-order terms" in stiffening.cannot_extend(punch(2.0, 5.0))
     assert stiffening.cannot_extend(punch(2.0, 5.0, **NO_HIGHER_TERMS)) is None
     assert relaxation.cannot_extend(punch(2.0, 5.0)) is None

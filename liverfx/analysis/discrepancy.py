@@ -468,7 +468,8 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
             break
         candidates = []
         for effect in catalogue.values():
-            if effect.name in named or any(effect.cannot_extend(m.scenario) is not None for m in models):
+            if (effect.name in named or any(effect.cannot_extend(m.scenario) is not None for m in models)
+                    or all(effect.cannot_show(m.scenario) is not None for m in models)):
                 continue
             signature = effect.joint_signature(contexts)
             if signature.dof > 0 and signature.score > chi2.ppf(1.0 - ALPHA, signature.dof):

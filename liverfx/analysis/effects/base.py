@@ -52,7 +52,12 @@ class Effect(abc.ABC):
     @abc.abstractmethod
     def cannot_extend(self, scenario) -> str | None:
         """Why this effect cannot be added to ``scenario``'s model (None when it can): the base models it
-        extends, and whether the experiment can show it."""
+        extends."""
+
+    def cannot_show(self, scenario) -> str | None:
+        """Why ``scenario``'s experiment cannot show this effect (None when it can: a hold for a relaxation). A
+        diagnosis of several records tries the effect when one of them can."""
+        return None
 
     @abc.abstractmethod
     def signature(self, context: Context) -> Signature:

@@ -55,6 +55,9 @@ class FractionalCreep(Effect):
                     f"{material.model!r}")
         if material.prony is not None:
             return "the model already relaxes through its Prony series"
+        return None
+
+    def cannot_show(self, scenario) -> str | None:
         if not any(p.name == "hold" for p in loading_phases(scenario)):
             return "the loading holds nowhere, so a power-law relaxation cannot be told from a stiffness"
         return None

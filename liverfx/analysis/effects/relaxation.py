@@ -27,6 +27,9 @@ class ViscoelasticRelaxation(Effect):
             return f"a Prony series wraps the elastic laws, not model = {material.model!r}"
         if material.prony is not None:
             return "the model already relaxes through its Prony series"
+        return None
+
+    def cannot_show(self, scenario) -> str | None:
         if not any(p.name == "hold" for p in loading_phases(scenario)):
             return "the loading holds nowhere, so a relaxation cannot be told from a stiffness"
         return None
@@ -61,7 +64,9 @@ class ViscoelasticRelaxation(Effect):
         alpha, tau_s = hints.get("alpha", ALPHA_START), hints.get("tau_s")
         if tau_s is None:
             holds = [p for p in loading_phases(scenario) if p.name == "hold"]
-            tau_s = 0.2 * (holds[0].t1_s - holds[0].t0_s)
+            # a record without a hold, in a joint diagnosis whose other records showed the effect: its loading
+            span = holds[0].t1_s - holds[0].t0_s if holds else scenario.loading.end_time_s
+            tau_s = 0.2 * span
         changes = {"material.prony.alpha": [alpha], "material.prony.tau_s": [tau_s]}
         if "viscous" in scenario.to_dict()["material"]:
             changes["material.viscous"] = None  # a preset's switch: the arm given here is the series

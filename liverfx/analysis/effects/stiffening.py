@@ -22,6 +22,9 @@ class StrainStiffening(Effect):
             return f"the stiffening term C20 belongs to model 'mooney_rivlin_5', not {material.model!r}"
         if any(material.parameters[name] != 0.0 for name in _HIGHER_TERMS):
             return "the model already has second-order terms"
+        return None
+
+    def cannot_show(self, scenario) -> str | None:
         if not any(p.name == "ramp" for p in loading_phases(scenario)):
             return "the loading never ramps"
         return None

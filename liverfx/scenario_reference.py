@@ -143,7 +143,8 @@ KEYS: tuple[Key, ...] = (
        "isochoric/volumetric split; its volumetric energy is always k/2 (J - 1)^2, the law's `quadratic` option)"),
     _k("solver", "degree", 2, "displacement degree (>= 2 for mixed)"),
     _k("solver", "quadrature_degree", None, "none: liverfx.problem.default_quadrature_degree"),
-    _k("solver", "max_cutbacks", 6, "step halvings allowed before a step fails"),
+    _k("solver", "max_cutbacks", 6, "step halvings allowed: no substep is shorter than the step halved this many "
+       "times"),
     _k("solver", "snes", Rule("{}"), "the table [solver.snes]"),
     _k("solver", "contact", Rule("the defaults below"), "the table [solver.contact]"),
     _k("solver.snes", "<option>", Rule("liverfx.solve.snes's"), "PETSc options without the leading '-' and the "

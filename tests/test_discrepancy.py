@@ -458,7 +458,7 @@ def two_widths(truth_changes: dict, seed: int = 3):
 
 @pytest.mark.serial
 @pytest.mark.slow
-def test_a_hidden_soft_region_is_named_from_two_punch_widths_and_closes_the_gap():
+def test_a_hidden_soft_region_is_named_from_two_punch_widths_and_closes_the_gap(tmp_path):
     """A region at a third of the tissue's stiffness (radius 8 mm, centre 10 mm under the top) in both records:
     the joint fit of one C10 cannot serve the narrow and the wide punch, the inclusion with a vessel's stiffness
     (position and size fitted) can, and each record's residual ends at its noise (measured: 59 s, 90 runs)."""
@@ -474,6 +474,12 @@ def test_a_hidden_soft_region_is_named_from_two_punch_widths_and_closes_the_gap(
     assert diagnosis.phases[0].label == "ramp (record 1)"
     depth = diagnosis.final_fit.estimates["material.soft_inclusion.y_mm"]
     assert 25.0 < depth.value < 38.0 and depth.stderr < 2.0, diagnosis.final_fit.report()
+    diagnosis.write(tmp_path)  # every record in the report, one column each in the picture
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert [r["record"] for r in report["records"]] == [record.source for _, record in pairs]
+    assert {p["record"] for p in report["phases"]} == {0, 1} and report["missing_effects"] == ["soft_inclusion"]
+    assert "ramp (record 2)" in (tmp_path / "report.md").read_text()
+    assert (tmp_path / "report.png").stat().st_size > 0
 
 
 @pytest.mark.serial

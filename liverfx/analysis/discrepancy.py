@@ -318,10 +318,10 @@ class _Fitter:
         self.forward_runs += result.forward_runs
         return result
 
-    def held_out_rmse(self, models, paths, start, windows) -> float:
+    def held_out_rmse(self, models, paths, start, windows, noises) -> float:
         """The RMSE, on the windows' output steps (one list of windows per record), of ``models`` fitted without
-        them: in the first record's units, each record's residual scaled by the ratio of the noises (the plain
-        RMSE for one record). NaN, with no fit, when the windows hold none of the output steps."""
+        them: in the first record's units, each record's residual scaled by the ratio of the records' ``noises``
+        (the plain RMSE for one record). NaN, with no fit, when the windows hold none of the output steps."""
         chosen = []
         for model, record, record_windows in zip(models, self.records, windows):
             times = model.scenario.loading.step_times_s()
@@ -334,15 +334,14 @@ class _Fitter:
             return math.nan
         result = self.fit(models, paths, start, exclude_s=windows)
         tares = _tares(result, self.held_tares)
-        unit_noise = self.records[0].noise(models[0].response)
         squares = []
-        for model, record, times, tare in zip(models, self.records, chosen, tares):
+        for model, record, times, tare, noise in zip(models, self.records, chosen, tares, noises):
             if not times.size:
                 continue
             predicted = predict(model, times, tare=tare)
             self.forward_runs += 1
             measured = record.at(times, model.response)
-            squares.append(((measured - predicted) * unit_noise / record.noise(model.response)) ** 2)
+            squares.append(((measured - predicted) * noises[0] / noise) ** 2)
         return float(np.sqrt(np.mean(np.concatenate(squares))))
 
 
@@ -520,10 +519,10 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
                                             "where it acts")
                     continue
                 if windows not in held_out_base:
-                    held_out_base[windows] = fitter.held_out_rmse(models, paths, start, windows)
+                    held_out_base[windows] = fitter.held_out_rmse(models, paths, start, windows, noises)
                 before = held_out_base[windows]
                 # from the full fit's values: the validation fit moves them a little, in a few iterations
-                after = fitter.held_out_rmse(extended, new_paths, fitted_values, windows)
+                after = fitter.held_out_rmse(extended, new_paths, fitted_values, windows, noises)
                 candidate.held_out[effect.name] = (before, after)
                 if math.isnan(before):
                     spans = ", ".join(f"{t0:g}-{t1:g} s" for record_windows in windows for t0, t1 in record_windows)

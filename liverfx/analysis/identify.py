@@ -277,9 +277,9 @@ class _Problem:
 
     def evaluate(self, x, with_jacobian: bool):
         """(weighted residual, its Jacobian in the parameters and tares or None, model curves, the models'
-        histories) at x; the last one is cached. A model with direct sensitivities gives them with every residual (half a run more, instead of
-        a second run when the Jacobian is asked for at the same point); finite differences take the residual's
-        run at that point as their unperturbed one."""
+        histories) at x; the last one is cached. A model with direct sensitivities gives them with every
+        residual (half a run more, instead of a second run when the Jacobian is asked for at the same point);
+        finite differences take the residual's run at that point as their unperturbed one."""
         point = tuple(np.asarray(x, dtype=float))
         cached = self._cache if self._cache is not None and self._cache[0] == point else None
         if cached is not None and (cached[1][1] is not None or not with_jacobian):

@@ -477,22 +477,21 @@ class ContactInsertion:
         if progress is not None:
             progress(row)
 
-    def run(self, path: ToolPath, times_s, progress=None,
-            first_interval_substeps: int = FIRST_INTERVAL_SUBSTEPS) -> list[dict]:
+    def run(self, path: ToolPath, times_s, progress=None) -> list[dict]:
         """Follow ``path`` through the output times ``times_s`` (increasing, after the current time); returns
         one row per output time plus one per extra substep taken near rupture.
 
-        An interval that starts without contact is split into ``first_interval_substeps`` steps: contact may
-        start there and the force grows like depth^2 or faster, which the trapezoidal tool work would get wrong
-        by tens of percent. Before the first rupture, intervals are split so that the release ratio grows by at
+        An interval that starts without contact is split into ``FIRST_INTERVAL_SUBSTEPS`` steps (the number
+        :func:`~liverfx.drivers.run.smallest_step_s` reads too): contact may start there and the force grows
+        like depth^2 or faster, which the trapezoidal tool work would get wrong by tens of percent. Before the first rupture, intervals are split so that the release ratio grows by at
         most ``ratio_step`` per substep (see :meth:`liverfx.release.ReleaseController.interval_substeps`)."""
         self.path = path
         for t in times_s:
             t_previous = self.stepper.time_s
             untouched = not self.rows or abs(self.rows[-1]["force_N"]) < 1e-12
-            if untouched and first_interval_substeps > 1:
+            if untouched:
                 start = time.perf_counter()
-                for t_sub in np.linspace(t_previous, float(t), first_interval_substeps + 1)[1:-1]:
+                for t_sub in np.linspace(t_previous, float(t), FIRST_INTERVAL_SUBSTEPS + 1)[1:-1]:
                     self._pending_iterations += self.stepper.step_to(float(t_sub)).newton_iterations
                 self.timings["steps_s"] += time.perf_counter() - start
             pieces = 1 if self.crack is None else self.release_controller.interval_substeps(

@@ -68,8 +68,9 @@ from mpi4py import MPI
 from liverfx import _compat
 from liverfx.boundary import constant
 from liverfx.contact import KarnoppShaftFriction, ToolFormChanged
-from liverfx.drivers.insertion import (FIRST_INTERVAL_SUBSTEPS, MAX_RELEASE_HALVINGS, ContactInsertion, ContactSettings, CrackSpec,
-                                       Discretisation, InsertionLayout, SolverSettings, ToolPath)
+from liverfx.drivers.insertion import (FIRST_INTERVAL_SUBSTEPS, MAX_RELEASE_HALVINGS, ContactInsertion,
+                                       ContactSettings, CrackSpec, Discretisation, InsertionLayout, SolverSettings,
+                                       ToolPath)
 from liverfx.forms import compile_form
 from liverfx.geometry import groups
 from liverfx.geometry.tools import ChannelNeedle, Needle, make_tool

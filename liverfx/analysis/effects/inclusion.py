@@ -3,7 +3,8 @@
 The region is ``[material.soft_inclusion]`` (:mod:`liverfx.materials.inclusion`): a disc on the tool's axis
 (a sphere in the axisymmetric block, a ring hugging a needle's channel, a cylinder in the plane slab) whose
 stiffness is a vessel's, :data:`~liverfx.scenario.VESSEL_STIFFNESS_RATIO` of the tissue's (Kobayashi 2009's vena
-cava), with its depth ``y_mm`` and ``radius_mm`` fitted. Its centre, size and stiffness are ``fem.Constant``s, so a fit builds no mesh.
+cava), with its depth ``y_mm`` and ``radius_mm`` fitted. Its centre, size and stiffness are ``fem.Constant``s,
+so a fit builds no mesh.
 
 What a record can tell. One force record of a punch cannot show an inclusion at all: under a prescribed
 indentation the deformed shape hardly depends on where the tissue is soft, so the region only lowers the force

@@ -50,5 +50,6 @@ test-debian13:
 
 benchmark: setup
 	$(PYTHON) benchmarks/materials.py
+	$(PYTHON) benchmarks/kernels.py
 	$(PYTHON) benchmarks/insertion.py
 	$(PYTHON) benchmarks/evaluate.py

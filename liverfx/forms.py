@@ -34,9 +34,19 @@ compile_counts: dict[str, int] = {"forms": 0, "expressions": 0}
 JIT_WAIT_S = 120
 
 
+#: The C compiler's flags for the generated kernels (``LIVERFX_JIT_CFLAGS`` overrides them). ``-fno-math-errno``
+#: lets the compiler treat pow, sqrt and log as pure functions: a hyperelastic kernel calls pow(J, -2/3) and the
+#: like again and again with the same argument, and only without errno can those calls be merged. Measured
+#: (axisymmetric P2, 8,210 dofs, benchmarks/kernels.py): the Mooney-Rivlin 5 Jacobian assembles 2.4 times faster,
+#: with bit-identical results; liverfx never reads errno. dolfinx's own default is ``-O2 -g0``.
+#: ``-march=native`` is left out on purpose: a cache shared by cluster nodes of different CPUs would hand one
+#: node another's instructions; ``-ffast-math`` changes results and sets flush-to-zero for the whole process.
+JIT_CFLAGS = "-O2 -g0 -fno-math-errno"
+
+
 def jit_options() -> dict:
     """JIT options for every form: ``LIVERFX_JIT_CFLAGS`` and ``LIVERFX_JIT_CACHE`` override the defaults."""
-    flags = shlex.split(os.environ.get("LIVERFX_JIT_CFLAGS", "-O2 -g0"))
+    flags = shlex.split(os.environ.get("LIVERFX_JIT_CFLAGS", JIT_CFLAGS))
     options = {"cffi_extra_compile_args": flags, "timeout": JIT_WAIT_S}
     cache = os.environ.get("LIVERFX_JIT_CACHE")
     if cache:

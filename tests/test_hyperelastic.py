@@ -75,3 +75,35 @@ def test_neo_hookean_small_strain_limit():
     area = np.pi * 1.0 ** 2
     E_MPa = 9 * bulk_Pa * mu_Pa / (3 * bulk_Pa + mu_Pa) * 1e-6
     assert problem.reaction_force_N("top", 1) / area == pytest.approx(E_MPa * 1e-3, rel=2e-3)
+
+
+@pytest.mark.parametrize("law", [
+    MooneyRivlin5(C10_Pa=400.0, C01_Pa=150.0, C20_Pa=80.0, C11_Pa=-30.0, C02_Pa=20.0, bulk_modulus_Pa=1e5),
+    MooneyRivlin5(C10_Pa=400.0, C01_Pa=150.0, C20_Pa=80.0, C11_Pa=-30.0, C02_Pa=20.0, bulk_modulus_Pa=1e5,
+                  volumetric="quadratic"),
+    NeoHookean(shear_modulus_Pa=1000.0, bulk_modulus_Pa=5e4)], ids=["mr5", "mr5-quadratic", "neo"])
+def test_the_second_piola_kirchhoff_stress_is_the_inverse_of_F_times_the_first(law):
+    """S = 2 dW/dC (what the Prony series wraps, for its cheaper Jacobian) equals F^-1 dW/dH at a general
+    deformation: stretched, sheared, with a hoop stretch and a volume change."""
+    import dolfinx.fem
+    from mpi4py import MPI
+
+    from liverfx.forms import compile_form
+
+    mesh = rectangle(0.0, 0.0, 1.0, 1.0, 1.0).mesh
+    H = ufl.as_matrix([[0.3, -0.2, 0.0], [0.15, -0.25, 0.0], [0.0, 0.0, 0.1]])
+    S, P = law.second_piola_kirchhoff(H), law.stress(H)
+    reference = ufl.inv(ufl.Identity(3) + H) * P
+    dx = ufl.dx(domain=mesh)
+    area = 1.0
+
+    def value(expression):
+        return mesh.comm.allreduce(dolfinx.fem.assemble_scalar(compile_form(expression * dx, quadrature_degree=0)),
+                                   op=MPI.SUM) / area
+
+    for i in range(3):
+        for j in range(3):
+            expected = value(reference[i, j])
+            assert value(S[i, j]) == pytest.approx(expected, rel=1e-12, abs=1e-12 * value(ufl.sqrt(
+                ufl.inner(reference, reference))))
+    assert value(ufl.sqrt(ufl.inner(S, S))) > 1e-4  # a real stress, not two zeros

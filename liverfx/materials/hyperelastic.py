@@ -163,6 +163,18 @@ class _DecoupledLaw(ElasticLaw):
         return self.isochoric_energy(I1b, I2b) + _volumetric_energy(J, self.bulk_modulus_symbol_MPa(J),
                                                                    self.volumetric)
 
+    def second_piola_kirchhoff(self, H):
+        """The second Piola-Kirchhoff stress S = 2 dW/dC (C = F^T F), differentiated in C: the same stress as
+        F^-1 stress(H), with a cheaper Jacobian (no inverse of F in the form)."""
+        F = ufl.Identity(3) + H
+        C = ufl.variable(F.T * F)
+        J = ufl.sqrt(ufl.det(C))
+        I1 = ufl.tr(C)
+        I2 = 0.5 * (I1 * I1 - ufl.tr(C * C))
+        W = self.isochoric_energy(J ** (-2.0 / 3.0) * I1, J ** (-4.0 / 3.0) * I2) + _volumetric_energy(
+            J, self.bulk_modulus_symbol_MPa(J), self.volumetric)
+        return 2.0 * ufl.diff(W, C)
+
 
 class MooneyRivlin5(_DecoupledLaw):
     """Five-term Mooney-Rivlin (Gokgol 2012 eq. 5) in the deviatoric invariants, plus a volumetric term.

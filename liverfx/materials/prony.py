@@ -133,10 +133,11 @@ class PronyState:
         self._committed = dolfinx.fem.Constant(store.mesh, _compat.ScalarType(0.0))
 
     def _base_reference_stress(self, H):
-        P0 = self.law.base.stress(H)
         if not self.law.finite_strain:
-            return P0
-        return ufl.inv(ufl.Identity(3) + H) * P0
+            return self.law.base.stress(H)
+        if hasattr(self.law.base, "second_piola_kirchhoff"):
+            return self.law.base.second_piola_kirchhoff(H)
+        return ufl.inv(ufl.Identity(3) + H) * self.law.base.stress(H)
 
     def _arm_stresses(self, S0, after_commit=None):
         S0_previous = _tensor(self.previous_base_stress)
@@ -161,8 +162,18 @@ class PronyState:
         """P (finite strain) or sigma (small strain) at the end of the current step."""
         self._H = H  # the displacement gradient the problem solves for; commit evaluates it once converged
         S0 = self._base_reference_stress(H)
-        alpha_infinity = 1.0 - sum(alpha for alpha, _ in self.law.arm_symbols(S0))
-        S = alpha_infinity * S0 + sum(self._arm_stresses(S0, after_commit=self._committed))
+        # S = alpha_inf S0 + sum_j [(1 - c) (decay_j h_j + alpha_j gain_j (S0 - S0^n)) + c h_j], with S0 gathered
+        # into one term: the Jacobian then differentiates S0 once instead of once per arm. With S0 from
+        # second_piola_kirchhoff (no inverse of F), Gokgol's Mooney-Rivlin + Prony Jacobian assembles in 1.15 x
+        # the elastic law's time, against 1.4 x per arm with F^-1 P0 (benchmarks/kernels.py).
+        committed, S0_previous = self._committed, _tensor(self.previous_base_stress)
+        weight, rest = 1.0, 0
+        for (alpha, tau), h in zip(self.law.arm_symbols(S0), self.arms):
+            decay = ufl.exp(-self.dt / tau)
+            gain = (1.0 - decay) * tau / self.dt
+            weight = weight - alpha + (1.0 - committed) * alpha * gain
+            rest = rest + (1.0 - committed) * (decay * _tensor(h) - alpha * gain * S0_previous) + committed * _tensor(h)
+        S = weight * S0 + rest
         if not self.law.finite_strain:
             return S
         return (ufl.Identity(3) + H) * S

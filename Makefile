@@ -51,5 +51,6 @@ test-debian13:
 benchmark: setup
 	$(PYTHON) benchmarks/materials.py
 	$(PYTHON) benchmarks/kernels.py
+	$(PYTHON) benchmarks/interactive.py
 	$(PYTHON) benchmarks/insertion.py
 	$(PYTHON) benchmarks/evaluate.py

@@ -8,7 +8,8 @@ to 0.45 N over 18 s, then a 30 s hold), in ``--steps`` steps, on one rank. Three
 
 - ``newton``: liverfx's default, a new Jacobian every iteration;
 - ``modified``: the Jacobian of each step's first iteration kept through the step (Kobayashi's incremental
-  modified Newton-Raphson, eqs 13-16), ``snes_lag_jacobian`` = 100.
+  modified Newton-Raphson, eqs 13-16), ``snes_lag_jacobian`` = 100, with up to 100 iterations a step
+  (``snes_max_it``; a lagged tangent converges linearly).
 
 A Jacobian kept across steps as well (``snes_lag_jacobian_persists``) was tried: by step 50 a stale tangent no
 longer reaches the default tolerances (snes_rtol 1e-10) within 25 iterations, so it is not a variant here.
@@ -22,25 +23,23 @@ point's final displacement shows that the variants solve the same problem. Goal:
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import statistics
 import time
 from pathlib import Path
 
 import numpy as np
+from _report import Report
 
-from liverfx import _compat, forms
+from liverfx import forms
 from liverfx.model import Model
-from liverfx.provenance import git_commit
 from liverfx.scenario import Scenario
+from liverfx.solve.stepper import StepFailedError
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_STEPS_PER_S = 100.0
 VARIANTS = {
     "newton": {},
-    "modified": {"snes_lag_jacobian": 100},
+    "modified": {"snes_lag_jacobian": 100, "snes_max_it": 100},
 }
 
 
@@ -80,37 +79,33 @@ def main():
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", type=Path, help="write OUT.txt and OUT.json")
     args = parser.parse_args()
-    lines = []
-
-    def say(text=""):
-        print(text, flush=True)
-        lines.append(text)
-
-    say(f"# benchmarks/interactive.py --steps {args.steps} --repeats {args.repeats}")
-    say(f"# {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, commit {git_commit() or 'unknown'}, "
-        f"{platform.node()}, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}, "
-        f"dolfinx {_compat.DOLFINX_VERSION}, 1 rank, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}")
+    report = Report()
+    say = report.say
     say(f"\nKobayashi's coarse slab (121 nodes, P1), force ramp and hold, {args.steps} steps; median of "
         f"{args.repeats} evaluations after a warm-up")
     say(f"{'variant':<20}{'dofs':>6}{'build s':>9}{'compile s':>11}{'wall s':>8}{'steps/s':>9}{'Newton/step':>13}"
         f"{'final disp. mm':>16}")
     results = {}
     for name, snes in VARIANTS.items():
-        r = results[name] = measure(args.steps, snes, args.repeats)
+        try:
+            r = results[name] = measure(args.steps, snes, args.repeats)
+        except StepFailedError as failure:
+            results[name] = {"failed": str(failure)}
+            say(f"{name:<20} failed: {str(failure)[:150]}")
+            continue
         say(f"{name:<20}{r['dofs']:>6}{r['build_s']:>9.2f}{r['compile_s']:>11.2f}{r['wall_s']:>8.2f}{r['steps_per_s']:>9.1f}"
             f"{r['newton_per_step']:>13.2f}{r['final_displacement_mm']:>16.6f}")
-    best = max(r["steps_per_s"] for r in results.values())
+    solved = {name: r for name, r in results.items() if "failed" not in r}
+    if "newton" not in solved:
+        raise SystemExit("interactive.py: the default Newton variant failed")
+    best = max(r["steps_per_s"] for r in solved.values())
     rate = results["newton"]["steps_per_s"]
     verdict = "met" if rate >= GOAL_STEPS_PER_S else f"missed by {GOAL_STEPS_PER_S / rate:.2f}x"
     say(f"\ngoal: at least {GOAL_STEPS_PER_S:g} steps per second on one core: {rate:.0f} with the default "
         f"Newton ({verdict}); fastest variant {best:.0f}")
-    spread = np.ptp([r["final_displacement_mm"] for r in results.values()])
+    spread = np.ptp([r["final_displacement_mm"] for r in solved.values()])
     say(f"the variants' final displacements differ by {spread:.2e} mm (each converges to the SNES tolerances)")
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.with_suffix(".txt").write_text("\n".join(lines) + "\n")
-        args.out.with_suffix(".json").write_text(json.dumps(results, indent=1))
-
+    report.write(args.out, results)
 
 if __name__ == "__main__":
     main()

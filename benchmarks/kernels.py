@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -105,20 +104,12 @@ def main():
         child(args.sizes_mm, args.repeats)
         return
 
-    from liverfx import _compat
+    from _report import Report
+
     from liverfx.forms import JIT_CFLAGS
-    from liverfx.provenance import git_commit
 
-    lines = []
-
-    def say(text=""):
-        print(text, flush=True)
-        lines.append(text)
-
-    say(f"# benchmarks/kernels.py --sizes-mm {' '.join(map(str, args.sizes_mm))} --repeats {args.repeats}")
-    say(f"# {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, commit {git_commit() or 'unknown'}, "
-        f"{platform.node()}, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}, "
-        f"dolfinx {_compat.DOLFINX_VERSION}, 1 rank")
+    report = Report()
+    say = report.say
     variants = {"liverfx": JIT_CFLAGS, "dolfinx": DOLFINX_CFLAGS}
     results = {label: run_child(flags, args.sizes_mm, args.repeats) for label, flags in variants.items()}
     say(f"\nflags: liverfx = {JIT_CFLAGS!r}, dolfinx = {DOLFINX_CFLAGS!r}; median of {args.repeats} assemblies")
@@ -144,11 +135,7 @@ def main():
     say("J ms, R ms: medians; best: the fastest Jacobian assembly (the least disturbed by other load); J / linear "
         "from the medians")
     say("'same numbers': the matrix's and vector's norms agree bit for bit between the two sets of flags")
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.with_suffix(".txt").write_text("\n".join(lines) + "\n")
-        args.out.with_suffix(".json").write_text(json.dumps({"flags": variants, "results": results}, indent=1))
-
+    report.write(args.out, {"flags": variants, "results": results})
 
 if __name__ == "__main__":
     main()

@@ -52,5 +52,6 @@ benchmark: setup
 	$(PYTHON) benchmarks/materials.py
 	$(PYTHON) benchmarks/kernels.py
 	$(PYTHON) benchmarks/interactive.py
+	$(PYTHON) benchmarks/newton.py
 	$(PYTHON) benchmarks/insertion.py
 	$(PYTHON) benchmarks/evaluate.py

@@ -114,6 +114,14 @@ def _cell_dofs(space) -> np.ndarray:
     return array.reshape(num_cells, -1)
 
 
+def vertices_and_cells(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """(points (n, gdim), cells (m, vertices per cell)) of this rank's part of ``mesh``, ghosts included: the
+    mesh as another code reads it (the points are a P1 space's dofs, so each appears once)."""
+    space = function_space(mesh, "Lagrange", 1)
+    points = space.tabulate_dof_coordinates()[:, :mesh.geometry.dim]
+    return np.asarray(points), _cell_dofs(space)
+
+
 def evaluate_into_quadrature(compiled_expression, function) -> None:
     """Set a quadrature-space ``function`` to ``compiled_expression`` at its points, on owned and ghost cells.
 

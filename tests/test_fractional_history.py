@@ -228,7 +228,9 @@ def test_fractional_integral_of_piecewise_linear_matches_quadrature():
                 total += part
             assert got[i, column] == pytest.approx(total / math.gamma(k), rel=1e-10, abs=1e-13)
     one_column = fractional_integral_piecewise_linear(times, values[:, 1], k)
-    np.testing.assert_array_equal(one_column, got[:, 1])
+    # the same sum; an optimised BLAS (OpenBLAS) takes other kernels for one column than for several, so the
+    # last bit may differ
+    np.testing.assert_allclose(one_column, got[:, 1], rtol=4 * np.finfo(float).eps, atol=4 * np.finfo(float).eps)
 
 
 def _drive(store: FractionalHistory, times: np.ndarray, history) -> list[tuple[float, np.ndarray, np.ndarray]]:

@@ -98,9 +98,10 @@ def run_felupe(python: Path, points, cells, setup: dict) -> dict:
     rows = result.pop("rows")
     depths = np.array([r["depth_mm"] for r in rows])
     forces = np.array([r["force_N"] for r in rows])
-    result.update(setup_s=result["setup_s"], solve_s=float(sum(r["wall_s"] for r in rows)), increments=len(rows),
+    error = float("inf") if result["failed_at_mm"] is not None else largest_error(depths, forces)
+    result.update(solve_s=float(sum(r["wall_s"] for r in rows)), increments=max(len(rows), 1),
                   newton_iterations=int(sum(r["newton_iterations"] for r in rows)), depths_mm=depths.tolist(),
-                  forces_N=forces.tolist(), error=largest_error(depths, forces))
+                  forces_N=forces.tolist(), error=error)
     return result
 
 
@@ -136,6 +137,10 @@ def main():
     for r in results:
         for code in ("liverfx", "felupe"):
             c = r[code]
+            if c.get("failed_at_mm") is not None:
+                say(f"{r['mesh_factor']:>7.2f} {code:<8}{c['dofs']:>7}  no convergence at {c['failed_at_mm']:g} mm "
+                    f"(after {c['newton_iterations']} Newton iterations in {c['solve_s']:.2f} s)")
+                continue
             at = [float(np.interp(d, c["depths_mm"], c["forces_N"])) for d in REFERENCE_N]
             say(f"{r['mesh_factor']:>7.2f} {code:<8}{c['dofs']:>7}{c['newton_iterations']:>8}"
                 f"{c['solve_s'] / c['increments']:>8.3f}{c['setup_s']:>10.2f}{c['solve_s']:>9.2f}"

@@ -8,7 +8,8 @@ the Mooney-Rivlin 5 coefficients and the bulk modulus (MPa), the cylinder height
 depths of the increments (mm). The law is liverfx's: W = sum C_ij (I1b - 3)^i (I2b - 3)^j + k/4 (J^2 - 1 - 2 ln J).
 Boundary conditions: base fixed, u_r = 0 on the axis, u_z = -d exp(-(r/w)^2) on the top face, u_r free there.
 Writes the axial force on the top face (N, the whole body: FElupe integrates 2 pi r), Newton iterations and
-wall seconds per increment, the set-up time and the import time.
+wall seconds per increment, the set-up time and the import time; an increment whose Newton iteration (FElupe's,
+without a line search) does not converge in 25 iterations ends the run, and its depth is written.
 """
 
 import json
@@ -21,6 +22,9 @@ import numpy as np  # noqa: E402
 import tensortrax.math as tm  # noqa: E402
 
 import_s = time.perf_counter() - start
+#: FElupe's residual norm over the reaction forces' (plus 1e-3 N): its default, sqrt(machine eps), was not reached
+#: on the finer meshes (round-off); 1e-7 is far below the 0.5 % the comparison asks of the force.
+NEWTON_TOLERANCE = 1e-7
 
 
 def mooney_rivlin_5(C, C10, C01, C20, C11, C02, bulk):
@@ -60,20 +64,23 @@ def main(mesh_path, setup_path, out_path):
     profile = np.exp(-(r[on_top] / width) ** 2)
     dof0, dof1 = fem.dof.partition(field, boundaries)
     setup_s = time.perf_counter() - start
-    rows = []
+    rows, failed_at_mm = [], None
     for depth in setup["depths_mm"]:
         start = time.perf_counter()
         boundaries["top"].update(-depth * profile)
         ext0 = fem.dof.apply(field, boundaries, dof0)
-        result = fem.newtonraphson(items=[solid], x0=field, dof1=dof1, dof0=dof0, ext0=ext0, verbose=0)
-        if not result.success:
-            raise SystemExit(f"felupe_smooth_punch.py: no convergence at {depth} mm")
+        try:
+            result = fem.newtonraphson(items=[solid], x0=field, dof1=dof1, dof0=dof0, ext0=ext0, verbose=0,
+                                       tol=NEWTON_TOLERANCE, maxiter=25)
+        except fem.tools._newton.NewtonConvergenceError:
+            failed_at_mm = depth
+            break
         force = fem.tools.force(field, result.fun, boundaries["top"])
         rows.append({"depth_mm": depth, "force_N": -float(force[0]), "newton_iterations": int(result.iterations),
                      "wall_s": time.perf_counter() - start})
     with open(out_path, "w") as out:
         json.dump({"felupe": fem.__version__, "numpy": np.__version__, "dofs": int(displacement.values.size),
-                   "import_s": import_s, "setup_s": setup_s, "rows": rows}, out)
+                   "import_s": import_s, "setup_s": setup_s, "rows": rows, "failed_at_mm": failed_at_mm}, out)
 
 
 if __name__ == "__main__":

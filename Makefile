@@ -53,5 +53,7 @@ benchmark: setup
 	$(PYTHON) benchmarks/kernels.py
 	$(PYTHON) benchmarks/interactive.py
 	$(PYTHON) benchmarks/newton.py
+	test -x benchmarks/.venv-felupe/bin/python || $(PYTHON) benchmarks/peer.py --setup-peer
+	$(PYTHON) benchmarks/peer.py
 	$(PYTHON) benchmarks/insertion.py
 	$(PYTHON) benchmarks/evaluate.py

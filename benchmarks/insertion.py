@@ -7,7 +7,8 @@ form compilation, are reported apart and counted nowhere else), then serially an
 warm. Prints, per rank count: the wall time of the whole command, the wall time of the insertion loop (the
 summary's ``wall_time_s``: no mesh, forms or outputs), Newton iterations per step, dofs, form set-up seconds
 and the shares of the loop spent in assembly, in linear solve + Python overhead and in the crack loop; then the
-1-rank / 2-rank ratios, the goal (the default demo under 60 s on 2 ranks) and the largest difference between
+1-rank / 2-rank ratios, issue 13's goal (the default demo under 20 s on 2 ranks, with at most 8 Newton
+iterations per output step) and the largest difference between
 the two force histories (they must agree to 1e-6 relative to the peak force).
 
 The machine is shared: the load average before each run is printed, since another job on a 2-core machine
@@ -31,7 +32,8 @@ from datetime import date
 from pathlib import Path
 
 RANKS = 2
-GOAL_2_RANKS_S = 60.0
+GOAL_2_RANKS_S = 20.0
+GOAL_NEWTON_PER_STEP = 8.0
 FORCE_TOLERANCE_REL = 1e-6
 MPI_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
            # vader's single-copy mode needs ptrace, which chroots and containers deny
@@ -207,10 +209,12 @@ def main(argv=None) -> int:
         print(f"  Newton iterations differ: {s1['newton_iterations']} on 1 rank, {sp['newton_iterations']} on "
               f"{RANKS}")
     default = not args.demo_args
-    verdict = "met" if rp["command_s"] < GOAL_2_RANKS_S else "NOT met"
-    print(f"goal: the default demo under {GOAL_2_RANKS_S:.0f} s on {RANKS} ranks (whole command, warm cache): "
-          f"{verdict} ({rp['command_s']:.1f} s)" + ("" if default else
-                                                    f" -- but this run is not the default demo ({demo})"))
+    per_step = sp["newton_iterations"] / max(sp["steps"], 1)
+    met = rp["command_s"] < GOAL_2_RANKS_S and per_step <= GOAL_NEWTON_PER_STEP
+    print(f"goal: the default demo under {GOAL_2_RANKS_S:.0f} s on {RANKS} ranks (whole command, warm cache) with "
+          f"at most {GOAL_NEWTON_PER_STEP:g} Newton iterations per output step: {'met' if met else 'NOT met'} "
+          f"({rp['command_s']:.1f} s, {per_step:.2f} per step)" + ("" if default else
+                                                                  f" -- but this run is not the default demo ({demo})"))
 
     difference_N, relative, depth = compare_forces(runs[1]["forces"], rp["forces"])
     agree = "agree" if relative <= FORCE_TOLERANCE_REL else "DISAGREE"

@@ -4,7 +4,7 @@
 
 Problem: ``demos/kobayashi_in_vitro_creep.toml`` on Kobayashi's own mesh (``coarse = true``: 121 nodes, 200
 triangles) with P1 displacements, as in the paper: the fractional viscoelastic law under force control (ramp
-to 0.45 N over 18 s, then a 30 s hold), in ``--steps`` steps, on one rank. Three Newton variants:
+to 0.45 N over 18 s, then a 30 s hold), in ``--steps`` steps, on one rank. Two Newton variants:
 
 - ``newton``: liverfx's default, a new Jacobian every iteration;
 - ``modified``: the Jacobian of each step's first iteration kept through the step (Kobayashi's incremental

@@ -10,8 +10,8 @@ assemblies into an existing matrix or vector (matrix insertion included, form co
 
 Each set of C compiler flags runs in a child process of its own (the flags enter the JIT through
 ``LIVERFX_JIT_CFLAGS``, and each set has its own cache entries): liverfx's default (``liverfx.forms.JIT_CFLAGS``)
-and dolfinx's (``-O2 -g0``). The children also report the assembled matrix's and vector's norms, so a set of
-flags that changed the numbers would show.
+and dolfinx's (``-O2 -g0``). The children also report the assembled matrix's and vector's norms: equal norms
+do not prove equal entries, but a set of flags that changed the numbers would almost surely show.
 """
 
 from __future__ import annotations
@@ -129,8 +129,9 @@ def main():
                 f"{ours['residual_ms']:>8.2f}{ratio:>11.2f}"
                 f"{theirs['jacobian_ms']:>22.2f}{theirs['jacobian_ms'] / ours['jacobian_ms']:>10.2f}"
                 f"{'yes' if same else 'NO':>14}")
+    # the goal is read on the last size given (the finest, when the sizes are given coarse to fine)
     verdict = "met" if goal_ratio <= 3.0 else f"missed by {goal_ratio / 3.0:.2f}x"
-    say(f"\ngoal: the Mooney-Rivlin 5 Jacobian at most 3 x linear elasticity's (finest mesh): {goal_ratio:.2f} x, "
+    say(f"\ngoal: the Mooney-Rivlin 5 Jacobian at most 3 x linear elasticity's (last mesh): {goal_ratio:.2f} x, "
         f"{verdict}")
     say("J ms, R ms: medians; best: the fastest Jacobian assembly (the least disturbed by other load); J / linear "
         "from the medians")

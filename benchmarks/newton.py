@@ -6,8 +6,8 @@
 Problem: the smooth punch of ``demos/mooney_rivlin_smooth_punch.toml`` (Gokgol's animal #1 cylinder, radius
 30 mm, height 40 mm) with its Prony series (``viscous = true``), width 5 mm, 6 mm deep in ``--steps`` steps, P2.
 The mesh sizes (``mesh_size_mm``, ``refine_size_mm``) are the shipped scenario's (2 and 1 mm) times a factor;
-the default factors give about 10k, 50k and 200k dofs (10,768, 51,838 and 207,768 measured; the count is
-printed).
+the default factors give about 10k, 50k and 200k dofs (10,242, 49,850 and 201,226 on 2026-12-21; the count is
+printed). Give the factors coarse to fine: the growth exponent is taken from the first to the last.
 
 Each size runs in a child process (``mpirun -n 2`` for the parallel ones): the model is built and evaluated
 once (meshing, compilation and the first factorisation's analysis apart), then evaluated again with C10 changed

@@ -11,7 +11,11 @@ free, bulk modulus 100 x 2 (C10 + C01). The converged reference (issue 13: two i
 For each mesh factor (the scenario's mesh sizes, 2 and 1 mm, times it), liverfx builds and solves its mesh; the
 same vertices and triangles go to FElupe (``benchmarks/peer/felupe_smooth_punch.py``, run by the peer's own
 venv, never under liverfx's numpy), which adds the midpoints: both solve P2 triangles on one mesh, each with its
-own default quadrature (liverfx degree 5, FElupe's QuadraticTriangle order 2) and Newton tolerances. Printed per
+own default quadrature (liverfx degree 5, FElupe's QuadraticTriangle order 2; on one mesh the two forces differ
+by up to 1 %, with errors of opposite sign, which decides which mesh counts as within 0.5 %), its own linear
+solver (liverfx MUMPS, FElupe its default, scipy's spsolve: FElupe's faster option, PyPardiso, is not
+installed) and Newton tolerances. liverfx runs each mesh once untimed first (its form cache and gmsh's import;
+FElupe compiles nothing). Printed per
 factor and code: dofs, Newton iterations, seconds per increment, the set-up (mesh to first increment; liverfx
 with a warm form cache and the mesh built by gmsh, FElupe from the given mesh), the solve, their sum (the time
 from after the imports to the last force), and the largest error against the reference at 2, 4 and 6 mm. Then,
@@ -139,7 +143,7 @@ def main():
             c = r[code]
             if c.get("failed_at_mm") is not None:
                 say(f"{r['mesh_factor']:>7.2f} {code:<8}{c['dofs']:>7}  no convergence at {c['failed_at_mm']:g} mm "
-                    f"(after {c['newton_iterations']} Newton iterations in {c['solve_s']:.2f} s)")
+                    f"(the increments before it: {c['newton_iterations']} Newton iterations, {c['solve_s']:.2f} s)")
                 continue
             at = [float(np.interp(d, c["depths_mm"], c["forces_N"])) for d in REFERENCE_N]
             say(f"{r['mesh_factor']:>7.2f} {code:<8}{c['dofs']:>7}{c['newton_iterations']:>8}"

@@ -37,8 +37,9 @@ JIT_WAIT_S = 120
 #: The C compiler's flags for the generated kernels (``LIVERFX_JIT_CFLAGS`` overrides them). ``-fno-math-errno``
 #: lets the compiler treat pow, sqrt and log as pure functions: a hyperelastic kernel calls pow(J, -2/3) and the
 #: like again and again with the same argument, and only without errno can those calls be merged. Measured
-#: (axisymmetric P2, 8,210 dofs, benchmarks/kernels.py): the Mooney-Rivlin 5 Jacobian assembles 2.4 times faster,
-#: with bit-identical results; liverfx never reads errno. dolfinx's own default is ``-O2 -g0``.
+#: (axisymmetric P2, 3,906 and 15,194 dofs, benchmarks/kernels.py): the Mooney-Rivlin 5 Jacobian assembles 2.6 to
+#: 3.0 times faster, with the same matrix norm to the last bit (and a needle run's forces bit for bit); liverfx
+#: never reads errno. dolfinx's own default is ``-O2 -g0``.
 #: ``-march=native`` is left out on purpose: a cache shared by cluster nodes of different CPUs would hand one
 #: node another's instructions; ``-ffast-math`` changes results and sets flush-to-zero for the whole process.
 JIT_CFLAGS = "-O2 -g0 -fno-math-errno"

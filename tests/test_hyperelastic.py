@@ -95,15 +95,12 @@ def test_the_second_piola_kirchhoff_stress_is_the_inverse_of_F_times_the_first(l
     S, P = law.second_piola_kirchhoff(H), law.stress(H)
     reference = ufl.inv(ufl.Identity(3) + H) * P
     dx = ufl.dx(domain=mesh)
-    area = 1.0
 
-    def value(expression):
+    def mean(expression):  # over the unit square: the constant value, with one form compiled per call
         return mesh.comm.allreduce(dolfinx.fem.assemble_scalar(compile_form(expression * dx, quadrature_degree=0)),
-                                   op=MPI.SUM) / area
+                                   op=MPI.SUM)
 
-    for i in range(3):
-        for j in range(3):
-            expected = value(reference[i, j])
-            assert value(S[i, j]) == pytest.approx(expected, rel=1e-12, abs=1e-12 * value(ufl.sqrt(
-                ufl.inner(reference, reference))))
-    assert value(ufl.sqrt(ufl.inner(S, S))) > 1e-4  # a real stress, not two zeros
+    difference = mean(ufl.inner(S - reference, S - reference)) ** 0.5
+    size = mean(ufl.inner(reference, reference)) ** 0.5
+    assert size > 1e-4  # a real stress, not two zeros
+    assert difference <= 1e-12 * size

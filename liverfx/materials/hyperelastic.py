@@ -165,7 +165,9 @@ class _DecoupledLaw(ElasticLaw):
 
     def second_piola_kirchhoff(self, H):
         """The second Piola-Kirchhoff stress S = 2 dW/dC (C = F^T F), differentiated in C: the same stress as
-        F^-1 stress(H), with a cheaper Jacobian (no inverse of F in the form)."""
+        F^-1 stress(H), with a cheaper Jacobian (no inverse of F in the form). J = sqrt(det C) is |det F|: at a
+        Newton iterate that inverts an element this gives the mirror image's stress, where stress(H) gives NaN;
+        a converged inverted state is still refused by the stepper's det F check."""
         F = ufl.Identity(3) + H
         C = ufl.variable(F.T * F)
         J = ufl.sqrt(ufl.det(C))

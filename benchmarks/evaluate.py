@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _problems import smooth_punch
 from mpi4py import MPI
 
 from liverfx import forms
@@ -43,8 +44,7 @@ MOONEY_RIVLIN = ("C10_Pa", "C01_Pa", "C20_Pa", "C11_Pa", "C02_Pa")
 
 
 def problems(quick: bool):
-    punch = Scenario.from_toml(ROOT / "demos/mooney_rivlin_smooth_punch.toml").with_changes(
-        {"tool.radius_mm": 5.0, "loading.value": [0.0, 6.0], "loading.steps": 12})
+    punch = smooth_punch()
     indentation = Scenario.from_toml(ROOT / "demos/gokgol_indentation.toml")
     insertion = quick_variant(Scenario.from_toml(ROOT / "demos/gokgol_needle_2mm.toml"))
     if quick:

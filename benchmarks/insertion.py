@@ -31,13 +31,12 @@ import time
 from datetime import date
 from pathlib import Path
 
+from _problems import MPI_ENV
+
 RANKS = 2
 GOAL_2_RANKS_S = 20.0
 GOAL_NEWTON_PER_STEP = 8.0
 FORCE_TOLERANCE_REL = 1e-6
-MPI_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-           # vader's single-copy mode needs ptrace, which chroots and containers deny
-           "OMPI_MCA_btl_vader_single_copy_mechanism": "none", "OMP_NUM_THREADS": "1"}
 
 # ``python -m liverfx.demos.insertion`` (runpy is what -m runs), then on marked lines the form set-up seconds
 # of the slowest rank (the demo's summary does not record them) and a hash of the liverfx sources read at the

@@ -93,7 +93,8 @@ def main():
             results[name] = {"failed": str(failure)}
             say(f"{name:<20} failed: {str(failure)[:150]}")
             continue
-        say(f"{name:<20}{r['dofs']:>6}{r['build_s']:>9.2f}{r['compile_s']:>11.2f}{r['wall_s']:>8.2f}{r['steps_per_s']:>9.1f}"
+        say(f"{name:<20}{r['dofs']:>6}{r['build_s']:>9.2f}{r['compile_s']:>11.2f}{r['wall_s']:>8.2f}"
+            f"{r['steps_per_s']:>9.1f}"
             f"{r['newton_per_step']:>13.2f}{r['final_displacement_mm']:>16.6f}")
     solved = {name: r for name, r in results.items() if "failed" not in r}
     if "newton" not in solved:

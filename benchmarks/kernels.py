@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
+
+from _problems import run_child
 
 DOLFINX_CFLAGS = "-O2 -g0"
 LAWS = ("linear_elastic", "neo_hookean", "mooney_rivlin_5", "mooney_rivlin_5 + prony")
@@ -84,13 +84,10 @@ def child(sizes_mm, repeats):
                               "matrix_norm": A.norm(), "vector_norm": b.norm()}), flush=True)
 
 
-def run_child(flags, sizes_mm, repeats):
-    env = dict(os.environ, LIVERFX_JIT_CFLAGS=flags, OMP_NUM_THREADS="1")
+def measure(flags, sizes_mm, repeats):
     command = [sys.executable, __file__, "--child", "--repeats", str(repeats), "--sizes-mm", *map(str, sizes_mm)]
-    done = subprocess.run(command, env=env, capture_output=True, text=True)
-    if done.returncode != 0:
-        raise SystemExit(f"kernels.py: the child with LIVERFX_JIT_CFLAGS={flags!r} failed:\n{done.stderr[-3000:]}")
-    return [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
+    return run_child(command, f"kernels.py: the child with LIVERFX_JIT_CFLAGS={flags!r}",
+                     env={"LIVERFX_JIT_CFLAGS": flags})
 
 
 def main():
@@ -111,7 +108,7 @@ def main():
     report = Report()
     say = report.say
     variants = {"liverfx": JIT_CFLAGS, "dolfinx": DOLFINX_CFLAGS}
-    results = {label: run_child(flags, args.sizes_mm, args.repeats) for label, flags in variants.items()}
+    results = {label: measure(flags, args.sizes_mm, args.repeats) for label, flags in variants.items()}
     say(f"\nflags: liverfx = {JIT_CFLAGS!r}, dolfinx = {DOLFINX_CFLAGS!r}; median of {args.repeats} assemblies")
     say(f"{'law':<26}{'dofs':>7}{'J ms':>9}{'best':>8}{'R ms':>8}{'J / linear':>11}{'J ms (dolfinx flags)':>22}"
         f"{'speed-up':>10}{'same numbers':>14}")

@@ -24,23 +24,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-SHIPPED_SIZES_MM = (2.0, 1.0)
+from _problems import run_child, smooth_punch
+
 GOALS = {"other_share_at_50k": 0.10, "growth_exponent": 1.2, "efficiency_at_200k": 0.75}
-
-
-def scenario(factor: float, steps: int):
-    from liverfx.scenario import Scenario
-
-    return Scenario.from_toml(ROOT / "demos/mooney_rivlin_smooth_punch.toml").with_changes({
-        "material.viscous": True, "tool.radius_mm": 5.0, "loading.value": [0.0, 6.0], "loading.steps": steps,
-        "geometry.mesh_size_mm": SHIPPED_SIZES_MM[0] * factor, "geometry.refine_size_mm": SHIPPED_SIZES_MM[1] * factor})
 
 
 def child(factor: float, steps: int) -> None:
@@ -52,7 +42,7 @@ def child(factor: float, steps: int) -> None:
 
     comm = MPI.COMM_WORLD
     start = time.perf_counter()
-    model = Model(scenario(factor, steps))
+    model = Model(smooth_punch(mesh_factor=factor, steps=steps, viscous=True))
     model.evaluate()
     warm_s = time.perf_counter() - start
     solver = model.prepared.driver.stepper.solver
@@ -81,16 +71,11 @@ def child(factor: float, steps: int) -> None:
                           "total_ms": 1e3 * wall / iterations}), flush=True)
 
 
-def run_child(factor: float, steps: int, ranks: int) -> dict:
-    env = dict(os.environ, OMP_NUM_THREADS="1", OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_btl_vader_single_copy_mechanism="none")
+def measure(factor: float, steps: int, ranks: int) -> dict:
     command = [sys.executable, __file__, "--child", str(factor), "--steps", str(steps)]
     if ranks > 1:
         command = ["mpirun", "-n", str(ranks), "--oversubscribe", *command]
-    done = subprocess.run(command, env=env, capture_output=True, text=True)
-    if done.returncode != 0:
-        raise SystemExit(f"newton.py: {' '.join(command)} failed:\n{done.stderr[-3000:]}")
-    return json.loads([line for line in done.stdout.splitlines() if line.startswith("{")][-1])
+    return run_child(command, f"newton.py: mesh factor {factor} on {ranks} rank(s)")[-1]
 
 
 def main():
@@ -109,8 +94,8 @@ def main():
 
     report = Report()
     say = report.say
-    serial = [run_child(f, args.steps, 1) for f in args.mesh_factors]
-    parallel = [run_child(f, args.steps, 2) for f in args.parallel_factors]
+    serial = [measure(f, args.steps, 1) for f in args.mesh_factors]
+    parallel = [measure(f, args.steps, 2) for f in args.parallel_factors]
     say(f"\nsmooth punch, Mooney-Rivlin 5 + Prony, axisymmetric P2, {args.steps} steps to 6 mm; ms per Newton "
         f"iteration of the second evaluation (linear solve: factorisation + solve, MUMPS)")
     say(f"{'dofs':>8}{'ranks':>6}{'its':>5}{'residual':>10}{'Jacobian':>10}{'linear':>9}{'other':>8}{'total':>9}"

@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -38,23 +37,15 @@ import numpy as np  # noqa: E402
 
 from liverfx import _compat  # noqa: E402
 from liverfx.model import Model  # noqa: E402
-from liverfx.scenario import Scenario  # noqa: E402
+from _problems import run_child, smooth_punch  # noqa: E402
 
 IMPORT_S = time.perf_counter() - start
 HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
 PEER_VENV = HERE / ".venv-felupe"
 PEER_REQUIREMENTS = ("felupe==11.3.0", "tensortrax==0.29.0")
 REFERENCE_N = {2.0: 0.028849, 4.0: 0.071898, 6.0: 0.132897}
 TOLERANCE = 5e-3
 GOAL_RATIO = 5.0
-SHIPPED_SIZES_MM = (2.0, 1.0)
-
-
-def scenario(factor: float) -> Scenario:
-    return Scenario.from_toml(ROOT / "demos/mooney_rivlin_smooth_punch.toml").with_changes({
-        "tool.radius_mm": 5.0, "loading.value": [0.0, 6.0], "loading.steps": 12,
-        "geometry.mesh_size_mm": SHIPPED_SIZES_MM[0] * factor, "geometry.refine_size_mm": SHIPPED_SIZES_MM[1] * factor})
 
 
 def setup_peer() -> None:
@@ -68,9 +59,9 @@ def largest_error(depths, forces) -> float:
 
 
 def run_liverfx(factor: float) -> tuple[dict, np.ndarray, np.ndarray, dict]:
-    Model(scenario(factor)).evaluate()  # warms the form cache and the gmsh import; not timed
+    Model(smooth_punch(mesh_factor=factor)).evaluate()  # warms the form cache and the gmsh import; not timed
     start = time.perf_counter()
-    model = Model(scenario(factor))
+    model = Model(smooth_punch(mesh_factor=factor))
     setup_s = time.perf_counter() - start
     start = time.perf_counter()
     history = model.evaluate()
@@ -94,10 +85,8 @@ def run_felupe(python: Path, points, cells, setup: dict) -> dict:
         folder = Path(folder)
         np.savez(folder / "mesh.npz", points=points, cells=cells)
         (folder / "setup.json").write_text(json.dumps(setup))
-        done = subprocess.run([str(python), str(HERE / "peer/felupe_smooth_punch.py"), str(folder / "mesh.npz"),
-                               str(folder / "setup.json"), str(folder / "out.json")], capture_output=True, text=True)
-        if done.returncode != 0:
-            raise SystemExit(f"peer.py: FElupe failed:\n{done.stderr[-3000:]}")
+        run_child([str(python), str(HERE / "peer/felupe_smooth_punch.py"), str(folder / "mesh.npz"),
+                   str(folder / "setup.json"), str(folder / "out.json")], "peer.py: FElupe")
         result = json.loads((folder / "out.json").read_text())
     rows = result.pop("rows")
     depths = np.array([r["depth_mm"] for r in rows])

@@ -483,8 +483,9 @@ class ContactInsertion:
 
         An interval that starts without contact is split into ``FIRST_INTERVAL_SUBSTEPS`` steps (the number
         :func:`~liverfx.drivers.run.smallest_step_s` reads too): contact may start there and the force grows
-        like depth^2 or faster, which the trapezoidal tool work would get wrong by tens of percent. Before the first rupture, intervals are split so that the release ratio grows by at
-        most ``ratio_step`` per substep (see :meth:`liverfx.release.ReleaseController.interval_substeps`)."""
+        like depth^2 or faster, which the trapezoidal tool work would get wrong by tens of percent. Before the
+        first rupture, intervals are split so that the release ratio grows by at most ``ratio_step`` per substep
+        (see :meth:`liverfx.release.ReleaseController.interval_substeps`)."""
         self.path = path
         for t in times_s:
             t_previous = self.stepper.time_s

@@ -103,14 +103,18 @@ class LinearElastic(ElasticLaw):
         return lam * ufl.tr(eps) * ufl.Identity(3) + 2.0 * mu * eps
 
 
+def _isochoric_invariants(J, C):
+    """(I1b, I2b) of the right Cauchy-Green tensor C with volume ratio J."""
+    I1 = ufl.tr(C)
+    I2 = 0.5 * (I1 * I1 - ufl.tr(C * C))
+    return J ** (-2.0 / 3.0) * I1, J ** (-4.0 / 3.0) * I2
+
+
 def deviatoric_invariants(H):
     """(J, I1b, I2b) of F = I + H."""
     F = ufl.Identity(3) + H
     J = ufl.det(F)
-    C = F.T * F
-    I1 = ufl.tr(C)
-    I2 = 0.5 * (I1 * I1 - ufl.tr(C * C))
-    return J, J ** (-2.0 / 3.0) * I1, J ** (-4.0 / 3.0) * I2
+    return (J, *_isochoric_invariants(J, F.T * F))
 
 
 class _DecoupledLaw(ElasticLaw):
@@ -158,10 +162,12 @@ class _DecoupledLaw(ElasticLaw):
     def shear_modulus_MPa(self) -> float:
         return self.shear_modulus_MPa_from(self.values)
 
-    def strain_energy(self, H):
-        J, I1b, I2b = deviatoric_invariants(H)
+    def _energy(self, J, I1b, I2b):
         return self.isochoric_energy(I1b, I2b) + _volumetric_energy(J, self.bulk_modulus_symbol_MPa(J),
                                                                    self.volumetric)
+
+    def strain_energy(self, H):
+        return self._energy(*deviatoric_invariants(H))
 
     def second_piola_kirchhoff(self, H):
         """The second Piola-Kirchhoff stress S = 2 dW/dC (C = F^T F), differentiated in C: the same stress as
@@ -171,11 +177,7 @@ class _DecoupledLaw(ElasticLaw):
         F = ufl.Identity(3) + H
         C = ufl.variable(F.T * F)
         J = ufl.sqrt(ufl.det(C))
-        I1 = ufl.tr(C)
-        I2 = 0.5 * (I1 * I1 - ufl.tr(C * C))
-        W = self.isochoric_energy(J ** (-2.0 / 3.0) * I1, J ** (-4.0 / 3.0) * I2) + _volumetric_energy(
-            J, self.bulk_modulus_symbol_MPa(J), self.volumetric)
-        return 2.0 * ufl.diff(W, C)
+        return 2.0 * ufl.diff(self._energy(J, *_isochoric_invariants(J, C)), C)
 
 
 class MooneyRivlin5(_DecoupledLaw):

@@ -139,16 +139,16 @@ class PronyState:
             return self.law.base.second_piola_kirchhoff(H)
         return ufl.inv(ufl.Identity(3) + H) * self.law.base.stress(H)
 
-    def _arm_stresses(self, S0, after_commit=None):
-        S0_previous = _tensor(self.previous_base_stress)
-        arms = []
+    def _recursion(self, S0):
+        """(alpha_j, decay_j, gain_j, h_j) of each arm over the step: h_j^{n+1} = decay_j h_j^n
+        + alpha_j gain_j (S0^{n+1} - S0^n)."""
         for (alpha, tau), h in zip(self.law.arm_symbols(S0), self.arms):
             decay = ufl.exp(-self.dt / tau)
-            gain = (1.0 - decay) * tau / self.dt
-            updated = decay * _tensor(h) + alpha * gain * (S0 - S0_previous)
-            arms.append(updated if after_commit is None else
-                        (1.0 - after_commit) * updated + after_commit * _tensor(h))
-        return arms
+            yield alpha, decay, (1.0 - decay) * tau / self.dt, _tensor(h)
+
+    def _arm_stresses(self, S0):
+        S0_previous = _tensor(self.previous_base_stress)
+        return [decay * h + alpha * gain * (S0 - S0_previous) for alpha, decay, gain, h in self._recursion(S0)]
 
     def prepare(self, t_next_s: float) -> None:
         self._flag_before_prepare = float(self._committed.value)
@@ -168,11 +168,9 @@ class PronyState:
         # the elastic law's time, against 1.4 x per arm with F^-1 P0 (benchmarks/kernels.py).
         committed, S0_previous = self._committed, _tensor(self.previous_base_stress)
         weight, rest = 1.0, 0
-        for (alpha, tau), h in zip(self.law.arm_symbols(S0), self.arms):
-            decay = ufl.exp(-self.dt / tau)
-            gain = (1.0 - decay) * tau / self.dt
+        for alpha, decay, gain, h in self._recursion(S0):
             weight = weight - alpha + (1.0 - committed) * alpha * gain
-            rest = rest + (1.0 - committed) * (decay * _tensor(h) - alpha * gain * S0_previous) + committed * _tensor(h)
+            rest = rest + (1.0 - committed) * (decay * h - alpha * gain * S0_previous) + committed * h
         S = weight * S0 + rest
         if not self.law.finite_strain:
             return S

@@ -7,7 +7,9 @@ held; the crack length is the distance from the surface to it. A release moves t
 (:meth:`CrackPath._next_index`: the next vertex, or with ``increment_mm`` the first vertex at least that far
 inwards, so one release may pass several vertices) and frees every dof between the old and the new front (vertex
 and P2 mid-edge dofs alike), which adds ``area_per_length_mm`` x (the distance moved) of crack area (thickness in
-the plane case, needle circumference pi d in axisymmetry).
+the plane case, needle circumference pi d in axisymmetry). A path may start cut (``precut_mm``: a first
+insertion's cut, or a model in which the needle follows a cut path and punctures nothing): those stations are free
+from the start, cost nothing and are not counted as released.
 
 How the rule maps onto the paper. Gokgol writes W_f = J x (crack area) and W_v = (total work) - W_f and
 releases "when W_f exceeds W_v". Read literally that compares two works that are not energies of the same
@@ -47,7 +49,7 @@ class CrackPath:
 
     def __init__(self, problem, group: str, *, toughness_J_m2: float, area_per_length_mm: float,
                  component: int = 0, symmetry_factor: float = 1.0, start_y_mm: float | None = None,
-                 increment_mm: float | None = None):
+                 increment_mm: float | None = None, precut_mm: float = 0.0):
         if not (np.isfinite(toughness_J_m2) and toughness_J_m2 >= 0):
             raise ValueError(f"crack: toughness_J_m2 must be >= 0, got {float(toughness_J_m2)}")
         if not (np.isfinite(area_per_length_mm) and area_per_length_mm > 0):
@@ -81,12 +83,13 @@ class CrackPath:
         if start_y_mm is not None:
             stations = stations[stations <= start_y_mm + 1e-9]
         self.stations_y_mm = stations
-        self.front_index = 0
         if increment_mm is not None and not (np.isfinite(increment_mm) and increment_mm > 0):
             raise ValueError(f"crack: increment_mm must be positive, got {increment_mm!r}")
         self.increment_mm = None if increment_mm is None else float(increment_mm)
-        self._token_front = 0
+        self.precut_mm = precut_mm
+        self.front_index = self._token_front = self.precut_index
         self.bc = self._make_bc()
+        self._update_indicator()
         problem.bcs.append(self.bc)
         self.surplus_Nmm = 0.0  # energy freed beyond the fracture energy spent (whole body)
         self.fracture_energy_Nmm = 0.0
@@ -108,8 +111,26 @@ class CrackPath:
         return float(self.stations_y_mm[0] - self.front_y_mm)
 
     @property
+    def precut_mm(self) -> float:
+        """How far in from the surface the path is cut at the start (at no cost; :meth:`reset` cuts it again)."""
+        return self._precut_mm
+
+    @precut_mm.setter
+    def precut_mm(self, value: float) -> None:
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"crack: precut_mm must be >= 0, got {value!r}")
+        self._precut_mm = float(value)
+
+    @property
+    def precut_index(self) -> int:
+        """The station of the front at the start: the first at least ``precut_mm`` in, or the path's end."""
+        inside = np.nonzero(self.stations_y_mm <= self.stations_y_mm[0] - self._precut_mm + 1e-9)[0]
+        return int(inside[0]) if inside.size else len(self.stations_y_mm) - 1
+
+    @property
     def released_nodes(self) -> int:
-        return self.front_index
+        """Stations released by the crack's advance (the pre-cut ones not counted: 0 until the first rupture)."""
+        return self.front_index - self.precut_index
 
     @property
     def exhausted(self) -> bool:
@@ -142,9 +163,9 @@ class CrackPath:
         values[self._collapsed_dofs[self._dof_y > self.front_y_mm + 1e-9]] = 1.0
 
     def reset(self) -> None:
-        """The crack closed again: every path dof held, no releases, no energy booked."""
-        self.front_index = 0
-        self._token_front = 0
+        """The crack as it starts: cut to ``precut_mm`` (every path dof held when 0), no releases, no energy
+        booked."""
+        self.front_index = self._token_front = self.precut_index
         self._swap(self._make_bc())
         self.surplus_Nmm = 0.0
         self.fracture_energy_Nmm = 0.0

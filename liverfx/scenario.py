@@ -75,7 +75,7 @@ SHAFT_FRICTION_PRESETS = {"okamura2004.bovine_liver": OKAMURA_KARNOPP_BOVINE_LIV
 SHAFT_FRICTION_SOURCES = {"okamura2004.bovine_liver": "Okamura et al. 2004, Table I (bovine liver, the means), per mm of "
                                                       "contact length; the dead band dv/2 of section III-C"}
 FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm", "release_substeps", "release_ratio_step",
-                 "channel_energy_fraction")
+                 "channel_energy_fraction", "precut_mm")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s", "onset_mm")
 OUTPUT_KEYS = ("dir", "track_points_mm")
 SOLVER_KEYS = ("formulation", "degree", "quadrature_degree", "max_cutbacks", "snes", "contact")
@@ -823,6 +823,9 @@ class FractureSpec:
     #: the axis channel's radius r0 chosen so that opening it to the needle stores this share of J pi d per mm;
     #: [geometry] channel_radius_mm then holds the r0 it gives (fracture.channel_radius_for_energy_fraction_mm)
     channel_energy_fraction: float | None = None
+    #: the crack's length at the start: the path is cut this far in from the surface (a path cut before, such as
+    #: a first insertion's), and only the rest costs the toughness
+    precut_mm: float = field(default=0.0, metadata=_stated_when(_when_enabled))
 
     def __post_init__(self):
         check = _Table("fracture")
@@ -834,6 +837,7 @@ class FractureSpec:
         check.check_number("increment_mm", self.increment_mm, low=0.0, low_open=True)
         check.check_integer("release_substeps", self.release_substeps, low=1)
         check.check_number("release_ratio_step", self.release_ratio_step, low=0.0, low_open=True)
+        check.check_number("precut_mm", self.precut_mm, low=0.0)
         if self.channel_energy_fraction is not None:
             check.check_number("channel_energy_fraction", self.channel_energy_fraction, low=0.0, high=1.0,
                                low_open=True, high_open=True)
@@ -1344,19 +1348,21 @@ def _read_fracture(source: str, data, tool: ToolSpec, geometry: GeometrySpec) ->
     toughness = sec.number("toughness_J_m2")
     if enabled and toughness is None:
         toughness = _lookup(GOKGOL_TOUGHNESS_J_M2, tool.diameter_mm)
-    defaults = {key: _default(FractureSpec, key) for key in ("increment_mm", "release_substeps", "release_ratio_step")}
+    defaults = {key: _default(FractureSpec, key)
+                for key in ("increment_mm", "release_substeps", "release_ratio_step", "precut_mm")}
     increment = sec.number("increment_mm", defaults["increment_mm"])
     release_substeps = sec.integer("release_substeps", defaults["release_substeps"])
     release_ratio_step = sec.number("release_ratio_step", defaults["release_ratio_step"])
+    precut = sec.number("precut_mm", defaults["precut_mm"])
     if not enabled:
-        for key in ("release_substeps", "release_ratio_step"):
+        for key in ("release_substeps", "release_ratio_step", "precut_mm"):
             sec.forbid(key, "has no effect with enabled = false")
     fraction = sec.number("channel_energy_fraction")
     sec.finish()
     with sec.reporting():
         fracture = FractureSpec(enabled=enabled, toughness_J_m2=toughness, increment_mm=increment,
                                 release_substeps=release_substeps, release_ratio_step=release_ratio_step,
-                                channel_energy_fraction=fraction)
+                                channel_energy_fraction=fraction, precut_mm=precut)
         _check_fracture_fits(fracture, tool, geometry)
     if fraction is not None and geometry.channel_radius_mm > 0.0:
         raise sec.error("channel_energy_fraction", "and [geometry] channel_radius_mm are both given: give one "

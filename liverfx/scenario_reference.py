@@ -125,6 +125,9 @@ KEYS: tuple[Key, ...] = (
     _k("fracture", "channel_energy_fraction", None, "in (0, 1), axisymmetric_block with a crack: the channel radius "
        "r0 is the one whose opening to the needle stores this share of J pi d per mm (for this law and J); then "
        "[geometry] channel_radius_mm must be left out", "crack"),
+    _k("fracture", "precut_mm", 0.0, ">= 0; the crack's length at the start: the path is already cut this far in "
+       "from the surface (a path cut before, a second insertion), at no cost; the whole path or more: a needle that "
+       "follows a cut path and punctures nothing", "crack"),
     # -- [loading]
     _k("loading", "control", "displacement", "`displacement` (value in mm) | `force` (value in N)"),
     _k("loading", "time_s", REQUIRED, "breakpoints, from 0, strictly increasing"),

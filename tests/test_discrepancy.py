@@ -7,6 +7,7 @@ the effect and must name that effect and no other.
 
 import json
 import subprocess
+from dataclasses import replace
 import sys
 from pathlib import Path
 
@@ -46,7 +47,8 @@ def test_phases_come_from_the_loading_table():
 
 #: A needle that cuts nothing: [fracture] off, with the keys that only a crack reads.
 UNCUT = {"fracture.enabled": False, **{f"fracture.{key}": None for key in (
-    "toughness_J_m2", "increment_mm", "release_substeps", "release_ratio_step", "channel_energy_fraction")}}
+    "toughness_J_m2", "increment_mm", "release_substeps", "release_ratio_step", "channel_energy_fraction",
+    "precut_mm")}}
 
 
 def test_an_insertion_splits_its_advance_at_the_first_rupture():
@@ -152,6 +154,34 @@ def test_the_friction_signature_is_the_residual_per_length_of_shaft_in_the_cut()
     assert effect.held_out(phases) == [(pytest.approx(4.0 - 0.4 * 1.9), 4.0)]
 
 
+def test_the_puncture_signature_is_a_missing_drop_and_needs_a_rupture_in_the_record(monkeypatch):
+    """A residual that grows with depth up to the record's rupture and steps after it scores far above chance
+    (numbers only: the start's model runs are the end-to-end test's); noise, or a record without a rupture,
+    does not."""
+    import liverfx.analysis.effects.puncture as puncture
+
+    monkeypatch.setattr(puncture, "intact_start", lambda context, rupture: ({"started": 1}, 5))
+    effect = puncture.Puncture()
+    times = np.linspace(0.0, 2.0, 41)
+    load = np.minimum(4.0 * times, 6.0)
+    phases = (Phase("deformation", 0.0, 1.1), Phase("rupture", 1.1, 1.15), Phase("penetration", 1.15, 1.5),
+              Phase("hold", 1.5, 2.0))
+    noise = 1e-3
+    rng = np.random.default_rng(2)
+    missing = np.where(times <= 1.1, 0.01 * load, 0.002) + rng.normal(0.0, noise, times.size)
+    context = Context(None, phases, times, load, missing, np.zeros_like(times), noise)
+    signature = effect.signature(context)
+    assert signature.dof == 2 and signature.score > 1000
+    assert signature.hints == {"started": 1} and signature.forward_runs == 5
+    assert [p.name for p in signature.where] == ["deformation", "rupture", "penetration"]
+    quiet = effect.signature(replace(context, residual=rng.normal(0.0, noise, times.size)))
+    assert quiet.score < 20 and quiet.hints == {} and quiet.forward_runs == 0
+    unbroken = (Phase("deformation", 0.0, 1.5), Phase("hold", 1.5, 2.0))
+    assert effect.signature(replace(context, phases=unbroken)).dof == 0
+    # its held-out data: everything after the rupture
+    assert effect.held_out(phases) == [(1.15, 2.0)] and effect.held_out(unbroken) == []
+
+
 def test_a_rival_that_paid_nearly_as_well_is_reported_beside_the_named_effect():
     from types import SimpleNamespace
 
@@ -218,6 +248,12 @@ def test_effects_say_which_models_they_cannot_extend():
     assert "cuts no crack" in friction.cannot_extend(sliding.with_changes(UNCUT))
     assert "already has shaft friction" in friction.cannot_extend(sliding.with_changes(
         {"tool.shaft_friction": {"preset": "okamura2004.bovine_liver"}}))
+    puncture = CATALOGUE["puncture"]
+    assert "not a smooth_punch's" in puncture.cannot_extend(punch(2.0, 5.0))
+    assert "cuts nothing" in puncture.cannot_extend(needle.with_changes(UNCUT))
+    assert "already punctures: beyond its pre-cut 5 mm" in puncture.cannot_extend(
+        needle.with_changes({"fracture.precut_mm": 5.0}))
+    assert puncture.cannot_extend(needle.with_changes({"fracture.precut_mm": 40.0})) is None
     creep = CATALOGUE["fractional_creep"]
     assert "not model = 'mooney_rivlin_5'" in creep.cannot_extend(punch(2.0, 5.0))
     assert creep.cannot_extend(punch(2.0, 5.0, **LINEAR_ELASTIC)) is None

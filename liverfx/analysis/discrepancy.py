@@ -368,7 +368,7 @@ def _phase_residuals(phases, result: Fit, noises) -> list[PhaseResidual]:
 def _contexts(models, phases, result: Fit, noises) -> list[Context]:
     return [Context(model.scenario, tuple(phases_of(phases, index)), band.time_s,
                     np.asarray(model.scenario.loading.value_at(band.time_s)), band.residual, band.fitted, noise,
-                    band.model_columns)
+                    band.model_columns, tuple(path for path in result.estimates if path in model.values), model.comm)
             for index, (model, band, noise) in enumerate(zip(models, result.records, noises))]
 
 
@@ -471,6 +471,7 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
                     or all(effect.cannot_show(m.scenario) is not None for m in models)):
                 continue
             signature = effect.joint_signature(contexts)
+            fitter.forward_runs += signature.forward_runs
             if signature.dof > 0 and signature.score > chi2.ppf(1.0 - ALPHA, signature.dof):
                 candidates.append((signature, effect))
         candidates.sort(key=lambda pair: -pair[0].score)

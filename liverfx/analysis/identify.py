@@ -318,6 +318,22 @@ class _Problem:
         self._judge_trial(point, residual)
         return result
 
+    def with_best_tares(self, x) -> np.ndarray:
+        """``x`` with each free tare at the record's mean offset from the model there (the best constant for
+        those model values, as the linear part of the problem), so that a good start of the model's parameters
+        is a good start of the fit; the model's run at ``x`` is kept for the new point."""
+        if not self.tare_free:
+            return np.asarray(x, dtype=float)
+        residual, jacobian, curves, histories = self.evaluate(x, False)
+        x = np.array(x, dtype=float)
+        tares = self.tares(x)
+        for k, i in enumerate(self.tare_free):
+            x[len(self.paths) + k] = tares[i] = float(np.mean(self.data[i]["measured"] - curves[i]))
+        residual = np.concatenate([(curve + tare - data["measured"]) / data["noise"]
+                                   for curve, tare, data in zip(curves, tares, self.data)])
+        self._cache = (tuple(x), (residual, jacobian, curves, histories))
+        return x
+
     def watch_start(self, x0) -> None:
         """Count the trial steps from ``x0`` that are worse than it, until one is better (:data:`STUCK_TRIALS`)."""
         self._watch = {"point": tuple(np.asarray(x0, dtype=float)), "cost": None, "worse": 0}
@@ -356,11 +372,11 @@ class _Problem:
 
 
 def _starts(problem: _Problem, starts: int, seed: int) -> list[np.ndarray]:
-    """The model's current values first, then values drawn around them (a factor of up to 2 either way for
-    log-scaled parameters, +-50 % of the start otherwise), inside the bounds."""
+    """The model's current values first (the tares at their best for them), then values drawn around them (a
+    factor of up to 2 either way for log-scaled parameters, +-50 % of the start otherwise), inside the bounds."""
     rng = np.random.default_rng(seed)
     low, high = problem.bounds()
-    points = [problem.x_start(problem.start)]
+    points = [problem.with_best_tares(np.clip(problem.x_start(problem.start), low, high))]
     n = len(problem.paths)
     for _ in range(starts - 1):
         x = points[0].copy()

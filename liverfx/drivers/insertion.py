@@ -70,6 +70,7 @@ class CrackSpec:
     area_per_length_mm: float  # whole body: thickness (plane) or pi d (axisymmetric)
     component: int = 0
     increment_mm: float | None = None  # crack advance per release (None: one vertex)
+    precut_mm: float = 0.0  # the path's length cut at the start
 
 
 @dataclass(frozen=True)
@@ -215,7 +216,8 @@ class ContactInsertion:
         if crack is not None:
             self.crack = CrackPath(problem, crack.group, toughness_J_m2=crack.toughness_J_m2,
                                    area_per_length_mm=crack.area_per_length_mm, component=crack.component,
-                                   symmetry_factor=layout.symmetry_factor, increment_mm=crack.increment_mm)
+                                   symmetry_factor=layout.symmetry_factor, increment_mm=crack.increment_mm,
+                                   precut_mm=crack.precut_mm)
         self.cell_size_mm = size = self.smallest_cell_size_mm()
         #: the penalty follows the law's shear modulus (see :meth:`update_penalty`) unless given in N/mm^3
         self.penalty_factor = None if contact.penalty_N_mm3 is not None else contact.penalty_factor

@@ -408,7 +408,7 @@ class _ContactDriver:
             return None
         area_per_length = math.pi * scenario.tool.diameter_mm if layout.block else layout.thickness_mm
         return CrackSpec(layout.axis_line, scenario.fracture.toughness_J_m2, area_per_length,
-                         increment_mm=scenario.fracture.increment_mm)
+                         increment_mm=scenario.fracture.increment_mm, precut_mm=scenario.fracture.precut_mm)
 
     def update(self, scenario: Scenario, layout: _Layout) -> None:
         """Take the scenario's new tool size and angle, thickness, friction, contact scales and toughness into
@@ -441,6 +441,7 @@ class _ContactDriver:
             self.crack = self._crack_spec(scenario, layout)
             insertion.crack.toughness_J_m2 = float(self.crack.toughness_J_m2)
             insertion.crack.area_per_length_mm = self.crack.area_per_length_mm
+            insertion.crack.precut_mm = self.crack.precut_mm  # the path's cut from the next reset on
 
     @property
     def stepper(self) -> Stepper:

@@ -10,12 +10,13 @@ from liverfx.analysis.effects.base import Context, Effect, Signature
 from liverfx.analysis.effects.fractional import FractionalCreep
 from liverfx.analysis.effects.friction import ShaftFriction
 from liverfx.analysis.effects.inclusion import SoftInclusion
+from liverfx.analysis.effects.puncture import Puncture
 from liverfx.analysis.effects.relaxation import ViscoelasticRelaxation
 from liverfx.analysis.effects.stiffening import StrainStiffening
 
 #: The effects the workflow tries, by name.
 CATALOGUE: dict[str, Effect] = {effect.name: effect for effect in (ViscoelasticRelaxation(), FractionalCreep(),
                                                                   StrainStiffening(), ShaftFriction(),
-                                                                  SoftInclusion())}
+                                                                  Puncture(), SoftInclusion())}
 
 __all__ = ["CATALOGUE", "Context", "Effect", "Signature"]

@@ -27,6 +27,10 @@ class Context:
     noise: float
     #: the fitted model's other history columns there (``contact_length_mm`` of a needle that cuts, ...)
     columns: dict = field(default_factory=dict)
+    #: the paths of the model parameters the fit varied (the tares left out)
+    parameters: tuple[str, ...] = ()
+    #: the communicator the diagnosis's models run on (an effect that runs a model of its own uses it)
+    comm: object = None
 
 
 @dataclass(frozen=True)
@@ -39,6 +43,8 @@ class Signature:
     dof: int
     where: tuple[Phase, ...] = ()
     hints: dict = field(default_factory=dict)
+    #: forward runs the signature spent (an effect whose starting values come from a model run of its own)
+    forward_runs: int = 0
 
 
 class Effect(abc.ABC):
@@ -70,7 +76,8 @@ class Effect(abc.ABC):
         signatures = [self.signature(context) for context in contexts]
         strongest = max(signatures, key=lambda s: s.score)
         return Signature(sum(s.score for s in signatures), sum(s.dof for s in signatures),
-                         tuple(p for s in signatures for p in s.where), strongest.hints)
+                         tuple(p for s in signatures for p in s.where), strongest.hints,
+                         sum(s.forward_runs for s in signatures))
 
     @abc.abstractmethod
     def extend(self, scenario, hints: dict) -> tuple[object, dict]:

@@ -179,9 +179,10 @@ class CrackPath:
     def restore_checkpoint_state(self, state: dict) -> None:
         """The crack of :meth:`checkpoint_state`: its front (the held condition rebuilt) and its books."""
         front = int(state["front_index"])
-        if not 0 <= front < len(self.stations_y_mm):
-            raise ValueError(f"crack: front_index = {front} is outside this path's {len(self.stations_y_mm)} "
-                             "stations (another mesh or crack path)")
+        if not self.precut_index <= front < len(self.stations_y_mm):
+            raise ValueError(f"crack: front_index = {front} is outside this path's stations {self.precut_index} "
+                             f"(its pre-cut end) to {len(self.stations_y_mm) - 1} (another mesh, crack path or "
+                             "pre-cut)")
         self.front_index = self._token_front = front
         self._swap(self._make_bc())
         self.surplus_Nmm = float(state["surplus_Nmm"])

@@ -126,7 +126,8 @@ KEYS: tuple[Key, ...] = (
        "r0 is the one whose opening to the needle stores this share of J pi d per mm (for this law and J); then "
        "[geometry] channel_radius_mm must be left out", "crack"),
     _k("fracture", "precut_mm", 0.0, ">= 0; the crack's length at the start: the path is already cut this far in "
-       "from the surface (a path cut before, a second insertion), at no cost; the whole path or more: a needle that "
+       "from the surface (to the first mesh vertex at least that deep; a path cut before, a second insertion), at no "
+       "cost; the whole path or more: a needle that "
        "follows a cut path and punctures nothing", "crack"),
     # -- [loading]
     _k("loading", "control", "displacement", "`displacement` (value in mm) | `force` (value in N)"),

@@ -527,6 +527,42 @@ def test_two_punch_widths_of_the_base_model_name_nothing():
     assert diagnosis.noises == pytest.approx(noises, rel=0.3)
 
 
+#: test_shaft_friction's needle on a coarser mesh (1,104 dofs; 6 to 7 s a run of 16 steps that cuts, 1.3 s one
+#: along a cut path): 6 mm at 4 mm/s, held for 0.5 s, J = 3 J/m^2 (the intact tissue ruptures at about 4.5 mm)
+COARSE_NEEDLE = {"geometry.mesh_size_mm": 3.0, "geometry.refine_size_mm": 0.75, "geometry.refine_depth_mm": 9.0,
+                 "loading.steps": 16}
+#: the needle follows a path cut through the whole block: it punctures nothing
+CUT_THROUGH = {"fracture.precut_mm": 20.0}
+
+
+@pytest.mark.serial  # about 8 minutes (118 forward runs); the workflow on 2 ranks is the negative control's
+@pytest.mark.slow
+def test_a_hidden_puncture_is_named_alone_from_a_needle_that_follows_a_cut_path():
+    from test_shaft_friction import needle
+
+    truth = needle(**COARSE_NEEDLE, **{"material.C10_Pa": 350.0})
+    record, noise = synthetic(truth, seed=3, samples=16)
+    # the base model's own values are not the truth's: the refit from them is a second start, not the answer
+    base = truth.with_changes({**CUT_THROUGH, "fracture.toughness_J_m2": 10.0, "material.C10_Pa": 417.31})
+    diagnosis = diagnose(base, record)
+    assert diagnosis.missing_effects == ["puncture"], diagnosis.story()
+    assert [p.name for p in diagnosis.phases][:3] == ["deformation", "rupture", "penetration"]
+    assert diagnosis.final_fit.rmse < 1.5 * noise
+    assert diagnosis.final_fit.value("fracture.toughness_J_m2") == pytest.approx(3.0, rel=0.2)
+    assert diagnosis.final_fit.value("material.C10_Pa") == pytest.approx(350.0, rel=0.15)
+
+
+@pytest.mark.slow
+def test_a_needle_record_of_the_cut_path_model_names_nothing():
+    from test_shaft_friction import needle
+
+    base = needle(**COARSE_NEEDLE, **CUT_THROUGH)
+    record, noise = synthetic(base, seed=5, samples=16)
+    diagnosis = diagnose(base, record)
+    assert diagnosis.missing_effects == [], diagnosis.story()
+    assert "rupture" not in [p.name for p in diagnosis.phases]
+
+
 def test_a_record_of_the_base_model_names_nothing():
     scenario = punch(6.0, 10.0, **NO_HIGHER_TERMS)
     record, noise = synthetic(scenario, seed=7)

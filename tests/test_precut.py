@@ -35,7 +35,7 @@ def test_a_partly_cut_path_counts_and_costs_only_what_the_needle_cuts_beyond_it(
     assert released.any()
     # every release is booked at J x (pi d) x the length cut beyond the pre-cut part
     toughness_N_mm, circumference_mm = 3.0e-3, np.pi * 2.0
-    beyond = partly.crack_length_mm[released] - 2.0
+    beyond = partly.crack_length_mm[released] - partly.crack_length_mm[0]
     assert np.allclose(partly.column("fracture_energy_Nmm")[released], toughness_N_mm * circumference_mm * beyond)
     # the tip meets intact tissue 2 mm later, so the first rupture comes later than in the intact path
     first = lambda history: history.time_s[np.argmax(history.column("released_nodes") > 0)]  # noqa: E731

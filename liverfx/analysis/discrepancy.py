@@ -365,11 +365,12 @@ def _phase_residuals(phases, result: Fit, noises) -> list[PhaseResidual]:
     return stats
 
 
-def _contexts(models, phases, result: Fit, noises) -> list[Context]:
+def _contexts(models, phases, result: Fit, noises, held_tares) -> list[Context]:
     return [Context(model.scenario, tuple(phases_of(phases, index)), band.time_s,
                     np.asarray(model.scenario.loading.value_at(band.time_s)), band.residual, band.fitted, noise,
-                    band.model_columns, tuple(path for path in result.estimates if path in model.values), model.comm)
-            for index, (model, band, noise) in enumerate(zip(models, result.records, noises))]
+                    band.model_columns, tuple(path for path in result.estimates if path in model.values), model.comm,
+                    held_tare)
+            for index, (model, band, noise, held_tare) in enumerate(zip(models, result.records, noises, held_tares))]
 
 
 def _noise_units(result: Fit) -> float:
@@ -450,7 +451,7 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
               for index, (s, r) in enumerate(pairs) for phase in loading_phases(s, r)]
     given = {path: models[0].values[path] for path in paths}  # the scenario's own values: a second start
     current = fitter.fit(models, paths, given)
-    contexts = _contexts(models, phases, current, noises)
+    contexts = _contexts(models, phases, current, noises, fitter.held_tares)
     stats = _phase_residuals(phases, current, noises)
     base_fit, base_stats = current, stats
     base_label = f"{model_name}{'' if scenarios[0].material.prony is None else ' + Prony'}"
@@ -494,7 +495,9 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
             extended = fitter.prepare([scenario for scenario, _, _ in extensions])
             new_paths = [extended[0].resolve(carried[p]) for p in paths]
             new_paths += [p for p in (extended[0].resolve(p) for p in added) if p not in new_paths]
-            new_start = {**{carried[p]: v for p, v in start.items()}, **added}
+            restarts = {carried[p]: v for sig, effect in group for p, v in effect.base_starts(sig.hints).items()
+                        if p in carried}
+            new_start = {**{carried[p]: v for p, v in start.items()}, **restarts, **added}
             try:
                 candidate.fit = fitter.fit(extended, new_paths, new_start)
                 if candidate.fit.stuck and any(given.get(p, v) != v for p, v in start.items()):
@@ -566,7 +569,7 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
         steps.append(Step(winner.effects, winner.where, current, winner.fit, stats, winner.phases_after,
                           [c for c, _, _ in evaluated], warnings))
         models, paths, current = winner_models, winner_paths, winner.fit
-        contexts = _contexts(models, phases, current, noises)
+        contexts = _contexts(models, phases, current, noises, fitter.held_tares)
         stats = _phase_residuals(phases, current, noises)
     return Diagnosis(base_label, response, noises, phases, base_fit, base_stats, steps, current, stats, stopped,
                      rejected, [r.source for r in records], [str(s.source) for s in scenarios],

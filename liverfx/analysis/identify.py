@@ -336,7 +336,11 @@ class _Problem:
 
     def watch_start(self, x0) -> None:
         """Count the trial steps from ``x0`` that are worse than it, until one is better (:data:`STUCK_TRIALS`)."""
-        self._watch = {"point": tuple(np.asarray(x0, dtype=float)), "cost": None, "worse": 0}
+        point = tuple(np.asarray(x0, dtype=float))
+        self._watch = {"point": point, "cost": None, "worse": 0}
+        if self._cache is not None and self._cache[0] == point:  # a cached point is not judged again
+            residual = self._cache[1][0]
+            self._watch["cost"] = 0.5 * float(residual @ residual)
 
     def _judge_trial(self, point, residual) -> None:
         watch = self._watch
@@ -372,11 +376,12 @@ class _Problem:
 
 
 def _starts(problem: _Problem, starts: int, seed: int) -> list[np.ndarray]:
-    """The model's current values first (the tares at their best for them), then values drawn around them (a
-    factor of up to 2 either way for log-scaled parameters, +-50 % of the start otherwise), inside the bounds."""
+    """The model's current values first, then values drawn around them (a factor of up to 2 either way for
+    log-scaled parameters, +-50 % of the start otherwise), inside the bounds; the tares are set per start
+    (:meth:`_Problem.with_best_tares`)."""
     rng = np.random.default_rng(seed)
     low, high = problem.bounds()
-    points = [problem.with_best_tares(np.clip(problem.x_start(problem.start), low, high))]
+    points = [problem.x_start(problem.start)]
     n = len(problem.paths)
     for _ in range(starts - 1):
         x = points[0].copy()
@@ -455,9 +460,9 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
     for index, x0 in enumerate(_starts(problem, starts, seed)):
         if index % size != rank:
             continue
-        x0 = np.clip(x0, low, high)
-        problem.watch_start(x0)
         try:
+            x0 = problem.with_best_tares(np.clip(x0, low, high))
+            problem.watch_start(x0)
             solution = least_squares(lambda x: problem.evaluate(x, False)[0], x0,
                                      jac=lambda x: problem.evaluate(x, True)[1] * problem.dp_dx(x),
                                      bounds=(low, high), method="trf",

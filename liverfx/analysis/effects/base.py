@@ -31,6 +31,8 @@ class Context:
     parameters: tuple[str, ...] = ()
     #: the communicator the diagnosis's models run on (an effect that runs a model of its own uses it)
     comm: object = None
+    #: the record's tare when the diagnosis holds it (None: fitted)
+    held_tare: float | None = None
 
 
 @dataclass(frozen=True)
@@ -86,6 +88,12 @@ class Effect(abc.ABC):
     @abc.abstractmethod
     def held_out(self, phases) -> list[tuple[float, float]]:
         """Time windows where the effect acts that the validation fit does not see."""
+
+    def base_starts(self, hints: dict) -> dict:
+        """{base model path: value} to start the extended model's fit from instead of the current fit's values
+        (an effect whose absence the base parameters absorbed, when its signature measured better ones); the
+        workflow maps them through :meth:`carried`. None by default."""
+        return {}
 
     def carried(self, path: str) -> str:
         """The path, in the extended model, of the base model's parameter ``path``: the same unless the effect

@@ -14,7 +14,8 @@ all, and the rupture's time moves past the record's samples in jumps. So the sta
    with a toughness too high to cut: J plays no part there);
 2. J is the energy the first release would free per unit of crack area at the moment the record ruptures, read
    from that run's release trials (:class:`~liverfx.release.ReleaseController`'s ratio of freed energy to J x
-   area, times the J it was run with).
+   area, times the J it was run with). Those trials are the one-substep estimates the crack loop screens with
+   (within 1 % of the full release path on the axisymmetric demo, 30-40 % high on the plane slit), a start.
 
 The joint refit of J and the stiffness starts there.
 """
@@ -31,6 +32,8 @@ from liverfx.analysis.residuals import MIN_PHASE_POINTS
 PROBE_TOUGHNESS_J_M2 = 1e9
 #: The range a start may take (J/m^2).
 TOUGHNESS_RANGE_J_M2 = (1e-3, 1e5)
+#: The parameter the effect adds.
+TOUGHNESS = "fracture.toughness_J_m2"
 
 
 def rupture_phase(phases):
@@ -83,13 +86,20 @@ class Puncture(Effect):
         where = tuple(p for p in context.phases if p.name in ("deformation", "rupture", "penetration"))
         if not score > chi2.ppf(1.0 - ALPHA, 2):
             return Signature(score, 2, where)
-        hints, runs = intact_start(context, rupture)
+        try:
+            hints, runs = intact_start(context, rupture)
+        except Exception as error:  # the intact model does not reach the peak: the refit starts from the scenario
+            return Signature(score, 2, where, {"start_failed": f"{type(error).__name__}: {error}"})
         return Signature(score, 2, where, hints, forward_runs=runs)
 
     def extend(self, scenario, hints: dict):
-        toughness = float(hints.get("fracture.toughness_J_m2", scenario.fracture.toughness_J_m2))
-        extended = scenario.with_changes({"fracture.precut_mm": 0.0, "fracture.toughness_J_m2": toughness})
-        return extended, {**hints, "fracture.toughness_J_m2": toughness}
+        toughness = float(hints.get(TOUGHNESS, scenario.fracture.toughness_J_m2))
+        extended = scenario.with_changes({"fracture.precut_mm": 0.0, TOUGHNESS: toughness})
+        return extended, {TOUGHNESS: toughness}
+
+    def base_starts(self, hints: dict) -> dict:
+        """The intact tissue's stiffness the start fitted: the base fit's stood in for the missing puncture."""
+        return {path: value for path, value in hints.items() if path != TOUGHNESS and path != "start_failed"}
 
     def held_out(self, phases):
         """Everything after the first rupture: what the tissue does once cut, which a fit of the deformation and
@@ -121,16 +131,17 @@ def intact_start(context: Context, rupture) -> tuple[dict, int]:
     measured = context.residual + context.fitted
     deformation = Record(f"{scenario.source} (the deformation phase)", context.time_s[before],
                          context.load[before], measured[before])
-    stiffness = [path for path in context.parameters if path in model.values]
-    result = fit(model, deformation, stiffness, differences="forward")
+    # J plays no part before the rupture, and must stay the probe's for the trials' ratio to measure it
+    stiffness = [path for path in context.parameters if path in model.values and not path.startswith("fracture.")]
+    result = fit(model, deformation, stiffness, tare=context.held_tare, differences="forward")
     history = model.evaluate()
     depth, ratio = history.displacement_mm, history.column("trial_release_ratio")
     tried = np.nonzero((ratio > 0) & (np.diff(ratio, prepend=0.0) != 0.0))[0]  # rows of a new trial
     toughness = (float(scenario.fracture.toughness_J_m2) if tried.size == 0 else
                  _freed_per_area(depth[tried], ratio[tried] * PROBE_TOUGHNESS_J_M2,
-                                 float(loading.value_at(t_rupture))))
+                                 float(loading.tool_depth_mm_at(t_rupture))))
     starts = {path: result.estimates[path].value for path in stiffness}
-    starts["fracture.toughness_J_m2"] = float(np.clip(toughness, *TOUGHNESS_RANGE_J_M2))
+    starts[TOUGHNESS] = float(np.clip(toughness, *TOUGHNESS_RANGE_J_M2))
     return starts, result.forward_runs + 1
 
 

@@ -127,8 +127,7 @@ KEYS: tuple[Key, ...] = (
        "[geometry] channel_radius_mm must be left out", "crack"),
     _k("fracture", "precut_mm", 0.0, ">= 0; the crack's length at the start: the path is already cut this far in "
        "from the surface (to the first mesh vertex at least that deep; a path cut before, a second insertion), at no "
-       "cost; the whole path or more: a needle that "
-       "follows a cut path and punctures nothing", "crack"),
+       "cost; the whole path or more: a needle that follows a cut path and punctures nothing", "crack"),
     # -- [loading]
     _k("loading", "control", "displacement", "`displacement` (value in mm) | `force` (value in N)"),
     _k("loading", "time_s", REQUIRED, "breakpoints, from 0, strictly increasing"),

@@ -178,6 +178,13 @@ def test_the_puncture_signature_is_a_missing_drop_and_needs_a_rupture_in_the_rec
     assert quiet.score < 20 and quiet.hints == {} and quiet.forward_runs == 0
     unbroken = (Phase("deformation", 0.0, 1.5), Phase("hold", 1.5, 2.0))
     assert effect.signature(replace(context, phases=unbroken)).dof == 0
+    # a start that fails leaves the signature without hints: the refit starts from the scenario's values
+    def failing(context, rupture):
+        raise RuntimeError("the tissue passed around the tool")
+
+    monkeypatch.setattr(puncture, "intact_start", failing)
+    fallback = effect.signature(context)
+    assert fallback.significant and fallback.hints == {} and fallback.forward_runs == 0
     # its held-out data: everything after the rupture
     assert effect.held_out(phases) == [(1.15, 2.0)] and effect.held_out(unbroken) == []
 

@@ -49,7 +49,7 @@ from mpi4py import MPI
 from liverfx.analysis.data import Record
 from liverfx.analysis.effects import CATALOGUE, Context, Effect
 from liverfx.analysis.identify import Fit, fit, predict
-from liverfx.analysis.residuals import ALPHA, Phase, PhaseResidual, loading_phases, phase_residuals, phases_of
+from liverfx.analysis.residuals import Phase, PhaseResidual, loading_phases, phase_residuals, phases_of
 from liverfx.scenario import Scenario, ScenarioError
 
 #: The parameters the base fit varies when none are named: each law's overall stiffness (the shapes are what the
@@ -412,8 +412,6 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
     list of (scenario, record) pairs and no ``record``, on several records of one tissue at once (each from its
     own experiment: two punch widths, say): the models share their parameters, each record keeps its tare, and
     the effects are judged on all records together (an inclusion shows only between them)."""
-    from scipy.stats import chi2
-
     from liverfx.analysis.data import check_against_scenario
 
     if record is None and isinstance(scenario, Scenario):
@@ -473,7 +471,7 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
                 continue
             signature = effect.joint_signature(contexts)
             fitter.forward_runs += signature.forward_runs
-            if signature.dof > 0 and signature.score > chi2.ppf(1.0 - ALPHA, signature.dof):
+            if signature.significant:
                 candidates.append((signature, effect))
         candidates.sort(key=lambda pair: -pair[0].score)
         if not candidates:

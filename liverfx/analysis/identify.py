@@ -296,7 +296,7 @@ class _Problem:
             times = history.time_s
             curve = np.interp(data["times"], times, history.column(data["response"]))
             curves.append(curve)
-            residuals.append((curve + tare - data["measured"]) / data["noise"])
+            residuals.append(_weighted_residual(curve, tare, data))
             if slopes:
                 columns = [self._column(model, history, path, value, data)
                            for path, value in zip(self.paths, values)]
@@ -329,7 +329,7 @@ class _Problem:
         tares = self.tares(x)
         for k, i in enumerate(self.tare_free):
             x[len(self.paths) + k] = tares[i] = float(np.mean(self.data[i]["measured"] - curves[i]))
-        residual = np.concatenate([(curve + tare - data["measured"]) / data["noise"]
+        residual = np.concatenate([_weighted_residual(curve, tare, data)
                                    for curve, tare, data in zip(curves, tares, self.data)])
         self._cache = (tuple(x), (residual, jacobian, curves, histories))
         return x
@@ -373,6 +373,11 @@ class _Problem:
             self.secants[path] = min(self.secants.get(path, np.inf), float(data["times"][undefined][0]))
             model.set_parameters({path: value})
         return column
+
+
+def _weighted_residual(curve, tare, data) -> np.ndarray:
+    """The model's curve plus the tare, less the record, in units of the record's noise."""
+    return (curve + tare - data["measured"]) / data["noise"]
 
 
 def _starts(problem: _Problem, starts: int, seed: int) -> list[np.ndarray]:

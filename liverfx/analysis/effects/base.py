@@ -8,7 +8,7 @@ from typing import Sequence
 
 import numpy as np
 
-from liverfx.analysis.residuals import UNCUT_LOADING, Phase
+from liverfx.analysis.residuals import ALPHA, UNCUT_LOADING, Phase
 
 
 @dataclass(frozen=True)
@@ -47,6 +47,13 @@ class Signature:
     hints: dict = field(default_factory=dict)
     #: forward runs the signature spent (an effect whose starting values come from a model run of its own)
     forward_runs: int = 0
+
+    @property
+    def significant(self) -> bool:
+        """Whether the score is above chance: chi-square with ``dof`` degrees of freedom at ``residuals.ALPHA``."""
+        from scipy.stats import chi2
+
+        return self.dof > 0 and self.score > chi2.ppf(1.0 - ALPHA, self.dof)
 
 
 class Effect(abc.ABC):

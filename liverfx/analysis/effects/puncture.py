@@ -22,6 +22,8 @@ The joint refit of J and the stiffness starts there.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from liverfx.analysis.effects.base import Context, Effect, Signature, regression_gain
@@ -69,10 +71,6 @@ class Puncture(Effect):
         """The residual regressed on a missing drop: the deformation phase's load (the intact tissue's extra
         resistance grows with depth) and a step at the end of the rupture, beside the tare. Only a record with
         a rupture can show it; a significant signature also runs the start (the module docstring)."""
-        from scipy.stats import chi2
-
-        from liverfx.analysis.residuals import ALPHA
-
         rupture = rupture_phase(context.phases)
         if rupture is None:
             return Signature(0.0, 0)
@@ -82,15 +80,15 @@ class Puncture(Effect):
             return Signature(0.0, 0)
         shape = np.column_stack([np.where(before, context.load, 0.0), (t >= rupture.t1_s).astype(float)])
         gain, _ = regression_gain(context.residual, np.ones((t.size, 1)), shape)
-        score = gain / context.noise ** 2
         where = tuple(p for p in context.phases if p.name in ("deformation", "rupture", "penetration"))
-        if not score > chi2.ppf(1.0 - ALPHA, 2):
-            return Signature(score, 2, where)
+        signature = Signature(gain / context.noise ** 2, 2, where)
+        if not signature.significant:
+            return signature
         try:
             hints, runs = intact_start(context, rupture)
-        except Exception as error:  # the intact model does not reach the peak: the refit starts from the scenario
-            return Signature(score, 2, where, {"start_failed": f"{type(error).__name__}: {error}"})
-        return Signature(score, 2, where, hints, forward_runs=runs)
+        except Exception:  # the intact model does not reach the peak: the refit starts from the scenario's values
+            return signature
+        return replace(signature, hints=hints, forward_runs=runs)
 
     def extend(self, scenario, hints: dict):
         toughness = float(hints.get(TOUGHNESS, scenario.fracture.toughness_J_m2))
@@ -99,7 +97,7 @@ class Puncture(Effect):
 
     def base_starts(self, hints: dict) -> dict:
         """The intact tissue's stiffness the start fitted: the base fit's stood in for the missing puncture."""
-        return {path: value for path, value in hints.items() if path != TOUGHNESS and path != "start_failed"}
+        return {path: value for path, value in hints.items() if path != TOUGHNESS}
 
     def held_out(self, phases):
         """Everything after the first rupture: what the tissue does once cut, which a fit of the deformation and

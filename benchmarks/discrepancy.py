@@ -1,20 +1,27 @@
 """Benchmark of the model-discrepancy workflow (liverfx.analysis.discrepancy): how often it names the hidden effect.
 
-    .venv/bin/python benchmarks/discrepancy.py [--records N] [--controls N] [--noisy N] [--quick]
+    .venv/bin/python benchmarks/discrepancy.py [--records N] [--needle-records N] [--controls N] [--noisy N]
+    mpirun -n 2 .venv/bin/python benchmarks/discrepancy.py ...    # the records shared out, one model per rank
 
-For each effect of the catalogue, ``--records`` synthetic records (default 10) at 1 % noise and ``--noisy``
-(default 3) at 5 %, each made by the model with the effect, its parameters drawn at random within the ranges
-below but large enough to matter (the effect changes the noise-free record by at least 5 times the noise RMSE;
-smaller draws are drawn again), and ``--controls`` (default 10) negative controls, records of the base model
-itself, at 1 % (and ``--noisy`` at 5 %). Each record is diagnosed from the base model. Prints the confusion matrix
-(true effect against what was named), the naming accuracy (goal >= 95 % at 1 % noise), the false-positive rate
-of the controls, and the time and forward runs per diagnosis; ``--out`` keeps the text and a JSON beside it.
+For each effect of the catalogue, ``--records`` synthetic records (default 10; ``--needle-records``, default 5,
+for the needle's effects) at 1 % noise and ``--noisy`` (default 3) at 5 %, each made by the model with the
+effect, its parameters drawn at random within the ranges below but large enough to matter (the effect changes the
+noise-free record by at least 5 times the noise RMSE; smaller draws are drawn again), and ``--controls`` (default
+10) negative controls of each experiment, records of the base model itself, at 1 % (and ``--noisy`` at 5 %). Each
+record is diagnosed from the base model. Prints the confusion matrix (true effect against what was named), the
+naming accuracy (goal >= 95 % at 1 % noise), the false-positive rate of the controls, and the time and forward
+runs per diagnosis; ``--out`` keeps the text and a JSON beside it. Under ``mpirun`` each rank diagnoses every
+n-th record on a model of its own (each record's draw has its own random stream, so the records are the same on
+any number of ranks), and the times are those of a diagnosis with the other cores busy.
 
-The experiments are those of ``tests/test_discrepancy.py``: the coarse smooth punch (640 dofs, 24 steps) ramped
-and held; a soft inclusion, which one punch record cannot show, is diagnosed from two records of the same tissue
-under punches of 3 and 10 mm radius (and so is its control, ``nothing_two_widths``). The needle's effect in the
-catalogue, shaft friction, is not benchmarked yet: one diagnosis of a coarse needle took 965 s and 108 forward
-runs, and did not name it (the README's catalogue says why). Puncture is not in the catalogue.
+The experiments are those of ``tests/test_discrepancy.py`` (:mod:`liverfx.demos.discrepancy`): the coarse smooth
+punch (640 dofs, 24 steps) ramped and held, sampled 96 times; a soft inclusion, which one punch record cannot
+show, is diagnosed from two records of the same tissue under punches of 3 and 10 mm radius (and so is its control,
+``nothing_two_widths``). The needle's effects use the needle experiment (1,104 dofs, 16 steps, sampled 16 times)
+from a base model that follows a path cut through the block: ``puncture`` hides the intact tissue with a drawn
+toughness, ``shaft_friction`` Okamura's friction with a drawn C_p along the cut path (his second insertion), and
+``nothing_cut_path`` is their control. Shaft friction on an intact needle's record is not benchmarked: the
+workflow does not name it there (the README's catalogue says why).
 """
 
 from __future__ import annotations
@@ -35,7 +42,8 @@ from liverfx.analysis.discrepancy import diagnose
 from liverfx.io import atomic_write_text
 from liverfx.model import prepare
 from liverfx.provenance import git_commit
-from liverfx.demos.discrepancy import LINEAR_ELASTIC, NO_HIGHER_TERMS, experiment as punch, fractional
+from liverfx.demos.discrepancy import (CUT_THROUGH, LINEAR_ELASTIC, NO_HIGHER_TERMS, experiment as punch, fractional,
+                                       needle_experiment)
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The effect's size must change the noise-free record by at least this many noise RMSEs.
@@ -60,91 +68,151 @@ def _soft_inclusion(rng):
                                         "stiffness_ratio": rng.uniform(0.05, 0.5)}}
 
 
+def _puncture(rng):
+    """The intact tissue at a toughness that ruptures it within the needle's 6 mm with a drop (measured on this
+    mesh: J = 2 J/m^2 ruptures at 4.2 mm, 4 at 5.8 mm, 5 not at all; at 1.5 the crack runs with the needle and
+    the force never drops, a record no puncture shows in)."""
+    return {"fracture.precut_mm": 0.0, "fracture.toughness_J_m2": rng.uniform(2.0, 4.0)}
+
+
+def _shaft_friction(rng):
+    """Okamura's law, C_p log-uniform up to his bovine liver's 10.57 N/m."""
+    c_p = float(np.exp(rng.uniform(np.log(5e-4), np.log(0.0106))))
+    return {"tool.shaft_friction": {"preset": "okamura2004.bovine_liver", "C_p_N_mm": c_p}}
+
+
 def _two_widths():
     return [punch(6.0, 10.0, **NO_HIGHER_TERMS, **{"tool.radius_mm": radius}) for radius in (3.0, 10.0)]
 
 
-#: true effect -> (the base model's scenarios, one per record, and a random draw of the changes that hide the
-#: effect in them)
+def _cut_path():
+    return [needle_experiment(**CUT_THROUGH)]
+
+
+#: Samples of a punch record, and of a needle record (the needle experiment's own steps: a record sampled finer
+#: than the model's release steps is what the model cannot follow).
+PUNCH_SAMPLES, NEEDLE_SAMPLES = 96, 16
+#: true effect -> (the base model's scenarios, one per record, a random draw of the changes that hide the effect in
+#: them, the samples of each record)
 CASES = {
-    "viscoelastic_relaxation": (lambda: [punch(2.0, 5.0)], _relaxation),
-    "fractional_creep": (lambda: [punch(2.0, 5.0, **LINEAR_ELASTIC)], _fractional_creep),
-    "strain_stiffening": (lambda: [punch(6.0, 10.0, **NO_HIGHER_TERMS)], _stiffening),
-    "soft_inclusion": (_two_widths, _soft_inclusion),
-    "nothing": (lambda: [punch(4.0, 8.0, **NO_HIGHER_TERMS)], lambda rng: {}),
-    "nothing_two_widths": (_two_widths, lambda rng: {}),
+    "viscoelastic_relaxation": (lambda: [punch(2.0, 5.0)], _relaxation, PUNCH_SAMPLES),
+    "fractional_creep": (lambda: [punch(2.0, 5.0, **LINEAR_ELASTIC)], _fractional_creep, PUNCH_SAMPLES),
+    "strain_stiffening": (lambda: [punch(6.0, 10.0, **NO_HIGHER_TERMS)], _stiffening, PUNCH_SAMPLES),
+    "soft_inclusion": (_two_widths, _soft_inclusion, PUNCH_SAMPLES),
+    "puncture": (_cut_path, _puncture, NEEDLE_SAMPLES),
+    "shaft_friction": (_cut_path, _shaft_friction, NEEDLE_SAMPLES),
+    "nothing": (lambda: [punch(4.0, 8.0, **NO_HIGHER_TERMS)], lambda rng: {}, PUNCH_SAMPLES),
+    "nothing_two_widths": (_two_widths, lambda rng: {}, PUNCH_SAMPLES),
+    "nothing_cut_path": (_cut_path, lambda rng: {}, NEEDLE_SAMPLES),
 }
+NEEDLE_EFFECTS = ("puncture", "shaft_friction")
 
 
-def one_experiment(effect: str, noise_fraction: float, rng, seed: int):
+def one_experiment(effect: str, noise_fraction: float, rng, seed: int, comm):
     """(pairs (base scenario, record), their noises, the drawn changes, effect size in noise RMSEs, the largest
     over the records): drawn again until the effect matters."""
-    make_bases, draw = CASES[effect]
+    make_bases, draw, samples = CASES[effect]
     bases = make_bases()
-    clean_bases = [prepare(base.with_changes({"loading.steps": 96})).evaluate().force_N for base in bases]
+
+    def clean(scenario):
+        return prepare(scenario.with_changes({"loading.steps": samples}), comm=comm).evaluate().force_N
+
+    clean_bases = [clean(base) for base in bases]
     for _ in range(20):
         changes = draw(rng)
         size = 0.0
         if changes:  # judged on the noise-free records first: a draw too small costs runs, not a diagnosis
             for base, clean_base in zip(bases, clean_bases):
-                clean = prepare(base.with_changes({**changes, "loading.steps": 96})).evaluate().force_N
-                size = max(size, float(np.sqrt(np.mean((clean - clean_base) ** 2)))
-                           / (noise_fraction * np.max(np.abs(clean))))
+                truth = clean(base.with_changes(changes))
+                size = max(size, float(np.sqrt(np.mean((truth - clean_base) ** 2)))
+                           / (noise_fraction * np.max(np.abs(truth))))
             if size < MIN_EFFECT_NOISES:
                 continue
         pairs, noises = [], []
         for index, base in enumerate(bases):
             record, noise = synthetic_record(base.with_changes(changes), noise_fraction=noise_fraction,
-                                             seed=seed + 1000 * index, tare=2e-3,
-                                             source=f"{effect}-{seed}-{index}.csv")
+                                             seed=seed + 1000 * index, samples=samples, tare=2e-3,
+                                             source=f"{effect}-{seed}-{index}.csv", comm=comm)
             pairs.append((base, record))
             noises.append(noise)
         return pairs, noises, changes, size
     raise RuntimeError(f"{effect}: no draw in 20 changed the record by {MIN_EFFECT_NOISES} noise levels")
 
 
+def diagnose_one(effect: str, noise_fraction: float, seed: int, comm) -> dict:
+    """The row of one record: drawn from its own random stream (``seed``), made and diagnosed on ``comm``."""
+    pairs, noises, changes, size = one_experiment(effect, noise_fraction, np.random.default_rng([2026, seed]),
+                                                  seed, comm)
+    start = time.perf_counter()
+    diagnosis = diagnose(pairs, comm=comm)
+    seconds = time.perf_counter() - start
+    named = sorted(diagnosis.missing_effects)
+    truth = [] if effect.startswith("nothing") else [effect]
+    final = np.concatenate([band.residual / noise for band, noise in zip(diagnosis.final_fit.records, noises)])
+    return {"effect": effect, "noise_percent": 100 * noise_fraction, "seed": seed,
+            "changes": {k: v for k, v in changes.items() if v is not None}, "effect_size_noises": size,
+            "named": named, "correct": named == truth, "final_rmse_over_noise": float(np.sqrt(np.mean(final ** 2))),
+            "seconds": seconds, "forward_runs": diagnosis.forward_runs, "warnings": list(diagnosis.warnings)}
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--records", type=int, default=10, help="records per effect at 1 %% noise (default 10)")
-    parser.add_argument("--controls", type=int, default=10, help="negative controls at 1 %% noise (default 10)")
+    parser.add_argument("--needle-records", type=int, default=5,
+                        help="records per needle effect at 1 %% noise (default 5)")
+    parser.add_argument("--controls", type=int, default=10,
+                        help="negative controls per experiment at 1 %% noise (default 10)")
     parser.add_argument("--noisy", type=int, default=3, help="records per case at 5 %% noise (default 3)")
+    parser.add_argument("--cases", nargs="+", choices=list(CASES), default=list(CASES), metavar="CASE",
+                        help=f"the cases to run (default all: {', '.join(CASES)})")
     parser.add_argument("--quick", action="store_true", help="one record per case at 1 %% (a smoke test)")
     parser.add_argument("--out", default=None, help="write the text and JSON here (benchmarks/results/...)")
     args = parser.parse_args()
     if args.quick:
-        args.records, args.controls, args.noisy = 1, 1, 0
-    rng = np.random.default_rng(2026)
-    plan = [(effect, 0.01, args.controls if effect.startswith("nothing") else args.records) for effect in CASES]
-    plan += [(effect, 0.05, args.noisy) for effect in CASES]
+        args.records, args.needle_records, args.controls, args.noisy = 1, 1, 1, 0
+    world = MPI.COMM_WORLD
+
+    def count(effect):
+        if effect.startswith("nothing"):
+            return args.controls
+        return args.needle_records if effect in NEEDLE_EFFECTS else args.records
+
+    plan = [(effect, 0.01, count(effect)) for effect in args.cases]
+    plan += [(effect, 0.05, args.noisy) for effect in args.cases]
+    # each record's seed is its place in the plan of every case, so a run of some cases draws what the full run
+    # draws for them
+    seeds, seed = {}, 0
+    for effect, noise_fraction, n in [(e, f, count(e) if f == 0.01 else args.noisy) for f in (0.01, 0.05)
+                                      for e in CASES]:
+        seeds[effect, noise_fraction] = list(range(seed + 1, seed + 1 + n))
+        seed += n
+    jobs = [(effect, noise_fraction, s) for effect, noise_fraction, n in plan for s in seeds[effect, noise_fraction][:n]]
     commit = git_commit() or "unknown"  # None without git (the Docker image)
-    lines = [f"benchmarks/discrepancy.py --records {args.records} --controls {args.controls} --noisy {args.noisy}, "
-             f"commit {commit}",
+    lines = [f"benchmarks/discrepancy.py --records {args.records} --needle-records {args.needle_records} "
+             f"--controls {args.controls} --noisy {args.noisy}"
+             + ("" if args.cases == list(CASES) else f" --cases {' '.join(args.cases)}") + f", commit {commit}",
              f"machine: {platform.node()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, dolfinx "
-             f"{__import__('dolfinx').__version__}, {MPI.COMM_WORLD.size} rank(s)"]
-    say = (lambda text: print(text, flush=True)) if MPI.COMM_WORLD.rank == 0 else (lambda text: None)
-    for line in lines:
-        say(line)
-    results, seed = [], 0
-    for effect, noise_fraction, count in plan:
-        for _ in range(count):
-            seed += 1
-            pairs, noises, changes, size = one_experiment(effect, noise_fraction, rng, seed)
-            start = time.perf_counter()
-            diagnosis = diagnose(pairs)
-            seconds = time.perf_counter() - start
-            named = sorted(diagnosis.missing_effects)
-            truth = [] if effect.startswith("nothing") else [effect]
-            final = np.concatenate([band.residual / noise for band, noise in zip(diagnosis.final_fit.records,
-                                                                                  noises)])
-            row = {"effect": effect, "noise_percent": 100 * noise_fraction, "seed": seed,
-                   "changes": {k: v for k, v in changes.items() if v is not None}, "effect_size_noises": size,
-                   "named": named, "correct": named == truth,
-                   "final_rmse_over_noise": float(np.sqrt(np.mean(final ** 2))),
-                   "seconds": seconds, "forward_runs": diagnosis.forward_runs}
-            results.append(row)
-            say(f"{effect:24s} {100 * noise_fraction:3.0f} % seed {seed:3d}: named {named or 'nothing'}"
-                f" ({'right' if row['correct'] else 'WRONG'}), effect {size:.1f} x noise, final RMSE "
-                f"{row['final_rmse_over_noise']:.2f} x noise, {seconds:.0f} s, {diagnosis.forward_runs} runs")
+             f"{__import__('dolfinx').__version__}, {world.size} rank(s)"
+             + (", the records shared out, a model per rank" if world.size > 1 else "")]
+    if world.rank == 0:
+        for line in lines:
+            print(line, flush=True)
+    started = time.perf_counter()
+    mine = []
+    for index, (effect, noise_fraction, seed) in enumerate(jobs):
+        if index % world.size != world.rank:
+            continue
+        row = diagnose_one(effect, noise_fraction, seed, MPI.COMM_SELF)
+        mine.append(row)
+        print(f"{effect:24s} {row['noise_percent']:3.0f} % seed {seed:3d}: named {row['named'] or 'nothing'}"
+              f" ({'right' if row['correct'] else 'WRONG'}), effect {row['effect_size_noises']:.1f} x noise, final "
+              f"RMSE {row['final_rmse_over_noise']:.2f} x noise, {row['seconds']:.0f} s, {row['forward_runs']} runs",
+              flush=True)
+    parts = world.gather(mine)
+    if world.rank != 0:
+        return
+    results = sorted((r for part in parts for r in part), key=lambda r: r["seed"])
+    wall_s = time.perf_counter() - started
     summary = []
     for noise_percent in (1.0, 5.0):
         rows = [r for r in results if r["noise_percent"] == noise_percent]
@@ -165,17 +233,25 @@ def main():
         if controls:
             summary.append(f"  false positives {100 * np.mean([not r['correct'] for r in controls]):.0f} % of "
                            f"{len(controls)} controls")
-        summary.append(f"  per diagnosis: median {np.median([r['seconds'] for r in rows]):.0f} s, "
-                       f"{np.median([r['forward_runs'] for r in rows]):.0f} forward runs")
+        for label, group in (("punch and probe", [r for r in rows if CASES[r["effect"]][2] == PUNCH_SAMPLES]),
+                             ("needle", [r for r in rows if CASES[r["effect"]][2] == NEEDLE_SAMPLES])):
+            if group:
+                summary.append(f"  per {label} diagnosis: median {np.median([r['seconds'] for r in group]):.0f} s, "
+                               f"{np.median([r['forward_runs'] for r in group]):.0f} forward runs")
+    summary.append(f"wall time {wall_s / 60:.1f} min for {len(results)} diagnoses on {world.size} rank(s)")
     for line in summary:
-        say(line)
+        print(line, flush=True)
     if args.out:
         out = Path(args.out)
         atomic_write_text(out.with_suffix(".txt"), "\n".join(lines + [
             f"{r['effect']} {r['noise_percent']:g} % seed {r['seed']}: named {r['named']}, effect "
-            f"{r['effect_size_noises']:.1f} x noise, {r['seconds']:.0f} s" for r in results] + summary) + "\n")
+            f"{r['effect_size_noises']:.1f} x noise, final RMSE {r['final_rmse_over_noise']:.2f} x noise, "
+            f"{r['seconds']:.0f} s, {r['forward_runs']} runs" for r in results] + summary) + "\n",
+            MPI.COMM_SELF)
         atomic_write_text(out.with_suffix(".json"), json.dumps({"header": lines, "records": results,
-                                                                "summary": summary}, indent=2) + "\n")
+                                                                "summary": summary}, indent=2) + "\n",
+                          MPI.COMM_SELF)
+
 
 if __name__ == "__main__":
     main()

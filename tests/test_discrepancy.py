@@ -20,7 +20,8 @@ from liverfx.analysis.discrepancy import RIVAL_WEIGHT, CannotJoin, Candidate, St
 from liverfx.analysis.effects import CATALOGUE, Context
 from liverfx.analysis.residuals import Phase, loading_phases, phase_residual
 from liverfx.analysis.effects.fractional import power_law_shape
-from liverfx.demos.discrepancy import LINEAR_ELASTIC, NO_HIGHER_TERMS, experiment, fractional
+from liverfx.demos.discrepancy import (CUT_THROUGH, LINEAR_ELASTIC, NO_HIGHER_TERMS, experiment, fractional,
+                                       needle_experiment)
 from liverfx.scenario import Scenario
 
 DEMOS = Path(__file__).resolve().parents[1] / "demos"
@@ -152,6 +153,8 @@ def test_the_friction_signature_is_the_residual_per_length_of_shaft_in_the_cut()
     assert start == {"tool.shaft_friction.C_p_N_mm": shown.hints["C_p_N_mm"]}
     assert spec["C_p_N_mm"] == shown.hints["C_p_N_mm"] and spec["b_p_Ns_mm2"] == b_p
     assert effect.held_out(phases) == [(pytest.approx(4.0 - 0.4 * 1.9), 4.0)]
+    # a record without a rupture (a needle along a cut path): the shaft slides from the start of the advance
+    assert effect.held_out([Phase("deformation", 0.0, 4.0), Phase("hold", 4.0, 5.0)]) == [(pytest.approx(2.4), 4.0)]
 
 
 def test_the_puncture_signature_is_a_missing_drop_and_needs_a_rupture_in_the_record(monkeypatch):
@@ -534,20 +537,12 @@ def test_two_punch_widths_of_the_base_model_name_nothing():
     assert diagnosis.noises == pytest.approx(noises, rel=0.3)
 
 
-#: test_shaft_friction's needle on a coarser mesh (1,104 dofs; 6 to 7 s a run of 16 steps that cuts, 1.3 s one
-#: along a cut path): 6 mm at 4 mm/s, held for 0.5 s, J = 3 J/m^2 (the intact tissue ruptures at about 4.5 mm)
-COARSE_NEEDLE = {"geometry.mesh_size_mm": 3.0, "geometry.refine_size_mm": 0.75, "geometry.refine_depth_mm": 9.0,
-                 "loading.steps": 16}
-#: the needle follows a path cut through the whole block: it punctures nothing
-CUT_THROUGH = {"fracture.precut_mm": 20.0}
 
 
 @pytest.mark.serial  # about 8 minutes (118 forward runs); the workflow on 2 ranks is the negative control's
 @pytest.mark.slow
 def test_a_hidden_puncture_is_named_alone_from_a_needle_that_follows_a_cut_path():
-    from test_shaft_friction import needle
-
-    truth = needle(**COARSE_NEEDLE, **{"material.C10_Pa": 350.0})
+    truth = needle_experiment(**{"material.C10_Pa": 350.0})
     record, noise = synthetic(truth, seed=3, samples=16)
     # the base model's own values are not the truth's: the refit from them is a second start, not the answer
     base = truth.with_changes({**CUT_THROUGH, "fracture.toughness_J_m2": 10.0, "material.C10_Pa": 417.31})
@@ -559,11 +554,24 @@ def test_a_hidden_puncture_is_named_alone_from_a_needle_that_follows_a_cut_path(
     assert diagnosis.final_fit.value("material.C10_Pa") == pytest.approx(350.0, rel=0.15)
 
 
+@pytest.mark.serial  # the friction model on 2 ranks is test_shaft_friction's
+@pytest.mark.slow
+def test_hidden_shaft_friction_is_named_alone_from_a_needle_reinserted_along_its_cut_path():
+    """Okamura's second insertion: along a path already cut, the force is the tissue's stiffness and the friction
+    on the shaft (1 minute, 48 forward runs)."""
+    record, noise = synthetic(needle_experiment(**CUT_THROUGH, **{
+        "material.C10_Pa": 350.0, "tool.shaft_friction": {"preset": "okamura2004.bovine_liver", "C_p_N_mm": 0.003}}), seed=3, samples=16)
+    diagnosis = diagnose(needle_experiment(**CUT_THROUGH, **{"material.C10_Pa": 417.31}), record)
+    assert diagnosis.missing_effects == ["shaft_friction"], diagnosis.story()
+    assert "rupture" not in [p.name for p in diagnosis.phases]
+    assert diagnosis.final_fit.rmse < 1.5 * noise
+    assert diagnosis.final_fit.value("tool.shaft_friction.C_p_N_mm") == pytest.approx(0.003, rel=0.1)
+    assert diagnosis.final_fit.value("material.C10_Pa") == pytest.approx(350.0, rel=0.15)
+
+
 @pytest.mark.slow
 def test_a_needle_record_of_the_cut_path_model_names_nothing():
-    from test_shaft_friction import needle
-
-    base = needle(**COARSE_NEEDLE, **CUT_THROUGH)
+    base = needle_experiment(**CUT_THROUGH)
     record, noise = synthetic(base, seed=5, samples=16)
     diagnosis = diagnose(base, record)
     assert diagnosis.missing_effects == [], diagnosis.story()
@@ -575,8 +583,23 @@ def test_a_record_of_the_base_model_names_nothing():
     record, noise = synthetic(scenario, seed=7)
     diagnosis = diagnose(scenario, record)
     assert diagnosis.missing_effects == [], diagnosis.story()
+    assert diagnosis.warnings == []
     assert diagnosis.final_fit.rmse < 1.5 * noise
     assert diagnosis.noise == pytest.approx(noise, rel=0.3)  # estimated from the record alone
+
+
+def test_a_phase_too_short_to_judge_at_the_models_output_steps_is_warned_of():
+    """8 output steps over a 6 s ramp and a 2 s hold leave the hold 3 of them: its tests need 5, so a relaxation
+    there could not be found, and the diagnosis says so."""
+    scenario = punch(6.0, 10.0, **NO_HIGHER_TERMS, **{"loading.steps": 8})
+    record, _ = synthetic(scenario, seed=7)
+    diagnosis = diagnose(scenario, record)
+    assert len(diagnosis.warnings) == 1, diagnosis.warnings
+    assert diagnosis.warnings[0].startswith("the hold phase (6-8 s) holds 3 of the model's output steps, fewer "
+                                            "than the 5 its tests need"), diagnosis.warnings
+    assert f"warning: {diagnosis.warnings[0]}" in diagnosis.story()
+    assert diagnosis.as_dict()["warnings"] == diagnosis.warnings
+    assert f"- warning: {diagnosis.warnings[0]}" in diagnosis.markdown()
 
 
 @pytest.mark.serial

@@ -396,3 +396,40 @@ def test_a_joint_fit_leaves_out_each_records_own_windows():
         fit(pairs, parameters=["tool.p"], tare=0.0, exclude_s=[(0.1, 0.2)], exclude_s_by_record=[[], []])
     with pytest.raises(ValueError, match="1 lists of excluded windows for 2 records"):
         fit(pairs, parameters=["tool.p"], tare=0.0, exclude_s_by_record=[[]])
+
+
+class RefusingModel(JumpyModel):
+    """The response p^3 t^2 of a model whose scenario refuses p above 2.5 (as mooney_rivlin_5 refuses C10 + C01
+    <= 0): from p = 2 the first Gauss-Newton step towards a record of p = 2.48 goes past 2.5."""
+
+    def evaluate(self, values=None, sensitivities=(), differences="central", tasks_comm=None, base=None):
+        from liverfx.model import History
+        from liverfx.scenario import ScenarioError
+
+        if values:
+            if float(values["tool.p"]) > 2.5:
+                raise ScenarioError(f"refusing.toml: [tool] p must be <= 2.5, got {float(values['tool.p']):g}")
+            self.set_parameters(values)
+        self.forward_runs += 1
+        t = self.scenario.loading.step_times_s()
+        rows = [{"time_s": ti, "force_N": self.p ** 3 * ti ** 2} for ti in t]
+        return History(["time_s", "force_N"], rows, self.values, "force_N",
+                       {"tool.p": 3.0 * self.p ** 2 * t ** 2} if sensitivities else {})
+
+
+def test_a_trial_step_the_model_refuses_is_shortened_and_reported():
+    t = np.linspace(0.0, 1.0, 101)
+    noise = np.random.default_rng(2).normal(0.0, 1e-3, t.size)
+    record = Record("refusing.csv", t, t, 2.48 ** 3 * t ** 2 + noise)
+    result = fit(RefusingModel(), record, ["tool.p"], tare=0.0)
+    assert result.value("tool.p") == pytest.approx(2.48, abs=1e-3)
+    assert not result.stuck
+    refused = [w for w in result.warnings if "went where the model refuses its values" in w]
+    assert refused and "[tool] p must be <= 2.5" in refused[0], result.warnings
+    # a start the model refuses is no trial: the fit ends with the model's reason
+    from liverfx.scenario import ScenarioError
+
+    refused_start = RefusingModel()
+    refused_start.p = 3.0
+    with pytest.raises(ScenarioError, match=r"p must be <= 2.5, got 3$"):
+        fit(refused_start, record, ["tool.p"], tare=0.0)

@@ -5,6 +5,7 @@ import pytest
 from mpi4py import MPI
 
 from liverfx.model import Model
+from test_model import assert_same
 from test_shaft_friction import RAMP_END_S, needle
 
 #: test_shaft_friction's block is 12 mm high: its crack path runs from the surface to the base.
@@ -44,11 +45,12 @@ def test_a_partly_cut_path_counts_and_costs_only_what_the_needle_cuts_beyond_it(
 
 
 def test_the_model_cuts_the_path_again_at_every_evaluation(runs):
-    """Bit for bit with itself; with another model of the same scenario bit for bit serially, and to MUMPS's
-    parallel round-off on several ranks (two instances factorise in their own order)."""
+    """Bit for bit with itself and with another model of the same scenario serially; on several ranks to MUMPS's
+    parallel round-off (not reproducible to the last bit even within one model: measured 9e-15 relative in one of
+    six repeats) and, for another model, to that of its own partition."""
     model = Model(needle(**{"fracture.precut_mm": 2.0}))
     again = [model.evaluate() for _ in range(2)]
-    assert np.array_equal(again[0].force_N, again[1].force_N)
+    assert_same(again[0].force_N, again[1].force_N, MPI.COMM_WORLD)
     assert np.array_equal(again[1].crack_length_mm, runs[2.0].crack_length_mm)
     if MPI.COMM_WORLD.size == 1:
         assert np.array_equal(again[1].force_N, runs[2.0].force_N)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from liverfx.contact import KarnoppShaftFriction
+from liverfx.demos.discrepancy import NEEDLE_RAMP_END_S, NEEDLE_SPEED_MM_S, needle_experiment
 from liverfx.model import Model
 from liverfx.papers import OKAMURA_KARNOPP_BOVINE_LIVER, OKAMURA_KARNOPP_TABLE1
 from liverfx.scenario import Scenario, ScenarioError
@@ -14,19 +15,13 @@ DEMOS = Path(__file__).resolve().parents[1] / "demos"
 OKAMURA = {"preset": "okamura2004.bovine_liver"}
 
 
-SPEED_MM_S, RAMP_END_S = 4.0, 1.5
+SPEED_MM_S, RAMP_END_S = NEEDLE_SPEED_MM_S, NEEDLE_RAMP_END_S
 
 
 def needle(**changes) -> Scenario:
-    """The 2 mm needle in a 10 x 12 mm block with a low J (the crack first advances at 5 mm): 6 mm at 4 mm/s,
-    then held for 0.5 s."""
-    depth_mm = SPEED_MM_S * RAMP_END_S
-    return Scenario.from_toml(DEMOS / "gokgol_needle_2mm.toml").with_changes({
-        "geometry.radius_mm": 10.0, "geometry.height_mm": 12.0, "geometry.mesh_size_mm": 2.0,
-        "geometry.refine_size_mm": 0.5, "geometry.refine_depth_mm": 8.0,
-        "loading.time_s": [0.0, RAMP_END_S, RAMP_END_S + 0.5], "loading.value": [0.0, depth_mm, depth_mm],
-        "loading.steps": 8, "fracture.toughness_J_m2": 3.0, "fracture.channel_energy_fraction": None,
-        "geometry.channel_radius_mm": 0.286, "tool.friction_coefficient": 0.0, **changes})
+    """The needle effects' experiment on a finer mesh with 8 steps: the crack first advances at 5 mm."""
+    return needle_experiment(**{"geometry.mesh_size_mm": 2.0, "geometry.refine_size_mm": 0.5,
+                                "geometry.refine_depth_mm": 8.0, "loading.steps": 8, **changes})
 
 
 def test_the_preset_is_table_one_in_liverfx_units():

@@ -49,7 +49,8 @@ from mpi4py import MPI
 from liverfx.analysis.data import Record
 from liverfx.analysis.effects import CATALOGUE, Context, Effect
 from liverfx.analysis.identify import Fit, fit, predict
-from liverfx.analysis.residuals import Phase, PhaseResidual, loading_phases, phase_residuals, phases_of
+from liverfx.analysis.residuals import (MIN_PHASE_POINTS, Phase, PhaseResidual, loading_phases, phase_residuals,
+                                        phases_of)
 from liverfx.scenario import Scenario, ScenarioError
 
 #: The parameters the base fit varies when none are named: each law's overall stiffness (the shapes are what the
@@ -142,6 +143,8 @@ class Diagnosis:
     record_sources: list[str]
     scenario_sources: list[str]
     forward_runs: int
+    #: what limits the diagnosis itself (a phase too short to judge at the model's output steps)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def noise(self) -> float:
@@ -188,7 +191,8 @@ class Diagnosis:
                              "phases": [s.as_dict(u) for s in self.base_phases]},
                 "steps": steps, "missing_effects": self.missing_effects, f"final_rmse_{u}": self.final_fit.rmse,
                 "final_phases": [s.as_dict(u) for s in self.final_phases], "stopped": self.stopped,
-                "rejected": [_candidate_dict(c, u) for c in self.rejected], "forward_runs": self.forward_runs}
+                "rejected": [_candidate_dict(c, u) for c in self.rejected], "forward_runs": self.forward_runs,
+                "warnings": list(self.warnings)}
 
     def story(self) -> str:
         """The diagnosis in a few lines, as the command prints it."""
@@ -198,6 +202,7 @@ class Diagnosis:
                  f"{noises} {u} (from the record{'s' if len(self.noises) > 1 else ''})"]
         systematic = [s.phase.label for s in self.base_phases if s.systematic]
         lines.append("systematic disagreement in: " + (", ".join(systematic) if systematic else "no phase"))
+        lines.extend(f"  warning: {w}" for w in self.warnings)
         for step in self.steps:
             described = "; ".join(f"{e}: {CATALOGUE[e].description}" if len(step.effects) > 1 else
                                   CATALOGUE[e].description for e in step.effects)
@@ -227,6 +232,7 @@ class Diagnosis:
                  f"{described} (each noise estimated from its record's sample-to-sample scatter); base model "
                  f"`{self.base_model}`, response `{self.response}`.", "",
                  "**Missing effects: " + (", ".join(f"`{e}`" for e in self.missing_effects) or "none") + "**", "",
+                 *[f"- warning: {w}" for w in self.warnings], *([""] if self.warnings else []),
                  "## Phases", "", f"| phase | t0 (s) | t1 (s) | base RMSE ({u}) | final RMSE ({u}) | base systematic |",
                  "|---|---|---|---|---|---|"]
         for before, after in zip(self.base_phases, self.final_phases):
@@ -571,4 +577,13 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
         stats = _phase_residuals(phases, current, noises)
     return Diagnosis(base_label, response, noises, phases, base_fit, base_stats, steps, current, stats, stopped,
                      rejected, [r.source for r in records], [str(s.source) for s in scenarios],
-                     fitter.forward_runs)
+                     fitter.forward_runs, _unjudged_phases(base_stats))
+
+
+def _unjudged_phases(stats: Sequence[PhaseResidual]) -> list[str]:
+    """A warning for each phase with too few of the model's output steps for its tests (a rupture aside: a drop
+    is a few samples, found in the record and not tested for whiteness)."""
+    return [f"the {s.phase.label} phase ({s.phase.t0_s:g}-{s.phase.t1_s:g} s) holds {s.points} of the model's "
+            f"output steps, fewer than the {MIN_PHASE_POINTS} its tests need, so it is not judged: no effect that "
+            "acts there can be found (more [loading] steps would judge it)"
+            for s in stats if s.points < MIN_PHASE_POINTS and s.phase.name != "rupture"]

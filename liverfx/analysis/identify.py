@@ -33,7 +33,9 @@ singular value was cut, a relative standard error exceeds 50 %, or a value ends 
 Stop rules: ``least_squares``'s ftol = xtol = gtol = 1e-8 (relative changes of the cost, of the scaled parameters
 and of the gradient) or ``max_evaluations`` residual evaluations per start (each a forward run, plus the
 finite-difference runs of its Jacobian where the model has no direct sensitivities), whichever comes first; with several
-``starts`` the one with the lowest cost is kept.
+``starts`` the one with the lowest cost is kept. A trial point the model refuses (a value a rule of the scenario
+forbids, such as C10 + C01 <= 0, or one with which a step of the load history fails) is a failed trial: the
+solver shortens its step, and the report says how many were refused and why; a start the model refuses raises.
 """
 
 from __future__ import annotations
@@ -237,6 +239,8 @@ class _Problem:
         self.tasks_comm = None
         #: path -> first time (s) from which its Jacobian column was a secant (undefined sensitivities)
         self.secants: dict[str, float] = {}
+        #: why each trial point the model refused was refused (:meth:`trial`)
+        self.refused: list[str] = []
 
     @property
     def forward_runs(self) -> int:
@@ -315,8 +319,25 @@ class _Problem:
             jacobian = np.hstack([model_part, tare_part])
         result = (residual, jacobian, curves, histories)
         self._cache = (point, result)
-        self._judge_trial(point, residual)
+        self._judge_trial(point, 0.5 * float(residual @ residual))
         return result
+
+    def trial(self, x) -> np.ndarray:
+        """The weighted residual at a point the least-squares solver tries, NaN where the model refuses the values
+        (a rule of the scenario's, such as C10 + C01 > 0) or cannot follow the load history with them: scipy's
+        trust-region reflective method then shortens its step instead of the fit ending. The start itself is
+        evaluated outside this, so a start the model refuses still raises."""
+        from liverfx.drivers.run import RunFailedError
+        from liverfx.scenario import ScenarioError
+
+        try:
+            return self.evaluate(x, False)[0]
+        except (ScenarioError, RunFailedError) as refusal:
+            if isinstance(refusal, RunFailedError) and refusal.unexpected:
+                raise
+            self.refused.append(str(refusal))
+            self._judge_trial(tuple(np.asarray(x, dtype=float)), math.inf)
+            return np.full(sum(d["times"].size for d in self.data), np.nan)
 
     def with_best_tares(self, x) -> np.ndarray:
         """``x`` with each free tare at the record's mean offset from the model there (the best constant for
@@ -342,11 +363,10 @@ class _Problem:
             residual = self._cache[1][0]
             self._watch["cost"] = 0.5 * float(residual @ residual)
 
-    def _judge_trial(self, point, residual) -> None:
+    def _judge_trial(self, point, cost: float) -> None:
         watch = self._watch
         if watch is None:
             return
-        cost = 0.5 * float(residual @ residual)
         if point == watch["point"]:
             watch["cost"] = cost
         elif watch["cost"] is not None and cost >= watch["cost"]:
@@ -467,8 +487,9 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
             continue
         try:
             x0 = problem.with_best_tares(np.clip(x0, low, high))
+            problem.evaluate(x0, False)  # a start the model refuses raises here, with the model's reason
             problem.watch_start(x0)
-            solution = least_squares(lambda x: problem.evaluate(x, False)[0], x0,
+            solution = least_squares(problem.trial, x0,
                                      jac=lambda x: problem.evaluate(x, True)[1] * problem.dp_dx(x),
                                      bounds=(low, high), method="trf",
                                      x_scale="jac", ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max_evaluations)
@@ -585,6 +606,9 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
         warnings.append("no step from the start was accepted (every trial was worse): the values are the start's; "
                         "if the model is an insertion, the start may sit where a release decision changes, which "
                         "no least-squares step gets past: start elsewhere (starts > 1)")
+    if problem.refused:
+        warnings.append(f"{len(problem.refused)} trial step(s) went where the model refuses its values, and the "
+                        f"solver shortened them; the first: {problem.refused[0]}")
     for path, since in problem.secants.items():
         warnings.append(f"{path}: from {since:g} s a release decision changed between the perturbed runs; its "
                         f"Jacobian there is a secant over {100 * SECANT_STEP:g} % of its value")

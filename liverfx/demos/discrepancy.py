@@ -63,6 +63,30 @@ def experiment(ramp_s: float = 2.0, depth_mm: float = 5.0, **changes) -> Scenari
                                   "loading.value": [0.0, depth_mm, depth_mm], **changes})
 
 
+NEEDLE_SCENARIO = Path(__file__).with_name("insertion.toml")
+#: The needle effects' experiment: the main demo's 2 mm needle 6 mm into a 10 x 12 mm block at 4 mm/s, held for
+#: 0.5 s, with a low toughness (3 J/m^2: the intact tissue first ruptures at about 4.5 mm), the channel radius
+#: held at the demo's 0.286 mm, no friction on the crack faces, and a coarse mesh: 1,104 dofs, 6 to 7 s a run of
+#: 16 steps that cuts, 1.3 s one along a cut path.
+NEEDLE_SPEED_MM_S, NEEDLE_RAMP_END_S = 4.0, 1.5
+NEEDLE_EXPERIMENT = {
+    "geometry.radius_mm": 10.0, "geometry.height_mm": 12.0, "geometry.mesh_size_mm": 3.0,
+    "geometry.refine_size_mm": 0.75, "geometry.refine_depth_mm": 9.0,
+    "loading.time_s": [0.0, NEEDLE_RAMP_END_S, NEEDLE_RAMP_END_S + 0.5],
+    "loading.value": [0.0, NEEDLE_SPEED_MM_S * NEEDLE_RAMP_END_S, NEEDLE_SPEED_MM_S * NEEDLE_RAMP_END_S],
+    "loading.steps": 16, "fracture.toughness_J_m2": 3.0, "fracture.channel_energy_fraction": None,
+    "geometry.channel_radius_mm": 0.286, "tool.friction_coefficient": 0.0, "solver.max_cutbacks": 6,
+    "solver.contact.penalty_scale": 100.0}
+#: The needle follows a path cut through the whole block (Okamura's second insertion): it punctures nothing.
+CUT_THROUGH = {"fracture.precut_mm": 20.0}
+
+
+def needle_experiment(**changes) -> Scenario:
+    """:data:`NEEDLE_EXPERIMENT` with ``changes``: the one home of the needle effects' tests and benchmark
+    records."""
+    return Scenario.from_toml(NEEDLE_SCENARIO).with_changes({**NEEDLE_EXPERIMENT, **changes})
+
+
 def say(text: str) -> None:
     if MPI.COMM_WORLD.rank == 0:
         print(text, flush=True)

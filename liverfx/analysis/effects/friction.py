@@ -15,15 +15,16 @@ PRESET = "okamura2004.bovine_liver"
 FITTED = "C_p_N_mm"
 #: The start when the residual suggests none, and the range of suggestions (N/mm; Okamura's C_p is 0.0106).
 C_P_START, C_P_RANGE = 0.005, (1e-5, 1.0)
-#: The deepest fraction of each penetration phase that the validation fit does not see: the friction grows with
-#: the length of shaft in the cut, so a model without it fitted to the shallower part falls short there.
+#: The deepest fraction of each advance with the shaft in the cut that the validation fit does not see: the
+#: friction grows with the length of shaft in the cut, so a model without it fitted to the shallower part falls
+#: short there.
 HELD_OUT_FRACTION = 0.4
 
 
 class ShaftFriction(Effect):
     name = "shaft_friction"
-    description = ("Karnopp friction on the needle shaft (Okamura 2004): after the puncture the force grows with "
-                   "the length of shaft in the cut")
+    description = ("Karnopp friction on the needle shaft (Okamura 2004): while the needle advances, the force grows "
+                   "with the length of shaft in the cut (after the puncture, or from the start along a cut path)")
 
     def cannot_extend(self, scenario) -> str | None:
         from liverfx.drivers.run import cuts_a_shaft_channel
@@ -76,4 +77,7 @@ class ShaftFriction(Effect):
         return scenario.with_changes(changes), {f"tool.shaft_friction.{FITTED}": start}
 
     def held_out(self, phases):
-        return [(p.t1_s - HELD_OUT_FRACTION * (p.t1_s - p.t0_s), p.t1_s) for p in phases if p.name == "penetration"]
+        """The deepest part of each penetration phase; of a record without a rupture (a needle that follows a cut
+        path, as in Okamura's second insertion), of each advance, where its shaft slides from the start."""
+        sliding = [p for p in phases if p.name == "penetration"] or [p for p in phases if p.name == "deformation"]
+        return [(p.t1_s - HELD_OUT_FRACTION * (p.t1_s - p.t0_s), p.t1_s) for p in sliding]

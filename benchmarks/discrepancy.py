@@ -38,7 +38,7 @@ import numpy as np
 from mpi4py import MPI
 
 from liverfx.analysis.data import synthetic_record
-from liverfx.analysis.discrepancy import diagnose
+from liverfx.analysis.discrepancy import BASE_PARAMETERS, diagnose
 from liverfx.io import atomic_write_text
 from liverfx.model import prepare
 from liverfx.provenance import git_commit
@@ -108,51 +108,82 @@ CASES = {
 NEEDLE_EFFECTS = ("puncture", "shaft_friction")
 
 
+#: The truth's stiffness is the base model's times a factor drawn log-uniformly in this range (the base fit has
+#: to find it: a base model at the truth's own values would start the workflow at the answer).
+STIFFNESS_FACTOR = (0.8, 1.25)
+
+
+def _stiffness(scenario, factor: float) -> dict:
+    """Changes that multiply ``scenario``'s leading stiffness (the parameter the base fit varies) by ``factor``."""
+    material = scenario.to_dict()["material"]
+    name = "E0_Pa" if material["model"] == "kobayashi_fractional" else BASE_PARAMETERS[material["model"]][0]
+    return {f"material.{name}": factor * material[name]}
+
+
 def one_experiment(effect: str, noise_fraction: float, rng, seed: int, comm):
-    """(pairs (base scenario, record), their noises, the drawn changes, effect size in noise RMSEs, the largest
-    over the records): drawn again until the effect matters."""
+    """(pairs (base scenario, record), their noises, the truth's changes, effect size in noise RMSEs, the largest
+    over the records): the effect's parameters and the truth's stiffness drawn, again until the effect matters."""
     make_bases, draw, samples = CASES[effect]
     bases = make_bases()
 
     def clean(scenario):
         return prepare(scenario.with_changes({"loading.steps": samples}), comm=comm).evaluate().force_N
 
-    clean_bases = [clean(base) for base in bases]
     for _ in range(20):
         changes = draw(rng)
+        factor = float(np.exp(rng.uniform(*np.log(STIFFNESS_FACTOR))))
+        truths = [base.with_changes(changes) for base in bases]
+        truths = [truth.with_changes(_stiffness(truth, factor)) for truth in truths]
         size = 0.0
         if changes:  # judged on the noise-free records first: a draw too small costs runs, not a diagnosis
-            for base, clean_base in zip(bases, clean_bases):
-                truth = clean(base.with_changes(changes))
-                size = max(size, float(np.sqrt(np.mean((truth - clean_base) ** 2)))
-                           / (noise_fraction * np.max(np.abs(truth))))
+            for base, truth in zip(bases, truths):
+                without = clean(base.with_changes(_stiffness(base, factor)))
+                force = clean(truth)
+                size = max(size, float(np.sqrt(np.mean((force - without) ** 2)))
+                           / (noise_fraction * np.max(np.abs(force))))
             if size < MIN_EFFECT_NOISES:
                 continue
         pairs, noises = [], []
-        for index, base in enumerate(bases):
-            record, noise = synthetic_record(base.with_changes(changes), noise_fraction=noise_fraction,
-                                             seed=seed + 1000 * index, samples=samples, tare=2e-3,
-                                             source=f"{effect}-{seed}-{index}.csv", comm=comm)
+        for index, (base, truth) in enumerate(zip(bases, truths)):
+            record, noise = synthetic_record(truth, noise_fraction=noise_fraction, seed=10 * seed + index,
+                                             samples=samples, tare=2e-3, source=f"{effect}-{seed}-{index}.csv",
+                                             comm=comm)
             pairs.append((base, record))
             noises.append(noise)
-        return pairs, noises, changes, size
+        stated = {**changes, **_stiffness(truths[0], 1.0)}
+        return pairs, noises, {k: v for k, v in stated.items() if v is not None}, size
     raise RuntimeError(f"{effect}: no draw in 20 changed the record by {MIN_EFFECT_NOISES} noise levels")
 
 
 def diagnose_one(effect: str, noise_fraction: float, seed: int, comm) -> dict:
-    """The row of one record: drawn from its own random stream (``seed``), made and diagnosed on ``comm``."""
-    pairs, noises, changes, size = one_experiment(effect, noise_fraction, np.random.default_rng([2026, seed]),
-                                                  seed, comm)
-    start = time.perf_counter()
-    diagnosis = diagnose(pairs, comm=comm)
-    seconds = time.perf_counter() - start
+    """The row of one record: drawn from its own random stream (``seed``), made and diagnosed on ``comm``; a
+    record whose making or diagnosis raises is a row with its error (a wrong answer), not the end of the run."""
+    row = {"effect": effect, "noise_percent": 100 * noise_fraction, "seed": seed}
+    try:
+        pairs, noises, changes, size = one_experiment(effect, noise_fraction, np.random.default_rng([2026, seed]),
+                                                      seed, comm)
+        start = time.perf_counter()
+        diagnosis = diagnose(pairs, comm=comm)
+        seconds = time.perf_counter() - start
+    except Exception as error:  # noqa: BLE001 - kept in the results, with its type
+        return {**row, "changes": {}, "effect_size_noises": float("nan"), "named": [], "correct": False,
+                "final_rmse_over_noise": float("nan"), "seconds": float("nan"), "forward_runs": 0, "warnings": [],
+                "error": f"{type(error).__name__}: {error}"}
     named = sorted(diagnosis.missing_effects)
     truth = [] if effect.startswith("nothing") else [effect]
     final = np.concatenate([band.residual / noise for band, noise in zip(diagnosis.final_fit.records, noises)])
-    return {"effect": effect, "noise_percent": 100 * noise_fraction, "seed": seed,
-            "changes": {k: v for k, v in changes.items() if v is not None}, "effect_size_noises": size,
-            "named": named, "correct": named == truth, "final_rmse_over_noise": float(np.sqrt(np.mean(final ** 2))),
-            "seconds": seconds, "forward_runs": diagnosis.forward_runs, "warnings": list(diagnosis.warnings)}
+    return {**row, "changes": changes, "effect_size_noises": size, "named": named, "correct": named == truth,
+            "final_rmse_over_noise": float(np.sqrt(np.mean(final ** 2))), "seconds": seconds,
+            "forward_runs": diagnosis.forward_runs, "warnings": list(diagnosis.warnings), "error": None}
+
+
+def _line(row: dict) -> str:
+    head = f"{row['effect']:24s} {row['noise_percent']:3.0f} % seed {row['seed']:5d}: "
+    if row["error"]:
+        return head + f"FAILED ({row['error']})"
+    return head + (f"named {row['named'] or 'nothing'} ({'right' if row['correct'] else 'WRONG'}), effect "
+                   f"{row['effect_size_noises']:.1f} x noise, final RMSE {row['final_rmse_over_noise']:.2f} x noise, "
+                   f"{row['seconds']:.0f} s, {row['forward_runs']} runs")
 
 
 def main():
@@ -179,14 +210,11 @@ def main():
 
     plan = [(effect, 0.01, count(effect)) for effect in args.cases]
     plan += [(effect, 0.05, args.noisy) for effect in args.cases]
-    # each record's seed is its place in the plan of every case, so a run of some cases draws what the full run
-    # draws for them
-    seeds, seed = {}, 0
-    for effect, noise_fraction, n in [(e, f, count(e) if f == 0.01 else args.noisy) for f in (0.01, 0.05)
-                                      for e in CASES]:
-        seeds[effect, noise_fraction] = list(range(seed + 1, seed + 1 + n))
-        seed += n
-    jobs = [(effect, noise_fraction, s) for effect, noise_fraction, n in plan for s in seeds[effect, noise_fraction][:n]]
+    # each record's seed names its case, noise level and number, so that any selection of cases and counts draws
+    # what the full run draws for those records
+    jobs = [(effect, noise_fraction, 1000 * (2 * list(CASES).index(effect) + level) + k + 1)
+            for level, noise_fraction in enumerate((0.01, 0.05)) for effect, f, n in plan if f == noise_fraction
+            for k in range(n)]
     commit = git_commit() or "unknown"  # None without git (the Docker image)
     lines = [f"benchmarks/discrepancy.py --records {args.records} --needle-records {args.needle_records} "
              f"--controls {args.controls} --noisy {args.noisy}"
@@ -204,10 +232,7 @@ def main():
             continue
         row = diagnose_one(effect, noise_fraction, seed, MPI.COMM_SELF)
         mine.append(row)
-        print(f"{effect:24s} {row['noise_percent']:3.0f} % seed {seed:3d}: named {row['named'] or 'nothing'}"
-              f" ({'right' if row['correct'] else 'WRONG'}), effect {row['effect_size_noises']:.1f} x noise, final "
-              f"RMSE {row['final_rmse_over_noise']:.2f} x noise, {row['seconds']:.0f} s, {row['forward_runs']} runs",
-              flush=True)
+        print(_line(row), flush=True)
     parts = world.gather(mine)
     if world.rank != 0:
         return
@@ -243,11 +268,8 @@ def main():
         print(line, flush=True)
     if args.out:
         out = Path(args.out)
-        atomic_write_text(out.with_suffix(".txt"), "\n".join(lines + [
-            f"{r['effect']} {r['noise_percent']:g} % seed {r['seed']}: named {r['named']}, effect "
-            f"{r['effect_size_noises']:.1f} x noise, final RMSE {r['final_rmse_over_noise']:.2f} x noise, "
-            f"{r['seconds']:.0f} s, {r['forward_runs']} runs" for r in results] + summary) + "\n",
-            MPI.COMM_SELF)
+        atomic_write_text(out.with_suffix(".txt"), "\n".join(lines + [_line(r) for r in results] + summary) + "\n",
+                          MPI.COMM_SELF)
         atomic_write_text(out.with_suffix(".json"), json.dumps({"header": lines, "records": results,
                                                                 "summary": summary}, indent=2) + "\n",
                           MPI.COMM_SELF)

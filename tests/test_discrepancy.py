@@ -155,6 +155,8 @@ def test_the_friction_signature_is_the_residual_per_length_of_shaft_in_the_cut()
     assert effect.held_out(phases) == [(pytest.approx(4.0 - 0.4 * 1.9), 4.0)]
     # a record without a rupture (a needle along a cut path): the shaft slides from the start of the advance
     assert effect.held_out([Phase("deformation", 0.0, 4.0), Phase("hold", 4.0, 5.0)]) == [(pytest.approx(2.4), 4.0)]
+    # a rupture at the end of the advance leaves no penetration: before it no shaft is in a cut
+    assert effect.held_out([Phase("deformation", 0.0, 3.9), Phase("rupture", 3.9, 4.0), Phase("hold", 4.0, 5.0)]) == []
 
 
 def test_the_puncture_signature_is_a_missing_drop_and_needs_a_rupture_in_the_record(monkeypatch):
@@ -558,7 +560,7 @@ def test_a_hidden_puncture_is_named_alone_from_a_needle_that_follows_a_cut_path(
 @pytest.mark.slow
 def test_hidden_shaft_friction_is_named_alone_from_a_needle_reinserted_along_its_cut_path():
     """Okamura's second insertion: along a path already cut, the force is the tissue's stiffness and the friction
-    on the shaft (1 minute, 48 forward runs)."""
+    on the shaft."""
     record, noise = synthetic(needle_experiment(**CUT_THROUGH, **{
         "material.C10_Pa": 350.0, "tool.shaft_friction": {"preset": "okamura2004.bovine_liver", "C_p_N_mm": 0.003}}), seed=3, samples=16)
     diagnosis = diagnose(needle_experiment(**CUT_THROUGH, **{"material.C10_Pa": 417.31}), record)

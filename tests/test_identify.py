@@ -399,15 +399,21 @@ def test_a_joint_fit_leaves_out_each_records_own_windows():
 
 
 class RefusingModel(JumpyModel):
-    """The response p^3 t^2 of a model whose scenario refuses p above 2.5 (as mooney_rivlin_5 refuses C10 + C01
-    <= 0): from p = 2 the first Gauss-Newton step towards a record of p = 2.48 goes past 2.5."""
+    """The response p^3 t^2 of a model that cannot run p above 2.5: its scenario refuses the value (as
+    mooney_rivlin_5 refuses C10 + C01 <= 0) or, with ``fails``, a step of the load history fails there. From p = 2
+    the first Gauss-Newton step towards a record of p = 2.48 goes past 2.5."""
+
+    fails = False
 
     def evaluate(self, values=None, sensitivities=(), differences="central", tasks_comm=None, base=None):
         from liverfx.model import History
         from liverfx.scenario import ScenarioError
+        from liverfx.solve.stepper import StepFailedError
 
         if values:
             if float(values["tool.p"]) > 2.5:
+                if self.fails:
+                    raise StepFailedError(3, 0.3, 0.1, "the nonlinear solve diverged")
                 raise ScenarioError(f"refusing.toml: [tool] p must be <= 2.5, got {float(values['tool.p']):g}")
             self.set_parameters(values)
         self.forward_runs += 1
@@ -417,19 +423,26 @@ class RefusingModel(JumpyModel):
                        {"tool.p": 3.0 * self.p ** 2 * t ** 2} if sensitivities else {})
 
 
-def test_a_trial_step_the_model_refuses_is_shortened_and_reported():
+@pytest.mark.parametrize("fails, reason", [(False, r"\[tool\] p must be <= 2.5, got "),
+                                           (True, r"step 3 from t = 0.3 s failed .*: the nonlinear solve diverged")])
+def test_a_trial_step_the_model_cannot_run_is_shortened_and_reported(fails, reason):
+    import re
+
     t = np.linspace(0.0, 1.0, 101)
     noise = np.random.default_rng(2).normal(0.0, 1e-3, t.size)
     record = Record("refusing.csv", t, t, 2.48 ** 3 * t ** 2 + noise)
-    result = fit(RefusingModel(), record, ["tool.p"], tare=0.0)
+    model = RefusingModel()
+    model.fails = fails
+    result = fit(model, record, ["tool.p"], tare=0.0)
     assert result.value("tool.p") == pytest.approx(2.48, abs=1e-3)
     assert not result.stuck
     refused = [w for w in result.warnings if "went where the model refuses its values" in w]
-    assert refused and "[tool] p must be <= 2.5" in refused[0], result.warnings
-    # a start the model refuses is no trial: the fit ends with the model's reason
+    assert len(refused) == 1 and re.search(reason, refused[0]), result.warnings
+    # a start the model cannot run is no trial: the fit ends with the model's reason
     from liverfx.scenario import ScenarioError
+    from liverfx.solve.stepper import StepFailedError
 
     refused_start = RefusingModel()
-    refused_start.p = 3.0
-    with pytest.raises(ScenarioError, match=r"p must be <= 2.5, got 3$"):
+    refused_start.p, refused_start.fails = 3.0, fails
+    with pytest.raises(StepFailedError if fails else ScenarioError, match=reason + ("" if fails else "3$")):
         fit(refused_start, record, ["tool.p"], tare=0.0)

@@ -46,7 +46,12 @@ from typing import Sequence
 
 import numpy as np
 
+from scipy.optimize._lsq.common import make_strictly_feasible  # what least_squares(method="trf") does to x0
+
 from liverfx.analysis.data import DataError, Record
+from liverfx.scenario import ScenarioError
+from liverfx.solve.snes import SolverDivergedError
+from liverfx.solve.stepper import StepFailedError
 
 #: Identifiability thresholds (see the module docstring).
 MAX_CORRELATION = 0.95
@@ -60,6 +65,9 @@ SECANT_STEP = 1e-2
 #: shrunk 4^8-fold): a smooth model takes a step long before; an insertion's fit that starts where a release
 #: decision changes never does, and would spend its evaluations down to the step tolerance.
 STUCK_TRIALS = 8
+#: What a trial point's evaluation may raise for the solver to shorten its step (:meth:`_Problem.trial`): values
+#: a rule of the scenario refuses, a step of the load history that fails with them. A stop (SIGTERM) is not one.
+REFUSED_TRIALS = (ScenarioError, StepFailedError, SolverDivergedError)
 
 
 class _NoStepTaken(Exception):
@@ -327,14 +335,9 @@ class _Problem:
         (a rule of the scenario's, such as C10 + C01 > 0) or cannot follow the load history with them: scipy's
         trust-region reflective method then shortens its step instead of the fit ending. The start itself is
         evaluated outside this, so a start the model refuses still raises."""
-        from liverfx.drivers.run import RunFailedError
-        from liverfx.scenario import ScenarioError
-
         try:
             return self.evaluate(x, False)[0]
-        except (ScenarioError, RunFailedError) as refusal:
-            if isinstance(refusal, RunFailedError) and refusal.unexpected:
-                raise
+        except REFUSED_TRIALS as refusal:
             self.refused.append(str(refusal))
             self._judge_trial(tuple(np.asarray(x, dtype=float)), math.inf)
             return np.full(sum(d["times"].size for d in self.data), np.nan)
@@ -485,8 +488,10 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
     for index, x0 in enumerate(_starts(problem, starts, seed)):
         if index % size != rank:
             continue
+        problem.refused, problem._watch = [], None  # each start's own
         try:
-            x0 = problem.with_best_tares(np.clip(x0, low, high))
+            # where least_squares' trust-region reflective method starts: strictly inside the bounds
+            x0 = make_strictly_feasible(problem.with_best_tares(np.clip(x0, low, high)), low, high)
             problem.evaluate(x0, False)  # a start the model refuses raises here, with the model's reason
             problem.watch_start(x0)
             solution = least_squares(problem.trial, x0,
@@ -495,7 +500,8 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
                                      x_scale="jac", ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max_evaluations)
         except _NoStepTaken as stuck:
             outcomes.append((float(stuck.args[0]), index, x0, False,
-                             f"{STUCK_TRIALS} trial steps from the start were all worse than it", True))
+                             f"{STUCK_TRIALS} trial steps from the start were all worse than it", True,
+                             problem.refused))
             continue
         except Exception as error:  # a start whose model does not converge: the next start may
             if starts == 1:
@@ -504,7 +510,8 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
             continue
         outcomes.append((float(solution.cost), index, solution.x, bool(solution.success), str(solution.message),
                          # trials were made (not the gradient test at the start) and none was taken
-                         bool(np.array_equal(solution.x, x0) and solution.nfev > 1 and solution.status != 1)))
+                         bool(np.array_equal(solution.x, x0) and solution.nfev > 1 and solution.status != 1),
+                         problem.refused))
     if shared_starts:
         outcomes = [o for part in tasks_comm.allgather(outcomes) for o in part]
         errors = [e for e in tasks_comm.allgather(last_error) if e is not None]
@@ -513,7 +520,7 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
         # so a shared (collective) evaluation there could wait forever
     if not outcomes:
         raise RuntimeError(f"fit: no start converged: {last_error}")
-    cost, index, x, success, message, stuck = min(outcomes, key=lambda o: (o[0], o[1]))
+    cost, index, x, success, message, stuck, problem.refused = min(outcomes, key=lambda o: (o[0], o[1]))
     runs = problem.forward_runs
     if tasks_comm is not None:
         runs = tasks_comm.allreduce(runs)
@@ -606,9 +613,9 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
         warnings.append("no step from the start was accepted (every trial was worse): the values are the start's; "
                         "if the model is an insertion, the start may sit where a release decision changes, which "
                         "no least-squares step gets past: start elsewhere (starts > 1)")
-    if problem.refused:
-        warnings.append(f"{len(problem.refused)} trial step(s) went where the model refuses its values, and the "
-                        f"solver shortened them; the first: {problem.refused[0]}")
+    if problem.refused:  # the kept start's
+        warnings.append(f"{len(problem.refused)} trial step(s) went where the model refuses its values or cannot "
+                        f"follow the load history, and the solver shortened them; the first: {problem.refused[0]}")
     for path, since in problem.secants.items():
         warnings.append(f"{path}: from {since:g} s a release decision changed between the perturbed runs; its "
                         f"Jacobian there is a secant over {100 * SECANT_STEP:g} % of its value")

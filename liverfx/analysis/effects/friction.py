@@ -79,5 +79,6 @@ class ShaftFriction(Effect):
     def held_out(self, phases):
         """The deepest part of each penetration phase; of a record without a rupture (a needle that follows a cut
         path, as in Okamura's second insertion), of each advance, where its shaft slides from the start."""
-        sliding = [p for p in phases if p.name == "penetration"] or [p for p in phases if p.name == "deformation"]
+        ruptured = any(p.name == "rupture" for p in phases)
+        sliding = [p for p in phases if p.name == ("penetration" if ruptured else "deformation")]
         return [(p.t1_s - HELD_OUT_FRACTION * (p.t1_s - p.t0_s), p.t1_s) for p in sliding]

@@ -7,8 +7,9 @@ For each effect of the catalogue, ``--records`` synthetic records (default 10; `
 for the needle's effects) at 1 % noise and ``--noisy`` (default 3) at 5 %, each made by the model with the
 effect, its parameters drawn at random within the ranges below but large enough to matter (the effect changes the
 noise-free record by at least 5 times the noise RMSE; smaller draws are drawn again), and ``--controls`` (default
-10) negative controls of each experiment, records of the base model itself, at 1 % (and ``--noisy`` at 5 %). Each
-record is diagnosed from the base model. Prints the confusion matrix (true effect against what was named), the
+10) negative controls of each experiment, records of the base model itself, at 1 % (and ``--noisy`` at 5 %). In
+every record the tissue's stiffness is the base model's times a factor drawn in ``STIFFNESS_FACTOR``. Each record
+is diagnosed from the base model. Prints the confusion matrix (true effect against what was named), the
 naming accuracy (goal >= 95 % at 1 % noise), the false-positive rate of the controls, and the time and forward
 runs per diagnosis; ``--out`` keeps the text and a JSON beside it. Under ``mpirun`` each rank diagnoses every
 n-th record on a model of its own (each record's draw has its own random stream, so the records are the same on
@@ -17,8 +18,8 @@ any number of ranks), and the times are those of a diagnosis with the other core
 The experiments are those of ``tests/test_discrepancy.py`` (:mod:`liverfx.demos.discrepancy`): the coarse smooth
 punch (640 dofs, 24 steps) ramped and held, sampled 96 times; a soft inclusion, which one punch record cannot
 show, is diagnosed from two records of the same tissue under punches of 3 and 10 mm radius (and so is its control,
-``nothing_two_widths``). The needle's effects use the needle experiment (1,104 dofs, 16 steps, sampled 16 times)
-from a base model that follows a path cut through the block: ``puncture`` hides the intact tissue with a drawn
+``nothing_two_widths``). The needle's effects use the needle experiment (``needle_experiment``, sampled at its
+16 steps) from a base model that follows a path cut through the block: ``puncture`` hides the intact tissue with a drawn
 toughness, ``shaft_friction`` Okamura's friction with a drawn C_p along the cut path (his second insertion), and
 ``nothing_cut_path`` is their control. Shaft friction on an intact needle's record is not benchmarked: the
 workflow does not name it there (the README's catalogue says why).
@@ -126,8 +127,12 @@ def one_experiment(effect: str, noise_fraction: float, rng, seed: int, comm):
     make_bases, draw, samples = CASES[effect]
     bases = make_bases()
 
-    def clean(scenario):
-        return prepare(scenario.with_changes({"loading.steps": samples}), comm=comm).evaluate().force_N
+    def clean(scenario, at_s=None):
+        """The noise-free force at the output steps (or at ``at_s``: a run that cuts adds rows at its substeps)."""
+        history = prepare(scenario.with_changes({"loading.steps": samples}), comm=comm).evaluate()
+        return history.force_N if at_s is None else np.interp(at_s, history.time_s, history.force_N)
+
+    times = bases[0].with_changes({"loading.steps": samples}).loading.step_times_s()
 
     for _ in range(20):
         changes = draw(rng)
@@ -137,8 +142,8 @@ def one_experiment(effect: str, noise_fraction: float, rng, seed: int, comm):
         size = 0.0
         if changes:  # judged on the noise-free records first: a draw too small costs runs, not a diagnosis
             for base, truth in zip(bases, truths):
-                without = clean(base.with_changes(_stiffness(base, factor)))
-                force = clean(truth)
+                without = clean(base.with_changes(_stiffness(base, factor)), times)
+                force = clean(truth, times)
                 size = max(size, float(np.sqrt(np.mean((force - without) ** 2)))
                            / (noise_fraction * np.max(np.abs(force))))
             if size < MIN_EFFECT_NOISES:

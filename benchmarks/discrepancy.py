@@ -250,7 +250,8 @@ def main():
             continue
         summary.append(f"at {noise_percent:g} % noise: confusion (true effect: what was named, count)")
         for effect in CASES:
-            counts = Counter(" + ".join(r["named"]) or "nothing" for r in rows if r["effect"] == effect)
+            counts = Counter(" + ".join(r["named"]) or ("failed" if r["error"] else "nothing")
+                             for r in rows if r["effect"] == effect)
             if counts:
                 summary.append(f"  {effect:24s} " + ", ".join(f"{k}: {v}" for k, v in sorted(counts.items())))
         effects = [r for r in rows if not r["effect"].startswith("nothing")]
@@ -266,8 +267,10 @@ def main():
         for label, group in (("punch and probe", [r for r in rows if CASES[r["effect"]][2] == PUNCH_SAMPLES]),
                              ("needle", [r for r in rows if CASES[r["effect"]][2] == NEEDLE_SAMPLES])):
             if group:
-                summary.append(f"  per {label} diagnosis: median {np.median([r['seconds'] for r in group]):.0f} s, "
-                               f"{np.median([r['forward_runs'] for r in group]):.0f} forward runs")
+                done = [r for r in group if not r["error"]]
+                summary.append(f"  per {label} diagnosis: median {np.median([r['seconds'] for r in done]):.0f} s, "
+                               f"{np.median([r['forward_runs'] for r in done]):.0f} forward runs"
+                               + (f" ({len(group) - len(done)} failed)" if len(done) < len(group) else ""))
     summary.append(f"wall time {wall_s / 60:.1f} min for {len(results)} diagnoses on {world.size} rank(s)")
     for line in summary:
         print(line, flush=True)

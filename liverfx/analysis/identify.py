@@ -358,6 +358,11 @@ class _Problem:
         self._cache = (tuple(x), (residual, jacobian, curves, histories))
         return x
 
+    def new_start(self) -> None:
+        """Forget the last start's refused trials and stuck watch (the next start's tares and first run are its
+        own)."""
+        self.refused, self._watch = [], None
+
     def watch_start(self, x0) -> None:
         """Count the trial steps from ``x0`` that are worse than it, until one is better (:data:`STUCK_TRIALS`)."""
         point = tuple(np.asarray(x0, dtype=float))
@@ -488,7 +493,7 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
     for index, x0 in enumerate(_starts(problem, starts, seed)):
         if index % size != rank:
             continue
-        problem.refused, problem._watch = [], None  # each start's own
+        problem.new_start()
         try:
             # where least_squares' trust-region reflective method starts: strictly inside the bounds
             x0 = make_strictly_feasible(problem.with_best_tares(np.clip(x0, low, high)), low, high)
@@ -520,15 +525,15 @@ def fit(model, record: Record | None = None, parameters: Sequence[str] = (), *, 
         # so a shared (collective) evaluation there could wait forever
     if not outcomes:
         raise RuntimeError(f"fit: no start converged: {last_error}")
-    cost, index, x, success, message, stuck, problem.refused = min(outcomes, key=lambda o: (o[0], o[1]))
+    cost, index, x, success, message, stuck, refused = min(outcomes, key=lambda o: (o[0], o[1]))
     runs = problem.forward_runs
     if tasks_comm is not None:
         runs = tasks_comm.allreduce(runs)
-    return _summarise(problem, x, success, message, svd_cutoff, starts, runs, stuck)
+    return _summarise(problem, x, success, message, svd_cutoff, starts, runs, stuck, refused)
 
 
 def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: float, starts: int,
-               forward_runs: int, stuck: bool = False) -> Fit:
+               forward_runs: int, stuck: bool = False, refused: Sequence[str] = ()) -> Fit:
     from statsmodels.stats.stattools import durbin_watson
 
     residual, jacobian, curves, histories = problem.evaluate(x, True)
@@ -613,9 +618,9 @@ def _summarise(problem: _Problem, x, success: bool, message: str, svd_cutoff: fl
         warnings.append("no step from the start was accepted (every trial was worse): the values are the start's; "
                         "if the model is an insertion, the start may sit where a release decision changes, which "
                         "no least-squares step gets past: start elsewhere (starts > 1)")
-    if problem.refused:  # the kept start's
-        warnings.append(f"{len(problem.refused)} trial step(s) went where the model refuses its values or cannot "
-                        f"follow the load history, and the solver shortened them; the first: {problem.refused[0]}")
+    if refused:  # the kept start's
+        warnings.append(f"{len(refused)} trial step(s) went where the model refuses its values or cannot follow the "
+                        f"load history, and the solver shortened them; the first: {refused[0]}")
     for path, since in problem.secants.items():
         warnings.append(f"{path}: from {since:g} s a release decision changed between the perturbed runs; its "
                         f"Jacobian there is a secant over {100 * SECANT_STEP:g} % of its value")

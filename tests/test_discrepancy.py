@@ -18,7 +18,8 @@ import liverfx
 from liverfx.analysis.data import synthetic_record, write_record
 from liverfx.analysis.discrepancy import RIVAL_WEIGHT, CannotJoin, Candidate, Step, diagnose, extend_together
 from liverfx.analysis.effects import CATALOGUE, Context
-from liverfx.analysis.residuals import Phase, loading_phases, phase_residual
+from liverfx.analysis.records import noise_dof, noise_std
+from liverfx.analysis.residuals import ALPHA, Phase, loading_phases, phase_residual
 from liverfx.analysis.effects.fractional import power_law_shape
 from liverfx.demos.discrepancy import (CUT_THROUGH, LINEAR_ELASTIC, NO_HIGHER_TERMS, experiment, fractional,
                                        needle_experiment)
@@ -94,6 +95,45 @@ def test_a_phase_of_noise_passes_and_a_structured_one_fails():
     assert not phase_residual(phase, times[:4], np.full(4, 10.0), 1.0).systematic
 
 
+def test_the_noise_estimate_knows_its_own_scatter_and_the_size_test_allows_for_it():
+    """noise_std's variance estimate has noise_dof degrees of freedom (checked by Monte Carlo here), and a right
+    model's residual, judged against the noise its own record shows, is flagged by the size test about as often
+    as ALPHA says (taken for the true noise, the estimate flags it several times as often), and the phase's
+    verdict over its three tests no more often than ALPHA."""
+    rng = np.random.default_rng(11)
+    variances = np.array([noise_std(rng.normal(0.0, 1.0, 96)) ** 2 for _ in range(4000)])
+    measured_dof = 2.0 / (variances.var() / variances.mean() ** 2)
+    assert measured_dof == pytest.approx(noise_dof(96), rel=0.15)
+    times = np.linspace(0.0, 8.0, 96)
+    hold, fitted = Phase("hold", 2.0, 8.0), slice(0, 96, 4)  # the model's 24 output steps
+    flagged = {"estimate's dof": 0, "noise taken as known": 0, "phase": 0}
+    trials = 1000
+    for _ in range(trials):
+        record = rng.normal(0.0, 1.0, times.size)
+        noise = noise_std(record)
+        judged = phase_residual(hold, times[fitted], record[fitted], noise, noise_dof(times.size))
+        flagged["estimate's dof"] += judged.size_p < ALPHA
+        flagged["phase"] += judged.systematic
+        flagged["noise taken as known"] += phase_residual(hold, times[fitted], record[fitted], noise).size_p < ALPHA
+    assert flagged["estimate's dof"] / trials <= 1.5 * ALPHA
+    assert flagged["noise taken as known"] / trials > 2.0 * ALPHA
+    assert flagged["phase"] / trials <= ALPHA
+
+
+def test_a_relaxation_is_held_out_at_every_second_step_of_the_loading():
+    from liverfx.analysis.effects.base import alternate_steps
+
+    steps = np.arange(0.5, 8.5, 0.5)  # a ramp to 2 s, a hold to 6 s, an unloading to 8 s
+    phases = [Phase("ramp", 0.0, 2.0), Phase("hold", 2.0, 6.0), Phase("unloading", 6.0, 8.0)]
+    windows = CATALOGUE["viscoelastic_relaxation"].held_out(phases, steps)
+    centres = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]
+    assert windows == [(t - 0.125, t + 0.125) for t in centres]
+    # each window holds its step alone, so the validation fit sees the steps between
+    assert [int(np.count_nonzero((steps >= t0) & (steps <= t1))) for t0, t1 in windows] == [1] * len(centres)
+    assert alternate_steps(phases, steps, names=("hold",)) == [(t - 0.125, t + 0.125) for t in (3.0, 4.0, 5.0, 6.0)]
+    assert alternate_steps([Phase("deformation", 0.0, 8.0)], steps) == []
+
+
 def _context(times, residual, load, phases):
     return Context(None, tuple(phases), times, load, residual, np.ones_like(times), 0.01)
 
@@ -152,11 +192,13 @@ def test_the_friction_signature_is_the_residual_per_length_of_shaft_in_the_cut()
     spec = extended.tool.shaft_friction
     assert start == {"tool.shaft_friction.C_p_N_mm": shown.hints["C_p_N_mm"]}
     assert spec["C_p_N_mm"] == shown.hints["C_p_N_mm"] and spec["b_p_Ns_mm2"] == b_p
-    assert effect.held_out(phases) == [(pytest.approx(4.0 - 0.4 * 1.9), 4.0)]
+    assert effect.held_out(phases, times) == [(pytest.approx(4.0 - 0.4 * 1.9), 4.0)]
     # a record without a rupture (a needle along a cut path): the shaft slides from the start of the advance
-    assert effect.held_out([Phase("deformation", 0.0, 4.0), Phase("hold", 4.0, 5.0)]) == [(pytest.approx(2.4), 4.0)]
+    assert effect.held_out([Phase("deformation", 0.0, 4.0), Phase("hold", 4.0, 5.0)], times) == [(pytest.approx(2.4),
+                                                                                            4.0)]
     # a rupture at the end of the advance leaves no penetration: before it no shaft is in a cut
-    assert effect.held_out([Phase("deformation", 0.0, 3.9), Phase("rupture", 3.9, 4.0), Phase("hold", 4.0, 5.0)]) == []
+    assert effect.held_out([Phase("deformation", 0.0, 3.9), Phase("rupture", 3.9, 4.0), Phase("hold", 4.0, 5.0)],
+                           times) == []
 
 
 def test_the_puncture_signature_is_a_missing_drop_and_needs_a_rupture_in_the_record(monkeypatch):
@@ -191,7 +233,7 @@ def test_the_puncture_signature_is_a_missing_drop_and_needs_a_rupture_in_the_rec
     fallback = effect.signature(context)
     assert fallback.significant and fallback.hints == {} and fallback.forward_runs == 0
     # its held-out data: everything after the rupture
-    assert effect.held_out(phases) == [(1.15, 2.0)] and effect.held_out(unbroken) == []
+    assert effect.held_out(phases, times) == [(1.15, 2.0)] and effect.held_out(unbroken, times) == []
 
 
 def test_a_rival_that_paid_nearly_as_well_is_reported_beside_the_named_effect():
@@ -452,7 +494,7 @@ def test_an_effect_with_nothing_to_hold_out_is_not_named_and_says_why(monkeypatc
     from liverfx.analysis.effects.stiffening import StrainStiffening
 
     class NowhereToHoldOut(StrainStiffening):
-        def held_out(self, phases):
+        def held_out(self, phases, step_times_s):
             return []
 
     fits = []

@@ -27,7 +27,7 @@ from typing import Mapping
 
 import numpy as np
 
-from liverfx.analysis.records import noise_std
+from liverfx.analysis.records import noise_dof, noise_std
 
 #: The columns every record has, in this order of meaning (they may appear in any order in the file).
 REQUIRED_COLUMNS = ("time_s", "displacement_mm", "force_N")
@@ -87,6 +87,10 @@ class Record:
     def noise(self, name: str = "force_N") -> float:
         """The column's sample noise (its unit), from its high-frequency part (:func:`records.noise_std`)."""
         return noise_std(self.column(name))
+
+    def noise_dof(self, name: str = "force_N") -> float:
+        """The degrees of freedom of :meth:`noise` (:func:`records.noise_dof`: about a quarter of the rows)."""
+        return noise_dof(self.column(name).size)
 
 
 def _is_number(text: str) -> bool:

@@ -363,11 +363,12 @@ def _model_values(result: Fit, paths) -> dict:
     return {path: result.estimates[path].value for path in paths}
 
 
-def _phase_residuals(phases, result: Fit, noises) -> list[PhaseResidual]:
-    """Every record's phases' statistics, in record order."""
+def _phase_residuals(phases, result: Fit, noises, noise_dofs) -> list[PhaseResidual]:
+    """Every record's phases' statistics, in record order (``noise_dofs``: the degrees of freedom of each record's
+    noise estimate)."""
     stats = []
-    for index, (band, noise) in enumerate(zip(result.records, noises)):
-        stats += phase_residuals(phases_of(phases, index), band.time_s, band.residual, noise)
+    for index, (band, noise, dof) in enumerate(zip(result.records, noises, noise_dofs)):
+        stats += phase_residuals(phases_of(phases, index), band.time_s, band.residual, noise, dof)
     return stats
 
 
@@ -447,6 +448,7 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
     response = models[0].response
     paths = [models[0].resolve(name) for name in parameters]
     noises = [r.noise(response) for r in records]
+    noise_dofs = [r.noise_dof(response) for r in records]
     for r, noise in zip(records, noises):
         if not noise > 0:
             raise ValueError(f"{r.source}: its {response} shows no noise, so no disagreement can be judged "
@@ -456,7 +458,7 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
     given = {path: models[0].values[path] for path in paths}  # the scenario's own values: a second start
     current = fitter.fit(models, paths, given)
     contexts = _contexts(models, phases, current, noises, fitter.held_tares)
-    stats = _phase_residuals(phases, current, noises)
+    stats = _phase_residuals(phases, current, noises, noise_dofs)
     base_fit, base_stats = current, stats
     base_label = f"{model_name}{'' if scenarios[0].material.prony is None else ' + Prony'}"
     steps: list[Step] = []
@@ -514,13 +516,14 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
                 candidate.failed.append(f"its fit failed: {type(error).__name__}: {error}")
                 return candidate, None, new_paths
             fitted_values = _model_values(candidate.fit, new_paths)
-            candidate.phases_after = _phase_residuals(phases, candidate.fit, noises)
+            candidate.phases_after = _phase_residuals(phases, candidate.fit, noises, noise_dofs)
             if not current.bic - candidate.fit.bic > BIC_GAIN:
                 candidate.failed.append(f"BIC {current.bic:.1f} -> {candidate.fit.bic:.1f} falls by no more "
                                         f"than {BIC_GAIN:g} (held-out data not tried)")
                 return candidate, extended, new_paths  # it cannot pay: its validation fits would be wasted
             for _, effect in group:
-                windows = tuple(tuple(effect.held_out(phases_of(phases, index)))
+                windows = tuple(tuple(effect.held_out(phases_of(phases, index),
+                                                      models[index].scenario.loading.step_times_s()))
                                 for index in range(len(pairs)))
                 if not any(windows):
                     candidate.failed.append(f"{effect.name} has no held-out data here: no record has a phase "
@@ -574,7 +577,7 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
                           [c for c, _, _ in evaluated], warnings))
         models, paths, current = winner_models, winner_paths, winner.fit
         contexts = _contexts(models, phases, current, noises, fitter.held_tares)
-        stats = _phase_residuals(phases, current, noises)
+        stats = _phase_residuals(phases, current, noises, noise_dofs)
     return Diagnosis(base_label, response, noises, phases, base_fit, base_stats, steps, current, stats, stopped,
                      rejected, [r.source for r in records], [str(s.source) for s in scenarios],
                      fitter.forward_runs, _unjudged_phases(base_stats))

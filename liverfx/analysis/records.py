@@ -78,6 +78,19 @@ def noise_std(signal: np.ndarray) -> float:
     return float(median_abs_deviation(np.diff(signal, 2), scale="normal") / np.sqrt(6.0))
 
 
+#: Degrees of freedom of :func:`noise_std`'s estimate of the variance, per sample of the signal. Measured by Monte
+#: Carlo on white normal noise (20,000 signals each; ``tests/test_discrepancy.py`` checks it): 3.7 at 16 samples,
+#: 5.7 at 24, 24.0 at 96, 101.5 at 400. The median absolute deviation of the correlated second differences is a
+#: quarter as efficient as a sample variance: 96 samples know their noise to 14 %, 16 samples to 36 %.
+NOISE_DOF_PER_SAMPLE = 0.25
+
+
+def noise_dof(samples: int) -> float:
+    """The degrees of freedom of :func:`noise_std` on ``samples`` samples: a test of a residual's size against
+    that estimate is an F test with these as the denominator's, not a chi-square test against a known noise."""
+    return NOISE_DOF_PER_SAMPLE * samples
+
+
 @dataclass(frozen=True)
 class Drop:
     """The first force drop larger than ``threshold_N``: the peak before it and the lowest point after it."""

@@ -9,9 +9,12 @@ names :mod:`liverfx.viz` shades): ``deformation`` up to the peak, ``rupture`` do
 
 In each phase the residual (measured minus fitted, at the fit's times) is tested against the noise the record
 itself shows (:meth:`~liverfx.analysis.data.Record.noise`): its bias and RMSE, the Ljung-Box test of
-autocorrelation, the Wald-Wolfowitz runs test of its signs (statsmodels), and the chi-square test of its size
-against that noise. A phase is *systematic* when any of these three rejects at ``ALPHA``: the model misses
-something there. The Durbin-Watson statistic is reported beside them (near 2 for noise) but not tested: it has
+autocorrelation, the Wald-Wolfowitz runs test of its signs (statsmodels), and the test of its size against that
+noise: an F test, the noise being an estimate from the record with about a quarter of its rows as degrees of
+freedom (:func:`~liverfx.analysis.records.noise_dof`; a chi-square test that took the estimate for the truth
+flagged a model that was right wherever the estimate came out low: at 96 samples it scatters by 14 %). A phase
+is *systematic* when any of these three rejects at ``ALPHA / PHASE_TESTS`` (Bonferroni): the model misses
+something there, and a phase of noise is flagged in at most ``ALPHA`` of records. The Durbin-Watson statistic is reported beside them (near 2 for noise) but not tested: it has
 no p-value without a regression design, and Ljung-Box already tests the lag-one autocorrelation it measures.
 """
 
@@ -22,9 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Significance of each whiteness and size test (several tests per phase: a noise-only phase is flagged in about
-#: 3 % of phases).
+#: Significance of a phase's verdict: the chance that a phase of noise is called systematic. Each of its
+#: ``PHASE_TESTS`` tests rejects at ALPHA / PHASE_TESTS. Measured on 2,000 hold phases of 19 points of white noise,
+#: its size judged against the noise of the 96-sample record: 0.4 % flagged (2.1 % with each test at ALPHA,
+#: which left a right model unnamed wherever the noise alone failed a test of the phase it had to explain).
 ALPHA = 0.01
+PHASE_TESTS = 3
 #: Fewest fitted points a phase needs for its tests to mean anything.
 MIN_PHASE_POINTS = 5
 
@@ -131,24 +137,25 @@ class PhaseResidual:
     ljung_box_p: float
     runs_p: float
     durbin_watson: float
-    chi2_p: float
+    size_p: float
 
     @property
     def systematic(self) -> bool:
         if self.points < MIN_PHASE_POINTS:
             return False
-        return min(self.ljung_box_p, self.runs_p, self.chi2_p) < ALPHA
+        return min(self.ljung_box_p, self.runs_p, self.size_p) < ALPHA / PHASE_TESTS
 
     def as_dict(self, unit: str) -> dict:
         return {**self.phase.as_dict(), "points": self.points,
                 f"bias_{unit}": self.bias, f"rmse_{unit}": self.rmse, "ljung_box_p": self.ljung_box_p,
-                "runs_p": self.runs_p, "durbin_watson": self.durbin_watson, "chi2_p": self.chi2_p,
+                "runs_p": self.runs_p, "durbin_watson": self.durbin_watson, "size_p": self.size_p,
                 "systematic": self.systematic}
 
 
-def phase_residual(phase: Phase, times_s, residual, noise: float) -> PhaseResidual:
-    """The statistics of ``residual`` at ``times_s`` inside ``phase``, against the sample ``noise``."""
-    from scipy.stats import chi2
+def phase_residual(phase: Phase, times_s, residual, noise: float, noise_dof: float = math.inf) -> PhaseResidual:
+    """The statistics of ``residual`` at ``times_s`` inside ``phase``, against the sample ``noise``, an estimate
+    with ``noise_dof`` degrees of freedom (infinite: the noise is known)."""
+    from scipy.stats import chi2, f
     from statsmodels.sandbox.stats.runs import runstest_1samp
     from statsmodels.stats.diagnostic import acorr_ljungbox
     from statsmodels.stats.stattools import durbin_watson
@@ -168,9 +175,14 @@ def phase_residual(phase: Phase, times_s, residual, noise: float) -> PhaseResidu
         lags = max(1, min(10, n // 5))
         ljung = float(np.asarray(acorr_ljungbox(r, lags=[lags], return_df=True)["lb_pvalue"])[0])
         runs = float(runstest_1samp(r, cutoff=0.0)[1]) if np.any(r > 0) and np.any(r < 0) else 0.0
-    size_p = float(chi2.sf(float(np.sum(r ** 2)) / noise ** 2, n)) if noise > 0 else 0.0
+    if not noise > 0:
+        size_p = 0.0
+    elif math.isinf(noise_dof):
+        size_p = float(chi2.sf(float(np.sum(r ** 2)) / noise ** 2, n))
+    else:
+        size_p = float(f.sf(float(np.mean(r ** 2)) / noise ** 2, n, noise_dof))
     return PhaseResidual(phase, n, bias, rmse, noise, ljung, runs, float(durbin_watson(r)), size_p)
 
 
-def phase_residuals(phases, times_s, residual, noise: float) -> list[PhaseResidual]:
-    return [phase_residual(phase, times_s, residual, noise) for phase in phases]
+def phase_residuals(phases, times_s, residual, noise: float, noise_dof: float = math.inf) -> list[PhaseResidual]:
+    return [phase_residual(phase, times_s, residual, noise, noise_dof) for phase in phases]

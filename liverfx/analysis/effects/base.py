@@ -93,8 +93,9 @@ class Effect(abc.ABC):
         """(the scenario with the effect, {parameter path: starting value} of the parameters it adds)."""
 
     @abc.abstractmethod
-    def held_out(self, phases) -> list[tuple[float, float]]:
-        """Time windows where the effect acts that the validation fit does not see."""
+    def held_out(self, phases, step_times_s) -> list[tuple[float, float]]:
+        """Time windows (inclusive) where the effect acts that the validation fit does not see; the validation
+        compares the model with the record at the model's output times ``step_times_s`` inside them."""
 
     def base_starts(self, hints: dict) -> dict:
         """{base model path: value} to start the extended model's fit from instead of the current fit's values
@@ -116,6 +117,25 @@ def deepest_parts_of_ramps(phases, fraction: float = DEEPEST_FRACTION) -> list[t
     """The last ``fraction`` of every ramp or uncut deformation: where an effect that grows with depth differs
     most from the model without it, and what a fit over the shallower part has to predict."""
     return [(p.t1_s - fraction * (p.t1_s - p.t0_s), p.t1_s) for p in phases if p.name in UNCUT_LOADING]
+
+
+def alternate_steps(phases, step_times_s, names=("ramp", "hold", "unloading")) -> list[tuple[float, float]]:
+    """Every second output step inside every phase named in ``names``, each as a window reaching a quarter of the
+    way to its neighbours: the held-out data of an effect that acts throughout those phases at a rate the
+    record has to tell (an exponential decay of any time constant), which a fit that sees the steps between has
+    to predict."""
+    times = np.asarray(step_times_s, dtype=float)
+    windows = []
+    for phase in phases:
+        if phase.name not in names:
+            continue
+        # the step at a phase's start ends the phase before it
+        inside = np.flatnonzero((times > phase.t0_s) & (times <= phase.t1_s))
+        for i in inside[1::2]:
+            before = times[i] - times[i - 1] if i > 0 else times[i + 1] - times[i]
+            after = times[i + 1] - times[i] if i + 1 < times.size else before
+            windows.append((float(times[i] - 0.25 * before), float(times[i] + 0.25 * after)))
+    return windows
 
 
 def late_halves_of_holds(phases) -> list[tuple[float, float]]:

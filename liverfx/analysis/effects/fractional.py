@@ -105,5 +105,5 @@ class FractionalCreep(Effect):
     def carried(self, path: str) -> str:
         return {"material.E_Pa": "material.E0_Pa"}.get(path, path)
 
-    def held_out(self, phases):
+    def held_out(self, phases, step_times_s):
         return late_halves_of_holds(phases)

@@ -76,7 +76,7 @@ class ShaftFriction(Effect):
         changes = {"tool.shaft_friction": {"preset": PRESET, FITTED: start}}
         return scenario.with_changes(changes), {f"tool.shaft_friction.{FITTED}": start}
 
-    def held_out(self, phases):
+    def held_out(self, phases, step_times_s):
         """The deepest part of each penetration phase; of a record without a rupture (a needle that follows a cut
         path, as in Okamura's second insertion), of each advance, where its shaft slides from the start."""
         ruptured = any(p.name == "rupture" for p in phases)

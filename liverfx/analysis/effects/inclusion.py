@@ -85,5 +85,5 @@ class SoftInclusion(Effect):
         return (scenario.with_changes({_PATH: region}),
                 {f"{_PATH}.y_mm": y, f"{_PATH}.radius_mm": radius})
 
-    def held_out(self, phases):
+    def held_out(self, phases, step_times_s):
         return deepest_parts_of_ramps(phases)

@@ -99,7 +99,7 @@ class Puncture(Effect):
         """The intact tissue's stiffness the start fitted: the base fit's stood in for the missing puncture."""
         return {path: value for path, value in hints.items() if path != TOUGHNESS}
 
-    def held_out(self, phases):
+    def held_out(self, phases, step_times_s):
         """Everything after the first rupture: what the tissue does once cut, which a fit of the deformation and
         the drop has to predict."""
         rupture = rupture_phase(phases)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from liverfx.analysis.effects.base import Context, Effect, Signature, late_halves_of_holds, regression_gain
+from liverfx.analysis.effects.base import Context, Effect, Signature, alternate_steps, regression_gain
 from liverfx.analysis.residuals import MIN_PHASE_POINTS, loading_phases
 
 #: Time constants the signature tries, as fractions of the hold's duration (an arm much faster than the output
@@ -72,5 +72,11 @@ class ViscoelasticRelaxation(Effect):
             changes["material.viscous"] = None  # a preset's switch: the arm given here is the series
         return scenario.with_changes(changes), {"material.prony.alpha[0]": alpha, "material.prony.tau_s[0]": tau_s}
 
-    def held_out(self, phases):
-        return late_halves_of_holds(phases)
+    def held_out(self, phases, step_times_s):
+        """Every second output step of the loading: a Prony arm acts while the load changes and while it is
+        held. Not the second half of each hold, where a fractional law's creep shows: a decay faster than half
+        the hold is over by then, and there an elastic model predicts as well as a relaxing one (two benchmark
+        records with tau = 0.6 and 0.86 s in a 6 s hold; the arm fitted without that half took tau = 2.3 s and
+        predicted it worse). Nor every second step of the holds alone: a fast decay leaves most of them flat,
+        and the held-out RMSE of a record with tau = 0.77 s fell by 15 % (over the whole loading: by 51 %)."""
+        return alternate_steps(phases, step_times_s)

@@ -51,5 +51,5 @@ class StrainStiffening(Effect):
         start = C20_START_FRACTION * abs(scenario.material.parameters["C10_Pa"])
         return scenario.with_changes({"material.C20_Pa": start}), {"material.C20_Pa": start}
 
-    def held_out(self, phases):
+    def held_out(self, phases, step_times_s):
         return deepest_parts_of_ramps(phases)

@@ -97,8 +97,8 @@ def test_a_phase_of_noise_passes_and_a_structured_one_fails():
 
 def test_the_noise_estimate_knows_its_own_scatter_and_the_size_test_allows_for_it():
     """noise_std's variance estimate has noise_dof degrees of freedom (checked by Monte Carlo here), and a right
-    model's residual, judged against the noise its own record shows, is flagged by the size test about as often
-    as ALPHA says (taken for the true noise, the estimate flags it several times as often), and the phase's
+    model's residual, judged against the noise its own record shows, is flagged by the size test no more often
+    than ALPHA says (taken for the true noise, the estimate flags it several times as often), and the phase's
     verdict over its three tests no more often than ALPHA."""
     rng = np.random.default_rng(11)
     variances = np.array([noise_std(rng.normal(0.0, 1.0, 96)) ** 2 for _ in range(4000)])
@@ -508,6 +508,27 @@ def test_an_effect_with_nothing_to_hold_out_is_not_named_and_says_why(monkeypatc
     assert candidate.failed == ["strain_stiffening has no held-out data here: no record has a phase where it "
                                 "acts"], candidate.failed
     assert candidate.fit is not None and len(fits) == 2  # the base fit and the candidate's, no validation fit
+
+
+@pytest.mark.serial
+@pytest.mark.slow
+def test_a_validation_fit_that_cannot_be_made_is_a_reason_not_to_name_not_the_end_of_the_diagnosis():
+    """Held-out windows that leave the validation fit one output step (of 16): the candidate fails that count
+    with the fit's own reason, and the diagnosis goes on to its end."""
+    from liverfx.analysis.effects.stiffening import StrainStiffening
+
+    class AlmostAllHeldOut(StrainStiffening):
+        def held_out(self, phases, step_times_s):
+            return [(0.0, 7.9)]
+
+    base = punch(6.0, 10.0, **NO_HIGHER_TERMS, **{"loading.steps": 16})
+    record, _ = synthetic(base.with_changes({"material.C20_Pa": 2000.0}), seed=5)
+    diagnosis = diagnose(base, record, catalogue={"strain_stiffening": AlmostAllHeldOut()})
+    assert diagnosis.missing_effects == [], diagnosis.story()
+    (candidate,) = diagnosis.rejected
+    assert candidate.failed == ["strain_stiffening's validation fit failed: DataError: synthetic-5.csv and "
+                                f"{base.source}: fewer than two of the model's output steps are left outside the "
+                                "excluded windows [(0.0, 7.9)]"], candidate.failed
 
 
 def test_the_inclusion_signature_is_the_spread_of_the_records_moduli():

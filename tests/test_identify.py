@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import liverfx
-from liverfx.analysis.data import Record
+from liverfx.analysis.data import DataError, Record
 from liverfx.analysis.identify import fit, linearised_covariance
 from liverfx.scenario import Scenario
 
@@ -396,6 +396,21 @@ def test_a_joint_fit_leaves_out_each_records_own_windows():
         fit(pairs, parameters=["tool.p"], tare=0.0, exclude_s=[(0.1, 0.2)], exclude_s_by_record=[[], []])
     with pytest.raises(ValueError, match="1 lists of excluded windows for 2 records"):
         fit(pairs, parameters=["tool.p"], tare=0.0, exclude_s_by_record=[[]])
+
+
+def test_a_fit_with_no_more_steps_than_unknowns_is_refused_naming_the_counts():
+    """A validation that holds out most steps (every second one, say) can leave fewer steps than a fit has
+    unknowns; least squares would return an arbitrary point without a word."""
+    t = np.linspace(0.0, 1.0, 101)
+    record = Record("few.csv", t, t, 3.0 * t ** 2 + np.random.default_rng(4).normal(0.0, 1e-3, t.size))
+    # the stand-in's steps are 0.1, 0.2, ..., 1.0: leave 0.1 and 0.2 for the parameter and the tare
+    every_step = [(s - 0.01, s + 0.01) for s in np.linspace(0.3, 1.0, 8)]
+    with pytest.raises(DataError, match=r"few.csv: 2 output steps left to fit 2 unknowns \(1 parameters and 1 tares\)"):
+        fit([(SmoothModel(), record)], parameters=["tool.p"], exclude_s=every_step)
+    result = fit([(SmoothModel(), record)], parameters=["tool.p"], tare=0.0, exclude_s=every_step)
+    assert result.records[0].time_s.size == 2
+    with pytest.raises(DataError, match=r"\(9 windows from 0.09 to 1.01 s\)"):
+        fit([(SmoothModel(), record)], parameters=["tool.p"], exclude_s=[(0.09, 0.11)] + every_step)
 
 
 class RefusingModel(JumpyModel):

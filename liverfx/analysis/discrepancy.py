@@ -48,7 +48,7 @@ from mpi4py import MPI
 
 from liverfx.analysis.data import Record
 from liverfx.analysis.effects import CATALOGUE, Context, Effect
-from liverfx.analysis.identify import Fit, fit, predict
+from liverfx.analysis.identify import Fit, fit, predict, record_step_times
 from liverfx.analysis.residuals import (MIN_PHASE_POINTS, Phase, PhaseResidual, loading_phases, phase_residuals,
                                         phases_of)
 from liverfx.scenario import Scenario, ScenarioError
@@ -330,8 +330,7 @@ class _Fitter:
         (the plain RMSE for one record). NaN, with no fit, when the windows hold none of the output steps."""
         chosen = []
         for model, record, record_windows in zip(models, self.records, windows):
-            times = model.scenario.loading.step_times_s()
-            times = times[(times >= record.time_s[0]) & (times <= record.time_s[-1])]
+            times = record_step_times(model, record)
             inside = np.zeros(times.size, dtype=bool)
             for t0, t1 in record_windows:
                 inside |= (times >= t0) & (times <= t1)
@@ -529,16 +528,22 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
                     candidate.failed.append(f"{effect.name} has no held-out data here: no record has a phase "
                                             "where it acts")
                     continue
-                if windows not in held_out_base:
-                    held_out_base[windows] = fitter.held_out_rmse(models, paths, start, windows, noises)
-                before = held_out_base[windows]
-                # from the full fit's values: the validation fit moves them a little, in a few iterations
-                after = fitter.held_out_rmse(extended, new_paths, fitted_values, windows, noises)
+                try:
+                    if windows not in held_out_base:
+                        held_out_base[windows] = fitter.held_out_rmse(models, paths, start, windows, noises)
+                    before = held_out_base[windows]
+                    # from the full fit's values: the validation fit moves them a little, in a few iterations
+                    after = fitter.held_out_rmse(extended, new_paths, fitted_values, windows, noises)
+                except Exception as error:  # too few steps left to fit, or a model that fails without them
+                    candidate.failed.append(f"{effect.name}'s validation fit failed: {type(error).__name__}: "
+                                            f"{error}")
+                    continue
                 candidate.held_out[effect.name] = (before, after)
                 if math.isnan(before):
-                    spans = ", ".join(f"{t0:g}-{t1:g} s" for record_windows in windows for t0, t1 in record_windows)
-                    candidate.failed.append(f"{effect.name} has no held-out data here: its windows {spans} hold "
-                                            "none of the model's output steps")
+                    spans = [w for record_windows in windows for w in record_windows]
+                    candidate.failed.append(f"{effect.name} has no held-out data here: its {len(spans)} windows "
+                                            f"from {min(t0 for t0, _ in spans):g} to {max(t1 for _, t1 in spans):g}"
+                                            " s hold none of the model's output steps")
                 elif not after <= (1.0 - HELD_OUT_GAIN) * before:
                     candidate.failed.append(f"{effect.name}'s held-out RMSE {before:.4g} -> {after:.4g} falls by "
                                             f"less than {100 * HELD_OUT_GAIN:.0f} %")

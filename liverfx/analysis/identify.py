@@ -203,6 +203,19 @@ class Fit:
                 "held": list(self.held)}
 
 
+def record_step_times(model, record) -> np.ndarray:
+    """The model's output times inside ``record``'s time span: where a fit compares the two."""
+    times = model.scenario.loading.step_times_s()
+    return times[(times >= record.time_s[0]) & (times <= record.time_s[-1] * (1 + 1e-12))]
+
+
+def _windows_label(windows) -> str:
+    windows = list(windows)
+    if len(windows) <= 3:
+        return str(windows)
+    return f"({len(windows)} windows from {windows[0][0]:g} to {windows[-1][1]:g} s)"
+
+
 class _Problem:
     """The weighted residual of all records as a function of the scaled parameter vector x."""
 
@@ -222,8 +235,7 @@ class _Problem:
         self.data = []
         for (model, record), exclude_s in zip(pairs, exclude_s_by_record):
             response = model.response
-            times = model.scenario.loading.step_times_s()
-            times = times[(times >= record.time_s[0]) & (times <= record.time_s[-1] * (1 + 1e-12))]
+            times = record_step_times(model, record)
             if times.size < 2:
                 raise DataError(f"{record.source} and {model.scenario.source}: fewer than two of the model's output "
                                 "steps fall inside the record's time span")
@@ -231,7 +243,7 @@ class _Problem:
                 times = times[(times < t0) | (times > t1)]
             if times.size < 2:
                 raise DataError(f"{record.source} and {model.scenario.source}: fewer than two of the model's output "
-                                f"steps are left outside the excluded windows {list(exclude_s)}")
+                                f"steps are left outside the excluded windows {_windows_label(exclude_s)}")
             measured = record.at(times, response)
             noise = record.noise(response)
             floor = 1e-6 * max(float(np.ptp(measured)), 1e-300)
@@ -239,6 +251,11 @@ class _Problem:
                               "response": response})
         self.tare_fixed = list(tares)
         self.tare_free = [i for i, t in enumerate(tares) if t is None]
+        points, unknowns = sum(d["times"].size for d in self.data), len(paths) + len(self.tare_free)
+        if points <= unknowns:
+            raise DataError(f"{', '.join(record.source for _, record in pairs)}: {points} output steps left to fit "
+                            f"{unknowns} unknowns ({len(paths)} parameters and {len(self.tare_free)} tares): a fit "
+                            "needs more steps than unknowns")
         self._runs_before = [model.forward_runs for model, _ in pairs]
         self._cache = None
         #: the start's point and cost and the trials worse than it, while no trial has been better

@@ -12,9 +12,10 @@ itself shows (:meth:`~liverfx.analysis.data.Record.noise`): its bias and RMSE, t
 autocorrelation, the Wald-Wolfowitz runs test of its signs (statsmodels), and the test of its size against that
 noise: an F test, the noise being an estimate from the record with about a quarter of its rows as degrees of
 freedom (:func:`~liverfx.analysis.records.noise_dof`; a chi-square test that took the estimate for the truth
-flagged a model that was right wherever the estimate came out low: at 96 samples it scatters by 14 %). A phase
-is *systematic* when any of these three rejects at ``ALPHA / PHASE_TESTS`` (Bonferroni): the model misses
-something there, and a phase of noise is flagged in at most ``ALPHA`` of records. The Durbin-Watson statistic is reported beside them (near 2 for noise) but not tested: it has
+flagged a model that was right wherever the estimate came out low: at 96 samples it scatters by 14 %; the F test
+is conservative, the estimate coming from the same record, the phase's rows included). A phase is *systematic*
+when any of these three rejects at ``ALPHA / PHASE_TESTS`` (Bonferroni): the model misses something there, and a
+phase of noise is flagged in at most ``ALPHA`` of records (per phase: a record of k phases in up to k ALPHA). The Durbin-Watson statistic is reported beside them (near 2 for noise) but not tested: it has
 no p-value without a regression design, and Ljung-Box already tests the lag-one autocorrelation it measures.
 """
 
@@ -27,7 +28,7 @@ import numpy as np
 
 #: Significance of a phase's verdict: the chance that a phase of noise is called systematic. Each of its
 #: ``PHASE_TESTS`` tests rejects at ALPHA / PHASE_TESTS. Measured on 2,000 hold phases of 19 points of white noise,
-#: its size judged against the noise of the 96-sample record: 0.4 % flagged (2.1 % with each test at ALPHA,
+#: their size judged against the noise of their 96-sample record: 0.4 % flagged (2.1 % with each test at ALPHA,
 #: which left a right model unnamed wherever the noise alone failed a test of the phase it had to explain).
 ALPHA = 0.01
 PHASE_TESTS = 3

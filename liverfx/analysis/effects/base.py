@@ -132,7 +132,7 @@ def alternate_steps(phases, step_times_s, names=("ramp", "hold", "unloading")) -
         # the step at a phase's start ends the phase before it
         inside = np.flatnonzero((times > phase.t0_s) & (times <= phase.t1_s))
         for i in inside[1::2]:
-            before = times[i] - times[i - 1] if i > 0 else times[i + 1] - times[i]
+            before = times[i] - times[i - 1]  # i >= 1: every second step after the phase's first
             after = times[i + 1] - times[i] if i + 1 < times.size else before
             windows.append((float(times[i] - 0.25 * before), float(times[i] + 0.25 * after)))
     return windows

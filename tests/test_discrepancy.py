@@ -39,6 +39,13 @@ def synthetic(scenario: Scenario, *, seed: int, noise_fraction: float = 0.01, sa
     return synthetic_record(scenario, noise_fraction=noise_fraction, seed=seed, samples=samples, tare=2e-3)
 
 
+def stiffened_punch():
+    """(base scenario, record, noise in N): the punch at 16 steps without Mooney-Rivlin's higher terms, and a
+    record of it with C20 = 2000 Pa hidden (the stand-in effects' tests)."""
+    base = punch(6.0, 10.0, **NO_HIGHER_TERMS, **{"loading.steps": 16})
+    return (base, *synthetic(base.with_changes({"material.C20_Pa": 2000.0}), seed=5))
+
+
 # -- phases and residual tests: numbers only ----------------------------------------------------------------------
 def test_phases_come_from_the_loading_table():
     scenario = punch(2.0, 5.0).with_changes({"loading.time_s": [0.0, 1.0, 2.0, 4.0, 5.0, 6.0],
@@ -474,8 +481,7 @@ def test_a_refit_that_takes_no_step_is_repeated_from_the_scenarios_values(monkey
         return result
 
     monkeypatch.setattr(discrepancy._Fitter, "fit", fit)
-    base = punch(6.0, 10.0, **NO_HIGHER_TERMS, **{"loading.steps": 16})
-    record, noise = synthetic(base.with_changes({"material.C20_Pa": 2000.0}), seed=5)
+    base, record, noise = stiffened_punch()
     diagnosis = diagnose(base, record)
     (given, _), (first, _), (again, _) = starts[:3]
     assert set(first) == {"material.C10_Pa", "material.C20_Pa"}
@@ -500,8 +506,7 @@ def test_an_effect_with_nothing_to_hold_out_is_not_named_and_says_why(monkeypatc
     fits = []
     real = discrepancy._Fitter.fit
     monkeypatch.setattr(discrepancy._Fitter, "fit", lambda self, *a, **k: fits.append(a) or real(self, *a, **k))
-    base = punch(6.0, 10.0, **NO_HIGHER_TERMS, **{"loading.steps": 16})
-    record, _ = synthetic(base.with_changes({"material.C20_Pa": 2000.0}), seed=5)
+    base, record, _ = stiffened_punch()
     diagnosis = diagnose(base, record, catalogue={"strain_stiffening": NowhereToHoldOut()})
     assert diagnosis.missing_effects == [], diagnosis.story()
     (candidate,) = diagnosis.rejected
@@ -521,8 +526,7 @@ def test_a_validation_fit_that_cannot_be_made_is_a_reason_not_to_name_not_the_en
         def held_out(self, phases, step_times_s):
             return [(0.0, 7.9)]
 
-    base = punch(6.0, 10.0, **NO_HIGHER_TERMS, **{"loading.steps": 16})
-    record, _ = synthetic(base.with_changes({"material.C20_Pa": 2000.0}), seed=5)
+    base, record, _ = stiffened_punch()
     diagnosis = diagnose(base, record, catalogue={"strain_stiffening": AlmostAllHeldOut()})
     assert diagnosis.missing_effects == [], diagnosis.story()
     (candidate,) = diagnosis.rejected

@@ -48,7 +48,7 @@ from mpi4py import MPI
 
 from liverfx.analysis.data import Record
 from liverfx.analysis.effects import CATALOGUE, Context, Effect
-from liverfx.analysis.identify import Fit, fit, predict, record_step_times
+from liverfx.analysis.identify import Fit, fit, predict, record_step_times, windows_label
 from liverfx.analysis.residuals import (MIN_PHASE_POINTS, Phase, PhaseResidual, loading_phases, phase_residuals,
                                         phases_of)
 from liverfx.scenario import Scenario, ScenarioError
@@ -540,10 +540,9 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
                     continue
                 candidate.held_out[effect.name] = (before, after)
                 if math.isnan(before):
-                    spans = [w for record_windows in windows for w in record_windows]
-                    candidate.failed.append(f"{effect.name} has no held-out data here: its {len(spans)} windows "
-                                            f"from {min(t0 for t0, _ in spans):g} to {max(t1 for _, t1 in spans):g}"
-                                            " s hold none of the model's output steps")
+                    spans = windows_label(w for record_windows in windows for w in record_windows)
+                    candidate.failed.append(f"{effect.name} has no held-out data here: its windows {spans} hold "
+                                            "none of the model's output steps")
                 elif not after <= (1.0 - HELD_OUT_GAIN) * before:
                     candidate.failed.append(f"{effect.name}'s held-out RMSE {before:.4g} -> {after:.4g} falls by "
                                             f"less than {100 * HELD_OUT_GAIN:.0f} %")

@@ -209,11 +209,12 @@ def record_step_times(model, record) -> np.ndarray:
     return times[(times >= record.time_s[0]) & (times <= record.time_s[-1] * (1 + 1e-12))]
 
 
-def _windows_label(windows) -> str:
+def windows_label(windows) -> str:
+    """Time windows ``(t0_s, t1_s)`` for a message: listed when few, else counted with the span they cover."""
     windows = list(windows)
     if len(windows) <= 3:
         return str(windows)
-    return f"({len(windows)} windows from {windows[0][0]:g} to {windows[-1][1]:g} s)"
+    return f"({len(windows)} windows from {min(t0 for t0, _ in windows):g} to {max(t1 for _, t1 in windows):g} s)"
 
 
 class _Problem:
@@ -243,7 +244,7 @@ class _Problem:
                 times = times[(times < t0) | (times > t1)]
             if times.size < 2:
                 raise DataError(f"{record.source} and {model.scenario.source}: fewer than two of the model's output "
-                                f"steps are left outside the excluded windows {_windows_label(exclude_s)}")
+                                f"steps are left outside the excluded windows {windows_label(exclude_s)}")
             measured = record.at(times, response)
             noise = record.noise(response)
             floor = 1e-6 * max(float(np.ptp(measured)), 1e-300)

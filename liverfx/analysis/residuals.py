@@ -15,8 +15,9 @@ freedom (:func:`~liverfx.analysis.records.noise_dof`; a chi-square test that too
 flagged a model that was right wherever the estimate came out low: at 96 samples it scatters by 14 %; the F test
 is conservative, the estimate coming from the same record, the phase's rows included). A phase is *systematic*
 when any of these three rejects at ``ALPHA / PHASE_TESTS`` (Bonferroni): the model misses something there, and a
-phase of noise is flagged in at most ``ALPHA`` of records (per phase: a record of k phases in up to k ALPHA). The Durbin-Watson statistic is reported beside them (near 2 for noise) but not tested: it has
-no p-value without a regression design, and Ljung-Box already tests the lag-one autocorrelation it measures.
+phase of noise is flagged in at most ``ALPHA`` of records (per phase: a record of k phases in up to k ALPHA). The
+Durbin-Watson statistic is reported beside them (near 2 for noise) but not tested: it has no p-value without a
+regression design, and Ljung-Box already tests the lag-one autocorrelation it measures.
 """
 
 from __future__ import annotations

@@ -239,8 +239,54 @@ def test_the_puncture_signature_is_a_missing_drop_and_needs_a_rupture_in_the_rec
     monkeypatch.setattr(puncture, "intact_start", failing)
     fallback = effect.signature(context)
     assert fallback.significant and fallback.hints == {} and fallback.forward_runs == 0
-    # its held-out data: everything after the rupture
-    assert effect.held_out(phases, times) == [(1.15, 2.0)] and effect.held_out(unbroken, times) == []
+    # its held-out data: everything after the first output step past the rupture, which the fit must see (as a
+    # benchmark record: steps of 0.125 s, a drop inside one of them)
+    steps = 0.125 * np.arange(1, 17)
+    between = (Phase("deformation", 0.0, 1.0234), Phase("rupture", 1.0234, 1.0313),
+               Phase("penetration", 1.0313, 1.5), Phase("hold", 1.5, 2.0))
+    assert effect.held_out(between, steps) == [(1.1875, 2.0)] and effect.held_out(unbroken, steps) == []
+    late = (Phase("deformation", 0.0, 1.8), Phase("rupture", 1.8, 1.81), Phase("penetration", 1.81, 2.0))
+    assert effect.held_out(late, steps) == [(1.9375, 2.0)]
+    last = (Phase("deformation", 0.0, 1.93), Phase("rupture", 1.93, 1.94), Phase("penetration", 1.94, 2.0))
+    assert effect.held_out(last, steps) == []  # the step past the drop is the last: nothing left to predict
+
+
+def test_the_toughness_start_is_the_scanned_value_nearest_the_record(monkeypatch):
+    """The force is flat in J between the values at which a rupture moves to another output step (here every
+    0.25 J/m^2): from Griffith's 2.43 the scan finds the step interval of the record's J = 2.05, skips a J the
+    model refuses, and reports its runs."""
+    from types import SimpleNamespace
+
+    import liverfx.model
+    from liverfx.analysis.effects import puncture
+    from liverfx.scenario import ScenarioError
+
+    times = np.linspace(0.125, 2.0, 16)
+
+    def force(toughness):
+        rupture = int(toughness / 0.25)  # the output step at which the tissue ruptures
+        return np.where(np.arange(times.size) < rupture, 0.01 * times, 0.002)
+
+    class StandIn:
+        response = "force_N"
+
+        def evaluate(self, values):
+            toughness = values[puncture.TOUGHNESS]
+            if toughness < 1.8:
+                raise ScenarioError("stand-in: a step fails below 1.8 J/m^2")
+            assert values["material.C10_Pa"] == 400.0
+            return SimpleNamespace(time_s=times, column=lambda name: force(toughness))
+
+    monkeypatch.setattr(liverfx.model, "prepare", lambda scenario, **kw: StandIn())
+    scenario = punch(2.0, 5.0)  # only its with_changes is used
+    monkeypatch.setattr(type(scenario), "with_changes", lambda self, changes: self)
+    measured = force(2.05) + 0.003  # a tare of 3 mN
+    for held_tare in (None, 0.003):
+        context = Context(scenario, (), times, times, measured - force(2.43), force(2.43), 1e-4,
+                          held_tare=held_tare)
+        toughness, runs = puncture._nearest_toughness(context, {"material.C10_Pa": 400.0}, 2.43)
+        assert int(toughness / 0.25) == int(2.05 / 0.25) and toughness == pytest.approx(0.9 * 2.43)
+        assert runs == len(puncture.GRIFFITH_SCAN_FACTORS)
 
 
 def test_a_rival_that_paid_nearly_as_well_is_reported_beside_the_named_effect():
@@ -256,6 +302,34 @@ def test_a_rival_that_paid_nearly_as_well_is_reported_beside_the_named_effect():
     step = Step(("fractional_creep",), (), None, None, [], [], [named, close, far, failed], [])
     assert step.weight == 0.56
     assert step.rivals == [close]
+
+
+def test_a_pair_is_named_only_when_it_beats_each_of_its_members_alone():
+    """Measured on a benchmark record of a hidden puncture: puncture alone reached BIC -22.4 (its held-out data
+    failed), puncture + shaft_friction 26.3 with the friction coefficient at 0; the pair paid its other counts and
+    was named. Each effect must pay for its parameters in the other's company."""
+    from types import SimpleNamespace
+
+    from liverfx.analysis.discrepancy import _judge_against_members
+
+    def candidate(effects, bic):
+        return Candidate(effects, 1.0, (), None if bic is None else SimpleNamespace(bic=bic))
+
+    puncture, friction = candidate(("puncture",), -22.4), candidate(("shaft_friction",), 69.3)
+    pair = candidate(("puncture", "shaft_friction"), 26.3)
+    _judge_against_members(pair, [puncture, friction])
+    assert not pair.pays and len(pair.failed) == 1
+    assert pair.failed[0].startswith("shaft_friction adds nothing puncture alone does not: BIC -22.4")
+    # interacting effects: each alone far above the pair; a member whose fit failed sets no bar
+    for members in ([candidate(("a",), 0.0), candidate(("b",), -5.0)], [candidate(("a",), None),
+                                                                         candidate(("b",), -5.0)]):
+        pair = candidate(("a", "b"), -15.1)
+        _judge_against_members(pair, members)
+        assert pair.pays, pair.failed
+    pair = candidate(("a", "b"), -14.9)
+    _judge_against_members(pair, [candidate(("a",), 0.0), candidate(("b",), -5.0)])
+    assert pair.failed == ["a adds nothing b alone does not: BIC -5.0 (b alone) -> -14.9 (together) falls by no "
+                           "more than 10"]
 
 
 @pytest.mark.parametrize("control", ["displacement", "force"])

@@ -20,8 +20,11 @@
 4. An effect is named only when it pays on every count: the BIC falls by more than :data:`BIC_GAIN`; on its
    held-out data (the part of the record where it acts, :meth:`Effect.held_out`, left out of a fit of the model
    with and without it) the RMSE falls by at least :data:`HELD_OUT_GAIN`; and the phases that showed it are no
-   longer systematic. Of those that pay, the one with the lowest BIC is added, and the loop goes on from the
-   extended model until the residual is noise or nothing pays.
+   longer systematic. When no single effect pays, the pairs of the strongest signatures are refitted together
+   (effects that interact may pay only together), and a pair must also beat each of its members' own fits by
+   :data:`BIC_GAIN`: each effect pays for its parameters in the other's company, so a pair one of whose effects
+   fits to nothing (a friction coefficient at zero) is not named. Of those that pay, the one with the lowest
+   BIC is added, and the loop goes on from the extended model until the residual is noise or nothing pays.
 
 Several records of one tissue, each from its own experiment (punches of two widths, say), are diagnosed
 together with ``diagnose([(scenario, record), ...])``: one joint fit with a tare per record, phases and their
@@ -557,7 +560,11 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
         evaluated = [refit([pair]) for pair in candidates]
         if not any(c.pays for c, _, _ in evaluated) and len(candidates) > 1:
             # effects that interact (a relaxation and a stiffening both bend the ramp) may pay only together
-            evaluated += [refit(list(group)) for group in combinations(candidates[:MAX_JOINT_CANDIDATES], 2)]
+            singles = {c.effects[0]: c for c, _, _ in evaluated}
+            for group in combinations(candidates[:MAX_JOINT_CANDIDATES], 2):
+                pair = refit(list(group))
+                _judge_against_members(pair[0], [singles[effect.name] for _, effect in group])
+                evaluated.append(pair)
         fitted = [c for c, _, _ in evaluated if c.fit is not None]
         for candidate, weight in zip(fitted, _bic_weights([current.bic] + [c.fit.bic for c in fitted])[1:]):
             candidate.weight = float(weight)
@@ -585,6 +592,21 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
     return Diagnosis(base_label, response, noises, phases, base_fit, base_stats, steps, current, stats, stopped,
                      rejected, [r.source for r in records], [str(s.source) for s in scenarios],
                      fitter.forward_runs, _unjudged_phases(base_stats))
+
+
+def _judge_against_members(pair: Candidate, members: Sequence[Candidate]) -> None:
+    """Fail ``pair`` unless its BIC is more than :data:`BIC_GAIN` below each of its ``members``' own fits (a
+    member whose own fit failed sets no bar)."""
+    if pair.fit is None:
+        return
+    for member in members:
+        if member.fit is None:
+            continue
+        if not member.fit.bic - pair.fit.bic > BIC_GAIN:
+            added = next(name for name in pair.effects if name not in member.effects)
+            pair.failed.append(f"{added} adds nothing {member.name} alone does not: BIC {member.fit.bic:.1f} "
+                               f"({member.name} alone) -> {pair.fit.bic:.1f} (together) falls by no more than "
+                               f"{BIC_GAIN:g}")
 
 
 def _unjudged_phases(stats: Sequence[PhaseResidual]) -> list[str]:

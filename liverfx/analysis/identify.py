@@ -276,7 +276,10 @@ class _Problem:
     # -- the variable vector: scaled model parameters, then the free tares ---------------------------------------
     def to_values(self, x) -> np.ndarray:
         n = len(self.paths)
-        return np.where(self.log, np.exp(x[:n]), x[:n] * self.scale)
+        values = x[:n] * self.scale
+        # only the log-scaled entries are exponentiated (np.where would take exp of every entry and overflow)
+        values[self.log] = np.exp(x[:n][self.log])
+        return values
 
     def x_start(self, values) -> np.ndarray:
         values = np.asarray(values, dtype=float)

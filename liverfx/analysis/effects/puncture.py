@@ -15,13 +15,17 @@ all, and the rupture's time moves past the record's samples in jumps. So the sta
 2. J is the energy the first release would free per unit of crack area at the moment the record ruptures, read
    from that run's release trials (:class:`~liverfx.release.ReleaseController`'s ratio of freed energy to J x
    area, times the J it was run with). Those trials are the one-substep estimates the crack loop screens with
-   (within 1 % of the full release path on the axisymmetric demo, 30-40 % high on the plane slit), a start.
+   (within 1 % of the full release path on the axisymmetric demo, 30-40 % high on the plane slit), a start;
+3. the model that cuts is run at that J times each of :data:`GRIFFITH_SCAN_FACTORS`, and the J whose force
+   record is nearest the measured one is kept: the cost is flat in J between the values at which a rupture
+   moves to another output step, so the refit never leaves the interval it starts in.
 
 The joint refit of J and the stiffness starts there.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -36,6 +40,11 @@ PROBE_TOUGHNESS_J_M2 = 1e9
 TOUGHNESS_RANGE_J_M2 = (1e-3, 1e5)
 #: The parameter the effect adds.
 TOUGHNESS = "fracture.toughness_J_m2"
+#: Griffith's start times these factors, a run of the model that cuts each, the nearest to the record kept.
+#: Measured on a benchmark record (J = 2.05 J/m^2 hidden, the coarse needle at 16 steps, the truth's C10): J =
+#: 2.05 and 2.2 leave the RMSE at 0.89 times the noise, Griffith's 2.43 at 12.8 and 2.7 at 16.6; the fit from
+#: 2.43 ended there.
+GRIFFITH_SCAN_FACTORS = (0.7, 0.8, 0.9, 1.0, 1.1, 1.25, 1.4)
 
 
 def rupture_phase(phases):
@@ -100,13 +109,22 @@ class Puncture(Effect):
         return {path: value for path, value in hints.items() if path != TOUGHNESS}
 
     def held_out(self, phases, step_times_s):
-        """Everything after the first rupture: what the tissue does once cut, which a fit of the deformation and
-        the drop has to predict."""
+        """Everything after the first of the model's output steps past the first rupture: what the tissue does
+        once cut, which a fit of the deformation and the drop has to predict. The fit must see that step: the
+        fit sees the record at the output steps only, and a drop between two of them shows in none, so a fit
+        without the step after it takes any J too high to cut as well as the right one (measured on a benchmark
+        record: the validation fit, started at the full fit's J = 2.18 J/m^2, ended at 37,000 and predicted the
+        penetration no better than the model that follows a cut path)."""
         rupture = rupture_phase(phases)
         if rupture is None:
             return []
-        later = [p for p in phases if p.t0_s >= rupture.t1_s]
-        return [(rupture.t1_s, max(p.t1_s for p in later))] if later else []
+        end = max(p.t1_s for p in phases)
+        times = np.asarray(step_times_s, dtype=float)
+        after = times[(times >= rupture.t1_s) & (times <= end)]
+        if after.size < 2:  # no step left to predict
+            return []
+        # from halfway to the next step, so the window cannot catch the seen step at a rounding of the times
+        return [(float(0.5 * (after[0] + after[1])), float(end))]
 
 
 def intact_start(context: Context, rupture) -> tuple[dict, int]:
@@ -139,8 +157,32 @@ def intact_start(context: Context, rupture) -> tuple[dict, int]:
                  _freed_per_area(depth[tried], ratio[tried] * PROBE_TOUGHNESS_J_M2,
                                  float(loading.tool_depth_mm_at(t_rupture))))
     starts = {path: result.estimates[path].value for path in stiffness}
-    starts[TOUGHNESS] = float(np.clip(toughness, *TOUGHNESS_RANGE_J_M2))
-    return starts, result.forward_runs + 1
+    starts[TOUGHNESS], scan_runs = _nearest_toughness(context, starts, float(np.clip(toughness,
+                                                                                     *TOUGHNESS_RANGE_J_M2)))
+    return starts, result.forward_runs + 1 + scan_runs
+
+
+def _nearest_toughness(context: Context, stiffness: dict, griffith_J_m2: float) -> tuple[float, int]:
+    """(the J of :data:`GRIFFITH_SCAN_FACTORS` x ``griffith_J_m2`` whose run of the model that cuts, at the
+    ``stiffness`` start, is nearest the record in least squares with the tare fitted or held; runs spent)."""
+    from liverfx.analysis.identify import REFUSED_TRIALS
+    from liverfx.model import prepare
+
+    cutting = context.scenario.with_changes({"fracture.precut_mm": 0.0, TOUGHNESS: griffith_J_m2})
+    model = prepare(cutting, **({} if context.comm is None else {"comm": context.comm}))
+    measured = context.residual + context.fitted
+    best, runs = (math.inf, griffith_J_m2), 0
+    for factor in GRIFFITH_SCAN_FACTORS:
+        toughness = float(np.clip(factor * griffith_J_m2, *TOUGHNESS_RANGE_J_M2))
+        runs += 1
+        try:
+            history = model.evaluate({**stiffness, TOUGHNESS: toughness})
+        except REFUSED_TRIALS:  # a J at which a step fails is no start
+            continue
+        gap = measured - np.interp(context.time_s, history.time_s, history.column(model.response))
+        gap = gap - (gap.mean() if context.held_tare is None else context.held_tare)
+        best = min(best, (float(gap @ gap), toughness))
+    return best[1], runs
 
 
 def _freed_per_area(depth_mm, freed_J_m2, at_depth_mm: float) -> float:

@@ -287,6 +287,10 @@ def test_the_toughness_start_is_the_scanned_value_nearest_the_record(monkeypatch
         toughness, runs = puncture._nearest_toughness(context, {"material.C10_Pa": 400.0}, 2.43)
         assert int(toughness / 0.25) == int(2.05 / 0.25) and toughness == pytest.approx(0.9 * 2.43)
         assert runs == len(puncture.GRIFFITH_SCAN_FACTORS)
+    # at the range's end the factors above 1 clip to one value, run once
+    high = puncture.TOUGHNESS_RANGE_J_M2[1] / 1.05
+    _, runs = puncture._nearest_toughness(context, {"material.C10_Pa": 400.0}, high)
+    assert runs == sum(f * high < puncture.TOUGHNESS_RANGE_J_M2[1] for f in puncture.GRIFFITH_SCAN_FACTORS) + 1
 
 
 def test_a_rival_that_paid_nearly_as_well_is_reported_beside_the_named_effect():
@@ -317,19 +321,18 @@ def test_a_pair_is_named_only_when_it_beats_each_of_its_members_alone():
 
     puncture, friction = candidate(("puncture",), -22.4), candidate(("shaft_friction",), 69.3)
     pair = candidate(("puncture", "shaft_friction"), 26.3)
-    _judge_against_members(pair, [puncture, friction])
-    assert not pair.pays and len(pair.failed) == 1
-    assert pair.failed[0].startswith("shaft_friction adds nothing puncture alone does not: BIC -22.4")
+    assert _judge_against_members(pair, [puncture, friction]) and not pair.pays and len(pair.failed) == 1
+    assert pair.failed[0].startswith("shaft_friction adds nothing puncture alone does not: BIC 26.3 together "
+                                     "against -22.4 for puncture alone")
     # interacting effects: each alone far above the pair; a member whose fit failed sets no bar
     for members in ([candidate(("a",), 0.0), candidate(("b",), -5.0)], [candidate(("a",), None),
                                                                          candidate(("b",), -5.0)]):
         pair = candidate(("a", "b"), -15.1)
-        _judge_against_members(pair, members)
-        assert pair.pays, pair.failed
+        assert not _judge_against_members(pair, members) and pair.pays, pair.failed
     pair = candidate(("a", "b"), -14.9)
-    _judge_against_members(pair, [candidate(("a",), 0.0), candidate(("b",), -5.0)])
-    assert pair.failed == ["a adds nothing b alone does not: BIC -5.0 (b alone) -> -14.9 (together) falls by no "
-                           "more than 10"]
+    assert _judge_against_members(pair, [candidate(("a",), 0.0), candidate(("b",), -5.0)])
+    assert pair.failed == ["a adds nothing b alone does not: BIC -14.9 together against -5.0 for b alone, not more "
+                           "than 10 below (held-out data not tried)"]
 
 
 @pytest.mark.parametrize("control", ["displacement", "force"])
@@ -489,9 +492,14 @@ def test_hidden_stiffening_in_a_record_from_another_mesh_is_named_alone_and_clos
 
 @pytest.mark.serial
 @pytest.mark.slow
-def test_relaxation_and_stiffening_hidden_together_are_both_named():
+def test_relaxation_and_stiffening_hidden_together_are_both_named(monkeypatch):
     """Neither alone pays here (a Prony arm bends the ramp too, and stiffening cannot relax the hold), so the
-    pair is refitted together and named as one step."""
+    pair is refitted together, judged against each of its effects alone, and named as one step."""
+    from liverfx.analysis import discrepancy
+
+    judged, real = [], discrepancy._judge_against_members
+    monkeypatch.setattr(discrepancy, "_judge_against_members",
+                        lambda pair, members: judged.append((pair, members)) or real(pair, members))
     # 16 steps (8 in each phase) instead of 24: this diagnosis refits three candidates, the suite's costliest
     coarse = {"loading.steps": 16}
     truth = punch(4.0, 10.0, **{**NO_HIGHER_TERMS, "material.C20_Pa": 2000.0, "material.viscous": None,
@@ -505,6 +513,10 @@ def test_relaxation_and_stiffening_hidden_together_are_both_named():
     assert len(step.effects) == 2 and step.weight > 0.95
     singles = [c for c in step.candidates if len(c.effects) == 1]
     assert len(singles) == 2 and not any(c.pays for c in singles)
+    named = next(c for c in step.candidates if c.effects == step.effects)
+    (members,) = [members for pair, members in judged if pair is named]
+    assert sorted(m.effects for m in members) == sorted(c.effects for c in singles)
+    assert all(m.fit.bic - named.fit.bic > discrepancy.BIC_GAIN for m in members)
 
 
 def kobayashi_slab_creep(**changes) -> Scenario:
@@ -584,8 +596,8 @@ def test_an_effect_with_nothing_to_hold_out_is_not_named_and_says_why(monkeypatc
     diagnosis = diagnose(base, record, catalogue={"strain_stiffening": NowhereToHoldOut()})
     assert diagnosis.missing_effects == [], diagnosis.story()
     (candidate,) = diagnosis.rejected
-    assert candidate.failed == ["strain_stiffening has no held-out data here: no record has a phase where it "
-                                "acts"], candidate.failed
+    assert candidate.failed == ["strain_stiffening has no held-out data here: no record has a part where it "
+                                "acts that its fit can do without"], candidate.failed
     assert candidate.fit is not None and len(fits) == 2  # the base fit and the candidate's, no validation fit
 
 

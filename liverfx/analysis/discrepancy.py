@@ -490,8 +490,9 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
         held_out_base: dict[tuple, float] = {}
         start = _model_values(current, paths)
 
-        def refit(group) -> tuple[Candidate, object, list[str]]:
-            """The models with every effect of ``group`` ((signature, effect) pairs) added, fitted and judged."""
+        def refit(group, members: Sequence[Candidate] = ()) -> tuple[Candidate, object, list[str]]:
+            """The models with every effect of ``group`` ((signature, effect) pairs) added, fitted and judged;
+            ``members``: the refits of a pair's effects alone (:func:`_judge_against_members`)."""
             candidate = Candidate(tuple(e.name for _, e in group), sum(sig.score for sig, _ in group),
                                   tuple(p for sig, _ in group for p in sig.where))
             try:
@@ -523,13 +524,15 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
                 candidate.failed.append(f"BIC {current.bic:.1f} -> {candidate.fit.bic:.1f} falls by no more "
                                         f"than {BIC_GAIN:g} (held-out data not tried)")
                 return candidate, extended, new_paths  # it cannot pay: its validation fits would be wasted
+            if _judge_against_members(candidate, members):
+                return candidate, extended, new_paths
             for _, effect in group:
                 windows = tuple(tuple(effect.held_out(phases_of(phases, index),
                                                       models[index].scenario.loading.step_times_s()))
                                 for index in range(len(pairs)))
                 if not any(windows):
-                    candidate.failed.append(f"{effect.name} has no held-out data here: no record has a phase "
-                                            "where it acts")
+                    candidate.failed.append(f"{effect.name} has no held-out data here: no record has a part "
+                                            "where it acts that its fit can do without")
                     continue
                 try:
                     if windows not in held_out_base:
@@ -561,10 +564,8 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
         if not any(c.pays for c, _, _ in evaluated) and len(candidates) > 1:
             # effects that interact (a relaxation and a stiffening both bend the ramp) may pay only together
             singles = {c.effects[0]: c for c, _, _ in evaluated}
-            for group in combinations(candidates[:MAX_JOINT_CANDIDATES], 2):
-                pair = refit(list(group))
-                _judge_against_members(pair[0], [singles[effect.name] for _, effect in group])
-                evaluated.append(pair)
+            evaluated += [refit(list(group), [singles[effect.name] for _, effect in group])
+                          for group in combinations(candidates[:MAX_JOINT_CANDIDATES], 2)]
         fitted = [c for c, _, _ in evaluated if c.fit is not None]
         for candidate, weight in zip(fitted, _bic_weights([current.bic] + [c.fit.bic for c in fitted])[1:]):
             candidate.weight = float(weight)
@@ -594,19 +595,20 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
                      fitter.forward_runs, _unjudged_phases(base_stats))
 
 
-def _judge_against_members(pair: Candidate, members: Sequence[Candidate]) -> None:
+def _judge_against_members(pair: Candidate, members: Sequence[Candidate]) -> bool:
     """Fail ``pair`` unless its BIC is more than :data:`BIC_GAIN` below each of its ``members``' own fits (a
-    member whose own fit failed sets no bar)."""
-    if pair.fit is None:
-        return
+    member whose own fit failed sets no bar); whether it failed."""
+    failed = False
     for member in members:
-        if member.fit is None:
+        if pair.fit is None or member.fit is None:
             continue
         if not member.fit.bic - pair.fit.bic > BIC_GAIN:
-            added = next(name for name in pair.effects if name not in member.effects)
-            pair.failed.append(f"{added} adds nothing {member.name} alone does not: BIC {member.fit.bic:.1f} "
-                               f"({member.name} alone) -> {pair.fit.bic:.1f} (together) falls by no more than "
-                               f"{BIC_GAIN:g}")
+            added = " + ".join(name for name in pair.effects if name not in member.effects)
+            pair.failed.append(f"{added} adds nothing {member.name} alone does not: BIC {pair.fit.bic:.1f} "
+                               f"together against {member.fit.bic:.1f} for {member.name} alone, not more than "
+                               f"{BIC_GAIN:g} below (held-out data not tried)")
+            failed = True
+    return failed
 
 
 def _unjudged_phases(stats: Sequence[PhaseResidual]) -> list[str]:

@@ -65,6 +65,8 @@ SECANT_STEP = 1e-2
 #: shrunk 4^8-fold): a smooth model takes a step long before; an insertion's fit that starts where a release
 #: decision changes never does, and would spend its evaluations down to the step tolerance.
 STUCK_TRIALS = 8
+#: The largest log-scaled value a trial takes (exp(700) ~ 1e304, below float overflow).
+LOG_CAP = 700.0
 #: What a trial point's evaluation may raise for the solver to shorten its step (:meth:`_Problem.trial`): values
 #: a rule of the scenario refuses, a step of the load history that fails with them. A stop (SIGTERM) is not one.
 REFUSED_TRIALS = (ScenarioError, StepFailedError, SolverDivergedError)
@@ -277,8 +279,9 @@ class _Problem:
     def to_values(self, x) -> np.ndarray:
         n = len(self.paths)
         values = x[:n] * self.scale
-        # only the log-scaled entries are exponentiated (np.where would take exp of every entry and overflow)
-        values[self.log] = np.exp(x[:n][self.log])
+        # only the log-scaled entries are exponentiated (np.where would take exp of every entry), and a trial step
+        # of a parameter without an upper bound is capped below float overflow: the model refuses such a value
+        values[self.log] = np.exp(np.minimum(x[:n][self.log], LOG_CAP))
         return values
 
     def x_start(self, values) -> np.ndarray:

@@ -120,11 +120,12 @@ class Puncture(Effect):
             return []
         end = max(p.t1_s for p in phases)
         times = np.asarray(step_times_s, dtype=float)
-        after = times[(times >= rupture.t1_s) & (times <= end)]
+        # the record's last step may lie a rounding past its phases' end (identify.record_step_times)
+        after = times[(times >= rupture.t1_s) & (times <= end * (1 + 1e-12))]
         if after.size < 2:  # no step left to predict
             return []
         # from halfway to the next step, so the window cannot catch the seen step at a rounding of the times
-        return [(float(0.5 * (after[0] + after[1])), float(end))]
+        return [(float(0.5 * (after[0] + after[1])), float(max(end, after[-1])))]
 
 
 def intact_start(context: Context, rupture) -> tuple[dict, int]:
@@ -172,8 +173,9 @@ def _nearest_toughness(context: Context, stiffness: dict, griffith_J_m2: float) 
     model = prepare(cutting, **({} if context.comm is None else {"comm": context.comm}))
     measured = context.residual + context.fitted
     best, runs = (math.inf, griffith_J_m2), 0
-    for factor in GRIFFITH_SCAN_FACTORS:
-        toughness = float(np.clip(factor * griffith_J_m2, *TOUGHNESS_RANGE_J_M2))
+    # near the range's ends several factors clip to one value: each is run once
+    for toughness in dict.fromkeys(float(np.clip(f * griffith_J_m2, *TOUGHNESS_RANGE_J_M2))
+                                   for f in GRIFFITH_SCAN_FACTORS):
         runs += 1
         try:
             history = model.evaluate({**stiffness, TOUGHNESS: toughness})

@@ -596,11 +596,11 @@ def diagnose(scenario, record: Record | None = None, *, parameters: Sequence[str
 
 
 def _judge_against_members(pair: Candidate, members: Sequence[Candidate]) -> bool:
-    """Fail ``pair`` unless its BIC is more than :data:`BIC_GAIN` below each of its ``members``' own fits (a
-    member whose own fit failed sets no bar); whether it failed."""
+    """Fail the fitted ``pair`` unless its BIC is more than :data:`BIC_GAIN` below each of its ``members``' own
+    fits (a member whose own fit failed sets no bar); whether it failed."""
     failed = False
     for member in members:
-        if pair.fit is None or member.fit is None:
+        if member.fit is None:
             continue
         if not member.fit.bic - pair.fit.bic > BIC_GAIN:
             added = " + ".join(name for name in pair.effects if name not in member.effects)

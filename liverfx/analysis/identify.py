@@ -65,6 +65,9 @@ SECANT_STEP = 1e-2
 #: shrunk 4^8-fold): a smooth model takes a step long before; an insertion's fit that starts where a release
 #: decision changes never does, and would spend its evaluations down to the step tolerance.
 STUCK_TRIALS = 8
+#: How far past a record's last sample (relative) a model's output step still counts as inside the record: the
+#: two end times are the same number reached by different arithmetic.
+END_TIME_RTOL = 1e-12
 #: The largest log-scaled value a trial takes (exp(700) ~ 1e304, below float overflow).
 LOG_CAP = 700.0
 #: What a trial point's evaluation may raise for the solver to shorten its step (:meth:`_Problem.trial`): values
@@ -208,7 +211,7 @@ class Fit:
 def record_step_times(model, record) -> np.ndarray:
     """The model's output times inside ``record``'s time span: where a fit compares the two."""
     times = model.scenario.loading.step_times_s()
-    return times[(times >= record.time_s[0]) & (times <= record.time_s[-1] * (1 + 1e-12))]
+    return times[(times >= record.time_s[0]) & (times <= record.time_s[-1] * (1 + END_TIME_RTOL))]
 
 
 def windows_label(windows) -> str:

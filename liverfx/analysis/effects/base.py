@@ -34,6 +34,11 @@ class Context:
     #: the record's tare when the diagnosis holds it (None: fitted)
     held_tare: float | None = None
 
+    @property
+    def measured(self) -> np.ndarray:
+        """The record at the fit's times (the fitted response plus the residual)."""
+        return self.residual + self.fitted
+
 
 @dataclass(frozen=True)
 class Signature:

@@ -31,6 +31,7 @@ from dataclasses import replace
 import numpy as np
 
 from liverfx.analysis.effects.base import Context, Effect, Signature, regression_gain
+from liverfx.analysis.identify import END_TIME_RTOL
 from liverfx.analysis.residuals import MIN_PHASE_POINTS
 
 #: The toughness the intact run of the start uses (J/m^2): far above any liver's (Gokgol's are 50-250), so no
@@ -120,8 +121,8 @@ class Puncture(Effect):
             return []
         end = max(p.t1_s for p in phases)
         times = np.asarray(step_times_s, dtype=float)
-        # the record's last step may lie a rounding past its phases' end (identify.record_step_times)
-        after = times[(times >= rupture.t1_s) & (times <= end * (1 + 1e-12))]
+        # the record's last step may lie a rounding past its phases' end
+        after = times[(times >= rupture.t1_s) & (times <= end * (1 + END_TIME_RTOL))]
         if after.size < 2:  # no step left to predict
             return []
         # from halfway to the next step, so the window cannot catch the seen step at a rounding of the times
@@ -145,7 +146,7 @@ def intact_start(context: Context, rupture) -> tuple[dict, int]:
         "loading.time_s": breakpoints, "loading.value": [float(loading.value_at(t)) for t in breakpoints],
         "loading.steps": int(np.count_nonzero(before & (context.time_s > 0)))})
     model = prepare(intact, **({} if context.comm is None else {"comm": context.comm}))
-    measured = context.residual + context.fitted
+    measured = context.measured
     deformation = Record(f"{scenario.source} (the deformation phase)", context.time_s[before],
                          context.load[before], measured[before])
     # J plays no part before the rupture, and must stay the probe's for the trials' ratio to measure it
@@ -171,7 +172,7 @@ def _nearest_toughness(context: Context, stiffness: dict, griffith_J_m2: float) 
 
     cutting = context.scenario.with_changes({"fracture.precut_mm": 0.0, TOUGHNESS: griffith_J_m2})
     model = prepare(cutting, **({} if context.comm is None else {"comm": context.comm}))
-    measured = context.residual + context.fitted
+    measured = context.measured
     best, runs = (math.inf, griffith_J_m2), 0
     # near the range's ends several factors clip to one value: each is run once
     for toughness in dict.fromkeys(float(np.clip(f * griffith_J_m2, *TOUGHNESS_RANGE_J_M2))

@@ -9,10 +9,10 @@ Every combination of needle diameter, toughness, geometry and Coulomb friction o
 block, 40 x 50 mm, and its meshes) or of its plane counterpart (the half slab x in [0, 40] mm, 50 mm high,
 20 mm thick, plane strain, the same mesh sizes), pushed ``--depth-mm`` at ``--rate-mm-s`` in 0.25 mm steps. Each
 run is a child process (a failure cannot take the others down). Prints one line per run (reached depth, status,
-crack length, failed releases, cut-backs, Newton iterations, wall time) and the count of runs that reached
-their final depth (goal: all); with ``--out`` the text and a JSON beside it. ``--mesh-factor 2`` coarsens both
-element sizes (a quick look, not the matrix the goal is stated for). Not a test: the full matrix is 64 runs,
-hours on 2 cores.
+crack length, failed releases, cut-backs, solves accepted at their round-off floor, Newton iterations,
+wall time) and the count of runs that reached their final depth (goal: all); with ``--out`` the text and a
+JSON beside it. ``--mesh-factor 2`` coarsens both element sizes (a quick look, not the matrix the goal is
+stated for). Not a test: the full matrix is 64 runs, hours on 2 cores.
 """
 
 from __future__ import annotations
@@ -72,8 +72,16 @@ def one_run(scenario: Scenario, folder: Path) -> dict:
     s = json.loads(summary_file.read_text())
     return {"status": s["status"], "reached_mm": s["final_displacement_mm"], "error": s.get("error"),
             "crack_mm": s["final_crack_length_mm"], "failed_releases": s["failed_releases"],
-            "cutbacks": s["cutbacks"], "newton_iterations": s["newton_iterations"], "steps": s["steps"],
+            "cutbacks": s["cutbacks"], "converged_at_roundoff": s["solves_converged_at_roundoff"],
+            "newton_iterations": s["newton_iterations"], "steps": s["steps"],
             "wall_s": wall}
+
+
+def write_results(stem: Path, lines: list[str], results: list[dict], args: argparse.Namespace) -> None:
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(stem.with_suffix(".txt"), "\n".join(lines) + "\n")
+    atomic_write_text(stem.with_suffix(".json"), json.dumps({"arguments": vars(args) | {"out": str(args.out)},
+                                                             "runs": results}, indent=1) + "\n")
 
 
 def main(argv=None) -> int:
@@ -92,6 +100,7 @@ def main(argv=None) -> int:
              f"machine: {platform.node()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}"]
     print("\n".join(lines), flush=True)
     results = []
+    stem = None if args.out is None else args.out / f"robustness-{time.strftime('%Y-%m-%d')}"
     with tempfile.TemporaryDirectory(prefix="liverfx-robustness-") as scratch:
         for d, j, geometry, mu in itertools.product(args.diameters_mm, args.toughness_J_m2, args.geometries,
                                                     args.friction):
@@ -103,24 +112,23 @@ def main(argv=None) -> int:
             line = (f"{d:g} mm  J {j:>5g}  {geometry:<5}  mu {mu:g}: {result['status']:<11} "
                     f"reached {reached if reached is None else f'{reached:.2f}'} mm, crack "
                     f"{result.get('crack_mm')} mm, failed releases {result.get('failed_releases')}, cut-backs "
-                    f"{result.get('cutbacks')}, {result.get('newton_iterations')} Newton its, "
+                    f"{result.get('cutbacks')}, at round-off {result.get('converged_at_roundoff')}, "
+                    f"{result.get('newton_iterations')} Newton its, "
                     f"{result['wall_s']:.0f} s")
             if result.get("error"):
                 line += f"\n    {result['error']}"
             print(line, flush=True)
             lines.append(line)
+            if stem is not None:  # after every run: an interrupted matrix keeps the runs it finished
+                write_results(stem, lines, results, args)
     complete = [r for r in results if r.get("reached_mm") is not None and r["reached_mm"] >= args.depth_mm - 1e-6]
     summary = (f"{len(complete)} of {len(results)} runs reached {args.depth_mm:g} mm (goal: all); "
                f"{sum(r.get('failed_releases') or 0 for r in results)} failed releases; "
                f"{sum(r['wall_s'] for r in results):.0f} s in all")
     print(summary)
     lines.append(summary)
-    if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        stem = args.out / f"robustness-{time.strftime('%Y-%m-%d')}"
-        atomic_write_text(stem.with_suffix(".txt"), "\n".join(lines) + "\n")
-        atomic_write_text(stem.with_suffix(".json"), json.dumps({"arguments": vars(args) | {"out": str(args.out)},
-                                                                 "runs": results}, indent=1) + "\n")
+    if stem is not None:
+        write_results(stem, lines, results, args)
     return 0 if len(complete) == len(results) else 1
 
 

@@ -217,13 +217,13 @@ def _fields_by_name(problem) -> dict:
     return fields
 
 
-def _first_difference(saved, current, key: str):
+def first_difference(saved, current, key: str):
     """(key, saved, current) of the first difference between two JSON-like values, or None."""
     if isinstance(saved, dict) and isinstance(current, dict):
         for name in [*saved, *(k for k in current if k not in saved)]:
             if name not in saved or name not in current:
                 return f"{key}.{name}", saved.get(name, "<absent>"), current.get(name, "<absent>")
-            difference = _first_difference(saved[name], current[name], f"{key}.{name}")
+            difference = first_difference(saved[name], current[name], f"{key}.{name}")
             if difference:
                 return difference
         return None
@@ -423,7 +423,7 @@ def _check_metadata(file: Path, metadata: dict, problem, stepper) -> None:
                "global_dofs": problem.dofs, "law": describe_law(problem.law),
                "problem": _problem_settings(problem)}
     for key, value in current.items():
-        difference = _first_difference(metadata.get(key, "<absent>"), value, key)
+        difference = first_difference(metadata.get(key, "<absent>"), value, key)
         if difference:
             mismatch(*difference)
     if metadata.get("has_viscous_state") != (problem.state is not None):

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import ufl
 from mpi4py import MPI
+from petsc4py import PETSc
 
 from liverfx import _compat
 from liverfx.forms import compile_form, with_quadrature_degree
@@ -45,6 +46,7 @@ COLD_CACHE_SCRIPT = """
 import logging, sys
 import dolfinx.fem, ufl
 from mpi4py import MPI
+from petsc4py import PETSc
 from liverfx import _compat
 from liverfx.forms import compile_expression, compile_form
 from liverfx.geometry import rectangle
@@ -86,6 +88,30 @@ def test_failed_solve_raises_with_the_step_name(square):
         solver.solve(label="step 7 at t = 1.5 s")
     assert failure.value.reason < 0 and failure.value.iterations > 0
     solver.destroy()
+
+
+@pytest.mark.parametrize("line_search", ["bt", "basic"])
+def test_a_solve_stalled_at_its_round_off_floor_is_converged(square, line_search):
+    # Scaled by 1e8 the residual cannot fall below about 1e-7 (its round-off) while snes_atol is 1e-12: the
+    # backtracking line search then fails (DIVERGED_LINE_SEARCH) and plain Newton runs out of iterations
+    # (DIVERGED_MAX_IT), both at the solution
+    V = _compat.function_space(square.mesh, "Lagrange", 1)
+    x = ufl.SpatialCoordinate(square.mesh)
+    solutions = []
+    for scale, rtol in ((1.0, 1e-10), (1e8, 1e-30)):
+        u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)
+        u.x.array[:] = 0.3
+        residual = scale * ((u**3 + u - 1.0 - x[0]) * v + ufl.inner(ufl.grad(u), ufl.grad(v))) * ufl.dx
+        solver = SNESSolver(residual, u, [], quadrature_degree=4,
+                            options={"snes_linesearch_type": line_search, "snes_rtol": rtol, "snes_max_it": 30})
+        solver.solve()
+        solutions.append(u.x.array.copy())
+        assert solver.timings.converged_at_roundoff == (1 if scale > 1.0 else 0)
+        if scale > 1.0:
+            assert solver.snes.getConvergedReason() in (PETSc.SNES.ConvergedReason.DIVERGED_LINE_SEARCH,
+                                                        PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT)
+        solver.destroy()
+    assert np.allclose(solutions[1], solutions[0], rtol=1e-12, atol=1e-12)
 
 
 def test_options_prefix_overrides_defaults(square):

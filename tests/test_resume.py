@@ -123,8 +123,20 @@ def test_a_resume_refuses_another_scenario_and_a_missing_checkpoint(tmp_path):
     with pytest.raises(Killed):
         run_scenario(scenario, out_dir=folder / "run", checkpoint_every=2, progress=die_at_step_4)
     other = scenario.with_changes({"material.C10_Pa": 500.0})
-    with pytest.raises(ValueError, match="the checkpoint is of another scenario than viscous_punch.toml"):
+    with pytest.raises(ValueError, match=r"the checkpoint is of another scenario than viscous_punch.toml "
+                                         r"\(scenario.material.C10_Pa = 417.31 in the checkpoint, 500.0 here"):
         run_scenario(other, out_dir=folder / "run", resume=True)
+
+    # a checkpoint written before a key existed resumes: the key takes its default, as in the run that saved it
+    metadata_file = folder / "run" / CHECKPOINT_DIR / "checkpoint.json"
+    MPI.COMM_WORLD.barrier()
+    if MPI.COMM_WORLD.rank == 0:
+        metadata = json.loads(metadata_file.read_text())
+        del metadata["extra"]["scenario"]["solver"]["contact"]["penalty_smoothing_mm"]
+        metadata_file.write_text(json.dumps(metadata))
+    MPI.COMM_WORLD.barrier()
+    resumed = run_scenario(scenario, out_dir=folder / "run", resume=True)
+    assert resumed.summary["status"] == "completed" and resumed.summary["resumed"]
 
 
 @pytest.mark.serial  # spawns liverfx run, serially and on 2 ranks

@@ -794,10 +794,10 @@ class PreparedRun:
         if saved_ranks != self.comm.size:
             raise ValueError(f"{directory}: the checkpoint was written on {saved_ranks} rank(s); resume it on as "
                              f"many (mpirun -n {saved_ranks}), not {self.comm.size}")
-        saved = metadata.get("extra", {}).get("scenario")
-        if saved != self.scenario.to_dict():
+        difference = _scenario_difference(metadata.get("extra", {}).get("scenario"), self.scenario)
+        if difference is not None:
             raise ValueError(f"{directory}: the checkpoint is of another scenario than {self.scenario.source} "
-                             "(resume with the scenario.toml the run wrote)")
+                             f"({difference}; resume with the scenario.toml the run wrote)")
         extra = load_checkpoint(directory, self.problem, stepper=self.driver.stepper,
                                 functions=self.driver.checkpoint_functions)
         self.driver.restore_checkpoint_state(extra.get("driver"))
@@ -821,6 +821,8 @@ class PreparedRun:
             "newton_iterations": int(sum(r["newton_iterations"] for r in rows)),
             # step halvings after a failed solve (the crack loop's release paths halve on their own, uncounted)
             "cutbacks": int(sum(record.cutbacks for record in self.driver.stepper.records)),
+            # solves SNES gave up on at a residual within round-off of zero (accepted: SNESSolver.solve)
+            "solves_converged_at_roundoff": self.driver.stepper.solver.timings.converged_at_roundoff,
             "wall_time_s": wall_time_s, "dofs": self.dofs, "ranks": self.comm.size,
             "cells": int(mesh.topology.index_map(tdim).size_global),
             "symmetry_factor": self.layout.symmetry_factor,
@@ -832,6 +834,20 @@ class PreparedRun:
         if isinstance(self.law, CellwiseLaw):
             summary["inclusion_cells"] = self.law.inner_cells
         return summary
+
+
+def _scenario_difference(saved, scenario: Scenario) -> str | None:
+    """None when the scenario a checkpoint saved is ``scenario``, else the first key that differs. The saved
+    table is read again first, so that a key added since the checkpoint was written (which this version fills
+    with its default) is no difference."""
+    from liverfx.checkpoint import first_difference
+
+    try:
+        saved = Scenario.from_dict(saved, source="the checkpoint's scenario").to_dict()
+    except ScenarioError as error:
+        return str(error)
+    found = first_difference(saved, scenario.to_dict(), "scenario")
+    return None if found is None else f"{found[0]} = {found[1]!r} in the checkpoint, {found[2]!r} here"
 
 
 def prepare_run(scenario: Scenario, *, comm=MPI.COMM_WORLD, cell_owners=None) -> PreparedRun:

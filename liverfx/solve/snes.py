@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import dolfinx.fem
 import dolfinx.fem.petsc
+import numpy as np
 import ufl
 from petsc4py import PETSc
 
@@ -35,6 +36,11 @@ DEFAULT_OPTIONS: dict[str, object] = {
 }
 
 _instance_counter = itertools.count()
+
+#: The reasons for which SNES stops because it cannot reduce the residual further, not because the iteration
+#: went wrong: at a residual already at its round-off level the line search finds no decrease and plain Newton
+#: runs out of iterations.
+STAGNATION_REASONS = (PETSc.SNES.ConvergedReason.DIVERGED_LINE_SEARCH, PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT)
 
 
 def _reason_name(reason: int) -> str:
@@ -67,6 +73,8 @@ class SolveTimings:
     total: float = 0.0
     newton_iterations: int = 0
     solves: int = 0
+    #: solves SNES gave up on whose final residual was at the round-off level (see SNESSolver.solve)
+    converged_at_roundoff: int = 0
     extra: dict = field(default_factory=dict)
 
     @property
@@ -175,6 +183,12 @@ class SNESSolver:
         options' snes_atol. A solve that starts next to a solution (after a contact multiplier update) would
         otherwise be asked for rtol times its own small initial residual, below round-off.
         On failure ``u`` is left at the last iterate; callers that retry (the stepper) restore it themselves.
+
+        A solve that stagnates (:data:`STAGNATION_REASONS`) is converged when its final residual meets the
+        absolute tolerance or lies within round-off of zero, sqrt(n) eps ||J||_inf ||u||_inf (each entry of the
+        residual is a sum whose rounding error is about eps times the row's |J_ij| |u_j|, J the last Newton
+        iteration's Jacobian): SNES does not test its tolerances after a failed line search, and in a stiff
+        problem (a contact penalty, millimetre units) the residual's floor lies above snes_atol = 1e-12.
         """
         start = time.perf_counter()
         _compat.petsc_vec(self.u).copy(self._x)
@@ -198,9 +212,20 @@ class SNESSolver:
         self.timings.newton_iterations += iterations
         self.timings.solves += 1
         if reason <= 0:
-            raise SolverDivergedError(label, reason, iterations, self.snes.getFunctionNorm())
+            if not self._stagnated_at_a_solution(reason, absolute_tolerance):
+                raise SolverDivergedError(label, reason, iterations, self.snes.getFunctionNorm())
+            self.timings.converged_at_roundoff += 1
         self._update_u(self._x)
         return iterations
+
+    def _stagnated_at_a_solution(self, reason: int, absolute_tolerance: float | None) -> bool:
+        if reason not in STAGNATION_REASONS:
+            return False
+        self._assemble_residual(self.snes, self._x, self._b)  # SNES's stored norm may be a line search trial's
+        infinity = PETSc.NormType.NORM_INFINITY
+        roundoff = (self._x.getSize() ** 0.5 * np.finfo(float).eps * self._A.norm(infinity)
+                    * self._x.norm(infinity))
+        return self._b.norm() <= max(self.snes.getTolerances()[1], absolute_tolerance or 0.0, roundoff)
 
     def solve_tangent(self, load_forms: list, out: list) -> None:
         """Solve K w_i = -f_i at the converged ``u`` for each compiled linear form f_i of ``load_forms``, with

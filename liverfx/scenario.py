@@ -46,6 +46,7 @@ from liverfx.materials.hyperelastic import DecoupledLawValues, ElasticLaw
 from liverfx.materials.prony import checked_series
 from liverfx.papers import (GOKGOL_TIP_ANGLE_DEG, GOKGOL_TOUGHNESS_J_M2, KOBAYASHI_COARSE_DIVISIONS,
                             OKAMURA_KARNOPP_BOVINE_LIVER)
+from liverfx.scenario_reference import default as reference_default
 
 GEOMETRY_KINDS = ("axisymmetric_block", "plane_slab")
 MODES_BY_KIND = {"axisymmetric_block": ("axisymmetric",), "plane_slab": ("plane_stress", "plane_strain")}
@@ -403,15 +404,16 @@ class GeometrySpec:
     radius_mm: float | None = None
     width_mm: float | None = None
     thickness_mm: float | None = None
-    structured: bool = field(default=False, metadata=_stated_when(_is_slab))
-    coarse: bool = field(default=False, metadata=_stated_when(_is_slab))
-    half: bool = field(default=False, metadata=_stated_when(_is_slab))
+    structured: bool = field(default=reference_default("geometry", "structured"), metadata=_stated_when(_is_slab))
+    coarse: bool = field(default=reference_default("geometry", "coarse"), metadata=_stated_when(_is_slab))
+    half: bool = field(default=reference_default("geometry", "half"), metadata=_stated_when(_is_slab))
     refine_depth_mm: float | None = None
     refine_band_mm: float | None = None
-    channel_radius_mm: float = field(default=0.0, metadata=_stated_when(_channel_is_stated))
+    channel_radius_mm: float = field(default=reference_default("geometry", "channel_radius_mm"),
+                                     metadata=_stated_when(_channel_is_stated))
     inclusion_center_mm: tuple[float, float] | None = None
     inclusion_semi_axes_mm: tuple[float, float] | None = None
-    side_condition: str = "free"
+    side_condition: str = reference_default("geometry", "side_condition")
 
     def __post_init__(self):
         check = _Table("geometry")
@@ -565,7 +567,7 @@ def _has_inclusion(_spec, scenario) -> bool:
 
 #: A vessel's stiffness over the tissue's: Kobayashi 2009's vena cava, "approximately 0 Pa" (the meshed inclusion's
 #: default, and the stiffness the discrepancy workflow's soft_inclusion holds while it fits position and size).
-VESSEL_STIFFNESS_RATIO = 1e-3
+VESSEL_STIFFNESS_RATIO = reference_default("material", "inclusion_stiffness_ratio")
 
 #: The soft inclusion's edge width when none is given, as a fraction of [geometry] mesh_size_mm: the edge spread
 #: over about an element, which the mesh can represent (and independent of the radius, which may be fitted).
@@ -581,7 +583,7 @@ class SoftInclusionSpec:
     y_mm: float
     radius_mm: float
     stiffness_ratio: float
-    x_mm: float = 0.0
+    x_mm: float = reference_default("material.soft_inclusion", "x_mm")
     #: None: SOFT_INCLUSION_TRANSITION_FRACTION x [geometry] mesh_size_mm
     transition_mm: float | None = None
 
@@ -747,8 +749,8 @@ class ToolSpec:
     kind: str
     radius_mm: float = field(metadata=_written_as(_radius_as_written))
     tip_angle_deg: float | None = None
-    friction_coefficient: float = 0.0
-    tip_radius_mm: float = field(default=0.0, metadata=_stated_when(_is_needle))
+    friction_coefficient: float = reference_default("tool", "friction_coefficient")
+    tip_radius_mm: float = field(default=reference_default("tool", "tip_radius_mm"), metadata=_stated_when(_is_needle))
     #: Okamura's Karnopp shaft friction: the keys of SHAFT_FRICTION_SIGNS -> value, or None (off)
     shaft_friction: Mapping[str, float] | None = field(default=None, metadata=_written_as(_shaft_friction_table))
     #: written in [tool.shaft_friction] as its preset key
@@ -812,20 +814,24 @@ def _when_enabled(fracture, _scenario=None) -> bool:
 
 @dataclass(frozen=True)
 class FractureSpec:
-    enabled: bool = True
+    enabled: bool = reference_default("fracture", "enabled")
     toughness_J_m2: float | None = None
     #: crack advance per release decision (a physical length: mesh-independent)
-    increment_mm: float = field(default=1.0, metadata=_stated_when(_when_enabled))
+    increment_mm: float = field(default=reference_default("fracture", "increment_mm"),
+                               metadata=_stated_when(_when_enabled))
     #: substeps of a release path (ContactInsertion's release_substeps)
-    release_substeps: int = field(default=16, metadata=_stated_when(_when_enabled))
+    release_substeps: int = field(default=reference_default("fracture", "release_substeps"),
+                                 metadata=_stated_when(_when_enabled))
     #: largest growth of the release ratio per substep before the first rupture
-    release_ratio_step: float = field(default=0.01, metadata=_stated_when(_when_enabled))
+    release_ratio_step: float = field(default=reference_default("fracture", "release_ratio_step"),
+                                     metadata=_stated_when(_when_enabled))
     #: the axis channel's radius r0 chosen so that opening it to the needle stores this share of J pi d per mm;
     #: [geometry] channel_radius_mm then holds the r0 it gives (fracture.channel_radius_for_energy_fraction_mm)
     channel_energy_fraction: float | None = None
     #: the crack's length at the start: the path is cut this far in from the surface (a path cut before, such as
     #: a first insertion's), and only the rest costs the toughness
-    precut_mm: float = field(default=0.0, metadata=_stated_when(_when_enabled))
+    precut_mm: float = field(default=reference_default("fracture", "precut_mm"),
+                            metadata=_stated_when(_when_enabled))
 
     def __post_init__(self):
         check = _Table("fracture")
@@ -848,11 +854,11 @@ class LoadingSpec:
     control: str
     time_s: tuple[float, ...]
     value: tuple[float, ...]
-    steps: int = 50
+    steps: int = reference_default("loading", "steps")
     max_step_s: float | None = None
     #: the programmed displacement at which the tool meets the tissue (a record that starts in the air): the
     #: tissue sees value - onset_mm from then on (:meth:`tool_depth_mm_at`)
-    onset_mm: float = 0.0
+    onset_mm: float = reference_default("loading", "onset_mm")
 
     def __post_init__(self):
         check = _Table("loading")
@@ -927,7 +933,7 @@ class LoadingSpec:
 @dataclass(frozen=True)
 class OutputSpec:
     dir: str
-    track_points_mm: tuple[tuple[float, float], ...] = ()
+    track_points_mm: tuple[tuple[float, float], ...] = tuple(reference_default("output", "track_points_mm"))
 
     def __post_init__(self):
         check = _Table("output")
@@ -938,11 +944,12 @@ class OutputSpec:
 
 @dataclass(frozen=True)
 class ContactSpec:
-    penalty_scale: float = 100.0
-    augmentations: int = 0
-    penetration_tolerance_mm: float = 0.01
-    friction_slip_mm: float = 0.01
-    penalty_smoothing_mm: float = 0.0  # penetration over which the pressure is C1-smoothed (0: plain penalty)
+    penalty_scale: float = reference_default("solver.contact", "penalty_scale")
+    augmentations: int = reference_default("solver.contact", "augmentations")
+    penetration_tolerance_mm: float = reference_default("solver.contact", "penetration_tolerance_mm")
+    friction_slip_mm: float = reference_default("solver.contact", "friction_slip_mm")
+    # penetration over which the pressure is C1-smoothed (0: plain penalty)
+    penalty_smoothing_mm: float = reference_default("solver.contact", "penalty_smoothing_mm")
 
     def __post_init__(self):
         check = _Table("solver.contact")
@@ -959,10 +966,10 @@ class ContactSpec:
 
 @dataclass(frozen=True)
 class SolverSpec:
-    formulation: str = "displacement"
-    degree: int = 2
-    quadrature_degree: int | None = None
-    max_cutbacks: int = 6
+    formulation: str = reference_default("solver", "formulation")
+    degree: int = reference_default("solver", "degree")
+    quadrature_degree: int | None = reference_default("solver", "quadrature_degree")
+    max_cutbacks: int = reference_default("solver", "max_cutbacks")
     snes: Mapping[str, Any] = field(default_factory=lambda: types.MappingProxyType({}))
     contact: ContactSpec = field(default_factory=ContactSpec)
 
@@ -1136,7 +1143,8 @@ class Scenario:
         output = _read_output(_Section(source, "output", data.get("output", {}), OUTPUT_KEYS), geometry, default_stem)
         solver = _read_solver(_Section(source, "solver", data.get("solver", {}), SOLVER_KEYS), material)
         return cls(geometry=geometry, material=material, tool=tool, loading=loading, output=output, solver=solver,
-                   fracture=fracture, title=data.get("title", ""), description=data.get("description", ""),
+                   fracture=fracture, title=data.get("title", reference_default("", "title")),
+                   description=data.get("description", reference_default("", "description")),
                    source=source)
 
     def with_changes(self, changes: Mapping[str, Any]) -> "Scenario":
@@ -1196,17 +1204,17 @@ def _read_geometry(sec: _Section) -> GeometrySpec:
     block = kind == "axisymmetric_block"
     for key in SLAB_ONLY_KEYS if block else BLOCK_ONLY_KEYS:
         sec.forbid(key, _kind_only("plane_slab" if block else "axisymmetric_block"))
-    radius, channel = sec.number("radius_mm"), sec.number("channel_radius_mm", 0.0)
+    radius, channel = sec.number("radius_mm"), sec.number("channel_radius_mm", _default(GeometrySpec, "channel_radius_mm"))
     width, thickness = sec.number("width_mm"), sec.number("thickness_mm")
-    side_condition = sec.string("side_condition", "free")
-    structured = sec.boolean("structured", False)
-    coarse = sec.boolean("coarse", False)
-    half = sec.boolean("half", False)
+    side_condition = sec.string("side_condition", _default(GeometrySpec, "side_condition"))
+    structured = sec.boolean("structured", _default(GeometrySpec, "structured"))
+    coarse = sec.boolean("coarse", _default(GeometrySpec, "coarse"))
+    half = sec.boolean("half", _default(GeometrySpec, "half"))
     if coarse:
         sec.forbid("mesh_size_mm", COARSE_MESH_SIZE)
         mesh_size = None if width is None else width / KOBAYASHI_COARSE_DIVISIONS
     else:
-        mesh_size = sec.number("mesh_size_mm", 2.0)
+        mesh_size = sec.number("mesh_size_mm", reference_default("geometry", "mesh_size_mm"))
     if coarse or structured:
         for key in REFINE_KEYS:
             sec.forbid(key, _off_the_grid(coarse))
@@ -1235,7 +1243,7 @@ def _read_material(sec: _Section, geometry: GeometrySpec) -> MaterialSpec:
         if model is not None and model != preset_model:
             raise sec.error("model", f"contradicts preset {preset!r}, which is a {preset_model}", model)
         model = preset_model
-        viscous = sec.boolean("viscous", True)
+        viscous = sec.boolean("viscous", reference_default("material", "viscous"))
     else:
         if model is None:
             raise sec.error("model", f"is required (one of {', '.join(_presets.MODELS)}) unless a preset is given")
@@ -1332,7 +1340,7 @@ def _read_shaft_friction(tool: _Section, kind: str):
     if kind != "needle":
         raise sec.error(None, _needles_only(kind, "[tool] "), dict(data))
     preset = sec.string("preset", choices=tuple(SHAFT_FRICTION_PRESETS))
-    defaults = SHAFT_FRICTION_PRESETS.get(preset, {"half_band_mm_s": OKAMURA_KARNOPP_BOVINE_LIVER["half_band_mm_s"]})
+    defaults = SHAFT_FRICTION_PRESETS.get(preset, {"half_band_mm_s": reference_default("tool.shaft_friction", "half_band_mm_s")})
     values = {key: sec.number(key, defaults.get(key)) for key in SHAFT_FRICTION_SIGNS}
     sec.finish()
     return types.MappingProxyType(values), preset
@@ -1391,7 +1399,7 @@ def _channel_from_energy_fraction(source: str, geometry: GeometrySpec, material:
 
 
 def _read_loading(sec: _Section, geometry: GeometrySpec) -> LoadingSpec:
-    control = sec.string("control", "displacement")
+    control = sec.string("control", reference_default("loading", "control"))
     time_s, value = sec.number_list("time_s"), sec.number_list("value")
     steps = sec.integer("steps", _default(LoadingSpec, "steps"))
     max_step = sec.number("max_step_s")
@@ -1406,7 +1414,7 @@ def _read_loading(sec: _Section, geometry: GeometrySpec) -> LoadingSpec:
 
 def _read_output(sec: _Section, geometry: GeometrySpec, default_stem: str) -> OutputSpec:
     directory = sec.string("dir", f"results/{default_stem}")
-    points = sec.raw("track_points_mm", [])
+    points = sec.raw("track_points_mm", reference_default("output", "track_points_mm"))
     ok = isinstance(points, (list, tuple)) and all(
         isinstance(p, (list, tuple)) and len(p) == 2 and all(_is_number(c) and math.isfinite(c) for c in p)
         for p in points)

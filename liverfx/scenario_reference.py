@@ -11,6 +11,8 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 
+from liverfx.papers import OKAMURA_KARNOPP_HALF_BAND_MM_S
+
 #: Tables whose keys are not fixed: a law's parameters and options, PETSc's options.
 OPEN_TABLES = {"material": "<parameter>", "material.options": "<option>", "solver.snes": "<option>"}
 
@@ -111,7 +113,7 @@ KEYS: tuple[Key, ...] = (
        "and damping for positive speeds, >= 0", "crack"),
     _k("tool.shaft_friction", "C_n_N_mm, D_n_N_mm, b_n_Ns_mm2", Rule("the preset's"), "the same for negative "
        "speeds, <= 0", "crack"),
-    _k("tool.shaft_friction", "half_band_mm_s", 0.005, "> 0; speeds below it count as zero (Okamura's dead band "
+    _k("tool.shaft_friction", "half_band_mm_s", OKAMURA_KARNOPP_HALF_BAND_MM_S, "> 0; speeds below it count as zero (Okamura's dead band "
        "dv/2)", "crack"),
     # -- [fracture]
     _k("fracture", "enabled", True, "false: no crack (indentation by a needle)", "needle"),
@@ -165,6 +167,20 @@ KEYS: tuple[Key, ...] = (
     _k("solver.contact", "penalty_smoothing_mm", 0.0, "penetration over which the pressure is C1-smoothed; 0: the "
        "plain penalty; with augmentations at most twice the tolerance"),
 )
+
+_DEFAULTS = {(key.table, name): key.default for key in KEYS for name in key.names
+             if not isinstance(key.default, Rule)}
+
+
+def default(table: str, name: str):
+    """The value a scenario file without ``name`` in ``table`` ("" for the top level) gets: the reader and the
+    specs take their defaults from here, the one home of each. KeyError for a key whose default is a rule."""
+    try:
+        value = _DEFAULTS[(table, name)]
+    except KeyError:
+        raise KeyError(f"[{table}] {name} has no default value in liverfx.scenario_reference.KEYS") from None
+    return list(value) if isinstance(value, list) else value
+
 
 _APPLIES = {"block": "axisymmetric_block only", "slab": "plane_slab only", "needle": "needle only",
             "crack": "needle with a crack only"}

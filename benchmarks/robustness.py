@@ -2,17 +2,18 @@
 
     .venv/bin/python benchmarks/robustness.py [--diameters-mm 2 3 4 5] [--toughness-J-m2 20 60 150 300]
         [--geometries block slab] [--friction 0 0.3] [--depth-mm 30] [--rate-mm-s 3] [--mesh-factor 1]
-        [--out DIR]
+        [--out DIR] [--continue-from DIR/robustness-DATE.json]
 
 Every combination of needle diameter, toughness, geometry and Coulomb friction on the crack faces is one
 ``liverfx run`` of the shipped Gokgol needle scenario (``demos/gokgol_needle_<d>mm.toml``: the axisymmetric
 block, 40 x 50 mm, and its meshes) or of its plane counterpart (the half slab x in [0, 40] mm, 50 mm high,
 20 mm thick, plane strain, the same mesh sizes), pushed ``--depth-mm`` at ``--rate-mm-s`` in 0.25 mm steps. Each
 run is a child process (a failure cannot take the others down). Prints one line per run (reached depth, status,
-crack length, failed releases, cut-backs, solves accepted at their round-off floor, Newton iterations,
-wall time) and the count of runs that reached their final depth (goal: all); with ``--out`` the text and a
-JSON beside it. ``--mesh-factor 2`` coarsens both element sizes (a quick look, not the matrix the goal is
-stated for). Not a test: the full matrix is 64 runs, hours on 2 cores.
+crack length, failed releases, cut-backs, solves accepted at their round-off floor, Newton iterations, wall
+time) and the count of runs that reached their final depth (goal: all); with ``--out`` the text and a JSON beside
+it, rewritten after every run. ``--continue-from`` an earlier JSON keeps its runs and runs the rest (each run
+records the commit it ran). ``--mesh-factor 2`` coarsens both element sizes (a quick look, not the matrix the
+goal is stated for). Not a test: the full matrix is 64 runs, hours on 2 cores.
 """
 
 from __future__ import annotations
@@ -74,14 +75,29 @@ def one_run(scenario: Scenario, folder: Path) -> dict:
             "crack_mm": s["final_crack_length_mm"], "failed_releases": s["failed_releases"],
             "cutbacks": s["cutbacks"], "converged_at_roundoff": s["solves_converged_at_roundoff"],
             "newton_iterations": s["newton_iterations"], "steps": s["steps"],
-            "wall_s": wall}
+            "commit": s["provenance"]["git_commit"], "wall_s": wall}
+
+
+def previous_runs(path: Path, args: argparse.Namespace) -> dict:
+    """The runs of an earlier matrix's JSON by (diameter, toughness, geometry, friction); refuses one made with
+    another depth, rate or mesh factor (its runs are not the runs asked for)."""
+    try:
+        data = json.loads(path.read_text())
+        arguments, runs = data["arguments"], data["runs"]
+        for key in ("depth_mm", "rate_mm_s", "mesh_factor"):
+            if arguments[key] != getattr(args, key):
+                raise SystemExit(f"{path}: made with --{key.replace('_', '-')} {arguments[key]:g}, not "
+                                 f"{getattr(args, key):g}")
+        return {(r["diameter_mm"], r["toughness_J_m2"], r["geometry"], r["friction"]): r for r in runs}
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise SystemExit(f"{path}: not a robustness matrix's JSON ({type(error).__name__}: {error})") from None
 
 
 def write_results(stem: Path, lines: list[str], results: list[dict], args: argparse.Namespace) -> None:
     stem.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(stem.with_suffix(".txt"), "\n".join(lines) + "\n")
-    atomic_write_text(stem.with_suffix(".json"), json.dumps({"arguments": vars(args) | {"out": str(args.out)},
-                                                             "runs": results}, indent=1) + "\n")
+    arguments = {key: str(value) if isinstance(value, Path) else value for key, value in vars(args).items()}
+    atomic_write_text(stem.with_suffix(".json"), json.dumps({"arguments": arguments, "runs": results}, indent=1) + "\n")
 
 
 def main(argv=None) -> int:
@@ -94,7 +110,10 @@ def main(argv=None) -> int:
     parser.add_argument("--rate-mm-s", type=float, default=3.0)
     parser.add_argument("--mesh-factor", type=float, default=1.0)
     parser.add_argument("--out", type=Path)
+    parser.add_argument("--continue-from", type=Path, metavar="JSON",
+                        help="a matrix's JSON: its runs (same depth, rate and mesh factor) are kept, not run again")
     args = parser.parse_args(argv)
+    done = {} if args.continue_from is None else previous_runs(args.continue_from, args)
 
     lines = [f"benchmarks/robustness.py {' '.join(argv if argv is not None else sys.argv[1:])}",
              f"machine: {platform.node()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}"]
@@ -104,9 +123,11 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="liverfx-robustness-") as scratch:
         for d, j, geometry, mu in itertools.product(args.diameters_mm, args.toughness_J_m2, args.geometries,
                                                     args.friction):
-            scenario = scenario_for(d, j, geometry, mu, args.depth_mm, args.rate_mm_s, args.mesh_factor)
-            result = one_run(scenario, Path(scratch) / f"d{d:g}-J{j:g}-{geometry}-mu{mu:g}")
-            result.update(diameter_mm=d, toughness_J_m2=j, geometry=geometry, friction=mu)
+            result = done.get((d, j, geometry, mu))
+            if result is None:
+                scenario = scenario_for(d, j, geometry, mu, args.depth_mm, args.rate_mm_s, args.mesh_factor)
+                result = one_run(scenario, Path(scratch) / f"d{d:g}-J{j:g}-{geometry}-mu{mu:g}")
+                result.update(diameter_mm=d, toughness_J_m2=j, geometry=geometry, friction=mu)
             results.append(result)
             reached = result.get("reached_mm")
             line = (f"{d:g} mm  J {j:>5g}  {geometry:<5}  mu {mu:g}: {result['status']:<11} "
@@ -117,6 +138,8 @@ def main(argv=None) -> int:
                     f"{result['wall_s']:.0f} s")
             if result.get("error"):
                 line += f"\n    {result['error']}"
+            if (d, j, geometry, mu) in done:
+                line += f"  (from {args.continue_from}, commit {result.get('commit', 'not recorded')[:12]})"
             print(line, flush=True)
             lines.append(line)
             if stem is not None:  # after every run: an interrupted matrix keeps the runs it finished

@@ -31,6 +31,8 @@ def test_a_step_too_large_for_newton_is_cut_back_and_completed():
     problem, stepper = punch(max_it=3, max_cutbacks=6)
     record = stepper.step_to(1.0)
     assert record.cutbacks >= 1 and record.substeps >= 2
+    # the step's count holds every iteration, the 3 of each failed attempt too
+    assert record.newton_iterations == stepper.solver.timings.newton_iterations
     assert problem.reaction_force_N("top", 1) == pytest.approx(reference_problem.reaction_force_N("top", 1),
                                                                rel=1e-8)
 

@@ -254,7 +254,9 @@ class ContactInsertion:
         #: output times reached (a row may also end a substep near rupture: ``last_row_ends_output_step``)
         self.output_steps_done, self.last_row_ends_output_step = 0, True
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
-        self._pending_iterations = 0  # Newton iterations of substeps that have no row of their own
+        #: the solver's Newton iterations when the last row was written: a row counts every iteration since,
+        #: those of failed solves and of trial releases undone included
+        self._iterations_at_last_row = self.stepper.solver.timings.newton_iterations
 
     def _tissue_outside_the_tool(self) -> str | None:
         """A converged state with tissue deeper inside the tool than PASS_THROUGH_FRACTION of its radius is the
@@ -290,7 +292,7 @@ class ContactInsertion:
         self.output_steps_done, self.last_row_ends_output_step = 0, True
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
         self.release_controller.reset()
-        self._pending_iterations = 0
+        self._iterations_at_last_row = self.stepper.solver.timings.newton_iterations
 
     # -- checkpoints -----------------------------------------------------------------------------------------
     @property
@@ -308,7 +310,7 @@ class ContactInsertion:
             raise RuntimeError("insertion: the last row ends a substep; checkpoint at an output step")
         return {"rows": self.rows, "output_steps_done": self.output_steps_done,
                 "release_failures": self.release_failures, "timings": dict(self.timings),
-                "pending_iterations": self._pending_iterations, "last_dt_s": getattr(self, "_last_dt", None),
+                "pending_iterations": self._iterations_since_last_row(), "last_dt_s": getattr(self, "_last_dt", None),
                 "contact": self.contact.checkpoint_state(),
                 "crack": None if self.crack is None else self.crack.checkpoint_state(),
                 "ledger": self.ledger.checkpoint_state(),
@@ -328,7 +330,7 @@ class ContactInsertion:
         self.output_steps_done, self.last_row_ends_output_step = int(state["output_steps_done"]), True
         self.release_failures = [dict(f) for f in state["release_failures"]]
         self.timings = dict(state["timings"])
-        self._pending_iterations = int(state["pending_iterations"])
+        self._iterations_at_last_row = self.stepper.solver.timings.newton_iterations - int(state["pending_iterations"])
         if state["last_dt_s"] is not None:
             self._last_dt = float(state["last_dt_s"])
 
@@ -351,6 +353,9 @@ class ContactInsertion:
             self.contact.move_to([self.layout.tool_axis_x_mm, -self.path.depth_at(t_s)])
 
     # -- running ---------------------------------------------------------------------------------------------
+    def _iterations_since_last_row(self) -> int:
+        return self.stepper.solver.timings.newton_iterations - self._iterations_at_last_row
+
     def row(self, t_s: float, newton_iterations: int) -> dict:
         energies = self.ledger.scaled()
         crack = self.crack
@@ -387,7 +392,8 @@ class ContactInsertion:
                 solver.set_extra_load(reaction, scale=1.0 - trial_fraction)
                 try:
                     iterations += stepper.attempt(snapshot.time_s, trial_fraction * dt_release)
-                except SolverDivergedError:
+                except SolverDivergedError as failure:
+                    iterations += failure.iterations
                     halvings += 1
                     if halvings > MAX_RELEASE_HALVINGS:
                         raise
@@ -410,13 +416,16 @@ class ContactInsertion:
         self.stepper.reject(snapshot)
         self.crack.undo(crack_token)
 
-    def _crack_loop(self, t_s: float) -> int:
-        """Release nodes while the energy pays for them; returns the Newton iterations spent."""
+    def _crack_loop(self, t_s: float) -> None:
+        """Release nodes while the energy pays for them."""
         crack, stepper, ledger, control = self.crack, self.stepper, self.ledger, self.release_controller
-        iterations = 0
         dt_release = control.release_duration_s(self._last_dt)
         for _ in range(control.settings.max_releases_per_step):
             if crack.exhausted:
+                break
+            energies = ledger.scaled()
+            if control.cannot_pay(energies["internal_work_Nmm"] + energies["penalty_energy_Nmm"],
+                                  crack.surplus_Nmm, crack.cost_of_next_Nmm()):
                 break
             if control.skip_trial(stepper.time_s, crack.released_nodes):
                 break
@@ -426,13 +435,11 @@ class ContactInsertion:
                 trial = self._release(dt_release, substeps=1)
                 if trial is None:
                     break
-                iterations += trial.newton_iterations
                 self._undo_release(trial.crack_token, trial.snapshot)
                 estimate = trial.freed_Nmm
                 if not control.estimate_may_pay(t_s, estimate, crack.surplus_Nmm, crack.cost_of_next_Nmm()):
                     break
-            path, its = self._solve_release_path(dt_release, estimate)
-            iterations += its
+            path = self._solve_release_path(dt_release, estimate)
             if path is None:
                 break
             control.record_path(path.freed_Nmm, path.substeps)
@@ -445,34 +452,31 @@ class ContactInsertion:
             ledger.book_release(path.freed_Nmm)
             crack.record(freed=path.freed_Nmm, available=available, cost=cost, time_s=stepper.time_s,
                          depth_mm=self._depth_mm())
-        return iterations
 
-    def _solve_release_path(self, dt_release: float, estimate_Nmm: float | None):
-        """(the next node's release path or None if it failed, the Newton iterations of every attempt): solved
-        in the release controller's substeps until it keeps one."""
+    def _solve_release_path(self, dt_release: float, estimate_Nmm: float | None) -> _ReleasePath | None:
+        """The next node's release path (None if it failed), solved in the release controller's substeps until
+        it keeps one."""
         control = self.release_controller
-        iterations = 0
         for substeps in control.path_substeps(estimated=estimate_Nmm is not None):
             path = self._release(dt_release, substeps=substeps)
             if path is None:
-                return None, iterations
-            iterations += path.newton_iterations
+                return None
             if control.keeps_path(substeps, path.freed_Nmm, estimate_Nmm, self.crack.cost_of_next_Nmm()):
-                return path, iterations
+                return path
             self._undo_release(path.crack_token, path.snapshot)
 
     def _advance(self, t: float, progress, ends_output_step: bool) -> None:
         start = time.perf_counter()
         self._last_dt = float(t) - self.stepper.time_s
-        iterations = self.stepper.step_to(float(t)).newton_iterations + self._pending_iterations
-        self._pending_iterations = 0
+        self.stepper.step_to(float(t))
         self.timings["steps_s"] += time.perf_counter() - start
         if self.crack is not None:
             start = time.perf_counter()
-            iterations += self._crack_loop(float(t))
+            self._crack_loop(float(t))
             self.timings["crack_loop_s"] += time.perf_counter() - start
             self.release_controller.close_step(float(t))
-        row = self.row(self.stepper.time_s, iterations)
+        row = self.row(self.stepper.time_s, self._iterations_since_last_row())
+        self._iterations_at_last_row = self.stepper.solver.timings.newton_iterations
         self.rows.append(row)
         self.output_steps_done += ends_output_step
         self.last_row_ends_output_step = ends_output_step
@@ -495,7 +499,7 @@ class ContactInsertion:
             if untouched:
                 start = time.perf_counter()
                 for t_sub in np.linspace(t_previous, float(t), FIRST_INTERVAL_SUBSTEPS + 1)[1:-1]:
-                    self._pending_iterations += self.stepper.step_to(float(t_sub)).newton_iterations
+                    self.stepper.step_to(float(t_sub))
                 self.timings["steps_s"] += time.perf_counter() - start
             pieces = 1 if self.crack is None else self.release_controller.interval_substeps(
                 float(t), self.crack.released_nodes)

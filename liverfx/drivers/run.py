@@ -5,7 +5,8 @@ without solving anything; :func:`run_scenario` runs it and writes, in the output
 
 - ``history.csv``: ``time_s, displacement_mm, force_N``, then ``point<i>_ux_mm, point<i>_uy_mm`` for each tracked
   point ``track_points_mm[i]`` (its displacement in mm), then ``crack_length_mm, released_nodes,
-  newton_iterations``;
+  newton_iterations`` (every iteration since the row before: those of failed solves, cut-backs and trial
+  releases undone included);
 - ``summary.json``: the resolved scenario, ``status`` ("completed" or "failed" with ``error``), peak force, final
   displacement, steps, Newton iterations, wall time, dofs, ranks, the dolfinx version and the driver's figures;
 - ``force_depth.png``: the force against the displacement;

@@ -41,6 +41,7 @@ class StepperSnapshot:
 class StepRecord:
     step: int
     time_s: float
+    #: every Newton iteration the step took, those of the solves that failed before a cut-back included
     newton_iterations: int
     substeps: int
     cutbacks: int
@@ -111,6 +112,7 @@ class Stepper:
                 state.prepare(t_start + dt)
         label = f"step {self.step_count + 1} (t = {t_start:.6g} -> {t_start + dt:.6g} s)"
         multipliers = [constraint.multiplier_values() for constraint in self.augmented]
+        iterations = 0
         try:
             iterations = self._solve_and_check(label)
             # the accuracy the step's first solve was asked for, as an absolute residual: the solves after an
@@ -128,8 +130,9 @@ class Stepper:
                 violated = self._violated_constraints()
             if violated:
                 raise SolverDivergedError(f"{label}: {violated[0]} after {self.max_augmentations} augmentations",
-                                          0, iterations, float("nan"))
-        except SolverDivergedError:
+                                          0, 0, float("nan"))
+        except SolverDivergedError as failure:
+            failure.iterations += iterations  # the solves of this attempt before the one that failed
             problem.unknown.x.array[:] = saved
             for constraint, values in zip(self.augmented, multipliers):
                 constraint.restore_multiplier(values)
@@ -217,6 +220,7 @@ class Stepper:
             try:
                 iterations += self.attempt(t, dt)
             except SolverDivergedError as failure:
+                iterations += failure.iterations
                 self.problem.time.value = t
                 self._rollback()
                 cutbacks += 1

@@ -11,9 +11,9 @@ block, 40 x 50 mm, and its meshes) or of its plane counterpart (the half slab x 
 run is a child process (a failure cannot take the others down). Prints one line per run (reached depth, status,
 crack length, failed releases, cut-backs, solves accepted at their round-off floor, Newton iterations, wall
 time) and the count of runs that reached their final depth (goal: all); with ``--out`` the text and a JSON beside
-it, rewritten after every run. ``--continue-from`` an earlier JSON keeps its runs and runs the rest (each run
-records the commit it ran). ``--mesh-factor 2`` coarsens both element sizes (a quick look, not the matrix the
-goal is stated for). Not a test: the full matrix is 64 runs, hours on 2 cores.
+it, rewritten after every run. ``--continue-from`` an earlier JSON keeps its runs that reached the final depth
+and runs the rest (each run records the commit it ran). ``--mesh-factor 2`` coarsens both element sizes (a quick
+look, not the matrix the goal is stated for). Not a test: the full matrix is 64 runs, hours on 2 cores.
 """
 
 from __future__ import annotations
@@ -88,9 +88,17 @@ def previous_runs(path: Path, args: argparse.Namespace) -> dict:
             if arguments[key] != getattr(args, key):
                 raise SystemExit(f"{path}: made with --{key.replace('_', '-')} {arguments[key]:g}, not "
                                  f"{getattr(args, key):g}")
-        return {(r["diameter_mm"], r["toughness_J_m2"], r["geometry"], r["friction"]): r for r in runs}
+        return {(r["diameter_mm"], r["toughness_J_m2"], r["geometry"], r["friction"]): r for r in runs
+                if r.get("reached_mm") is not None and r["reached_mm"] >= args.depth_mm - 1e-6}
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise SystemExit(f"{path}: not a robustness matrix's JSON ({type(error).__name__}: {error})") from None
+
+
+def not_yet_visited(done: dict, results: list[dict]) -> list[dict]:
+    """The kept runs not in ``results`` yet: written with them, so that a matrix continued into its own file loses
+    none (they are its last runs until the loop reaches them)."""
+    visited = {(r["diameter_mm"], r["toughness_J_m2"], r["geometry"], r["friction"]) for r in results}
+    return [run for key, run in done.items() if key not in visited]
 
 
 def write_results(stem: Path, lines: list[str], results: list[dict], args: argparse.Namespace) -> None:
@@ -111,7 +119,8 @@ def main(argv=None) -> int:
     parser.add_argument("--mesh-factor", type=float, default=1.0)
     parser.add_argument("--out", type=Path)
     parser.add_argument("--continue-from", type=Path, metavar="JSON",
-                        help="a matrix's JSON: its runs (same depth, rate and mesh factor) are kept, not run again")
+                        help="a matrix's JSON: its runs that reached the final depth (same depth, rate and mesh "
+                             "factor) are kept, not run again; the others run again")
     args = parser.parse_args(argv)
     done = {} if args.continue_from is None else previous_runs(args.continue_from, args)
 
@@ -136,22 +145,22 @@ def main(argv=None) -> int:
                     f"{result.get('cutbacks')}, at round-off {result.get('converged_at_roundoff')}, "
                     f"{result.get('newton_iterations')} Newton its, "
                     f"{result['wall_s']:.0f} s")
+            if (d, j, geometry, mu) in done:
+                line += f"  (from {args.continue_from}, commit {(result.get('commit') or 'not recorded')[:12]})"
             if result.get("error"):
                 line += f"\n    {result['error']}"
-            if (d, j, geometry, mu) in done:
-                line += f"  (from {args.continue_from}, commit {result.get('commit', 'not recorded')[:12]})"
             print(line, flush=True)
             lines.append(line)
             if stem is not None:  # after every run: an interrupted matrix keeps the runs it finished
-                write_results(stem, lines, results, args)
+                write_results(stem, lines, results + not_yet_visited(done, results), args)
     complete = [r for r in results if r.get("reached_mm") is not None and r["reached_mm"] >= args.depth_mm - 1e-6]
     summary = (f"{len(complete)} of {len(results)} runs reached {args.depth_mm:g} mm (goal: all); "
                f"{sum(r.get('failed_releases') or 0 for r in results)} failed releases; "
                f"{sum(r['wall_s'] for r in results):.0f} s in all")
     print(summary)
     lines.append(summary)
-    if stem is not None:
-        write_results(stem, lines, results, args)
+    if stem is not None:  # with the kept runs outside this selection
+        write_results(stem, lines, results + not_yet_visited(done, results), args)
     return 0 if len(complete) == len(results) else 1
 
 

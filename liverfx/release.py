@@ -128,14 +128,6 @@ class ReleaseController:
         return self.settings.release_fraction * max(step_dt_s, 1e-12)
 
     # -- before a trial ------------------------------------------------------------------------------------------
-    @staticmethod
-    def cannot_pay(recoverable_Nmm: float, surplus_Nmm: float, cost_Nmm: float) -> bool:
-        """Whether no release can pay, without solving one: a passive body gives back at most the work done on
-        it, so a release frees at most ``recoverable_Nmm`` (the internal work plus the contact's penalty energy so
-        far: the energy stored, and what the viscous arms dissipated, in the whole body), and is accepted only when
-        the energy it frees plus the surplus reaches its cost."""
-        return surplus_Nmm + recoverable_Nmm < cost_Nmm
-
     def skip_trial(self, time_s: float, released_nodes: int) -> bool:
         """Before the first rupture, a trial release is solved only when the release ratio may reach the prescreen
         threshold at ``time_s``, judged from its trend over the last two trials; every fourth step is tried

@@ -1204,7 +1204,8 @@ def _read_geometry(sec: _Section) -> GeometrySpec:
     block = kind == "axisymmetric_block"
     for key in SLAB_ONLY_KEYS if block else BLOCK_ONLY_KEYS:
         sec.forbid(key, _kind_only("plane_slab" if block else "axisymmetric_block"))
-    radius, channel = sec.number("radius_mm"), sec.number("channel_radius_mm", _default(GeometrySpec, "channel_radius_mm"))
+    radius = sec.number("radius_mm")
+    channel = sec.number("channel_radius_mm", _default(GeometrySpec, "channel_radius_mm"))
     width, thickness = sec.number("width_mm"), sec.number("thickness_mm")
     side_condition = sec.string("side_condition", _default(GeometrySpec, "side_condition"))
     structured = sec.boolean("structured", _default(GeometrySpec, "structured"))
@@ -1340,7 +1341,8 @@ def _read_shaft_friction(tool: _Section, kind: str):
     if kind != "needle":
         raise sec.error(None, _needles_only(kind, "[tool] "), dict(data))
     preset = sec.string("preset", choices=tuple(SHAFT_FRICTION_PRESETS))
-    defaults = SHAFT_FRICTION_PRESETS.get(preset, {"half_band_mm_s": reference_default("tool.shaft_friction", "half_band_mm_s")})
+    defaults = SHAFT_FRICTION_PRESETS.get(
+        preset, {"half_band_mm_s": reference_default("tool.shaft_friction", "half_band_mm_s")})
     values = {key: sec.number(key, defaults.get(key)) for key in SHAFT_FRICTION_SIGNS}
     sec.finish()
     return types.MappingProxyType(values), preset

@@ -113,8 +113,8 @@ KEYS: tuple[Key, ...] = (
        "and damping for positive speeds, >= 0", "crack"),
     _k("tool.shaft_friction", "C_n_N_mm, D_n_N_mm, b_n_Ns_mm2", Rule("the preset's"), "the same for negative "
        "speeds, <= 0", "crack"),
-    _k("tool.shaft_friction", "half_band_mm_s", OKAMURA_KARNOPP_HALF_BAND_MM_S, "> 0; speeds below it count as zero (Okamura's dead band "
-       "dv/2)", "crack"),
+    _k("tool.shaft_friction", "half_band_mm_s", OKAMURA_KARNOPP_HALF_BAND_MM_S, "> 0; speeds below it count as "
+       "zero (Okamura's dead band dv/2)", "crack"),
     # -- [fracture]
     _k("fracture", "enabled", True, "false: no crack (indentation by a needle)", "needle"),
     _k("fracture", "toughness_J_m2", Rule("Gokgol 2012 Table 2's average for the diameter"), "> 0; required for a "

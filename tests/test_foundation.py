@@ -46,7 +46,6 @@ COLD_CACHE_SCRIPT = """
 import logging, sys
 import dolfinx.fem, ufl
 from mpi4py import MPI
-from petsc4py import PETSc
 from liverfx import _compat
 from liverfx.forms import compile_expression, compile_form
 from liverfx.geometry import rectangle

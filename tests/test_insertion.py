@@ -120,18 +120,9 @@ def test_the_crack_loop_shortcuts_change_no_decision(runs):
 
 @ONE_RANK_RUNS
 @pytest.mark.slow
-def test_no_trial_release_is_solved_before_the_body_has_taken_the_work_to_pay_for_one(runs):
-    """A passive body frees at most the work done on it: while the internal work and the penalty energy are below
-    the cost of a release, no trial is solved (the demo's first trial, at 0.5 mm, diverged for 438 iterations)."""
+def test_the_rows_count_every_newton_iteration_of_the_run(runs):
+    # trial releases undone, failed solves and cut-backs included (test_stepper makes a step fail and cut back)
     run, rows = runs[110.0]
-    trials = run.release_controller.trial_log
-    recoverable = {r["time_s"]: r["internal_work_Nmm"] + r["penalty_energy_Nmm"] for r in rows}
-    assert trials and trials[0].time_s > rows[1]["time_s"]
-    for trial in trials:
-        if trial.time_s in recoverable:  # the trials of steps that released nothing (the row is at their time)
-            assert recoverable[trial.time_s] >= trial.cost_Nmm
-    before = [r for r in rows if r["time_s"] < trials[0].time_s]
-    assert before and all(recoverable[r["time_s"]] < trials[0].cost_Nmm for r in before)
     assert sum(r["newton_iterations"] for r in rows) == run.stepper.solver.timings.newton_iterations
 
 

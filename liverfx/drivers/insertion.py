@@ -423,10 +423,6 @@ class ContactInsertion:
         for _ in range(control.settings.max_releases_per_step):
             if crack.exhausted:
                 break
-            energies = ledger.scaled()
-            if control.cannot_pay(energies["internal_work_Nmm"] + energies["penalty_energy_Nmm"],
-                                  crack.surplus_Nmm, crack.cost_of_next_Nmm()):
-                break
             if control.skip_trial(stepper.time_s, crack.released_nodes):
                 break
             estimate = None

@@ -822,7 +822,8 @@ class PreparedRun:
             "newton_iterations": int(sum(r["newton_iterations"] for r in rows)),
             # step halvings after a failed solve (the crack loop's release paths halve on their own, uncounted)
             "cutbacks": int(sum(record.cutbacks for record in self.driver.stepper.records)),
-            # solves SNES gave up on at a residual within round-off of zero (accepted: SNESSolver.solve)
+            # solves SNES gave up on at a residual within round-off of zero (accepted: SNESSolver.solve), since
+            # the process started (a resumed run counts from its resume)
             "solves_converged_at_roundoff": self.driver.stepper.solver.timings.converged_at_roundoff,
             "wall_time_s": wall_time_s, "dofs": self.dofs, "ranks": self.comm.size,
             "cells": int(mesh.topology.index_map(tdim).size_global),

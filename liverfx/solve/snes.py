@@ -51,7 +51,9 @@ def _reason_name(reason: int) -> str:
 
 
 class SolverDivergedError(RuntimeError):
-    """A nonlinear solve failed; ``label`` names the step, ``reason`` is the PETSc converged reason."""
+    """A nonlinear solve failed; ``label`` names the step, ``reason`` is the PETSc converged reason. The message
+    gives the failed solve's iterations; ``iterations`` counts, once raised through
+    :meth:`liverfx.solve.stepper.Stepper.attempt`, the attempt's earlier solves too (its augmentations)."""
 
     def __init__(self, label: str, reason: int, iterations: int, residual_norm: float):
         self.label = label
@@ -73,7 +75,8 @@ class SolveTimings:
     total: float = 0.0
     newton_iterations: int = 0
     solves: int = 0
-    #: solves SNES gave up on whose final residual was at the round-off level (see SNESSolver.solve)
+    #: solves SNES gave up on whose final residual was at the round-off level (see SNESSolver.solve); like the
+    #: other figures, counted in this process (a resumed run's from its resume)
     converged_at_roundoff: int = 0
     extra: dict = field(default_factory=dict)
 
@@ -187,7 +190,7 @@ class SNESSolver:
         A solve that stagnates (:data:`STAGNATION_REASONS`) is converged when its final residual meets the
         absolute tolerance or lies within round-off of zero, sqrt(n) eps ||J||_inf ||u||_inf (each entry of the
         residual is a sum whose rounding error is about eps times the row's |J_ij| |u_j|, J the last Newton
-        iteration's Jacobian): SNES does not test its tolerances after a failed line search, and in a stiff
+        iteration's Jacobian; a worst-case bound, about 100 times the floor a 5 mm needle's solve stalled at): SNES does not test its tolerances after a failed line search, and in a stiff
         problem (a contact penalty, millimetre units) the residual's floor lies above snes_atol = 1e-12.
         """
         start = time.perf_counter()

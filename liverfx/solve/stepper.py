@@ -41,7 +41,8 @@ class StepperSnapshot:
 class StepRecord:
     step: int
     time_s: float
-    #: every Newton iteration the step took, those of the solves that failed before a cut-back included
+    #: every Newton iteration the step took, those of the solves that failed before a cut-back included (a
+    #: record of :meth:`Stepper.accept`: what the caller counted)
     newton_iterations: int
     substeps: int
     cutbacks: int
@@ -113,6 +114,7 @@ class Stepper:
         label = f"step {self.step_count + 1} (t = {t_start:.6g} -> {t_start + dt:.6g} s)"
         multipliers = [constraint.multiplier_values() for constraint in self.augmented]
         iterations = 0
+        exhausted = None
         try:
             iterations = self._solve_and_check(label)
             # the accuracy the step's first solve was asked for, as an absolute residual: the solves after an
@@ -129,10 +131,12 @@ class Stepper:
                 self.augmentations_done += 1
                 violated = self._violated_constraints()
             if violated:
-                raise SolverDivergedError(f"{label}: {violated[0]} after {self.max_augmentations} augmentations",
-                                          0, 0, float("nan"))
+                exhausted = SolverDivergedError(f"{label}: {violated[0]} after {self.max_augmentations} "
+                                                "augmentations", 0, iterations, float("nan"))
+                raise exhausted
         except SolverDivergedError as failure:
-            failure.iterations += iterations  # the solves of this attempt before the one that failed
+            if failure is not exhausted:
+                failure.iterations += iterations  # the solves of this attempt before the one that failed
             problem.unknown.x.array[:] = saved
             for constraint, values in zip(self.augmented, multipliers):
                 constraint.restore_multiplier(values)

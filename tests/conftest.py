@@ -14,7 +14,7 @@ from mpi4py import MPI
 
 #: The figures of liverfx.verification's plane crack problems as they were when each built its ContactInsertion by
 #: hand (benchmarks/verification.py wrote them); the Scenario path must give the same.
-VERIFICATION_FIGURES = Path(__file__).resolve().parents[1] / "benchmarks/results/verification-before-2026-12-15.json"
+VERIFICATION_FIGURES = Path(__file__).resolve().parents[1] / "benchmarks/results/verification-2026-12-23.json"
 
 
 @pytest.fixture(autouse=True)
@@ -46,7 +46,7 @@ def _numbers(value, path=""):
 
 #: How far a Newton iteration count may move on a dolfinx (and PETSc) other than the stored figures' own: the line
 #: search and convergence tests differ between PETSc releases, the answers do not (measured on dolfinx 0.9.0 for
-#: the 2 mm needle's slope: 5960 iterations against 0.5.2's 5795, +2.8 %, every force the same to 1e-6).
+#: the 2 mm needle's slope, every iteration counted: 6160 against 0.5.2's 5945, +3.6 %, the same slope to 1e-12).
 OTHER_VERSION_ITERATIONS_REL = 0.10
 
 

@@ -91,9 +91,9 @@ def test_failed_solve_raises_with_the_step_name(square):
 
 @pytest.mark.parametrize("line_search", ["bt", "basic"])
 def test_a_solve_stalled_at_its_round_off_floor_is_converged(square, line_search):
-    # Scaled by 1e8 the residual cannot fall below about 1e-7 (its round-off) while snes_atol is 1e-12: the
-    # backtracking line search then fails (DIVERGED_LINE_SEARCH) and plain Newton runs out of iterations
-    # (DIVERGED_MAX_IT), both at the solution
+    # Scaled by 1e8 the residual cannot fall below about 1e-7 (its round-off) while snes_atol is 1e-12: SNES then
+    # stops at the solution with a failed line search or out of iterations (measured with PETSc 3.18: bt
+    # DIVERGED_LINE_SEARCH, basic DIVERGED_MAX_IT)
     V = _compat.function_space(square.mesh, "Lagrange", 1)
     x = ufl.SpatialCoordinate(square.mesh)
     solutions = []

@@ -140,6 +140,33 @@ def test_larger_toughness_delays_rupture_and_raises_the_peak(runs):
     assert peak_high > peak_low
 
 
+def test_a_diverging_release_estimate_costs_one_solve_and_a_diverging_path_its_halvings(monkeypatch):
+    """A failed one-substep estimate ends the step's trials as a failed path does, so it is not halved; a
+    path's substeps are (MAX_RELEASE_HALVINGS times). Every release solve is made to diverge here."""
+    from liverfx.drivers import insertion as driver
+    from liverfx.solve.snes import SolverDivergedError
+    from liverfx.solve.stepper import Stepper
+
+    failed_attempts = []
+    attempt = Stepper.attempt
+
+    def diverging_release(self, t_start, dt):
+        if self.solver._extra_load_on:
+            failed_attempts.append(t_start)
+            raise SolverDivergedError("release", -5, 2, 1.0)
+        return attempt(self, t_start, dt)
+
+    monkeypatch.setattr(Stepper, "attempt", diverging_release)
+    run, rows = insertion(MPI.COMM_WORLD, 60.0, depth_mm=4.0, steps=8)
+    assert run.release_failures and rows[-1]["released_nodes"] == 0
+    assert len(failed_attempts) == len(run.release_failures) * (driver.MAX_ESTIMATE_HALVINGS + 1)
+
+    failed_attempts.clear()
+    run, rows = insertion(MPI.COMM_WORLD, 60.0, depth_mm=4.0, steps=8, release_prescreen=0.0)  # paths only
+    assert run.release_failures
+    assert len(failed_attempts) == len(run.release_failures) * (driver.MAX_RELEASE_HALVINGS + 1)
+
+
 def test_two_ranks_give_the_serial_force_history():
     comm = MPI.COMM_WORLD
     if comm.size == 1:

@@ -197,6 +197,11 @@ FIRST_INTERVAL_SUBSTEPS = 8
 PASS_THROUGH_FRACTION = 0.5
 #: How often a release path's substep may be halved when its solve diverges.
 MAX_RELEASE_HALVINGS = 8
+#: The same for the one-substep estimate that screens a release: none. A failed estimate ends the step's trials
+#: as a failed path does, so halving it only makes the failure dear. Measured on the default demo: the one
+#: estimate that diverged (0.5 mm deep, the first step in contact) failed through all 8 halvings, 438 of the run's
+#: 1381 Newton iterations, and none of the 54 that converged needed a halving.
+MAX_ESTIMATE_HALVINGS = 0
 
 
 class ContactInsertion:
@@ -375,10 +380,11 @@ class ContactInsertion:
             if energies["tool_work_Nmm"] != 0 else 0.0,
         }
 
-    def _release(self, dt_release: float, substeps: int) -> _ReleasePath | None:
+    def _release(self, dt_release: float, substeps: int,
+                 max_halvings: int = MAX_RELEASE_HALVINGS) -> _ReleasePath | None:
         """Release the next node: its reaction relaxes to zero over substeps of one uncommitted solve path, so
-        the freed energy is integrated along the way. Returns the path, or None if it did not converge
-        (recorded)."""
+        the freed energy is integrated along the way; a substep whose solve diverges is halved up to
+        ``max_halvings`` times. Returns the path, or None if it did not converge (recorded)."""
         crack, stepper, ledger, solver = self.crack, self.stepper, self.ledger, self.stepper.solver
         crack_token = crack.release_next()
         reaction = ledger.reaction_at_reference(crack.dofs_released_since(crack_token))
@@ -395,7 +401,7 @@ class ContactInsertion:
                 except SolverDivergedError as failure:
                     iterations += failure.iterations
                     halvings += 1
-                    if halvings > MAX_RELEASE_HALVINGS:
+                    if halvings > max_halvings:
                         raise
                     step *= 0.5
                     continue
@@ -428,7 +434,7 @@ class ContactInsertion:
             estimate = None
             if control.prescreens:
                 # One-substep estimate first (cheap); the full relaxation path only when it may pay.
-                trial = self._release(dt_release, substeps=1)
+                trial = self._release(dt_release, substeps=1, max_halvings=MAX_ESTIMATE_HALVINGS)
                 if trial is None:
                     break
                 self._undo_release(trial.crack_token, trial.snapshot)

@@ -246,6 +246,12 @@ class RigidToolContact:
             self.shape[name].value = value
         self.tool = tool
 
+    #: Not even without friction: with the needle's tip in contact the Jacobian's antisymmetric part is 1e-4 of
+    #: its norm (Frobenius; measured on the quick demo, frictionless), and a Cholesky factorisation, which reads
+    #: one triangle, then took 190 Newton iterations where LU took 154. The normal penalty would be the Hessian
+    #: of its energy if the tool's normal were the exact gradient of its signed distance everywhere it is used.
+    tangent_is_symmetric = False
+
     # -- state -----------------------------------------------------------------------------------------------
     def move_to(self, offset_mm) -> None:
         self.offset_mm.value[:] = np.asarray(offset_mm, dtype=float)

@@ -8,9 +8,10 @@ then ``os.replace``), like :mod:`liverfx.io`.
 The deformed-tissue picture needs pyvista (the optional ``viz`` extra, installed by scripts/setup) and an
 off-screen OpenGL context: VTK's wheels use X when there is a display, else EGL, else OSMesa (Debian's
 libosmesa6). VTK only ever runs in a child process (``python -m liverfx.viz``; why: see "off-screen rendering"
-below). :func:`render_available` finds out once per process, with a test picture drawn by a child of rank 0, and
-:func:`render_deformed` raises :class:`RenderUnavailable` saying what is missing, so that a driver can record the
-reason and carry on.
+below). :func:`render_available` finds out once per process, with a test picture drawn by a child of rank 0.
+:func:`render_deformed` draws without asking first; when its child fails, the same test picture tells whether
+rendering works here at all, and it raises :class:`RenderUnavailable` saying what is missing, so that a driver
+can record the reason and carry on.
 """
 
 from __future__ import annotations
@@ -298,11 +299,18 @@ def _last_words(done: subprocess.CompletedProcess) -> str:
     return " | ".join(lines[-3:])
 
 
-def _probe_locally() -> str | None:
-    """The reason rendering is unavailable for this Python, or None when a test picture came out."""
+def _pyvista_missing() -> str | None:
     if importlib.util.find_spec("pyvista") is None:
         return (f"pyvista is not installed for {sys.executable}: install liverfx's 'viz' extra "
                 "(scripts/setup does; or pip install 'pyvista>=0.44,<0.50' 'vtk>=9.4')")
+    return None
+
+
+def _probe_locally() -> str | None:
+    """The reason rendering is unavailable for this Python, or None when a test picture came out."""
+    missing = _pyvista_missing()
+    if missing is not None:
+        return missing
     try:
         done = _child(["--probe"], timeout_s=120)
     except subprocess.TimeoutExpired:
@@ -315,7 +323,8 @@ def _probe_locally() -> str | None:
 
 
 def render_unavailable_reason(comm=None) -> str | None:
-    """Why :func:`render_deformed` cannot work here, or None (collective; decided on rank 0, once per process)."""
+    """Why :func:`render_deformed` cannot work here, or None (collective; decided on rank 0, once per process,
+    by a test picture unless a picture has already been rendered or failed for want of OpenGL)."""
     global _probe_result
     if _probe_result is None:
         comm = _world(comm)
@@ -427,6 +436,22 @@ def _assemble(pieces: list[dict]) -> dict:
             kind: np.concatenate([p[kind] for p in pieces])}
 
 
+def _render_or_explain(arrays: dict, options: dict, path: Path) -> tuple[str, str | None]:
+    """(the picture's path, None), or (None, why rendering is unavailable here). A render that fails is explained
+    by a test picture only then: the probe costs a child process of its own (about 2 s), so a run that renders
+    does not pay for it first. Raises RuntimeError when rendering works but this picture failed."""
+    missing = _pyvista_missing()
+    if missing is not None:
+        return None, missing
+    try:
+        return _render_in_child(arrays, options, path), None
+    except RuntimeError:
+        reason = _probe_locally()
+        if reason is None:
+            raise
+        return None, reason
+
+
 def _render_in_child(arrays: dict, options: dict, path: Path) -> str:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -467,10 +492,10 @@ def render_deformed(mesh, displacement, scalar_cells_or_points, path: str | Path
     Collective over ``comm`` (default: the mesh's): the pieces are gathered to rank 0, which renders. Raises
     :class:`RenderUnavailable` on every rank when pyvista or an off-screen OpenGL is missing.
     """
+    global _probe_result
     comm = comm if comm is not None else mesh.comm
-    reason = render_unavailable_reason(comm)
-    if reason is not None:
-        raise RenderUnavailable(reason)
+    if _probe_result is not None and _probe_result[0] is not None:
+        raise RenderUnavailable(_probe_result[0])
     try:
         piece, error = _local_piece(mesh, displacement, scalar_cells_or_points), None
     except (ValueError, TypeError) as exc:  # rank-local checks: every rank must learn of them, or gather hangs
@@ -501,7 +526,11 @@ def render_deformed(mesh, displacement, scalar_cells_or_points, path: str | Path
         lines = [tool_outline_mm] if np.ndim(tool_outline_mm[0]) == 1 else list(tool_outline_mm)
         for i, line in enumerate(lines):
             extras[f"tool_outline_mm_{i}"] = np.asarray(line, dtype=float).reshape(-1, 2)
-    return Path(_on_root(comm, lambda: _render_in_child({**_assemble(pieces), **extras}, options, path)))
+    drawn, reason = _on_root(comm, lambda: _render_or_explain({**_assemble(pieces), **extras}, options, path))
+    _probe_result = (reason,)
+    if reason is not None:
+        raise RenderUnavailable(reason)
+    return Path(drawn)
 
 
 # --- the render child process ---------------------------------------------------------------------------------

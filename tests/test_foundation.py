@@ -113,6 +113,38 @@ def test_a_solve_stalled_at_its_round_off_floor_is_converged(square, line_search
     assert np.allclose(solutions[1], solutions[0], rtol=1e-12, atol=1e-12)
 
 
+def test_a_symmetric_jacobian_is_recognised_and_factorised_by_cholesky_to_the_same_solution(square):
+    # The residual of a potential, (u^3 + u - f) v + grad u . grad v, has a symmetric Jacobian (assembled at the
+    # probe's random state, where the cubic term's 3 u^2 is not zero); with an advection term u_x v it has not.
+    V = _compat.function_space(square.mesh, "Lagrange", 1)
+    x = ufl.SpatialCoordinate(square.mesh)
+    solutions = {}
+    for advection in (0.0, 0.5):
+        for symmetric_factorisation in (False, True):
+            u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)
+            residual = ((u**3 + u - 1.0 - x[0]) * v + ufl.inner(ufl.grad(u), ufl.grad(v))
+                        + advection * u.dx(0) * v) * ufl.dx
+            solver = SNESSolver(residual, u, [], quadrature_degree=4)
+            symmetric = solver.jacobian_is_symmetric(amplitude=0.1)
+            assert symmetric == (advection == 0.0)
+            assert np.all(u.x.array == 0.0), "the probe restores the unknown"
+            if symmetric:
+                solver.factorise_symmetric(symmetric_factorisation)
+                kind = solver.snes.getKSP().getPC().getType()
+                assert kind == ("cholesky" if symmetric_factorisation else "lu")
+            solver.solve()
+            solutions[advection, symmetric_factorisation] = u.x.array.copy()
+            solver.destroy()
+    assert np.allclose(solutions[0.0, True], solutions[0.0, False], rtol=1e-10, atol=1e-12)
+    assert not np.allclose(solutions[0.5, False], solutions[0.0, False], rtol=1e-3)
+
+    u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)  # a factorisation the options chose stays
+    solver = SNESSolver((u - 2.0) * v * ufl.dx, u, [], quadrature_degree=2, options={"pc_type": "lu"})
+    solver.factorise_symmetric(True)
+    assert solver.snes.getKSP().getPC().getType() == "lu"
+    solver.destroy()
+
+
 def test_options_prefix_overrides_defaults(square):
     V = _compat.function_space(square.mesh, "Lagrange", 1)
     u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)

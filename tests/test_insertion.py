@@ -140,9 +140,10 @@ def test_larger_toughness_delays_rupture_and_raises_the_peak(runs):
     assert peak_high > peak_low
 
 
-def test_a_diverging_release_estimate_costs_one_solve_and_a_diverging_path_its_halvings(monkeypatch):
-    """A failed one-substep estimate ends the step's trials as a failed path does, so it is not halved; a
-    path's substeps are (MAX_RELEASE_HALVINGS times). Every release solve is made to diverge here."""
+def test_a_diverging_release_estimate_is_halved_fewer_times_than_a_path(monkeypatch):
+    """A failed one-substep estimate ends the step's trials as a failed path does, so it is halved only
+    MAX_ESTIMATE_HALVINGS times, a path's substeps MAX_RELEASE_HALVINGS times. Every release solve is made to
+    diverge here."""
     from liverfx.drivers import insertion as driver
     from liverfx.solve.snes import SolverDivergedError
     from liverfx.solve.stepper import Stepper
@@ -159,6 +160,7 @@ def test_a_diverging_release_estimate_costs_one_solve_and_a_diverging_path_its_h
     monkeypatch.setattr(Stepper, "attempt", diverging_release)
     run, rows = insertion(MPI.COMM_WORLD, 60.0, depth_mm=4.0, steps=8)
     assert run.release_failures and rows[-1]["released_nodes"] == 0
+    assert driver.MAX_ESTIMATE_HALVINGS < driver.MAX_RELEASE_HALVINGS
     assert len(failed_attempts) == len(run.release_failures) * (driver.MAX_ESTIMATE_HALVINGS + 1)
 
     failed_attempts.clear()

@@ -123,3 +123,33 @@ def test_plane_stress_linear_elastic_uniaxial():
     volume = problem.integrate(ufl.as_ufl(1.0))
     assert problem.integrate(problem.H[0, 0]) / volume == pytest.approx(-0.3 * 0.01, rel=1e-10)
     assert problem.integrate(problem.H[2, 2]) / volume == pytest.approx(-0.3 * 0.01, rel=1e-10)
+
+
+def test_the_factorisation_follows_the_measured_symmetry_and_the_states_say():
+    """A hyperelastic punch's tangent is symmetric (measured at build): it is factorised by Cholesky, to the
+    same answer as LU; a state that declares its tangent unsymmetric (a contact) turns LU back on."""
+
+    class Unsymmetric:
+        tangent_is_symmetric = False
+
+        def reset(self):
+            pass
+
+        def commit(self, t_s):
+            pass
+
+        def rollback(self):
+            pass
+
+    forces = {}
+    for unsymmetric in (False, True):
+        problem, stepper = punch(max_it=25, max_cutbacks=6)
+        assert stepper.tangent_is_symmetric
+        if unsymmetric:
+            stepper.states.append(Unsymmetric())
+        for t in (0.5, 1.0):
+            stepper.step_to(t)
+        pc = stepper.solver.snes.getKSP().getPC()
+        assert pc.getType() == ("lu" if unsymmetric else "cholesky")
+        forces[unsymmetric] = problem.reaction_force_N("top", 1)
+    assert forces[False] == pytest.approx(forces[True], rel=1e-10)

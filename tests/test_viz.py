@@ -210,3 +210,37 @@ def test_probe_explains_what_is_missing(monkeypatch):
     monkeypatch.setattr(viz, "_child", lambda arguments, timeout_s: crashed)
     reason = viz._probe_locally()
     assert "signal 11" in reason and "libosmesa6" in reason and "no EGL device" in reason
+
+
+def test_a_picture_costs_one_child_and_a_failed_one_is_explained_by_the_test_picture(tmp_path, comm, monkeypatch):
+    """render_deformed draws without a test picture first (it costs a child process of its own); when the
+    render child fails, the test picture decides: rendering unavailable (RenderUnavailable with the reason, on
+    every rank) or this picture failed (RuntimeError)."""
+    import subprocess
+
+    folder = shared_tmp(comm, tmp_path)
+    mesh, u = _beam(comm)
+    calls = []
+    outcome = {}
+
+    def child(arguments, timeout_s):
+        calls.append(arguments[0])
+        if arguments[0] == "--render" and outcome["render"] == 0:
+            Path(arguments[2]).write_bytes(b"png")
+        return subprocess.CompletedProcess(arguments, outcome[arguments[0].lstrip("-")], "", "no OpenGL")
+
+    monkeypatch.setattr(viz, "_child", child)
+    monkeypatch.setattr(viz, "_pyvista_missing", lambda: None)
+    for render, probe, expected in [(0, 0, None), (-11, -11, viz.RenderUnavailable), (1, 0, RuntimeError)]:
+        monkeypatch.setattr(viz, "_probe_result", None)
+        outcome.update(render=render, probe=probe)
+        calls.clear()
+        if expected is None:
+            assert viz.render_deformed(mesh, u, None, folder / "a.png") == folder / "a.png"
+            assert viz.render_available(comm)  # learnt from the picture, without a test picture
+        else:
+            with pytest.raises(expected, match="signal 11" if probe else "exit 1"):
+                viz.render_deformed(mesh, u, None, folder / "a.png")
+        if comm.rank == 0:
+            assert calls == (["--render"] if expected is None else ["--render", "--probe"])
+    assert viz.render_unavailable_reason(comm) is None  # the last failure was the picture's, not the renderer's

@@ -37,6 +37,9 @@ DEFAULT_OPTIONS: dict[str, object] = {
 
 _instance_counter = itertools.count()
 
+#: Seed of the random state at which :meth:`SNESSolver.jacobian_is_symmetric` assembles (plus the rank).
+SYMMETRY_PROBE_SEED = 20261223
+
 #: The reasons for which SNES stops because it cannot reduce the residual further, not because the iteration
 #: went wrong: at a residual already at its round-off level the line search finds no decrease and plain Newton
 #: runs out of iterations.
@@ -128,7 +131,7 @@ class SNESSolver:
     def _set_options(self, options: dict) -> None:
         database = PETSc.Options()
         merged = {**DEFAULT_OPTIONS, **options}
-        if merged.get("pc_type") != "lu":  # the factor package means nothing (and PETSc warns) without LU
+        if merged.get("pc_type") not in ("lu", "cholesky"):  # the factor package means nothing (PETSc warns) else
             merged.pop("pc_factor_mat_solver_type", None)
         self._options_set_here = []
         for key, value in merged.items():
@@ -136,6 +139,10 @@ class SNESSolver:
             if key in options or not database.hasName(name):
                 database.setValue(name, value)
                 self._options_set_here.append(name)
+        #: the factorisation is liverfx's own (MUMPS's LU), which factorise_symmetric may change to Cholesky
+        self._default_factorisation = all(key not in options and self.prefix + key in self._options_set_here
+                                          for key in ("pc_type", "pc_factor_mat_solver_type"))
+        self.symmetric_factorisation = False
 
     # -- callbacks -------------------------------------------------------------------------------------------
     def _update_u(self, x: PETSc.Vec) -> None:
@@ -229,6 +236,45 @@ class SNESSolver:
         roundoff = (self._x.getSize() ** 0.5 * np.finfo(float).eps * self._A.norm(infinity)
                     * self._x.norm(infinity))
         return self._b.norm() <= max(self.snes.getTolerances()[1], absolute_tolerance or 0.0, roundoff)
+
+    # -- the factorisation ----------------------------------------------------------------------------------
+    def jacobian_is_symmetric(self, amplitude: float, tolerance: float = 1e-10) -> bool:
+        """Whether the Jacobian equals its transpose to ``tolerance`` relative to its norm (Frobenius), assembled
+        at a random state of the unknown (entries uniform in +-``amplitude``, seeded): away from the reference
+        state, where every law's nonlinearity shows. ``u`` is restored; a state where the Jacobian is not
+        finite (an inverted element) counts as not symmetric. Collective."""
+        saved = self.u.x.array.copy()
+        comm = self.u.function_space.mesh.comm
+        self.u.x.array[:] = amplitude * np.random.default_rng(SYMMETRY_PROBE_SEED + comm.rank).uniform(
+            -1.0, 1.0, saved.size)
+        self.u.x.scatter_forward()  # ghosts take their owners' values
+        try:
+            self._A.zeroEntries()
+            dolfinx.fem.petsc.assemble_matrix(self._A, self.jacobian_form, self.bcs)
+            self._A.assemble()
+        finally:
+            self.u.x.array[:] = saved
+        frobenius = PETSc.NormType.FROBENIUS
+        norm = self._A.norm(frobenius)
+        difference = self._A.transpose(PETSc.Mat())  # a new matrix: transpose() alone works in place
+        difference.axpy(-1.0, self._A, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+        asymmetry = difference.norm(frobenius)
+        difference.destroy()
+        return bool(np.isfinite(norm) and np.isfinite(asymmetry) and asymmetry <= tolerance * norm)
+
+    def factorise_symmetric(self, symmetric: bool) -> None:
+        """Factorise the Jacobian by Cholesky (MUMPS's LDL^T, symmetric indefinite: it reads one triangle) when
+        the caller vouches that it is ``symmetric``, by LU otherwise. Cholesky halves the factorisation's work:
+        on the default demo's Jacobian (3902 dofs) a factorisation and solve took 6.7 ms against 9.8 ms for LU
+        on one rank, 5.1 ms against 10.8 ms on two. Only liverfx's default factorisation is changed: a pc_type
+        or factor package given in the options or PETSc's options database stays as it is."""
+        symmetric = bool(symmetric)
+        if not self._default_factorisation or symmetric == self.symmetric_factorisation:
+            return
+        pc = self.snes.getKSP().getPC()
+        pc.setType("cholesky" if symmetric else "lu")
+        pc.setFactorSolverType(DEFAULT_OPTIONS["pc_factor_mat_solver_type"])
+        self.symmetric_factorisation = symmetric
 
     def solve_tangent(self, load_forms: list, out: list) -> None:
         """Solve K w_i = -f_i at the converged ``u`` for each compiled linear form f_i of ``load_forms``, with

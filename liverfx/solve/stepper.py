@@ -19,6 +19,25 @@ import numpy as np
 from liverfx.solve.snes import SNESSolver, SolverDivergedError
 
 
+#: The random displacements at which the tangent's symmetry is measured: this fraction of the mesh's extent
+#: (strains of 1e-3 on cells 1 % of the extent, 0.1 on cells 1e-4 of it: away from the reference state, where
+#: a law's nonlinearity shows, and far from inverting a cell).
+SYMMETRY_PROBE_SCALE = 1e-5
+
+
+def _extent_mm(mesh) -> float:
+    """The diagonal of the mesh's bounding box (collective)."""
+    from mpi4py import MPI
+
+    points = mesh.geometry.x
+    local_low = points.min(axis=0) if len(points) else np.full(points.shape[1], np.inf)
+    local_high = points.max(axis=0) if len(points) else np.full(points.shape[1], -np.inf)
+    low, high = np.empty_like(local_low), np.empty_like(local_high)
+    mesh.comm.Allreduce(local_low, low, op=MPI.MIN)
+    mesh.comm.Allreduce(local_high, high, op=MPI.MAX)
+    return float(np.linalg.norm(high - low))
+
+
 class StepFailedError(RuntimeError):
     """A step could not be completed even after the allowed cut-backs."""
 
@@ -64,6 +83,9 @@ class Stepper:
         self.states = ([problem.state] if problem.state is not None else []) + list(states or [])
         self.solver = SNESSolver(problem.residual(), problem.unknown, problem.bcs,
                                  quadrature_degree=problem.quadrature_degree, options=solver_options, prefix=prefix)
+        #: the Jacobian's symmetry, measured once at a state of small random displacements: with the states' say
+        #: (a contact with friction is not symmetric) it picks the factorisation before each solve
+        self.tangent_is_symmetric = self.solver.jacobian_is_symmetric(SYMMETRY_PROBE_SCALE * _extent_mm(problem.mesh))
         self.max_cutbacks = int(max_cutbacks)
         finite = getattr(problem.law, "finite_strain", True)
         self.check_inversion = finite if check_inversion is None else check_inversion
@@ -111,6 +133,8 @@ class Stepper:
         for state in self.states:
             if hasattr(state, "prepare"):
                 state.prepare(t_start + dt)
+        self.solver.factorise_symmetric(self.tangent_is_symmetric and all(
+            getattr(state, "tangent_is_symmetric", True) for state in self.states))
         label = f"step {self.step_count + 1} (t = {t_start:.6g} -> {t_start + dt:.6g} s)"
         multipliers = [constraint.multiplier_values() for constraint in self.augmented]
         iterations = 0

@@ -246,11 +246,13 @@ class RigidToolContact:
             self.shape[name].value = value
         self.tool = tool
 
-    #: Not even without friction: with the needle's tip in contact the Jacobian's antisymmetric part is 1e-4 of
-    #: its norm (Frobenius; measured on the quick demo, frictionless), and a Cholesky factorisation, which reads
-    #: one triangle, then took 190 Newton iterations where LU took 154. The normal penalty would be the Hessian
-    #: of its energy if the tool's normal were the exact gradient of its signed distance everywhere it is used.
-    tangent_is_symmetric = False
+    @property
+    def tangent_is_symmetric(self) -> bool:
+        """Friction's tangent is not symmetric; the normal penalty's is (the Hessian of its energy, as long as the
+        tool's normal is the gradient of its signed distance: measured on the default demo, every Jacobian
+        symmetric to 5e-16 of its norm). Inside a pre-cut channel the distance is the wall's and the normal the
+        cone's, which is not: the solver checks each Jacobian it factorises as symmetric."""
+        return self.ds_friction is None or float(self.friction_coefficient.value) == 0.0
 
     # -- state -----------------------------------------------------------------------------------------------
     def move_to(self, offset_mm) -> None:

@@ -138,6 +138,28 @@ def test_a_symmetric_jacobian_is_recognised_and_factorised_by_cholesky_to_the_sa
     assert np.allclose(solutions[0.0, True], solutions[0.0, False], rtol=1e-10, atol=1e-12)
     assert not np.allclose(solutions[0.5, False], solutions[0.0, False], rtol=1e-3)
 
+    # A Jacobian that turns unsymmetric after the probe (a friction coefficient set later, say) is caught when
+    # it is assembled: the solver goes back to LU for good and Newton keeps its quadratic convergence.
+    iterations = {}
+    for probe_first in (False, True):
+        u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)
+        advection = dolfinx.fem.Constant(square.mesh, 0.0)
+        residual = ((u**3 + u - 1.0 - x[0]) * v + ufl.inner(ufl.grad(u), ufl.grad(v))
+                    + advection * u.dx(0) * v) * ufl.dx
+        solver = SNESSolver(residual, u, [], quadrature_degree=4)
+        if probe_first:
+            assert solver.jacobian_is_symmetric(amplitude=0.1)
+            solver.factorise_symmetric(True)
+        advection.value = 0.5
+        iterations[probe_first] = solver.solve()
+        assert np.allclose(u.x.array, solutions[0.5, False], rtol=1e-10, atol=1e-12)
+        assert solver.snes.getKSP().getPC().getType() == "lu" and not solver.symmetric_factorisation
+        if probe_first:
+            solver.factorise_symmetric(True)
+            assert not solver.symmetric_factorisation, "refuted once, LU for good"
+        solver.destroy()
+    assert iterations[True] == iterations[False]
+
     u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)  # a factorisation the options chose stays
     solver = SNESSolver((u - 2.0) * v * ufl.dx, u, [], quadrature_degree=2, options={"pc_type": "lu"})
     solver.factorise_symmetric(True)

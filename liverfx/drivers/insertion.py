@@ -198,11 +198,10 @@ PASS_THROUGH_FRACTION = 0.5
 #: How often a release path's substep may be halved when its solve diverges.
 MAX_RELEASE_HALVINGS = 8
 #: The same for the one-substep estimate that screens a release: fewer. A failed estimate ends the step's trials
-#: as a failed path does, and deep halvings only make the failure dear. Measured: on the default demo the one
-#: estimate that diverged (0.5 mm deep, the first step in contact) went through all 8 halvings, 438 of the run's
-#: 1381 Newton iterations (with 3: 181 of 1124, the same history); estimates that converged after halving needed
-#: 1 (the plane crack verification, twice) and 3 (the 2 mm needle trend, once; with 0 its step's release failed,
-#: and with 0 the plane crack's mean penetration force moved 2.7 %).
+#: as a failed path does, and each halving of a diverging solve costs up to snes_max_it Newton iterations (one
+#: estimate of the default demo once cost 438 so, through all 8). Estimates that converged after halving needed
+#: 1 (the plane crack verification, twice) and 3 (the 2 mm needle trend, once); with none, the needle's step lost
+#: its release and the plane crack's mean penetration force moved 2.7 %.
 MAX_ESTIMATE_HALVINGS = 3
 
 

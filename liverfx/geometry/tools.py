@@ -282,7 +282,9 @@ class ChannelNeedle(_ContactTool):
 
     def signed_distance(self, x, y, tip_y, ops=NUMPY_OPS, numbers=None):
         """Distance of points (x relative to the channel wall) to the shifted cone; x < 0 counts as x = 0."""
-        return self.core.signed_distance(ops.max(x, 0.0), y, tip_y, ops, numbers)
+        # where(x >= 0, x, 0), not max(x, 0): UFL's max has the derivative 0 at x = 0, where a wall node sits
+        # under the tip, and the normal there is the cone's (c, -s), so the tangent was not the residual's.
+        return self.core.signed_distance(ops.where(ops.ge(x, 0.0), x, 0.0), y, tip_y, ops, numbers)
 
 
 class _Punch:

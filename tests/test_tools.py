@@ -150,6 +150,30 @@ def test_ufl_signed_distance_equals_numpy_on_a_mesh():
     assert (got[:, 0] < 0).any() and (got[:, 0] > 0).any() and (got[:, 3] < 0).any()
 
 
+@pytest.mark.parametrize("tool", [Needle.gokgol(2.0), Needle(2.0, 12.0, tip_radius_mm=0.2), RoundProbe(6.0),
+                                  ChannelNeedle(Needle.gokgol(2.0), 0.25)],
+                         ids=["needle", "rounded needle", "probe", "channel needle"])
+def test_the_ufl_normal_is_the_gradient_of_the_ufl_distance_also_on_the_axis(tool):
+    """The contact's tangent differentiates the distance while its residual uses the normal: they must agree,
+    also at x = 0 where the wall or axis nodes sit (a derivative 0 of max(x, 0) there once made a frictionless
+    contact's Jacobian unsymmetric and a release estimate diverge). Not inside a pre-cut channel (x < 0), where
+    the channel needle measures the distance from the wall on purpose."""
+    mesh = dolfinx.mesh.create_rectangle(MPI.COMM_WORLD, [np.array([-4.0, -3.0]), np.array([4.0, 15.0])], [32, 36])
+    position = ufl.variable(ufl.SpatialCoordinate(mesh))
+    gap, nx, ny = tool.signed_distance(position[0], position[1], 0.5, UFL_OPS)
+    gradient = ufl.diff(gap, position)
+    V = _compat.function_space(mesh, "Lagrange", 1, (4,))
+    values = dolfinx.fem.Function(V)
+    values.interpolate(compile_expression(ufl.as_vector([gradient[0], gradient[1], nx, ny]),
+                                          _compat.interpolation_points(V)))
+    points = V.tabulate_dof_coordinates()
+    got = values.x.array.reshape(-1, 4)
+    checked = points[:, 0] >= 0.0 if isinstance(tool, ChannelNeedle) else np.ones(len(points), bool)
+    assert np.allclose(got[checked, :2], got[checked, 2:], atol=1e-9)
+    on_axis = checked & (np.abs(points[:, 0]) < 1e-12)
+    assert MPI.COMM_WORLD.allreduce(int(on_axis.sum())) > 0
+
+
 @pytest.mark.serial
 def test_crack_area_per_advance():
     needle = Needle.gokgol(2.0)

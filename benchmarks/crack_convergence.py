@@ -16,7 +16,6 @@ meshes (goal: below 5 % for both forces).
 from __future__ import annotations
 
 import argparse
-import json
 
 from mpi4py import MPI
 

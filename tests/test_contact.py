@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-import ufl
 from mpi4py import MPI
 
 from liverfx.contact import KarnoppShaftFriction, RigidToolContact

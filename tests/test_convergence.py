@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 import ufl
 
-from liverfx import _compat
 from liverfx.geometry import rectangle
 from liverfx.materials.hyperelastic import LinearElastic, NeoHookean
 from liverfx.problem import SolidProblem

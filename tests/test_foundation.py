@@ -120,7 +120,7 @@ def test_a_symmetric_jacobian_is_recognised_and_factorised_by_cholesky_to_the_sa
     x = ufl.SpatialCoordinate(square.mesh)
     solutions = {}
     for advection in (0.0, 0.5):
-        for symmetric_factorisation in (False, True):
+        for symmetric_factorisation in ((False, True) if advection == 0.0 else (False,)):
             u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)
             residual = ((u**3 + u - 1.0 - x[0]) * v + ufl.inner(ufl.grad(u), ufl.grad(v))
                         + advection * u.dx(0) * v) * ufl.dx
@@ -139,7 +139,7 @@ def test_a_symmetric_jacobian_is_recognised_and_factorised_by_cholesky_to_the_sa
     assert not np.allclose(solutions[0.5, False], solutions[0.0, False], rtol=1e-3)
 
     # A Jacobian that turns unsymmetric after the probe (a friction coefficient set later, say) is caught when
-    # it is assembled: the solver goes back to LU for good and Newton keeps its quadratic convergence.
+    # it is assembled: the solve goes on with LU and Newton keeps its quadratic convergence.
     iterations = {}
     for probe_first in (False, True):
         u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)
@@ -154,17 +154,21 @@ def test_a_symmetric_jacobian_is_recognised_and_factorised_by_cholesky_to_the_sa
         iterations[probe_first] = solver.solve()
         assert np.allclose(u.x.array, solutions[0.5, False], rtol=1e-10, atol=1e-12)
         assert solver.snes.getKSP().getPC().getType() == "lu" and not solver.symmetric_factorisation
-        if probe_first:
-            solver.factorise_symmetric(True)
-            assert not solver.symmetric_factorisation, "refuted once, LU for good"
+        assert solver.timings.unsymmetric_jacobians == (1 if probe_first else 0)
         solver.destroy()
     assert iterations[True] == iterations[False]
 
-    u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)  # a factorisation the options chose stays
-    solver = SNESSolver((u - 2.0) * v * ufl.dx, u, [], quadrature_degree=2, options={"pc_type": "lu"})
-    solver.factorise_symmetric(True)
-    assert solver.snes.getKSP().getPC().getType() == "lu"
-    solver.destroy()
+    # A factorisation PETSc was told about stays: a pc_ or mat_mumps_ option given (the latter would be lost by
+    # a new factor object: the solver releases its options after the first solve), or a pc_type in the database.
+    database = PETSc.Options()
+    database.setValue("chosen_pc_type", "lu")
+    for options, prefix in (({"pc_type": "lu"}, None), ({"mat_mumps_icntl_14": 50}, None), ({}, "chosen_")):
+        u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)
+        solver = SNESSolver((u - 2.0) * v * ufl.dx, u, [], quadrature_degree=2, options=options, prefix=prefix)
+        solver.factorise_symmetric(True)
+        assert solver.snes.getKSP().getPC().getType() == "lu" and not solver.symmetric_factorisation, options
+        solver.destroy()
+    database.delValue("chosen_pc_type")
 
 
 def test_options_prefix_overrides_defaults(square):

@@ -287,7 +287,7 @@ def test_axisymmetric_inclusion_has_its_revolved_volume_and_groups(r0, inclusion
     tagged = axisymmetric_block(15.0, 20.0, 2.0, refine_size_mm=0.5, refine_depth_mm=8.0, channel_radius_mm=r0,
                                 inclusion=inclusion)
     assert {"tissue", "vena_cava"} <= set(tagged.cell_names) and "vena_cava_wall" in tagged.facet_names
-    (xc, yc), (a, b) = inclusion.center_mm, inclusion.semi_axes_mm
+    (xc, _), (a, b) = inclusion.center_mm, inclusion.semi_axes_mm
     if xc == 0.0:  # the spheroid outside the channel r < r0: int 2 pi r 2 b sqrt(1 - (r/a)^2) dr
         exact = quad(lambda r: 2 * math.pi * r * 2 * b * math.sqrt(1 - (r / a) ** 2), r0, a)[0]
     else:  # Pappus: the ellipse's area times the path of its centre

@@ -4,10 +4,8 @@ checks that the two calls agree."""
 
 import numpy as np
 import pytest
-import ufl
 from mpi4py import MPI
 
-from liverfx.boundary import constant
 from liverfx.geometry import rectangle
 from liverfx.materials.presets import preset
 from liverfx.problem import SolidProblem

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from liverfx.drivers.run import CHECKPOINT_DIR, RunFailedError, run_scenario
+from liverfx.drivers.run import CHECKPOINT_DIR, run_scenario
 from liverfx.scenario import Scenario
 
 #: Gokgol's animal #1 with its Prony series in a small block, a ramp and a hold: the viscous state (the Prony

@@ -8,7 +8,6 @@ import dolfinx.mesh
 import numpy as np
 import pytest
 import ufl
-from mpi4py import MPI
 
 from liverfx import _compat, viz
 
@@ -243,4 +242,5 @@ def test_a_picture_costs_one_child_and_a_failed_one_is_explained_by_the_test_pic
                 viz.render_deformed(mesh, u, None, folder / "a.png")
         if comm.rank == 0:
             assert calls == (["--render"] if expected is None else ["--render", "--probe"])
-    assert viz.render_unavailable_reason(comm) is None  # the last failure was the picture's, not the renderer's
+    assert viz._probe_result is None  # the last failure was the picture's, not the renderer's: nothing learnt
+    assert viz.render_unavailable_reason(comm) is None

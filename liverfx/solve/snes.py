@@ -16,6 +16,7 @@ import dolfinx.fem
 import dolfinx.fem.petsc
 import numpy as np
 import ufl
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from liverfx import _compat
@@ -84,6 +85,8 @@ class SolveTimings:
     #: solves SNES gave up on whose final residual was at the round-off level (see SNESSolver.solve); like the
     #: other figures, counted in this process (a resumed run's from its resume)
     converged_at_roundoff: int = 0
+    #: Jacobians expected symmetric (factorised by Cholesky) that were not, and were factorised by LU
+    unsymmetric_jacobians: int = 0
     extra: dict = field(default_factory=dict)
 
     @property
@@ -142,11 +145,13 @@ class SNESSolver:
             if key in options or not database.hasName(name):
                 database.setValue(name, value)
                 self._options_set_here.append(name)
-        #: the factorisation is liverfx's own (MUMPS's LU), which factorise_symmetric may change to Cholesky
-        self._default_factorisation = all(key not in options and self.prefix + key in self._options_set_here
-                                          for key in ("pc_type", "pc_factor_mat_solver_type"))
+        #: the factorisation is liverfx's own (MUMPS's LU), which factorise_symmetric may change to Cholesky: no
+        #: factorisation option given here (a new factor object would not see them: they are released after the
+        #: first solve) and no pc_type or factor package in the database
+        self._default_factorisation = (
+            not any(key.startswith(("pc_", "mat_mumps_")) for key in options)
+            and all(self.prefix + key in self._options_set_here for key in ("pc_type", "pc_factor_mat_solver_type")))
         self.symmetric_factorisation = False
-        self._symmetry_refuted = False  # a Jacobian factorised by Cholesky was found unsymmetric
 
     # -- callbacks -------------------------------------------------------------------------------------------
     def _update_u(self, x: PETSc.Vec) -> None:
@@ -174,9 +179,10 @@ class SNESSolver:
         dolfinx.fem.petsc.assemble_matrix(A, self.jacobian_form, self.bcs)
         A.assemble()
         if self.symmetric_factorisation and not self._symmetric(A):
-            # Cholesky reads one triangle: an unsymmetric Jacobian would make Newton's step wrong. LU from now on.
+            # Cholesky reads one triangle: an unsymmetric Jacobian would make Newton's step wrong. LU until the
+            # caller asks again (the stepper does before each attempt, so an attempt depends on its state only).
             self.factorise_symmetric(False)
-            self._symmetry_refuted = True
+            self.timings.unsymmetric_jacobians += 1
         self.timings.jacobian_assembly += time.perf_counter() - start
 
     # -- nodal loads that are not forms ---------------------------------------------------------------------
@@ -205,8 +211,9 @@ class SNESSolver:
         A solve that stagnates (:data:`STAGNATION_REASONS`) is converged when its final residual meets the
         absolute tolerance or lies within round-off of zero, sqrt(n) eps ||J||_inf ||u||_inf (each entry of the
         residual is a sum whose rounding error is about eps times the row's |J_ij| |u_j|, J the last Newton
-        iteration's Jacobian; a worst-case bound, about 100 times the floor a 5 mm needle's solve stalled at): SNES does not test its tolerances after a failed line search, and in a stiff
-        problem (a contact penalty, millimetre units) the residual's floor lies above snes_atol = 1e-12.
+        iteration's Jacobian; a worst-case bound, about 100 times the floor a 5 mm needle's solve stalled at):
+        SNES does not test its tolerances after a failed line search, and in a stiff problem (a contact penalty,
+        millimetre units) the residual's floor lies above snes_atol = 1e-12.
         """
         start = time.perf_counter()
         _compat.petsc_vec(self.u).copy(self._x)
@@ -248,10 +255,12 @@ class SNESSolver:
     # -- the factorisation ----------------------------------------------------------------------------------
     @staticmethod
     def _symmetric(A: PETSc.Mat, tolerance: float = SYMMETRY_TOLERANCE) -> bool:
-        """|A_ij - A_ji| <= tolerance ||A||_inf for every entry (False when not finite). Collective. About 0.5 ms
-        for the default demo's Jacobian (3902 dofs, one rank), against the 3 ms Cholesky saves on it."""
-        scale = A.norm(PETSc.NormType.NORM_INFINITY)
-        return bool(np.isfinite(scale) and A.isSymmetric(tolerance * scale))
+        """|A_ij - A_ji| <= tolerance ||A||_inf for every entry (False when A is not finite), the same on every
+        rank (PETSc leaves the off-process blocks' verdict unreduced). About 0.5 ms for the default demo's
+        Jacobian (3902 dofs, one rank), against the 3 ms Cholesky saves on it."""
+        finite = np.isfinite(A.norm(PETSc.NormType.NORM_FROBENIUS))  # NaN survives this norm, not NORM_INFINITY
+        local = bool(finite and A.isSymmetric(tolerance * A.norm(PETSc.NormType.NORM_INFINITY)))
+        return bool(A.getComm().tompi4py().allreduce(local, op=MPI.LAND))
 
     def jacobian_is_symmetric(self, amplitude: float) -> bool:
         """Whether the Jacobian is symmetric (to SYMMETRY_TOLERANCE relative to its norm), assembled at a random
@@ -276,9 +285,10 @@ class SNESSolver:
         the caller vouches that it is ``symmetric``, by LU otherwise. Cholesky halves the factorisation's work:
         on the default demo's Jacobian (3902 dofs) a factorisation and solve took 6.7 ms against 9.8 ms for LU
         on one rank, 5.1 ms against 10.8 ms on two. Each Jacobian factorised so is checked; one found
-        unsymmetric switches this solver to LU for good. Only liverfx's default factorisation is changed: a
-        pc_type or factor package given in the options or PETSc's options database stays as it is."""
-        symmetric = bool(symmetric) and not self._symmetry_refuted
+        unsymmetric is factorised by LU, and so is every one after it until the next call. Only liverfx's default
+        factorisation is changed: with a pc_ or mat_mumps_ option given here, or a pc_type or factor package in
+        PETSc's options database, the factorisation stays as PETSc was told."""
+        symmetric = bool(symmetric)
         if not self._default_factorisation or symmetric == self.symmetric_factorisation:
             return
         pc = self.snes.getKSP().getPC()

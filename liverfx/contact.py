@@ -165,6 +165,7 @@ class RigidToolContact:
         # ``friction_mask`` (a scalar Function, 0..1) switches friction off where it is 0: on a crack path, the
         # part still held is intact tissue ahead of the tip, not a face sliding along the shaft.
         mask = friction_mask if friction_mask is not None else 1.0
+        self.friction_mask = friction_mask
         self.friction_traction = -mask * self.friction_coefficient * self.pressure * slip / \
             ufl.sqrt(slip * slip + eps * eps) * tangent
         self.traction = self.pressure * normal + self.friction_traction
@@ -251,8 +252,15 @@ class RigidToolContact:
         """Friction's tangent is not symmetric; the normal penalty's is (the Hessian of its energy, as long as the
         tool's normal is the gradient of its signed distance: measured on the default demo, every Jacobian
         symmetric to 5e-16 of its norm). Inside a pre-cut channel the distance is the wall's and the normal the
-        cone's, which is not: the solver checks each Jacobian it factorises as symmetric."""
-        return self.ds_friction is None or float(self.friction_coefficient.value) == 0.0
+        cone's, which is not: the solver checks each Jacobian it factorises as symmetric. A friction mask that is 0
+        everywhere (no crack face released yet) leaves no friction in the form either. Collective."""
+        if self.ds_friction is None or float(self.friction_coefficient.value) == 0.0:
+            return True
+        if self.friction_mask is None:
+            return False
+        values = self.friction_mask.x.array
+        local = float(np.max(np.abs(values))) if values.size else 0.0
+        return self.problem.mesh.comm.allreduce(local, op=MPI.MAX) == 0.0
 
     # -- state -----------------------------------------------------------------------------------------------
     def move_to(self, offset_mm) -> None:

@@ -258,3 +258,32 @@ def test_the_augmented_contact_refuses_what_it_cannot_do(comm):
     problem, contact = compressed_block(comm, law, 1e-2, augmented=True)
     with pytest.raises(ValueError, match="max_augmentations"):
         Stepper(problem, states=[contact], augmented=[contact])
+
+
+def test_friction_that_a_zero_mask_switches_off_leaves_the_tangent_symmetric(comm):
+    """A frictional contact whose mask is 0 everywhere (no crack face released) has no friction in its form: its
+    tangent is symmetric, and the stepper factorises it by Cholesky; a mask of 1 anywhere makes it LU's."""
+    import dolfinx.fem
+
+    from liverfx import _compat
+
+    law = LinearElastic(E_Pa=5000.0, poisson=0.3)
+    problem = SolidProblem(rectangle(0.0, 0.0, 10.0, 10.0, 2.0, comm=comm, structured_cells=(4, 4)),
+                           "plane_strain", law, thickness_mm=2.0, degree=1)
+    problem.fix("bottom", 1)
+    problem.fix("left", 0)
+    mask = dolfinx.fem.Function(_compat.function_space(problem.mesh, "Lagrange", 1))
+    contact = RigidToolContact(problem, FlatPlate(), ["top"], penalty_N_mm3=1.0, friction_coefficient=0.5,
+                               tip_y_mm=10.0, friction_mask=mask)
+    stepper = Stepper(problem, states=[contact])
+    contact.move_to([0.0, -0.05])
+    stepper.step_to(1.0)
+    assert contact.tangent_is_symmetric
+    assert stepper.solver.snes.getKSP().getPC().getType() == "cholesky"
+    if comm.rank == comm.size - 1:  # one rank's entry decides for all of them
+        mask.x.array[-1] = 1.0
+    assert not contact.tangent_is_symmetric
+    stepper.step_to(2.0)
+    assert stepper.solver.snes.getKSP().getPC().getType() == "lu"
+    assert RigidToolContact(problem, FlatPlate(), ["top"], penalty_N_mm3=1.0, friction_coefficient=0.5,
+                            tip_y_mm=10.0).tangent_is_symmetric is False

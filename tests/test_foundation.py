@@ -113,6 +113,32 @@ def test_a_solve_stalled_at_its_round_off_floor_is_converged(square, line_search
     assert np.allclose(solutions[1], solutions[0], rtol=1e-12, atol=1e-12)
 
 
+def test_a_solve_that_cycles_above_its_round_off_is_not_excused_by_a_stiff_row_elsewhere(square):
+    # Per cell (DG0), sign(u - 0.5) sqrt|u - 0.5| = 0 where x > 2: plain Newton's step from 0.5 + a is -2a
+    # (the square root's), so it cycles between 0.5 +- a with the residual sqrt(a) (times the cell's area) for
+    # ever; where x < 2 a stiff row, 1e12 (u - 1000), converges at once. The stiff rows make sqrt(n) eps ||J||_inf
+    # ||u||_inf above the cycle's residual (5e-3 on this mesh): the round-off floor is judged row by row, and the
+    # cycle fails.
+    V = _compat.function_space(square.mesh, "DG", 0)
+    x = ufl.SpatialCoordinate(square.mesh)
+    u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)
+    stiff = ufl.conditional(ufl.lt(x[0], 2.0), 1.0, 0.0)
+    shifted = u - 0.5
+    cycle = ufl.sign(shifted) * ufl.sqrt(abs(shifted))
+    residual = (stiff * 1e12 * (u - 1000.0) + (1.0 - stiff) * cycle) * v * ufl.dx
+    u.interpolate(lambda p: np.full(p.shape[1], 0.5 + 1e-8))
+    solver = SNESSolver(residual, u, [], quadrature_degree=2,
+                        options={"snes_linesearch_type": "basic", "snes_max_it": 20, "snes_rtol": 1e-30})
+    with pytest.raises(SolverDivergedError, match="DIVERGED_MAX_IT"):
+        solver.solve()
+    b = solver._b
+    norm_bound = (b.getSize() ** 0.5 * np.finfo(float).eps * solver._A.norm(PETSc.NormType.NORM_INFINITY)
+                  * solver._x.norm(PETSc.NormType.NORM_INFINITY))
+    assert 1e-7 < b.norm() < norm_bound  # a norm bound would have accepted it
+    assert solver.timings.converged_at_roundoff == 0
+    solver.destroy()
+
+
 def test_a_symmetric_jacobian_is_recognised_and_factorised_by_cholesky_to_the_same_solution(square):
     # The residual of a potential, (u^3 + u - f) v + grad u . grad v, has a symmetric Jacobian (assembled at the
     # probe's random state, where the cubic term's 3 u^2 is not zero); with an advection term u_x v it has not.

@@ -209,11 +209,9 @@ class SNESSolver:
         On failure ``u`` is left at the last iterate; callers that retry (the stepper) restore it themselves.
 
         A solve that stagnates (:data:`STAGNATION_REASONS`) is converged when its final residual meets the
-        absolute tolerance or lies within round-off of zero, sqrt(n) eps ||J||_inf ||u||_inf (each entry of the
-        residual is a sum whose rounding error is about eps times the row's |J_ij| |u_j|, J the last Newton
-        iteration's Jacobian; a worst-case bound, about 100 times the floor a 5 mm needle's solve stalled at):
-        SNES does not test its tolerances after a failed line search, and in a stiff problem (a contact penalty,
-        millimetre units) the residual's floor lies above snes_atol = 1e-12.
+        absolute tolerance or every entry lies within its row's round-off (:meth:`_within_roundoff`, J the last
+        Newton iteration's Jacobian): SNES does not test its tolerances after a failed line search, and in a
+        stiff problem (a contact penalty, millimetre units) the residual's floor lies above snes_atol = 1e-12.
         """
         start = time.perf_counter()
         _compat.petsc_vec(self.u).copy(self._x)
@@ -247,10 +245,24 @@ class SNESSolver:
         if reason not in STAGNATION_REASONS:
             return False
         self._assemble_residual(self.snes, self._x, self._b)  # SNES's stored norm may be a line search trial's
-        infinity = PETSc.NormType.NORM_INFINITY
-        roundoff = (self._x.getSize() ** 0.5 * np.finfo(float).eps * self._A.norm(infinity)
-                    * self._x.norm(infinity))
-        return self._b.norm() <= max(self.snes.getTolerances()[1], absolute_tolerance or 0.0, roundoff)
+        if self._b.norm() <= max(self.snes.getTolerances()[1], absolute_tolerance or 0.0):
+            return True
+        return self._within_roundoff(self._A, self._x, self._b)
+
+    @staticmethod
+    def _within_roundoff(A: PETSc.Mat, x: PETSc.Vec, residual: PETSc.Vec) -> bool:
+        """Whether every entry of ``residual`` lies within the rounding error of its row, |R_i| <= n_i eps
+        sum_j |J_ij| ||u||_inf (n_i the row's entries: the standard bound for a sum of n_i terms, the row's terms
+        about J_ij u_j). Row by row, so that the penalty rows' large entries do not excuse the tissue's: a bound
+        on the norm with ||J||_inf accepted a contact solve cycling at 3.4e-7 whose neighbours converged to 6e-14.
+        Collective."""
+        indptr, _, values = A.getValuesCSR()
+        counts = np.diff(indptr)
+        rows = np.repeat(np.arange(len(counts)), counts)
+        row_sums = np.bincount(rows, weights=np.abs(values), minlength=len(counts))
+        floor = counts * np.finfo(float).eps * row_sums * x.norm(PETSc.NormType.NORM_INFINITY)
+        local = bool(np.all(np.abs(residual.getArray(readonly=True)) <= floor))
+        return bool(A.getComm().tompi4py().allreduce(local, op=MPI.LAND))
 
     # -- the factorisation ----------------------------------------------------------------------------------
     @staticmethod

@@ -221,8 +221,11 @@ def test_a_solve_that_cannot_reach_the_tolerance_fails_and_leaves_the_multiplier
     problem, contact = compressed_block(comm, law, 1e-2, augmented=True, penetration_tolerance_mm=1e-9)
     contact.move_to([0.0, -DEPTH_PLATE_MM])
     stepper = augmented_stepper(problem, contact, max_augmentations=2)
-    with pytest.raises(SolverDivergedError, match="after 2 augmentations"):
+    with pytest.raises(SolverDivergedError, match="after 2 augmentations") as raised:
         stepper.attempt(0.0, 1.0)
+    # every solve converged: the message says what was refused, not that SNES failed (reason 0, residual nan)
+    assert "SNES did not converge" not in str(raised.value)
+    assert str(raised.value).endswith(f"(after {raised.value.iterations} Newton iteration(s))")
     assert largest(comm, contact.multiplier.x.array) == 0.0
     assert largest(comm, problem.unknown.x.array) == 0.0
 

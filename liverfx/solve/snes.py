@@ -58,8 +58,10 @@ def _reason_name(reason: int) -> str:
 
 
 class SolverDivergedError(RuntimeError):
-    """A nonlinear solve failed; ``label`` names the step, ``reason`` is the PETSc converged reason. The message
-    gives the failed solve's iterations; ``iterations`` counts, once raised through
+    """A nonlinear solve failed; ``label`` names the step, ``reason`` is the PETSc converged reason, or 0 for a
+    solve SNES converged that was refused afterwards (an inverted element, a failed check, a contact its
+    multiplier updates did not bring to its tolerance: ``label`` says which). The message gives the failed
+    solve's iterations; ``iterations`` counts, once raised through
     :meth:`liverfx.solve.stepper.Stepper.attempt`, the attempt's earlier solves too (its augmentations)."""
 
     def __init__(self, label: str, reason: int, iterations: int, residual_norm: float):
@@ -68,9 +70,12 @@ class SolverDivergedError(RuntimeError):
         self.reason_name = _reason_name(reason)
         self.iterations = iterations
         self.residual_norm = residual_norm
-        super().__init__(
-            f"{label}: SNES did not converge ({self.reason_name}, reason {reason}) after {iterations} "
-            f"iteration(s), residual norm {residual_norm:.3e}")
+        if reason == 0:  # SNES converged, and the solve was refused for what ``label`` says
+            super().__init__(f"{label} (after {iterations} Newton iteration(s))")
+        else:
+            super().__init__(
+                f"{label}: SNES did not converge ({self.reason_name}, reason {reason}) after {iterations} "
+                f"iteration(s), residual norm {residual_norm:.3e}")
 
 
 @dataclass

@@ -1,0 +1,161 @@
+"""The axisymmetric insertion in its numerical parameters (issue 15): the contact tolerance and the mesh.
+
+    .venv/bin/python benchmarks/axisymmetric_convergence.py [--needles-mm 2 4] [--depth-mm 20]
+        [--tolerance-mm 0.01] [--penalty-scale 4000] [--refine-sizes-mm 0.5 0.25 0.125]
+        [--tip-radius-mm 0] [--out benchmarks/results/axisymmetric-convergence-DATE]
+
+For each needle, the main demo's scenario (``liverfx/demos/insertion.toml``: animal #1's liver at 3 mm/s, the
+needle with Gokgol's tip angle, cut to ``--depth-mm`` at the file's 0.5 mm per output step) with the contact
+enforced by the augmented Lagrangian to ``--tolerance-mm``, run through ``liverfx.model.Model`` as:
+
+- ``base``: the first of ``--refine-sizes-mm`` along the needle path;
+- ``tolerance / 4``: the same with the penetration tolerance divided by 4;
+- ``mesh h``: every further refine size (the far field as in the file).
+
+Each variant prints how it ended (the depth it reached and why it stopped, when it did not reach the final one),
+the peak force (up to the first rupture), the puncture depth (the first release), the force averaged over depth
+after the puncture, the crack length, the largest penetration, the Newton iterations and the wall time. The table
+then gives each figure's change with the tolerance tightened 4x and between the two finest meshes, beside the
+issue's goal of less than 5 %. ``--out STEM`` keeps STEM.txt and STEM.json. Every variant runs in this process,
+one after the other; run it alone on the machine for the wall times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import time
+import traceback
+from pathlib import Path
+
+from _report import Report
+
+import liverfx  # noqa: F401  (the package first: its _compat settles the dolfinx version)
+from liverfx.demos.insertion import first_release_index, mean_force_after_puncture_N, peak_row
+from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
+from liverfx.model import Model
+from liverfx.scenario import Scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "liverfx" / "demos" / "insertion.toml"
+GOAL_RELATIVE_CHANGE = 0.05
+FIGURES = ("peak_force_N", "puncture_depth_mm", "mean_force_after_puncture_N")
+
+
+def scenario_for(needle_mm: float, depth_mm: float, tolerance_mm: float, penalty_scale: float,
+                 refine_size_mm: float, tip_radius_mm: float) -> Scenario:
+    base = Scenario.from_toml(SCENARIO)
+    rate_mm_s = base.loading.value[-1] / base.loading.time_s[-1]
+    step_mm = base.loading.value[-1] / base.loading.steps
+    return base.with_changes({
+        "tool.diameter_mm": needle_mm,  # the tip angle: Gokgol's for the diameter (the key's default)
+        "tool.tip_radius_mm": tip_radius_mm,
+        "loading.time_s": [0.0, depth_mm / rate_mm_s], "loading.value": [0.0, depth_mm],
+        "loading.steps": max(1, int(round(depth_mm / step_mm))),
+        "geometry.refine_size_mm": refine_size_mm,
+        "solver.contact.penalty_scale": penalty_scale,
+        "solver.contact.augmentations": 30, "solver.contact.penetration_tolerance_mm": tolerance_mm})
+
+
+def run_variant(name: str, scenario: Scenario, say) -> dict:
+    rows = []
+    start = time.perf_counter()
+    status, error = "completed", None
+    try:
+        model = Model(scenario)
+        dofs = model.prepared.dofs
+        model.evaluate(progress=rows.append)
+    except Exception as failure:  # a failed step: the rows before it are the variant's result
+        status, error = "failed", f"{type(failure).__name__}: {failure}"
+        dofs = locals().get("dofs")
+        if not rows:
+            traceback.print_exc()
+    wall = time.perf_counter() - start
+    first = first_release_index(rows) if rows else None
+    result = {
+        "name": name, "status": status, "error": error, "dofs": dofs, "wall_time_s": wall,
+        "reached_depth_mm": rows[-1]["depth_mm"] if rows else 0.0,
+        "peak_force_N": peak_row(rows)["force_N"] if rows else None,
+        "puncture_depth_mm": rows[first]["depth_mm"] if first is not None else None,
+        "mean_force_after_puncture_N": mean_force_after_puncture_N(rows) if rows else None,
+        "crack_length_mm": rows[-1]["crack_length_mm"] if rows else None,
+        "max_penetration_mm": max((r["max_penetration_mm"] for r in rows), default=None),
+        "newton_iterations": sum(r["newton_iterations"] for r in rows)}
+    say(f"  {name:16s} {status:9s} to {result['reached_depth_mm']:6.2f} mm  dofs {dofs}  peak "
+        f"{_cell(result['peak_force_N'], '.4f')} N  puncture {_cell(result['puncture_depth_mm'], '.2f')} mm  after "
+        f"{_cell(result['mean_force_after_puncture_N'], '.4f')} N  crack {_cell(result['crack_length_mm'], '.2f')} mm"
+        f"  penetration {_cell(result['max_penetration_mm'], '.4f')} mm  {result['newton_iterations']} Newton its"
+        f"  {wall:.0f} s")
+    if error:
+        say(f"    stopped: {error}")
+    return result
+
+
+def _cell(value, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def change(a: dict, b: dict, key: str) -> float | None:
+    """The relative change of ``key`` from variant ``a`` to ``b`` (None when either lacks it)."""
+    if a[key] is None or b[key] is None or a[key] == 0:
+        return None
+    return b[key] / a[key] - 1.0
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--needles-mm", type=float, nargs="+", default=[2.0, 4.0])
+    parser.add_argument("--depth-mm", type=float, default=20.0)
+    parser.add_argument("--tolerance-mm", type=float, default=0.01)
+    parser.add_argument("--penalty-scale", type=float, default=4000.0)
+    parser.add_argument("--refine-sizes-mm", type=float, nargs="+", default=[0.5, 0.25, 0.125])
+    parser.add_argument("--tip-radius-mm", type=float, default=0.0)
+    parser.add_argument("--out", type=Path, help="STEM: keeps STEM.txt and STEM.json")
+    args = parser.parse_args(argv)
+    for needle in args.needles_mm:
+        if needle not in GOKGOL_TIP_ANGLE_DEG:
+            parser.error(f"--needles-mm: {needle:g} is not one of Gokgol's needles {sorted(GOKGOL_TIP_ANGLE_DEG)}")
+    report = Report()
+    say = report.say
+    say(f"contact: augmented Lagrangian, penalty scale {args.penalty_scale:g}, tolerance {args.tolerance_mm:g} mm; "
+        f"tip radius {args.tip_radius_mm:g} mm; depth {args.depth_mm:g} mm")
+    figures = {"arguments": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
+               "needles": {}}
+    for needle in args.needles_mm:
+        say(f"\nneedle {needle:g} mm (tip {GOKGOL_TIP_ANGLE_DEG[needle]:g} deg)")
+
+        def variant(name, tolerance_mm, refine_mm):
+            return run_variant(name, scenario_for(needle, args.depth_mm, tolerance_mm, args.penalty_scale,
+                                                  refine_mm, args.tip_radius_mm), say)
+
+        coarse = args.refine_sizes_mm[0]
+        base = variant("base", args.tolerance_mm, coarse)
+        tight = variant("tolerance / 4", args.tolerance_mm / 4, coarse)
+        meshes = [base] + [variant(f"mesh h {h:g}", args.tolerance_mm, h) for h in args.refine_sizes_mm[1:]]
+        comparisons = {"tolerance / 4": (base, tight)}
+        if len(meshes) >= 2:
+            comparisons[f"mesh {args.refine_sizes_mm[-2]:g} -> {args.refine_sizes_mm[-1]:g}"] = tuple(meshes[-2:])
+        say(f"  {'change':24s}" + "".join(f"{key:>30s}" for key in FIGURES))
+        table = {}
+        for label, (a, b) in comparisons.items():
+            changes = {key: change(a, b, key) for key in FIGURES}
+            table[label] = changes
+            say(f"  {label:24s}" + "".join(
+                f"{'-' if c is None else f'{100 * c:+.1f} %':>22s}"
+                f"{'' if c is None else (' met' if abs(c) < GOAL_RELATIVE_CHANGE else ' MISSED'):>8s}"
+                for c in changes.values()))
+        complete = all(v["status"] == "completed" for v in [base, tight, *meshes[1:]])
+        say(f"  every variant reached {args.depth_mm:g} mm: {'yes' if complete else 'NO'}; goal: each change "
+            f"under {100 * GOAL_RELATIVE_CHANGE:g} %")
+        figures["needles"][f"{needle:g}"] = {"variants": [base, tight, *meshes[1:]], "changes": table,
+                                             "complete": complete}
+    out = args.out
+    if out is None:
+        return
+    if out.is_dir():
+        out = out / f"axisymmetric-convergence-{datetime.date.today().isoformat()}"
+    report.write(out, figures)
+
+
+if __name__ == "__main__":
+    main()

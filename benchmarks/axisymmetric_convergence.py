@@ -96,7 +96,10 @@ def _cell(value, spec: str) -> str:
 
 
 def change(a: dict, b: dict, key: str) -> float | None:
-    """The relative change of ``key`` from variant ``a`` to ``b`` (None when either lacks it)."""
+    """The relative change of ``key`` from variant ``a`` to ``b``: None when either lacks it or stopped before
+    the final depth (a peak up to where a run stopped is not the run's peak)."""
+    if a["status"] != "completed" or b["status"] != "completed":
+        return None
     if a[key] is None or b[key] is None or a[key] == 0:
         return None
     return b[key] / a[key] - 1.0
@@ -140,10 +143,12 @@ def main(argv=None) -> None:
         for label, (a, b) in comparisons.items():
             changes = {key: change(a, b, key) for key in FIGURES}
             table[label] = changes
+            stopped = [v["name"] for v in (a, b) if v["status"] != "completed"]
             say(f"  {label:24s}" + "".join(
                 f"{'-' if c is None else f'{100 * c:+.1f} %':>22s}"
                 f"{'' if c is None else (' met' if abs(c) < GOAL_RELATIVE_CHANGE else ' MISSED'):>8s}"
-                for c in changes.values()))
+                for c in changes.values())
+                + (f"   (not compared: {', '.join(stopped)} stopped early)" if stopped else ""))
         complete = all(v["status"] == "completed" for v in [base, tight, *meshes[1:]])
         say(f"  every variant reached {args.depth_mm:g} mm: {'yes' if complete else 'NO'}; goal: each change "
             f"under {100 * GOAL_RELATIVE_CHANGE:g} %")

@@ -1,14 +1,16 @@
 """The peer side by side: liverfx and FElupe on the same smooth punch, in the same run (issue 13's figure 7).
 
     .venv/bin/python benchmarks/peer.py --setup-peer        # once: FElupe in benchmarks/.venv-felupe (PyPI)
-    .venv/bin/python benchmarks/peer.py [--mesh-factors 1.0 0.7 0.5] [--out benchmarks/results/peer-DATE]
+    .venv/bin/python benchmarks/peer.py [--mesh-factors 3 2 1.5 1.1 1 0.7] [--out benchmarks/results/peer-DATE]
 
 Problem (``demos/mooney_rivlin_smooth_punch.toml`` with width 5 mm and 12 increments to 6 mm): Gokgol's animal #1
 Mooney-Rivlin cylinder, radius 30 mm, height 40 mm, fixed base, top face u_z(r) = -d exp(-(r/5 mm)^2) with u_r
 free, bulk modulus 100 x 2 (C10 + C01). The converged reference (issue 13: two independent codes agree to
 1.4e-4): F = 0.028849, 0.071898 and 0.132897 N at d = 2, 4 and 6 mm.
 
-For each mesh factor (the scenario's mesh sizes, 2 and 1 mm, times it), liverfx builds and solves its mesh; the
+For each mesh factor (the scenario's mesh sizes, 2 and 1 mm, times it), liverfx builds and solves its mesh twice,
+with P2 displacements (row ``liverfx``) and with Taylor-Hood, P2 displacements and P1 pressure (``liverfx-TH``: the
+element for a bulk modulus 100 times the shear's; FElupe's own mixed fields are not tried here); the
 same vertices and triangles go to FElupe (``benchmarks/peer/felupe_smooth_punch.py``, run by the peer's own
 venv, never under liverfx's numpy), which adds the midpoints: both solve P2 triangles on one mesh, each with its
 own default quadrature (liverfx degree 5, FElupe's QuadraticTriangle order 2; on one mesh the two forces differ
@@ -19,8 +21,8 @@ FElupe compiles nothing). Printed per
 factor and code: dofs, Newton iterations, seconds per increment, the set-up (mesh to first increment; liverfx
 with a warm form cache and the mesh built by gmsh, FElupe from the given mesh), the solve, their sum (the time
 from after the imports to the last force), and the largest error against the reference at 2, 4 and 6 mm. Then,
-for each code, the coarsest factor within 0.5 % at all three depths and its time, and the ratio FElupe / liverfx
-(goal: at least 5). Imports are reported on their own line.
+for each code, the coarsest factor within 0.5 % at all three depths and its time, and the ratios FElupe / liverfx
+for each liverfx formulation (goal: at least 5). Imports are reported on their own line.
 """
 
 from __future__ import annotations
@@ -58,10 +60,17 @@ def largest_error(depths, forces) -> float:
     return max(abs(float(np.interp(d, depths, forces)) / f - 1.0) for d, f in REFERENCE_N.items())
 
 
-def run_liverfx(factor: float) -> tuple[dict, np.ndarray, np.ndarray, dict]:
-    Model(smooth_punch(mesh_factor=factor)).evaluate()  # warms the form cache and the gmsh import; not timed
+#: liverfx's rows: the displacement formulation (P2, as FElupe's) and Taylor-Hood (P2 displacement, P1 pressure:
+#: the element for a bulk modulus 100 times the shear's), both on the same mesh
+LIVERFX_FORMULATIONS = {"liverfx": "displacement", "liverfx-TH": "mixed"}
+CODES = (*LIVERFX_FORMULATIONS, "felupe")
+
+
+def run_liverfx(factor: float, formulation: str = "displacement") -> tuple[dict, np.ndarray, np.ndarray, dict]:
+    scenario = smooth_punch(mesh_factor=factor).with_changes({"solver.formulation": formulation})
+    Model(scenario).evaluate()  # warms the form cache and the gmsh import; not timed
     start = time.perf_counter()
-    model = Model(smooth_punch(mesh_factor=factor))
+    model = Model(scenario)
     setup_s = time.perf_counter() - start
     start = time.perf_counter()
     history = model.evaluate()
@@ -102,7 +111,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--setup-peer", action="store_true", help=f"install FElupe into {PEER_VENV} and stop")
     parser.add_argument("--peer-python", type=Path, default=PEER_VENV / "bin/python")
-    parser.add_argument("--mesh-factors", type=float, nargs="+", default=[1.0, 0.7, 0.5])
+    parser.add_argument("--mesh-factors", type=float, nargs="+", default=[3.0, 2.0, 1.5, 1.1, 1.0, 0.7])
     parser.add_argument("--out", type=Path, help="write OUT.txt and OUT.json")
     args = parser.parse_args()
     if args.setup_peer:
@@ -117,31 +126,33 @@ def main():
     say = report.say
     results = []
     for factor in args.mesh_factors:
-        ours, points, cells, setup = run_liverfx(factor)
-        theirs = run_felupe(args.peer_python, points, cells, setup)
-        results.append({"mesh_factor": factor, "liverfx": ours, "felupe": theirs})
+        row = {"mesh_factor": factor}
+        for code, formulation in LIVERFX_FORMULATIONS.items():
+            row[code], points, cells, setup = run_liverfx(factor, formulation)
+        row["felupe"] = run_felupe(args.peer_python, points, cells, setup)
+        results.append(row)
     peer_version = results[0]["felupe"]["felupe"]
     say(f"\nsmooth punch, 12 increments to 6 mm, P2 triangles on liverfx's mesh; FElupe {peer_version} "
         f"(numpy {results[0]['felupe']['numpy']}) in its own venv")
     say(f"imports: liverfx (dolfinx, PETSc) {IMPORT_S:.2f} s; FElupe (tensortrax) "
         f"{results[0]['felupe']['import_s']:.2f} s; not counted below")
-    say(f"{'factor':>7} {'code':<8}{'dofs':>7}{'Newton':>8}{'s/incr':>8}{'set-up s':>10}{'solve s':>9}"
+    say(f"{'factor':>7} {'code':<11}{'dofs':>7}{'Newton':>8}{'s/incr':>8}{'set-up s':>10}{'solve s':>9}"
         f"{'total s':>9}{'error':>9}  F at 2/4/6 mm (N)")
     for r in results:
-        for code in ("liverfx", "felupe"):
+        for code in CODES:
             c = r[code]
             if c.get("failed_at_mm") is not None:
-                say(f"{r['mesh_factor']:>7.2f} {code:<8}{c['dofs']:>7}  no convergence at {c['failed_at_mm']:g} mm "
+                say(f"{r['mesh_factor']:>7.2f} {code:<11}{c['dofs']:>7}  no convergence at {c['failed_at_mm']:g} mm "
                     f"(the increments before it: {c['newton_iterations']} Newton iterations, {c['solve_s']:.2f} s)")
                 continue
             at = [float(np.interp(d, c["depths_mm"], c["forces_N"])) for d in REFERENCE_N]
-            say(f"{r['mesh_factor']:>7.2f} {code:<8}{c['dofs']:>7}{c['newton_iterations']:>8}"
+            say(f"{r['mesh_factor']:>7.2f} {code:<11}{c['dofs']:>7}{c['newton_iterations']:>8}"
                 f"{c['solve_s'] / c['increments']:>8.3f}{c['setup_s']:>10.2f}{c['solve_s']:>9.2f}"
                 f"{c['setup_s'] + c['solve_s']:>9.2f}{100 * c['error']:>8.2f}%  "
                 + " / ".join(f"{f:.6f}" for f in at))
     say(f"reference: {' / '.join(f'{f:.6f}' for f in REFERENCE_N.values())} N")
     summary = {}
-    for code in ("liverfx", "felupe"):
+    for code in CODES:
         within = [r for r in results if r[code]["error"] <= TOLERANCE]
         if within:
             coarsest = max(within, key=lambda r: r["mesh_factor"])
@@ -150,10 +161,14 @@ def main():
                 f"{summary[code]:.2f} s after the imports")
         else:
             say(f"{code}: no mesh here within {100 * TOLERANCE:.1f} % (give finer --mesh-factors)")
-    if len(summary) == 2:
-        ratio = summary["felupe"] / summary["liverfx"]
-        verdict = "met" if ratio >= GOAL_RATIO else f"missed by {GOAL_RATIO / ratio:.2f}x"
-        say(f"time to {100 * TOLERANCE:.1f} %, FElupe / liverfx: {ratio:.2f} (goal at least {GOAL_RATIO:g}): {verdict}")
+    ratios = {}
+    for code in LIVERFX_FORMULATIONS:
+        if code in summary and "felupe" in summary:
+            ratios[code] = ratio = summary["felupe"] / summary[code]
+            verdict = "met" if ratio >= GOAL_RATIO else f"missed by {GOAL_RATIO / ratio:.2f}x"
+            say(f"time to {100 * TOLERANCE:.1f} %, FElupe / {code} ({LIVERFX_FORMULATIONS[code]}): {ratio:.2f} "
+                f"(goal at least {GOAL_RATIO:g}): {verdict}")
+    summary["ratios"] = ratios
     report.write(args.out, {"import_s": IMPORT_S, "results": results, "time_to_tolerance_s": summary})
 
 

@@ -260,7 +260,8 @@ class SNESSolver:
         sum_j |J_ij| ||u||_inf (n_i the row's entries: the standard bound for a sum of n_i terms, the row's terms
         about J_ij u_j). Row by row, so that the penalty rows' large entries do not excuse the tissue's: a bound
         on the norm with ||J||_inf accepted a contact solve cycling at 3.4e-7 whose neighbours converged to 6e-14.
-        Collective."""
+        Measured on a 5 mm needle's 140 stagnated solves: max_i |R_i| / (eps sum_j |J_ij| ||u||_inf) at most 0.44
+        for the 28 at their floor (n_i is 12 to 24), at least 1.5e7 for the others. Collective."""
         indptr, _, values = A.getValuesCSR()
         counts = np.diff(indptr)
         rows = np.repeat(np.arange(len(counts)), counts)

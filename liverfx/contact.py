@@ -28,6 +28,8 @@ scenario runner adds to the needle's force (``[tool.shaft_friction]``).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import dolfinx.fem
 import dolfinx.fem.petsc
 import numpy as np
@@ -55,6 +57,33 @@ def nodal_facet_quadrature(degree: int) -> dict:
 
 class ToolFormChanged(ValueError):
     """A tool whose distance has another form than the one the contact forms were built with."""
+
+
+@dataclass(frozen=True)
+class HeldLine:
+    """Tissue held on a straight crack path ahead of its front: the reference points x = ``x_mm``, y <=
+    ``front_y_mm`` (a fem.Constant the crack moves as it advances). The path is the tool's axis (the symmetry line,
+    or the channel wall the channel needle is centred on), and held tissue can move only along it: the tip cannot
+    push it aside, only ahead of itself. So there the gap is the point's height above the tip's lowest point,
+    counted as penetration, with the normal (0, -1) along the path. Through the tool's own distance a held point
+    above a sharp apex is pushed sideways, into its constraint, and only the penalty keeps the tip from passing
+    through it; and the normal turns from straight down to the flank's across the apex, where a held point sits,
+    so that a multiplier's pressure at zero gap makes the residual jump there."""
+
+    x_mm: float
+    front_y_mm: object  # dolfinx.fem.Constant
+
+    #: how close to the path's line a reference point counts as on it (mm): the nearest other node is
+    #: micrometres away at the least
+    ON_LINE_MM = 1e-7
+
+    def ufl_condition(self, X):
+        return ufl.And(ufl.lt(abs(X[0] - self.x_mm), self.ON_LINE_MM),
+                       ufl.le(X[1], self.front_y_mm + self.ON_LINE_MM))
+
+    def holds(self, X: np.ndarray) -> np.ndarray:
+        front = float(self.front_y_mm.value)
+        return (np.abs(X[:, 0] - self.x_mm) < self.ON_LINE_MM) & (X[:, 1] <= front + self.ON_LINE_MM)
 
 
 def _positive_part(a):
@@ -89,6 +118,9 @@ class RigidToolContact:
     Pass it to the Stepper's ``states``: slip is measured from the last committed state, and that reference
     moves on only when the next step is prepared, so outputs evaluated after a step still see its friction.
 
+    ``held_line`` (:class:`HeldLine`): tissue held on a crack path is pushed along it, not through the tool's
+    distance.
+
     ``augmented``: the pressure carries the nodal multiplier :attr:`multiplier` (MPa), and the contact is also one
     of the Stepper's ``augmented`` constraints: after a converged solve :meth:`augmentation_needed` says whether
     the contact conditions hold to ``penetration_tolerance_mm``, :meth:`augment` updates the multiplier for the
@@ -98,7 +130,8 @@ class RigidToolContact:
     def __init__(self, problem, tool, groups, *, penalty_N_mm3: float, friction_coefficient: float = 0.0,
                  slip_regularisation_mm: float = 1e-3, tip_y_mm: float = 0.0, initial_offset_mm=(0.0, 0.0),
                  friction_groups=None, friction_mask=None, penalty_smoothing_mm: float = 0.0,
-                 augmented: bool = False, penetration_tolerance_mm: float = 0.01):
+                 augmented: bool = False, penetration_tolerance_mm: float = 0.01,
+                 held_line: HeldLine | None = None):
         for key, value, lower in (("penalty_N_mm3", penalty_N_mm3, 0.0),
                                   ("slip_regularisation_mm", slip_regularisation_mm, 0.0)):
             if not (np.isfinite(value) and value > lower):
@@ -125,6 +158,11 @@ class RigidToolContact:
         self.shape = {name: dolfinx.fem.Constant(mesh, _compat.ScalarType(value))
                       for name, value in tool.shape_numbers().items()}
         gap, nx, ny = tool.signed_distance(relative[0], relative[1], self.tip_y_mm, UFL_OPS, self.shape)
+        self.held_line = held_line
+        if held_line is not None:
+            held = held_line.ufl_condition(X)
+            gap = ufl.conditional(held, self.tip_y_mm - relative[1], gap)
+            nx, ny = ufl.conditional(held, 0.0, nx), ufl.conditional(held, -1.0, ny)
         normal = ufl.as_vector([nx, ny])
         tangent = ufl.as_vector([-ny, nx])
         self.gap = gap
@@ -431,7 +469,11 @@ class RigidToolContact:
         X, u = self.boundary_displacements_mm()
         position = X + u - np.asarray(self.offset_mm.value, dtype=float)[:2]
         gap, _, _ = self.tool.signed_distance(position[:, 0], position[:, 1], self.tip_y_mm, NUMPY_OPS)
-        return np.asarray(gap, dtype=float)
+        gap = np.array(gap, dtype=float)
+        if self.held_line is not None:
+            held = self.held_line.holds(X)
+            gap[held] = self.tip_y_mm - position[held, 1]
+        return gap
 
     def tool_outline_mm(self, x_range_mm: tuple[float, float], y_top_mm: float) -> list[np.ndarray]:
         """The tool's surface where it is now, in mesh coordinates, for x in ``x_range_mm`` and y up to

@@ -88,6 +88,8 @@ class CrackPath:
         self.increment_mm = None if increment_mm is None else float(increment_mm)
         self.precut_mm = precut_mm
         self.front_index = self._token_front = self.precut_index
+        #: the front's reference y as a Constant, for forms that treat held tissue apart (:meth:`held_line`)
+        self.front_y_constant = dolfinx.fem.Constant(mesh, _compat.ScalarType(self.front_y_mm))
         self.bc = self._make_bc()
         self._update_indicator()
         problem.bcs.append(self.bc)
@@ -157,7 +159,14 @@ class CrackPath:
         """Lists of boundary conditions (the problem's, the solver's) in which the held condition is swapped."""
         self._bc_lists = list(bc_lists)
 
+    def held_line(self):
+        """The held part of the path for the contact (:class:`liverfx.contact.HeldLine`); it follows the front."""
+        from liverfx.contact import HeldLine
+
+        return HeldLine(self.line_x_mm, self.front_y_constant)
+
     def _update_indicator(self) -> None:
+        self.front_y_constant.value = self.front_y_mm
         values = self.released_indicator.x.array
         values[:] = 0.0
         values[self._collapsed_dofs[self._dof_y > self.front_y_mm + 1e-9]] = 1.0

@@ -290,3 +290,38 @@ def test_friction_that_a_zero_mask_switches_off_leaves_the_tangent_symmetric(com
     assert stepper.solver.snes.getKSP().getPC().getType() == "lu"
     assert RigidToolContact(problem, FlatPlate(), ["top"], penalty_N_mm3=1.0, friction_coefficient=0.5,
                             tip_y_mm=10.0).tangent_is_symmetric is False
+
+
+def test_held_tissue_on_a_crack_path_is_pushed_along_it_in_the_form_and_at_the_nodes(comm):
+    """A needle's apex 0.2 mm below the corner of a block whose left edge is a crack path held below y = 10:
+    the held nodes count their height above the apex as penetration (along the path), the others the needle's
+    distance, and the augmented contact's nodal pressures (numpy) add up to its integral (UFL), so the
+    multiplier updates see what the residual sees."""
+    import dolfinx.fem
+
+    from liverfx import _compat
+    from liverfx.contact import HeldLine
+    from liverfx.geometry.tools import Needle
+
+    law = LinearElastic(E_Pa=5000.0, poisson=0.3)
+    problem = SolidProblem(rectangle(0.0, 0.0, 10.0, 10.0, 2.0, comm=comm, structured_cells=(4, 4)),
+                           "plane_strain", law, thickness_mm=2.0, degree=2)
+    needle = Needle.gokgol(2.0)
+    front = dolfinx.fem.Constant(problem.mesh, _compat.ScalarType(10.0))
+    sums = {}
+    for held_line in (None, HeldLine(0.0, front)):
+        contact = RigidToolContact(problem, needle, ["top", "left"], penalty_N_mm3=1.0, tip_y_mm=10.0,
+                                   augmented=True, held_line=held_line)
+        contact.move_to([0.0, -0.2])
+        weights, pressure, gap = contact.nodal_pressure_and_gap()
+        X = contact._node_coordinates[contact._multiplier_owned]
+        on_path = np.abs(X[:, 0]) < 1e-9
+        if held_line is not None:
+            assert np.allclose(gap[on_path], (10.0 - 0.2) - X[on_path, 1])  # the corner 0.2 mm in, the rest below
+        else:
+            assert np.all(gap[on_path] > -0.2 * needle.half_angle_rad)  # the needle's distance: sin(6 deg) of it
+        sums[held_line is not None] = (comm.allreduce(float(np.sum(weights * pressure)), op=MPI.SUM),
+                                       contact.normal_force_N())
+    for nodal, integral in sums.values():
+        assert nodal == pytest.approx(integral, rel=1e-12)
+    assert sums[True][0] > 5 * sums[False][0]  # pushed along the path, the corner takes the full 0.2 mm

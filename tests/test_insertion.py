@@ -19,7 +19,8 @@ THICKNESS_MM = 20.0
 LAW = dict(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2.0e6)
 
 
-def insertion(comm, toughness_J_m2, depth_mm=9.0, steps=18, needle_mm=2.0, size_mm=1.0, **release_options):
+def insertion(comm, toughness_J_m2, depth_mm=9.0, steps=18, needle_mm=2.0, size_mm=1.0, contact=None,
+              **release_options):
     width, height = 10.0, 16.0
     tagged = rectangle(0.0, 0.0, width, height, size_mm, comm=comm,
                        structured_cells=(int(width / size_mm), int(height / size_mm)))
@@ -27,7 +28,7 @@ def insertion(comm, toughness_J_m2, depth_mm=9.0, steps=18, needle_mm=2.0, size_
                            InsertionLayout("plane_strain", height, ["top", "left"], [("bottom", 0), ("bottom", 1)],
                                            thickness_mm=THICKNESS_MM, symmetry_factor=2.0),
                            crack=CrackSpec("left", toughness_J_m2, THICKNESS_MM),
-                           contact=ContactSettings(penalty_factor=1000.0),
+                           contact=contact or ContactSettings(penalty_factor=1000.0),
                            solver=SolverSettings({"snes_linesearch_type": "bt"}),
                            release=ReleaseSettings(**release_options))
     rows = run.run(ToolPath((0.0, depth_mm), (0.0, depth_mm)), np.linspace(0.0, depth_mm, steps + 1)[1:])
@@ -167,6 +168,23 @@ def test_a_diverging_release_estimate_is_halved_fewer_times_than_a_path(monkeypa
     run, rows = insertion(MPI.COMM_WORLD, 60.0, depth_mm=4.0, steps=8, release_prescreen=0.0)  # paths only
     assert run.release_failures
     assert len(failed_attempts) == len(run.release_failures) * (driver.MAX_RELEASE_HALVINGS + 1)
+
+
+def test_held_tissue_pushed_along_the_path_makes_the_force_before_rupture_independent_of_the_penalty():
+    """The sharp tip meets the held symmetry line on its apex. Through the tool's own distance the held nodes
+    above the apex are pushed sideways, into the constraint, and only the penalty keeps the tip from passing:
+    4 times the penalty raises the force at 4 mm by about 11 %. Pushed along the path (exact contact's
+    direction), 0.5 % (measured; J is too large for any rupture)."""
+    ratios = {}
+    for push in (False, True):
+        forces = [insertion(MPI.COMM_WORLD, 1e6, depth_mm=4.0, steps=8,
+                            contact=ContactSettings(penalty_factor=factor, push_held_tissue=push))[1][-1]["force_N"]
+                  for factor in (1000.0, 4000.0)]
+        ratios[push] = forces[1] / forces[0]
+    assert abs(ratios[True] - 1.0) < 0.02
+    assert ratios[False] > 1.05
+    with pytest.raises(ValueError, match="push_held_tissue"):
+        ContactSettings(push_held_tissue="yes")
 
 
 def test_two_ranks_give_the_serial_force_history():

@@ -127,7 +127,14 @@ class ContactSettings:
     group; the crack path alone: only its released part), regularised over a slip of ``slip_regularisation_mm``
     (None: 1e-3 x the smallest cell size). ``augmentations`` > 0: an augmented Lagrangian, up to that many Uzawa
     updates of the contact multiplier per solve until no contact node is deeper in the tool than
-    ``penetration_tolerance_mm`` (0: the pure penalty, whose penetration is only reported)."""
+    ``penetration_tolerance_mm`` (0: the pure penalty, whose penetration is only reported).
+
+    ``push_held_tissue``: the tip meets tissue still held on the crack path as exact contact does, pushing it
+    along the path (:class:`liverfx.contact.HeldLine`), instead of through its own distance, whose normal turns
+    sideways above the apex so that only the penalty resists the tip passing through the held front. Before
+    rupture the force then converges with the penalty and the mesh, and the augmented contact solves past the
+    apex; but the energy rule never starts a crack (issue 15: measured on the main demo, no release by 20 mm),
+    so the rule that starts a cut has to come with it before it can be the default."""
 
     penalty_factor: float = 100.0
     penalty_N_mm3: float | None = None
@@ -137,6 +144,7 @@ class ContactSettings:
     friction_groups: tuple[str, ...] | None = None
     augmentations: int = 0
     penetration_tolerance_mm: float = 0.01
+    push_held_tissue: bool = False
 
     def __post_init__(self):
         check_real(self, "penalty_factor", positive=True)
@@ -144,6 +152,7 @@ class ContactSettings:
         check_real(self, "penalty_smoothing_mm", minimum=0.0)
         check_integer(self, "augmentations", minimum=0)
         check_real(self, "penetration_tolerance_mm", positive=True)
+        check_choice(self, "push_held_tissue", (False, True))
         check_real(self, "friction_coefficient", minimum=0.0)
         check_real(self, "slip_regularisation_mm", positive=True, optional=True)
         check_names(self, "friction_groups", optional=True)
@@ -241,7 +250,8 @@ class ContactInsertion:
             slip_regularisation_mm=(1e-3 * size if contact.slip_regularisation_mm is None
                                     else contact.slip_regularisation_mm),
             tip_y_mm=layout.surface_y_mm, augmented=contact.augmentations > 0,
-            penetration_tolerance_mm=contact.penetration_tolerance_mm)
+            penetration_tolerance_mm=contact.penetration_tolerance_mm,
+            held_line=self.crack.held_line() if self.crack is not None and contact.push_held_tissue else None)
         self.ledger = EnergyLedger(problem, contact=self.contact, tool_force_N=self._model_force_N,
                                    tool_depth_mm=self._depth_mm, symmetry_factor=layout.symmetry_factor)
         self.path: ToolPath | None = None

@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/robustness.py [--diameters-mm 2 3 4 5] [--toughness-J-m2 20 60 150 300]
         [--geometries block slab] [--friction 0 0.3] [--depth-mm 30] [--rate-mm-s 3] [--mesh-factor 1]
-        [--out DIR] [--continue-from DIR/robustness-DATE.json]
+        [--out DIR] [--continue-from JSON [JSON ...] [--keep-commit COMMIT]]
 
 Every combination of needle diameter, toughness, geometry and Coulomb friction on the crack faces is one
 ``liverfx run`` of the shipped Gokgol needle scenario (``demos/gokgol_needle_<d>mm.toml``: the axisymmetric
@@ -11,9 +11,10 @@ block, 40 x 50 mm, and its meshes) or of its plane counterpart (the half slab x 
 run is a child process (a failure cannot take the others down). Prints one line per run (reached depth, status,
 crack length, failed releases, cut-backs, solves accepted at their round-off floor, Newton iterations, wall
 time) and the count of runs that reached their final depth (goal: all); with ``--out`` the text and a JSON beside
-it, rewritten after every run. ``--continue-from`` an earlier JSON keeps its runs that reached the final depth
-and runs the rest (each run records the commit it ran). ``--mesh-factor 2`` coarsens both element sizes (a quick
-look, not the matrix the goal is stated for). Not a test: the full matrix is 64 runs, hours on 2 cores.
+it, rewritten after every run. ``--continue-from`` earlier JSONs keeps their runs that reached the final depth
+(a later file's run replacing an earlier one's) and runs the rest; each run records the commit it ran, and
+``--keep-commit C`` keeps only the runs made at C, so that the rest runs again on the code now.
+``--mesh-factor 2`` coarsens both element sizes (a quick look, not the matrix the goal is stated for). Not a test: the full matrix is 64 runs, hours on 2 cores.
 """
 
 from __future__ import annotations
@@ -78,9 +79,20 @@ def one_run(scenario: Scenario, folder: Path) -> dict:
             "commit": s["provenance"]["git_commit"], "wall_s": wall}
 
 
-def previous_runs(path: Path, args: argparse.Namespace) -> dict:
-    """The runs of an earlier matrix's JSON by (diameter, toughness, geometry, friction); refuses one made with
-    another depth, rate or mesh factor (its runs are not the runs asked for)."""
+def previous_runs(paths: list[Path], args: argparse.Namespace) -> dict:
+    """The runs of earlier matrices' JSONs that reached the final depth, by (diameter, toughness, geometry,
+    friction), a later file's run replacing an earlier one's; with ``args.keep_commit`` only those made at a
+    commit that starts with it. Refuses a file made with another depth, rate or mesh factor (its runs are not the
+    runs asked for)."""
+    done = {}
+    for path in paths:
+        for key, run in _completed_runs(path, args).items():
+            if args.keep_commit is None or (run.get("commit") or "").startswith(args.keep_commit):
+                done[key] = {**run, "kept_from": str(path)}
+    return done
+
+
+def _completed_runs(path: Path, args: argparse.Namespace) -> dict:
     try:
         data = json.loads(path.read_text())
         arguments, runs = data["arguments"], data["runs"]
@@ -118,10 +130,16 @@ def main(argv=None) -> int:
     parser.add_argument("--rate-mm-s", type=float, default=3.0)
     parser.add_argument("--mesh-factor", type=float, default=1.0)
     parser.add_argument("--out", type=Path)
-    parser.add_argument("--continue-from", type=Path, metavar="JSON",
-                        help="a matrix's JSON: its runs that reached the final depth (same depth, rate and mesh "
-                             "factor) are kept, not run again; the others run again")
+    parser.add_argument("--continue-from", type=Path, nargs="+", metavar="JSON",
+                        help="earlier matrices' JSONs: their runs that reached the final depth (same depth, rate "
+                             "and mesh factor; a later file's run wins) are kept, not run again; the others run "
+                             "again")
+    parser.add_argument("--keep-commit", metavar="COMMIT",
+                        help="with --continue-from: keep only the runs made at a commit that starts with this (to "
+                             "run the rest again on the code now)")
     args = parser.parse_args(argv)
+    if args.keep_commit is not None and args.continue_from is None:
+        parser.error("--keep-commit needs --continue-from")
     done = {} if args.continue_from is None else previous_runs(args.continue_from, args)
 
     lines = [f"benchmarks/robustness.py {' '.join(argv if argv is not None else sys.argv[1:])}",
@@ -146,7 +164,7 @@ def main(argv=None) -> int:
                     f"{result.get('newton_iterations')} Newton its, "
                     f"{result['wall_s']:.0f} s")
             if (d, j, geometry, mu) in done:
-                line += f"  (from {args.continue_from}, commit {(result.get('commit') or 'not recorded')[:12]})"
+                line += f"  (from {result['kept_from']}, commit {(result.get('commit') or 'not recorded')[:12]})"
             if result.get("error"):
                 line += f"\n    {result['error']}"
             print(line, flush=True)

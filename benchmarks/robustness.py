@@ -116,7 +116,12 @@ def not_yet_visited(done: dict, results: list[dict]) -> list[dict]:
 def write_results(stem: Path, lines: list[str], results: list[dict], args: argparse.Namespace) -> None:
     stem.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(stem.with_suffix(".txt"), "\n".join(lines) + "\n")
-    arguments = {key: str(value) if isinstance(value, Path) else value for key, value in vars(args).items()}
+    def plain(value):
+        if isinstance(value, Path):
+            return str(value)
+        return [plain(item) for item in value] if isinstance(value, list) else value
+
+    arguments = {key: plain(value) for key, value in vars(args).items()}
     atomic_write_text(stem.with_suffix(".json"), json.dumps({"arguments": arguments, "runs": results}, indent=1) + "\n")
 
 

@@ -112,15 +112,6 @@ class EnergyLedger:
         interface = self.contact.nodal_pressure_and_gap() if self._integrates_contact else None
         return internal, residual, state, force, depth, friction, interface
 
-    def reaction_at_reference(self, dofs: np.ndarray) -> np.ndarray:
-        """What the constraints exert at the reference state (the whole residual without boundary conditions)
-        on the owned ones of the local dofs ``dofs``: one value per owned dof, zero off ``dofs``."""
-        residual = self._previous[1]
-        reaction = np.zeros(residual.getLocalSize(), dtype=residual.array.dtype)
-        owned = dofs[dofs < reaction.size]
-        reaction[owned] = residual.array[owned]
-        return reaction
-
     def snapshot(self) -> None:
         """Take the current (converged, committed) state as the reference of the next increment."""
         if self._previous is not None:  # begin_path keeps its own copies
@@ -172,7 +163,42 @@ class EnergyLedger:
 
     # -- paths of uncommitted solves (crack release in substeps) ---------------------------------------------
     def begin_path(self) -> None:
-        self._pending = {"start": [v.copy() for v in self._previous[:3]] + list(self._previous[3:]), "sum": {}}
+        self._pending = {"start": [v.copy() for v in self._previous[:3]] + list(self._previous[3:]), "sum": {},
+                         "penalty_energy_Nmm": self._state_penalty_energy_Nmm()}
+
+    def _state_penalty_energy_Nmm(self) -> float | None:
+        """The contact's penalty energy at the current state, where it is a function of the state."""
+        return self.contact.penalty_energy_Nmm() if self.contact is not None and not self._integrates_contact \
+            else None
+
+    def model_changed(self) -> None:
+        """The model changed at the reference state (a release freed a station and moved the held line): measure
+        the reference again, and book the penalty energy the change removed at that state as constraint work. A
+        held line's penetration at a freed station was the tip's push on intact tissue; its energy is freed with
+        the station, like the work of a relaxing reaction. Only within a path (:meth:`begin_path`)."""
+        if self._pending is None:
+            raise RuntimeError("energy: model_changed() outside a path of solves (call begin_path() first)")
+        before = self._pending["penalty_energy_Nmm"]
+        for v in self._previous[:3]:
+            v.destroy()
+        self._previous = self._measure()
+        if before is not None:
+            total = self._pending["sum"]
+            total["constraint_work_Nmm"] = total.get("constraint_work_Nmm", 0.0) + (
+                self._state_penalty_energy_Nmm() - before)
+            self._pending["penalty_energy_Nmm"] = self._state_penalty_energy_Nmm()
+
+    def release_load(self, freed_dofs: np.ndarray) -> np.ndarray:
+        """After :meth:`model_changed`, the owned nodal forces that keep the reference state in equilibrium: at the
+        local dofs ``freed_dofs`` the whole residual there (what the held condition exerted, and what else acts on
+        them now), elsewhere what the change added to the residual (a facet that left the held line changes the
+        push on its other node too; at a dof still constrained the solve ignores it). Relaxed to zero along the
+        path, its work is the energy the release frees."""
+        after, before = self._previous[1].array, self._pending["start"][1].array
+        load = after - before
+        owned = freed_dofs[freed_dofs < load.size]
+        load[owned] = after[owned]
+        return load
 
     def path_step(self) -> dict:
         """Book the increment since the last path step as pending and move the reference to the current state."""

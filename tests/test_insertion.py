@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
+from liverfx import _compat
 from liverfx.drivers.insertion import (ContactInsertion, ContactSettings, CrackSpec, InsertionLayout, SolverSettings,
                                        ToolPath)
 from liverfx.geometry.shapes import rectangle
@@ -185,6 +186,37 @@ def test_held_tissue_pushed_along_the_path_makes_the_force_before_rupture_indepe
     assert ratios[False] > 1.05
     with pytest.raises(ValueError, match="push_held_tissue"):
         ContactSettings(push_held_tissue="yes")
+
+
+def test_a_station_let_go_under_the_held_line_starts_its_release_path_in_equilibrium():
+    """Pushed along the path, the held front carries the tip's push in its free (axial) component, not in the
+    held one. A release lets the station go in both: the load relaxed along its path must be the whole force that
+    held it, or the path starts with the push missing and the energy that push stored is never counted as freed."""
+    run, _ = insertion(MPI.COMM_WORLD, 1e6, depth_mm=1.5, steps=3,
+                       contact=ContactSettings(penalty_factor=1000.0, push_held_tissue=True))
+    solver, ledger = run.stepper.solver, run.ledger
+    state = _compat.petsc_vec(run.stepper.problem.unknown).copy()
+    residual = state.duplicate()
+
+    def residual_norm():
+        solver._assemble_residual(None, state, residual)
+        return residual.norm()
+
+    converged = residual_norm()
+    penalty_before = run.contact.penalty_energy_Nmm()
+    token, snapshot, load = run._begin_release()
+    unbalanced = residual_norm()
+    solver.set_extra_load(load, scale=1.0)
+    balanced = residual_norm()
+    solver.clear_extra_load()
+    # the push on the freed stations is gone from the contact, and booked as the path's constraint work
+    lost = penalty_before - run.contact.penalty_energy_Nmm()
+    booked = -ledger._pending["sum"]["constraint_work_Nmm"]
+    run._undo_release(token, snapshot)
+    assert unbalanced > 1e3 * max(converged, 1e-12)
+    assert balanced < 1e-6 * unbalanced
+    assert lost > 0 and booked == pytest.approx(lost, rel=1e-12)
+    assert residual_norm() == pytest.approx(converged, rel=1e-6, abs=1e-12)
 
 
 def test_two_ranks_give_the_serial_force_history():

@@ -391,16 +391,25 @@ class ContactInsertion:
             if energies["tool_work_Nmm"] != 0 else 0.0,
         }
 
+    def _begin_release(self):
+        """Free the next station and start an uncommitted path at the committed state: (crack token, stepper
+        snapshot, the owned nodal forces that keep that state in equilibrium once the station is free). Those
+        forces are the held condition's reaction and, with ``push_held_tissue``, the held line's push, which
+        moves on with the front (:meth:`liverfx.energy.EnergyLedger.release_load`): relaxed together along the
+        path, the station is let go without a jump."""
+        snapshot = self.stepper.snapshot()
+        self.ledger.begin_path()
+        crack_token = self.crack.release_next()
+        self.ledger.model_changed()
+        return crack_token, snapshot, self.ledger.release_load(self.crack.dofs_released_since(crack_token))
+
     def _release(self, dt_release: float, substeps: int,
                  max_halvings: int = MAX_RELEASE_HALVINGS) -> _ReleasePath | None:
         """Release the next node: its reaction relaxes to zero over substeps of one uncommitted solve path, so
         the freed energy is integrated along the way; a substep whose solve diverges is halved up to
         ``max_halvings`` times. Returns the path, or None if it did not converge (recorded)."""
         crack, stepper, ledger, solver = self.crack, self.stepper, self.ledger, self.stepper.solver
-        crack_token = crack.release_next()
-        reaction = ledger.reaction_at_reference(crack.dofs_released_since(crack_token))
-        snapshot = stepper.snapshot()
-        ledger.begin_path()
+        crack_token, snapshot, reaction = self._begin_release()
         iterations, fraction, step = 0, 0.0, 1.0 / substeps
         halvings = 0
         try:

@@ -232,7 +232,9 @@ class RigidToolContact:
         self.ds = measure(self.groups)
         self.ds_friction = measure(self.friction_groups) if self.friction_groups else None
         normal_traction = self.pressure * normal
-        terms = -ufl.dot(normal_traction, v) * weight * self.ds
+        self._normal_term = -ufl.dot(normal_traction, v) * weight * self.ds
+        self._normal_vector_form = self._normal_vector = None  # compiled when first asked for
+        terms = self._normal_term
         if self.ds_friction is not None:
             terms = terms - ufl.dot(self.friction_traction, v) * weight * self.ds_friction
         problem.add_residual_term(terms)
@@ -415,6 +417,19 @@ class RigidToolContact:
     # -- outputs (totals over the modelled body, N and N mm) -------------------------------------------------
     def _sum(self, form) -> float:
         return self.problem.mesh.comm.allreduce(dolfinx.fem.assemble_scalar(form), op=MPI.SUM)
+
+    def normal_force_vector(self) -> np.ndarray:
+        """The normal contact's term of the residual as an assembled nodal vector (owned values): what a change of
+        the contact model at a fixed state (a held line moving on with a crack front) changes."""
+        if self._normal_vector_form is None:
+            self._normal_vector_form = compile_form(self._normal_term, label="contact_normal_vector")
+            self._normal_vector = dolfinx.fem.petsc.create_vector(self._normal_vector_form)
+        vector = self._normal_vector
+        with vector.localForm() as local:
+            local.set(0.0)
+        dolfinx.fem.petsc.assemble_vector(vector, self._normal_vector_form)
+        vector.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return vector.array.copy()
 
     def force_on_body_N(self) -> np.ndarray:
         """Resultant of the contact tractions the tool exerts on the body (x, y)."""

@@ -188,16 +188,20 @@ class EnergyLedger:
                 self._state_penalty_energy_Nmm() - before)
             self._pending["penalty_energy_Nmm"] = self._state_penalty_energy_Nmm()
 
-    def release_load(self, freed_dofs: np.ndarray) -> np.ndarray:
-        """After :meth:`model_changed`, the owned nodal forces that keep the reference state in equilibrium: at the
-        local dofs ``freed_dofs`` the whole residual there (what the held condition exerted, and what else acts on
-        them now), elsewhere what the change added to the residual (a facet that left the held line changes the
-        push on its other node too; at a dof still constrained the solve ignores it). Relaxed to zero along the
-        path, its work is the energy the release frees."""
-        after, before = self._previous[1].array, self._pending["start"][1].array
-        load = after - before
+    def release_load(self, freed_dofs: np.ndarray, contact_change: np.ndarray | None = None) -> np.ndarray:
+        """Within a path (:meth:`begin_path`), the owned nodal forces that keep the committed state in equilibrium
+        once a release has freed the local dofs ``freed_dofs``: the held condition's reaction there (the residual
+        without boundary conditions at the committed state), plus ``contact_change`` (owned), what the release
+        changed in the contact's normal forces (a held line's push that moved on with the front: on the freed
+        stations, and on the new front's node, whose facets left the line). Relaxed to zero along the path, its
+        work is the energy the release frees. Friction that starts on freed faces is not part of it: its work is
+        friction's."""
+        committed = self._pending["start"][1].array
+        load = np.zeros_like(committed)
         owned = freed_dofs[freed_dofs < load.size]
-        load[owned] = after[owned]
+        load[owned] = committed[owned]
+        if contact_change is not None:
+            load += contact_change
         return load
 
     def path_step(self) -> dict:

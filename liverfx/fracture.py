@@ -66,16 +66,6 @@ class CrackPath:
         parent, child = dolfinx.fem.locate_dofs_topological((self._sub, collapsed), fdim, facets)
         self._parent_dofs, self._collapsed_dofs = np.asarray(parent), np.asarray(child)
         self._dof_y = collapsed.tabulate_dof_coordinates()[self._collapsed_dofs, 1]
-        # Every component's dofs on the path: a release frees a station in all of them (the held one, and the
-        # others, which the held line of the contact may push).
-        station_dofs, station_y = [], []
-        for c in range(mesh.geometry.dim):
-            sub = problem.displacement_space.sub(c)
-            space, _ = sub.collapse()
-            dofs, local = dolfinx.fem.locate_dofs_topological((sub, space), fdim, facets)
-            station_dofs.append(np.asarray(dofs))
-            station_y.append(space.tabulate_dof_coordinates()[np.asarray(local), 1])
-        self._station_dofs, self._station_dof_y = np.concatenate(station_dofs), np.concatenate(station_y)
         self._zero = dolfinx.fem.Function(collapsed)
         #: 1 on the released dofs of the path, 0 elsewhere (contact uses it to confine shaft friction to the faces)
         self.released_indicator = dolfinx.fem.Function(collapsed, name="released")
@@ -227,11 +217,10 @@ class CrackPath:
         return token
 
     def dofs_released_since(self, token) -> np.ndarray:
-        """Local parent-space dofs (owned and ghost), of every displacement component, at the stations held at
-        ``token`` and free now."""
+        """Local parent-space dofs (owned and ghost) held at ``token`` and free now."""
         old_front = float(self.stations_y_mm[token[0]])
-        freed = (self._station_dof_y > self.front_y_mm + 1e-9) & (self._station_dof_y <= old_front + 1e-9)
-        return self._station_dofs[freed]
+        freed = (self._dof_y > self.front_y_mm + 1e-9) & (self._dof_y <= old_front + 1e-9)
+        return self._parent_dofs[freed]
 
     def undo(self, token) -> None:
         self.front_index, bc = token

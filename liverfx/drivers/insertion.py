@@ -399,9 +399,14 @@ class ContactInsertion:
         path, the station is let go without a jump."""
         snapshot = self.stepper.snapshot()
         self.ledger.begin_path()
+        pushes = self.contact.held_line is not None
+        push_before = self.contact.normal_force_vector() if pushes else None
         crack_token = self.crack.release_next()
-        self.ledger.model_changed()
-        return crack_token, snapshot, self.ledger.release_load(self.crack.dofs_released_since(crack_token))
+        change = None
+        if pushes:
+            self.ledger.model_changed()
+            change = self.contact.normal_force_vector() - push_before
+        return crack_token, snapshot, self.ledger.release_load(self.crack.dofs_released_since(crack_token), change)
 
     def _release(self, dt_release: float, substeps: int,
                  max_halvings: int = MAX_RELEASE_HALVINGS) -> _ReleasePath | None:

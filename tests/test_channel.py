@@ -16,18 +16,22 @@ def _sdf(tool, x, y):
     return np.broadcast_arrays(*tool.signed_distance(np.asarray(x, float), np.asarray(y, float), 0.0, NUMPY_OPS))
 
 
-def test_channel_needle_is_the_shifted_cone_on_the_tissue_side_and_one_sided_inside_the_channel():
+def test_channel_needle_is_the_shifted_cone_on_the_tissue_side_and_continues_from_the_wall_inside_the_channel():
     needle, r0 = Needle.gokgol(2.0), 0.25
     tool = ChannelNeedle(needle, r0)
     core = Needle(2.0 - 2 * r0, needle.tip_angle_deg)
     x, y = np.meshgrid(np.linspace(0.0, 3.0, 31), np.linspace(-1.0, 12.0, 27))
     got, expected = _sdf(tool, x, y), _sdf(core, x, y)
     assert np.allclose(got, expected, atol=1e-14)
-    # inside the channel (x < 0 relative to the wall) a point is measured as on the tool's axis, not mirrored
+    # inside the channel (x < 0 relative to the wall) the distance goes on from the wall with the wall's normal,
+    # not mirrored: beside the cone a point is that much deeper inside, below the tip no nearer to it
     inside, axis = _sdf(tool, -0.2 + 0 * y, y), _sdf(core, 0 * y, y)
-    assert np.allclose(inside, axis, atol=1e-14)
+    assert np.allclose(inside[0], axis[0] - 0.2 * axis[1], atol=1e-14)
+    assert np.allclose(inside[1:], axis[1:], atol=1e-14)
+    below_tip = y[:, 0] < 0.0
+    assert np.allclose(inside[0][below_tip], -y[below_tip], atol=1e-14)
     mirrored = _sdf(core, -0.2 + 0 * y, y)
-    assert not np.allclose(mirrored[0], axis[0])  # what a plain shifted needle would do
+    assert not np.allclose(mirrored[0], inside[0])  # what a plain shifted needle would do
     # the shaft radius, tip angle and the crack area per mm are the real needle's
     assert tool.diameter_mm == 2.0 and tool.tip_angle_deg == needle.tip_angle_deg
     assert tool.shaft_radius_mm == 1.0

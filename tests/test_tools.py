@@ -156,8 +156,9 @@ def test_ufl_signed_distance_equals_numpy_on_a_mesh():
 def test_the_ufl_normal_is_the_gradient_of_the_ufl_distance_also_on_the_axis(tool):
     """The contact's tangent differentiates the distance while its residual uses the normal: they must agree,
     also at x = 0 where the wall or axis nodes sit (a derivative 0 of max(x, 0) there once made a frictionless
-    contact's Jacobian unsymmetric and a release estimate diverge). Not inside a pre-cut channel (x < 0), where
-    the channel needle measures the distance from the wall on purpose."""
+    contact's Jacobian unsymmetric and a release estimate diverge), and inside a pre-cut channel (x < 0), where
+    the channel needle's distance goes on from the wall (flat there, it lost n_x across the wall, and released
+    wall nodes beside the cone ended release paths in line-search failures)."""
     mesh = dolfinx.mesh.create_rectangle(MPI.COMM_WORLD, [np.array([-4.0, -3.0]), np.array([4.0, 15.0])], [32, 36])
     position = ufl.variable(ufl.SpatialCoordinate(mesh))
     gap, nx, ny = tool.signed_distance(position[0], position[1], 0.5, UFL_OPS)
@@ -168,9 +169,8 @@ def test_the_ufl_normal_is_the_gradient_of_the_ufl_distance_also_on_the_axis(too
                                           _compat.interpolation_points(V)))
     points = V.tabulate_dof_coordinates()
     got = values.x.array.reshape(-1, 4)
-    checked = points[:, 0] >= 0.0 if isinstance(tool, ChannelNeedle) else np.ones(len(points), bool)
-    assert np.allclose(got[checked, :2], got[checked, 2:], atol=1e-9)
-    on_axis = checked & (np.abs(points[:, 0]) < 1e-12)
+    assert np.allclose(got[:, :2], got[:, 2:], atol=1e-9)
+    on_axis = np.abs(points[:, 0]) < 1e-12
     assert MPI.COMM_WORLD.allreduce(int(on_axis.sum())) > 0
 
 

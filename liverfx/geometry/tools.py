@@ -234,11 +234,12 @@ class ChannelNeedle(_ContactTool):
     channel wall x = r0 so that its tip touches the tissue from depth 0 as the needle does the real (r0 = 0) tissue.
 
     Its cone is the needle's cone moved outward by r0: the needle of diameter d - 2 r0 and the same angle (shaft
-    radius still R = d / 2 from the block's axis). It is seen from the tissue side only: a point inside the
-    channel (x < r0, i.e. x < 0 relative to the placement) is measured as if it were on the tool's axis. Mirroring
-    it across the axis instead, as a plain shifted Needle would, sends a released wall node that bulges into the
-    channel towards a phantom cone on the far side, and the Newton solves of the crack loop then end in line-search
-    failures (measured: every release path failed beyond 3.5 mm of the default demo).
+    radius still R = d / 2 from the block's axis). It is seen from the tissue side only: inside the channel
+    (x < r0, i.e. x < 0 relative to the placement) the distance goes on from the wall with the wall's normal
+    (:meth:`signed_distance`). Mirroring it across the axis instead, as a plain shifted Needle would, sends a
+    released wall node that bulges into the channel towards a phantom cone on the far side, and the Newton solves
+    of the crack loop then end in line-search failures (measured: every release path failed beyond 3.5 mm of the
+    default demo).
 
     ``diameter_mm`` is the real needle's (the crack area is pi d per mm of crack, Gokgol)."""
 
@@ -281,10 +282,18 @@ class ChannelNeedle(_ContactTool):
         return self.core.shape_numbers()
 
     def signed_distance(self, x, y, tip_y, ops=NUMPY_OPS, numbers=None):
-        """Distance of points (x relative to the channel wall) to the shifted cone; x < 0 counts as x = 0."""
+        """Distance of points (x relative to the channel wall) to the shifted cone. Inside the channel (x < 0) it
+        goes on from the wall to first order, g(0, y) + x n_x(0, y), with the wall's normal: a point in the
+        channel beside the cone is that much deeper inside the real needle, which is pushed out towards the
+        wall, and the distance's gradient is the normal on both sides of the wall. Taken as g(0, y) (flat in x)
+        its gradient lost n_x across the wall, so the contact's tangent was not the residual's there, and the
+        released wall nodes beside the cone (on the wall to 1e-4 mm) ended every release path of a refined
+        mesh in line-search failures."""
         # where(x >= 0, x, 0), not max(x, 0): UFL's max has the derivative 0 at x = 0, where a wall node sits
-        # under the tip, and the normal there is the cone's (c, -s), so the tangent was not the residual's.
-        return self.core.signed_distance(ops.where(ops.ge(x, 0.0), x, 0.0), y, tip_y, ops, numbers)
+        # under the tip.
+        inside = ops.lt(x, 0.0)
+        gap, nx, ny = self.core.signed_distance(ops.where(inside, 0.0, x), y, tip_y, ops, numbers)
+        return ops.where(inside, gap + x * nx, gap), nx, ny
 
 
 class _Punch:

@@ -72,18 +72,17 @@ class HeldLine:
 
     x_mm: float
     front_y_mm: object  # dolfinx.fem.Constant
-
-    #: how close to the path's line a reference point counts as on it (mm): the nearest other node is
-    #: micrometres away at the least
-    ON_LINE_MM = 1e-7
+    #: how close to the line and the front a reference point must be to count as on them (mm): the crack path's
+    #: (:data:`liverfx.fracture.STATION_TOLERANCE_MM`), so that the contact holds what the crack holds
+    tolerance_mm: float
 
     def ufl_condition(self, X):
-        return ufl.And(ufl.lt(abs(X[0] - self.x_mm), self.ON_LINE_MM),
-                       ufl.le(X[1], self.front_y_mm + self.ON_LINE_MM))
+        return ufl.And(ufl.lt(abs(X[0] - self.x_mm), self.tolerance_mm),
+                       ufl.le(X[1], self.front_y_mm + self.tolerance_mm))
 
     def holds(self, X: np.ndarray) -> np.ndarray:
         front = float(self.front_y_mm.value)
-        return (np.abs(X[:, 0] - self.x_mm) < self.ON_LINE_MM) & (X[:, 1] <= front + self.ON_LINE_MM)
+        return (np.abs(X[:, 0] - self.x_mm) < self.tolerance_mm) & (X[:, 1] <= front + self.tolerance_mm)
 
 
 def _positive_part(a):

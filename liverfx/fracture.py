@@ -37,6 +37,9 @@ import numpy as np
 from liverfx import _compat
 
 J_M2_TO_N_MM = 1e-3  # 1 J/m^2 = 1 N/m = 1e-3 N/mm
+#: how close (mm) a reference coordinate must be to a station, or to the path's line, to be on it: the stations
+#: are the path's vertex heights rounded to it, and the nearest other node is micrometres away at the least
+STATION_TOLERANCE_MM = 1e-9
 
 
 class CrackPath:
@@ -81,7 +84,7 @@ class CrackPath:
             vertex_space.tabulate_dof_coordinates()[vertex_dofs, 0]))), 9)) + 0.0  # + 0.0: no -0.0
         stations = np.unique(np.round(all_y, 9))[::-1]  # from the front (largest y) inwards
         if start_y_mm is not None:
-            stations = stations[stations <= start_y_mm + 1e-9]
+            stations = stations[stations <= start_y_mm + STATION_TOLERANCE_MM]
         self.stations_y_mm = stations
         if increment_mm is not None and not (np.isfinite(increment_mm) and increment_mm > 0):
             raise ValueError(f"crack: increment_mm must be positive, got {increment_mm!r}")
@@ -126,7 +129,7 @@ class CrackPath:
     @property
     def precut_index(self) -> int:
         """The station of the front at the start: the first at least ``precut_mm`` in, or the path's end."""
-        inside = np.nonzero(self.stations_y_mm <= self.stations_y_mm[0] - self._precut_mm + 1e-9)[0]
+        inside = np.nonzero(self.stations_y_mm <= self.stations_y_mm[0] - self._precut_mm + STATION_TOLERANCE_MM)[0]
         return int(inside[0]) if inside.size else len(self.stations_y_mm) - 1
 
     @property
@@ -145,13 +148,13 @@ class CrackPath:
         so initiation (the peak force) would otherwise grow without bound under refinement."""
         if self.increment_mm is None:
             return self.front_index + 1
-        target = self.front_y_mm - self.increment_mm + 1e-9
+        target = self.front_y_mm - self.increment_mm + STATION_TOLERANCE_MM
         later = np.nonzero(self.stations_y_mm[self.front_index + 1:] <= target)[0]
         return self.front_index + 1 + int(later[0]) if later.size else len(self.stations_y_mm) - 1
 
     # -- the held condition ----------------------------------------------------------------------------------
     def _make_bc(self):
-        held = self._dof_y <= self.front_y_mm + 1e-9
+        held = self._dof_y <= self.front_y_mm + STATION_TOLERANCE_MM
         dofs = [self._parent_dofs[held], self._collapsed_dofs[held]]
         return dolfinx.fem.dirichletbc(self._zero, dofs, self._sub)
 
@@ -163,13 +166,13 @@ class CrackPath:
         """The held part of the path for the contact (:class:`liverfx.contact.HeldLine`); it follows the front."""
         from liverfx.contact import HeldLine
 
-        return HeldLine(self.line_x_mm, self.front_y_constant)
+        return HeldLine(self.line_x_mm, self.front_y_constant, STATION_TOLERANCE_MM)
 
     def _update_indicator(self) -> None:
         self.front_y_constant.value = self.front_y_mm
         values = self.released_indicator.x.array
         values[:] = 0.0
-        values[self._collapsed_dofs[self._dof_y > self.front_y_mm + 1e-9]] = 1.0
+        values[self._collapsed_dofs[self._dof_y > self.front_y_mm + STATION_TOLERANCE_MM]] = 1.0
 
     def reset(self) -> None:
         """The crack as it starts: cut to ``precut_mm`` (every path dof held when 0), no releases, no energy
@@ -219,7 +222,8 @@ class CrackPath:
     def dofs_released_since(self, token) -> np.ndarray:
         """Local parent-space dofs (owned and ghost) held at ``token`` and free now."""
         old_front = float(self.stations_y_mm[token[0]])
-        freed = (self._dof_y > self.front_y_mm + 1e-9) & (self._dof_y <= old_front + 1e-9)
+        tolerance = STATION_TOLERANCE_MM
+        freed = (self._dof_y > self.front_y_mm + tolerance) & (self._dof_y <= old_front + tolerance)
         return self._parent_dofs[freed]
 
     def undo(self, token) -> None:

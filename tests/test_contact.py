@@ -301,6 +301,7 @@ def test_held_tissue_on_a_crack_path_is_pushed_along_it_in_the_form_and_at_the_n
 
     from liverfx import _compat
     from liverfx.contact import HeldLine
+    from liverfx.fracture import STATION_TOLERANCE_MM
     from liverfx.geometry.tools import Needle
 
     law = LinearElastic(E_Pa=5000.0, poisson=0.3)
@@ -309,7 +310,7 @@ def test_held_tissue_on_a_crack_path_is_pushed_along_it_in_the_form_and_at_the_n
     needle = Needle.gokgol(2.0)
     front = dolfinx.fem.Constant(problem.mesh, _compat.ScalarType(10.0))
     sums = {}
-    for held_line in (None, HeldLine(0.0, front)):
+    for held_line in (None, HeldLine(0.0, front, STATION_TOLERANCE_MM)):
         contact = RigidToolContact(problem, needle, ["top", "left"], penalty_N_mm3=1.0, tip_y_mm=10.0,
                                    augmented=True, held_line=held_line)
         contact.move_to([0.0, -0.2])

@@ -28,10 +28,18 @@ class Report:
         print(text, flush=True)
         self.lines.append(text)
 
-    def write(self, out: Path | None, figures) -> None:
-        """OUT.txt (the lines said) and OUT.json (``figures``), when ``out`` is given."""
+    def write(self, out: Path | None, figures, dated_name: str | None = None) -> None:
+        """OUT.txt (the lines said) and OUT.json (``figures``), when ``out`` is given; an existing folder given
+        as ``out`` with a ``dated_name`` holds them as DATED_NAME-YYYY-MM-DD.txt and .json."""
         if out is None:
             return
+        from mpi4py import MPI
+
+        from liverfx.io import atomic_write_text
+
+        if dated_name is not None and out.is_dir():
+            out = out / f"{dated_name}-{time.strftime('%Y-%m-%d', time.gmtime())}"
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.with_suffix(".txt").write_text("\n".join(self.lines) + "\n")
-        out.with_suffix(".json").write_text(json.dumps(figures, indent=1))
+        # a Report is one process's (the benchmark's parent, or rank 0): the files are written by it alone
+        atomic_write_text(out.with_suffix(".txt"), "\n".join(self.lines) + "\n", MPI.COMM_SELF)
+        atomic_write_text(out.with_suffix(".json"), json.dumps(figures, indent=1), MPI.COMM_SELF)

@@ -23,7 +23,6 @@ one after the other; run it alone on the machine for the wall times.
 from __future__ import annotations
 
 import argparse
-import datetime
 import time
 import traceback
 from pathlib import Path
@@ -154,12 +153,7 @@ def main(argv=None) -> None:
             f"under {100 * GOAL_RELATIVE_CHANGE:g} %")
         figures["needles"][f"{needle:g}"] = {"variants": [base, tight, *meshes[1:]], "changes": table,
                                              "complete": complete}
-    out = args.out
-    if out is None:
-        return
-    if out.is_dir():
-        out = out / f"axisymmetric-convergence-{datetime.date.today().isoformat()}"
-    report.write(out, figures)
+    report.write(args.out, figures, dated_name="axisymmetric-convergence")
 
 
 if __name__ == "__main__":

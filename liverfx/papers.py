@@ -10,6 +10,11 @@ GOKGOL_TIP_ANGLE_DEG = {2.0: 12.0, 3.0: 18.0, 4.0: 24.0, 5.0: 30.0}
 #: Gokgol 2012 Table 2: needle diameter (mm) -> average fracture toughness (J/m^2).
 GOKGOL_TOUGHNESS_J_M2 = {2.0: 110.83, 3.0: 70.63, 4.0: 45.88, 5.0: 22.33}
 
+#: Gokgol 2012 Table 1: needle diameter (mm) -> the crack area dA (mm^2) of animals #1, #2 and #3, each the mean of
+#: 4 tests (Table 1's W_f is J x dA in microjoules, whatever its header says: 120.3 J/m^2 x 8.07 mm^2 = 970.8 uJ).
+GOKGOL_TABLE1_CRACK_AREA_MM2 = {2.0: (8.07, 10.28, 11.42), 3.0: (24.88, 19.42, 25.94), 4.0: (78.74, 54.39, 57.37),
+                                5.0: (36.35, 33.21, 38.94)}
+
 #: Gokgol 2012 Table 4, "Average" row: needle diameter (mm) -> fracture toughness (J/m^2) of the silicone sample,
 #: averaged over the insertion rates 0.5, 3 and 5 mm/s (4 insertions each).
 GOKGOL_TABLE4_TOUGHNESS_J_M2 = {2.0: 143.44, 3.0: 90.00, 4.0: 52.90, 5.0: 32.16}

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import math
 
 import pytest
 from mpi4py import MPI
@@ -58,7 +59,8 @@ def test_the_needle_comparison_overlays_the_curves_and_tabulates_each_needle(tmp
         summary = {"needle_diameter_mm": diameter, "tip_angle_deg": 6.0 * diameter, "toughness_J_m2": 100.0,
                    "channel_radius_mm": 0.1 * diameter, "peak_force_N": peak, "puncture_depth_mm": puncture,
                    "mean_force_after_puncture_N": insertion.mean_force_after_puncture_N(needle_rows),
-                   "force_at_max_depth_N": peak / 3, "crack_length_mm": 4.0}
+                   "force_at_max_depth_N": peak / 3, "crack_length_mm": 4.0,
+                   "first_rupture_crack_area_mm2": 12.5 * diameter, "second_rupture_depth_mm": None}
         results[diameter] = {"rows": needle_rows, "summary": summary}
     printed = []
     insertion.write_needle_comparison(results, out, MPI.COMM_WORLD, printed.append)
@@ -68,9 +70,25 @@ def test_the_needle_comparison_overlays_the_curves_and_tabulates_each_needle(tmp
     assert [float(r["needle_diameter_mm"]) for r in table] == [2.0, 4.0]
     assert [float(r["mean_force_after_puncture_N"]) for r in table] == pytest.approx([2 / 3, 1.0])
     assert [float(r["puncture_depth_mm"]) for r in table] == [5.0, 7.0]
+    # the crack the first rupture opens, beside Gokgol's Table 1 (three animals) for that needle
+    assert [float(r["first_rupture_crack_area_mm2"]) for r in table] == [25.0, 50.0]
+    assert [(float(r["gokgol_table1_dA_min_mm2"]), float(r["gokgol_table1_dA_max_mm2"])) for r in table] == \
+        [(8.07, 11.42), (54.39, 78.74)]
+    assert all(math.isnan(float(r["second_rupture_depth_mm"])) for r in table)
     assert (out / "needles.png").stat().st_size > 10_000
     if MPI.COMM_WORLD.rank == 0:
         assert any("needle mm" in line for line in printed) and any("   3.0000" in line for line in printed)
+
+
+def test_rupture_events_are_the_rows_where_the_crack_grew():
+    rows = [{"depth_mm": d, "released_nodes": n, "crack_length_mm": c}
+            for d, n, c in ((1.0, 0, 2.0), (2.0, 0, 2.0), (3.0, 4, 6.0), (4.0, 4, 6.0), (5.0, 6, 8.0))]
+    events = insertion.rupture_events(rows, precut_mm=2.0)
+    assert events == [{"depth_mm": 3.0, "crack_before_mm": 2.0, "crack_after_mm": 6.0},
+                      {"depth_mm": 5.0, "crack_before_mm": 6.0, "crack_after_mm": 8.0}]
+    assert insertion.rupture_events(rows[:2], precut_mm=2.0) == []
+    assert insertion.gokgol_crack_area_range_mm2(5.0) == (33.21, 38.94)
+    assert insertion.gokgol_crack_area_range_mm2(2.5) is None
 
 
 @pytest.mark.serial

@@ -47,6 +47,19 @@ def test_a_synthetic_double_insertion_gives_back_its_toughness():
     assert "toughness_J_m2" in result.report()
 
 
+def test_a_known_crack_area_replaces_gokgols_travel_times_circumference():
+    """A crack that ran ahead of the tip: the same work over the true (larger) cut area gives a smaller J."""
+    first, second = double_insertion()
+    gokgol = double_insertion_toughness(first, second, diameter_mm=DIAMETER_MM)
+    area = 2.0 * gokgol.value("crack_area_mm2")
+    known = double_insertion_toughness(first, second, diameter_mm=DIAMETER_MM, crack_area_mm2=area)
+    assert known.value("crack_area_mm2") == area
+    assert known.value("fracture_work_N_mm") == gokgol.value("fracture_work_N_mm")
+    assert known.value("toughness_J_m2") == pytest.approx(0.5 * gokgol.value("toughness_J_m2"), rel=1e-12)
+    with pytest.raises(ValueError, match=r"^double insertion: crack_area_mm2 must be positive, got -1.0$"):
+        double_insertion_toughness(first, second, diameter_mm=DIAMETER_MM, crack_area_mm2=-1.0)
+
+
 def test_a_shifted_second_record_changes_the_toughness():
     """The difference of the two records is what counts: a second insertion 10 % stronger lowers J."""
     first, second = double_insertion()

@@ -39,15 +39,20 @@ def _insertion(record, label: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def double_insertion_toughness(first, second, *, diameter_mm: float,
-                               drop_noise_factor: float = DROP_NOISE_FACTOR) -> FitResult:
+                               drop_noise_factor: float = DROP_NOISE_FACTOR,
+                               crack_area_mm2: float | None = None) -> FitResult:
     """J (J/m^2, Gokgol eq. 4) from the first and second insertion of a needle of ``diameter_mm`` into one spot.
 
     ``first`` and ``second`` have columns ``displacement_mm`` (from the same origin) and ``force_N``; their
     sampling may differ: both are interpolated linearly onto one grid over the penetration stage, as fine as
-    the finer record, and the force difference is integrated by the trapezoidal rule.
+    the finer record, and the force difference is integrated by the trapezoidal rule. ``crack_area_mm2``: the
+    crack area cut over the penetration stage when it is known (a simulation's), instead of Gokgol's pi d times
+    the needle's travel, which assumes the crack grows with the tip.
     """
     if not (math.isfinite(diameter_mm) and diameter_mm > 0):
         raise ValueError(f"double insertion: diameter_mm must be positive, got {diameter_mm}")
+    if crack_area_mm2 is not None and not (math.isfinite(crack_area_mm2) and crack_area_mm2 > 0):
+        raise ValueError(f"double insertion: crack_area_mm2 must be positive, got {crack_area_mm2}")
     u1, f1 = _insertion(first, "first insertion")
     u2, f2 = _insertion(second, "second insertion")
     threshold = drop_threshold_N(f1, drop_noise_factor)
@@ -62,7 +67,7 @@ def double_insertion_toughness(first, second, *, diameter_mm: float,
     step = min(np.median(np.diff(u1)), np.median(np.diff(u2)))
     grid = np.linspace(start, end, int(np.ceil((end - start) / step)) + 1)
     work_N_mm = float(trapezoid(np.interp(grid, u1, f1) - np.interp(grid, u2, f2), grid))
-    area_mm2 = math.pi * diameter_mm * (end - start)
+    area_mm2 = math.pi * diameter_mm * (end - start) if crack_area_mm2 is None else float(crack_area_mm2)
     toughness_J_m2 = work_N_mm / area_mm2 / J_M2_TO_N_MM
     return FitResult(
         title=f"Double-insertion toughness (Gokgol 2012 eq. 4), needle {diameter_mm:g} mm",
@@ -74,7 +79,9 @@ def double_insertion_toughness(first, second, *, diameter_mm: float,
                   "rupture_force_N": (float(f1[drop.peak_index]), "N"),
                   "stage_end_mm": (float(end), "mm"),
                   "drop_threshold_N": (threshold, "N")},
-        notes=("J is the integral of the records over the penetration stage, not a fit: no standard error",))
+        notes=("J is the integral of the records over the penetration stage, not a fit: no standard error",
+               "crack area: pi d x the needle's travel over the stage (Gokgol)" if crack_area_mm2 is None else
+               "crack area: as given (the crack cut over the stage)"))
 
 
 def toughness_line(diameter_mm, toughness_J_m2) -> FitResult:

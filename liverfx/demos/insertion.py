@@ -48,7 +48,7 @@ from liverfx.fracture import J_M2_TO_N_MM, channel_opening_energy_N
 from liverfx.io import atomic_write_text, write_csv, write_json
 from liverfx.drivers.run import FIELDS_FILE, STRESS_PICTURE_FILE, render_stress_picture, write_fields
 from liverfx.model import Model
-from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
+from liverfx.papers import GOKGOL_TABLE1_CRACK_AREA_MM2, GOKGOL_TIP_ANGLE_DEG
 from liverfx.progress import StepProgress
 from liverfx.provenance import provenance
 from liverfx.release import COARSE_RELEASE_SUBSTEPS
@@ -181,6 +181,7 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         rows = model.evaluate(progress=progress).rows
         wall = time.perf_counter() - start
     first = first_release_index(rows)
+    ruptures = rupture_events(rows, fracture.precut_mm)
     solver = run.stepper.solver.timings
     release = run.release_controller
     trials = release.trial_log
@@ -194,6 +195,11 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         "force_at_max_depth_N": float(rows[-1]["force_N"]),
         "mean_force_after_puncture_N": mean_force_after_puncture_N(rows),
         "crack_length_mm": rows[-1]["crack_length_mm"],
+        # The crack the first rupture opens stands until the second: Gokgol's dA (Table 1), the area over which a
+        # double insertion's force difference is integrated.
+        "first_rupture_crack_area_mm2": (ruptures[0]["crack_after_mm"] - ruptures[0]["crack_before_mm"])
+        * crack_area_per_mm if ruptures else None,
+        "second_rupture_depth_mm": ruptures[1]["depth_mm"] if len(ruptures) > 1 else None,
         # Over the steps where the tool has done at least 1 % of its final work: at first contact the work is
         # a few nano-joules and any ratio to it is noise.
         "energy_balance_max_rel_error": float(max(r["energy_balance_rel_error"] for r in rows
@@ -226,6 +232,18 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
 def first_release_index(rows) -> int | None:
     """The row of the first rupture (the first with a released node), or None."""
     return next((i for i, r in enumerate(rows) if r["released_nodes"] > 0), None)
+
+
+def rupture_events(rows, precut_mm: float = 0.0) -> list[dict]:
+    """The rows at which the crack grew (a rupture: one or more releases in a step), in order, each with the tip's
+    depth and the crack length before and after (mm); the crack starts ``precut_mm`` long."""
+    events, released, length = [], 0, float(precut_mm)
+    for row in rows:
+        if row["released_nodes"] > released:
+            events.append({"depth_mm": row["depth_mm"], "crack_before_mm": length,
+                           "crack_after_mm": row["crack_length_mm"]})
+        released, length = row["released_nodes"], row["crack_length_mm"]
+    return events
 
 
 def peak_row(rows) -> dict:
@@ -274,7 +292,16 @@ def write_outputs(result, out: Path, comm, say) -> None:
 
 #: The per-needle comparison of --all-needles (needles.csv), from each needle's summary.
 NEEDLE_COLUMNS = ("needle_diameter_mm", "tip_angle_deg", "toughness_J_m2", "channel_radius_mm", "peak_force_N",
-                  "puncture_depth_mm", "mean_force_after_puncture_N", "force_at_max_depth_N", "crack_length_mm")
+                  "puncture_depth_mm", "mean_force_after_puncture_N", "force_at_max_depth_N", "crack_length_mm",
+                  "first_rupture_crack_area_mm2", "second_rupture_depth_mm", "gokgol_table1_dA_min_mm2",
+                  "gokgol_table1_dA_max_mm2")
+
+
+def gokgol_crack_area_range_mm2(diameter_mm: float) -> tuple[float, float] | None:
+    """The smallest and largest of Gokgol's Table 1 crack areas (three animals) for a needle of ``diameter_mm``,
+    or None for a diameter Gokgol did not test."""
+    areas = GOKGOL_TABLE1_CRACK_AREA_MM2.get(float(diameter_mm))
+    return None if areas is None else (min(areas), max(areas))
 
 
 def write_needle_comparison(results: dict, out: Path, comm, say) -> None:
@@ -282,7 +309,11 @@ def write_needle_comparison(results: dict, out: Path, comm, say) -> None:
     peak, puncture depth and post-puncture force (needles.csv, printed), the comparison of Gokgol's Fig. 12."""
     from liverfx import viz
 
-    summaries = [results[d]["summary"] for d in sorted(results)]
+    summaries = []
+    for d in sorted(results):
+        gokgol = gokgol_crack_area_range_mm2(results[d]["summary"]["needle_diameter_mm"])
+        summaries.append({**results[d]["summary"], "gokgol_table1_dA_min_mm2": gokgol and gokgol[0],
+                          "gokgol_table1_dA_max_mm2": gokgol and gokgol[1]})
     table = [[s[c] if s[c] is not None else float("nan") for c in NEEDLE_COLUMNS] for s in summaries]
     write_csv(out / "needles.csv", list(NEEDLE_COLUMNS), table, comm)
     markers = {}
@@ -299,13 +330,18 @@ def write_needle_comparison(results: dict, out: Path, comm, say) -> None:
     def cell(value, spec):
         return f"{value:{spec}}" if value is not None else f"{'none':>{spec.split('.')[0]}}"
 
-    say(f"\n{'needle mm':>10}{'tip deg':>9}{'J J/m^2':>9}{'peak N':>9}{'puncture mm':>13}{'after N':>9}")
+    say(f"\n{'needle mm':>10}{'tip deg':>9}{'J J/m^2':>9}{'peak N':>9}{'puncture mm':>13}{'after N':>9}"
+        f"{'dA mm^2':>9}{'2nd mm':>8}{'Gokgol dA':>13}")
     for s in summaries:
+        gokgol = (f"{s['gokgol_table1_dA_min_mm2']:.1f}-{s['gokgol_table1_dA_max_mm2']:.1f}"
+                  if s["gokgol_table1_dA_min_mm2"] is not None else "-")
         say(f"{s['needle_diameter_mm']:10g}{s['tip_angle_deg']:9g}{s['toughness_J_m2']:9g}"
             f"{s['peak_force_N']:9.4f}{cell(s['puncture_depth_mm'], '13.2f')}"
-            f"{cell(s['mean_force_after_puncture_N'], '9.4f')}")
-    say(f"(after: the force averaged over depth after the puncture) -> {out / 'needles.csv'}, "
-        f"{out / 'needles.png'}")
+            f"{cell(s['mean_force_after_puncture_N'], '9.4f')}{cell(s['first_rupture_crack_area_mm2'], '9.1f')}"
+            f"{cell(s['second_rupture_depth_mm'], '8.2f')}{gokgol:>13}")
+    say(f"(after: the force averaged over depth after the puncture; dA: the crack area the first rupture opens, "
+        f"which stands until the second (2nd: its depth), beside Gokgol's Table 1 over three animals) -> "
+        f"{out / 'needles.csv'}, {out / 'needles.png'}")
 
 
 def regularisation_study(args, diameter_mm: float | None, base: dict, comm, say) -> dict:

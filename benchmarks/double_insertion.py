@@ -1,0 +1,166 @@
+"""Gokgol's toughness method on the simulation's own double insertion (issue 15): does it give back the J it was given?
+
+    .venv/bin/python benchmarks/double_insertion.py [--needles-mm 2 4] [--depth-mm 20] [--hold-s 0]
+        [--out benchmarks/results/double-insertion-DATE]
+
+For each needle, the main demo's scenario (``liverfx/demos/insertion.toml`` through the demo's own
+``demo_scenario``: animal #1's liver, Gokgol's tip angle and Table 2 toughness for the diameter, r0 from the
+channel-energy rule) driven 0 -> ``--depth-mm`` -> 0 -> ``--depth-mm`` at 3 mm/s, optionally held ``--hold-s``
+at the top of each insertion, at the demo's 0.5 mm per output step. The crack released in the first insertion
+stays released through the retraction and the second insertion goes through it.
+
+The first and second insertions (the rows up to the first top, and from the bottom of the retraction on) go to
+``liverfx.analysis.toughness.double_insertion_toughness`` twice:
+
+- with the crack area the simulation reports: pi d times the crack it cut over the penetration stage (from the
+  first rupture's peak to the end of the first insertion), which is what the fracture work was paid for;
+- with Gokgol's area, pi d times the needle's travel over that stage, which assumes the crack grows with the tip.
+
+The issue's goal: the first within 10 % of the J given, for the 2 and 4 mm needles. Beside them, how far the
+first rupture runs the crack ahead of the tip: the crack length it adds, in the reference configuration (before
+it the front is the tissue the tip pushes). ``--out STEM`` keeps STEM.txt and STEM.json. Run it alone on the
+machine for the wall times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+import traceback
+from pathlib import Path
+
+from _report import Report
+
+import liverfx  # noqa: F401  (the package first: its _compat settles the dolfinx version)
+from liverfx.analysis.toughness import double_insertion_toughness
+from liverfx.demos.insertion import demo_scenario, first_release_index, parse_arguments
+from liverfx.model import Model
+from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
+from liverfx.scenario import Scenario
+
+GOAL_RELATIVE_ERROR = 0.10
+
+
+def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float) -> Scenario:
+    base = demo_scenario(parse_arguments([]), needle_mm)
+    rate_mm_s = base.loading.value[-1] / base.loading.time_s[-1]
+    step_mm = base.loading.value[-1] / base.loading.steps
+    travel_s = depth_mm / rate_mm_s
+    times, values = [0.0, travel_s], [0.0, depth_mm]
+    for target in (0.0, depth_mm):
+        if hold_s > 0:
+            times.append(times[-1] + hold_s)
+            values.append(values[-1])
+        times.append(times[-1] + travel_s)
+        values.append(target)
+    steps = int(round(times[-1] / (step_mm / rate_mm_s)))  # the demo's 0.5 mm per output step, holds included
+    return base.with_changes({"loading.time_s": times, "loading.value": values, "loading.steps": steps,
+                              "geometry.refine_depth_mm": min(base.geometry.height_mm - 2.0, depth_mm + 2.0)})
+
+
+def split_insertions(rows: list[dict], depth_mm: float) -> tuple[list[dict], list[dict]]:
+    """The first insertion (up to its first arrival at the top) and the second (from the bottom of the
+    retraction on, up to the top again)."""
+    # the first top is the last row before the depth falls (a release in the last step ends its row a little
+    # before the top: the release path's time)
+    top = next((i for i in range(len(rows) - 1) if rows[i + 1]["depth_mm"] < rows[i]["depth_mm"]), len(rows) - 1)
+    if rows[top]["depth_mm"] < depth_mm - 0.01:
+        raise ValueError(f"double insertion: the first insertion turned at {rows[top]['depth_mm']:g} mm, "
+                         f"not at {depth_mm:g}")
+    bottom = min(range(top, len(rows)), key=lambda i: rows[i]["depth_mm"])
+    return rows[:top + 1], rows[bottom:]
+
+
+def record(rows: list[dict]) -> dict:
+    return {"displacement_mm": [r["depth_mm"] for r in rows], "force_N": [r["force_N"] for r in rows]}
+
+
+def analyse(needle_mm: float, scenario: Scenario, rows: list[dict], depth_mm: float) -> dict:
+    first, second = split_insertions(rows, depth_mm)
+    given = scenario.fracture.toughness_J_m2
+    gokgol = double_insertion_toughness(record(first), record(second), diameter_mm=needle_mm)
+    start_mm = gokgol.value("rupture_displacement_mm")
+    # the crack cut over the stage: from the row of the rupture's peak (the last row before the first release)
+    # to the end of the first insertion
+    rupture = first_release_index(first)
+    before = first[rupture - 1]["crack_length_mm"] if rupture else 0.0
+    cut_mm = first[-1]["crack_length_mm"] - before
+    area_per_mm = math.pi * needle_mm
+    simulated = double_insertion_toughness(record(first), record(second), diameter_mm=needle_mm,
+                                           crack_area_mm2=cut_mm * area_per_mm) if cut_mm > 0 else None
+    run_ahead = first[rupture]["crack_length_mm"] - before if rupture else None
+    result = {
+        "needle_mm": needle_mm, "given_J_m2": given, "rupture_mm": start_mm,
+        "fracture_work_N_mm": gokgol.value("fracture_work_N_mm"),
+        "crack_cut_over_stage_mm": cut_mm,
+        "J_with_simulated_area_J_m2": simulated.value("toughness_J_m2") if simulated else None,
+        "simulated_area_mm2": cut_mm * area_per_mm,
+        "J_with_gokgol_area_J_m2": gokgol.value("toughness_J_m2"),
+        "gokgol_area_mm2": gokgol.value("crack_area_mm2"),
+        "first_rupture_run_ahead_mm": run_ahead,
+        "second_insertion_released_nodes": second[-1]["released_nodes"] - second[0]["released_nodes"]}
+    result["error_with_simulated_area"] = (None if simulated is None else
+                                           result["J_with_simulated_area_J_m2"] / given - 1.0)
+    result["error_with_gokgol_area"] = result["J_with_gokgol_area_J_m2"] / given - 1.0
+    return result
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--needles-mm", type=float, nargs="+", default=[2.0, 4.0])
+    parser.add_argument("--depth-mm", type=float, default=20.0)
+    parser.add_argument("--hold-s", type=float, default=0.0, help="hold at the top of each insertion (s)")
+    parser.add_argument("--out", type=Path, help="STEM: keeps STEM.txt and STEM.json")
+    args = parser.parse_args(argv)
+    for needle in args.needles_mm:
+        if needle not in GOKGOL_TIP_ANGLE_DEG:
+            parser.error(f"--needles-mm: {needle:g} is not one of Gokgol's needles {sorted(GOKGOL_TIP_ANGLE_DEG)}")
+    if not args.depth_mm > 0 or args.hold_s < 0:
+        parser.error("--depth-mm must be positive and --hold-s at least 0")
+    report = Report()
+    say = report.say
+    say(f"double insertion 0 -> {args.depth_mm:g} -> 0 -> {args.depth_mm:g} mm at 3 mm/s, hold {args.hold_s:g} s")
+    figures = {"arguments": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
+               "needles": {}}
+    for needle in args.needles_mm:
+        scenario = double_insertion_scenario(needle, args.depth_mm, args.hold_s)
+        rows, start = [], time.perf_counter()
+        try:
+            Model(scenario).evaluate(progress=rows.append)
+            result = analyse(needle, scenario, rows, args.depth_mm)
+            result["status"] = "completed"
+        except Exception as failure:  # a failed step or a record without a rupture: say so, keep the others
+            traceback.print_exc()
+            result = {"needle_mm": needle, "status": "failed", "error": f"{type(failure).__name__}: {failure}",
+                      "reached_time_s": rows[-1]["time_s"] if rows else 0.0}
+        result["wall_time_s"] = time.perf_counter() - start
+        result["rows"] = [{k: r[k] for k in ("time_s", "depth_mm", "force_N", "crack_length_mm", "released_nodes")}
+                          for r in rows]
+        figures["needles"][f"{needle:g}"] = result
+        if result["status"] != "completed":
+            say(f"needle {needle:g} mm: failed at t = {result['reached_time_s']:.3f} s: {result['error']}")
+            continue
+
+        def percent(error):
+            return "-" if error is None else f"{100 * error:+.1f} %"
+
+        met = result["error_with_simulated_area"] is not None and \
+            abs(result["error_with_simulated_area"]) < GOAL_RELATIVE_ERROR
+        simulated = result["J_with_simulated_area_J_m2"]
+        say(f"needle {needle:g} mm: J given {result['given_J_m2']:g} J/m^2; rupture at {result['rupture_mm']:.2f} "
+            f"mm; fracture work {result['fracture_work_N_mm']:.4f} N mm over the stage")
+        say(f"  with the simulation's crack area ({result['simulated_area_mm2']:.1f} mm^2, "
+            f"{result['crack_cut_over_stage_mm']:.2f} mm cut): J = {'-' if simulated is None else f'{simulated:.2f}'}"
+            f" J/m^2 ({percent(result['error_with_simulated_area'])}; goal within {100 * GOAL_RELATIVE_ERROR:g} %: "
+            f"{'met' if met else 'MISSED'})")
+        say(f"  with Gokgol's area ({result['gokgol_area_mm2']:.1f} mm^2, pi d x travel): J = "
+            f"{result['J_with_gokgol_area_J_m2']:.2f} J/m^2 ({percent(result['error_with_gokgol_area'])})")
+        say(f"  the first rupture runs the crack {result['first_rupture_run_ahead_mm']:.2f} mm ahead of the tip; "
+            f"the stage (rupture to top) is {args.depth_mm - result['rupture_mm']:.2f} mm of travel; releases in the "
+            f"second insertion: {result['second_insertion_released_nodes']}; {result['wall_time_s']:.0f} s")
+    report.write(args.out, figures, dated_name="double-insertion")
+
+
+if __name__ == "__main__":
+    main()

@@ -25,16 +25,16 @@ machine for the wall times.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 import traceback
 from pathlib import Path
 
 from _report import Report
+from mpi4py import MPI
 
 import liverfx  # noqa: F401  (the package first: its _compat settles the dolfinx version)
 from liverfx.analysis.toughness import double_insertion_toughness
-from liverfx.demos.insertion import demo_scenario, first_release_index, parse_arguments
+from liverfx.demos.insertion import demo_scenario, parse_arguments, rupture_events
 from liverfx.model import Model
 from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
 from liverfx.scenario import Scenario
@@ -76,32 +76,32 @@ def record(rows: list[dict]) -> dict:
     return {"displacement_mm": [r["depth_mm"] for r in rows], "force_N": [r["force_N"] for r in rows]}
 
 
-def analyse(needle_mm: float, scenario: Scenario, rows: list[dict], depth_mm: float) -> dict:
+def analyse(needle_mm: float, scenario: Scenario, crack, rows: list[dict], depth_mm: float) -> dict:
+    """The two toughness estimates of one double insertion; ``crack`` is the run's CrackPath (its area per mm
+    and its starting length)."""
     first, second = split_insertions(rows, depth_mm)
     given = scenario.fracture.toughness_J_m2
     gokgol = double_insertion_toughness(record(first), record(second), diameter_mm=needle_mm)
     start_mm = gokgol.value("rupture_displacement_mm")
-    # the crack cut over the stage: from the row of the rupture's peak (the last row before the first release)
-    # to the end of the first insertion
-    rupture = first_release_index(first)
-    before = first[rupture - 1]["crack_length_mm"] if rupture else 0.0
-    cut_mm = first[-1]["crack_length_mm"] - before
-    area_per_mm = math.pi * needle_mm
+    # the crack cut over the stage: from before the first rupture to the end of the first insertion
+    ruptures = rupture_events(first, crack.start_length_mm)
+    if not ruptures:
+        raise ValueError("double insertion: the first insertion released no node")
+    cut_mm = first[-1]["crack_length_mm"] - ruptures[0]["crack_before_mm"]
     simulated = double_insertion_toughness(record(first), record(second), diameter_mm=needle_mm,
-                                           crack_area_mm2=cut_mm * area_per_mm) if cut_mm > 0 else None
-    run_ahead = first[rupture]["crack_length_mm"] - before if rupture else None
+                                           crack_area_mm2=cut_mm * crack.area_per_length_mm)
+    run_ahead = ruptures[0]["crack_after_mm"] - ruptures[0]["crack_before_mm"]
     result = {
         "needle_mm": needle_mm, "given_J_m2": given, "rupture_mm": start_mm,
         "fracture_work_N_mm": gokgol.value("fracture_work_N_mm"),
         "crack_cut_over_stage_mm": cut_mm,
-        "J_with_simulated_area_J_m2": simulated.value("toughness_J_m2") if simulated else None,
-        "simulated_area_mm2": cut_mm * area_per_mm,
+        "J_with_simulated_area_J_m2": simulated.value("toughness_J_m2"),
+        "simulated_area_mm2": simulated.value("crack_area_mm2"),
         "J_with_gokgol_area_J_m2": gokgol.value("toughness_J_m2"),
         "gokgol_area_mm2": gokgol.value("crack_area_mm2"),
         "first_rupture_run_ahead_mm": run_ahead,
         "second_insertion_released_nodes": second[-1]["released_nodes"] - second[0]["released_nodes"]}
-    result["error_with_simulated_area"] = (None if simulated is None else
-                                           result["J_with_simulated_area_J_m2"] / given - 1.0)
+    result["error_with_simulated_area"] = result["J_with_simulated_area_J_m2"] / given - 1.0
     result["error_with_gokgol_area"] = result["J_with_gokgol_area_J_m2"] / given - 1.0
     return result
 
@@ -118,17 +118,22 @@ def main(argv=None) -> None:
             parser.error(f"--needles-mm: {needle:g} is not one of Gokgol's needles {sorted(GOKGOL_TIP_ANGLE_DEG)}")
     if not args.depth_mm > 0 or args.hold_s < 0:
         parser.error("--depth-mm must be positive and --hold-s at least 0")
-    report = Report()
-    say = report.say
-    say(f"double insertion 0 -> {args.depth_mm:g} -> 0 -> {args.depth_mm:g} mm at 3 mm/s, hold {args.hold_s:g} s")
+    world = MPI.COMM_WORLD
+    report = Report(ranks=world.size) if world.rank == 0 else None  # one process prints and writes
+    say = report.say if report is not None else (lambda text="": None)
+    loading = double_insertion_scenario(args.needles_mm[0], args.depth_mm, args.hold_s).loading
+    rate_mm_s = loading.value[1] / loading.time_s[1]
+    say(f"double insertion 0 -> {args.depth_mm:g} -> 0 -> {args.depth_mm:g} mm at {rate_mm_s:g} mm/s, hold "
+        f"{args.hold_s:g} s")
     figures = {"arguments": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
                "needles": {}}
     for needle in args.needles_mm:
         scenario = double_insertion_scenario(needle, args.depth_mm, args.hold_s)
         rows, start = [], time.perf_counter()
         try:
-            Model(scenario).evaluate(progress=rows.append)
-            result = analyse(needle, scenario, rows, args.depth_mm)
+            model = Model(scenario)
+            model.evaluate(progress=rows.append)
+            result = analyse(needle, scenario, model.prepared.driver.insertion.crack, rows, args.depth_mm)
             result["status"] = "completed"
         except Exception as failure:  # a failed step or a record without a rupture: say so, keep the others
             traceback.print_exc()
@@ -143,15 +148,14 @@ def main(argv=None) -> None:
             continue
 
         def percent(error):
-            return "-" if error is None else f"{100 * error:+.1f} %"
+            return f"{100 * error:+.1f} %"
 
-        met = result["error_with_simulated_area"] is not None and \
-            abs(result["error_with_simulated_area"]) < GOAL_RELATIVE_ERROR
+        met = abs(result["error_with_simulated_area"]) < GOAL_RELATIVE_ERROR
         simulated = result["J_with_simulated_area_J_m2"]
         say(f"needle {needle:g} mm: J given {result['given_J_m2']:g} J/m^2; rupture at {result['rupture_mm']:.2f} "
             f"mm; fracture work {result['fracture_work_N_mm']:.4f} N mm over the stage")
         say(f"  with the simulation's crack area ({result['simulated_area_mm2']:.1f} mm^2, "
-            f"{result['crack_cut_over_stage_mm']:.2f} mm cut): J = {'-' if simulated is None else f'{simulated:.2f}'}"
+            f"{result['crack_cut_over_stage_mm']:.2f} mm cut): J = {simulated:.2f}"
             f" J/m^2 ({percent(result['error_with_simulated_area'])}; goal within {100 * GOAL_RELATIVE_ERROR:g} %: "
             f"{'met' if met else 'MISSED'})")
         say(f"  with Gokgol's area ({result['gokgol_area_mm2']:.1f} mm^2, pi d x travel): J = "
@@ -159,7 +163,8 @@ def main(argv=None) -> None:
         say(f"  the first rupture runs the crack {result['first_rupture_run_ahead_mm']:.2f} mm ahead of the tip; "
             f"the stage (rupture to top) is {args.depth_mm - result['rupture_mm']:.2f} mm of travel; releases in the "
             f"second insertion: {result['second_insertion_released_nodes']}; {result['wall_time_s']:.0f} s")
-    report.write(args.out, figures, dated_name="double-insertion")
+    if report is not None:
+        report.write(args.out, figures, dated_name="double-insertion")
 
 
 if __name__ == "__main__":

@@ -72,17 +72,22 @@ class HeldLine:
 
     x_mm: float
     front_y_mm: object  # dolfinx.fem.Constant
-    #: how close to the line and the front a reference point must be to count as on them (mm): the crack path's
+    #: how close to the front a reference point's height must be to count as at it (mm): the crack path's
     #: (:data:`liverfx.fracture.STATION_TOLERANCE_MM`), so that the contact holds what the crack holds
-    tolerance_mm: float
+    front_tolerance_mm: float
+
+    #: how close to the path's line a reference point counts as on it (mm): the crack finds its line by facet
+    #: tags, the contact by position, so this leaves room for vertices a geometry operation left a little off it;
+    #: the nearest other node is micrometres away at the least
+    ON_LINE_MM = 1e-7
 
     def ufl_condition(self, X):
-        return ufl.And(ufl.lt(abs(X[0] - self.x_mm), self.tolerance_mm),
-                       ufl.le(X[1], self.front_y_mm + self.tolerance_mm))
+        return ufl.And(ufl.lt(abs(X[0] - self.x_mm), self.ON_LINE_MM),
+                       ufl.le(X[1], self.front_y_mm + self.front_tolerance_mm))
 
     def holds(self, X: np.ndarray) -> np.ndarray:
         front = float(self.front_y_mm.value)
-        return (np.abs(X[:, 0] - self.x_mm) < self.tolerance_mm) & (X[:, 1] <= front + self.tolerance_mm)
+        return (np.abs(X[:, 0] - self.x_mm) < self.ON_LINE_MM) & (X[:, 1] <= front + self.front_tolerance_mm)
 
 
 def _positive_part(a):
@@ -417,8 +422,8 @@ class RigidToolContact:
     def _sum(self, form) -> float:
         return self.problem.mesh.comm.allreduce(dolfinx.fem.assemble_scalar(form), op=MPI.SUM)
 
-    def normal_force_vector(self) -> np.ndarray:
-        """The normal contact's term of the residual as an assembled nodal vector (owned values): what a change of
+    def normal_forces_N(self) -> np.ndarray:
+        """The normal contact's term of the residual as an assembled nodal vector (owned values, N): what a change of
         the contact model at a fixed state (a held line moving on with a crack front) changes."""
         if self._normal_vector_form is None:
             self._normal_vector_form = compile_form(self._normal_term, label="contact_normal_vector")

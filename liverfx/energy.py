@@ -9,7 +9,8 @@ At every committed (sub)step n -> n+1, with the unknown's change d = x_{n+1} - x
                     work) without boundary conditions, so r is the force a Dirichlet condition exerts (it balances
                     the residual at its dofs): zero work on fixed dofs, the punch's work on
                     prescribed dofs, and minus the energy a node release frees (the reaction relaxes from r to 0
-                    while the node moves: the virtual-crack-closure estimate of the release energy)
+                    while the node moves: the virtual-crack-closure estimate of the release energy; a held
+                    line's push and the penalty energy its move removes count with it, see model_changed)
 - penalty energy    U_c (exact, at the current state); with an augmented Lagrangian, whose multiplier makes the
                     contact traction no function of the state alone, the work done on the penetration instead:
                     U_c += sum_i w_i (p_n + p_{n+1})_i / 2 (g_n - g_{n+1})_i over the contact nodes (the nodal
@@ -171,37 +172,37 @@ class EnergyLedger:
         return self.contact.penalty_energy_Nmm() if self.contact is not None and not self._integrates_contact \
             else None
 
-    def model_changed(self) -> None:
-        """The model changed at the reference state (a release freed a station and moved the held line): measure
-        the reference again, and book the penalty energy the change removed at that state as constraint work. A
-        held line's penetration at a freed station was the tip's push on intact tissue; its energy is freed with
-        the station, like the work of a relaxing reaction. Only within a path (:meth:`begin_path`)."""
+    def model_changed(self, contact_change_N: np.ndarray) -> None:
+        """The contact's normal forces changed at the reference state by ``contact_change_N`` (owned nodal values,
+        N): a release moved a held line on with the crack front. The reference residual takes the change, so the
+        path's first trapezoid starts from the forces that act once the stations are free (friction starting on
+        freed faces stays out: its work is friction's), and the penalty energy the move removed at that state is
+        booked as constraint work, freed like the work of a relaxing reaction. Only within a path
+        (:meth:`begin_path`)."""
         if self._pending is None:
             raise RuntimeError("energy: model_changed() outside a path of solves (call begin_path() first)")
+        self._previous[1].array[:] += contact_change_N
         before = self._pending["penalty_energy_Nmm"]
-        for v in self._previous[:3]:
-            v.destroy()
-        self._previous = self._measure()
         if before is not None:
+            after = self._state_penalty_energy_Nmm()
             total = self._pending["sum"]
-            total["constraint_work_Nmm"] = total.get("constraint_work_Nmm", 0.0) + (
-                self._state_penalty_energy_Nmm() - before)
-            self._pending["penalty_energy_Nmm"] = self._state_penalty_energy_Nmm()
+            total["constraint_work_Nmm"] = total.get("constraint_work_Nmm", 0.0) + (after - before)
+            self._pending["penalty_energy_Nmm"] = after
 
-    def release_load(self, freed_dofs: np.ndarray, contact_change: np.ndarray | None = None) -> np.ndarray:
-        """Within a path (:meth:`begin_path`), the owned nodal forces that keep the committed state in equilibrium
-        once a release has freed the local dofs ``freed_dofs``: the held condition's reaction there (the residual
-        without boundary conditions at the committed state), plus ``contact_change`` (owned), what the release
-        changed in the contact's normal forces (a held line's push that moved on with the front: on the freed
-        stations, and on the new front's node, whose facets left the line). Relaxed to zero along the path, its
-        work is the energy the release frees. Friction that starts on freed faces is not part of it: its work is
-        friction's."""
+    def release_load_N(self, freed_dofs: np.ndarray, contact_change_N: np.ndarray | None = None) -> np.ndarray:
+        """Within a path (:meth:`begin_path`), the owned nodal forces (N) that keep the committed state in
+        equilibrium once a release has freed the local dofs ``freed_dofs``: the held condition's reaction there
+        (the residual without boundary conditions at the committed state), plus ``contact_change_N`` (owned), what
+        the release changed in the contact's normal forces (a held line's push that moved on with the front: on
+        the freed stations, and on the new front's node, whose facets left the line). Relaxed to zero along the
+        path, its work is the energy the release frees. Friction that starts on freed faces is not part of it:
+        its work is friction's."""
         committed = self._pending["start"][1].array
         load = np.zeros_like(committed)
         owned = freed_dofs[freed_dofs < load.size]
         load[owned] = committed[owned]
-        if contact_change is not None:
-            load += contact_change
+        if contact_change_N is not None:
+            load += contact_change_N
         return load
 
     def path_step(self) -> dict:
@@ -216,7 +217,8 @@ class EnergyLedger:
 
     def path_release_energy_Nmm(self) -> float:
         """Energy the pending path freed (whole body): minus its constraint work, the work a released node's
-        reaction does while it relaxes to zero."""
+        load does while it relaxes to zero, and with a held line the penalty energy its move removed
+        (:meth:`model_changed`)."""
         work = float(self._pending["sum"].get("constraint_work_Nmm", 0.0)) if self._pending is not None else 0.0
         return -self.symmetry_factor * work
 

@@ -37,9 +37,11 @@ import numpy as np
 from liverfx import _compat
 
 J_M2_TO_N_MM = 1e-3  # 1 J/m^2 = 1 N/m = 1e-3 N/mm
-#: how close (mm) a reference coordinate must be to a station, or to the path's line, to be on it: the stations
-#: are the path's vertex heights rounded to it, and the nearest other node is micrometres away at the least
-STATION_TOLERANCE_MM = 1e-9
+#: decimals (of a mm) to which the path's vertex heights are rounded into stations
+STATION_DECIMALS = 9
+#: how close (mm) a reference height must be to a station to be at it: the stations' rounding; the nearest other
+#: node is micrometres away at the least
+STATION_TOLERANCE_MM = 10.0 ** -STATION_DECIMALS
 
 
 class CrackPath:
@@ -81,8 +83,8 @@ class CrackPath:
             raise ValueError(f"crack: facet group {group!r} has fewer than two vertices")
         #: x of the crack's line (mm), for pictures
         self.line_x_mm = float(np.round(np.mean(np.concatenate(mesh.comm.allgather(
-            vertex_space.tabulate_dof_coordinates()[vertex_dofs, 0]))), 9)) + 0.0  # + 0.0: no -0.0
-        stations = np.unique(np.round(all_y, 9))[::-1]  # from the front (largest y) inwards
+            vertex_space.tabulate_dof_coordinates()[vertex_dofs, 0]))), STATION_DECIMALS)) + 0.0  # + 0.0: no -0.0
+        stations = np.unique(np.round(all_y, STATION_DECIMALS))[::-1]  # from the front (largest y) inwards
         if start_y_mm is not None:
             stations = stations[stations <= start_y_mm + STATION_TOLERANCE_MM]
         self.stations_y_mm = stations
@@ -131,6 +133,11 @@ class CrackPath:
         """The station of the front at the start: the first at least ``precut_mm`` in, or the path's end."""
         inside = np.nonzero(self.stations_y_mm <= self.stations_y_mm[0] - self._precut_mm + STATION_TOLERANCE_MM)[0]
         return int(inside[0]) if inside.size else len(self.stations_y_mm) - 1
+
+    @property
+    def start_length_mm(self) -> float:
+        """The crack's length at the start (:meth:`reset`): its pre-cut, ended on a station."""
+        return float(self.stations_y_mm[0] - self.stations_y_mm[self.precut_index])
 
     @property
     def released_nodes(self) -> int:

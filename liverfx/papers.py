@@ -34,3 +34,12 @@ OKAMURA_KARNOPP_BOVINE_LIVER = {
     **{f"{name}_N_mm": OKAMURA_KARNOPP_TABLE1[name][0] / 1e3 for name in ("C_p", "C_n", "D_p", "D_n")},
     **{f"{name}_Ns_mm2": OKAMURA_KARNOPP_TABLE1[name][0] / 1e6 for name in ("b_p", "b_n")},
     "half_band_mm_s": OKAMURA_KARNOPP_HALF_BAND_MM_S}
+
+
+def by_diameter(table: dict, diameter_mm: float):
+    """The entry of a per-needle ``table`` for a needle of ``diameter_mm`` (to 1e-9 mm), or None for a diameter
+    the paper did not test."""
+    for key, value in table.items():
+        if abs(key - diameter_mm) <= 1e-9:
+            return value
+    return None

@@ -44,7 +44,7 @@ from liverfx.fracture import channel_radius_for_energy_fraction_mm
 from liverfx.materials import presets as _presets
 from liverfx.materials.hyperelastic import DecoupledLawValues, ElasticLaw
 from liverfx.materials.prony import checked_series
-from liverfx.papers import (GOKGOL_TIP_ANGLE_DEG, GOKGOL_TOUGHNESS_J_M2, KOBAYASHI_COARSE_DIVISIONS,
+from liverfx.papers import (GOKGOL_TIP_ANGLE_DEG, GOKGOL_TOUGHNESS_J_M2, KOBAYASHI_COARSE_DIVISIONS, by_diameter,
                             OKAMURA_KARNOPP_BOVINE_LIVER)
 from liverfx.scenario_reference import default as reference_default
 
@@ -151,13 +151,6 @@ def _suggest(key: str, known) -> str:
     if not close:
         close = [k for k in known if len(key) >= 3 and (k.startswith(key) or key.startswith(k))][:1]
     return f" (did you mean {close[0]}?)" if close else ""
-
-
-def _lookup(table: Mapping, diameter_mm: float):
-    for key, value in table.items():
-        if math.isclose(key, diameter_mm, rel_tol=0.0, abs_tol=1e-9):
-            return value
-    return None
 
 
 def _kind_only(kind: str) -> str:
@@ -1318,7 +1311,7 @@ def _read_tool(sec: _Section, geometry: GeometrySpec) -> ToolSpec:
         _check_radius(_Table("tool"), radius)
         _check_tool_fits(radius, geometry)
     if kind == "needle":
-        tip_angle = sec.number("tip_angle_deg", _lookup(GOKGOL_TIP_ANGLE_DEG, 2.0 * radius))
+        tip_angle = sec.number("tip_angle_deg", by_diameter(GOKGOL_TIP_ANGLE_DEG, 2.0 * radius))
         tip_radius = sec.number("tip_radius_mm", _default(ToolSpec, "tip_radius_mm"))
     else:
         for key in ("tip_angle_deg", "tip_radius_mm"):
@@ -1357,7 +1350,7 @@ def _read_fracture(source: str, data, tool: ToolSpec, geometry: GeometrySpec) ->
     enabled = sec.boolean("enabled", _default(FractureSpec, "enabled"))
     toughness = sec.number("toughness_J_m2")
     if enabled and toughness is None:
-        toughness = _lookup(GOKGOL_TOUGHNESS_J_M2, tool.diameter_mm)
+        toughness = by_diameter(GOKGOL_TOUGHNESS_J_M2, tool.diameter_mm)
     defaults = {key: _default(FractureSpec, key)
                 for key in ("increment_mm", "release_substeps", "release_ratio_step", "precut_mm")}
     increment = sec.number("increment_mm", defaults["increment_mm"])

@@ -83,10 +83,10 @@ def test_the_needle_comparison_overlays_the_curves_and_tabulates_each_needle(tmp
 def test_rupture_events_are_the_rows_where_the_crack_grew():
     rows = [{"depth_mm": d, "released_nodes": n, "crack_length_mm": c}
             for d, n, c in ((1.0, 0, 2.0), (2.0, 0, 2.0), (3.0, 4, 6.0), (4.0, 4, 6.0), (5.0, 6, 8.0))]
-    events = insertion.rupture_events(rows, precut_mm=2.0)
+    events = insertion.rupture_events(rows, start_crack_mm=2.0)
     assert events == [{"depth_mm": 3.0, "crack_before_mm": 2.0, "crack_after_mm": 6.0},
                       {"depth_mm": 5.0, "crack_before_mm": 6.0, "crack_after_mm": 8.0}]
-    assert insertion.rupture_events(rows[:2], precut_mm=2.0) == []
+    assert insertion.rupture_events(rows[:2], start_crack_mm=2.0) == []
     assert insertion.gokgol_crack_area_range_mm2(5.0) == (33.21, 38.94)
     assert insertion.gokgol_crack_area_range_mm2(2.5) is None
 

@@ -190,33 +190,45 @@ def test_held_tissue_pushed_along_the_path_makes_the_force_before_rupture_indepe
 
 def test_a_station_let_go_under_the_held_line_starts_its_release_path_in_equilibrium():
     """Pushed along the path, the held front carries the tip's push in its free (axial) component, not in the
-    held one. A release lets the station go in both: the load relaxed along its path must be the whole force that
-    held it, or the path starts with the push missing and the energy that push stored is never counted as freed."""
-    run, _ = insertion(MPI.COMM_WORLD, 1e6, depth_mm=1.5, steps=3,
-                       contact=ContactSettings(penalty_factor=1000.0, push_held_tissue=True))
-    solver, ledger = run.stepper.solver, run.ledger
-    state = _compat.petsc_vec(run.stepper.problem.unknown).copy()
-    residual = state.duplicate()
+    held one. A release lets the station go: the load relaxed along its path must be the whole force that held
+    it, or the path starts with the push missing and the energy that push stored is never counted as freed.
+    Friction that starts on the freed faces is not part of that load, and stays out of the path's reference too
+    (its work is friction's); a path undone leaves the books as they were."""
+    for friction in (0.0, 0.3):
+        run, _ = insertion(MPI.COMM_WORLD, 1e6, depth_mm=1.5, steps=3,
+                           contact=ContactSettings(penalty_factor=1000.0, push_held_tissue=True,
+                                                   friction_coefficient=friction))
+        solver, ledger = run.stepper.solver, run.ledger
+        state = _compat.petsc_vec(run.stepper.problem.unknown).copy()
+        residual = state.duplicate()
 
-    def residual_norm():
-        solver._assemble_residual(None, state, residual)
-        return residual.norm()
+        def residual_norm():
+            solver._assemble_residual(None, state, residual)
+            return residual.norm()
 
-    converged = residual_norm()
-    penalty_before = run.contact.penalty_energy_Nmm()
-    token, snapshot, load = run._begin_release()
-    unbalanced = residual_norm()
-    solver.set_extra_load(load, scale=1.0)
-    balanced = residual_norm()
-    solver.clear_extra_load()
-    # the push on the freed stations is gone from the contact, and booked as the path's constraint work
-    lost = penalty_before - run.contact.penalty_energy_Nmm()
-    booked = -ledger._pending["sum"]["constraint_work_Nmm"]
-    run._undo_release(token, snapshot)
-    assert unbalanced > 1e3 * max(converged, 1e-12)
-    assert balanced < 1e-6 * unbalanced
-    assert lost > 0 and booked == pytest.approx(lost, rel=1e-12)
-    assert residual_norm() == pytest.approx(converged, rel=1e-6, abs=1e-12)
+        converged = residual_norm()
+        reference = ledger._previous[1].array.copy()
+        penalty_before = run.contact.penalty_energy_Nmm()
+        push_before = run.contact.normal_forces_N()
+        token, snapshot, load = run._begin_release()
+        change = run.contact.normal_forces_N() - push_before
+        unbalanced = residual_norm()
+        solver.set_extra_load(load, scale=1.0)
+        balanced = residual_norm()
+        solver.clear_extra_load()
+        # the push on the freed stations is gone from the contact, and booked as the path's constraint work
+        lost = penalty_before - run.contact.penalty_energy_Nmm()
+        booked = -ledger._pending["sum"]["constraint_work_Nmm"]
+        assert np.array_equal(ledger._previous[1].array, reference + change)
+        run._undo_release(token, snapshot)
+        assert np.array_equal(ledger._previous[1].array, reference)
+        assert residual_norm() == pytest.approx(converged, rel=1e-6, abs=1e-12)
+        assert lost > 0 and booked == pytest.approx(lost, rel=1e-12)
+        assert unbalanced > 1e3 * max(converged, 1e-12)
+        if friction == 0.0:
+            assert balanced < 1e-6 * unbalanced
+        else:  # what is left is the friction that starts on the freed faces
+            assert 1e-6 * unbalanced < balanced < unbalanced
 
 
 def test_two_ranks_give_the_serial_force_history():

@@ -48,7 +48,7 @@ from liverfx.fracture import J_M2_TO_N_MM, channel_opening_energy_N
 from liverfx.io import atomic_write_text, write_csv, write_json
 from liverfx.drivers.run import FIELDS_FILE, STRESS_PICTURE_FILE, render_stress_picture, write_fields
 from liverfx.model import Model
-from liverfx.papers import GOKGOL_TABLE1_CRACK_AREA_MM2, GOKGOL_TIP_ANGLE_DEG
+from liverfx.papers import GOKGOL_TABLE1_CRACK_AREA_MM2, GOKGOL_TIP_ANGLE_DEG, by_diameter
 from liverfx.progress import StepProgress
 from liverfx.provenance import provenance
 from liverfx.release import COARSE_RELEASE_SUBSTEPS
@@ -181,7 +181,7 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         rows = model.evaluate(progress=progress).rows
         wall = time.perf_counter() - start
     first = first_release_index(rows)
-    ruptures = rupture_events(rows, fracture.precut_mm)
+    ruptures = rupture_events(rows, run.crack.start_length_mm)
     solver = run.stepper.solver.timings
     release = run.release_controller
     trials = release.trial_log
@@ -234,10 +234,11 @@ def first_release_index(rows) -> int | None:
     return next((i for i, r in enumerate(rows) if r["released_nodes"] > 0), None)
 
 
-def rupture_events(rows, precut_mm: float = 0.0) -> list[dict]:
+def rupture_events(rows, start_crack_mm: float = 0.0) -> list[dict]:
     """The rows at which the crack grew (a rupture: one or more releases in a step), in order, each with the tip's
-    depth and the crack length before and after (mm); the crack starts ``precut_mm`` long."""
-    events, released, length = [], 0, float(precut_mm)
+    depth and the crack length before and after (mm); the crack starts ``start_crack_mm`` long (its pre-cut,
+    ended on a station)."""
+    events, released, length = [], 0, float(start_crack_mm)
     for row in rows:
         if row["released_nodes"] > released:
             events.append({"depth_mm": row["depth_mm"], "crack_before_mm": length,
@@ -300,7 +301,7 @@ NEEDLE_COLUMNS = ("needle_diameter_mm", "tip_angle_deg", "toughness_J_m2", "chan
 def gokgol_crack_area_range_mm2(diameter_mm: float) -> tuple[float, float] | None:
     """The smallest and largest of Gokgol's Table 1 crack areas (three animals) for a needle of ``diameter_mm``,
     or None for a diameter Gokgol did not test."""
-    areas = GOKGOL_TABLE1_CRACK_AREA_MM2.get(float(diameter_mm))
+    areas = by_diameter(GOKGOL_TABLE1_CRACK_AREA_MM2, diameter_mm)
     return None if areas is None else (min(areas), max(areas))
 
 

@@ -400,13 +400,18 @@ class ContactInsertion:
         snapshot = self.stepper.snapshot()
         self.ledger.begin_path()
         pushes = self.contact.held_line is not None
-        push_before = self.contact.normal_force_vector() if pushes else None
+        push_before_N = self.contact.normal_forces_N() if pushes else None
         crack_token = self.crack.release_next()
-        change = None
-        if pushes:
-            self.ledger.model_changed()
-            change = self.contact.normal_force_vector() - push_before
-        return crack_token, snapshot, self.ledger.release_load(self.crack.dofs_released_since(crack_token), change)
+        try:
+            change_N = None
+            if pushes:
+                change_N = self.contact.normal_forces_N() - push_before_N
+                self.ledger.model_changed(change_N)
+            load_N = self.ledger.release_load_N(self.crack.dofs_released_since(crack_token), change_N)
+        except BaseException:
+            self._undo_release(crack_token, snapshot)
+            raise
+        return crack_token, snapshot, load_N
 
     def _release(self, dt_release: float, substeps: int,
                  max_halvings: int = MAX_RELEASE_HALVINGS) -> _ReleasePath | None:

@@ -80,7 +80,8 @@ FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm", "release_substeps"
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s", "onset_mm")
 OUTPUT_KEYS = ("dir", "track_points_mm")
 SOLVER_KEYS = ("formulation", "degree", "quadrature_degree", "max_cutbacks", "snes", "contact")
-CONTACT_KEYS = ("penalty_scale", "augmentations", "penetration_tolerance_mm", "friction_slip_mm", "penalty_smoothing_mm")
+CONTACT_KEYS = ("penalty_scale", "augmentations", "penetration_tolerance_mm", "friction_slip_mm", "penalty_smoothing_mm",
+                "push_held_tissue")
 PRONY_KEYS = ("alpha", "tau_s")
 SOFT_INCLUSION_KEYS = ("x_mm", "y_mm", "radius_mm", "stiffness_ratio", "transition_mm")
 MATERIAL_KEYS = ("model", "preset", "viscous", "inclusion_stiffness_ratio", "prony", "soft_inclusion",
@@ -943,9 +944,11 @@ class ContactSpec:
     friction_slip_mm: float = reference_default("solver.contact", "friction_slip_mm")
     # penetration over which the pressure is C1-smoothed (0: plain penalty)
     penalty_smoothing_mm: float = reference_default("solver.contact", "penalty_smoothing_mm")
+    push_held_tissue: bool = reference_default("solver.contact", "push_held_tissue")
 
     def __post_init__(self):
         check = _Table("solver.contact")
+        check.check_boolean("push_held_tissue", self.push_held_tissue)
         check.check_number("penalty_scale", self.penalty_scale, low=0.0, low_open=True)
         check.check_integer("augmentations", self.augmentations, low=0)
         check.check_number("penetration_tolerance_mm", self.penetration_tolerance_mm, low=0.0, low_open=True)
@@ -1019,6 +1022,12 @@ def _check_shaft_friction_has_crack(tool: ToolSpec, fracture: FractureSpec | Non
                                "enabled = true", tool.shaft_friction)
 
 
+def _check_held_tissue_has_crack(solver: SolverSpec, fracture: FractureSpec | None) -> None:
+    if solver.contact.push_held_tissue and not (fracture is not None and fracture.enabled):
+        raise ScenarioError.at("solver.contact", "push_held_tissue", "pushes the tissue held on a crack path: it "
+                               "needs [fracture] enabled = true", True)
+
+
 def _check_loading_fits(loading: LoadingSpec, geometry: GeometrySpec) -> None:
     reach = max(loading.value) - loading.onset_mm
     if loading.control == "displacement" and reach >= geometry.height_mm:
@@ -1074,6 +1083,7 @@ class Scenario:
             _check_tool_fits(self.tool.radius_mm, self.geometry)
             _check_fracture_fits(self.fracture, self.tool, self.geometry)
             _check_shaft_friction_has_crack(self.tool, self.fracture)
+            _check_held_tissue_has_crack(self.solver, self.fracture)
             _check_loading_fits(self.loading, self.geometry)
             _check_points_inside(self.output, self.geometry)
             _check_soft_inclusion_inside(self.material.soft_inclusion, self.geometry)
@@ -1430,7 +1440,7 @@ def _read_solver(sec: _Section, material: MaterialSpec) -> SolverSpec:
     max_cutbacks = sec.integer("max_cutbacks", defaults.max_cutbacks)
     snes = dict(sec.table("snes") or {})
     csec = _Section(sec.source, "solver.contact", sec.table("contact") or {}, CONTACT_KEYS)
-    readers = {float: csec.number, int: csec.integer}
+    readers = {float: csec.number, int: csec.integer, bool: csec.boolean}
     contact_values = {f.name: readers[type(f.default)](f.name, f.default) for f in dataclasses.fields(ContactSpec)}
     csec.finish()
     with csec.reporting():

@@ -166,6 +166,10 @@ KEYS: tuple[Key, ...] = (
     _k("solver.contact", "friction_slip_mm", 0.01, "regularisation slip of Coulomb friction"),
     _k("solver.contact", "penalty_smoothing_mm", 0.0, "penetration over which the pressure is C1-smoothed; 0: the "
        "plain penalty; with augmentations at most twice the tolerance"),
+    _k("solver.contact", "push_held_tissue", False, "tissue still held on the crack path ahead of its front is "
+       "pushed by the tip along the path, as exact contact would, not through the tool's distance (which pushes it "
+       "sideways into its constraint, so that only the penalty keeps the tip from passing); needs [fracture] "
+       "enabled. The rupture still depends on the penalty then (README, issue 15)"),
 )
 
 _DEFAULTS = {(key.table, name): key.default for key in KEYS for name in key.names

@@ -332,6 +332,39 @@ def test_needle_in_a_half_slab_fills_the_crack_columns():
     assert rows[0]["released_nodes"] == 0 and rows[0]["force_N"] > 0
 
 
+def test_push_held_tissue_is_a_scenario_key_that_needs_a_crack():
+    """[solver.contact] push_held_tissue builds the contact with the crack path's held line (the tip pushes held
+    tissue along the path), changes the force before any rupture, and is refused without a crack or as a
+    non-boolean; a prepared model cannot switch it without new forms (and is left as it was)."""
+    from liverfx.drivers.run import RebuildNeeded
+    from liverfx.model import Model
+    from liverfx.scenario import ScenarioError
+
+    plain = Scenario.from_dict(HALF_SLAB_NEEDLE)
+    pushed = plain.with_changes({"solver.contact.push_held_tissue": True, "fracture.toughness_J_m2": 1e6})
+    assert pushed.solver.contact.push_held_tissue and not plain.solver.contact.push_held_tissue
+    assert Scenario.from_dict(pushed.to_dict()) == pushed
+    forces = {}
+    for scenario in (plain.with_changes({"fracture.toughness_J_m2": 1e6}), pushed):
+        run = prepare_run(scenario)
+        assert (run.driver.insertion.contact.held_line is not None) == scenario.solver.contact.push_held_tissue
+        forces[scenario.solver.contact.push_held_tissue] = run.run()[-1]["force_N"]
+    assert abs(forces[True] / forces[False] - 1.0) > 0.01, forces
+    with pytest.raises(ScenarioError, match=r"\[solver.contact\] push_held_tissue must be true or false, got "
+                                            r"'yes'"):
+        plain.with_changes({"solver.contact.push_held_tissue": "yes"})
+    with pytest.raises(ScenarioError, match=r"\[solver.contact\] push_held_tissue pushes the tissue held on a "
+                                            r"crack path: it needs \[fracture\] enabled = true"):
+        Scenario.from_dict({**HALF_SLAB_NEEDLE, "fracture": {"enabled": False},
+                            "solver": {"contact": {"penalty_scale": 1000.0, "push_held_tissue": True}}})
+    model = Model(plain)
+    contact = model.prepared.driver.insertion.contact
+    with pytest.raises(RebuildNeeded, match="push_held_tissue True: the contact forms were built without"):
+        model.prepared.driver.update(plain.with_changes({"solver.contact.push_held_tissue": True}),
+                                     model.prepared.layout)
+    assert model.prepared.driver.insertion.contact is contact and contact.held_line is None
+
+
 @pytest.mark.parametrize("history", ["fast", "full"])
 def test_kobayashis_law_ruptures_under_a_needle_with_either_history(history):
     """A release path is a step of a thousandth of the load step, split in substeps: the fast history's kernel

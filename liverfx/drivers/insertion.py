@@ -133,8 +133,10 @@ class ContactSettings:
     along the path (:class:`liverfx.contact.HeldLine`), instead of through its own distance, whose normal turns
     sideways above the apex so that only the penalty resists the tip passing through the held front. Before
     rupture the force then converges with the penalty and the mesh, and the augmented contact solves past the
-    apex; but the energy rule never starts a crack (issue 15: measured on the main demo, no release by 20 mm),
-    so the rule that starts a cut has to come with it before it can be the default."""
+    apex; but the energy a release frees under the sharp apex is the penalty's (issue 15, measured on the main
+    demo: rupture at 17.1 mm and 2.91 N, 18.0 mm and 3.41 N with the penalty x4, none by 20 mm with the augmented
+    contact), so the rule that starts a cut has to come with it before it can be the default. The scenario's
+    ``[solver.contact] push_held_tissue``."""
 
     penalty_factor: float = 100.0
     penalty_N_mm3: float | None = None

@@ -380,6 +380,7 @@ class _ContactDriver:
                 penalty_factor=c.penalty_scale, penalty_smoothing_mm=c.penalty_smoothing_mm,
                 augmentations=c.augmentations, penetration_tolerance_mm=c.penetration_tolerance_mm,
                 friction_coefficient=tool_spec.friction_coefficient, slip_regularisation_mm=c.friction_slip_mm,
+                push_held_tissue=c.push_held_tissue,
                 # Shaft friction acts on the crack faces the needle slides along (released part only); on the
                 # free surface it would stick the tissue to the tip and keep the crack from opening.
                 friction_groups=[layout.axis_line] if crack is not None else None),
@@ -427,6 +428,10 @@ class _ContactDriver:
             raise RebuildNeeded(f"{scenario.source}: [solver.contact] augmentations {c.augmentations}: the contact "
                                 "forms were built " + ("with" if insertion.contact.augmented else "without") +
                                 " a multiplier")
+        if c.push_held_tissue != (insertion.contact.held_line is not None) and insertion.crack is not None:
+            raise RebuildNeeded(f"{scenario.source}: [solver.contact] push_held_tissue {c.push_held_tissue}: the "
+                                "contact forms were built " + ("with" if insertion.contact.held_line is not None
+                                                               else "without") + " a held line")
         insertion.contact.penetration_tolerance_mm = c.penetration_tolerance_mm
         insertion.stepper.max_augmentations = c.augmentations
         self.tool = tool

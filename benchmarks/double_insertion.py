@@ -1,12 +1,13 @@
 """Gokgol's toughness method on the simulation's own double insertion (issue 15): does it give back the J it was given?
 
     .venv/bin/python benchmarks/double_insertion.py [--needles-mm 2 4] [--depth-mm 20] [--hold-s 0]
-        [--out benchmarks/results/double-insertion-DATE]
+        [--push-held-tissue] [--out benchmarks/results/double-insertion-DATE]
 
 For each needle, the main demo's scenario (``liverfx/demos/insertion.toml`` through the demo's own
 ``demo_scenario``: animal #1's liver, Gokgol's tip angle and Table 2 toughness for the diameter, r0 from the
 channel-energy rule) driven 0 -> ``--depth-mm`` -> 0 -> ``--depth-mm`` at 3 mm/s, optionally held ``--hold-s``
-at the top of each insertion, at the demo's 0.5 mm per output step. The crack released in the first insertion
+at the top of each insertion, at the demo's 0.5 mm per output step; ``--push-held-tissue`` sets
+``[solver.contact] push_held_tissue``. The crack released in the first insertion
 stays released through the retraction and the second insertion goes through it.
 
 The first and second insertions (the rows up to the first top, and from the bottom of the retraction on) go to
@@ -42,8 +43,10 @@ from liverfx.scenario import Scenario
 GOAL_RELATIVE_ERROR = 0.10
 
 
-def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float) -> Scenario:
-    base = demo_scenario(parse_arguments([]), needle_mm)
+def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float,
+                              push_held_tissue: bool = False) -> Scenario:
+    base = demo_scenario(parse_arguments([]), needle_mm).with_changes(
+        {"solver.contact.push_held_tissue": push_held_tissue})
     rate_mm_s = base.loading.value[-1] / base.loading.time_s[-1]
     step_mm = base.loading.value[-1] / base.loading.steps
     travel_s = depth_mm / rate_mm_s
@@ -111,6 +114,8 @@ def main(argv=None) -> None:
     parser.add_argument("--needles-mm", type=float, nargs="+", default=[2.0, 4.0])
     parser.add_argument("--depth-mm", type=float, default=20.0)
     parser.add_argument("--hold-s", type=float, default=0.0, help="hold at the top of each insertion (s)")
+    parser.add_argument("--push-held-tissue", action="store_true",
+                        help="[solver.contact] push_held_tissue = true: the tip pushes held tissue along the path")
     parser.add_argument("--out", type=Path, help="STEM: keeps STEM.txt and STEM.json")
     args = parser.parse_args(argv)
     for needle in args.needles_mm:
@@ -124,11 +129,11 @@ def main(argv=None) -> None:
     loading = double_insertion_scenario(args.needles_mm[0], args.depth_mm, args.hold_s).loading
     rate_mm_s = loading.value[1] / loading.time_s[1]
     say(f"double insertion 0 -> {args.depth_mm:g} -> 0 -> {args.depth_mm:g} mm at {rate_mm_s:g} mm/s, hold "
-        f"{args.hold_s:g} s")
+        f"{args.hold_s:g} s, held tissue pushed along the path: {'yes' if args.push_held_tissue else 'no'}")
     figures = {"arguments": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
                "needles": {}}
     for needle in args.needles_mm:
-        scenario = double_insertion_scenario(needle, args.depth_mm, args.hold_s)
+        scenario = double_insertion_scenario(needle, args.depth_mm, args.hold_s, args.push_held_tissue)
         rows, start = [], time.perf_counter()
         try:
             model = Model(scenario)

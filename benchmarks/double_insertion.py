@@ -126,14 +126,15 @@ def main(argv=None) -> None:
     world = MPI.COMM_WORLD
     report = Report(ranks=world.size) if world.rank == 0 else None  # one process prints and writes
     say = report.say if report is not None else (lambda text="": None)
-    loading = double_insertion_scenario(args.needles_mm[0], args.depth_mm, args.hold_s).loading
+    scenarios = {needle: double_insertion_scenario(needle, args.depth_mm, args.hold_s, args.push_held_tissue)
+                 for needle in args.needles_mm}
+    loading = scenarios[args.needles_mm[0]].loading
     rate_mm_s = loading.value[1] / loading.time_s[1]
     say(f"double insertion 0 -> {args.depth_mm:g} -> 0 -> {args.depth_mm:g} mm at {rate_mm_s:g} mm/s, hold "
         f"{args.hold_s:g} s, held tissue pushed along the path: {'yes' if args.push_held_tissue else 'no'}")
     figures = {"arguments": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
                "needles": {}}
-    for needle in args.needles_mm:
-        scenario = double_insertion_scenario(needle, args.depth_mm, args.hold_s, args.push_held_tissue)
+    for needle, scenario in scenarios.items():
         rows, start = [], time.perf_counter()
         try:
             model = Model(scenario)

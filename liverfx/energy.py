@@ -164,30 +164,28 @@ class EnergyLedger:
 
     # -- paths of uncommitted solves (crack release in substeps) ---------------------------------------------
     def begin_path(self) -> None:
-        self._pending = {"start": [v.copy() for v in self._previous[:3]] + list(self._previous[3:]), "sum": {},
-                         "penalty_energy_Nmm": self._state_penalty_energy_Nmm()}
+        self._pending = {"start": [v.copy() for v in self._previous[:3]] + list(self._previous[3:]), "sum": {}}
 
-    def _state_penalty_energy_Nmm(self) -> float | None:
-        """The contact's penalty energy at the current state, where it is a function of the state."""
+    def state_penalty_energy_Nmm(self) -> float | None:
+        """The contact's penalty energy at the current state, where it is a function of the state (None with a
+        multiplier, or without contact)."""
         return self.contact.penalty_energy_Nmm() if self.contact is not None and not self._integrates_contact \
             else None
 
-    def model_changed(self, contact_change_N: np.ndarray) -> None:
+    def model_changed(self, contact_change_N: np.ndarray, penalty_energy_before_Nmm: float | None) -> None:
         """The contact's normal forces changed at the reference state by ``contact_change_N`` (owned nodal values,
         N): a release moved a held line on with the crack front. The reference residual takes the change, so the
         path's first trapezoid starts from the forces that act once the stations are free (friction starting on
-        freed faces stays out: its work is friction's), and the penalty energy the move removed at that state is
-        booked as constraint work, freed like the work of a relaxing reaction. Only within a path
-        (:meth:`begin_path`)."""
+        freed faces stays out: its work is friction's), and the penalty energy the move removed at that state
+        (from ``penalty_energy_before_Nmm``, :meth:`state_penalty_energy_Nmm` before the change) is booked as
+        constraint work, freed like the work of a relaxing reaction. Only within a path (:meth:`begin_path`)."""
         if self._pending is None:
             raise RuntimeError("energy: model_changed() outside a path of solves (call begin_path() first)")
         self._previous[1].array[:] += contact_change_N
-        before = self._pending["penalty_energy_Nmm"]
-        if before is not None:
-            after = self._state_penalty_energy_Nmm()
+        if penalty_energy_before_Nmm is not None:
             total = self._pending["sum"]
-            total["constraint_work_Nmm"] = total.get("constraint_work_Nmm", 0.0) + (after - before)
-            self._pending["penalty_energy_Nmm"] = after
+            total["constraint_work_Nmm"] = total.get("constraint_work_Nmm", 0.0) + (
+                self.state_penalty_energy_Nmm() - penalty_energy_before_Nmm)
 
     def release_load_N(self, freed_dofs: np.ndarray, contact_change_N: np.ndarray | None = None) -> np.ndarray:
         """Within a path (:meth:`begin_path`), the owned nodal forces (N) that keep the committed state in

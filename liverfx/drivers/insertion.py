@@ -397,18 +397,20 @@ class ContactInsertion:
         """Free the next station and start an uncommitted path at the committed state: (crack token, stepper
         snapshot, the owned nodal forces that keep that state in equilibrium once the station is free). Those
         forces are the held condition's reaction and, with ``push_held_tissue``, the held line's push, which
-        moves on with the front (:meth:`liverfx.energy.EnergyLedger.release_load`): relaxed together along the
+        moves on with the front (:meth:`liverfx.energy.EnergyLedger.release_load_N`): relaxed together along the
         path, the station is let go without a jump."""
         snapshot = self.stepper.snapshot()
         self.ledger.begin_path()
         pushes = self.contact.held_line is not None
-        push_before_N = self.contact.normal_forces_N() if pushes else None
+        if pushes:
+            push_before_N = self.contact.normal_forces_N()
+            penalty_before_Nmm = self.ledger.state_penalty_energy_Nmm()
         crack_token = self.crack.release_next()
         try:
             change_N = None
             if pushes:
                 change_N = self.contact.normal_forces_N() - push_before_N
-                self.ledger.model_changed(change_N)
+                self.ledger.model_changed(change_N, penalty_before_Nmm)
             load_N = self.ledger.release_load_N(self.crack.dofs_released_since(crack_token), change_N)
         except BaseException:
             self._undo_release(crack_token, snapshot)
@@ -421,13 +423,13 @@ class ContactInsertion:
         the freed energy is integrated along the way; a substep whose solve diverges is halved up to
         ``max_halvings`` times. Returns the path, or None if it did not converge (recorded)."""
         crack, stepper, ledger, solver = self.crack, self.stepper, self.ledger, self.stepper.solver
-        crack_token, snapshot, reaction = self._begin_release()
+        crack_token, snapshot, load_N = self._begin_release()
         iterations, fraction, step = 0, 0.0, 1.0 / substeps
         halvings = 0
         try:
             while fraction < 1.0 - 1e-12:
                 trial_fraction = min(1.0, fraction + step)
-                solver.set_extra_load(reaction, scale=1.0 - trial_fraction)
+                solver.set_extra_load(load_N, scale=1.0 - trial_fraction)
                 try:
                     iterations += stepper.attempt(snapshot.time_s, trial_fraction * dt_release)
                 except SolverDivergedError as failure:

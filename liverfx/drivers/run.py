@@ -428,7 +428,7 @@ class _ContactDriver:
             raise RebuildNeeded(f"{scenario.source}: [solver.contact] augmentations {c.augmentations}: the contact "
                                 "forms were built " + ("with" if insertion.contact.augmented else "without") +
                                 " a multiplier")
-        if c.push_held_tissue != (insertion.contact.held_line is not None) and insertion.crack is not None:
+        if c.push_held_tissue != (insertion.contact.held_line is not None):
             raise RebuildNeeded(f"{scenario.source}: [solver.contact] push_held_tissue {c.push_held_tissue}: the "
                                 "contact forms were built " + ("with" if insertion.contact.held_line is not None
                                                                else "without") + " a held line")

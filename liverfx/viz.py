@@ -123,6 +123,22 @@ def _save_figure(figure, path) -> Path:
     return _atomic(path, lambda name: figure.savefig(name, format=Path(path).suffix.lstrip(".") or "png"))
 
 
+def _separate_labels(figure, labels) -> None:
+    """Move each annotation in ``labels`` (offset in points) down, in turn, until its box overlaps none placed
+    before it: the peaks of several curves often sit side by side at one force."""
+    renderer = figure.canvas.get_renderer()
+    placed = []
+    for label in labels:
+        box = label.get_window_extent(renderer)
+        for _ in range(len(labels)):
+            if not any(box.overlaps(other) for other in placed):
+                break
+            x, y = label.xyann
+            label.xyann = (x, y - (box.height + 2.0) * 72.0 / figure.dpi)
+            box = label.get_window_extent(renderer)
+        placed.append(box)
+
+
 def plot_force_depth(data, path: str | Path, *, title: str, phases=None, markers: Mapping | None = None,
                      legend_location: str = "best", comm=None) -> Path:
     """Force (N) against depth (mm) to ``path`` (PNG, or the format of its suffix).
@@ -148,9 +164,10 @@ def plot_force_depth(data, path: str | Path, *, title: str, phases=None, markers
                       va="top", fontsize=8, color="0.25")
         for label, depth, force in curves:
             axes.plot(depth, force, lw=1.6, label=label)
+        labels = []
         for label, (x, y) in points.items():
             axes.plot([x], [y], "o", color="black", ms=4)
-            axes.annotate(label, (x, y), textcoords="offset points", xytext=(5, 5), fontsize=8)
+            labels.append(axes.annotate(label, (x, y), textcoords="offset points", xytext=(5, 5), fontsize=8))
         axes.set_xlabel("depth (mm)")
         axes.set_ylabel("force (N)")
         axes.set_title(title, fontsize=10)
@@ -158,6 +175,7 @@ def plot_force_depth(data, path: str | Path, *, title: str, phases=None, markers
         if any(label is not None for label, _, _ in curves):
             axes.legend(fontsize=8, loc=legend_location)
         figure.tight_layout()
+        _separate_labels(figure, labels)
         return str(_save_figure(figure, path))
 
     return Path(_on_root(comm, draw))

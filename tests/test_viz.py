@@ -244,3 +244,20 @@ def test_a_picture_costs_one_child_and_a_failed_one_is_explained_by_the_test_pic
             assert calls == (["--render"] if expected is None else ["--render", "--probe"])
     assert viz._probe_result is None  # the last failure was the picture's, not the renderer's: nothing learnt
     assert viz.render_unavailable_reason(comm) is None
+
+
+def test_marker_labels_side_by_side_are_moved_apart():
+    """Two peaks at one force half a millimetre apart (the 3 and 4 mm needles of --all-needles): their labels
+    would overlap; the second is moved down until they do not."""
+    figure = viz._new_figure()
+    axes = figure.add_subplot()
+    axes.plot([0.0, 20.0], [0.0, 3.0])
+    labels = [axes.annotate(name, (x, 2.95), textcoords="offset points", xytext=(5, 5), fontsize=8)
+              for name, x in (("4 mm peak", 16.4), ("3 mm peak", 17.0))]
+    figure.tight_layout()
+    renderer = figure.canvas.get_renderer()
+    assert labels[0].get_window_extent(renderer).overlaps(labels[1].get_window_extent(renderer))
+    viz._separate_labels(figure, labels)
+    first, second = (label.get_window_extent(renderer) for label in labels)
+    assert not first.overlaps(second)
+    assert labels[0].xyann == (5, 5) and labels[1].xyann[0] == 5 and labels[1].xyann[1] < 5

@@ -2,18 +2,20 @@
 
     .venv/bin/python benchmarks/robustness.py [--diameters-mm 2 3 4 5] [--toughness-J-m2 20 60 150 300]
         [--geometries block slab] [--friction 0 0.3] [--depth-mm 30] [--rate-mm-s 3] [--mesh-factor 1]
-        [--out DIR] [--continue-from JSON [JSON ...] [--keep-commit COMMIT]]
+        [--out DIR] [--continue-from JSON [JSON ...] [--keep-commit COMMIT] [--run-again-if-cut-back]]
 
 Every combination of needle diameter, toughness, geometry and Coulomb friction on the crack faces is one
 ``liverfx run`` of the shipped Gokgol needle scenario (``demos/gokgol_needle_<d>mm.toml``: the axisymmetric
 block, 40 x 50 mm, and its meshes) or of its plane counterpart (the half slab x in [0, 40] mm, 50 mm high,
 20 mm thick, plane strain, the same mesh sizes), pushed ``--depth-mm`` at ``--rate-mm-s`` in 0.25 mm steps. Each
 run is a child process (a failure cannot take the others down). Prints one line per run (reached depth, status,
-crack length, failed releases, cut-backs, solves accepted at their round-off floor, Newton iterations, wall
-time) and the count of runs that reached their final depth (goal: all); with ``--out`` the text and a JSON beside
+crack length, failed releases, cut-backs, substeps the fallback line search solved, solves accepted at their
+round-off floor, the largest penetration of the tissue into the tool, Newton iterations, wall time) and the count of runs that reached their final depth (goal: all); with ``--out`` the text and a JSON beside
 it, rewritten after every run. ``--continue-from`` earlier JSONs keeps their runs that reached the final depth
 (a later file's run replacing an earlier one's) and runs the rest; each run records the commit it ran, and
-``--keep-commit C`` keeps only the runs made at C, so that the rest runs again on the code now.
+``--keep-commit C`` keeps only the runs made at C, so that the rest runs again on the code now;
+``--run-again-if-cut-back`` runs the kept runs that cut a step back again too (a change to how a failed step is
+retried changes only them).
 ``--mesh-factor 2`` coarsens both element sizes (a quick look, not the matrix the goal is stated for). Not a test: the full matrix is 64 runs, hours on 2 cores.
 """
 
@@ -75,6 +77,7 @@ def one_run(scenario: Scenario, folder: Path) -> dict:
     return {"status": s["status"], "reached_mm": s["final_displacement_mm"], "error": s.get("error"),
             "crack_mm": s["final_crack_length_mm"], "failed_releases": s["failed_releases"],
             "cutbacks": s["cutbacks"], "converged_at_roundoff": s["solves_converged_at_roundoff"],
+            "line_search_fallbacks": s.get("line_search_fallbacks"), "max_penetration_mm": s.get("max_penetration_mm"),
             "newton_iterations": s["newton_iterations"], "steps": s["steps"],
             "commit": s["provenance"]["git_commit"], "wall_s": wall}
 
@@ -87,8 +90,11 @@ def previous_runs(paths: list[Path], args: argparse.Namespace) -> dict:
     done = {}
     for path in paths:
         for key, run in _completed_runs(path, args).items():
-            if args.keep_commit is None or (run.get("commit") or "").startswith(args.keep_commit):
-                done[key] = {**run, "kept_from": str(path)}
+            if args.keep_commit is not None and not (run.get("commit") or "").startswith(args.keep_commit):
+                continue
+            if args.run_again_if_cut_back and run.get("cutbacks"):
+                continue
+            done[key] = {**run, "kept_from": str(path)}
     return done
 
 
@@ -104,6 +110,10 @@ def _completed_runs(path: Path, args: argparse.Namespace) -> dict:
                 if r.get("reached_mm") is not None and r["reached_mm"] >= args.depth_mm - 1e-6}
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise SystemExit(f"{path}: not a robustness matrix's JSON ({type(error).__name__}: {error})") from None
+
+
+def _mm(value) -> str:
+    return "not recorded" if value is None else f"{value:.3f} mm"
 
 
 def not_yet_visited(done: dict, results: list[dict]) -> list[dict]:
@@ -142,9 +152,12 @@ def main(argv=None) -> int:
     parser.add_argument("--keep-commit", metavar="COMMIT",
                         help="with --continue-from: keep only the runs made at a commit that starts with this (to "
                              "run the rest again on the code now)")
+    parser.add_argument("--run-again-if-cut-back", action="store_true",
+                        help="with --continue-from: run the kept runs that cut a step back again")
     args = parser.parse_args(argv)
-    if args.keep_commit is not None and args.continue_from is None:
-        parser.error("--keep-commit needs --continue-from")
+    for option in ("keep_commit", "run_again_if_cut_back"):
+        if getattr(args, option) not in (None, False) and args.continue_from is None:
+            parser.error(f"--{option.replace('_', '-')} needs --continue-from")
     done = {} if args.continue_from is None else previous_runs(args.continue_from, args)
 
     lines = [f"benchmarks/robustness.py {' '.join(argv if argv is not None else sys.argv[1:])}",
@@ -165,7 +178,9 @@ def main(argv=None) -> int:
             line = (f"{d:g} mm  J {j:>5g}  {geometry:<5}  mu {mu:g}: {result['status']:<11} "
                     f"reached {reached if reached is None else f'{reached:.2f}'} mm, crack "
                     f"{result.get('crack_mm')} mm, failed releases {result.get('failed_releases')}, cut-backs "
-                    f"{result.get('cutbacks')}, at round-off {result.get('converged_at_roundoff')}, "
+                    f"{result.get('cutbacks')}, line-search fallbacks {result.get('line_search_fallbacks', 'n/a')}, "
+                    f"at round-off {result.get('converged_at_roundoff')}, penetration "
+                    f"{_mm(result.get('max_penetration_mm'))}, "
                     f"{result.get('newton_iterations')} Newton its, "
                     f"{result['wall_s']:.0f} s")
             if (d, j, geometry, mu) in done:

@@ -47,6 +47,7 @@ from liverfx.materials.prony import checked_series
 from liverfx.papers import (GOKGOL_TIP_ANGLE_DEG, GOKGOL_TOUGHNESS_J_M2, KOBAYASHI_COARSE_DIVISIONS, by_diameter,
                             OKAMURA_KARNOPP_BOVINE_LIVER)
 from liverfx.scenario_reference import default as reference_default
+from liverfx.solve.snes import LINE_SEARCH_TYPES
 
 GEOMETRY_KINDS = ("axisymmetric_block", "plane_slab")
 MODES_BY_KIND = {"axisymmetric_block": ("axisymmetric",), "plane_slab": ("plane_stress", "plane_strain")}
@@ -79,7 +80,8 @@ FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm", "release_substeps"
                  "channel_energy_fraction", "precut_mm")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s", "onset_mm")
 OUTPUT_KEYS = ("dir", "track_points_mm")
-SOLVER_KEYS = ("formulation", "degree", "quadrature_degree", "max_cutbacks", "snes", "contact")
+SOLVER_KEYS = ("formulation", "degree", "quadrature_degree", "max_cutbacks", "fallback_line_search", "snes",
+               "contact")
 CONTACT_KEYS = ("penalty_scale", "augmentations", "penetration_tolerance_mm", "friction_slip_mm", "penalty_smoothing_mm",
                 "push_held_tissue")
 PRONY_KEYS = ("alpha", "tau_s")
@@ -966,8 +968,14 @@ class SolverSpec:
     degree: int = reference_default("solver", "degree")
     quadrature_degree: int | None = reference_default("solver", "quadrature_degree")
     max_cutbacks: int = reference_default("solver", "max_cutbacks")
+    fallback_line_search: str = reference_default("solver", "fallback_line_search")
     snes: Mapping[str, Any] = field(default_factory=lambda: types.MappingProxyType({}))
     contact: ContactSpec = field(default_factory=ContactSpec)
+
+    @property
+    def fallback_line_search_type(self) -> str | None:
+        """The fallback's PETSc line search type, None for 'none'."""
+        return None if self.fallback_line_search == "none" else self.fallback_line_search
 
     def __post_init__(self):
         check = _Table("solver")
@@ -978,6 +986,7 @@ class SolverSpec:
         if self.quadrature_degree is not None:
             check.check_integer("quadrature_degree", self.quadrature_degree, low=1)
         check.check_integer("max_cutbacks", self.max_cutbacks, low=0)
+        check.check_string("fallback_line_search", self.fallback_line_search, ("none", *LINE_SEARCH_TYPES))
         snes = _Table("solver.snes")
         for key, value in self.snes.items():
             if key.startswith("-"):
@@ -1438,6 +1447,7 @@ def _read_solver(sec: _Section, material: MaterialSpec) -> SolverSpec:
     degree = sec.integer("degree", defaults.degree)
     quadrature = sec.integer("quadrature_degree", defaults.quadrature_degree)
     max_cutbacks = sec.integer("max_cutbacks", defaults.max_cutbacks)
+    fallback_line_search = sec.string("fallback_line_search", defaults.fallback_line_search)
     snes = dict(sec.table("snes") or {})
     csec = _Section(sec.source, "solver.contact", sec.table("contact") or {}, CONTACT_KEYS)
     readers = {float: csec.number, int: csec.integer, bool: csec.boolean}
@@ -1448,6 +1458,7 @@ def _read_solver(sec: _Section, material: MaterialSpec) -> SolverSpec:
     sec.finish()
     with sec.reporting():
         solver = SolverSpec(formulation=formulation, degree=degree, quadrature_degree=quadrature,
-                            max_cutbacks=max_cutbacks, snes=types.MappingProxyType(snes), contact=contact)
+                            max_cutbacks=max_cutbacks, fallback_line_search=fallback_line_search,
+                            snes=types.MappingProxyType(snes), contact=contact)
         _check_solver_fits(solver, material)
     return solver

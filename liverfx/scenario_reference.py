@@ -150,6 +150,11 @@ KEYS: tuple[Key, ...] = (
     _k("solver", "quadrature_degree", None, "none: liverfx.problem.default_quadrature_degree"),
     _k("solver", "max_cutbacks", 6, "step halvings allowed: no substep is shorter than the step halved this many "
        "times"),
+    _k("solver", "fallback_line_search", "cp", "a substep whose Newton solve fails in its line search is solved "
+       "again over the same step with this line search (PETSc's `basic`, `bt`, `l2`, `cp`) before it is cut back; "
+       "`none`: cut back at once. `cp` seeks the critical point of the energy along the Newton step, where `bt` "
+       "needs the residual's norm to fall, which a contact's kinks can stop (the 3 mm needle pressing the block "
+       "27 mm deep: `bt` failed at every cut-back, `cp` passed, `l2` failed a millimetre later)"),
     _k("solver", "snes", Rule("{}"), "the table [solver.snes]"),
     _k("solver", "contact", Rule("the defaults below"), "the table [solver.contact]"),
     _k("solver.snes", "<option>", Rule("liverfx.solve.snes's"), "PETSc options without the leading '-' and the "

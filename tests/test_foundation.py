@@ -218,3 +218,23 @@ def test_parameters_are_checked_at_construction():
         MooneyRivlin5(C10=1.0, C01_Pa=1.0, bulk_modulus_Pa=1.0)
     with pytest.raises(TypeError, match="must be a number"):
         LinearElastic(E_Pa="1 kPa", poisson=0.3)
+
+
+def test_a_solve_can_use_another_line_search_and_the_solvers_own_comes_back(square):
+    # A Jacobian of the wrong sign points Newton uphill: backtracking finds no decrease (DIVERGED_LINE_SEARCH),
+    # the critical-point search follows the line to where the energy along it is stationary, away from the
+    # root, and stops on the divergence tolerance (measured with PETSc 3.18): which search ran shows in the reason.
+    V = _compat.function_space(square.mesh, "DG", 0)
+    u, v, du = dolfinx.fem.Function(V), ufl.TestFunction(V), ufl.TrialFunction(V)
+    solver = SNESSolver((u - 2.0) * v * ufl.dx, u, [], jacobian=-du * v * ufl.dx, quadrature_degree=2,
+                        options={"snes_linesearch_type": "bt", "snes_max_it": 30})
+    reasons = []
+    for line_search in (None, "cp", None, "bt"):
+        u.x.array[:] = 6.0
+        with pytest.raises(SolverDivergedError) as failure:
+            solver.solve(line_search=line_search)
+        reasons.append(failure.value.reason_name)
+    assert reasons == ["DIVERGED_LINE_SEARCH", "DIVERGED_DTOL", "DIVERGED_LINE_SEARCH", "DIVERGED_LINE_SEARCH"]
+    with pytest.raises(ValueError, match="line search 'steepest': not one of basic, bt, l2, cp"):
+        solver.solve(line_search="steepest")
+    solver.destroy()

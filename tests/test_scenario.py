@@ -348,6 +348,8 @@ CASES = [
      ["[output] track_points_mm", "pairs", "got [[0.0, 1.0, 2.0]]"]),
     ("output key", _set("output", "directory", "out"), ["[output] directory", "did you mean dir", "got 'out'"]),
     ("formulation", _set("solver", "formulation", "hybrid"), ["[solver] formulation", "got 'hybrid'"]),
+    ("fallback line search", _set("solver", "fallback_line_search", "newton"),
+     ["[solver] fallback_line_search", "cp", "got 'newton'"]),
     ("mixed needs a split", _set("solver", "formulation", "mixed"),
      ["[solver] formulation", "Prony", "got 'mixed'"]),
     ("mixed degree", _set("solver", "degree", 1, _set("solver", "formulation", "mixed")),
@@ -432,6 +434,7 @@ SPEC_CASES = [
     ("steps", "loading", {"steps": 0}, {"loading.steps": 0}),
     ("output dir", "output", {"dir": ""}, {"output.dir": ""}),
     ("formulation", "solver", {"formulation": "hybrid"}, {"solver.formulation": "hybrid"}),
+    ("fallback line search", "solver", {"fallback_line_search": "none "}, {"solver.fallback_line_search": "none "}),
     ("snes", "solver", {"snes": {"-snes_rtol": 1e-8}}, {"solver.snes": {"-snes_rtol": 1e-8}}),
     ("contact", "solver.contact", {"penalty_scale": -1.0}, {"solver.contact.penalty_scale": -1.0}),
 ]

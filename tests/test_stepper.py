@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import ufl
+from petsc4py import PETSc
 
 from liverfx.geometry import rectangle
 from liverfx.materials.hyperelastic import LinearElastic, NeoHookean
@@ -153,3 +154,51 @@ def test_the_factorisation_follows_the_measured_symmetry_and_the_states_say():
         assert pc.getType() == ("lu" if unsymmetric else "cholesky")
         forces[unsymmetric] = problem.reaction_force_N("top", 1)
     assert forces[False] == pytest.approx(forces[True], rel=1e-10)
+
+
+@pytest.mark.parametrize("reason, fallback, expected", [
+    (PETSc.SNES.ConvergedReason.DIVERGED_LINE_SEARCH, "cp", "fallback"),
+    (PETSc.SNES.ConvergedReason.DIVERGED_LINE_SEARCH, None, "cut back"),
+    (PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT, "cp", "cut back"),
+])
+def test_a_failed_line_search_is_tried_again_with_the_fallback_before_a_cut_back(reason, fallback, expected):
+    problem, stepper = punch(max_it=25, max_cutbacks=2, depth_mm=0.5)
+    stepper.fallback_line_search = fallback
+    solve, tried = stepper.attempt, []
+
+    def attempt(t, dt, line_search=None):  # the solver's own line search fails the whole step
+        tried.append((t, dt, line_search))
+        if line_search is None and dt > 0.5:
+            raise SolverDivergedError("refused", reason, 3, 1.0)
+        return solve(t, dt, line_search=line_search)
+
+    stepper.attempt = attempt
+    record = stepper.step_to(1.0)
+    if expected == "fallback":
+        assert tried == [(0.0, 1.0, None), (0.0, 1.0, "cp")]
+        assert (record.substeps, record.cutbacks, record.line_search_fallbacks) == (1, 0, 1)
+    else:
+        assert tried == [(0.0, 1.0, None), (0.0, 0.5, None), (0.5, 0.5, None)]
+        assert (record.substeps, record.cutbacks, record.line_search_fallbacks) == (2, 1, 0)
+    assert record.newton_iterations == stepper.solver.timings.newton_iterations + 3  # the refused solve's too
+    assert stepper.time_s == 1.0
+
+
+def test_a_fallback_that_fails_too_is_cut_back_and_its_iterations_counted():
+    problem, stepper = punch(max_it=25, max_cutbacks=1, depth_mm=0.5)
+    stepper.fallback_line_search = "l2"
+    solve, tried = stepper.attempt, []
+
+    def attempt(t, dt, line_search=None):
+        tried.append((t, dt, line_search))
+        if dt > 0.5:
+            raise SolverDivergedError("refused", PETSc.SNES.ConvergedReason.DIVERGED_LINE_SEARCH, 2, 1.0)
+        return solve(t, dt, line_search=line_search)
+
+    stepper.attempt = attempt
+    record = stepper.step_to(1.0)
+    assert tried == [(0.0, 1.0, None), (0.0, 1.0, "l2"), (0.0, 0.5, None), (0.5, 0.5, None)]
+    assert (record.cutbacks, record.line_search_fallbacks) == (1, 0)
+    assert record.newton_iterations == stepper.solver.timings.newton_iterations + 4
+    with pytest.raises(ValueError, match="fallback_line_search 'newton' is not one of basic, bt, l2, cp"):
+        Stepper(problem, fallback_line_search="newton")

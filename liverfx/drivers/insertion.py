@@ -37,7 +37,7 @@ from liverfx.kinematics import MODES
 from liverfx.problem import FORMULATIONS, SolidProblem
 from liverfx.quadrature import QuadratureStore
 from liverfx.release import ReleaseController, ReleaseSettings
-from liverfx.solve.snes import SolverDivergedError
+from liverfx.solve.snes import LINE_SEARCH_TYPES, SolverDivergedError
 from liverfx.solve.stepper import Stepper, StepperSnapshot
 
 
@@ -171,11 +171,13 @@ INSERTION_SNES_DEFAULTS = {"snes_linesearch_type": "bt", "snes_max_it": 50}
 
 @dataclass(frozen=True)
 class SolverSettings:
-    """PETSc options of the Newton solver (names without the leading '-', over ``INSERTION_SNES_DEFAULTS``) and
-    the step halvings allowed before a step fails."""
+    """PETSc options of the Newton solver (names without the leading '-', over ``INSERTION_SNES_DEFAULTS``), the
+    step halvings allowed before a step fails and the line search a step's failed line search is tried again
+    with before that (``liverfx.solve.stepper.Stepper``'s fallback_line_search; None: cut back at once)."""
 
     petsc_options: Mapping[str, object] = field(default_factory=dict)
     max_cutbacks: int = 8
+    fallback_line_search: str | None = None
 
     def __post_init__(self):
         options = self.petsc_options
@@ -184,6 +186,7 @@ class SolverSettings:
             reject(self, "petsc_options", "a mapping of PETSc option names (without the leading '-') to values")
         object.__setattr__(self, "petsc_options", MappingProxyType(dict(options)))
         check_integer(self, "max_cutbacks", minimum=0)
+        check_choice(self, "fallback_line_search", (None, *LINE_SEARCH_TYPES))
 
     def options_with_defaults(self) -> dict:
         return {**INSERTION_SNES_DEFAULTS, **self.petsc_options}
@@ -258,7 +261,8 @@ class ContactInsertion:
                                    tool_depth_mm=self._depth_mm, symmetry_factor=layout.symmetry_factor)
         self.path: ToolPath | None = None
         self.stepper = Stepper(problem, update_loads=self._move_tool, solver_options=solver.options_with_defaults(),
-                               max_cutbacks=solver.max_cutbacks, on_commit=[self.ledger.commit],
+                               max_cutbacks=solver.max_cutbacks, fallback_line_search=solver.fallback_line_search,
+                               on_commit=[self.ledger.commit],
                                states=[self.contact], augmented=[self.contact] if self.contact.augmented else None,
                                max_augmentations=contact.augmentations)
         if self.crack is None:  # with a crack, released wall nodes start inside the tool by design (r0 < R)

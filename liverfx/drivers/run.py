@@ -384,7 +384,8 @@ class _ContactDriver:
                 # Shaft friction acts on the crack faces the needle slides along (released part only); on the
                 # free surface it would stick the tissue to the tip and keep the crack from opening.
                 friction_groups=[layout.axis_line] if crack is not None else None),
-            solver=SolverSettings(s.solver.snes, max_cutbacks=s.solver.max_cutbacks),
+            solver=SolverSettings(s.solver.snes, max_cutbacks=s.solver.max_cutbacks,
+                                  fallback_line_search=s.solver.fallback_line_search_type),
             release=ReleaseSettings(**crack_numerics))
         self.problem = self.insertion.problem
         self.tool, self.tool_axis_x_mm, self.crack = tool, axis_x, crack
@@ -434,6 +435,7 @@ class _ContactDriver:
                                                                else "without") + " a held line")
         insertion.contact.penetration_tolerance_mm = c.penetration_tolerance_mm
         insertion.stepper.max_augmentations = c.augmentations
+        insertion.stepper.fallback_line_search = scenario.solver.fallback_line_search_type
         self.tool = tool
         self.scenario, self.layout = scenario, layout
         self.shaft_friction = self._karnopp(scenario)
@@ -551,7 +553,8 @@ class _SteppedDriver:
     def _make_stepper(self):
         s = self.scenario
         self.stepper = Stepper(self.problem, update_loads=self.update_loads, solver_options=dict(s.solver.snes),
-                               max_cutbacks=s.solver.max_cutbacks)
+                               max_cutbacks=s.solver.max_cutbacks,
+                               fallback_line_search=s.solver.fallback_line_search_type)
 
     def run(self, times_s, on_row: Callable[[dict], None]) -> None:
         for t in times_s:
@@ -827,6 +830,7 @@ class PreparedRun:
             "newton_iterations": int(sum(r["newton_iterations"] for r in rows)),
             # step halvings after a failed solve (the crack loop's release paths halve on their own, uncounted)
             "cutbacks": int(sum(record.cutbacks for record in self.driver.stepper.records)),
+            "line_search_fallbacks": int(sum(record.line_search_fallbacks for record in self.driver.stepper.records)),
             # solves SNES gave up on at a residual within round-off of zero (accepted: SNESSolver.solve), since
             # the process started (a resumed run counts from its resume)
             "solves_converged_at_roundoff": self.driver.stepper.solver.timings.converged_at_roundoff,

@@ -49,6 +49,9 @@ SYMMETRY_TOLERANCE = 1e-10
 #: runs out of iterations.
 STAGNATION_REASONS = (PETSc.SNES.ConvergedReason.DIVERGED_LINE_SEARCH, PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT)
 
+#: PETSc's SNESLineSearch types a solve can be asked to use instead of the options' (``SNESSolver.solve``)
+LINE_SEARCH_TYPES = ("basic", "bt", "l2", "cp")
+
 
 def _reason_name(reason: int) -> str:
     for name, value in vars(PETSc.SNES.ConvergedReason).items():
@@ -127,17 +130,23 @@ class SNESSolver:
         self._extra_load_on = False
         self._lifting = True
 
-        comm = u.function_space.mesh.comm
-        self.snes = PETSc.SNES().create(comm)
-        self.snes.setOptionsPrefix(self.prefix)
         self._set_options(options or {})
-        self.snes.setFunction(self._assemble_residual, self._b)
-        self.snes.setJacobian(self._assemble_jacobian, self._A)
-        self.snes.setFromOptions()
-        self.snes.getKSP().setFromOptions()
-        self.snes.setConvergenceHistory(reset=True)
+        self.snes = self._new_snes(self.prefix)
+        #: SNES objects that differ from ``snes`` in their line search only, made at their first use (petsc4py
+        #: 3.18 cannot change a SNES's line search once set up): same callbacks, vectors and options
+        self._other_line_searches: dict[str, PETSc.SNES] = {}
         #: the residual norm the last solve started from
         self.initial_residual_norm = float("nan")
+
+    def _new_snes(self, prefix: str) -> PETSc.SNES:
+        snes = PETSc.SNES().create(self.u.function_space.mesh.comm)
+        snes.setOptionsPrefix(prefix)
+        snes.setFunction(self._assemble_residual, self._b)
+        snes.setJacobian(self._assemble_jacobian, self._A)
+        snes.setFromOptions()
+        snes.getKSP().setFromOptions()
+        snes.setConvergenceHistory(reset=True)
+        return snes
 
     def _set_options(self, options: dict) -> None:
         database = PETSc.Options()
@@ -145,11 +154,15 @@ class SNESSolver:
         if merged.get("pc_type") not in ("lu", "cholesky"):  # the factor package means nothing (PETSc warns) else
             merged.pop("pc_factor_mat_solver_type", None)
         self._options_set_here = []
+        #: the options in force under the prefix, given, default or found in the database (a SNES with another
+        #: line search copies them)
+        self._options_in_force = {}
         for key, value in merged.items():
             name = self.prefix + key
             if key in options or not database.hasName(name):
                 database.setValue(name, value)
                 self._options_set_here.append(name)
+            self._options_in_force[key] = database.getString(name)
         #: the factorisation is liverfx's own (MUMPS's LU), which factorise_symmetric may change to Cholesky: no
         #: factorisation option given here (a new factor object would not see them: they are released after the
         #: first solve) and no pc_type or factor package in the database
@@ -205,8 +218,12 @@ class SNESSolver:
         self._extra_load_on = False
 
     # -- solve -----------------------------------------------------------------------------------------------
-    def solve(self, label: str = "solve", *, absolute_tolerance: float | None = None) -> int:
+    def solve(self, label: str = "solve", *, absolute_tolerance: float | None = None,
+              line_search: str | None = None) -> int:
         """Solve from the current ``u``; returns the Newton iterations, raises if SNES did not converge.
+
+        ``line_search``: one of :data:`LINE_SEARCH_TYPES` for this solve instead of the options' (the same
+        options otherwise; its Jacobians are factorised by LU).
 
         ``absolute_tolerance``: a residual norm that counts as converged in this solve, when larger than the
         options' snes_atol. A solve that starts next to a solution (after a contact multiplier update) would
@@ -219,38 +236,59 @@ class SNESSolver:
         stiff problem (a contact penalty, millimetre units) the residual's floor lies above snes_atol = 1e-12.
         """
         start = time.perf_counter()
+        snes = self._snes_with(line_search)
         _compat.petsc_vec(self.u).copy(self._x)
         self._lifting = self._boundary_values_change()
-        tolerances = self.snes.getTolerances()
+        tolerances = snes.getTolerances()
         if absolute_tolerance is not None and absolute_tolerance > tolerances[1]:
-            self.snes.setTolerances(atol=float(absolute_tolerance))
+            snes.setTolerances(atol=float(absolute_tolerance))
         try:
-            self.snes.solve(None, self._x)
+            snes.solve(None, self._x)
         finally:
-            self.snes.setTolerances(*tolerances)
-        history = self.snes.getConvergenceHistory()[0]
+            snes.setTolerances(*tolerances)
+        history = snes.getConvergenceHistory()[0]
         self.initial_residual_norm = float(history[0]) if len(history) else float("nan")
         # Everything (MUMPS options included) has been read by the first solve's set-up: give the options back,
         # so that hundreds of solvers in one process (fitting, tests) do not fill PETSc's database (512 entries
         # in PETSc 3.18).
         self._release_options()
-        reason = self.snes.getConvergedReason()
-        iterations = self.snes.getIterationNumber()
+        reason = snes.getConvergedReason()
+        iterations = snes.getIterationNumber()
         self.timings.total += time.perf_counter() - start
         self.timings.newton_iterations += iterations
         self.timings.solves += 1
         if reason <= 0:
-            if not self._stagnated_at_a_solution(reason, absolute_tolerance):
-                raise SolverDivergedError(label, reason, iterations, self.snes.getFunctionNorm())
+            if not self._stagnated_at_a_solution(snes, reason, absolute_tolerance):
+                raise SolverDivergedError(label, reason, iterations, snes.getFunctionNorm())
             self.timings.converged_at_roundoff += 1
         self._update_u(self._x)
         return iterations
 
-    def _stagnated_at_a_solution(self, reason: int, absolute_tolerance: float | None) -> bool:
+    def _snes_with(self, line_search: str | None) -> PETSc.SNES:
+        if line_search is None or line_search == self._options_in_force["snes_linesearch_type"]:
+            return self.snes
+        if line_search not in LINE_SEARCH_TYPES:
+            raise ValueError(f"line search {line_search!r}: not one of {', '.join(LINE_SEARCH_TYPES)}")
+        if line_search not in self._other_line_searches:
+            prefix = f"{self.prefix}{line_search}_"
+            options = {**self._options_in_force, "snes_linesearch_type": line_search}
+            if self._default_factorisation:  # LU, whatever factorise_symmetric made of the main one
+                options.update(pc_type="lu", pc_factor_mat_solver_type=DEFAULT_OPTIONS["pc_factor_mat_solver_type"])
+            database = PETSc.Options()
+            for key, value in options.items():
+                database.setValue(prefix + key, value)
+            try:
+                self._other_line_searches[line_search] = self._new_snes(prefix)
+            finally:
+                for key in options:
+                    database.delValue(prefix + key)
+        return self._other_line_searches[line_search]
+
+    def _stagnated_at_a_solution(self, snes: PETSc.SNES, reason: int, absolute_tolerance: float | None) -> bool:
         if reason not in STAGNATION_REASONS:
             return False
-        self._assemble_residual(self.snes, self._x, self._b)  # SNES's stored norm may be a line search trial's
-        if self._b.norm() <= max(self.snes.getTolerances()[1], absolute_tolerance or 0.0):
+        self._assemble_residual(snes, self._x, self._b)  # SNES's stored norm may be a line search trial's
+        if self._b.norm() <= max(snes.getTolerances()[1], absolute_tolerance or 0.0):
             return True
         return self._within_roundoff(self._A, self._x, self._b)
 
@@ -360,7 +398,7 @@ class SNESSolver:
 
     def destroy(self) -> None:
         """Free the PETSc objects now instead of at garbage collection (many solvers in one process)."""
-        for obj in (self.snes, self._A, self._b, self._x, self._extra_load):
+        for obj in (self.snes, *self._other_line_searches.values(), self._A, self._b, self._x, self._extra_load):
             if obj is not None:
                 obj.destroy()
         self._release_options()

@@ -5,7 +5,8 @@ sets the caller's load and displacement Constants) and the law's ``prepare``, an
 diverges or, in finite strain, when an element inverts (det F <= 0 at a quadrature point: an energy written in C
 cannot see the inversion, so Newton may "converge" to a meaningless state). A failed step restores the unknown,
 halves dt and tries again, down to the step halved ``max_cutbacks`` times; after a success dt grows back
-(doubling) toward the requested step. Only converged states are committed to the law's history.
+(doubling) toward the requested step. A solve whose line search failed is first tried again over the same dt
+with ``fallback_line_search``, when one is given. Only converged states are committed to the law's history.
 """
 
 from __future__ import annotations
@@ -16,7 +17,9 @@ from typing import Callable
 
 import numpy as np
 
-from liverfx.solve.snes import SNESSolver, SolverDivergedError
+from petsc4py import PETSc
+
+from liverfx.solve.snes import LINE_SEARCH_TYPES, SNESSolver, SolverDivergedError
 
 
 #: The random displacements at which the tangent's symmetry is measured: this fraction of the mesh's extent
@@ -66,13 +69,16 @@ class StepRecord:
     substeps: int
     cutbacks: int
     wall_time_s: float
+    #: substeps solved by the fallback line search after the options' line search had failed them
+    line_search_fallbacks: int = 0
 
 
 class Stepper:
     def __init__(self, problem, *, update_loads: Callable[[float], None] | None = None,
                  solver_options: dict | None = None, max_cutbacks: int = 6, check_inversion: bool | None = None,
                  prefix: str | None = None, on_commit: list[Callable[[float], None]] | None = None,
-                 states: list | None = None, augmented: list | None = None, max_augmentations: int = 0):
+                 states: list | None = None, augmented: list | None = None, max_augmentations: int = 0,
+                 fallback_line_search: str | None = None):
         self.problem = problem
         self.update_loads = update_loads or (lambda t_s: None)
         #: Called with the time after each converged (sub)step, after the law's own commit: contact slip
@@ -87,6 +93,12 @@ class Stepper:
         #: (a contact with friction is not symmetric) it picks the factorisation before each solve
         self.tangent_is_symmetric = self.solver.jacobian_is_symmetric(SYMMETRY_PROBE_SCALE * _extent_mm(problem.mesh))
         self.max_cutbacks = int(max_cutbacks)
+        #: the line search (liverfx.solve.snes.LINE_SEARCH_TYPES) a substep whose solve failed in its line search
+        #: is tried again with, over the same dt, before it is cut back; None: cut back at once
+        self.fallback_line_search = fallback_line_search
+        if fallback_line_search is not None and fallback_line_search not in LINE_SEARCH_TYPES:
+            raise ValueError(f"stepper: fallback_line_search {fallback_line_search!r} is not one of "
+                             f"{', '.join(LINE_SEARCH_TYPES)}")
         finite = getattr(problem.law, "finite_strain", True)
         self.check_inversion = finite if check_inversion is None else check_inversion
         #: Checks of a converged solve, each returning None or what is wrong with it: a solve that fails one is
@@ -122,9 +134,10 @@ class Stepper:
     def time_s(self) -> float:
         return float(self.problem.time.value)
 
-    def attempt(self, t_start: float, dt: float) -> int:
-        """One solve from the last committed state at ``t_start`` over ``dt``, nothing committed. On failure
-        (also an inverted element) the unknown is as it was before the call and SolverDivergedError is raised."""
+    def attempt(self, t_start: float, dt: float, line_search: str | None = None) -> int:
+        """One solve from the last committed state at ``t_start`` over ``dt``, nothing committed, with the
+        solver's line search or ``line_search``. On failure (also an inverted element) the unknown is as it was
+        before the call and SolverDivergedError is raised."""
         problem = self.problem
         saved = problem.unknown.x.array.copy()
         problem.dt.value = dt
@@ -140,7 +153,7 @@ class Stepper:
         iterations = 0
         exhausted = None
         try:
-            iterations = self._solve_and_check(label)
+            iterations = self._solve_and_check(label, line_search=line_search)
             # the accuracy the step's first solve was asked for, as an absolute residual: the solves after an
             # update start next to it and are held to the same, not to rtol times their own start
             rtol = self.solver.snes.getTolerances()[0]
@@ -151,7 +164,7 @@ class Stepper:
                     break
                 for constraint in self.augmented:
                     constraint.augment()
-                iterations += self._solve_and_check(f"{label}, augmentation {update}", step_accuracy)
+                iterations += self._solve_and_check(f"{label}, augmentation {update}", step_accuracy, line_search)
                 self.augmentations_done += 1
                 violated = self._violated_constraints()
             if violated:
@@ -170,8 +183,9 @@ class Stepper:
     def _violated_constraints(self) -> list[str]:
         return [found for found in (c.augmentation_needed() for c in self.augmented) if found]
 
-    def _solve_and_check(self, label: str, absolute_tolerance: float | None = None) -> int:
-        iterations = self.solver.solve(label=label, absolute_tolerance=absolute_tolerance)
+    def _solve_and_check(self, label: str, absolute_tolerance: float | None = None,
+                         line_search: str | None = None) -> int:
+        iterations = self.solver.solve(label=label, absolute_tolerance=absolute_tolerance, line_search=line_search)
         if self.check_inversion:
             jacobian = self.problem.minimum_jacobian()
             if not jacobian > 0.0:
@@ -225,6 +239,24 @@ class Stepper:
             if hasattr(state, "rollback"):
                 state.rollback()
 
+    def _attempt_or_fall_back(self, t_start: float, dt: float) -> tuple[int, bool]:
+        """:meth:`attempt`, and once more with the fallback line search if its line search failed: the Newton
+        iterations, and whether the fallback solved it. A failure raised counts the iterations of both."""
+        try:
+            return self.attempt(t_start, dt), False
+        except SolverDivergedError as failure:
+            if (self.fallback_line_search is None
+                    or failure.reason != PETSc.SNES.ConvergedReason.DIVERGED_LINE_SEARCH):
+                raise
+            spent = failure.iterations
+        self.problem.time.value = t_start
+        self._rollback()
+        try:
+            return spent + self.attempt(t_start, dt, line_search=self.fallback_line_search), True
+        except SolverDivergedError as failure:
+            failure.iterations += spent
+            raise
+
     def step_to(self, t_end_s: float) -> StepRecord:
         """Advance from the current time to ``t_end_s``, cutting back as needed.
 
@@ -240,13 +272,15 @@ class Stepper:
         unit_s = (t_end_s - t_start) / units
         done = 0
         size = units
-        iterations = substeps = cutbacks = 0
+        iterations = substeps = cutbacks = fallbacks = 0
         while done < units:
             size = min(size, units - done)
             t = t_start + done * unit_s
             dt = t_end_s - t if done + size == units else size * unit_s
             try:
-                iterations += self.attempt(t, dt)
+                spent, fell_back = self._attempt_or_fall_back(t, dt)
+                iterations += spent
+                fallbacks += fell_back
             except SolverDivergedError as failure:
                 iterations += failure.iterations
                 self.problem.time.value = t
@@ -263,6 +297,6 @@ class Stepper:
         self.problem.time.value = t_end_s
         self.step_count += 1
         record = StepRecord(self.step_count, t_end_s, iterations, substeps, cutbacks,
-                            _time.perf_counter() - start_wall)
+                            _time.perf_counter() - start_wall, fallbacks)
         self.records.append(record)
         return record

@@ -407,15 +407,21 @@ def test_the_stress_picture_of_a_needle_in_a_half_slab_shows_the_crack_and_the_n
 def test_tip_radius_side_roller_and_release_numerics_reach_the_contact_driver():
     data = {**HALF_SLAB_NEEDLE, "geometry": {**HALF_SLAB_NEEDLE["geometry"], "side_condition": "roller"},
             "tool": {**HALF_SLAB_NEEDLE["tool"], "tip_radius_mm": 0.1},
-            "fracture": {**HALF_SLAB_NEEDLE["fracture"], "release_substeps": 8, "release_ratio_step": 0.05}}
+            "fracture": {**HALF_SLAB_NEEDLE["fracture"], "release_substeps": 8, "release_ratio_step": 0.05},
+            "solver": {**HALF_SLAB_NEEDLE.get("solver", {}), "fallback_line_search": "none"}}
     run = prepare_run(Scenario.from_dict(data))
     insertion = run.driver.insertion
     settings = insertion.release_controller.settings
     assert (settings.release_substeps, settings.ratio_step, run.driver.tool.tip_radius_mm) == (8, 0.05, 0.1)
     assert run.layout.fixed == [("rear", 0), ("rear", 1), ("side", 0)]
+    assert insertion.stepper.fallback_line_search is None
     default = prepare_run(Scenario.from_dict(HALF_SLAB_NEEDLE))
     settings = default.driver.insertion.release_controller.settings
     assert (settings.release_substeps, settings.ratio_step, default.driver.tool.tip_radius_mm) == (16, 0.01, 0.0)
+    assert default.driver.insertion.stepper.fallback_line_search == "cp"
+    default.update(default.scenario.with_changes({"solver.fallback_line_search": "l2", "solver.max_cutbacks": 3}))
+    assert (default.driver.insertion.stepper.fallback_line_search, default.driver.insertion.stepper.max_cutbacks) \
+        == ("l2", 3)
 
 
 # --- files, ranks and the command ----------------------------------------------------------------------------------

@@ -436,6 +436,7 @@ class _ContactDriver:
         insertion.contact.penetration_tolerance_mm = c.penetration_tolerance_mm
         insertion.stepper.max_augmentations = c.augmentations
         insertion.stepper.fallback_line_search = scenario.solver.fallback_line_search_type
+        insertion.stepper.max_cutbacks = scenario.solver.max_cutbacks
         self.tool = tool
         self.scenario, self.layout = scenario, layout
         self.shaft_friction = self._karnopp(scenario)

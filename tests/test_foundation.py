@@ -238,3 +238,19 @@ def test_a_solve_can_use_another_line_search_and_the_solvers_own_comes_back(squa
     with pytest.raises(ValueError, match="line search 'steepest': not one of basic, bt, l2, cp"):
         solver.solve(line_search="steepest")
     solver.destroy()
+
+
+def test_another_line_search_keeps_the_options_found_under_the_prefix(square):
+    # An option that only the database holds (as PETSC_OPTIONS would put it there), and that liverfx's defaults
+    # do not name, reaches the other SNES too: here a limit of 2 residual evaluations, too few to converge in.
+    database = PETSc.Options()
+    database.setValue("outside_snes_max_funcs", 2)
+    V = _compat.function_space(square.mesh, "Lagrange", 1)
+    u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)
+    solver = SNESSolver((u**3 - 8.0) * v * ufl.dx, u, [], quadrature_degree=4, prefix="outside_")
+    database.delValue("outside_snes_max_funcs")
+    for line_search in (None, "cp"):
+        u.x.array[:] = 1.0
+        with pytest.raises(SolverDivergedError, match="DIVERGED_FUNCTION_COUNT"):
+            solver.solve(line_search=line_search)
+    solver.destroy()

@@ -154,15 +154,15 @@ class SNESSolver:
         if merged.get("pc_type") not in ("lu", "cholesky"):  # the factor package means nothing (PETSc warns) else
             merged.pop("pc_factor_mat_solver_type", None)
         self._options_set_here = []
-        #: the options in force under the prefix, given, default or found in the database (a SNES with another
-        #: line search copies them)
-        self._options_in_force = {}
         for key, value in merged.items():
             name = self.prefix + key
             if key in options or not database.hasName(name):
                 database.setValue(name, value)
                 self._options_set_here.append(name)
-            self._options_in_force[key] = database.getString(name)
+        #: every option under the prefix, given here, a default or already in the database (PETSC_OPTIONS): a
+        #: SNES with another line search copies them
+        self._options_in_force = {name[len(self.prefix):]: value for name, value in database.getAll().items()
+                                  if name.startswith(self.prefix)}
         #: the factorisation is liverfx's own (MUMPS's LU), which factorise_symmetric may change to Cholesky: no
         #: factorisation option given here (a new factor object would not see them: they are released after the
         #: first solve) and no pc_type or factor package in the database

@@ -235,6 +235,8 @@ def test_a_solve_can_use_another_line_search_and_the_solvers_own_comes_back(squa
             solver.solve(line_search=line_search)
         reasons.append(failure.value.reason_name)
     assert reasons == ["DIVERGED_LINE_SEARCH", "DIVERGED_DTOL", "DIVERGED_LINE_SEARCH", "DIVERGED_LINE_SEARCH"]
+    # both SNES gave their options back after their first solve
+    assert not [name for name in PETSc.Options().getAll() if name.startswith(solver.prefix)]
     with pytest.raises(ValueError, match="line search 'steepest': not one of basic, bt, l2, cp"):
         solver.solve(line_search="steepest")
     solver.destroy()
@@ -253,4 +255,20 @@ def test_another_line_search_keeps_the_options_found_under_the_prefix(square):
         u.x.array[:] = 1.0
         with pytest.raises(SolverDivergedError, match="DIVERGED_FUNCTION_COUNT"):
             solver.solve(line_search=line_search)
+    solver.destroy()
+
+
+def test_another_line_search_gives_mumps_its_options_at_its_first_factorisation(square, capfd):
+    # MUMPS reads its options when the first solve factorises, after the SNES was set up: ICNTL(4) = 2 makes it
+    # print its statistics then (on the rank that hosts it).
+    V = _compat.function_space(square.mesh, "Lagrange", 1)
+    u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)
+    solver = SNESSolver((u**3 - 8.0) * v * ufl.dx, u, [], quadrature_degree=4,
+                        options={"snes_linesearch_type": "bt", "mat_mumps_icntl_4": 2})
+    u.x.array[:] = 1.0
+    capfd.readouterr()
+    solver.solve(line_search="cp")
+    printed = "ICNTL" in capfd.readouterr().out
+    assert MPI.COMM_WORLD.allreduce(printed, op=MPI.LOR)
+    assert np.allclose(u.x.array, 2.0)
     solver.destroy()

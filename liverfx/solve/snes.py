@@ -277,11 +277,13 @@ class SNESSolver:
             database = PETSc.Options()
             for key, value in options.items():
                 database.setValue(prefix + key, value)
+            # given back after its first solve, as the main SNES's are: MUMPS reads its options at that set-up
+            self._options_set_here += [prefix + key for key in options]
             try:
                 self._other_line_searches[line_search] = self._new_snes(prefix)
-            finally:
-                for key in options:
-                    database.delValue(prefix + key)
+            except BaseException:
+                self._release_options()
+                raise
         return self._other_line_searches[line_search]
 
     def _stagnated_at_a_solution(self, snes: PETSc.SNES, reason: int, absolute_tolerance: float | None) -> bool:

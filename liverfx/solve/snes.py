@@ -223,7 +223,8 @@ class SNESSolver:
         """Solve from the current ``u``; returns the Newton iterations, raises if SNES did not converge.
 
         ``line_search``: one of :data:`LINE_SEARCH_TYPES` for this solve instead of the options' (the same
-        options otherwise; its Jacobians are factorised by LU).
+        options otherwise; with liverfx's own factorisation its Jacobians are factorised by LU, whatever
+        :meth:`factorise_symmetric` chose for the main SNES).
 
         ``absolute_tolerance``: a residual norm that counts as converged in this solve, when larger than the
         options' snes_atol. A solve that starts next to a solution (after a contact multiplier update) would

@@ -239,6 +239,12 @@ class Stepper:
             if hasattr(state, "rollback"):
                 state.rollback()
 
+    def _undo_attempt(self, t_start: float) -> None:
+        """After a failed :meth:`attempt` from ``t_start`` (which restored the unknown): the time and the
+        internal-variable holders back at the committed state."""
+        self.problem.time.value = t_start
+        self._rollback()
+
     def _attempt_or_fall_back(self, t_start: float, dt: float) -> tuple[int, bool]:
         """:meth:`attempt`, and once more with the fallback line search if its line search failed: the Newton
         iterations, and whether the fallback solved it. A failure raised counts the iterations of both."""
@@ -249,8 +255,7 @@ class Stepper:
                     or failure.reason != PETSc.SNES.ConvergedReason.DIVERGED_LINE_SEARCH):
                 raise
             spent = failure.iterations
-        self.problem.time.value = t_start
-        self._rollback()
+        self._undo_attempt(t_start)
         try:
             return spent + self.attempt(t_start, dt, line_search=self.fallback_line_search), True
         except SolverDivergedError as failure:
@@ -283,8 +288,7 @@ class Stepper:
                 fallbacks += fell_back
             except SolverDivergedError as failure:
                 iterations += failure.iterations
-                self.problem.time.value = t
-                self._rollback()
+                self._undo_attempt(t)
                 cutbacks += 1
                 if size == 1:
                     raise StepFailedError(self.step_count + 1, t, dt, str(failure)) from failure

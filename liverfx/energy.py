@@ -164,7 +164,8 @@ class EnergyLedger:
 
     # -- paths of uncommitted solves (crack release in substeps) ---------------------------------------------
     def begin_path(self) -> None:
-        self._pending = {"start": [v.copy() for v in self._previous[:3]] + list(self._previous[3:]), "sum": {}}
+        self._pending = {"start": [v.copy() for v in self._previous[:3]] + list(self._previous[3:]), "sum": {},
+                         "model_change_work_Nmm": 0.0, "first_reference": None}
 
     def state_penalty_energy_Nmm(self) -> float | None:
         """The contact's penalty energy at the current state, where it is a function of the state (None with a
@@ -183,9 +184,10 @@ class EnergyLedger:
             raise RuntimeError("energy: model_changed() outside a path of solves (call begin_path() first)")
         self._previous[1].array[:] += contact_change_N
         if penalty_energy_before_Nmm is not None:
+            work = self.state_penalty_energy_Nmm() - penalty_energy_before_Nmm
             total = self._pending["sum"]
-            total["constraint_work_Nmm"] = total.get("constraint_work_Nmm", 0.0) + (
-                self.state_penalty_energy_Nmm() - penalty_energy_before_Nmm)
+            total["constraint_work_Nmm"] = total.get("constraint_work_Nmm", 0.0) + work
+            self._pending["model_change_work_Nmm"] += work
 
     def release_load_N(self, freed_dofs: np.ndarray, contact_change_N: np.ndarray | None = None) -> np.ndarray:
         """Within a path (:meth:`begin_path`), the owned nodal forces (N) that keep the committed state in
@@ -205,6 +207,8 @@ class EnergyLedger:
 
     def path_step(self) -> dict:
         """Book the increment since the last path step as pending and move the reference to the current state."""
+        if self._pending["first_reference"] is None:  # the residual and state the path starts from
+            self._pending["first_reference"] = (self._previous[1].copy(), self._previous[2].copy())
         step = self.increment()
         total = self._pending["sum"]
         for key in ("tool_work_Nmm", "internal_work_Nmm", "constraint_work_Nmm", "friction_work_Nmm") + \
@@ -220,6 +224,31 @@ class EnergyLedger:
         work = float(self._pending["sum"].get("constraint_work_Nmm", 0.0)) if self._pending is not None else 0.0
         return -self.symmetry_factor * work
 
+    def path_one_trapezoid_release_energy_Nmm(self) -> float:
+        """The energy the pending path freed as one trapezoid from its start to its current end would give it:
+        the value a path solved in one substep to the same end books. Beside :meth:`path_release_energy_Nmm`
+        (the same integral over the path's substeps) it gives the path's own Richardson estimate of its
+        trapezoidal error (:meth:`liverfx.release.ReleaseController.keeps_path`)."""
+        if self._pending is None or self._pending["first_reference"] is None:
+            raise RuntimeError("energy: no path step taken since begin_path()")
+        residual0, state0 = self._pending["first_reference"]
+        residual1, state1 = self._previous[1], self._previous[2]
+        change = state1.copy()
+        change.axpy(-1.0, state0)
+        total = residual0.copy()
+        total.axpy(1.0, residual1)
+        work = self._pending["model_change_work_Nmm"] + 0.5 * total.dot(change)
+        change.destroy()
+        total.destroy()
+        return -self.symmetry_factor * float(work)
+
+    def _drop_pending(self) -> None:
+        for v in self._pending["start"][:3]:
+            v.destroy()
+        for v in self._pending["first_reference"] or ():
+            v.destroy()
+        self._pending = None
+
     def book_release(self, freed_Nmm: float) -> None:
         """Count ``freed_Nmm`` (whole body) as energy freed by a node release."""
         self.totals.release_energy_Nmm += freed_Nmm / self.symmetry_factor
@@ -229,7 +258,8 @@ class EnergyLedger:
             for v in self._previous[:3]:
                 v.destroy()
             self._previous = tuple(self._pending["start"])
-            self._pending = None
+            self._pending["start"] = []  # now the reference: kept
+            self._drop_pending()
 
     def commit(self, t_s: float | None = None) -> dict:
         """Add the increment since the last commit (and any pending path) to the totals; move the reference."""
@@ -237,9 +267,7 @@ class EnergyLedger:
         if self._pending is not None:
             for key, value in self._pending["sum"].items():
                 step[key] += value
-            for v in self._pending["start"][:3]:
-                v.destroy()
-            self._pending = None
+            self._drop_pending()
         totals = self.totals
         totals.tool_work_Nmm += step["tool_work_Nmm"]
         totals.internal_work_Nmm += step["internal_work_Nmm"]

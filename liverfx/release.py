@@ -5,6 +5,8 @@ The driver (:class:`liverfx.drivers.insertion.ContactInsertion`) solves the rele
 :class:`ReleaseController` tells it what to solve and remembers the outcome. Each trial release is first solved
 in one substep (the *estimate* of the energy it frees); its full relaxation path is solved only when the estimate,
 calibrated against the trials solved both ways, may pay for the fracture energy (see :mod:`liverfx.fracture`).
+Once a release has been accepted in a step, the next is expected to pay as well (the crack runs) and its path is
+solved without an estimate while the releases before it say it would pass the prescreen.
 The release ratio (energy available / cost of the next release) of the trials gives the trend that skips hopeless
 trials before the first rupture and splits the steps near it.
 """
@@ -22,10 +24,11 @@ from liverfx._settings import check_integer, check_real
 CALIBRATED_PRESCREEN = 0.9
 #: Trials solved both ways before the estimate's calibration is used.
 CALIBRATION_TRIALS = 3
-#: A release path is first solved with this many substeps; when it disagrees with the one-substep estimate by more
-#: than 15 x RELEASE_PATH_TOLERANCE x cost (its own error, by Richardson, above the tolerance) it is solved again
-#: with ``release_substeps``. Measured: the axisymmetric demo's estimate is within 1 % of the 16-substep path, the
-#: plane slit's 30-40 % above it (which keeps the plane case at 16).
+#: A prescreened release path is first solved with this many substeps; when it disagrees with one trapezoid over
+#: the same path (the value a one-substep solve to its end gives) by more than 15 x RELEASE_PATH_TOLERANCE x cost
+#: (its own error, by Richardson, above the tolerance) it is solved again with ``release_substeps``. Measured: the
+#: axisymmetric demo's estimate is within 1 % of the 16-substep path, the plane slit's 30-40 % above it (which
+#: keeps the plane case at 16).
 COARSE_RELEASE_SUBSTEPS = 4
 RELEASE_PATH_TOLERANCE = 2e-3
 
@@ -78,13 +81,17 @@ NO_TRIAL = TrialRelease(0.0, 0.0, 0.0)
 @dataclass
 class TrialRecord:
     """One prescreened trial: its one-substep estimate and, when its full path was solved, the energy that path
-    freed and its substeps."""
+    freed, one trapezoid over that path (:meth:`ReleaseController.keeps_path`) and its substeps. A path solved
+    without an estimate (``estimated`` False) has that trapezoid as its estimate: the value the estimate, a
+    one-substep solve to the same end, approximates."""
 
     time_s: float
     estimate_Nmm: float
     cost_Nmm: float
     freed_Nmm: float | None = None
     substeps: int | None = None
+    estimated: bool = True
+    one_trapezoid_Nmm: float | None = None
 
 
 class ReleaseController:
@@ -103,6 +110,8 @@ class ReleaseController:
         self._trial_is_new = False
         self._ratio_history: list[tuple[float, float]] = []
         self._steps_since_trial = 0
+        #: energies freed by the releases accepted in the current step's crack loop
+        self._freed_this_step: list[float] = []
 
     def checkpoint_state(self) -> dict:
         """The trials remembered (JSON), for :meth:`restore_checkpoint_state`."""
@@ -117,6 +126,7 @@ class ReleaseController:
         self._trial_is_new = bool(state["trial_is_new"])
         self._ratio_history = [(float(t), float(r)) for t, r in state["ratio_history"]]
         self._steps_since_trial = int(state["steps_since_trial"])
+        self._freed_this_step = []  # checkpoints are taken between steps
 
     @property
     def prescreens(self) -> bool:
@@ -129,17 +139,44 @@ class ReleaseController:
 
     # -- before a trial ------------------------------------------------------------------------------------------
     def skip_trial(self, time_s: float, released_nodes: int) -> bool:
-        """Before the first rupture, a trial release is solved only when the release ratio may reach the prescreen
-        threshold at ``time_s``, judged from its trend over the last two trials; every fourth step is tried
-        regardless, to keep the trend fresh. After rupture every step is tried. Called once per trial."""
+        """Before the first rupture, a trial release is solved only when the release ratio predicted at
+        ``time_s`` (its trend over the last two trials) has closed at least half the gap between the last trial's
+        ratio and the share at which a path is solved (:meth:`_path_share`): far from rupture the trials are
+        sparse, near it every step is tried. Every fourth step is tried regardless, to keep the trend fresh. After
+        rupture every step is tried. Called once per trial."""
         if released_nodes > 0 or len(self._ratio_history) < 2:
             return False
         self._steps_since_trial += 1
         if self._steps_since_trial >= 4:
             return False
+        last = self._ratio_history[-1][1]
+        return self._predicted_ratio(time_s) < last + 0.5 * (self._path_share() - last)
+
+    def _predicted_ratio(self, time_s: float) -> float:
+        """The release ratio at ``time_s`` extrapolated from the last two trials (never falling); needs two."""
         (t0, r0), (t1, r1) = self._ratio_history[-2:]
-        predicted = r1 + max(r1 - r0, 0.0) / max(t1 - t0, 1e-300) * (time_s - t1)
-        return predicted < 0.5 * self.settings.release_prescreen
+        return r1 + max(r1 - r0, 0.0) / max(t1 - t0, 1e-300) * (time_s - t1)
+
+    def _path_share(self) -> float:
+        """The share of the cost that the (calibrated) estimate plus the surplus must reach for a path to be
+        solved (:meth:`estimate_may_pay`)."""
+        return CALIBRATED_PRESCREEN if self._estimate_calibration() is not None else self.settings.release_prescreen
+
+    def estimate_needed(self, time_s: float, surplus_Nmm: float, cost_Nmm: float) -> bool:
+        """Whether the next trial should be screened by an estimate: not when the estimate is expected to pass
+        the prescreen, for then the path is solved anyway. Expected, after releases were accepted earlier in this
+        step's crack loop, when their freed energies, extrapolated to the next one, with ``surplus_Nmm`` reach
+        :meth:`_path_share` of ``cost_Nmm`` (measured on the default demo, the freed energy of the rupture's
+        releases changes by at most 0.27 of the cost from one to the next); before one, when the release ratio's
+        trend reaches that share at ``time_s``. A wrong expectation costs a path where an estimate would have
+        ended the trial; the decisions are the path's either way."""
+        freed = self._freed_this_step
+        if freed:
+            predicted = freed[-1] + (freed[-1] - freed[-2] if len(freed) > 1 else 0.0)
+            return max(predicted, 0.0) + surplus_Nmm < self._path_share() * cost_Nmm
+        if len(self._ratio_history) < 2:
+            return True
+        return self._predicted_ratio(time_s) < self._path_share()
 
     def estimate_may_pay(self, time_s: float, estimate_Nmm: float, surplus_Nmm: float, cost_Nmm: float) -> bool:
         """Record a trial's one-substep estimate; whether its full path should be solved."""
@@ -161,23 +198,36 @@ class ReleaseController:
         return max(ratios) if len(ratios) >= CALIBRATION_TRIALS else None
 
     # -- the release path ----------------------------------------------------------------------------------------
-    def path_substeps(self, estimated: bool) -> tuple[int, ...]:
-        """The substeps of the release path's solves, in order, until one is kept (see :meth:`keeps_path`): with
-        an estimate first ``COARSE_RELEASE_SUBSTEPS``, then ``release_substeps``."""
+    def path_substeps(self) -> tuple[int, ...]:
+        """The substeps of the release path's solves, in order, until one is kept (see :meth:`keeps_path`): when
+        prescreening first ``COARSE_RELEASE_SUBSTEPS``, then ``release_substeps``."""
         full = self.settings.release_substeps
-        return ((COARSE_RELEASE_SUBSTEPS,) if estimated and COARSE_RELEASE_SUBSTEPS < full else ()) + (full,)
+        return ((COARSE_RELEASE_SUBSTEPS,) if self.prescreens and COARSE_RELEASE_SUBSTEPS < full else ()) + (full,)
 
-    def keeps_path(self, substeps: int, freed_Nmm: float, estimate_Nmm: float | None, cost_Nmm: float) -> bool:
+    def keeps_path(self, substeps: int, freed_Nmm: float, one_trapezoid_Nmm: float, cost_Nmm: float) -> bool:
         """Whether a path solved in ``substeps`` is accurate enough: the full path always; a coarse one when it
-        agrees with the estimate to 15 x ``RELEASE_PATH_TOLERANCE`` x ``cost_Nmm`` (by Richardson its
-        trapezoidal error is about |I_coarse - I_1| / 15)."""
+        agrees with one trapezoid over the same path (``one_trapezoid_Nmm``,
+        :meth:`liverfx.energy.EnergyLedger.path_one_trapezoid_release_energy_Nmm`) to 15 x
+        ``RELEASE_PATH_TOLERANCE`` x ``cost_Nmm`` (by Richardson its trapezoidal error is about
+        |I_coarse - I_1| / 15)."""
         return substeps == self.settings.release_substeps or (
-            abs(freed_Nmm - estimate_Nmm) <= 15.0 * RELEASE_PATH_TOLERANCE * cost_Nmm)
+            abs(freed_Nmm - one_trapezoid_Nmm) <= 15.0 * RELEASE_PATH_TOLERANCE * cost_Nmm)
 
-    def record_path(self, freed_Nmm: float, substeps: int) -> None:
-        """The prescreened trial's full path was solved: it freed ``freed_Nmm`` in ``substeps``."""
-        if self.prescreens:
-            self.trial_log[-1].freed_Nmm, self.trial_log[-1].substeps = freed_Nmm, substeps
+    def record_path(self, time_s: float, freed_Nmm: float, substeps: int, *, estimated: bool,
+                    one_trapezoid_Nmm: float, cost_Nmm: float) -> None:
+        """A trial's full path was solved: it freed ``freed_Nmm`` in ``substeps``. ``estimated``: the trial's
+        estimate was solved first (its record is completed); otherwise a record is added with the path's one
+        trapezoid as its estimate."""
+        if not self.prescreens:
+            return
+        if not estimated:
+            self.trial_log.append(TrialRecord(time_s, one_trapezoid_Nmm, cost_Nmm, estimated=False))
+        trial = self.trial_log[-1]
+        trial.freed_Nmm, trial.substeps, trial.one_trapezoid_Nmm = freed_Nmm, substeps, one_trapezoid_Nmm
+
+    def record_release(self, freed_Nmm: float) -> None:
+        """A release that freed ``freed_Nmm`` was accepted in the current step (see :meth:`estimate_needed`)."""
+        self._freed_this_step.append(float(freed_Nmm))
 
     def record_decision(self, freed_Nmm: float, available_Nmm: float, cost_Nmm: float) -> None:
         """The energies the release decision compared (:meth:`liverfx.fracture.CrackPath.decide`)."""
@@ -189,6 +239,7 @@ class ReleaseController:
     # -- between steps -------------------------------------------------------------------------------------------
     def close_step(self, time_s: float) -> None:
         """After a step's crack loop: a trial made in it adds its release ratio to the trend."""
+        self._freed_this_step = []
         if self._trial_is_new and self.last_trial.cost_Nmm > 0:
             self._ratio_history.append((time_s, self.last_trial.ratio))
             self._trial_is_new = False
@@ -204,7 +255,7 @@ class ReleaseController:
         if not (r1 > r0 and t1 > t0):
             return 1
         step = self.settings.ratio_step
-        predicted = r1 + (r1 - r0) / (t1 - t0) * (t_end_s - t1)
+        predicted = self._predicted_ratio(t_end_s)
         if predicted < 1.0 - 2 * step:
             return 1
         return int(min(self.settings.max_ratio_substeps, max(1, math.ceil((predicted - r1) / step))))

@@ -8,7 +8,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from liverfx import _compat
-from liverfx.forms import compile_form, with_quadrature_degree
+from liverfx.forms import compile_form, with_integrals_merged, with_quadrature_degree
 from liverfx.geometry import rectangle
 from liverfx.materials.hyperelastic import LinearElastic, MooneyRivlin5
 from liverfx.solve.snes import SNESSolver, SolverDivergedError
@@ -40,6 +40,23 @@ def test_every_integral_gets_an_explicit_degree(square):
         with_quadrature_degree(u * ufl.dx, None)
     with pytest.raises(ValueError, match="has no quadrature degree"):
         compile_form(u * u * ufl.dx)
+
+
+def test_integrals_over_one_subdomain_with_one_rule_are_merged_into_one_and_assemble_the_same(square):
+    V = _compat.function_space(square.mesh, "Lagrange", 2)
+    u = dolfinx.fem.Function(V)
+    u.interpolate(lambda x: 1.0 + x[0] * x[1])
+    ds = ufl.Measure("ds", domain=square.mesh, subdomain_data=square.facet_tags, metadata={"quadrature_degree": 4})
+    top = square.facet_tag("top")
+    form = u ** 2 * ufl.dx(metadata={"quadrature_degree": 4}) + u * ds(top) + u ** 3 * ds(top) + \
+        u * ds(top, metadata={"quadrature_degree": 6})
+    merged = with_integrals_merged(form)
+    assert [(i.integral_type(), i.metadata()["quadrature_degree"]) for i in merged.integrals()] == \
+        [("cell", 4), ("exterior_facet", 4), ("exterior_facet", 6)]
+    value = [MPI.COMM_WORLD.allreduce(dolfinx.fem.assemble_scalar(_compat.form(f)), op=MPI.SUM) for f in (form, merged)]
+    assert value[1] == pytest.approx(value[0], rel=1e-14)
+    alone = u * ds(top)
+    assert with_integrals_merged(alone) is alone
 
 
 COLD_CACHE_SCRIPT = """

@@ -115,9 +115,12 @@ def test_the_crack_loop_shortcuts_change_no_decision(runs):
     trials = run.release_controller.trial_log
     solved = [t for t in trials if t.freed_Nmm is not None]
     assert len(solved) < len(trials), "the prescreen skipped some paths"
-    for trial in solved:  # a coarse path was kept only when it agreed with the estimate
+    for trial in solved:  # a coarse path was kept only when it agreed with one trapezoid over it
         if trial.substeps == COARSE_RELEASE_SUBSTEPS:
-            assert abs(trial.freed_Nmm - trial.estimate_Nmm) <= 15 * RELEASE_PATH_TOLERANCE * trial.cost_Nmm
+            assert abs(trial.freed_Nmm - trial.one_trapezoid_Nmm) <= 15 * RELEASE_PATH_TOLERANCE * trial.cost_Nmm
+    # which the estimate approximates: a one-substep solve to the same end
+    estimated = [t for t in solved if t.estimated]
+    assert estimated and all(abs(t.estimate_Nmm - t.one_trapezoid_Nmm) <= 1e-6 * t.cost_Nmm for t in estimated)
 
 
 @ONE_RANK_RUNS

@@ -21,7 +21,7 @@ def test_the_estimate_is_calibrated_by_the_trials_solved_both_ways():
     assert control.last_trial.ratio == 0.5
     for _ in range(CALIBRATION_TRIALS):  # each path frees twice its estimate
         control.estimate_may_pay(0.0, estimate_Nmm=0.4, surplus_Nmm=0.0, cost_Nmm=1.0)
-        control.record_path(0.8, substeps=16)
+        control.record_path(0.0, 0.8, substeps=16, estimated=True, one_trapezoid_Nmm=0.4, cost_Nmm=1.0)
     # calibrated, 2 x 0.46 reaches 0.9 x cost; the uncalibrated 0.46 would not reach 0.5 x cost
     assert CALIBRATED_PRESCREEN == 0.9
     assert control.estimate_may_pay(0.0, estimate_Nmm=0.46, surplus_Nmm=0.0, cost_Nmm=1.0)
@@ -30,13 +30,13 @@ def test_the_estimate_is_calibrated_by_the_trials_solved_both_ways():
     assert control.trial_log == [] and control.last_trial is NO_TRIAL
 
 
-def test_a_coarse_path_is_kept_only_when_it_agrees_with_the_estimate():
+def test_a_coarse_path_is_kept_only_when_it_agrees_with_one_trapezoid_over_it():
     control = ReleaseController()
-    assert control.path_substeps(estimated=True) == (COARSE_RELEASE_SUBSTEPS, 16)
-    assert control.path_substeps(estimated=False) == (16,)
-    assert control.keeps_path(COARSE_RELEASE_SUBSTEPS, freed_Nmm=1.0, estimate_Nmm=1.01, cost_Nmm=1.0)
-    assert not control.keeps_path(COARSE_RELEASE_SUBSTEPS, freed_Nmm=1.0, estimate_Nmm=1.1, cost_Nmm=1.0)
-    assert control.keeps_path(16, freed_Nmm=1.0, estimate_Nmm=2.0, cost_Nmm=1.0)
+    assert control.path_substeps() == (COARSE_RELEASE_SUBSTEPS, 16)
+    assert ReleaseController(ReleaseSettings(release_prescreen=0.0)).path_substeps() == (16,)
+    assert control.keeps_path(COARSE_RELEASE_SUBSTEPS, freed_Nmm=1.0, one_trapezoid_Nmm=1.01, cost_Nmm=1.0)
+    assert not control.keeps_path(COARSE_RELEASE_SUBSTEPS, freed_Nmm=1.0, one_trapezoid_Nmm=1.1, cost_Nmm=1.0)
+    assert control.keeps_path(16, freed_Nmm=1.0, one_trapezoid_Nmm=2.0, cost_Nmm=1.0)
 
 
 def test_the_ratio_trend_splits_the_steps_before_rupture_and_skips_hopeless_trials():
@@ -50,3 +50,43 @@ def test_the_ratio_trend_splits_the_steps_before_rupture_and_skips_hopeless_tria
     assert control.interval_substeps(10.0, released_nodes=1) == 1  # after rupture no splitting
     # predicted 0.22 < 0.5 x prescreen: skipped, except every fourth step
     assert [control.skip_trial(2.2, released_nodes=0) for _ in range(4)] == [True, True, True, False]
+
+
+def test_far_from_the_paths_share_trials_are_sparse_and_near_it_every_step_is_tried():
+    control = ReleaseController(ReleaseSettings(release_prescreen=0.5))
+    for t, ratio in ((1.0, 0.3), (2.0, 0.35)):
+        control.record_decision(ratio, ratio, 1.0)
+        control.close_step(t)
+    # predicted 0.375 at 2.5: the gap to 0.5 is not yet halved (0.425), so the trial waits
+    assert control.skip_trial(2.5, released_nodes=0)
+    assert not control.skip_trial(3.6, released_nodes=0)  # predicted 0.43: tried
+    assert not control.skip_trial(2.5, released_nodes=1)  # after rupture every step
+
+
+def test_the_estimate_is_left_out_only_where_it_would_pass_the_prescreen():
+    control = ReleaseController(ReleaseSettings(release_prescreen=0.5))
+    assert control.estimate_needed(0.0, surplus_Nmm=0.0, cost_Nmm=1.0)  # no trend, nothing accepted
+    for t, ratio in ((1.0, 0.3), (2.0, 0.4)):
+        control.record_decision(ratio, ratio, 1.0)
+        control.close_step(t)
+    assert control.estimate_needed(2.5, surplus_Nmm=0.0, cost_Nmm=1.0)  # the trend predicts 0.45 < 0.5
+    assert not control.estimate_needed(3.5, surplus_Nmm=0.0, cost_Nmm=1.0)  # 0.55
+    # releases accepted in this step: their freed energies, extrapolated, decide (the trend does not)
+    control.record_release(0.7)
+    assert not control.estimate_needed(2.5, surplus_Nmm=0.0, cost_Nmm=1.0)  # 0.7
+    control.record_release(0.4)
+    assert control.estimate_needed(3.5, surplus_Nmm=0.0, cost_Nmm=1.0)  # 0.1
+    assert not control.estimate_needed(3.5, surplus_Nmm=0.45, cost_Nmm=1.0)  # 0.1 + the surplus 0.45
+    control.close_step(3.5)  # a new step starts with the trend again
+    assert control.estimate_needed(2.5, surplus_Nmm=0.0, cost_Nmm=1.0)
+
+
+def test_a_path_solved_without_an_estimate_is_logged_with_its_one_trapezoid():
+    control = ReleaseController(ReleaseSettings(release_prescreen=0.5))
+    control.record_path(1.0, 0.8, substeps=4, estimated=False, one_trapezoid_Nmm=0.79, cost_Nmm=1.0)
+    (trial,) = control.trial_log
+    assert (trial.time_s, trial.estimate_Nmm, trial.cost_Nmm, trial.freed_Nmm, trial.substeps, trial.estimated,
+            trial.one_trapezoid_Nmm) == (1.0, 0.79, 1.0, 0.8, 4, False, 0.79)
+    restored = ReleaseController(control.settings)
+    restored.restore_checkpoint_state(control.checkpoint_state())
+    assert restored.trial_log == control.trial_log

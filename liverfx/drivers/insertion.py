@@ -195,12 +195,13 @@ class SolverSettings:
 @dataclass(frozen=True)
 class _ReleasePath:
     """A solved, uncommitted release path: what undoes it, its Newton iterations, the energy it freed (whole
-    body) and its substeps."""
+    body), that energy as one trapezoid from its start to its end, and its substeps."""
 
     crack_token: tuple
     snapshot: StepperSnapshot
     newton_iterations: int
     freed_Nmm: float
+    one_trapezoid_Nmm: float
     substeps: int
 
 
@@ -452,7 +453,8 @@ class ContactInsertion:
             return None
         finally:
             solver.clear_extra_load()
-        return _ReleasePath(crack_token, snapshot, iterations, ledger.path_release_energy_Nmm(), substeps)
+        return _ReleasePath(crack_token, snapshot, iterations, ledger.path_release_energy_Nmm(),
+                            ledger.path_one_trapezoid_release_energy_Nmm(), substeps)
 
     def _undo_release(self, crack_token, snapshot: StepperSnapshot) -> None:
         """Roll back a solved (uncommitted) release path: ledger, solution and law state, held condition."""
@@ -469,20 +471,21 @@ class ContactInsertion:
                 break
             if control.skip_trial(stepper.time_s, crack.released_nodes):
                 break
-            estimate = None
-            if control.prescreens:
+            estimated = control.prescreens and control.estimate_needed(
+                stepper.time_s, crack.surplus_Nmm, crack.cost_of_next_Nmm())
+            if estimated:
                 # One-substep estimate first (cheap); the full relaxation path only when it may pay.
                 trial = self._release(dt_release, substeps=1, max_halvings=MAX_ESTIMATE_HALVINGS)
                 if trial is None:
                     break
                 self._undo_release(trial.crack_token, trial.snapshot)
-                estimate = trial.freed_Nmm
-                if not control.estimate_may_pay(t_s, estimate, crack.surplus_Nmm, crack.cost_of_next_Nmm()):
+                if not control.estimate_may_pay(t_s, trial.freed_Nmm, crack.surplus_Nmm, crack.cost_of_next_Nmm()):
                     break
-            path = self._solve_release_path(dt_release, estimate)
+            path = self._solve_release_path(dt_release)
             if path is None:
                 break
-            control.record_path(path.freed_Nmm, path.substeps)
+            control.record_path(t_s, path.freed_Nmm, path.substeps, estimated=estimated,
+                                one_trapezoid_Nmm=path.one_trapezoid_Nmm, cost_Nmm=crack.trial_cost_Nmm())
             accept, available, cost = crack.decide(path.freed_Nmm)
             control.record_decision(path.freed_Nmm, available, cost)
             if not accept:
@@ -490,18 +493,19 @@ class ContactInsertion:
                 break
             stepper.accept(path.snapshot, newton_iterations=path.newton_iterations)
             ledger.book_release(path.freed_Nmm)
+            control.record_release(path.freed_Nmm)
             crack.record(freed=path.freed_Nmm, available=available, cost=cost, time_s=stepper.time_s,
                          depth_mm=self._depth_mm())
 
-    def _solve_release_path(self, dt_release: float, estimate_Nmm: float | None) -> _ReleasePath | None:
+    def _solve_release_path(self, dt_release: float) -> _ReleasePath | None:
         """The next node's release path (None if it failed), solved in the release controller's substeps until
         it keeps one."""
         control = self.release_controller
-        for substeps in control.path_substeps(estimated=estimate_Nmm is not None):
+        for substeps in control.path_substeps():
             path = self._release(dt_release, substeps=substeps)
             if path is None:
                 return None
-            if control.keeps_path(substeps, path.freed_Nmm, estimate_Nmm, self.crack.cost_of_next_Nmm()):
+            if control.keeps_path(substeps, path.freed_Nmm, path.one_trapezoid_Nmm, self.crack.trial_cost_Nmm()):
                 return path
             self._undo_release(path.crack_token, path.snapshot)
 

@@ -19,9 +19,13 @@ from dataclasses import dataclass
 
 from liverfx._settings import check_integer, check_real
 
-#: Once calibrated, a trial's full relaxation path is solved when the calibrated estimate reaches this share of
-#: the cost (the margin covers a path that frees more, relative to its estimate, than any before it).
+#: Once calibrated, a trial's full relaxation path is solved when the calibrated estimate (plus the surplus)
+#: reaches this share of the cost, or 1 - CALIBRATION_SPREAD_FACTOR x the spread of the calibration's ratios
+#: ((largest - smallest) / largest) where that is higher: the margin covers a path that frees more, relative to
+#: its estimate, than any before it, and is made as wide as five times the ratios' own scatter. Measured on the
+#: default demo: ratios 1.0050 to 1.0059 before rupture, so paths are solved from 0.9954 of the cost, not 0.9.
 CALIBRATED_PRESCREEN = 0.9
+CALIBRATION_SPREAD_FACTOR = 5.0
 #: Trials solved both ways before the estimate's calibration is used.
 CALIBRATION_TRIALS = 3
 #: A prescreened release path is first solved with this many substeps; when it disagrees with one trapezoid over
@@ -159,8 +163,13 @@ class ReleaseController:
 
     def _path_share(self) -> float:
         """The share of the cost that the (calibrated) estimate plus the surplus must reach for a path to be
-        solved (:meth:`estimate_may_pay`)."""
-        return CALIBRATED_PRESCREEN if self._estimate_calibration() is not None else self.settings.release_prescreen
+        solved (:meth:`estimate_may_pay`): ``release_prescreen`` before the calibration, then
+        ``CALIBRATED_PRESCREEN`` or the calibration's spread (see there)."""
+        ratios = self._calibration_ratios()
+        if ratios is None:
+            return self.settings.release_prescreen
+        spread = (max(ratios) - min(ratios)) / max(ratios)
+        return max(CALIBRATED_PRESCREEN, 1.0 - CALIBRATION_SPREAD_FACTOR * spread)
 
     def estimate_needed(self, time_s: float, surplus_Nmm: float, cost_Nmm: float) -> bool:
         """Whether the next trial should be screened by an estimate: not when the estimate is expected to pass
@@ -183,19 +192,22 @@ class ReleaseController:
         calibration = self._estimate_calibration()
         self._set_last_trial(TrialRelease(estimate_Nmm, (calibration or 1.0) * estimate_Nmm + surplus_Nmm, cost_Nmm))
         self.trial_log.append(TrialRecord(time_s, estimate_Nmm, cost_Nmm))
-        if calibration is None:
-            return estimate_Nmm + surplus_Nmm >= self.settings.release_prescreen * cost_Nmm
-        return calibration * estimate_Nmm + surplus_Nmm >= CALIBRATED_PRESCREEN * cost_Nmm
+        return (calibration or 1.0) * estimate_Nmm + surplus_Nmm >= self._path_share() * cost_Nmm
 
-    def _estimate_calibration(self) -> float | None:
-        """Largest ratio (path value / one-substep estimate) of the freed energy over the trials solved both ways,
-        or None before ``CALIBRATION_TRIALS`` of them. How good the estimate is depends on the problem (measured:
-        within 1 % for the axisymmetric demo, 30-40 % high for the plane slit), so it is calibrated as the run
-        goes; taking the largest ratio seen errs towards solving a path that does not pay rather than missing
-        one that would."""
+    def _calibration_ratios(self) -> list[float] | None:
+        """The ratios (path value / one-substep estimate) of the freed energy over the trials solved both ways,
+        or None before ``CALIBRATION_TRIALS`` of them."""
         ratios = [t.freed_Nmm / t.estimate_Nmm for t in self.trial_log
                   if t.freed_Nmm is not None and t.estimate_Nmm > 0.05 * t.cost_Nmm]
-        return max(ratios) if len(ratios) >= CALIBRATION_TRIALS else None
+        return ratios if len(ratios) >= CALIBRATION_TRIALS else None
+
+    def _estimate_calibration(self) -> float | None:
+        """The largest of :meth:`_calibration_ratios`, or None before there are enough. How good the estimate is
+        depends on the problem (measured: within 1 % for the axisymmetric demo, 30-40 % high for the plane slit),
+        so it is calibrated as the run goes; taking the largest ratio seen errs towards solving a path that does
+        not pay rather than missing one that would."""
+        ratios = self._calibration_ratios()
+        return max(ratios) if ratios else None
 
     # -- the release path ----------------------------------------------------------------------------------------
     def path_substeps(self) -> tuple[int, ...]:

@@ -2,8 +2,8 @@
 
 import pytest
 
-from liverfx.release import (CALIBRATED_PRESCREEN, CALIBRATION_TRIALS, COARSE_RELEASE_SUBSTEPS, NO_TRIAL,
-                             ReleaseController, ReleaseSettings)
+from liverfx.release import (CALIBRATED_PRESCREEN, CALIBRATION_SPREAD_FACTOR, CALIBRATION_TRIALS,
+                             COARSE_RELEASE_SUBSTEPS, NO_TRIAL, ReleaseController, ReleaseSettings)
 
 
 @pytest.mark.parametrize("field, value", [("release_fraction", 0.0), ("release_substeps", 0),
@@ -19,15 +19,27 @@ def test_the_estimate_is_calibrated_by_the_trials_solved_both_ways():
     control = ReleaseController(ReleaseSettings(release_prescreen=0.5))
     assert control.estimate_may_pay(0.0, estimate_Nmm=0.5, surplus_Nmm=0.0, cost_Nmm=1.0)
     assert control.last_trial.ratio == 0.5
-    for _ in range(CALIBRATION_TRIALS):  # each path frees twice its estimate
+    for freed in (0.8, 0.8, 0.76):  # the paths free 2, 2 and 1.9 times their estimates
         control.estimate_may_pay(0.0, estimate_Nmm=0.4, surplus_Nmm=0.0, cost_Nmm=1.0)
-        control.record_path(0.0, 0.8, substeps=16, estimated=True, one_trapezoid_Nmm=0.4, cost_Nmm=1.0)
-    # calibrated, 2 x 0.46 reaches 0.9 x cost; the uncalibrated 0.46 would not reach 0.5 x cost
-    assert CALIBRATED_PRESCREEN == 0.9
+        control.record_path(0.0, freed, substeps=16, estimated=True, one_trapezoid_Nmm=0.4, cost_Nmm=1.0)
+    assert CALIBRATION_TRIALS == 3
+    # calibrated by the largest ratio, 2 x 0.46 reaches 0.9 x cost (the spread, 0.05, asks for no more than
+    # 1 - 5 x 0.05); the uncalibrated 0.46 would not reach 0.5 x cost
+    assert CALIBRATED_PRESCREEN == 0.9 and CALIBRATION_SPREAD_FACTOR == 5.0
     assert control.estimate_may_pay(0.0, estimate_Nmm=0.46, surplus_Nmm=0.0, cost_Nmm=1.0)
     assert control.last_trial.available_Nmm == pytest.approx(0.92)
     control.reset()
     assert control.trial_log == [] and control.last_trial is NO_TRIAL
+
+
+def test_a_calibration_that_scatters_little_solves_paths_only_close_to_the_cost():
+    control = ReleaseController(ReleaseSettings(release_prescreen=0.5))
+    for freed in (0.8, 0.801, 0.8):  # ratios 2, 2.0025, 2: spread 1.25e-3, so paths from 1 - 5 x 1.25e-3
+        control.estimate_may_pay(0.0, estimate_Nmm=0.4, surplus_Nmm=0.0, cost_Nmm=1.0)
+        control.record_path(0.0, freed, substeps=16, estimated=True, one_trapezoid_Nmm=0.4, cost_Nmm=1.0)
+    assert not control.estimate_may_pay(0.0, estimate_Nmm=0.46, surplus_Nmm=0.0, cost_Nmm=1.0)  # 0.921
+    assert not control.estimate_may_pay(0.0, estimate_Nmm=0.49, surplus_Nmm=0.0, cost_Nmm=1.0)  # 0.981 < 0.99375
+    assert control.estimate_may_pay(0.0, estimate_Nmm=0.4965, surplus_Nmm=0.0, cost_Nmm=1.0)  # 0.9942
 
 
 def test_a_coarse_path_is_kept_only_when_it_agrees_with_one_trapezoid_over_it():

@@ -14,7 +14,7 @@ from mpi4py import MPI
 
 #: The figures of liverfx.verification's plane crack problems as they were when each built its ContactInsertion by
 #: hand (benchmarks/verification.py wrote them); the Scenario path must give the same.
-VERIFICATION_FIGURES = Path(__file__).resolve().parents[1] / "benchmarks/results/verification-2026-12-23.json"
+VERIFICATION_FIGURES = Path(__file__).resolve().parents[1] / "benchmarks/results/verification-2026-12-24.json"
 
 
 @pytest.fixture(autouse=True)

@@ -209,14 +209,13 @@ def main(argv=None) -> int:
         print(f"  Newton iterations differ: {s1['newton_iterations']} on 1 rank, {sp['newton_iterations']} on "
               f"{RANKS}")
     default = not args.demo_args
-    per_step = sp["newton_iterations"] / max(sp["steps"], 1)
     output_steps = sp["scenario"]["loading"]["steps"]
-    print(f"  {sp['steps']} rows for {output_steps} output steps: "
-          f"{sp['newton_iterations'] / max(output_steps, 1):.2f} Newton iterations per output step")
+    per_step = sp["newton_iterations"] / max(output_steps, 1)  # the goal's measure: the substeps' rows count too
+    print(f"  {sp['steps']} rows for {output_steps} output steps: {per_step:.2f} Newton iterations per output step")
     met = rp["command_s"] < GOAL_2_RANKS_S and per_step <= GOAL_NEWTON_PER_STEP
     print(f"goal: the default demo under {GOAL_2_RANKS_S:.0f} s on {RANKS} ranks (whole command, warm cache) with "
           f"at most {GOAL_NEWTON_PER_STEP:g} Newton iterations per output step: {'met' if met else 'NOT met'} "
-          f"({rp['command_s']:.1f} s, {per_step:.2f} per step)" + ("" if default else
+          f"({rp['command_s']:.1f} s, {per_step:.2f} per output step)" + ("" if default else
                                                                   f" -- but this run is not the default demo ({demo})"))
 
     difference_N, relative, depth = compare_forces(runs[1]["forces"], rp["forces"])

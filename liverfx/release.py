@@ -5,8 +5,8 @@ The driver (:class:`liverfx.drivers.insertion.ContactInsertion`) solves the rele
 :class:`ReleaseController` tells it what to solve and remembers the outcome. Each trial release is first solved
 in one substep (the *estimate* of the energy it frees); its full relaxation path is solved only when the estimate,
 calibrated against the trials solved both ways, may pay for the fracture energy (see :mod:`liverfx.fracture`).
-Once a release has been accepted in a step, the next is expected to pay as well (the crack runs) and its path is
-solved without an estimate while the releases before it say it would pass the prescreen.
+A trial whose estimate is expected to pass the prescreen (after a release accepted in the same step, while the
+releases before it say so; before one, where the ratio's trend reaches the threshold) is solved as a path at once.
 The release ratio (energy available / cost of the next release) of the trials gives the trend that skips hopeless
 trials before the first rupture and splits the steps near it.
 """

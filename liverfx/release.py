@@ -30,9 +30,9 @@ CALIBRATION_SPREAD_FACTOR = 5.0
 CALIBRATION_TRIALS = 3
 #: A prescreened release path is first solved with this many substeps; when it disagrees with one trapezoid over
 #: the same path (the value a one-substep solve to its end gives) by more than 15 x RELEASE_PATH_TOLERANCE x cost
-#: (its own error, by Richardson, above the tolerance) it is solved again with ``release_substeps``. Measured: the
-#: axisymmetric demo's estimate is within 1 % of the 16-substep path, the plane slit's 30-40 % above it (which
-#: keeps the plane case at 16).
+#: (its own error, by Richardson, above the tolerance) it is solved again with twice as many, and so on up to
+#: ``release_substeps`` (see ReleaseController.keeps_path). Measured: the axisymmetric demo's estimate is within
+#: 1 % of the 16-substep path, the plane slit's 30-40 % above it (which keeps the plane case at its finest).
 COARSE_RELEASE_SUBSTEPS = 4
 RELEASE_PATH_TOLERANCE = 2e-3
 
@@ -212,18 +212,27 @@ class ReleaseController:
     # -- the release path ----------------------------------------------------------------------------------------
     def path_substeps(self) -> tuple[int, ...]:
         """The substeps of the release path's solves, in order, until one is kept (see :meth:`keeps_path`): when
-        prescreening first ``COARSE_RELEASE_SUBSTEPS``, then ``release_substeps``."""
+        prescreening ``COARSE_RELEASE_SUBSTEPS``, twice that and so on below ``release_substeps``, then
+        ``release_substeps``."""
         full = self.settings.release_substeps
-        return ((COARSE_RELEASE_SUBSTEPS,) if self.prescreens and COARSE_RELEASE_SUBSTEPS < full else ()) + (full,)
+        levels, substeps = [], COARSE_RELEASE_SUBSTEPS
+        while self.prescreens and substeps < full:
+            levels.append(substeps)
+            substeps *= 2
+        return (*levels, full)
 
-    def keeps_path(self, substeps: int, freed_Nmm: float, one_trapezoid_Nmm: float, cost_Nmm: float) -> bool:
-        """Whether a path solved in ``substeps`` is accurate enough: the full path always; a coarse one when it
-        agrees with one trapezoid over the same path (``one_trapezoid_Nmm``,
-        :meth:`liverfx.energy.EnergyLedger.path_one_trapezoid_release_energy_Nmm`) to 15 x
-        ``RELEASE_PATH_TOLERANCE`` x ``cost_Nmm`` (by Richardson its trapezoidal error is about
-        |I_coarse - I_1| / 15)."""
-        return substeps == self.settings.release_substeps or (
-            abs(freed_Nmm - one_trapezoid_Nmm) <= 15.0 * RELEASE_PATH_TOLERANCE * cost_Nmm)
+    def keeps_path(self, substeps: int, freed_Nmm: float, reference_Nmm: float, reference_substeps: int,
+                   cost_Nmm: float) -> bool:
+        """Whether a path solved in ``substeps`` is accurate enough: the full path always; a coarser one when it
+        agrees with ``reference_Nmm``, the same energy in ``reference_substeps`` (the previous level, or for the
+        first one trapezoid over the same path,
+        :meth:`liverfx.energy.EnergyLedger.path_one_trapezoid_release_energy_Nmm`), to (k^2 - 1) x
+        ``RELEASE_PATH_TOLERANCE`` x ``cost_Nmm`` with k = substeps / reference_substeps: by Richardson, the
+        trapezoidal error of the finer is about |I_fine - I_coarse| / (k^2 - 1)."""
+        if substeps == self.settings.release_substeps:
+            return True
+        factor = (substeps / reference_substeps) ** 2 - 1.0
+        return abs(freed_Nmm - reference_Nmm) <= factor * RELEASE_PATH_TOLERANCE * cost_Nmm
 
     def record_path(self, time_s: float, freed_Nmm: float, substeps: int, *, estimated: bool,
                     one_trapezoid_Nmm: float, cost_Nmm: float) -> None:

@@ -3,7 +3,8 @@
 import pytest
 
 from liverfx.release import (CALIBRATED_PRESCREEN, CALIBRATION_SPREAD_FACTOR, CALIBRATION_TRIALS,
-                             COARSE_RELEASE_SUBSTEPS, NO_TRIAL, ReleaseController, ReleaseSettings)
+                             COARSE_RELEASE_SUBSTEPS, NO_TRIAL, RELEASE_PATH_TOLERANCE, ReleaseController,
+                             ReleaseSettings)
 
 
 @pytest.mark.parametrize("field, value", [("release_fraction", 0.0), ("release_substeps", 0),
@@ -42,13 +43,19 @@ def test_a_calibration_that_scatters_little_solves_paths_only_close_to_the_cost(
     assert control.estimate_may_pay(0.0, estimate_Nmm=0.4965, surplus_Nmm=0.0, cost_Nmm=1.0)  # 0.9942
 
 
-def test_a_coarse_path_is_kept_only_when_it_agrees_with_one_trapezoid_over_it():
+def test_a_coarser_path_is_kept_only_when_richardson_puts_its_error_within_the_tolerance():
     control = ReleaseController()
-    assert control.path_substeps() == (COARSE_RELEASE_SUBSTEPS, 16)
+    assert COARSE_RELEASE_SUBSTEPS == 4 and RELEASE_PATH_TOLERANCE == 2e-3
+    assert control.path_substeps() == (4, 8, 16)
+    assert ReleaseController(ReleaseSettings(release_substeps=8)).path_substeps() == (4, 8)
     assert ReleaseController(ReleaseSettings(release_prescreen=0.0)).path_substeps() == (16,)
-    assert control.keeps_path(COARSE_RELEASE_SUBSTEPS, freed_Nmm=1.0, one_trapezoid_Nmm=1.01, cost_Nmm=1.0)
-    assert not control.keeps_path(COARSE_RELEASE_SUBSTEPS, freed_Nmm=1.0, one_trapezoid_Nmm=1.1, cost_Nmm=1.0)
-    assert control.keeps_path(16, freed_Nmm=1.0, one_trapezoid_Nmm=2.0, cost_Nmm=1.0)
+    # 4 substeps against one trapezoid over the same path: (4^2 - 1) x 2e-3 = 0.03 of the cost
+    assert control.keeps_path(4, freed_Nmm=1.0, reference_Nmm=1.029, reference_substeps=1, cost_Nmm=1.0)
+    assert not control.keeps_path(4, freed_Nmm=1.0, reference_Nmm=1.031, reference_substeps=1, cost_Nmm=1.0)
+    # 8 against 4: (2^2 - 1) x 2e-3 = 0.006 of the cost
+    assert control.keeps_path(8, freed_Nmm=1.0, reference_Nmm=1.0059, reference_substeps=4, cost_Nmm=1.0)
+    assert not control.keeps_path(8, freed_Nmm=1.0, reference_Nmm=1.0061, reference_substeps=4, cost_Nmm=1.0)
+    assert control.keeps_path(16, freed_Nmm=1.0, reference_Nmm=2.0, reference_substeps=8, cost_Nmm=1.0)
 
 
 def test_the_ratio_trend_splits_the_steps_before_rupture_and_skips_hopeless_trials():

@@ -501,12 +501,16 @@ class ContactInsertion:
         """The next node's release path (None if it failed), solved in the release controller's substeps until
         it keeps one."""
         control = self.release_controller
+        reference = None  # the previous level's (energy, substeps)
         for substeps in control.path_substeps():
             path = self._release(dt_release, substeps=substeps)
             if path is None:
                 return None
-            if control.keeps_path(substeps, path.freed_Nmm, path.one_trapezoid_Nmm, self.crack.trial_cost_Nmm()):
+            reference_Nmm, reference_substeps = reference or (path.one_trapezoid_Nmm, 1)
+            if control.keeps_path(substeps, path.freed_Nmm, reference_Nmm, reference_substeps,
+                                  self.crack.trial_cost_Nmm()):
                 return path
+            reference = (path.freed_Nmm, substeps)
             self._undo_release(path.crack_token, path.snapshot)
 
     def _advance(self, t: float, progress, ends_output_step: bool) -> None:

@@ -126,25 +126,30 @@ class EnergyLedger:
         internal1, residual1, state1, force1, depth1, friction1, interface1 = self._measure()
         change = state1.copy()
         change.axpy(-1.0, state0)
-        internal_sum = internal0.copy()
-        internal_sum.axpy(1.0, internal1)
-        residual_sum = residual0.copy()
-        residual_sum.axpy(1.0, residual1)
         result = {
             "tool_work_Nmm": 0.5 * (force0 + force1) * (depth1 - depth0),
-            "internal_work_Nmm": 0.5 * internal_sum.dot(change),
-            "constraint_work_Nmm": 0.5 * residual_sum.dot(change),
+            "internal_work_Nmm": self._trapezoid(internal0, internal1, change),
+            "constraint_work_Nmm": self._trapezoid(residual0, residual1, change),
             "penalty_energy_Nmm": (self._interface_work(interface0, interface1) if self._integrates_contact else
                                    self.contact.penalty_energy_Nmm() if self.contact else 0.0),
             "friction_work_Nmm": self._friction_work(friction0, friction1, change),
             "tool_force_N": force1,
             "depth_mm": depth1,
         }
-        for v in (internal1, residual1, state1, change, internal_sum, residual_sum):
+        for v in (internal1, residual1, state1, change):
             v.destroy()
         if friction1 is not None:
             friction1[0].destroy()
         return result
+
+    @staticmethod
+    def _trapezoid(force0: PETSc.Vec, force1: PETSc.Vec, change: PETSc.Vec) -> float:
+        """(force0 + force1) / 2 . change: the trapezoidal work of a nodal force vector over a change of state."""
+        total = force0.copy()
+        total.axpy(1.0, force1)
+        work = 0.5 * total.dot(change)
+        total.destroy()
+        return work
 
     def _interface_work(self, interface0, interface1) -> float:
         (weights, p0, g0), (_, p1, g1) = interface0, interface1
@@ -235,15 +240,13 @@ class EnergyLedger:
         residual1, state1 = self._previous[1], self._previous[2]
         change = state1.copy()
         change.axpy(-1.0, state0)
-        total = residual0.copy()
-        total.axpy(1.0, residual1)
-        work = self._pending["model_change_work_Nmm"] + 0.5 * total.dot(change)
+        work = self._pending["model_change_work_Nmm"] + self._trapezoid(residual0, residual1, change)
         change.destroy()
-        total.destroy()
         return -self.symmetry_factor * float(work)
 
-    def _drop_pending(self) -> None:
-        for v in self._pending["start"][:3]:
+    def _drop_pending(self, *, keep_start: bool = False) -> None:
+        """Free the pending path's vectors (its start's too unless ``keep_start``: it became the reference)."""
+        for v in () if keep_start else self._pending["start"][:3]:
             v.destroy()
         for v in self._pending["first_reference"] or ():
             v.destroy()
@@ -258,8 +261,7 @@ class EnergyLedger:
             for v in self._previous[:3]:
                 v.destroy()
             self._previous = tuple(self._pending["start"])
-            self._pending["start"] = []  # now the reference: kept
-            self._drop_pending()
+            self._drop_pending(keep_start=True)
 
     def commit(self, t_s: float | None = None) -> dict:
         """Add the increment since the last commit (and any pending path) to the totals; move the reference."""

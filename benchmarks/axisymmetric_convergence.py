@@ -1,15 +1,23 @@
 """The axisymmetric insertion in its numerical parameters (issue 15): the contact tolerance and the mesh.
 
     .venv/bin/python benchmarks/axisymmetric_convergence.py [--needles-mm 2 4] [--depth-mm 20]
-        [--tolerance-mm 0.01] [--penalty-scale 4000] [--refine-sizes-mm 0.5 0.25 0.125]
-        [--tip-radius-mm 0] [--out benchmarks/results/axisymmetric-convergence-DATE]
+        [--contact augmented|cutting] [--tolerance-mm 0.01] [--penalty-scale 4000] [--penalty-length-mm 0.5]
+        [--refine-sizes-mm 0.5 0.25 0.125] [--tip-radius-mm 0] [--out benchmarks/results/axisymmetric-convergence-DATE]
 
 For each needle, the main demo's scenario (``liverfx/demos/insertion.toml``: animal #1's liver at 3 mm/s, the
-needle with Gokgol's tip angle, cut to ``--depth-mm`` at the file's 0.5 mm per output step) with the contact
-enforced by the augmented Lagrangian to ``--tolerance-mm``, run through ``liverfx.model.Model`` as:
+needle with Gokgol's tip angle, cut to ``--depth-mm`` at the file's 0.5 mm per output step), run through
+``liverfx.model.Model`` with one of two contacts:
+
+- ``augmented``: the contact enforced by the augmented Lagrangian to ``--tolerance-mm``, the crack by the energy
+  rule alone;
+- ``cutting``: the held tissue pushed along the path (``push_held_tissue``) and cut by the tip when its push
+  reaches J pi d (``[fracture] tip_cuts``), the penalty ``--penalty-scale`` x the shear modulus over the fixed
+  length ``--penalty-length-mm`` (``penalty_length_mm``), the same on every mesh;
+
+as:
 
 - ``base``: the first of ``--refine-sizes-mm`` along the needle path;
-- ``tolerance / 4``: the same with the penetration tolerance divided by 4;
+- ``tolerance / 4`` (augmented) or ``penalty x 4`` (cutting): the same with the contact 4 times tighter;
 - ``mesh h``: every further refine size (the far field as in the file).
 
 Each variant prints how it ended (the depth it reached and why it stopped, when it did not reach the final one),
@@ -42,18 +50,25 @@ FIGURES = ("peak_force_N", "puncture_depth_mm", "mean_force_after_puncture_N")
 
 
 def scenario_for(needle_mm: float, depth_mm: float, tolerance_mm: float, penalty_scale: float,
-                 refine_size_mm: float, tip_radius_mm: float) -> Scenario:
+                 refine_size_mm: float, tip_radius_mm: float, penalty_length_mm: float | None = None) -> Scenario:
+    """The study's scenario: the augmented contact to ``tolerance_mm``, or with ``penalty_length_mm`` the cutting
+    tip (held tissue pushed along the path and cut at J pi d; ``tolerance_mm`` unused)."""
     base = Scenario.from_toml(SCENARIO)
     rate_mm_s = base.loading.value[-1] / base.loading.time_s[-1]
     step_mm = base.loading.value[-1] / base.loading.steps
-    return base.with_changes({
+    changes = {
         "tool.diameter_mm": needle_mm,  # the tip angle: Gokgol's for the diameter (the key's default)
         "tool.tip_radius_mm": tip_radius_mm,
         "loading.time_s": [0.0, depth_mm / rate_mm_s], "loading.value": [0.0, depth_mm],
         "loading.steps": max(1, int(round(depth_mm / step_mm))),
         "geometry.refine_size_mm": refine_size_mm,
-        "solver.contact.penalty_scale": penalty_scale,
-        "solver.contact.augmentations": 30, "solver.contact.penetration_tolerance_mm": tolerance_mm})
+        "solver.contact.penalty_scale": penalty_scale}
+    if penalty_length_mm is None:
+        changes.update({"solver.contact.augmentations": 30, "solver.contact.penetration_tolerance_mm": tolerance_mm})
+    else:
+        changes.update({"solver.contact.push_held_tissue": True, "fracture.tip_cuts": True,
+                        "solver.contact.penalty_length_mm": penalty_length_mm})
+    return base.with_changes(changes)
 
 
 def run_variant(name: str, scenario: Scenario, say) -> dict:
@@ -108,8 +123,11 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--needles-mm", type=float, nargs="+", default=[2.0, 4.0])
     parser.add_argument("--depth-mm", type=float, default=20.0)
+    parser.add_argument("--contact", choices=("augmented", "cutting"), default="augmented")
     parser.add_argument("--tolerance-mm", type=float, default=0.01)
-    parser.add_argument("--penalty-scale", type=float, default=4000.0)
+    parser.add_argument("--penalty-scale", type=float, default=None,
+                        help="default: 4000 (augmented), 1000 (cutting, the demo's)")
+    parser.add_argument("--penalty-length-mm", type=float, default=0.5, help="cutting: the penalty's length")
     parser.add_argument("--refine-sizes-mm", type=float, nargs="+", default=[0.5, 0.25, 0.125])
     parser.add_argument("--tip-radius-mm", type=float, default=0.0)
     parser.add_argument("--out", type=Path, help="STEM: keeps STEM.txt and STEM.json")
@@ -117,24 +135,34 @@ def main(argv=None) -> None:
     for needle in args.needles_mm:
         if needle not in GOKGOL_TIP_ANGLE_DEG:
             parser.error(f"--needles-mm: {needle:g} is not one of Gokgol's needles {sorted(GOKGOL_TIP_ANGLE_DEG)}")
+    cutting = args.contact == "cutting"
+    if args.penalty_scale is None:
+        args.penalty_scale = 1000.0 if cutting else 4000.0
     report = Report()
     say = report.say
-    say(f"contact: augmented Lagrangian, penalty scale {args.penalty_scale:g}, tolerance {args.tolerance_mm:g} mm; "
-        f"tip radius {args.tip_radius_mm:g} mm; depth {args.depth_mm:g} mm")
+    if cutting:
+        say(f"contact: the tip cuts the held front at J pi d (push_held_tissue, tip_cuts), penalty scale "
+            f"{args.penalty_scale:g} x shear modulus / {args.penalty_length_mm:g} mm on every mesh; "
+            f"tip radius {args.tip_radius_mm:g} mm; depth {args.depth_mm:g} mm")
+    else:
+        say(f"contact: augmented Lagrangian, penalty scale {args.penalty_scale:g}, tolerance {args.tolerance_mm:g} "
+            f"mm; tip radius {args.tip_radius_mm:g} mm; depth {args.depth_mm:g} mm")
     figures = {"arguments": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
                "needles": {}}
     for needle in args.needles_mm:
         say(f"\nneedle {needle:g} mm (tip {GOKGOL_TIP_ANGLE_DEG[needle]:g} deg)")
 
-        def variant(name, tolerance_mm, refine_mm):
-            return run_variant(name, scenario_for(needle, args.depth_mm, tolerance_mm, args.penalty_scale,
-                                                  refine_mm, args.tip_radius_mm), say)
+        def variant(name, refine_mm, tighter=1.0):
+            return run_variant(name, scenario_for(
+                needle, args.depth_mm, args.tolerance_mm / tighter, args.penalty_scale * (tighter if cutting else 1.0),
+                refine_mm, args.tip_radius_mm, args.penalty_length_mm if cutting else None), say)
 
         coarse = args.refine_sizes_mm[0]
-        base = variant("base", args.tolerance_mm, coarse)
-        tight = variant("tolerance / 4", args.tolerance_mm / 4, coarse)
-        meshes = [base] + [variant(f"mesh h {h:g}", args.tolerance_mm, h) for h in args.refine_sizes_mm[1:]]
-        comparisons = {"tolerance / 4": (base, tight)}
+        tight_name = "penalty x 4" if cutting else "tolerance / 4"
+        base = variant("base", coarse)
+        tight = variant(tight_name, coarse, tighter=4.0)
+        meshes = [base] + [variant(f"mesh h {h:g}", h) for h in args.refine_sizes_mm[1:]]
+        comparisons = {tight_name: (base, tight)}
         if len(meshes) >= 2:
             comparisons[f"mesh {args.refine_sizes_mm[-2]:g} -> {args.refine_sizes_mm[-1]:g}"] = tuple(meshes[-2:])
         say(f"  {'change':24s}" + "".join(f"{key:>30s}" for key in FIGURES))

@@ -264,6 +264,11 @@ class RigidToolContact:
             self._multiplier_weights = full[self._contact_nodes]
             weights.destroy()
         self._normal_form = compile_form(self.pressure * weight * self.ds, label="contact_normal")
+        # The push along the path on the tissue still held there (its normal is (0, -1)): what a cutting tip has
+        # to reach to cut the front (ContactInsertion with CrackSpec.tip_cuts).
+        self._held_push_form = None if held_line is None else compile_form(
+            ufl.conditional(held_line.ufl_condition(X), self.pressure, 0.0) * weight * self.ds,
+            label="contact_held_push")
         # Friction tractions as an assembled nodal vector and as a resultant: the ledger integrates the friction
         # dissipation with the same trapezoidal rule as every other work term.
         if self.ds_friction is not None:
@@ -434,6 +439,12 @@ class RigidToolContact:
         dolfinx.fem.petsc.assemble_vector(vector, self._normal_vector_form)
         vector.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         return vector.array.copy()
+
+    def held_push_N(self) -> float:
+        """The tool's push along the crack path on the tissue still held on it (modelled body, N). Collective."""
+        if self._held_push_form is None:
+            raise ValueError("contact: held_push_N needs a held line (push_held_tissue)")
+        return self._sum(self._held_push_form)
 
     def force_on_body_N(self) -> np.ndarray:
         """Resultant of the contact tractions the tool exerts on the body (x, y)."""

@@ -77,13 +77,13 @@ SHAFT_FRICTION_PRESETS = {"okamura2004.bovine_liver": OKAMURA_KARNOPP_BOVINE_LIV
 SHAFT_FRICTION_SOURCES = {"okamura2004.bovine_liver": "Okamura et al. 2004, Table I (bovine liver, the means), per mm of "
                                                       "contact length; the dead band dv/2 of section III-C"}
 FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm", "release_substeps", "release_ratio_step",
-                 "channel_energy_fraction", "precut_mm")
+                 "channel_energy_fraction", "precut_mm", "tip_cuts")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s", "onset_mm")
 OUTPUT_KEYS = ("dir", "track_points_mm")
 SOLVER_KEYS = ("formulation", "degree", "quadrature_degree", "max_cutbacks", "fallback_line_search", "snes",
                "contact")
 CONTACT_KEYS = ("penalty_scale", "augmentations", "penetration_tolerance_mm", "friction_slip_mm", "penalty_smoothing_mm",
-                "push_held_tissue")
+                "push_held_tissue", "penalty_length_mm")
 PRONY_KEYS = ("alpha", "tau_s")
 SOFT_INCLUSION_KEYS = ("x_mm", "y_mm", "radius_mm", "stiffness_ratio", "transition_mm")
 MATERIAL_KEYS = ("model", "preset", "viscous", "inclusion_stiffness_ratio", "prony", "soft_inclusion",
@@ -828,6 +828,8 @@ class FractureSpec:
     #: a first insertion's), and only the rest costs the toughness
     precut_mm: float = field(default=reference_default("fracture", "precut_mm"),
                             metadata=_stated_when(_when_enabled))
+    #: the tip cuts the held front when its push along the path reaches J x the crack area per mm
+    tip_cuts: bool = field(default=reference_default("fracture", "tip_cuts"), metadata=_stated_when(_when_enabled))
 
     def __post_init__(self):
         check = _Table("fracture")
@@ -840,6 +842,7 @@ class FractureSpec:
         check.check_integer("release_substeps", self.release_substeps, low=1)
         check.check_number("release_ratio_step", self.release_ratio_step, low=0.0, low_open=True)
         check.check_number("precut_mm", self.precut_mm, low=0.0)
+        check.check_boolean("tip_cuts", self.tip_cuts)
         if self.channel_energy_fraction is not None:
             check.check_number("channel_energy_fraction", self.channel_energy_fraction, low=0.0, high=1.0,
                                low_open=True, high_open=True)
@@ -947,10 +950,14 @@ class ContactSpec:
     # penetration over which the pressure is C1-smoothed (0: plain penalty)
     penalty_smoothing_mm: float = reference_default("solver.contact", "penalty_smoothing_mm")
     push_held_tissue: bool = reference_default("solver.contact", "push_held_tissue")
+    # the length the penalty divides the shear modulus by (None: the mesh's smallest cell diameter)
+    penalty_length_mm: float | None = reference_default("solver.contact", "penalty_length_mm")
 
     def __post_init__(self):
         check = _Table("solver.contact")
         check.check_boolean("push_held_tissue", self.push_held_tissue)
+        if self.penalty_length_mm is not None:
+            check.check_number("penalty_length_mm", self.penalty_length_mm, low=0.0, low_open=True)
         check.check_number("penalty_scale", self.penalty_scale, low=0.0, low_open=True)
         check.check_integer("augmentations", self.augmentations, low=0)
         check.check_number("penetration_tolerance_mm", self.penetration_tolerance_mm, low=0.0, low_open=True)
@@ -1035,6 +1042,9 @@ def _check_held_tissue_has_crack(solver: SolverSpec, fracture: FractureSpec | No
     if solver.contact.push_held_tissue and not (fracture is not None and fracture.enabled):
         raise ScenarioError.at("solver.contact", "push_held_tissue", "pushes the tissue held on a crack path: it "
                                "needs [fracture] enabled = true", True)
+    if fracture is not None and fracture.enabled and fracture.tip_cuts and not solver.contact.push_held_tissue:
+        raise ScenarioError.at("fracture", "tip_cuts", "cuts the held front when the tip's push on it reaches J x "
+                               "the crack area per mm: it needs [solver.contact] push_held_tissue = true", True)
 
 
 def _check_loading_fits(loading: LoadingSpec, geometry: GeometrySpec) -> None:
@@ -1376,15 +1386,16 @@ def _read_fracture(source: str, data, tool: ToolSpec, geometry: GeometrySpec) ->
     release_substeps = sec.integer("release_substeps", defaults["release_substeps"])
     release_ratio_step = sec.number("release_ratio_step", defaults["release_ratio_step"])
     precut = sec.number("precut_mm", defaults["precut_mm"])
+    tip_cuts = sec.boolean("tip_cuts", _default(FractureSpec, "tip_cuts"))
     if not enabled:
-        for key in ("release_substeps", "release_ratio_step", "precut_mm"):
+        for key in ("release_substeps", "release_ratio_step", "precut_mm", "tip_cuts"):
             sec.forbid(key, "has no effect with enabled = false")
     fraction = sec.number("channel_energy_fraction")
     sec.finish()
     with sec.reporting():
         fracture = FractureSpec(enabled=enabled, toughness_J_m2=toughness, increment_mm=increment,
                                 release_substeps=release_substeps, release_ratio_step=release_ratio_step,
-                                channel_energy_fraction=fraction, precut_mm=precut)
+                                channel_energy_fraction=fraction, precut_mm=precut, tip_cuts=tip_cuts)
         _check_fracture_fits(fracture, tool, geometry)
     if fraction is not None and geometry.channel_radius_mm > 0.0:
         raise sec.error("channel_energy_fraction", "and [geometry] channel_radius_mm are both given: give one "
@@ -1450,7 +1461,7 @@ def _read_solver(sec: _Section, material: MaterialSpec) -> SolverSpec:
     fallback_line_search = sec.string("fallback_line_search", defaults.fallback_line_search)
     snes = dict(sec.table("snes") or {})
     csec = _Section(sec.source, "solver.contact", sec.table("contact") or {}, CONTACT_KEYS)
-    readers = {float: csec.number, int: csec.integer, bool: csec.boolean}
+    readers = {float: csec.number, int: csec.integer, bool: csec.boolean, type(None): csec.number}
     contact_values = {f.name: readers[type(f.default)](f.name, f.default) for f in dataclasses.fields(ContactSpec)}
     csec.finish()
     with csec.reporting():

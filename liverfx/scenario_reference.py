@@ -130,6 +130,9 @@ KEYS: tuple[Key, ...] = (
     _k("fracture", "precut_mm", 0.0, ">= 0; the crack's length at the start: the path is already cut this far in "
        "from the surface (to the first mesh vertex at least that deep; a path cut before, a second insertion), at no "
        "cost; the whole path or more: a needle that follows a cut path and punctures nothing", "crack"),
+    _k("fracture", "tip_cuts", False, "the tip cuts the tissue held ahead of it when its push along the path "
+       "reaches J x the crack area per mm (the steady cutting force; needs [solver.contact] push_held_tissue); the "
+       "energy rule still releases what pays beyond that", "crack"),
     # -- [loading]
     _k("loading", "control", "displacement", "`displacement` (value in mm) | `force` (value in N)"),
     _k("loading", "time_s", REQUIRED, "breakpoints, from 0, strictly increasing"),
@@ -160,7 +163,11 @@ KEYS: tuple[Key, ...] = (
     _k("solver.snes", "<option>", Rule("liverfx.solve.snes's"), "PETSc options without the leading '-' and the "
        "prefix (snes_rtol = 1e-8, ksp_type = \"preonly\", ...)"),
     _k("solver.contact", "penalty_scale", 100.0, "penalty stiffness = scale x initial shear modulus / the mesh's "
-       "smallest cell diameter"),
+       "smallest cell diameter (or penalty_length_mm)"),
+    _k("solver.contact", "penalty_length_mm", None, "> 0: the length the penalty divides the shear modulus by, "
+       "in place of the smallest cell diameter, so that the penalty is the same on every mesh (a mesh study of "
+       "tip_cuts: the sharp tip's push on the held path is a ring load, which a penalty stiffening with the mesh "
+       "concentrates until the solves fail)"),
     _k("solver.contact", "augmentations", 0, "augmented Lagrangian: at most this many Uzawa updates of the contact "
        "multiplier per solve, until the contact conditions hold to the tolerance at every contact node (a solve "
        "still outside it is cut back); the contact is then integrated at the nodes. 0: the pure penalty. Across a "

@@ -21,18 +21,19 @@ LAW = dict(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2.0e6)
 
 
 def insertion(comm, toughness_J_m2, depth_mm=9.0, steps=18, needle_mm=2.0, size_mm=1.0, contact=None,
-              **release_options):
+              tip_cuts=False, progress=None, **release_options):
     width, height = 10.0, 16.0
     tagged = rectangle(0.0, 0.0, width, height, size_mm, comm=comm,
                        structured_cells=(int(width / size_mm), int(height / size_mm)))
     run = ContactInsertion(tagged, NeoHookean(**LAW), Needle.gokgol(needle_mm),
                            InsertionLayout("plane_strain", height, ["top", "left"], [("bottom", 0), ("bottom", 1)],
                                            thickness_mm=THICKNESS_MM, symmetry_factor=2.0),
-                           crack=CrackSpec("left", toughness_J_m2, THICKNESS_MM),
+                           crack=CrackSpec("left", toughness_J_m2, THICKNESS_MM, tip_cuts=tip_cuts),
                            contact=contact or ContactSettings(penalty_factor=1000.0),
                            solver=SolverSettings({"snes_linesearch_type": "bt"}),
                            release=ReleaseSettings(**release_options))
-    rows = run.run(ToolPath((0.0, depth_mm), (0.0, depth_mm)), np.linspace(0.0, depth_mm, steps + 1)[1:])
+    rows = run.run(ToolPath((0.0, depth_mm), (0.0, depth_mm)), np.linspace(0.0, depth_mm, steps + 1)[1:],
+                   progress=None if progress is None else (lambda row: progress(run, row)))
     return run, rows
 
 
@@ -342,3 +343,41 @@ def test_an_augmented_insertion_killed_midway_resumes_to_the_uninterrupted_histo
     resumed = pressing(contact, folder / "killed", checkpoint_every=1, resume=True)
     assert resumed.summary["resumed"]
     assert_same_history(resumed.rows, whole)
+
+
+def test_the_tip_cuts_the_held_front_where_its_push_reaches_the_cutting_force_whatever_the_step():
+    """With tip_cuts the tip cuts the held front when its push along the path reaches J x the crack area per mm
+    (2 N here, a toughness at which no release pays by its freed energy alone): each cut at that push to 1e-3,
+    the push below it after every step's crack loop, and the steps split so that the cuts and the peaks before
+    them do not move with the step (12 or 24 steps: measured 5e-4 mm and 0.14 %). The energy balance closes."""
+    toughness = 100.0
+    contact = ContactSettings(penalty_factor=1000.0, push_held_tissue=True)
+    results = {}
+    for steps in (12, 24):
+        pushes = []
+        run, rows = insertion(MPI.COMM_WORLD, toughness, depth_mm=6.0, steps=steps, tip_cuts=True, contact=contact,
+                              progress=lambda run, row: pushes.append(run.held_push_N()))
+        cut_force = run.cut_force_N()
+        assert cut_force == pytest.approx(toughness * 1e-3 * THICKNESS_MM)
+        cuts = run.crack.releases
+        assert len(cuts) >= 3 and not run.release_failures
+        for cut in cuts:
+            assert cut["cut_push_N"] == pytest.approx(cut_force, rel=1e-3)
+            assert cut["freed_Nmm"] < cut["cost_Nmm"]  # the energy rule alone would not have released it
+        assert max(pushes) < cut_force
+        # the row before each cut holds the peak: its push within 1 % below the cutting force
+        for before, after in zip(rows, rows[1:]):
+            if after["released_nodes"] > before["released_nodes"]:
+                assert pushes[rows.index(before)] > 0.99 * cut_force
+        final_work = rows[-1]["tool_work_Nmm"]
+        assert max(r["energy_balance_rel_error"] for r in rows if r["tool_work_Nmm"] > 0.01 * final_work) < 0.01
+        results[steps] = ([c["depth_mm"] for c in cuts], max(r["force_N"] for r in rows))
+    (depths_12, peak_12), (depths_24, peak_24) = results[12], results[24]
+    assert len(depths_12) == len(depths_24)
+    assert np.allclose(depths_12, depths_24, atol=0.01)
+    assert peak_24 == pytest.approx(peak_12, rel=0.01)
+
+
+def test_the_tip_cuts_only_with_the_held_line_it_pushes():
+    with pytest.raises(ValueError, match="tip_cuts .* needs contact.push_held_tissue"):
+        insertion(MPI.COMM_WORLD, 100.0, depth_mm=0.5, steps=1, tip_cuts=True)

@@ -365,6 +365,36 @@ def test_push_held_tissue_is_a_scenario_key_that_needs_a_crack():
     assert model.prepared.driver.insertion.contact is contact and contact.held_line is None
 
 
+def test_tip_cuts_and_penalty_length_are_scenario_keys():
+    """[fracture] tip_cuts reaches the insertion (and needs push_held_tissue); [solver.contact] penalty_length_mm
+    sets the penalty's length in place of the smallest cell, and a prepared model takes a new one without new
+    forms. Bad values name the key."""
+    from liverfx.model import Model
+    from liverfx.scenario import ScenarioError
+
+    pushed = Scenario.from_dict(HALF_SLAB_NEEDLE).with_changes({"solver.contact.push_held_tissue": True})
+    cutting = pushed.with_changes({"fracture.tip_cuts": True, "solver.contact.penalty_length_mm": 2.0})
+    assert Scenario.from_dict(cutting.to_dict()) == cutting
+    model = Model(cutting)
+    insertion = model.prepared.driver.insertion
+    assert insertion.tip_cuts and insertion.penalty_length_mm == 2.0
+    shear = insertion.law.shear_modulus_MPa
+    assert insertion.penalty_N_mm3 == pytest.approx(cutting.solver.contact.penalty_scale * shear / 2.0)
+    assert insertion.penalty_length_mm != insertion.cell_size_mm
+    model.prepared.driver.update(cutting.with_changes({"solver.contact.penalty_length_mm": 4.0}),
+                                 model.prepared.layout)
+    assert insertion.contact.penalty.value == pytest.approx(cutting.solver.contact.penalty_scale * shear / 4.0)
+    model.prepared.driver.update(pushed, model.prepared.layout)
+    assert not insertion.tip_cuts and insertion.penalty_length_mm == insertion.cell_size_mm
+    with pytest.raises(ScenarioError, match=r"\[fracture\] tip_cuts cuts the held front .* needs \[solver.contact\] "
+                                            r"push_held_tissue = true"):
+        Scenario.from_dict(HALF_SLAB_NEEDLE).with_changes({"fracture.tip_cuts": True})
+    with pytest.raises(ScenarioError, match=r"\[fracture\] tip_cuts must be true or false, got 'yes'"):
+        pushed.with_changes({"fracture.tip_cuts": "yes"})
+    with pytest.raises(ScenarioError, match=r"\[solver.contact\] penalty_length_mm must be .*, got -1"):
+        pushed.with_changes({"solver.contact.penalty_length_mm": -1.0})
+
+
 @pytest.mark.parametrize("history", ["fast", "full"])
 def test_kobayashis_law_ruptures_under_a_needle_with_either_history(history):
     """A release path is a step of a thousandth of the load step, split in substeps: the fast history's kernel

@@ -24,14 +24,16 @@ EVERY_KEY = {
     "tool": {"kind": "needle", "diameter_mm": 2.5, "tip_angle_deg": 15.0, "tip_radius_mm": 0.2,
              "friction_coefficient": 0.3},
     "fracture": {"enabled": True, "toughness_J_m2": 90.0, "increment_mm": 0.5, "release_substeps": 8,
-                 "release_ratio_step": 0.05, "channel_energy_fraction": 0.08, "precut_mm": 1.5},
+                 "release_ratio_step": 0.05, "channel_energy_fraction": 0.08, "precut_mm": 1.5,
+                 "tip_cuts": True},
     "loading": {"control": "displacement", "time_s": [0.0, 2.0, 3.0], "value": [0.0, 6.0, 6.0], "steps": 30,
                 "max_step_s": 0.05},
     "output": {"dir": "results/every-key", "track_points_mm": [[5.0, 20.0]]},
     "solver": {"formulation": "displacement", "degree": 1, "quadrature_degree": 4, "max_cutbacks": 3,
                "snes": {"snes_rtol": 1e-9}, "contact": {"penalty_scale": 300.0, "augmentations": 0,
                                                          "penetration_tolerance_mm": 0.02,
-                                                         "friction_slip_mm": 0.005, "penalty_smoothing_mm": 0.01}},
+                                                         "friction_slip_mm": 0.005, "penalty_smoothing_mm": 0.01,
+                                                         "push_held_tissue": True, "penalty_length_mm": 0.4}},
 }
 
 
@@ -117,6 +119,7 @@ NOT_UNDER_THEIR_OWN_NAMES = {
     "ToolSpec.shaft_friction_preset": "[tool.shaft_friction] preset",
     "FractureSpec.increment_mm": "only with a crack", "FractureSpec.release_substeps": "only with a crack",
     "FractureSpec.release_ratio_step": "only with a crack", "FractureSpec.precut_mm": "only with a crack",
+    "FractureSpec.tip_cuts": "only with a crack",
     "Scenario.title": "left out when empty", "Scenario.description": "left out when empty",
 }
 SHAFT_AND_INCLUSION = {"tool.friction_coefficient": 0.0, "tool.shaft_friction": {"preset": "okamura2004.bovine_liver"},

@@ -32,7 +32,7 @@ import ufl
 from liverfx._settings import check_choice, check_integer, check_names, check_real, reject
 from liverfx.contact import RigidToolContact
 from liverfx.energy import EnergyLedger
-from liverfx.fracture import CrackPath
+from liverfx.fracture import J_M2_TO_N_MM, CrackPath
 from liverfx.kinematics import MODES
 from liverfx.problem import FORMULATIONS, SolidProblem
 from liverfx.quadrature import QuadratureStore
@@ -71,6 +71,9 @@ class CrackSpec:
     component: int = 0
     increment_mm: float | None = None  # crack advance per release (None: one vertex)
     precut_mm: float = 0.0  # the path's length cut at the start
+    #: the tip cuts the held front when its push along the path reaches J x area_per_length (needs the contact's
+    #: push_held_tissue): :meth:`ContactInsertion._cut_loop`
+    tip_cuts: bool = False
 
 
 @dataclass(frozen=True)
@@ -140,6 +143,8 @@ class ContactSettings:
 
     penalty_factor: float = 100.0
     penalty_N_mm3: float | None = None
+    #: the length the penalty divides the shear modulus by (None: the mesh's smallest cell diameter)
+    penalty_length_mm: float | None = None
     penalty_smoothing_mm: float = 0.0
     friction_coefficient: float = 0.0
     slip_regularisation_mm: float | None = None
@@ -151,6 +156,7 @@ class ContactSettings:
     def __post_init__(self):
         check_real(self, "penalty_factor", positive=True)
         check_real(self, "penalty_N_mm3", positive=True, optional=True)
+        check_real(self, "penalty_length_mm", positive=True, optional=True)
         check_real(self, "penalty_smoothing_mm", minimum=0.0)
         check_integer(self, "augmentations", minimum=0)
         check_real(self, "penetration_tolerance_mm", positive=True)
@@ -212,6 +218,20 @@ FIRST_INTERVAL_SUBSTEPS = 8
 PASS_THROUGH_FRACTION = 0.5
 #: How often a release path's substep may be halved when its solve diverges.
 MAX_RELEASE_HALVINGS = 8
+#: With CrackSpec.tip_cuts a step is split where the push on the held front is predicted to reach the cutting
+#: force (from its rate over the last step without a release): substeps approach the crossing, each going
+#: CUT_APPROACH_SHARE of the predicted time to it (their rows hold the force's rise to its peak before the cut),
+#: until it is within CUT_CROSSING_SPAN of the interval; the next substep ends CUT_TIME_MARGIN of that time
+#: beyond it, and cuts. The cut and the peak before it are so located to a small fraction of a step instead of
+#: to a whole one. At most MAX_CUT_SUBSTEPS substeps per step. A crossing predicted up to CUT_LOOKAHEAD intervals
+#: ahead is approached too (a substep to CUT_APPROACH_SHARE of the interval at most): the prediction is linear and
+#: the push rises faster than that before a cut, so a crossing predicted just past the interval's end is often in
+#: it, and its peak would be lost in the row after the cut.
+CUT_LOOKAHEAD = 1.5
+CUT_APPROACH_SHARE = 0.9
+CUT_CROSSING_SPAN = 0.05
+CUT_TIME_MARGIN = 0.02
+MAX_CUT_SUBSTEPS = 6
 #: The same for the one-substep estimate that screens a release: fewer. A failed estimate ends the step's trials
 #: as a failed path does, and each halving of a diverging solve costs up to snes_max_it Newton iterations (one
 #: estimate of the default demo once cost 438 so, through all 8). Estimates that converged after halving needed
@@ -240,10 +260,12 @@ class ContactInsertion:
                                    symmetry_factor=layout.symmetry_factor, increment_mm=crack.increment_mm,
                                    precut_mm=crack.precut_mm)
         self.cell_size_mm = size = self.smallest_cell_size_mm()
+        #: the length the penalty is scaled by: the smallest cell, or a fixed length that keeps it on every mesh
+        self.penalty_length_mm = size if contact.penalty_length_mm is None else float(contact.penalty_length_mm)
         #: the penalty follows the law's shear modulus (see :meth:`update_penalty`) unless given in N/mm^3
         self.penalty_factor = None if contact.penalty_N_mm3 is not None else contact.penalty_factor
         self.penalty_N_mm3 = float(contact.penalty_N_mm3 if self.penalty_factor is None
-                                   else self.penalty_factor * law.shear_modulus_MPa / size)
+                                   else self.penalty_factor * law.shear_modulus_MPa / self.penalty_length_mm)
         # Shaft friction on the crack path acts on its released part only: the faces the tool slides along.
         friction_on_crack_only = self.crack is not None and contact.friction_groups == (crack.group,)
         self.contact = RigidToolContact(
@@ -270,6 +292,10 @@ class ContactInsertion:
             self.stepper.acceptance_checks.append(self._tissue_outside_the_tool)
         if self.crack is not None:
             self.crack.attach([problem.bcs, self.stepper.solver.bcs])
+        self.tip_cuts = crack is not None and crack.tip_cuts
+        if self.tip_cuts and self.contact.held_line is None:
+            raise ValueError("insertion: crack.tip_cuts cuts the held front by the tip's push on it: it needs "
+                             "contact.push_held_tissue")
         self.release_controller = ReleaseController(release)
         #: Release paths that did not converge (time, front, solver message): reported, never silent.
         self.release_failures: list[dict] = []
@@ -277,6 +303,7 @@ class ContactInsertion:
         #: output times reached (a row may also end a substep near rupture: ``last_row_ends_output_step``)
         self.output_steps_done, self.last_row_ends_output_step = 0, True
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
+        self._reset_push_record()
         #: the solver's Newton iterations when the last row was written: a row counts every iteration since,
         #: those of failed solves and of trial releases undone included
         self._iterations_at_last_row = self.stepper.solver.timings.newton_iterations
@@ -298,7 +325,7 @@ class ContactInsertion:
         """Penalty stiffness = penalty_factor x the law's current shear modulus / smallest cell size: a derived
         quantity that follows new material parameters (a penalty given in N/mm^3 stays as it is)."""
         if self.penalty_factor is not None:
-            self.penalty_N_mm3 = self.penalty_factor * self.law.shear_modulus_MPa / self.cell_size_mm
+            self.penalty_N_mm3 = self.penalty_factor * self.law.shear_modulus_MPa / self.penalty_length_mm
             self.contact.penalty.value = self.penalty_N_mm3
 
     def reset(self) -> None:
@@ -314,6 +341,7 @@ class ContactInsertion:
         self.rows = []
         self.output_steps_done, self.last_row_ends_output_step = 0, True
         self.timings = {"crack_loop_s": 0.0, "steps_s": 0.0}
+        self._reset_push_record()
         self.release_controller.reset()
         self._iterations_at_last_row = self.stepper.solver.timings.newton_iterations
 
@@ -337,7 +365,8 @@ class ContactInsertion:
                 "contact": self.contact.checkpoint_state(),
                 "crack": None if self.crack is None else self.crack.checkpoint_state(),
                 "ledger": self.ledger.checkpoint_state(),
-                "release_controller": self.release_controller.checkpoint_state()}
+                "release_controller": self.release_controller.checkpoint_state(),
+                "push_record": {"last": self._last_push, "rate_N_s": self._push_rate_N_s}}
 
     def restore_checkpoint_state(self, state: dict) -> None:
         """Continue from :meth:`checkpoint_state`, once the problem and :attr:`checkpoint_functions` are
@@ -356,6 +385,9 @@ class ContactInsertion:
         self._iterations_at_last_row = self.stepper.solver.timings.newton_iterations - int(state["pending_iterations"])
         if state["last_dt_s"] is not None:
             self._last_dt = float(state["last_dt_s"])
+        record = state["push_record"]
+        self._last_push = None if record["last"] is None else tuple(record["last"])
+        self._push_rate_N_s = record["rate_N_s"]
 
     # -- helpers ---------------------------------------------------------------------------------------------
     def smallest_cell_size_mm(self) -> float:
@@ -436,7 +468,7 @@ class ContactInsertion:
                 trial_fraction = min(1.0, fraction + step)
                 solver.set_extra_load(load_N, scale=1.0 - trial_fraction)
                 try:
-                    iterations += stepper.attempt(snapshot.time_s, trial_fraction * dt_release)
+                    iterations += stepper.attempt_or_fall_back(snapshot.time_s, trial_fraction * dt_release)[0]
                 except SolverDivergedError as failure:
                     iterations += failure.iterations
                     halvings += 1
@@ -462,10 +494,48 @@ class ContactInsertion:
         self.stepper.reject(snapshot)
         self.crack.undo(crack_token)
 
+    def cut_force_N(self) -> float:
+        """The push on the held front at which the tip cuts it (whole body): J x the crack area per mm."""
+        return self.crack.toughness_J_m2 * J_M2_TO_N_MM * self.crack.area_per_length_mm
+
+    def held_push_N(self) -> float:
+        """The tip's push along the crack path on the tissue held on it (whole body, N)."""
+        return self.layout.symmetry_factor * self.contact.held_push_N()
+
+    def _accept_release(self, path: _ReleasePath, available_Nmm: float, cost_Nmm: float,
+                        cut_push_N: float | None = None) -> None:
+        self.stepper.accept(path.snapshot, newton_iterations=path.newton_iterations)
+        self.ledger.book_release(path.freed_Nmm)
+        self.crack.record(freed=path.freed_Nmm, available=available_Nmm, cost=cost_Nmm, time_s=self.stepper.time_s,
+                          depth_mm=self._depth_mm(), cut_push_N=cut_push_N)
+
+    def _cut_loop(self, dt_release: float) -> None:
+        """The tip cuts the held front while its push along the path is at least :meth:`cut_force_N`, the steady
+        cutting force (Okamura 2004's cutting term, constant for a needle and a tissue): moving on into uncut
+        tissue by da, the tip does the push's work over da and opens J x area_per_length x da of crack. Each cut
+        is the next station's release path, its freed energy booked as any release's; the push pays what that
+        does not. The sharp tip's push on the held path is a ring load (the cone meets the path's line at one
+        point), so the penalty must not stiffen with the mesh here: ContactSettings.penalty_length_mm."""
+        crack = self.crack
+        for _ in range(self.release_controller.settings.max_releases_per_step):
+            if crack.exhausted:
+                break
+            push_N = self.held_push_N()
+            if push_N < self.cut_force_N():
+                break
+            path = self._solve_release_path(dt_release)
+            if path is None:
+                break
+            _, available, cost = crack.decide(path.freed_Nmm)
+            self._accept_release(path, available, cost, cut_push_N=push_N)
+
     def _crack_loop(self, t_s: float) -> None:
-        """Release nodes while the energy pays for them."""
-        crack, stepper, ledger, control = self.crack, self.stepper, self.ledger, self.release_controller
+        """Cut while the tip's push pays for it (with ``tip_cuts``), then release nodes while the energy pays for
+        them."""
+        crack, stepper, control = self.crack, self.stepper, self.release_controller
         dt_release = control.release_duration_s(self._last_dt)
+        if self.tip_cuts:
+            self._cut_loop(dt_release)
         for _ in range(control.settings.max_releases_per_step):
             if crack.exhausted:
                 break
@@ -491,11 +561,8 @@ class ContactInsertion:
             if not accept:
                 self._undo_release(path.crack_token, path.snapshot)
                 break
-            stepper.accept(path.snapshot, newton_iterations=path.newton_iterations)
-            ledger.book_release(path.freed_Nmm)
+            self._accept_release(path, available, cost)
             control.record_release(path.freed_Nmm)
-            crack.record(freed=path.freed_Nmm, available=available, cost=cost, time_s=stepper.time_s,
-                         depth_mm=self._depth_mm())
 
     def _solve_release_path(self, dt_release: float) -> _ReleasePath | None:
         """The next node's release path (None if it failed), solved in the release controller's substeps until
@@ -513,7 +580,56 @@ class ContactInsertion:
             reference = (path.freed_Nmm, substeps)
             self._undo_release(path.crack_token, path.snapshot)
 
+    # -- cutting: the steps split where the push reaches the cutting force ------------------------------------
+    def _reset_push_record(self) -> None:
+        #: (time, push on the held front, released nodes) after the last crack loop, and the push's rate (N/s)
+        #: over the last step without a release
+        self._last_push, self._push_rate_N_s = None, None
+        self._in_cut_substep = False
+
+    def _record_push(self) -> None:
+        t, push, nodes = self.stepper.time_s, self.held_push_N(), self.crack.released_nodes
+        last = self._last_push
+        if last is not None and last[2] == nodes and t > last[0]:
+            self._push_rate_N_s = (push - last[1]) / (t - last[0])
+        self._last_push = (t, push, nodes)
+
+    def predicted_cut_time_s(self, t_end_s: float) -> float | None:
+        """The time before ``t_end_s`` at which the push on the held front reaches the cutting force, from its
+        rate over the last step without a release (the rise after a cut is taken to be the last one's); None
+        when it is not reached before ``t_end_s``."""
+        if self._last_push is None or not (self._push_rate_N_s or 0.0) > 0.0:
+            return None
+        now, push, _ = self._last_push
+        if abs(now - self.stepper.time_s) > 1e-12 * max(1.0, abs(now)) or push >= self.cut_force_N():
+            return None
+        t_cut = now + (self.cut_force_N() - push) / self._push_rate_N_s
+        return t_cut if t_cut < now + CUT_LOOKAHEAD * (t_end_s - now) else None
+
+    def _cut_substep_end_s(self, t_end_s: float) -> float | None:
+        """Where the next substep towards a cut predicted near ``t_end_s`` ends, or None (see CUT_APPROACH_SHARE)."""
+        t_cut = self.predicted_cut_time_s(t_end_s)
+        if t_cut is None:
+            return None
+        now = self.stepper.time_s
+        span, to_cut = t_end_s - now, t_cut - now
+        if to_cut < CUT_CROSSING_SPAN * span:
+            t_sub = now + (1.0 + CUT_TIME_MARGIN) * to_cut
+        else:
+            t_sub = now + min(CUT_APPROACH_SHARE * to_cut, CUT_APPROACH_SHARE * span)
+        return t_sub if t_sub < t_end_s - 1e-3 * span else None
+
     def _advance(self, t: float, progress, ends_output_step: bool) -> None:
+        if self.tip_cuts and not self._in_cut_substep:
+            self._in_cut_substep = True
+            try:
+                for _ in range(MAX_CUT_SUBSTEPS):
+                    t_sub = self._cut_substep_end_s(float(t))
+                    if t_sub is None:
+                        break
+                    self._advance(t_sub, progress, ends_output_step=False)
+            finally:
+                self._in_cut_substep = False
         start = time.perf_counter()
         self._last_dt = float(t) - self.stepper.time_s
         self.stepper.step_to(float(t))
@@ -523,6 +639,8 @@ class ContactInsertion:
             self._crack_loop(float(t))
             self.timings["crack_loop_s"] += time.perf_counter() - start
             self.release_controller.close_step(float(t))
+            if self.tip_cuts:
+                self._record_push()
         row = self.row(self.stepper.time_s, self._iterations_since_last_row())
         self._iterations_at_last_row = self.stepper.solver.timings.newton_iterations
         self.rows.append(row)

@@ -380,7 +380,7 @@ class _ContactDriver:
                 penalty_factor=c.penalty_scale, penalty_smoothing_mm=c.penalty_smoothing_mm,
                 augmentations=c.augmentations, penetration_tolerance_mm=c.penetration_tolerance_mm,
                 friction_coefficient=tool_spec.friction_coefficient, slip_regularisation_mm=c.friction_slip_mm,
-                push_held_tissue=c.push_held_tissue,
+                push_held_tissue=c.push_held_tissue, penalty_length_mm=c.penalty_length_mm,
                 # Shaft friction acts on the crack faces the needle slides along (released part only); on the
                 # free surface it would stick the tissue to the tip and keep the crack from opening.
                 friction_groups=[layout.axis_line] if crack is not None else None),
@@ -411,7 +411,8 @@ class _ContactDriver:
             return None
         area_per_length = math.pi * scenario.tool.diameter_mm if layout.block else layout.thickness_mm
         return CrackSpec(layout.axis_line, scenario.fracture.toughness_J_m2, area_per_length,
-                         increment_mm=scenario.fracture.increment_mm, precut_mm=scenario.fracture.precut_mm)
+                         increment_mm=scenario.fracture.increment_mm, precut_mm=scenario.fracture.precut_mm,
+                         tip_cuts=scenario.fracture.tip_cuts)
 
     def update(self, scenario: Scenario, layout: _Layout) -> None:
         """Take the scenario's new tool size and angle, thickness, friction, contact scales and toughness into
@@ -445,12 +446,15 @@ class _ContactDriver:
         insertion.contact.slip_regularisation_mm.value = c.friction_slip_mm
         if insertion.penalty_factor is not None:
             insertion.penalty_factor = c.penalty_scale
+        insertion.penalty_length_mm = (insertion.cell_size_mm if c.penalty_length_mm is None
+                                       else float(c.penalty_length_mm))
         insertion.update_penalty()
         if insertion.crack is not None:
             self.crack = self._crack_spec(scenario, layout)
             insertion.crack.toughness_J_m2 = float(self.crack.toughness_J_m2)
             insertion.crack.area_per_length_mm = self.crack.area_per_length_mm
             insertion.crack.precut_mm = self.crack.precut_mm  # the path's cut from the next reset on
+            insertion.tip_cuts = self.crack.tip_cuts
 
     @property
     def stepper(self) -> Stepper:

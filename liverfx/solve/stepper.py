@@ -245,7 +245,7 @@ class Stepper:
         self.problem.time.value = t_start
         self._rollback()
 
-    def _attempt_or_fall_back(self, t_start: float, dt: float) -> tuple[int, bool]:
+    def attempt_or_fall_back(self, t_start: float, dt: float) -> tuple[int, bool]:
         """:meth:`attempt`, and once more with the fallback line search if its line search failed: the Newton
         iterations, and whether the fallback solved it. A failure raised counts the iterations of both."""
         try:
@@ -283,7 +283,7 @@ class Stepper:
             t = t_start + done * unit_s
             dt = t_end_s - t if done + size == units else size * unit_s
             try:
-                spent, fell_back = self._attempt_or_fall_back(t, dt)
+                spent, fell_back = self.attempt_or_fall_back(t, dt)
                 iterations += spent
                 fallbacks += fell_back
             except SolverDivergedError as failure:

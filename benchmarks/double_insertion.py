@@ -1,13 +1,14 @@
 """Gokgol's toughness method on the simulation's own double insertion (issue 15): does it give back the J it was given?
 
     .venv/bin/python benchmarks/double_insertion.py [--needles-mm 2 4] [--depth-mm 20] [--hold-s 0]
-        [--push-held-tissue] [--out benchmarks/results/double-insertion-DATE]
+        [--push-held-tissue] [--tip-cuts [--penalty-length-mm 0.5]] [--out benchmarks/results/double-insertion-DATE]
 
 For each needle, the main demo's scenario (``liverfx/demos/insertion.toml`` through the demo's own
 ``demo_scenario``: animal #1's liver, Gokgol's tip angle and Table 2 toughness for the diameter, r0 from the
 channel-energy rule) driven 0 -> ``--depth-mm`` -> 0 -> ``--depth-mm`` at 3 mm/s, optionally held ``--hold-s``
 at the top of each insertion, at the demo's 0.5 mm per output step; ``--push-held-tissue`` sets
-``[solver.contact] push_held_tissue``. The crack released in the first insertion
+``[solver.contact] push_held_tissue``; ``--tip-cuts`` that and ``[fracture] tip_cuts`` (the tip cuts the held front
+at J pi d), with the penalty over ``--penalty-length-mm`` (``penalty_length_mm``). The crack released in the first insertion
 stays released through the retraction and the second insertion goes through it.
 
 The first and second insertions (the rows up to the first top, and from the bottom of the retraction on) go to
@@ -44,9 +45,13 @@ GOAL_RELATIVE_ERROR = 0.10
 
 
 def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float,
-                              push_held_tissue: bool = False) -> Scenario:
-    base = demo_scenario(parse_arguments([]), needle_mm).with_changes(
-        {"solver.contact.push_held_tissue": push_held_tissue})
+                              push_held_tissue: bool = False, penalty_length_mm: float | None = None) -> Scenario:
+    """The double insertion; with ``penalty_length_mm`` the tip cuts the held front (and pushes it)."""
+    cuts = penalty_length_mm is not None
+    changes = {"solver.contact.push_held_tissue": push_held_tissue or cuts}
+    if cuts:
+        changes.update({"fracture.tip_cuts": True, "solver.contact.penalty_length_mm": penalty_length_mm})
+    base = demo_scenario(parse_arguments([]), needle_mm).with_changes(changes)
     rate_mm_s = base.loading.value[-1] / base.loading.time_s[-1]
     step_mm = base.loading.value[-1] / base.loading.steps
     travel_s = depth_mm / rate_mm_s
@@ -116,6 +121,10 @@ def main(argv=None) -> None:
     parser.add_argument("--hold-s", type=float, default=0.0, help="hold at the top of each insertion (s)")
     parser.add_argument("--push-held-tissue", action="store_true",
                         help="[solver.contact] push_held_tissue = true: the tip pushes held tissue along the path")
+    parser.add_argument("--tip-cuts", action="store_true",
+                        help="[fracture] tip_cuts = true (and push_held_tissue): the tip cuts the held front at J pi d")
+    parser.add_argument("--penalty-length-mm", type=float, default=0.5,
+                        help="with --tip-cuts: [solver.contact] penalty_length_mm")
     parser.add_argument("--out", type=Path, help="STEM: keeps STEM.txt and STEM.json")
     args = parser.parse_args(argv)
     for needle in args.needles_mm:
@@ -126,12 +135,15 @@ def main(argv=None) -> None:
     world = MPI.COMM_WORLD
     report = Report(ranks=world.size) if world.rank == 0 else None  # one process prints and writes
     say = report.say if report is not None else (lambda text="": None)
-    scenarios = {needle: double_insertion_scenario(needle, args.depth_mm, args.hold_s, args.push_held_tissue)
+    scenarios = {needle: double_insertion_scenario(needle, args.depth_mm, args.hold_s, args.push_held_tissue,
+                                                   args.penalty_length_mm if args.tip_cuts else None)
                  for needle in args.needles_mm}
     loading = scenarios[args.needles_mm[0]].loading
     rate_mm_s = loading.value[1] / loading.time_s[1]
     say(f"double insertion 0 -> {args.depth_mm:g} -> 0 -> {args.depth_mm:g} mm at {rate_mm_s:g} mm/s, hold "
-        f"{args.hold_s:g} s, held tissue pushed along the path: {'yes' if args.push_held_tissue else 'no'}")
+        f"{args.hold_s:g} s, held tissue pushed along the path: "
+        f"{'yes' if args.push_held_tissue or args.tip_cuts else 'no'}, the tip cuts it: "
+        f"{f'yes (penalty length {args.penalty_length_mm:g} mm)' if args.tip_cuts else 'no'}")
     figures = {"arguments": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
                "needles": {}}
     for needle, scenario in scenarios.items():

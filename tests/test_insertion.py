@@ -249,6 +249,21 @@ def test_two_ranks_give_the_serial_force_history():
     assert np.allclose(f_par, f_ser, rtol=1e-6, atol=1e-9)
 
 
+def test_two_ranks_cut_where_one_does():
+    """The cutting tip's push is summed over ranks, and the cut substeps placed from it: the same rows."""
+    comm = MPI.COMM_WORLD
+    if comm.size == 1:
+        pytest.skip("compares COMM_WORLD with COMM_SELF: run under mpirun -n 2")
+    contact = ContactSettings(penalty_factor=1000.0, push_held_tissue=True)
+    histories = [insertion(c, 100.0, depth_mm=4.0, steps=8, tip_cuts=True, contact=contact)[1]
+                 for c in (comm, MPI.COMM_SELF)]
+    parallel, serial = histories
+    assert parallel[-1]["released_nodes"] >= 2
+    for key in ("depth_mm", "released_nodes"):
+        assert np.allclose([r[key] for r in parallel], [r[key] for r in serial], rtol=1e-9)
+    assert np.allclose([r["force_N"] for r in parallel], [r["force_N"] for r in serial], rtol=1e-6, atol=1e-9)
+
+
 @pytest.fixture(scope="module")
 def plane_crack():
     from liverfx.verification import plane_crack_penetration

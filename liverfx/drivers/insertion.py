@@ -138,8 +138,13 @@ class ContactSettings:
     rupture the force then converges with the penalty and the mesh, and the augmented contact solves past the
     apex; but the energy a release frees under the sharp apex is the penalty's (issue 15, measured on the main
     demo: rupture at 17.1 mm and 2.91 N, 18.0 mm and 3.41 N with the penalty x4, none by 20 mm with the augmented
-    contact), so the rule that starts a cut has to come with it before it can be the default. The scenario's
-    ``[solver.contact] push_held_tissue``."""
+    contact). The rule that cuts the front comes with it: CrackSpec.tip_cuts. The scenario's
+    ``[solver.contact] push_held_tissue``.
+
+    ``penalty_length_mm``: the length the penalty divides the shear modulus by, in place of the smallest cell
+    (None). The held line's push is a ring load at one node, so a penalty that stiffens with the mesh concentrates
+    it until the solves fail (the main demo with tip_cuts: a plain step diverged at 8 mm on a path refined to
+    0.125 mm); the same penalty on every mesh spreads it over the same penetration."""
 
     penalty_factor: float = 100.0
     penalty_N_mm3: float | None = None
@@ -322,7 +327,7 @@ class ContactInsertion:
         return None
 
     def update_penalty(self) -> None:
-        """Penalty stiffness = penalty_factor x the law's current shear modulus / smallest cell size: a derived
+        """Penalty stiffness = penalty_factor x the law's current shear modulus / penalty_length_mm: a derived
         quantity that follows new material parameters (a penalty given in N/mm^3 stays as it is)."""
         if self.penalty_factor is not None:
             self.penalty_N_mm3 = self.penalty_factor * self.law.shear_modulus_MPa / self.penalty_length_mm

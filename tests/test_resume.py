@@ -188,3 +188,38 @@ def test_a_signal_saves_the_state_and_liverfx_run_resume_finishes(tmp_path, rank
         assert (out / "history.csv").read_text() == (reference / "history.csv").read_text()
     else:  # two 2-rank runs of one scenario differ in the last digits (MUMPS's parallel round-off)
         np.testing.assert_allclose(resumed, whole, rtol=1e-9, atol=1e-12)
+
+
+def test_a_cutting_needle_killed_between_its_cuts_resumes_to_the_uninterrupted_history(tmp_path):
+    """With [fracture] tip_cuts the steps are split from the push's rate over the last step: a resume needs that
+    rate and the last push back, or its cut substeps land elsewhere. Bit for bit on one rank. On 2 ranks the rows'
+    times, cuts and forces to round-off, not the Newton iterations: there two uninterrupted runs already differ
+    in them (62 and 42 in the step to 4.5 s, measured), a cut's release path halving a substep or not at
+    round-off, and its energies with them to the path's tolerance."""
+    scenario = Scenario.from_dict({
+        **NEEDLE_IN_SLAB, "tool": {"kind": "needle", "diameter_mm": 2.0},
+        "fracture": {"toughness_J_m2": 100.0, "release_substeps": 4, "tip_cuts": True},
+        "solver": {"contact": {"penalty_scale": 1000.0, "push_held_tissue": True, "penalty_length_mm": 1.0}},
+        "loading": {"time_s": [0.0, 6.0], "value": [0.0, 6.0], "steps": 12}}, source="cutting_needle.toml")
+    folder = shared(tmp_path)
+    whole = run_scenario(scenario, out_dir=folder / "whole", checkpoint_every=0).rows
+    cut_times = [r["time_s"] for before, r in zip(whole, whole[1:]) if r["released_nodes"] > before["released_nodes"]]
+    assert len(cut_times) >= 2
+    stop = next(t for t in np.arange(0.5, 6.0, 0.5) if cut_times[0] < t < cut_times[-1])
+
+    def die_after_stop(row):
+        if row["time_s"] > stop + 1e-9:
+            raise Killed
+
+    with pytest.raises(Killed):
+        run_scenario(scenario, out_dir=folder / "killed", checkpoint_every=1, progress=die_after_stop)
+    saved = json.loads((folder / "killed" / CHECKPOINT_DIR / "checkpoint.json").read_text())
+    assert saved["extra"]["driver"]["push_record"]["rate_N_s"] is not None
+    resumed = run_scenario(scenario, out_dir=folder / "killed", checkpoint_every=1, resume=True).rows
+    if MPI.COMM_WORLD.size == 1:
+        assert resumed == whole
+        return
+    assert [r["released_nodes"] for r in resumed] == [r["released_nodes"] for r in whole]
+    for key in ("time_s", "depth_mm", "force_N"):
+        np.testing.assert_allclose([r[key] for r in resumed], [r[key] for r in whole], rtol=1e-6, atol=1e-9,
+                                   err_msg=key)

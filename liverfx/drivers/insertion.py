@@ -390,7 +390,7 @@ class ContactInsertion:
         self._iterations_at_last_row = self.stepper.solver.timings.newton_iterations - int(state["pending_iterations"])
         if state["last_dt_s"] is not None:
             self._last_dt = float(state["last_dt_s"])
-        record = state["push_record"]
+        record = state.get("push_record", {"last": None, "rate_N_s": None})  # none in an older checkpoint
         self._last_push = None if record["last"] is None else tuple(record["last"])
         self._push_rate_N_s = record["rate_N_s"]
 
@@ -602,7 +602,7 @@ class ContactInsertion:
     def predicted_cut_time_s(self, t_end_s: float) -> float | None:
         """The time before ``t_end_s`` at which the push on the held front reaches the cutting force, from its
         rate over the last step without a release (the rise after a cut is taken to be the last one's); None
-        when it is not reached before ``t_end_s``."""
+        when it is not reached within CUT_LOOKAHEAD times the interval to ``t_end_s``."""
         if self._last_push is None or not (self._push_rate_N_s or 0.0) > 0.0:
             return None
         now, push, _ = self._last_push

@@ -238,15 +238,23 @@ class CrackPath:
         self._swap(bc)
 
     # -- the decision ----------------------------------------------------------------------------------------
+    def cost_Nmm(self, length_mm: float) -> float:
+        """J x the area ``length_mm`` of crack adds (whole body)."""
+        return self.toughness_J_m2 * J_M2_TO_N_MM * (length_mm * self.area_per_length_mm)
+
+    @property
+    def cost_per_length_N(self) -> float:
+        """J x the crack area per mm of crack (whole body): the push at which a cutting tip cuts
+        (ContactInsertion with CrackSpec.tip_cuts)."""
+        return self.cost_Nmm(1.0)
+
     def trial_cost_Nmm(self) -> float:
         """J x the area added by the release just tried (the front has moved to the next station)."""
-        area = (float(self.stations_y_mm[self._token_front]) - self.front_y_mm) * self.area_per_length_mm
-        return self.toughness_J_m2 * J_M2_TO_N_MM * area
+        return self.cost_Nmm(float(self.stations_y_mm[self._token_front]) - self.front_y_mm)
 
     def cost_of_next_Nmm(self) -> float:
         """J x the area releasing the next node would add (whole body)."""
-        area = (self.front_y_mm - float(self.stations_y_mm[self._next_index()])) * self.area_per_length_mm
-        return self.toughness_J_m2 * J_M2_TO_N_MM * area
+        return self.cost_Nmm(self.front_y_mm - float(self.stations_y_mm[self._next_index()]))
 
     def decide(self, freed_energy_Nmm: float) -> tuple[bool, float, float]:
         """(accept, available, cost) for the trial release that freed ``freed_energy_Nmm`` (whole body)."""

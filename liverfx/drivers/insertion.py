@@ -32,7 +32,7 @@ import ufl
 from liverfx._settings import check_choice, check_integer, check_names, check_real, reject
 from liverfx.contact import RigidToolContact
 from liverfx.energy import EnergyLedger
-from liverfx.fracture import J_M2_TO_N_MM, CrackPath
+from liverfx.fracture import CrackPath
 from liverfx.kinematics import MODES
 from liverfx.problem import FORMULATIONS, SolidProblem
 from liverfx.quadrature import QuadratureStore
@@ -265,8 +265,8 @@ class ContactInsertion:
                                    symmetry_factor=layout.symmetry_factor, increment_mm=crack.increment_mm,
                                    precut_mm=crack.precut_mm)
         self.cell_size_mm = size = self.smallest_cell_size_mm()
-        #: the length the penalty is scaled by: the smallest cell, or a fixed length that keeps it on every mesh
-        self.penalty_length_mm = size if contact.penalty_length_mm is None else float(contact.penalty_length_mm)
+        #: ContactSettings.penalty_length_mm: a fixed length for the penalty, or None for the smallest cell
+        self.fixed_penalty_length_mm = contact.penalty_length_mm
         #: the penalty follows the law's shear modulus (see :meth:`update_penalty`) unless given in N/mm^3
         self.penalty_factor = None if contact.penalty_N_mm3 is not None else contact.penalty_factor
         self.penalty_N_mm3 = float(contact.penalty_N_mm3 if self.penalty_factor is None
@@ -325,6 +325,11 @@ class ContactInsertion:
                     "around the tool instead of being pushed by it (refine the mesh where the tool enters, or "
                     "shorten the steps)")
         return None
+
+    @property
+    def penalty_length_mm(self) -> float:
+        """The length the penalty divides the shear modulus by: the fixed one, or the smallest cell."""
+        return self.cell_size_mm if self.fixed_penalty_length_mm is None else float(self.fixed_penalty_length_mm)
 
     def update_penalty(self) -> None:
         """Penalty stiffness = penalty_factor x the law's current shear modulus / penalty_length_mm: a derived
@@ -501,7 +506,7 @@ class ContactInsertion:
 
     def cut_force_N(self) -> float:
         """The push on the held front at which the tip cuts it (whole body): J x the crack area per mm."""
-        return self.crack.toughness_J_m2 * J_M2_TO_N_MM * self.crack.area_per_length_mm
+        return self.crack.cost_per_length_N
 
     def held_push_N(self) -> float:
         """The tip's push along the crack path on the tissue held on it (whole body, N)."""
@@ -590,7 +595,6 @@ class ContactInsertion:
         #: (time, push on the held front, released nodes) after the last crack loop, and the push's rate (N/s)
         #: over the last step without a release
         self._last_push, self._push_rate_N_s = None, None
-        self._in_cut_substep = False
 
     def _record_push(self) -> None:
         t, push, nodes = self.stepper.time_s, self.held_push_N(), self.crack.released_nodes
@@ -625,16 +629,16 @@ class ContactInsertion:
         return t_sub if t_sub < t_end_s - 1e-3 * span else None
 
     def _advance(self, t: float, progress, ends_output_step: bool) -> None:
-        if self.tip_cuts and not self._in_cut_substep:
-            self._in_cut_substep = True
-            try:
-                for _ in range(MAX_CUT_SUBSTEPS):
-                    t_sub = self._cut_substep_end_s(float(t))
-                    if t_sub is None:
-                        break
-                    self._advance(t_sub, progress, ends_output_step=False)
-            finally:
-                self._in_cut_substep = False
+        """A step to ``t`` and its row; with ``tip_cuts``, the substeps towards a cut before it first."""
+        if self.tip_cuts:
+            for _ in range(MAX_CUT_SUBSTEPS):
+                t_sub = self._cut_substep_end_s(float(t))
+                if t_sub is None:
+                    break
+                self._step_and_row(t_sub, progress, ends_output_step=False)
+        self._step_and_row(t, progress, ends_output_step)
+
+    def _step_and_row(self, t: float, progress, ends_output_step: bool) -> None:
         start = time.perf_counter()
         self._last_dt = float(t) - self.stepper.time_s
         self.stepper.step_to(float(t))

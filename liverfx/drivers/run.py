@@ -446,8 +446,7 @@ class _ContactDriver:
         insertion.contact.slip_regularisation_mm.value = c.friction_slip_mm
         if insertion.penalty_factor is not None:
             insertion.penalty_factor = c.penalty_scale
-        insertion.penalty_length_mm = (insertion.cell_size_mm if c.penalty_length_mm is None
-                                       else float(c.penalty_length_mm))
+        insertion.fixed_penalty_length_mm = c.penalty_length_mm
         insertion.update_penalty()
         if insertion.crack is not None:
             self.crack = self._crack_spec(scenario, layout)

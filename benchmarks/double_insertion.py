@@ -12,15 +12,21 @@ at J pi d), with the penalty over ``--penalty-length-mm`` (``penalty_length_mm``
 stays released through the retraction and the second insertion goes through it.
 
 The first and second insertions (the rows up to the first top, and from the bottom of the retraction on) go to
-``liverfx.analysis.toughness.double_insertion_toughness`` twice:
+``liverfx.analysis.toughness.double_insertion_toughness``:
 
-- with the crack area the simulation reports: pi d times the crack it cut over the penetration stage (from the
-  first rupture's peak to the end of the first insertion), which is what the fracture work was paid for;
-- with Gokgol's area, pi d times the needle's travel over that stage, which assumes the crack grows with the tip.
+- once as Gokgol would, finding the rupture as the peak before the first drop larger than 10 x the record's noise
+  (a cutting tip's sawtooth is its own noise, and then no drop is large enough: the report says so);
+- with the stage the simulation knows, from the peak before its first release to the end of the first insertion,
+  and the crack area the simulation reports: pi d times the crack it cut over the stage;
+- with that stage and Gokgol's area, pi d times the needle's travel, which assumes the crack grows with the tip.
 
-The issue's goal: the first within 10 % of the J given, for the 2 and 4 mm needles. Beside them, how far the
-first rupture runs the crack ahead of the tip: the crack length it adds, in the reference configuration (before
-it the front is the tissue the tip pushes). ``--out STEM`` keeps STEM.txt and STEM.json. Run it alone on the
+Beside them the toughness the simulation dissipated: the energy its releases freed (which its energy ledger
+books as fracture) over the area they cut. A release rule that frees less than J per area (the cutting tip's
+force rule does) dissipates less than the J it was given, and an energy method measures what was dissipated.
+
+The issue's goal: the estimate with the simulated area within 10 % of the J given, for the 2 and 4 mm needles.
+Beside them, how far the first rupture runs the crack ahead of the tip: the crack length it adds, in the
+reference configuration (before it the front is the tissue the tip pushes). ``--out STEM`` keeps STEM.txt and STEM.json. Run it alone on the
 machine for the wall times.
 """
 
@@ -36,7 +42,8 @@ from mpi4py import MPI
 
 import liverfx  # noqa: F401  (the package first: its _compat settles the dolfinx version)
 from liverfx.analysis.toughness import double_insertion_toughness
-from liverfx.demos.insertion import demo_scenario, parse_arguments, rupture_events
+from liverfx.demos.insertion import demo_scenario, parse_arguments, peak_row, rupture_events
+from liverfx.fracture import J_M2_TO_N_MM
 from liverfx.model import Model
 from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
 from liverfx.scenario import Scenario
@@ -85,32 +92,49 @@ def record(rows: list[dict]) -> dict:
 
 
 def analyse(needle_mm: float, scenario: Scenario, crack, rows: list[dict], depth_mm: float) -> dict:
-    """The two toughness estimates of one double insertion; ``crack`` is the run's CrackPath (its area per mm
-    and its starting length)."""
+    """The toughness estimates of one double insertion beside the energy the simulation's releases dissipated;
+    ``crack`` is the run's CrackPath (its area per mm and its starting length)."""
     first, second = split_insertions(rows, depth_mm)
     given = scenario.fracture.toughness_J_m2
-    gokgol = double_insertion_toughness(record(first), record(second), diameter_mm=needle_mm)
-    start_mm = gokgol.value("rupture_displacement_mm")
-    # the crack cut over the stage: from before the first rupture to the end of the first insertion
     ruptures = rupture_events(first, crack.start_length_mm)
     if not ruptures:
         raise ValueError("double insertion: the first insertion released no node")
+    # the penetration stage as the simulation knows it: from the peak before its first release (the demo's peak)
+    start_mm = peak_row(first)["depth_mm"]
     cut_mm = first[-1]["crack_length_mm"] - ruptures[0]["crack_before_mm"]
+    area_mm2 = cut_mm * crack.area_per_length_mm
+    try:  # Gokgol's own rule: the peak before the first drop larger than 10 x the record's noise
+        found = double_insertion_toughness(record(first), record(second), diameter_mm=needle_mm)
+        gokgol_rule = {"found": True, "rupture_mm": found.value("rupture_displacement_mm"),
+                       "J_J_m2": found.value("toughness_J_m2"), "drop_threshold_N": found.value("drop_threshold_N")}
+    except ValueError as refusal:
+        gokgol_rule = {"found": False, "reason": str(refusal)}
     simulated = double_insertion_toughness(record(first), record(second), diameter_mm=needle_mm,
-                                           crack_area_mm2=cut_mm * crack.area_per_length_mm)
-    run_ahead = ruptures[0]["crack_after_mm"] - ruptures[0]["crack_before_mm"]
+                                           rupture_displacement_mm=start_mm, crack_area_mm2=area_mm2)
+    travel = double_insertion_toughness(record(first), record(second), diameter_mm=needle_mm,
+                                        rupture_displacement_mm=start_mm)
+    # what the releases freed is what the fracture took out of the model's energy (the ledger books it); the cost
+    # J x area is what the release rules compare it with
+    freed_N_mm = first[-1]["release_energy_Nmm"] - first[0]["release_energy_Nmm"]
+    dissipated = freed_N_mm / area_mm2 / J_M2_TO_N_MM
     result = {
         "needle_mm": needle_mm, "given_J_m2": given, "rupture_mm": start_mm,
-        "fracture_work_N_mm": gokgol.value("fracture_work_N_mm"),
+        "rupture_force_N": simulated.value("rupture_force_N"),
+        "gokgol_rule": gokgol_rule,
+        "fracture_work_N_mm": simulated.value("fracture_work_N_mm"),
         "crack_cut_over_stage_mm": cut_mm,
+        "freed_by_releases_N_mm": freed_N_mm,
+        "cost_of_releases_N_mm": first[-1]["fracture_energy_Nmm"] - first[0]["fracture_energy_Nmm"],
+        "dissipated_J_m2": dissipated,
         "J_with_simulated_area_J_m2": simulated.value("toughness_J_m2"),
-        "simulated_area_mm2": simulated.value("crack_area_mm2"),
-        "J_with_gokgol_area_J_m2": gokgol.value("toughness_J_m2"),
-        "gokgol_area_mm2": gokgol.value("crack_area_mm2"),
-        "first_rupture_run_ahead_mm": run_ahead,
+        "simulated_area_mm2": area_mm2,
+        "J_with_gokgol_area_J_m2": travel.value("toughness_J_m2"),
+        "gokgol_area_mm2": travel.value("crack_area_mm2"),
+        "first_rupture_run_ahead_mm": ruptures[0]["crack_after_mm"] - ruptures[0]["crack_before_mm"],
         "second_insertion_released_nodes": second[-1]["released_nodes"] - second[0]["released_nodes"]}
     result["error_with_simulated_area"] = result["J_with_simulated_area_J_m2"] / given - 1.0
     result["error_with_gokgol_area"] = result["J_with_gokgol_area_J_m2"] / given - 1.0
+    result["simulated_area_against_dissipated"] = result["J_with_simulated_area_J_m2"] / dissipated - 1.0
     return result
 
 
@@ -158,8 +182,8 @@ def main(argv=None) -> None:
             result = {"needle_mm": needle, "status": "failed", "error": f"{type(failure).__name__}: {failure}",
                       "reached_time_s": rows[-1]["time_s"] if rows else 0.0}
         result["wall_time_s"] = time.perf_counter() - start
-        result["rows"] = [{k: r[k] for k in ("time_s", "depth_mm", "force_N", "crack_length_mm", "released_nodes")}
-                          for r in rows]
+        result["rows"] = [{k: r[k] for k in ("time_s", "depth_mm", "force_N", "crack_length_mm", "released_nodes",
+                                             "release_energy_Nmm", "fracture_energy_Nmm")} for r in rows]
         figures["needles"][f"{needle:g}"] = result
         if result["status"] != "completed":
             say(f"needle {needle:g} mm: failed at t = {result['reached_time_s']:.3f} s: {result['error']}")
@@ -170,16 +194,24 @@ def main(argv=None) -> None:
 
         met = abs(result["error_with_simulated_area"]) < GOAL_RELATIVE_ERROR
         simulated = result["J_with_simulated_area_J_m2"]
-        say(f"needle {needle:g} mm: J given {result['given_J_m2']:g} J/m^2; rupture at {result['rupture_mm']:.2f} "
-            f"mm; fracture work {result['fracture_work_N_mm']:.4f} N mm over the stage")
-        say(f"  with the simulation's crack area ({result['simulated_area_mm2']:.1f} mm^2, "
-            f"{result['crack_cut_over_stage_mm']:.2f} mm cut): J = {simulated:.2f}"
-            f" J/m^2 ({percent(result['error_with_simulated_area'])}; goal within {100 * GOAL_RELATIVE_ERROR:g} %: "
-            f"{'met' if met else 'MISSED'})")
+        rule = result["gokgol_rule"]
+        say(f"needle {needle:g} mm: J given {result['given_J_m2']:g} J/m^2; first release after the peak at "
+            f"{result['rupture_mm']:.2f} mm ({result['rupture_force_N']:.4f} N); Gokgol's drop rule: "
+            + (f"rupture at {rule['rupture_mm']:.2f} mm, J = {rule['J_J_m2']:.2f} J/m^2" if rule["found"]
+               else rule["reason"]))
+        say(f"  the releases freed {result['freed_by_releases_N_mm']:.4f} N mm for the "
+            f"{result['simulated_area_mm2']:.1f} mm^2 they cut (their cost J x area "
+            f"{result['cost_of_releases_N_mm']:.4f} N mm): {result['dissipated_J_m2']:.2f} J/m^2 dissipated, "
+            f"{result['dissipated_J_m2'] / result['given_J_m2']:.2f} of the J given")
+        say(f"  over the stage from the peak, work {result['fracture_work_N_mm']:.4f} N mm; with the simulation's "
+            f"crack area ({result['crack_cut_over_stage_mm']:.2f} mm cut): J = {simulated:.2f} J/m^2 "
+            f"({percent(result['error_with_simulated_area'])} of the J given, goal within "
+            f"{100 * GOAL_RELATIVE_ERROR:g} %: {'met' if met else 'MISSED'}; "
+            f"{percent(result['simulated_area_against_dissipated'])} of the J dissipated)")
         say(f"  with Gokgol's area ({result['gokgol_area_mm2']:.1f} mm^2, pi d x travel): J = "
             f"{result['J_with_gokgol_area_J_m2']:.2f} J/m^2 ({percent(result['error_with_gokgol_area'])})")
         say(f"  the first rupture runs the crack {result['first_rupture_run_ahead_mm']:.2f} mm ahead of the tip; "
-            f"the stage (rupture to top) is {args.depth_mm - result['rupture_mm']:.2f} mm of travel; releases in the "
+            f"the stage (peak to top) is {args.depth_mm - result['rupture_mm']:.2f} mm of travel; releases in the "
             f"second insertion: {result['second_insertion_released_nodes']}; {result['wall_time_s']:.0f} s")
     if report is not None:
         report.write(args.out, figures, dated_name="double-insertion")

@@ -126,6 +126,34 @@ def test_toughness_line_reproduces_gokgols_table_2_line(folder):
     assert round(parameters["intercept_J_m2"]["stderr"], 1) == 10.4
 
 
+def test_toughness_of_a_double_insertion_with_a_known_rupture_and_crack_area(folder, capsys):
+    """Records without a force drop (the first rises straight into a constant cutting force of 0.5 N over the
+    free pass): the stage and the crack area given, J is their work over the area."""
+    u = np.linspace(0.0, 20.0, 401)
+    free = 0.02 * u
+    first = np.where(u <= 8.0, (free[160] + 0.5) * (u / 8.0) ** 2, free + 0.5)
+    if MPI.COMM_WORLD.rank == 0:
+        for name, force in (("first.csv", first), ("second.csv", free)):
+            np.savetxt(folder / name, np.c_[u / 3.0, u, force], delimiter=",", comments="",
+                       header="time_s,displacement_mm,force_N")
+    MPI.COMM_WORLD.barrier()
+    records = [str(folder / "first.csv"), str(folder / "second.csv"), "--diameter-mm", "2"]
+    assert cli.main(["toughness", *records]) == 2
+    assert cli.main(["toughness", *records, "--rupture-mm", "8", "--crack-area-mm2", "60",
+                     "--json", str(folder / "double.json")]) == 0
+    MPI.COMM_WORLD.barrier()
+    measured = json.loads((folder / "double.json").read_text())["measured"]
+    assert measured["fracture_work_N_mm"]["value"] == pytest.approx(0.5 * 12.0, rel=1e-9)
+    assert measured["toughness_J_m2"]["value"] == pytest.approx(0.5 * 12.0 / 60.0 * 1e3, rel=1e-9)
+    assert measured["rupture_displacement_mm"]["value"] == 8.0
+    assert cli.main(["toughness", *records, "--rupture-mm", "25"]) == 2
+    if MPI.COMM_WORLD.rank == 0:
+        errors = capsys.readouterr().err.strip().splitlines()
+        assert errors[0].startswith("liverfx toughness: first insertion: no rupture found")
+        assert errors[1] == ("liverfx toughness: double insertion: rupture_displacement_mm must lie in the first "
+                             "insertion's 0..20 mm, got 25.0")
+
+
 def test_toughness_and_friction_refuse_bad_input_with_exit_code_2(folder, capsys):
     assert cli.main(["toughness", "--diameters-mm", "2", "3"]) == 2
     assert cli.main(["toughness", str(folder / "one.csv"), "--diameter-mm", "2"]) == 2

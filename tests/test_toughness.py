@@ -60,6 +60,33 @@ def test_a_known_crack_area_replaces_gokgols_travel_times_circumference():
         double_insertion_toughness(first, second, diameter_mm=DIAMETER_MM, crack_area_mm2=-1.0)
 
 
+def test_a_known_rupture_starts_the_stage_where_no_drop_shows_it():
+    """A first insertion whose indentation rises straight into the cutting force, without a drop (a tip that
+    cuts from its first contact with the held front): Gokgol's peak-before-a-drop finds nothing, the rupture
+    given gives back J."""
+    first, second = double_insertion()
+    u1 = first["displacement_mm"]
+    cutting_N = TRUE_J_M2 * 1e-3 * math.pi * DIAMETER_MM
+    at_rupture = second_force_N(RUPTURE_MM) + cutting_N
+    smooth = np.where(u1 <= RUPTURE_MM, at_rupture * (u1 / RUPTURE_MM) ** 2, second_force_N(u1) + cutting_N)
+    no_drop = {**first, "force_N": smooth}
+    with pytest.raises(ValueError, match=r"^first insertion: no rupture found"):
+        double_insertion_toughness(no_drop, second, diameter_mm=DIAMETER_MM)
+    given = double_insertion_toughness(no_drop, second, diameter_mm=DIAMETER_MM, rupture_displacement_mm=RUPTURE_MM)
+    assert given.value("toughness_J_m2") == pytest.approx(TRUE_J_M2, rel=0.01)
+    assert given.value("rupture_displacement_mm") == RUPTURE_MM
+    assert given.value("rupture_force_N") == pytest.approx(at_rupture, rel=1e-6)
+    # on the record with its drop, the rupture given where Gokgol's rule finds it gives the same J
+    found = double_insertion_toughness(first, second, diameter_mm=DIAMETER_MM)
+    again = double_insertion_toughness(first, second, diameter_mm=DIAMETER_MM,
+                                       rupture_displacement_mm=found.value("rupture_displacement_mm"))
+    assert again.value("toughness_J_m2") == found.value("toughness_J_m2")
+    for outside in (20.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match=r"^double insertion: rupture_displacement_mm must lie in the first "
+                                             r"insertion's 0\.\.20 mm, got "):
+            double_insertion_toughness(first, second, diameter_mm=DIAMETER_MM, rupture_displacement_mm=outside)
+
+
 def test_a_shifted_second_record_changes_the_toughness():
     """The difference of the two records is what counts: a second insertion 10 % stronger lowers J."""
     first, second = double_insertion()

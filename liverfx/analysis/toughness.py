@@ -40,14 +40,18 @@ def _insertion(record, label: str) -> tuple[np.ndarray, np.ndarray]:
 
 def double_insertion_toughness(first, second, *, diameter_mm: float,
                                drop_noise_factor: float = DROP_NOISE_FACTOR,
-                               crack_area_mm2: float | None = None) -> FitResult:
+                               crack_area_mm2: float | None = None,
+                               rupture_displacement_mm: float | None = None) -> FitResult:
     """J (J/m^2, Gokgol eq. 4) from the first and second insertion of a needle of ``diameter_mm`` into one spot.
 
     ``first`` and ``second`` have columns ``displacement_mm`` (from the same origin) and ``force_N``; their
     sampling may differ: both are interpolated linearly onto one grid over the penetration stage, as fine as
     the finer record, and the force difference is integrated by the trapezoidal rule. ``crack_area_mm2``: the
     crack area cut over the penetration stage when it is known (a simulation's), instead of Gokgol's pi d times
-    the needle's travel, which assumes the crack grows with the tip.
+    the needle's travel, which assumes the crack grows with the tip. ``rupture_displacement_mm``: where the
+    penetration stage starts when it is known (a simulation's first release), instead of the peak before the
+    first insertion's first drop larger than ``drop_noise_factor`` times its noise; a record whose cuts make a
+    sawtooth has a noise estimate as large as its drops.
     """
     if not (math.isfinite(diameter_mm) and diameter_mm > 0):
         raise ValueError(f"double insertion: diameter_mm must be positive, got {diameter_mm}")
@@ -56,11 +60,18 @@ def double_insertion_toughness(first, second, *, diameter_mm: float,
     u1, f1 = _insertion(first, "first insertion")
     u2, f2 = _insertion(second, "second insertion")
     threshold = drop_threshold_N(f1, drop_noise_factor)
-    drop = first_drop(f1, threshold)
-    if drop is None:
-        raise ValueError(f"first insertion: no rupture found (no force drop larger than {threshold:.3g} N, "
-                         f"{drop_noise_factor:g} x its noise)")
-    start, end = u1[drop.peak_index], min(u1[-1], u2[-1])
+    if rupture_displacement_mm is None:
+        drop = first_drop(f1, threshold)
+        if drop is None:
+            raise ValueError(f"first insertion: no rupture found (no force drop larger than {threshold:.3g} N, "
+                             f"{drop_noise_factor:g} x its noise)")
+        start = float(u1[drop.peak_index])
+    else:
+        if not (math.isfinite(rupture_displacement_mm) and u1[0] <= rupture_displacement_mm < u1[-1]):
+            raise ValueError(f"double insertion: rupture_displacement_mm must lie in the first insertion's "
+                             f"{u1[0]:g}..{u1[-1]:g} mm, got {rupture_displacement_mm}")
+        start = float(rupture_displacement_mm)
+    end = min(u1[-1], u2[-1])
     if not (end > start and u2[0] <= start):
         raise ValueError(f"second insertion: covers {u2[0]:g}..{u2[-1]:g} mm, not the penetration stage "
                          f"{start:g}..{u1[-1]:g} mm of the first")
@@ -76,12 +87,14 @@ def double_insertion_toughness(first, second, *, diameter_mm: float,
                   "fracture_work_N_mm": (work_N_mm, "N mm"),
                   "crack_area_mm2": (area_mm2, "mm^2"),
                   "rupture_displacement_mm": (float(start), "mm"),
-                  "rupture_force_N": (float(f1[drop.peak_index]), "N"),
+                  "rupture_force_N": (float(np.interp(start, u1, f1)), "N"),
                   "stage_end_mm": (float(end), "mm"),
                   "drop_threshold_N": (threshold, "N")},
         notes=("J is the integral of the records over the penetration stage, not a fit: no standard error",
                "crack area: pi d x the needle's travel over the stage (Gokgol)" if crack_area_mm2 is None else
-               "crack area: as given (the crack cut over the stage)"))
+               "crack area: as given (the crack cut over the stage)",
+               "rupture: the first insertion's peak before its first drop larger than the threshold"
+               if rupture_displacement_mm is None else "rupture: as given"))
 
 
 def toughness_line(diameter_mm, toughness_J_m2) -> FitResult:

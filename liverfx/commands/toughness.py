@@ -18,6 +18,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("records", nargs="*", metavar="CSV",
                         help="the first and the second insertion (displacement_mm, force_N)")
     parser.add_argument("--diameter-mm", type=float, default=None, help="the needle's diameter (double insertion)")
+    parser.add_argument("--rupture-mm", type=float, default=None,
+                        help="where the penetration stage starts, when it is known (a simulation's first release); "
+                             "otherwise the peak before the first insertion's first drop")
+    parser.add_argument("--crack-area-mm2", type=float, default=None,
+                        help="the crack area cut over the stage, when it is known; otherwise pi d x the travel")
     parser.add_argument("--diameters-mm", type=float, nargs="+", default=None, help="needle diameters (the line)")
     parser.add_argument("--toughness-J-m2", type=float, nargs="+", default=None, help="J for each diameter")
     add_output_arguments(parser)
@@ -30,9 +35,10 @@ def handle(args) -> int:
     line = args.diameters_mm is not None or args.toughness_J_m2 is not None
     try:
         if line:
-            if args.records or args.diameter_mm is not None:
-                raise ValueError("give either two records with --diameter-mm, or --diameters-mm with "
-                                 "--toughness-J-m2, not both")
+            if args.records or args.diameter_mm is not None or args.rupture_mm is not None \
+                    or args.crack_area_mm2 is not None:
+                raise ValueError("give either two records with --diameter-mm (and --rupture-mm, --crack-area-mm2), "
+                                 "or --diameters-mm with --toughness-J-m2, not both")
             if args.diameters_mm is None or args.toughness_J_m2 is None:
                 raise ValueError("the J(d) line needs both --diameters-mm and --toughness-J-m2")
             result = toughness_line(args.diameters_mm, args.toughness_J_m2)
@@ -42,7 +48,9 @@ def handle(args) -> int:
                 raise ValueError(f"a double insertion needs two records and --diameter-mm, got "
                                  f"{len(args.records)} record(s)")
             first, second = (read_record(path) for path in args.records)
-            result = double_insertion_toughness(first, second, diameter_mm=args.diameter_mm)
+            result = double_insertion_toughness(first, second, diameter_mm=args.diameter_mm,
+                                                rupture_displacement_mm=args.rupture_mm,
+                                                crack_area_mm2=args.crack_area_mm2)
             pictured = (first, second)
     except (DataError, ValueError) as error:
         say(f"liverfx toughness: {error}", sys.stderr)

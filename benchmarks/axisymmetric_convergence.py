@@ -1,11 +1,12 @@
 """The axisymmetric insertion in its numerical parameters (issue 15): the contact tolerance and the mesh.
 
     .venv/bin/python benchmarks/axisymmetric_convergence.py [--needles-mm 2 4] [--depth-mm 20]
-        [--contact augmented|cutting] [--tolerance-mm 0.01] [--penalty-scale 4000] [--penalty-length-mm 0.5]
+        [--contact augmented|cutting|held] [--tolerance-mm 0.01] [--penalty-scale 4000] [--penalty-length-mm 0.5]
         [--refine-sizes-mm 0.5 0.25 0.125] [--tip-radius-mm 0] [--out benchmarks/results/axisymmetric-convergence-DATE]
 
-For each needle, the main demo's scenario (``liverfx/demos/insertion.toml``: animal #1's liver at 3 mm/s, the
-needle with Gokgol's tip angle, cut to ``--depth-mm`` at the file's 0.5 mm per output step), run through
+For each needle, the main demo's scenario (``liverfx/demos/insertion.toml`` through the demo's own
+``demo_scenario``: animal #1's liver at 3 mm/s, Gokgol's tip angle and Table 2 toughness for the diameter, r0 from
+the channel-energy rule, cut to ``--depth-mm`` at the file's 0.5 mm per output step), run through
 ``liverfx.model.Model`` with one of two contacts:
 
 - ``augmented``: the contact enforced by the augmented Lagrangian to ``--tolerance-mm``, the crack by the energy
@@ -13,16 +14,19 @@ needle with Gokgol's tip angle, cut to ``--depth-mm`` at the file's 0.5 mm per o
 - ``cutting``: the held tissue pushed along the path (``push_held_tissue``) and cut by the tip when its push
   reaches J pi d (``[fracture] tip_cuts``), the penalty ``--penalty-scale`` x the shear modulus over the fixed
   length ``--penalty-length-mm`` (``penalty_length_mm``), the same on every mesh;
+- ``held``: the same contact with the held tissue pushed along the path, the crack by the energy rule alone;
 
 as:
 
 - ``base``: the first of ``--refine-sizes-mm`` along the needle path;
-- ``tolerance / 4`` (augmented) or ``penalty x 4`` (cutting): the same with the contact 4 times tighter;
+- ``tolerance / 4`` (augmented) or ``penalty x 4`` (cutting, held): the same with the contact 4 times tighter;
 - ``mesh h``: every further refine size (the far field as in the file).
 
 Each variant prints how it ended (the depth it reached and why it stopped, when it did not reach the final one),
 the peak force (up to the first rupture), the puncture depth (the first release), the force averaged over depth
-after the puncture, the crack length, the largest penetration, the Newton iterations and the wall time. The table
+after the puncture, the crack length, the largest penetration, the energy the releases freed over their cost
+(J x the area they cut: below 1 the crack took less energy than its toughness asks, above 1 a release freed more
+than it cost), the Newton iterations and the wall time. The table
 then gives each figure's change with the tolerance tightened 4x and between the two finest meshes, beside the
 issue's goal of less than 5 %. ``--out STEM`` keeps STEM.txt and STEM.json. Every variant runs in this process,
 one after the other; run it alone on the machine for the wall times.
@@ -38,7 +42,8 @@ from pathlib import Path
 from _report import Report
 
 import liverfx  # noqa: F401  (the package first: its _compat settles the dolfinx version)
-from liverfx.demos.insertion import first_release_index, mean_force_after_puncture_N, peak_row
+from liverfx.demos.insertion import (demo_scenario, first_release_index, mean_force_after_puncture_N,
+                                     parse_arguments, peak_row)
 from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
 from liverfx.model import Model
 from liverfx.scenario import Scenario
@@ -50,23 +55,24 @@ FIGURES = ("peak_force_N", "puncture_depth_mm", "mean_force_after_puncture_N")
 
 
 def scenario_for(needle_mm: float, depth_mm: float, tolerance_mm: float, penalty_scale: float,
-                 refine_size_mm: float, tip_radius_mm: float, penalty_length_mm: float | None = None) -> Scenario:
-    """The study's scenario: the augmented contact to ``tolerance_mm``, or with ``penalty_length_mm`` the cutting
-    tip (held tissue pushed along the path and cut at J pi d; ``tolerance_mm`` unused)."""
-    base = Scenario.from_toml(SCENARIO)
-    rate_mm_s = base.loading.value[-1] / base.loading.time_s[-1]
-    step_mm = base.loading.value[-1] / base.loading.steps
+                 refine_size_mm: float, tip_radius_mm: float, penalty_length_mm: float | None = None,
+                 tip_cuts: bool = True) -> Scenario:
+    """The study's scenario: the augmented contact to ``tolerance_mm``, or with ``penalty_length_mm`` the held
+    tissue pushed along the path (``tolerance_mm`` unused), cut by the tip at J pi d with ``tip_cuts``."""
+    toml = Scenario.from_toml(SCENARIO)
+    steps = max(1, int(round(depth_mm / (toml.loading.value[-1] / toml.loading.steps))))  # the file's mm per step
+    # the demo's own scenario for the needle: Gokgol's tip angle and Table 2's J for the diameter, r0 from the
+    # channel-energy rule for that J, the path refined to 2 mm past the depth
+    base = demo_scenario(parse_arguments(["--scenario", str(SCENARIO), "--depth-mm", repr(depth_mm),
+                                          "--steps", str(steps)]), needle_mm)
     changes = {
-        "tool.diameter_mm": needle_mm,  # the tip angle: Gokgol's for the diameter (the key's default)
         "tool.tip_radius_mm": tip_radius_mm,
-        "loading.time_s": [0.0, depth_mm / rate_mm_s], "loading.value": [0.0, depth_mm],
-        "loading.steps": max(1, int(round(depth_mm / step_mm))),
         "geometry.refine_size_mm": refine_size_mm,
         "solver.contact.penalty_scale": penalty_scale}
     if penalty_length_mm is None:
         changes.update({"solver.contact.augmentations": 30, "solver.contact.penetration_tolerance_mm": tolerance_mm})
     else:
-        changes.update({"solver.contact.push_held_tissue": True, "fracture.tip_cuts": True,
+        changes.update({"solver.contact.push_held_tissue": True, "fracture.tip_cuts": tip_cuts,
                         "solver.contact.penalty_length_mm": penalty_length_mm})
     return base.with_changes(changes)
 
@@ -94,11 +100,14 @@ def run_variant(name: str, scenario: Scenario, say) -> dict:
         "mean_force_after_puncture_N": mean_force_after_puncture_N(rows) if rows else None,
         "crack_length_mm": rows[-1]["crack_length_mm"] if rows else None,
         "max_penetration_mm": max((r["max_penetration_mm"] for r in rows), default=None),
+        "freed_over_cost": (rows[-1]["release_energy_Nmm"] / rows[-1]["fracture_energy_Nmm"]
+                            if rows and rows[-1]["fracture_energy_Nmm"] > 0 else None),
         "newton_iterations": sum(r["newton_iterations"] for r in rows)}
     say(f"  {name:16s} {status:9s} to {result['reached_depth_mm']:6.2f} mm  dofs {dofs}  peak "
         f"{_cell(result['peak_force_N'], '.4f')} N  puncture {_cell(result['puncture_depth_mm'], '.2f')} mm  after "
         f"{_cell(result['mean_force_after_puncture_N'], '.4f')} N  crack {_cell(result['crack_length_mm'], '.2f')} mm"
-        f"  penetration {_cell(result['max_penetration_mm'], '.4f')} mm  {result['newton_iterations']} Newton its"
+        f"  penetration {_cell(result['max_penetration_mm'], '.4f')} mm  freed/cost "
+        f"{_cell(result['freed_over_cost'], '.3f')}  {result['newton_iterations']} Newton its"
         f"  {wall:.0f} s")
     if error:
         say(f"    stopped: {error}")
@@ -123,11 +132,11 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--needles-mm", type=float, nargs="+", default=[2.0, 4.0])
     parser.add_argument("--depth-mm", type=float, default=20.0)
-    parser.add_argument("--contact", choices=("augmented", "cutting"), default="augmented")
+    parser.add_argument("--contact", choices=("augmented", "cutting", "held"), default="augmented")
     parser.add_argument("--tolerance-mm", type=float, default=0.01)
     parser.add_argument("--penalty-scale", type=float, default=None,
-                        help="default: 4000 (augmented), 1000 (cutting, the demo's)")
-    parser.add_argument("--penalty-length-mm", type=float, default=0.5, help="cutting: the penalty's length")
+                        help="default: 4000 (augmented), 1000 (cutting and held, the demo's)")
+    parser.add_argument("--penalty-length-mm", type=float, default=0.5, help="cutting, held: the penalty's length")
     parser.add_argument("--refine-sizes-mm", type=float, nargs="+", default=[0.5, 0.25, 0.125])
     parser.add_argument("--tip-radius-mm", type=float, default=0.0)
     parser.add_argument("--out", type=Path, help="STEM: keeps STEM.txt and STEM.json")
@@ -135,12 +144,16 @@ def main(argv=None) -> None:
     for needle in args.needles_mm:
         if needle not in GOKGOL_TIP_ANGLE_DEG:
             parser.error(f"--needles-mm: {needle:g} is not one of Gokgol's needles {sorted(GOKGOL_TIP_ANGLE_DEG)}")
-    cutting = args.contact == "cutting"
+    cutting = args.contact in ("cutting", "held")  # a fixed penalty over penalty_length_mm, the held tissue pushed
     if args.penalty_scale is None:
         args.penalty_scale = 1000.0 if cutting else 4000.0
     report = Report()
     say = report.say
-    if cutting:
+    if args.contact == "held":
+        say(f"contact: the held tissue pushed along the path (push_held_tissue), the crack by the energy rule, "
+            f"penalty scale {args.penalty_scale:g} x shear modulus / {args.penalty_length_mm:g} mm on every mesh; "
+            f"tip radius {args.tip_radius_mm:g} mm; depth {args.depth_mm:g} mm")
+    elif cutting:
         say(f"contact: the tip cuts the held front at J pi d (push_held_tissue, tip_cuts), penalty scale "
             f"{args.penalty_scale:g} x shear modulus / {args.penalty_length_mm:g} mm on every mesh; "
             f"tip radius {args.tip_radius_mm:g} mm; depth {args.depth_mm:g} mm")
@@ -150,12 +163,15 @@ def main(argv=None) -> None:
     figures = {"arguments": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
                "needles": {}}
     for needle in args.needles_mm:
-        say(f"\nneedle {needle:g} mm (tip {GOKGOL_TIP_ANGLE_DEG[needle]:g} deg)")
+        probe = scenario_for(needle, args.depth_mm, args.tolerance_mm, args.penalty_scale, args.refine_sizes_mm[0],
+                             args.tip_radius_mm)
+        say(f"\nneedle {needle:g} mm (tip {probe.tool.tip_angle_deg:g} deg, J {probe.fracture.toughness_J_m2:g} J/m^2)")
 
         def variant(name, refine_mm, tighter=1.0):
             return run_variant(name, scenario_for(
                 needle, args.depth_mm, args.tolerance_mm / tighter, args.penalty_scale * (tighter if cutting else 1.0),
-                refine_mm, args.tip_radius_mm, args.penalty_length_mm if cutting else None), say)
+                refine_mm, args.tip_radius_mm, args.penalty_length_mm if cutting else None,
+                tip_cuts=args.contact == "cutting"), say)
 
         coarse = args.refine_sizes_mm[0]
         tight_name = "penalty x 4" if cutting else "tolerance / 4"

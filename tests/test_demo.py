@@ -8,6 +8,7 @@ import pytest
 from mpi4py import MPI
 
 from liverfx.demos import insertion
+from liverfx.papers import GOKGOL_TIP_ANGLE_DEG, GOKGOL_TOUGHNESS_J_M2
 from liverfx.scenario import Scenario
 
 
@@ -130,6 +131,19 @@ def test_regularisation_study_reports_each_variant(tmp_path):
     for label in ("channel_radius_halved", "mesh_halved", "penalty_quadrupled"):
         change = study[label]["relative_change"]["force_at_max_depth_N"]
         assert change is not None and abs(change) > 1e-6, label  # each variant is a different model
+
+
+def test_a_new_depth_keeps_the_files_rate_and_a_new_diameter_takes_gokgols_tip_and_toughness():
+    base = Scenario.from_toml(insertion.SCENARIO)
+    file_rate = base.loading.value[-1] / base.loading.end_time_s
+    shallow = insertion.demo_scenario(insertion.parse_arguments(["--depth-mm", "10"]))
+    assert shallow.loading.value[-1] == 10.0 and shallow.loading.end_time_s == pytest.approx(10.0 / file_rate)
+    assert shallow.geometry.refine_depth_mm == 12.0
+    slower = insertion.demo_scenario(insertion.parse_arguments(["--depth-mm", "10", "--rate-mm-s", "1"]))
+    assert slower.loading.end_time_s == pytest.approx(10.0)
+    wide = insertion.demo_scenario(insertion.parse_arguments([]), 4.0)
+    assert (wide.tool.diameter_mm, wide.tool.tip_angle_deg, wide.fracture.toughness_J_m2) == (
+        4.0, GOKGOL_TIP_ANGLE_DEG[4.0], GOKGOL_TOUGHNESS_J_M2[4.0])
 
 
 def test_channel_radius_must_be_inside_the_needle():

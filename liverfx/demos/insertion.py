@@ -122,7 +122,7 @@ def demo_scenario(args, diameter_mm: float | None = None) -> Scenario:
     if base.tool.kind != "needle" or base.geometry.kind != "axisymmetric_block" or not base.has_crack:
         raise ValueError(f"{args.scenario}: the insertion demo needs a needle with a crack in an axisymmetric_block")
     depth = args.depth_mm if args.depth_mm is not None else base.loading.value[-1]
-    rate = args.rate_mm_s if args.rate_mm_s is not None else depth / base.loading.end_time_s
+    rate = args.rate_mm_s if args.rate_mm_s is not None else base.loading.value[-1] / base.loading.end_time_s
     refine, steps = args.refine_size_mm, args.steps
     if args.quick:
         depth = min(depth, QUICK["depth_mm"])

@@ -41,5 +41,7 @@ class Report:
             out = out / f"{dated_name}-{time.strftime('%Y-%m-%d', time.gmtime())}"
         out.parent.mkdir(parents=True, exist_ok=True)
         # a Report is one process's (the benchmark's parent, or rank 0): the files are written by it alone
-        atomic_write_text(out.with_suffix(".txt"), "\n".join(self.lines) + "\n", MPI.COMM_SELF)
-        atomic_write_text(out.with_suffix(".json"), json.dumps(figures, indent=1), MPI.COMM_SELF)
+        # a stem may hold dots (a refine size): only a .txt or .json given is the suffix
+        stem = out.with_suffix("") if out.suffix in (".txt", ".json") else out
+        atomic_write_text(stem.with_name(stem.name + ".txt"), "\n".join(self.lines) + "\n", MPI.COMM_SELF)
+        atomic_write_text(stem.with_name(stem.name + ".json"), json.dumps(figures, indent=1), MPI.COMM_SELF)

@@ -61,7 +61,8 @@ def test_the_needle_comparison_overlays_the_curves_and_tabulates_each_needle(tmp
                    "channel_radius_mm": 0.1 * diameter, "peak_force_N": peak, "puncture_depth_mm": puncture,
                    "mean_force_after_puncture_N": insertion.mean_force_after_puncture_N(needle_rows),
                    "force_at_max_depth_N": peak / 3, "crack_length_mm": 4.0,
-                   "first_rupture_crack_area_mm2": 12.5 * diameter, "second_rupture_depth_mm": None}
+                   "first_rupture_crack_area_mm2": 12.5 * diameter, "second_rupture_depth_mm": None,
+                   "freed_energy_over_fracture_cost": 1.25 if diameter == 2.0 else None}
         results[diameter] = {"rows": needle_rows, "summary": summary}
     printed = []
     insertion.write_needle_comparison(results, out, MPI.COMM_WORLD, printed.append)
@@ -76,6 +77,8 @@ def test_the_needle_comparison_overlays_the_curves_and_tabulates_each_needle(tmp
     assert [(float(r["gokgol_table1_dA_min_mm2"]), float(r["gokgol_table1_dA_max_mm2"])) for r in table] == \
         [(8.07, 11.42), (54.39, 78.74)]
     assert all(math.isnan(float(r["second_rupture_depth_mm"])) for r in table)
+    assert float(table[0]["freed_energy_over_fracture_cost"]) == 1.25
+    assert math.isnan(float(table[1]["freed_energy_over_fracture_cost"]))
     assert (out / "needles.png").stat().st_size > 10_000
     if MPI.COMM_WORLD.rank == 0:
         assert any("needle mm" in line for line in printed) and any("   3.0000" in line for line in printed)
@@ -144,6 +147,16 @@ def test_a_new_depth_keeps_the_files_rate_and_a_new_diameter_takes_gokgols_tip_a
     wide = insertion.demo_scenario(insertion.parse_arguments([]), 4.0)
     assert (wide.tool.diameter_mm, wide.tool.tip_angle_deg, wide.fracture.toughness_J_m2) == (
         4.0, GOKGOL_TIP_ANGLE_DEG[4.0], GOKGOL_TOUGHNESS_J_M2[4.0])
+
+
+def test_tip_cuts_cut_the_held_front_with_the_files_penalty_on_every_mesh():
+    base = Scenario.from_toml(insertion.SCENARIO)
+    cutting = insertion.demo_scenario(insertion.parse_arguments(["--tip-cuts", "--refine-size-mm", "0.25"]))
+    assert cutting.fracture.tip_cuts and cutting.solver.contact.push_held_tissue
+    assert cutting.solver.contact.penalty_length_mm == base.geometry.refine_size_mm
+    assert cutting.geometry.refine_size_mm == 0.25
+    plain = insertion.demo_scenario(insertion.parse_arguments([]))
+    assert not plain.fracture.tip_cuts and plain.solver.contact.penalty_length_mm is None
 
 
 def test_channel_radius_must_be_inside_the_needle():

@@ -89,6 +89,10 @@ def parse_arguments(argv=None):
                         help="contact stiffness in units of (shear modulus / element size) (default 1000)")
     parser.add_argument("--penalty-smoothing-mm", type=float, default=None,
                         help="penetration over which the contact pressure is C1-smoothed (default 0: plain penalty)")
+    parser.add_argument("--tip-cuts", action="store_true",
+                        help="the tip cuts the held front when its push reaches J pi d ([fracture] tip_cuts, with "
+                        "[solver.contact] push_held_tissue), the penalty over the file's refine size on every mesh "
+                        "(penalty_length_mm)")
     parser.add_argument("--steps", type=int, default=None, help="output steps (default 40)")
     parser.add_argument("--all-needles", action="store_true", help="run the four needles one after another")
     parser.add_argument("--regularisation-study", action="store_true",
@@ -144,6 +148,11 @@ def demo_scenario(args, diameter_mm: float | None = None) -> Scenario:
                "solver.contact.penalty_scale": args.penalty_factor,
                "solver.contact.penalty_smoothing_mm": args.penalty_smoothing_mm}
     changes.update({key: value for key, value in options.items() if value is not None})
+    if args.tip_cuts:
+        # the penalty the file's own mesh has (scale x shear modulus / its refine size), kept on every mesh: the
+        # sharp tip's push on the held path is a ring load that a penalty stiffening with the mesh concentrates
+        changes.update({"fracture.tip_cuts": True, "solver.contact.push_held_tissue": True,
+                        "solver.contact.penalty_length_mm": base.geometry.refine_size_mm})
     if args.channel_radius_mm is not None:
         changes.update({"fracture.channel_energy_fraction": None, "geometry.channel_radius_mm": args.channel_radius_mm})
     elif args.channel_energy_fraction is not None:
@@ -200,6 +209,10 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         "first_rupture_crack_area_mm2": (ruptures[0]["crack_after_mm"] - ruptures[0]["crack_before_mm"])
         * crack_area_per_mm if ruptures else None,
         "second_rupture_depth_mm": ruptures[1]["depth_mm"] if len(ruptures) > 1 else None,
+        # What the releases freed (the fracture's share of the ledger) over J x the area they cut: at least 1 by
+        # the energy rule, about half for the cutting tip's cuts (docs/theory.md section 5)
+        "freed_energy_over_fracture_cost": (rows[-1]["release_energy_Nmm"] / rows[-1]["fracture_energy_Nmm"]
+                                            if rows[-1]["fracture_energy_Nmm"] > 0 else None),
         # Over the steps where the tool has done at least 1 % of its final work: at first contact the work is
         # a few nano-joules and any ratio to it is noise.
         "energy_balance_max_rel_error": float(max(r["energy_balance_rel_error"] for r in rows
@@ -295,7 +308,7 @@ def write_outputs(result, out: Path, comm, say) -> None:
 NEEDLE_COLUMNS = ("needle_diameter_mm", "tip_angle_deg", "toughness_J_m2", "channel_radius_mm", "peak_force_N",
                   "puncture_depth_mm", "mean_force_after_puncture_N", "force_at_max_depth_N", "crack_length_mm",
                   "first_rupture_crack_area_mm2", "second_rupture_depth_mm", "gokgol_table1_dA_min_mm2",
-                  "gokgol_table1_dA_max_mm2")
+                  "gokgol_table1_dA_max_mm2", "freed_energy_over_fracture_cost")
 
 
 def gokgol_crack_area_range_mm2(diameter_mm: float) -> tuple[float, float] | None:
@@ -332,16 +345,18 @@ def write_needle_comparison(results: dict, out: Path, comm, say) -> None:
         return f"{value:{spec}}" if value is not None else f"{'none':>{spec.split('.')[0]}}"
 
     say(f"\n{'needle mm':>10}{'tip deg':>9}{'J J/m^2':>9}{'peak N':>9}{'puncture mm':>13}{'after N':>9}"
-        f"{'dA mm^2':>9}{'2nd mm':>8}{'Gokgol dA':>13}")
+        f"{'dA mm^2':>9}{'2nd mm':>8}{'Gokgol dA':>13}{'freed/cost':>12}")
     for s in summaries:
         gokgol = (f"{s['gokgol_table1_dA_min_mm2']:.1f}-{s['gokgol_table1_dA_max_mm2']:.1f}"
                   if s["gokgol_table1_dA_min_mm2"] is not None else "-")
         say(f"{s['needle_diameter_mm']:10g}{s['tip_angle_deg']:9g}{s['toughness_J_m2']:9g}"
             f"{s['peak_force_N']:9.4f}{cell(s['puncture_depth_mm'], '13.2f')}"
             f"{cell(s['mean_force_after_puncture_N'], '9.4f')}{cell(s['first_rupture_crack_area_mm2'], '9.1f')}"
-            f"{cell(s['second_rupture_depth_mm'], '8.2f')}{gokgol:>13}")
+            f"{cell(s['second_rupture_depth_mm'], '8.2f')}{gokgol:>13}"
+            f"{cell(s['freed_energy_over_fracture_cost'], '12.3f')}")
     say(f"(after: the force averaged over depth after the puncture; dA: the crack area the first rupture opens, "
-        f"which stands until the second (2nd: its depth), beside Gokgol's Table 1 over three animals) -> "
+        f"which stands until the second (2nd: its depth), beside Gokgol's Table 1 over three animals; "
+        f"freed/cost: the energy the releases freed over J x the area they cut) -> "
         f"{out / 'needles.csv'}, {out / 'needles.png'}")
 
 

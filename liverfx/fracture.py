@@ -263,16 +263,17 @@ class CrackPath:
         return available >= cost, available, cost
 
     def record(self, *, freed: float, available: float, cost: float, time_s: float, depth_mm: float,
-               cut_push_N: float | None = None) -> None:
-        """Book an accepted release. With ``cut_push_N`` it is a cut, decided by the tip's push on the held front
-        (that push, N; ContactInsertion with CrackSpec.tip_cuts): it may free less than it costs, the push having
-        paid the rest, so no deficit is carried to the next release."""
+               path_substeps: int, cut_push_N: float | None = None) -> None:
+        """Book an accepted release, whose freed energy was integrated over ``path_substeps``. With
+        ``cut_push_N`` it is a cut, decided by the tip's push on the held front (that push, N; ContactInsertion
+        with CrackSpec.tip_cuts): it may free less than it costs, and no deficit is carried to the next release
+        (what that leaves unpaid: docs/theory.md, section 5, "What a cut dissipates")."""
         cut = cut_push_N is not None
         self.surplus_Nmm = max(available - cost, 0.0) if cut else available - cost
         self.fracture_energy_Nmm += cost
         self.releases.append({"time_s": time_s, "depth_mm": depth_mm, "front_y_mm": self.front_y_mm,
                               "freed_Nmm": freed, "cost_Nmm": cost, "surplus_Nmm": self.surplus_Nmm,
-                              "cut_push_N": cut_push_N})
+                              "path_substeps": int(path_substeps), "cut_push_N": cut_push_N})
 
 
 # -- the axisymmetric regularisation -------------------------------------------------------------------------

@@ -378,6 +378,8 @@ def test_the_tip_cuts_the_held_front_where_its_push_reaches_the_cutting_force_wh
         assert len(cuts) >= 3 and not run.release_failures
         for cut in cuts:
             assert cut["cut_push_N"] == pytest.approx(cut_force, rel=1e-3)
+            # the freed energy goes into the ledger: integrated over the full path, not a decision's coarse one
+            assert cut["path_substeps"] == run.release_controller.settings.release_substeps
             assert cut["freed_Nmm"] < cut["cost_Nmm"]  # the energy rule alone would not have released it
         assert max(pushes) < cut_force
         # the row before each cut holds the peak: its push within 1 % below the cutting force

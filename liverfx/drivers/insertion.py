@@ -517,23 +517,27 @@ class ContactInsertion:
         self.stepper.accept(path.snapshot, newton_iterations=path.newton_iterations)
         self.ledger.book_release(path.freed_Nmm)
         self.crack.record(freed=path.freed_Nmm, available=available_Nmm, cost=cost_Nmm, time_s=self.stepper.time_s,
-                          depth_mm=self._depth_mm(), cut_push_N=cut_push_N)
+                          depth_mm=self._depth_mm(), path_substeps=path.substeps, cut_push_N=cut_push_N)
 
     def _cut_loop(self, dt_release: float) -> None:
         """The tip cuts the held front while its push along the path is at least :meth:`cut_force_N`, the steady
         cutting force (Okamura 2004's cutting term, constant for a needle and a tissue): moving on into uncut
         tissue by da, the tip does the push's work over da and opens J x area_per_length x da of crack. Each cut
-        is the next station's release path, its freed energy booked as any release's; the push pays what that
-        does not. The sharp tip's push on the held path is a ring load (the cone meets the path's line at one
-        point), so the penalty must not stiffen with the mesh here: ContactSettings.penalty_length_mm."""
-        crack = self.crack
+        is the next station's release path, its freed energy booked as any release's; a cut frees about half its
+        cost, and nothing pays the rest (docs/theory.md, section 5, "What a cut dissipates"). The sharp tip's push on the held path is a ring load (the cone meets the path's line at one
+        point), so the penalty must not stiffen with the mesh here: ContactSettings.penalty_length_mm.
+
+        A cut's path is always solved in the full ``release_substeps``: its decision needs no estimate, and its
+        freed energy goes into the ledger, which the coarse paths' tolerance (a share of the cost, enough for a
+        decision) left open by 1.2 % of the tool work for the 4 mm needle (0.15 % with the full paths)."""
+        crack, full = self.crack, self.release_controller.settings.release_substeps
         for _ in range(self.release_controller.settings.max_releases_per_step):
             if crack.exhausted:
                 break
             push_N = self.held_push_N()
             if push_N < self.cut_force_N():
                 break
-            path = self._solve_release_path(dt_release)
+            path = self._release(dt_release, substeps=full)
             if path is None:
                 break
             _, available, cost = crack.decide(path.freed_Nmm)

@@ -42,8 +42,8 @@ from pathlib import Path
 from _report import Report
 
 import liverfx  # noqa: F401  (the package first: its _compat settles the dolfinx version)
-from liverfx.demos.insertion import (demo_scenario, first_release_index, mean_force_after_puncture_N,
-                                     parse_arguments, peak_row)
+from liverfx.demos.insertion import (demo_scenario, first_release_index, freed_over_cost,
+                                     mean_force_after_puncture_N, parse_arguments, peak_row)
 from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
 from liverfx.model import Model
 from liverfx.scenario import Scenario
@@ -63,8 +63,10 @@ def scenario_for(needle_mm: float, depth_mm: float, tolerance_mm: float, penalty
     steps = max(1, int(round(depth_mm / (toml.loading.value[-1] / toml.loading.steps))))  # the file's mm per step
     # the demo's own scenario for the needle: Gokgol's tip angle and Table 2's J for the diameter, r0 from the
     # channel-energy rule for that J, the path refined to 2 mm past the depth
+    # the cutting tip as the demo's --tip-cuts sets it (its penalty length then replaced by the study's)
+    cuts = ["--tip-cuts"] if penalty_length_mm is not None and tip_cuts else []
     base = demo_scenario(parse_arguments(["--scenario", str(SCENARIO), "--depth-mm", repr(depth_mm),
-                                          "--steps", str(steps)]), needle_mm)
+                                          "--steps", str(steps), *cuts]), needle_mm)
     changes = {
         "tool.tip_radius_mm": tip_radius_mm,
         "geometry.refine_size_mm": refine_size_mm,
@@ -72,8 +74,7 @@ def scenario_for(needle_mm: float, depth_mm: float, tolerance_mm: float, penalty
     if penalty_length_mm is None:
         changes.update({"solver.contact.augmentations": 30, "solver.contact.penetration_tolerance_mm": tolerance_mm})
     else:
-        changes.update({"solver.contact.push_held_tissue": True, "fracture.tip_cuts": tip_cuts,
-                        "solver.contact.penalty_length_mm": penalty_length_mm})
+        changes.update({"solver.contact.push_held_tissue": True, "solver.contact.penalty_length_mm": penalty_length_mm})
     return base.with_changes(changes)
 
 
@@ -100,8 +101,7 @@ def run_variant(name: str, scenario: Scenario, say) -> dict:
         "mean_force_after_puncture_N": mean_force_after_puncture_N(rows) if rows else None,
         "crack_length_mm": rows[-1]["crack_length_mm"] if rows else None,
         "max_penetration_mm": max((r["max_penetration_mm"] for r in rows), default=None),
-        "freed_over_cost": (rows[-1]["release_energy_Nmm"] / rows[-1]["fracture_energy_Nmm"]
-                            if rows and rows[-1]["fracture_energy_Nmm"] > 0 else None),
+        "freed_over_cost": freed_over_cost(rows) if rows else None,
         "newton_iterations": sum(r["newton_iterations"] for r in rows)}
     say(f"  {name:16s} {status:9s} to {result['reached_depth_mm']:6.2f} mm  dofs {dofs}  peak "
         f"{_cell(result['peak_force_N'], '.4f')} N  puncture {_cell(result['puncture_depth_mm'], '.2f')} mm  after "

@@ -26,8 +26,8 @@ force rule does) dissipates less than the J it was given, and an energy method m
 
 The issue's goal: the estimate with the simulated area within 10 % of the J given, for the 2 and 4 mm needles.
 Beside them, how far the first rupture runs the crack ahead of the tip: the crack length it adds, in the
-reference configuration (before it the front is the tissue the tip pushes). ``--out STEM`` keeps STEM.txt and STEM.json. Run it alone on the
-machine for the wall times.
+reference configuration (before it the front is the tissue the tip pushes). ``--out STEM`` keeps STEM.txt and
+STEM.json. Run it alone on the machine for the wall times.
 """
 
 from __future__ import annotations
@@ -55,10 +55,12 @@ def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float,
                               push_held_tissue: bool = False, penalty_length_mm: float | None = None) -> Scenario:
     """The double insertion; with ``penalty_length_mm`` the tip cuts the held front (and pushes it)."""
     cuts = penalty_length_mm is not None
+    # the cutting tip as the demo's --tip-cuts sets it, its penalty length the study's
+    base = demo_scenario(parse_arguments(["--tip-cuts"] if cuts else []), needle_mm)
     changes = {"solver.contact.push_held_tissue": push_held_tissue or cuts}
     if cuts:
-        changes.update({"fracture.tip_cuts": True, "solver.contact.penalty_length_mm": penalty_length_mm})
-    base = demo_scenario(parse_arguments([]), needle_mm).with_changes(changes)
+        changes["solver.contact.penalty_length_mm"] = penalty_length_mm
+    base = base.with_changes(changes)
     rate_mm_s = base.loading.value[-1] / base.loading.time_s[-1]
     step_mm = base.loading.value[-1] / base.loading.steps
     travel_s = depth_mm / rate_mm_s

@@ -84,6 +84,13 @@ def test_the_needle_comparison_overlays_the_curves_and_tabulates_each_needle(tmp
         assert any("needle mm" in line for line in printed) and any("   3.0000" in line for line in printed)
 
 
+def test_freed_over_cost_is_the_last_rows_freed_energy_over_the_cracks_cost():
+    rows = [{"release_energy_Nmm": 0.0, "fracture_energy_Nmm": 0.0},
+            {"release_energy_Nmm": 0.3, "fracture_energy_Nmm": 0.6}]
+    assert insertion.freed_over_cost(rows) == 0.5
+    assert insertion.freed_over_cost(rows[:1]) is None
+
+
 def test_rupture_events_are_the_rows_where_the_crack_grew():
     rows = [{"depth_mm": d, "released_nodes": n, "crack_length_mm": c}
             for d, n, c in ((1.0, 0, 2.0), (2.0, 0, 2.0), (3.0, 4, 6.0), (4.0, 4, 6.0), (5.0, 6, 8.0))]

@@ -195,7 +195,7 @@ def test_a_cutting_needle_killed_between_its_cuts_resumes_to_the_uninterrupted_h
     rate and the last push back, or its cut substeps land elsewhere. Bit for bit on one rank. On 2 ranks the rows'
     times, cuts and forces to round-off, not the Newton iterations: there two uninterrupted runs already differ
     in them (62 and 42 in the step to 4.5 s, measured), a cut's release path halving a substep or not at
-    round-off, and its energies with them to the path's tolerance."""
+    round-off."""
     scenario = Scenario.from_dict({
         **NEEDLE_IN_SLAB, "tool": {"kind": "needle", "diameter_mm": 2.0},
         "fracture": {"toughness_J_m2": 100.0, "release_substeps": 4, "tip_cuts": True},

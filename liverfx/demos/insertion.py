@@ -209,10 +209,7 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         "first_rupture_crack_area_mm2": (ruptures[0]["crack_after_mm"] - ruptures[0]["crack_before_mm"])
         * crack_area_per_mm if ruptures else None,
         "second_rupture_depth_mm": ruptures[1]["depth_mm"] if len(ruptures) > 1 else None,
-        # What the releases freed (the fracture's share of the ledger) over J x the area they cut: at least 1 by
-        # the energy rule, about half for the cutting tip's cuts (docs/theory.md section 5)
-        "freed_energy_over_fracture_cost": (rows[-1]["release_energy_Nmm"] / rows[-1]["fracture_energy_Nmm"]
-                                            if rows[-1]["fracture_energy_Nmm"] > 0 else None),
+        "freed_energy_over_fracture_cost": freed_over_cost(rows),
         # Over the steps where the tool has done at least 1 % of its final work: at first contact the work is
         # a few nano-joules and any ratio to it is noise.
         "energy_balance_max_rel_error": float(max(r["energy_balance_rel_error"] for r in rows
@@ -258,6 +255,14 @@ def rupture_events(rows, start_crack_mm: float = 0.0) -> list[dict]:
                            "crack_after_mm": row["crack_length_mm"]})
         released, length = row["released_nodes"], row["crack_length_mm"]
     return events
+
+
+def freed_over_cost(rows) -> float | None:
+    """What the releases freed (the fracture's share of the ledger) over J x the area they cut, to the last row:
+    at least 1 by the energy rule, about half for the cutting tip's cuts (docs/theory.md section 5); None before
+    any release."""
+    last = rows[-1]
+    return last["release_energy_Nmm"] / last["fracture_energy_Nmm"] if last["fracture_energy_Nmm"] > 0 else None
 
 
 def peak_row(rows) -> dict:

@@ -524,8 +524,9 @@ class ContactInsertion:
         cutting force (Okamura 2004's cutting term, constant for a needle and a tissue): moving on into uncut
         tissue by da, the tip does the push's work over da and opens J x area_per_length x da of crack. Each cut
         is the next station's release path, its freed energy booked as any release's; a cut frees about half its
-        cost, and nothing pays the rest (docs/theory.md, section 5, "What a cut dissipates"). The sharp tip's push on the held path is a ring load (the cone meets the path's line at one
-        point), so the penalty must not stiffen with the mesh here: ContactSettings.penalty_length_mm.
+        cost, and nothing pays the rest (docs/theory.md, section 5, "What a cut dissipates"). The sharp tip's
+        push on the held path is a ring load (the cone meets the path's line at one point), so the penalty must
+        not stiffen with the mesh here: ContactSettings.penalty_length_mm.
 
         A cut's path is always solved in the full ``release_substeps``: its decision needs no estimate, and its
         freed energy goes into the ledger, which the coarse paths' tolerance (a share of the cost, enough for a

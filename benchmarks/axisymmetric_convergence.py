@@ -1,7 +1,7 @@
 """The axisymmetric insertion in its numerical parameters (issue 15): the contact tolerance and the mesh.
 
     .venv/bin/python benchmarks/axisymmetric_convergence.py [--needles-mm 2 4] [--depth-mm 20]
-        [--contact augmented|cutting|held] [--tolerance-mm 0.01] [--penalty-scale 4000] [--penalty-length-mm 0.5]
+        [--contact augmented|cutting|held|cohesive] [--steps N] [--tolerance-mm 0.01] [--penalty-scale 4000] [--penalty-length-mm 0.5]
         [--refine-sizes-mm 0.5 0.25 0.125] [--tip-radius-mm 0] [--out benchmarks/results/axisymmetric-convergence-DATE]
 
 For each needle, the main demo's scenario (``liverfx/demos/insertion.toml`` through the demo's own
@@ -15,6 +15,9 @@ the channel-energy rule, cut to ``--depth-mm`` at the file's 0.5 mm per output s
   reaches J pi d (``[fracture] tip_cuts``), the penalty ``--penalty-scale`` x the shear modulus over the fixed
   length ``--penalty-length-mm`` (``penalty_length_mm``), the same on every mesh;
 - ``held``: the same contact with the held tissue pushed along the path, the crack by the energy rule alone;
+- ``cohesive``: the path held by the cohesive law the needle wedges open (the demo's ``--cohesive``: ``[fracture]
+  model = "cohesive"``), the penalty ``contact_stiffness_ratio`` x the law's initial stiffness (x 4 for the
+  tighter contact);
 
 as:
 
@@ -35,6 +38,7 @@ one after the other; run it alone on the machine for the wall times.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 import traceback
 from pathlib import Path
@@ -44,6 +48,7 @@ from _report import Report
 import liverfx  # noqa: F401  (the package first: its _compat settles the dolfinx version)
 from liverfx.demos.insertion import (demo_scenario, first_release_index, freed_over_cost,
                                      mean_force_after_puncture_N, parse_arguments, peak_row)
+from liverfx.fracture import J_M2_TO_N_MM
 from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
 from liverfx.model import Model
 from liverfx.scenario import Scenario
@@ -52,6 +57,18 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "liverfx" / "demos" / "insertion.toml"
 GOAL_RELATIVE_CHANGE = 0.05
 FIGURES = ("peak_force_N", "puncture_depth_mm", "mean_force_after_puncture_N")
+
+
+def cohesive_scenario_for(needle_mm: float, depth_mm: float, stiffness_ratio: float, refine_size_mm: float,
+                          steps: int | None = None) -> Scenario:
+    """The demo's ``--cohesive`` scenario for the needle, on the path refined to ``refine_size_mm``, the contact
+    penalty ``stiffness_ratio`` x the cohesive law's initial stiffness."""
+    toml = Scenario.from_toml(SCENARIO)
+    steps = steps or max(1, int(round(depth_mm / (toml.loading.value[-1] / toml.loading.steps))))
+    base = demo_scenario(parse_arguments(["--scenario", str(SCENARIO), "--depth-mm", repr(depth_mm),
+                                          "--steps", str(steps), "--cohesive"]), needle_mm)
+    return base.with_changes({"geometry.refine_size_mm": refine_size_mm,
+                              "fracture.contact_stiffness_ratio": stiffness_ratio})
 
 
 def scenario_for(needle_mm: float, depth_mm: float, tolerance_mm: float, penalty_scale: float,
@@ -103,6 +120,11 @@ def run_variant(name: str, scenario: Scenario, say) -> dict:
         "max_penetration_mm": max((r["max_penetration_mm"] for r in rows), default=None),
         "freed_over_cost": freed_over_cost(rows) if rows else None,
         "newton_iterations": sum(r["newton_iterations"] for r in rows)}
+    f = scenario.fracture
+    if f.model == "cohesive":  # what the damage dissipated over J x the area opened (above 1: the process zone's)
+        opened_mm2 = math.pi * scenario.tool.diameter_mm * (rows[-1]["crack_length_mm"] if rows else 0.0)
+        result["freed_over_cost"] = (rows[-1]["fracture_energy_Nmm"] / (f.toughness_J_m2 * J_M2_TO_N_MM * opened_mm2)
+                                     if opened_mm2 > 0 else None)
     say(f"  {name:16s} {status:9s} to {result['reached_depth_mm']:6.2f} mm  dofs {dofs}  peak "
         f"{_cell(result['peak_force_N'], '.4f')} N  puncture {_cell(result['puncture_depth_mm'], '.2f')} mm  after "
         f"{_cell(result['mean_force_after_puncture_N'], '.4f')} N  crack {_cell(result['crack_length_mm'], '.2f')} mm"
@@ -132,7 +154,11 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--needles-mm", type=float, nargs="+", default=[2.0, 4.0])
     parser.add_argument("--depth-mm", type=float, default=20.0)
-    parser.add_argument("--contact", choices=("augmented", "cutting", "held"), default="augmented")
+    parser.add_argument("--contact", choices=("augmented", "cutting", "held", "cohesive"), default="augmented")
+    parser.add_argument("--steps", type=int, default=None,
+                        help="cohesive: output steps over the depth (default: the file's 0.5 mm per step)")
+    parser.add_argument("--stiffness-ratio", type=float, default=10.0,
+                        help="cohesive: the contact penalty over the cohesive law's initial stiffness")
     parser.add_argument("--tolerance-mm", type=float, default=0.01)
     parser.add_argument("--penalty-scale", type=float, default=None,
                         help="default: 4000 (augmented), 1000 (cutting and held, the demo's)")
@@ -149,7 +175,12 @@ def main(argv=None) -> None:
         args.penalty_scale = 1000.0 if cutting else 4000.0
     report = Report()
     say = report.say
-    if args.contact == "held":
+    if args.contact == "cohesive":
+        say(f"crack: the cohesive path (critical opening {Scenario.from_toml(SCENARIO).fracture.critical_opening_mm:g} "
+            f"mm), contact penalty {args.stiffness_ratio:g} x the cohesive law's initial stiffness (x 4 for the "
+            f"tighter contact); depth "
+            f"{args.depth_mm:g} mm, " + (f"{args.steps} steps" if args.steps else "the file's 0.5 mm per step"))
+    elif args.contact == "held":
         say(f"contact: the held tissue pushed along the path (push_held_tissue), the crack by the energy rule, "
             f"penalty scale {args.penalty_scale:g} x shear modulus / {args.penalty_length_mm:g} mm on every mesh; "
             f"tip radius {args.tip_radius_mm:g} mm; depth {args.depth_mm:g} mm")
@@ -168,13 +199,16 @@ def main(argv=None) -> None:
         say(f"\nneedle {needle:g} mm (tip {probe.tool.tip_angle_deg:g} deg, J {probe.fracture.toughness_J_m2:g} J/m^2)")
 
         def variant(name, refine_mm, tighter=1.0):
+            if args.contact == "cohesive":
+                return run_variant(name, cohesive_scenario_for(needle, args.depth_mm, args.stiffness_ratio * tighter,
+                                                               refine_mm, args.steps), say)
             return run_variant(name, scenario_for(
                 needle, args.depth_mm, args.tolerance_mm / tighter, args.penalty_scale * (tighter if cutting else 1.0),
                 refine_mm, args.tip_radius_mm, args.penalty_length_mm if cutting else None,
                 tip_cuts=args.contact == "cutting"), say)
 
         coarse = args.refine_sizes_mm[0]
-        tight_name = "penalty x 4" if cutting else "tolerance / 4"
+        tight_name = "penalty x 4" if cutting or args.contact == "cohesive" else "tolerance / 4"
         base = variant("base", coarse)
         tight = variant(tight_name, coarse, tighter=4.0)
         meshes = [base] + [variant(f"mesh h {h:g}", h) for h in args.refine_sizes_mm[1:]]

@@ -1,15 +1,16 @@
 """Gokgol's toughness method on the simulation's own double insertion (issue 15): does it give back the J it was given?
 
     .venv/bin/python benchmarks/double_insertion.py [--needles-mm 2 4] [--depth-mm 20] [--hold-s 0]
-        [--push-held-tissue] [--tip-cuts [--penalty-length-mm 0.5]] [--out benchmarks/results/double-insertion-DATE]
+        [--push-held-tissue] [--tip-cuts [--penalty-length-mm 0.5]] [--cohesive] [--out benchmarks/results/double-insertion-DATE]
 
 For each needle, the main demo's scenario (``liverfx/demos/insertion.toml`` through the demo's own
 ``demo_scenario``: animal #1's liver, Gokgol's tip angle and Table 2 toughness for the diameter, r0 from the
 channel-energy rule) driven 0 -> ``--depth-mm`` -> 0 -> ``--depth-mm`` at 3 mm/s, optionally held ``--hold-s``
 at the top of each insertion, at the demo's 0.5 mm per output step; ``--push-held-tissue`` sets
 ``[solver.contact] push_held_tissue``; ``--tip-cuts`` that and ``[fracture] tip_cuts`` (the tip cuts the held front
-at J pi d), with the penalty over ``--penalty-length-mm`` (``penalty_length_mm``). The crack released in the first insertion
-stays released through the retraction and the second insertion goes through it.
+at J pi d), with the penalty over ``--penalty-length-mm`` (``penalty_length_mm``); ``--cohesive`` the path held by the
+cohesive law instead (the demo's ``--cohesive``). The crack released (or opened, and the cohesive damage) in the first
+insertion stays so through the retraction and the second insertion goes through it.
 
 The first and second insertions (the rows up to the first top, and from the bottom of the retraction on) go to
 ``liverfx.analysis.toughness.double_insertion_toughness``:
@@ -21,7 +22,8 @@ The first and second insertions (the rows up to the first top, and from the bott
 - with that stage and Gokgol's area, pi d times the needle's travel, which assumes the crack grows with the tip.
 
 Beside them the toughness the simulation dissipated: the energy its releases freed (which its energy ledger
-books as fracture) over the area they cut. A release rule that frees less than J per area (the cutting tip's
+books as fracture), or what the cohesive damage dissipated over the stage, over the area they cut (a cohesive
+path's process zone, softened but not yet opened, dissipates too: above J). A release rule that frees less than J per area (the cutting tip's
 force rule does) dissipates less than the J it was given, and an energy method measures what was dissipated.
 
 The issue's goal: the estimate with the simulated area within 10 % of the J given, for the 2 and 4 mm needles.
@@ -52,15 +54,20 @@ GOAL_RELATIVE_ERROR = 0.10
 
 
 def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float,
-                              push_held_tissue: bool = False, penalty_length_mm: float | None = None) -> Scenario:
-    """The double insertion; with ``penalty_length_mm`` the tip cuts the held front (and pushes it)."""
+                              push_held_tissue: bool = False, penalty_length_mm: float | None = None,
+                              cohesive: bool = False) -> Scenario:
+    """The double insertion; with ``penalty_length_mm`` the tip cuts the held front (and pushes it); with
+    ``cohesive`` the path is held by the cohesive law."""
     cuts = penalty_length_mm is not None
+    if cohesive and (cuts or push_held_tissue):
+        raise ValueError("double insertion: the cohesive path has no held line to push or cut")
     # the cutting tip as the demo's --tip-cuts sets it, its penalty length the study's
-    base = demo_scenario(parse_arguments(["--tip-cuts"] if cuts else []), needle_mm)
-    changes = {"solver.contact.push_held_tissue": push_held_tissue or cuts}
-    if cuts:
-        changes["solver.contact.penalty_length_mm"] = penalty_length_mm
-    base = base.with_changes(changes)
+    base = demo_scenario(parse_arguments(["--tip-cuts"] if cuts else ["--cohesive"] if cohesive else []), needle_mm)
+    if not cohesive:
+        changes = {"solver.contact.push_held_tissue": push_held_tissue or cuts}
+        if cuts:
+            changes["solver.contact.penalty_length_mm"] = penalty_length_mm
+        base = base.with_changes(changes)
     rate_mm_s = base.loading.value[-1] / base.loading.time_s[-1]
     step_mm = base.loading.value[-1] / base.loading.steps
     travel_s = depth_mm / rate_mm_s
@@ -95,7 +102,7 @@ def record(rows: list[dict]) -> dict:
 
 def analyse(needle_mm: float, scenario: Scenario, crack, rows: list[dict], depth_mm: float) -> dict:
     """The toughness estimates of one double insertion beside the energy the simulation's releases dissipated;
-    ``crack`` is the run's CrackPath (its area per mm and its starting length)."""
+    ``crack`` is the run's CrackPath or CohesiveWall (its area per mm and its starting length)."""
     first, second = split_insertions(rows, depth_mm)
     given = scenario.fracture.toughness_J_m2
     ruptures = rupture_events(first, crack.start_length_mm)
@@ -117,7 +124,11 @@ def analyse(needle_mm: float, scenario: Scenario, crack, rows: list[dict], depth
                                         rupture_displacement_mm=start_mm)
     # what the releases freed is what the fracture took out of the model's energy (the ledger books it); the cost
     # J x area is what the release rules compare it with
-    freed_N_mm = first[-1]["release_energy_Nmm"] - first[0]["release_energy_Nmm"]
+    peak = next(i for i, r in enumerate(first) if r["depth_mm"] == start_mm)
+    if scenario.fracture.model == "cohesive":  # what the damage dissipated over the stage
+        freed_N_mm = first[-1]["fracture_energy_Nmm"] - first[peak]["fracture_energy_Nmm"]
+    else:
+        freed_N_mm = first[-1]["release_energy_Nmm"] - first[0]["release_energy_Nmm"]
     dissipated = freed_N_mm / area_mm2 / J_M2_TO_N_MM
     result = {
         "needle_mm": needle_mm, "given_J_m2": given, "rupture_mm": start_mm,
@@ -151,8 +162,12 @@ def main(argv=None) -> None:
                         help="[fracture] tip_cuts = true (and push_held_tissue): the tip cuts the held front at J pi d")
     parser.add_argument("--penalty-length-mm", type=float, default=0.5,
                         help="with --tip-cuts: [solver.contact] penalty_length_mm")
+    parser.add_argument("--cohesive", action="store_true",
+                        help="[fracture] model = \"cohesive\": the path held by the cohesive law (the demo's --cohesive)")
     parser.add_argument("--out", type=Path, help="STEM: keeps STEM.txt and STEM.json")
     args = parser.parse_args(argv)
+    if args.cohesive and (args.tip_cuts or args.push_held_tissue):
+        parser.error("--cohesive has no held line: not with --tip-cuts or --push-held-tissue")
     for needle in args.needles_mm:
         if needle not in GOKGOL_TIP_ANGLE_DEG:
             parser.error(f"--needles-mm: {needle:g} is not one of Gokgol's needles {sorted(GOKGOL_TIP_ANGLE_DEG)}")
@@ -162,14 +177,15 @@ def main(argv=None) -> None:
     report = Report(ranks=world.size) if world.rank == 0 else None  # one process prints and writes
     say = report.say if report is not None else (lambda text="": None)
     scenarios = {needle: double_insertion_scenario(needle, args.depth_mm, args.hold_s, args.push_held_tissue,
-                                                   args.penalty_length_mm if args.tip_cuts else None)
+                                                   args.penalty_length_mm if args.tip_cuts else None, args.cohesive)
                  for needle in args.needles_mm}
     loading = scenarios[args.needles_mm[0]].loading
     rate_mm_s = loading.value[1] / loading.time_s[1]
     say(f"double insertion 0 -> {args.depth_mm:g} -> 0 -> {args.depth_mm:g} mm at {rate_mm_s:g} mm/s, hold "
         f"{args.hold_s:g} s, held tissue pushed along the path: "
         f"{'yes' if args.push_held_tissue or args.tip_cuts else 'no'}, the tip cuts it: "
-        f"{f'yes (penalty length {args.penalty_length_mm:g} mm)' if args.tip_cuts else 'no'}")
+        f"{f'yes (penalty length {args.penalty_length_mm:g} mm)' if args.tip_cuts else 'no'}"
+        + ("; the path held by the cohesive law" if args.cohesive else ""))
     figures = {"arguments": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
                "needles": {}}
     for needle, scenario in scenarios.items():
@@ -177,7 +193,9 @@ def main(argv=None) -> None:
         try:
             model = Model(scenario)
             model.evaluate(progress=rows.append)
-            result = analyse(needle, scenario, model.prepared.driver.insertion.crack, rows, args.depth_mm)
+            insertion = model.prepared.driver.insertion
+            path = insertion.crack if insertion.crack is not None else insertion.cohesive
+            result = analyse(needle, scenario, path, rows, args.depth_mm)
             result["status"] = "completed"
         except Exception as failure:  # a failed step or a record without a rupture: say so, keep the others
             traceback.print_exc()
@@ -201,9 +219,12 @@ def main(argv=None) -> None:
             f"{result['rupture_mm']:.2f} mm ({result['rupture_force_N']:.4f} N); Gokgol's drop rule: "
             + (f"rupture at {rule['rupture_mm']:.2f} mm, J = {rule['J_J_m2']:.2f} J/m^2" if rule["found"]
                else rule["reason"]))
-        say(f"  the releases freed {result['freed_by_releases_N_mm']:.4f} N mm for the "
-            f"{result['simulated_area_mm2']:.1f} mm^2 they cut (their cost J x area "
-            f"{result['cost_of_releases_N_mm']:.4f} N mm): {result['dissipated_J_m2']:.2f} J/m^2 dissipated, "
+        freed = ("the cohesive damage dissipated over the stage" if scenario.fracture.model == "cohesive"
+                 else "the releases freed")
+        say(f"  {freed} {result['freed_by_releases_N_mm']:.4f} N mm for the "
+            f"{result['simulated_area_mm2']:.1f} mm^2 they cut (J x area "
+            f"{scenario.fracture.toughness_J_m2 * J_M2_TO_N_MM * result['simulated_area_mm2']:.4f} N mm): "
+            f"{result['dissipated_J_m2']:.2f} J/m^2 dissipated, "
             f"{result['dissipated_J_m2'] / result['given_J_m2']:.2f} of the J given")
         say(f"  over the stage from the peak, work {result['fracture_work_N_mm']:.4f} N mm; with the simulation's "
             f"crack area ({result['crack_cut_over_stage_mm']:.2f} mm cut): J = {simulated:.2f} J/m^2 "

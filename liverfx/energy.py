@@ -172,6 +172,21 @@ class EnergyLedger:
         self._pending = {"start": [v.copy() for v in self._previous[:3]] + list(self._previous[3:]), "sum": {},
                          "model_change_work_Nmm": 0.0, "first_reference": None}
 
+    # -- the Stepper's update observer: work along the solves of one attempt ---------------------------------
+    def before_update(self) -> None:
+        """A solve converged and an update (a cohesive law's damage) follows at the same tool position: book
+        the work since the reference as pending, measured with the law as the solve saw it."""
+        if self._pending is None:
+            self.begin_path()
+        self.path_step()
+
+    def after_update(self) -> None:
+        """The update changed the forces at the same state: they are the next solve's start."""
+        self.snapshot()
+
+    def updates_abandoned(self) -> None:
+        self.discard_path()
+
     def state_penalty_energy_Nmm(self) -> float | None:
         """The contact's penalty energy at the current state, where it is a function of the state (None with a
         multiplier, or without contact)."""

@@ -96,6 +96,7 @@ class SolidProblem:
         self.bcs: list = []
         self._external_work_terms = []
         self._extra_residual_terms = []
+        self._interface_terms = []
 
     def _displacement_and(self, field):
         """Mixed space [P``degree`` displacement, ``field``]; returns the split unknown and test function."""
@@ -169,6 +170,12 @@ class SolidProblem:
         sign is that of internal virtual work (a force on the body enters with a minus sign)."""
         self._extra_residual_terms.append(term)
 
+    def add_interface_term(self, term):
+        """A further internal virtual work term on facets, linear in ``self.test`` (a cohesive law on a crack
+        path): part of :meth:`residual_internal_only`, so the energy ledger books its work with the stress power,
+        as stored plus dissipated energy of the body."""
+        self._interface_terms.append(term)
+
     # -- forms ------------------------------------------------------------------------------------------------
     def residual_boundary_terms(self):
         """residual() - residual_internal_only(): the contact/penalty and external-load terms alone (or None)."""
@@ -230,9 +237,13 @@ class SolidProblem:
     def residual_internal_only(self):
         w = self.kinematics.weight
         if self.formulation == "mixed":
-            return ufl.derivative(self._mixed_energy() * w * self.dx, self.unknown, self.test)
-        # With H33 unknown the test gradient carries dh33 at (3, 3): this one integral also holds int P33 dh33.
-        return ufl.inner(self.stress(), self.gradient(self.test_displacement)) * w * self.dx
+            form = ufl.derivative(self._mixed_energy() * w * self.dx, self.unknown, self.test)
+        else:
+            # With H33 unknown the test gradient carries dh33 at (3, 3): this one integral also holds int P33 dh33.
+            form = ufl.inner(self.stress(), self.gradient(self.test_displacement)) * w * self.dx
+        for term in self._interface_terms:
+            form = form + term
+        return form
 
     def integrate(self, integrand) -> float:
         """Integral over the 3-D body (weighted by the mode's measure) with the problem's quadrature degree."""

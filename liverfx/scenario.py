@@ -76,8 +76,16 @@ SHAFT_FRICTION_SIGNS = {"C_p_N_mm": 1, "D_p_N_mm": 1, "b_p_Ns_mm2": 1, "C_n_N_mm
 SHAFT_FRICTION_PRESETS = {"okamura2004.bovine_liver": OKAMURA_KARNOPP_BOVINE_LIVER}
 SHAFT_FRICTION_SOURCES = {"okamura2004.bovine_liver": "Okamura et al. 2004, Table I (bovine liver, the means), per mm of "
                                                       "contact length; the dead band dv/2 of section III-C"}
-FRACTURE_KEYS = ("enabled", "toughness_J_m2", "increment_mm", "release_substeps", "release_ratio_step",
-                 "channel_energy_fraction", "precut_mm", "tip_cuts")
+FRACTURE_KEYS = ("enabled", "toughness_J_m2", "model", "increment_mm", "release_substeps", "release_ratio_step",
+                 "channel_energy_fraction", "precut_mm", "tip_cuts", "critical_opening_mm", "elastic_opening_fraction",
+                 "contact_stiffness_ratio")
+#: how a crack path grows: released node by node (liverfx.fracture) or opened through a cohesive law
+#: (liverfx.cohesive)
+FRACTURE_MODELS = ("node_release", "cohesive")
+#: the node-release crack's keys ([fracture] model = "node_release")
+NODE_RELEASE_KEYS = ("increment_mm", "release_substeps", "release_ratio_step", "tip_cuts")
+#: the cohesive crack's keys ([fracture] model = "cohesive")
+COHESIVE_KEYS = ("critical_opening_mm", "elastic_opening_fraction", "contact_stiffness_ratio")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s", "onset_mm")
 OUTPUT_KEYS = ("dir", "track_points_mm")
 SOLVER_KEYS = ("formulation", "degree", "quadrature_degree", "max_cutbacks", "fallback_line_search", "snes",
@@ -808,19 +816,35 @@ def _when_enabled(fracture, _scenario=None) -> bool:
     return fracture.enabled
 
 
+def _when_node_release(fracture, _scenario=None) -> bool:
+    return fracture.enabled and fracture.model == "node_release"
+
+
+def _when_cohesive(fracture, _scenario=None) -> bool:
+    return fracture.enabled and fracture.model == "cohesive"
+
+
+def _contact_when_penalty_is_stated(_contact, scenario) -> bool:
+    """The penalty's own keys, the augmented contact's and the held line's: with a cohesive crack the penalty
+    follows the cohesive law."""
+    return not (scenario.fracture is not None and _when_cohesive(scenario.fracture))
+
+
 @dataclass(frozen=True)
 class FractureSpec:
     enabled: bool = reference_default("fracture", "enabled")
     toughness_J_m2: float | None = None
+    #: FRACTURE_MODELS: node release or a cohesive law
+    model: str = field(default=reference_default("fracture", "model"), metadata=_stated_when(_when_enabled))
     #: crack advance per release decision (a physical length: mesh-independent)
     increment_mm: float = field(default=reference_default("fracture", "increment_mm"),
-                               metadata=_stated_when(_when_enabled))
+                               metadata=_stated_when(_when_node_release))
     #: substeps of a release path (ContactInsertion's release_substeps)
     release_substeps: int = field(default=reference_default("fracture", "release_substeps"),
-                                 metadata=_stated_when(_when_enabled))
+                                 metadata=_stated_when(_when_node_release))
     #: largest growth of the release ratio per substep before the first rupture
     release_ratio_step: float = field(default=reference_default("fracture", "release_ratio_step"),
-                                     metadata=_stated_when(_when_enabled))
+                                     metadata=_stated_when(_when_node_release))
     #: the axis channel's radius r0 chosen so that opening it to the needle stores this share of J pi d per mm;
     #: [geometry] channel_radius_mm then holds the r0 it gives (fracture.channel_radius_for_energy_fraction_mm)
     channel_energy_fraction: float | None = None
@@ -829,7 +853,17 @@ class FractureSpec:
     precut_mm: float = field(default=reference_default("fracture", "precut_mm"),
                             metadata=_stated_when(_when_enabled))
     #: the tip cuts the held front when its push along the path reaches J x the crack area per mm
-    tip_cuts: bool = field(default=reference_default("fracture", "tip_cuts"), metadata=_stated_when(_when_enabled))
+    tip_cuts: bool = field(default=reference_default("fracture", "tip_cuts"),
+                           metadata=_stated_when(_when_node_release))
+    #: the cohesive face's normal opening at which it is cut (mm)
+    critical_opening_mm: float = field(default=reference_default("fracture", "critical_opening_mm"),
+                                       metadata=_stated_when(_when_cohesive))
+    #: the cohesive traction's peak at this share of critical_opening_mm
+    elastic_opening_fraction: float = field(default=reference_default("fracture", "elastic_opening_fraction"),
+                                            metadata=_stated_when(_when_cohesive))
+    #: the contact penalty over the cohesive law's initial stiffness
+    contact_stiffness_ratio: float = field(default=reference_default("fracture", "contact_stiffness_ratio"),
+                                           metadata=_stated_when(_when_cohesive))
 
     def __post_init__(self):
         check = _Table("fracture")
@@ -843,6 +877,14 @@ class FractureSpec:
         check.check_number("release_ratio_step", self.release_ratio_step, low=0.0, low_open=True)
         check.check_number("precut_mm", self.precut_mm, low=0.0)
         check.check_boolean("tip_cuts", self.tip_cuts)
+        check.check_string("model", self.model, FRACTURE_MODELS)
+        check.check_number("critical_opening_mm", self.critical_opening_mm, low=0.0, low_open=True)
+        check.check_number("elastic_opening_fraction", self.elastic_opening_fraction, low=0.0, high=1.0,
+                           low_open=True, high_open=True)
+        check.check_number("contact_stiffness_ratio", self.contact_stiffness_ratio, low=0.0, low_open=True)
+        if self.model == "cohesive" and self.tip_cuts:
+            raise check.error("tip_cuts", "cuts a node-release path: it has no effect with model = \"cohesive\"",
+                              True)
         if self.channel_energy_fraction is not None:
             check.check_number("channel_energy_fraction", self.channel_energy_fraction, low=0.0, high=1.0,
                                low_open=True, high_open=True)
@@ -943,15 +985,20 @@ class OutputSpec:
 
 @dataclass(frozen=True)
 class ContactSpec:
-    penalty_scale: float = reference_default("solver.contact", "penalty_scale")
-    augmentations: int = reference_default("solver.contact", "augmentations")
-    penetration_tolerance_mm: float = reference_default("solver.contact", "penetration_tolerance_mm")
+    penalty_scale: float = field(default=reference_default("solver.contact", "penalty_scale"),
+                                 metadata=_stated_when(_contact_when_penalty_is_stated))
+    augmentations: int = field(default=reference_default("solver.contact", "augmentations"),
+                               metadata=_stated_when(_contact_when_penalty_is_stated))
+    penetration_tolerance_mm: float = field(default=reference_default("solver.contact", "penetration_tolerance_mm"),
+                                            metadata=_stated_when(_contact_when_penalty_is_stated))
     friction_slip_mm: float = reference_default("solver.contact", "friction_slip_mm")
     # penetration over which the pressure is C1-smoothed (0: plain penalty)
     penalty_smoothing_mm: float = reference_default("solver.contact", "penalty_smoothing_mm")
-    push_held_tissue: bool = reference_default("solver.contact", "push_held_tissue")
+    push_held_tissue: bool = field(default=reference_default("solver.contact", "push_held_tissue"),
+                                   metadata=_stated_when(_contact_when_penalty_is_stated))
     # the length the penalty divides the shear modulus by (None: the mesh's smallest cell diameter)
-    penalty_length_mm: float | None = reference_default("solver.contact", "penalty_length_mm")
+    penalty_length_mm: float | None = field(default=reference_default("solver.contact", "penalty_length_mm"),
+                                            metadata=_stated_when(_contact_when_penalty_is_stated))
 
     def __post_init__(self):
         check = _Table("solver.contact")
@@ -1042,6 +1089,16 @@ def _check_held_tissue_has_crack(solver: SolverSpec, fracture: FractureSpec | No
     if solver.contact.push_held_tissue and not (fracture is not None and fracture.enabled):
         raise ScenarioError.at("solver.contact", "push_held_tissue", "pushes the tissue held on a crack path: it "
                                "needs [fracture] enabled = true", True)
+    if fracture is not None and _when_cohesive(fracture):
+        # the penalty follows the cohesive law; the held line and the augmented contact are the node-release
+        # path's (compared with the defaults: a value that differs was given)
+        for key in ("penalty_scale", "augmentations", "penetration_tolerance_mm", "push_held_tissue",
+                    "penalty_length_mm"):
+            value = getattr(solver.contact, key)
+            if value != reference_default("solver.contact", key):
+                raise ScenarioError.at("solver.contact", key, "has no effect with [fracture] model = \"cohesive\": "
+                                       "the penalty is [fracture] contact_stiffness_ratio x the cohesive law's "
+                                       "initial stiffness, and the path has no held line", value)
     if fracture is not None and fracture.enabled and fracture.tip_cuts and not solver.contact.push_held_tissue:
         raise ScenarioError.at("fracture", "tip_cuts", "cuts the held front when the tip's push on it reaches J x "
                                "the crack area per mm: it needs [solver.contact] push_held_tissue = true", True)
@@ -1387,15 +1444,23 @@ def _read_fracture(source: str, data, tool: ToolSpec, geometry: GeometrySpec) ->
     release_ratio_step = sec.number("release_ratio_step", defaults["release_ratio_step"])
     precut = sec.number("precut_mm", defaults["precut_mm"])
     tip_cuts = sec.boolean("tip_cuts", _default(FractureSpec, "tip_cuts"))
+    model = sec.string("model", _default(FractureSpec, "model"), choices=FRACTURE_MODELS)
+    cohesive = {key: sec.number(key, _default(FractureSpec, key)) for key in COHESIVE_KEYS}
     if not enabled:
-        for key in ("release_substeps", "release_ratio_step", "precut_mm", "tip_cuts"):
+        for key in ("model", "release_substeps", "release_ratio_step", "precut_mm", "tip_cuts", *COHESIVE_KEYS):
             sec.forbid(key, "has no effect with enabled = false")
+    elif model == "cohesive":
+        for key in NODE_RELEASE_KEYS:
+            sec.forbid(key, "has no effect with model = \"cohesive\" (a node-release path's)")
+    else:
+        for key in COHESIVE_KEYS:
+            sec.forbid(key, "has no effect with model = \"node_release\" (a cohesive path's)")
     fraction = sec.number("channel_energy_fraction")
     sec.finish()
     with sec.reporting():
-        fracture = FractureSpec(enabled=enabled, toughness_J_m2=toughness, increment_mm=increment,
+        fracture = FractureSpec(enabled=enabled, toughness_J_m2=toughness, model=model, increment_mm=increment,
                                 release_substeps=release_substeps, release_ratio_step=release_ratio_step,
-                                channel_energy_fraction=fraction, precut_mm=precut, tip_cuts=tip_cuts)
+                                channel_energy_fraction=fraction, precut_mm=precut, tip_cuts=tip_cuts, **cohesive)
         _check_fracture_fits(fracture, tool, geometry)
     if fraction is not None and geometry.channel_radius_mm > 0.0:
         raise sec.error("channel_energy_fraction", "and [geometry] channel_radius_mm are both given: give one "

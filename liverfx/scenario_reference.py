@@ -119,6 +119,10 @@ KEYS: tuple[Key, ...] = (
     _k("fracture", "enabled", True, "false: no crack (indentation by a needle)", "needle"),
     _k("fracture", "toughness_J_m2", Rule("Gokgol 2012 Table 2's average for the diameter"), "> 0; required for a "
        "diameter not in Table 2", "crack"),
+    _k("fracture", "model", "node_release", "`node_release`: the path held rigidly and released node by node when "
+       "the energy freed pays J x the area (Gokgol's rule, liverfx.fracture) | `cohesive`: the path's face held by a "
+       "bilinear cohesive law that the tool wedges open, dissipating J x Gokgol's area (liverfx.cohesive; "
+       "converges in the mesh and the contact penalty, docs/theory.md section 5)", "crack"),
     _k("fracture", "increment_mm", 1.0, "> 0; crack advance per release decision (mesh-independent)", "crack"),
     _k("fracture", "release_substeps", 16, ">= 1; substeps over which a released node's reaction relaxes to zero "
        "(the freed energy's quadrature)", "crack"),
@@ -133,6 +137,16 @@ KEYS: tuple[Key, ...] = (
     _k("fracture", "tip_cuts", False, "the tip cuts the tissue held ahead of it when its push along the path "
        "reaches J x the crack area per mm (the steady cutting force; needs [solver.contact] push_held_tissue); the "
        "energy rule still releases what pays beyond that", "crack"),
+    _k("fracture", "critical_opening_mm", 0.25, "> 0, model = cohesive: the face's normal opening (mm) at which it is "
+       "cut, its traction fallen to zero; below the needle radius minus the channel radius, so that the needle opens "
+       "it. The cohesive strength is 2 G / this: it sets the first rupture's force, J the force after it (a model "
+       "parameter to identify from a puncture force, not a measured one)", "crack"),
+    _k("fracture", "elastic_opening_fraction", 0.1, "in (0, 1), model = cohesive: the traction peaks at this share "
+       "of critical_opening_mm (the initial stiffness: a numerical parameter; 0.05 moves the main demo's forces by "
+       "0.1 %)", "crack"),
+    _k("fracture", "contact_stiffness_ratio", 10.0, "> 0, model = cohesive: the contact penalty is this x the "
+       "cohesive law's initial stiffness ([solver.contact] penalty_scale and penalty_length_mm are not used), so "
+       "that the tool's penetration is a fixed share of the elastic opening on every mesh", "crack"),
     # -- [loading]
     _k("loading", "control", "displacement", "`displacement` (value in mm) | `force` (value in N)"),
     _k("loading", "time_s", REQUIRED, "breakpoints, from 0, strictly increasing"),

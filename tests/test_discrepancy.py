@@ -57,7 +57,7 @@ def test_phases_come_from_the_loading_table():
 #: A needle that cuts nothing: [fracture] off, with the keys that only a crack reads.
 UNCUT = {"fracture.enabled": False, **{f"fracture.{key}": None for key in (
     "toughness_J_m2", "increment_mm", "release_substeps", "release_ratio_step", "channel_energy_fraction",
-    "precut_mm", "tip_cuts")}}
+    "precut_mm", "tip_cuts", "model")}}
 
 
 def test_an_insertion_splits_its_advance_at_the_first_rupture():

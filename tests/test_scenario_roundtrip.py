@@ -119,7 +119,12 @@ NOT_UNDER_THEIR_OWN_NAMES = {
     "ToolSpec.shaft_friction_preset": "[tool.shaft_friction] preset",
     "FractureSpec.increment_mm": "only with a crack", "FractureSpec.release_substeps": "only with a crack",
     "FractureSpec.release_ratio_step": "only with a crack", "FractureSpec.precut_mm": "only with a crack",
-    "FractureSpec.tip_cuts": "only with a crack",
+    "FractureSpec.tip_cuts": "only with a node-release crack", "FractureSpec.model": "only with a crack",
+    "FractureSpec.critical_opening_mm": "only with a cohesive crack",
+    "FractureSpec.elastic_opening_fraction": "only with a cohesive crack",
+    "FractureSpec.contact_stiffness_ratio": "only with a cohesive crack",
+    **{f"ContactSpec.{key}": "not with a cohesive crack (its penalty follows the cohesive law)" for key in (
+        "penalty_scale", "augmentations", "penetration_tolerance_mm", "push_held_tissue", "penalty_length_mm")},
     "Scenario.title": "left out when empty", "Scenario.description": "left out when empty",
 }
 SHAFT_AND_INCLUSION = {"tool.friction_coefficient": 0.0, "tool.shaft_friction": {"preset": "okamura2004.bovine_liver"},

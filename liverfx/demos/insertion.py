@@ -93,6 +93,11 @@ def parse_arguments(argv=None):
                         help="the tip cuts the held front when its push reaches J pi d ([fracture] tip_cuts, with "
                         "[solver.contact] push_held_tissue), the penalty over the file's refine size on every mesh "
                         "(penalty_length_mm)")
+    parser.add_argument("--cohesive", action="store_true",
+                        help="the crack path held by a cohesive law that the needle wedges open ([fracture] model = "
+                        "\"cohesive\", critical_opening_mm 0.25 by default) instead of node release")
+    parser.add_argument("--critical-opening-mm", type=float, default=None,
+                        help="with --cohesive: the face's opening at which it is cut (default 0.25 mm)")
     parser.add_argument("--steps", type=int, default=None, help="output steps (default 40)")
     parser.add_argument("--all-needles", action="store_true", help="run the four needles one after another")
     parser.add_argument("--regularisation-study", action="store_true",
@@ -153,6 +158,21 @@ def demo_scenario(args, diameter_mm: float | None = None) -> Scenario:
         # sharp tip's push on the held path is a ring load that a penalty stiffening with the mesh concentrates
         changes.update({"fracture.tip_cuts": True, "solver.contact.push_held_tissue": True,
                         "solver.contact.penalty_length_mm": base.geometry.refine_size_mm})
+    if args.tip_cuts and args.cohesive:
+        raise ValueError("--tip-cuts and --cohesive are two crack models: give one")
+    if args.critical_opening_mm is not None and not args.cohesive:
+        raise ValueError("--critical-opening-mm is the cohesive crack's: it needs --cohesive")
+    if args.cohesive:
+        # the node-release keys and the penalty's own leave the file's table: the penalty follows the cohesive law
+        changes.update({"fracture.model": "cohesive", "fracture.increment_mm": None, "fracture.release_substeps": None,
+                        "fracture.release_ratio_step": None, "fracture.tip_cuts": None,
+                        "solver.contact.penalty_scale": None, "solver.contact.penalty_length_mm": None,
+                        "solver.contact.push_held_tissue": None})
+        if args.critical_opening_mm is not None:
+            changes["fracture.critical_opening_mm"] = args.critical_opening_mm
+        if args.crack_increment_mm is not None or args.penalty_factor is not None:
+            raise ValueError("--crack-increment-mm and --penalty-factor are the node-release crack's: with "
+                             "--cohesive the crack has no increment and the penalty follows the cohesive law")
     if args.channel_radius_mm is not None:
         changes.update({"fracture.channel_energy_fraction": None, "geometry.channel_radius_mm": args.channel_radius_mm})
     elif args.channel_energy_fraction is not None:
@@ -172,7 +192,8 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
     run = model.prepared.driver.insertion
     law = model.prepared.law
     channel_energy_N = channel_opening_energy_N(law, r0, tool.radius_mm)
-    crack_area_per_mm = run.crack.area_per_length_mm  # pi d
+    path = run.crack if run.crack is not None else run.cohesive  # node release, or a cohesive law
+    crack_area_per_mm = path.area_per_length_mm  # pi d
     say(f"\nneedle {tool.diameter_mm:g} mm ({tool.tip_angle_deg:g} deg tip), J = {fracture.toughness_J_m2:g} J/m^2, "
         f"r0 = {r0:g} mm, {scenario.loading.value[-1]:g} mm at "
         f"{scenario.loading.value[-1] / scenario.loading.end_time_s:g} mm/s ({scenario.source})")
@@ -190,7 +211,7 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         rows = model.evaluate(progress=progress).rows
         wall = time.perf_counter() - start
     first = first_release_index(rows)
-    ruptures = rupture_events(rows, run.crack.start_length_mm)
+    ruptures = rupture_events(rows, path.start_length_mm)
     solver = run.stepper.solver.timings
     release = run.release_controller
     trials = release.trial_log
@@ -198,7 +219,7 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         "scenario": scenario.to_dict(), "scenario_file": str(args.scenario),
         "needle_diameter_mm": tool.diameter_mm, "tip_angle_deg": tool.tip_angle_deg,
         "toughness_J_m2": fracture.toughness_J_m2, "channel_radius_mm": r0, "mesh_size_mm": g.mesh_size_mm,
-        "refine_size_mm": g.refine_size_mm, "crack_increment_mm": fracture.increment_mm,
+        "refine_size_mm": g.refine_size_mm, "crack_increment_mm": fracture.increment_mm if run.crack is not None else None,
         "peak_force_N": peak_row(rows)["force_N"],
         "puncture_depth_mm": rows[first]["depth_mm"] if first is not None else None,
         "force_at_max_depth_N": float(rows[-1]["force_N"]),
@@ -209,7 +230,8 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         "first_rupture_crack_area_mm2": (ruptures[0]["crack_after_mm"] - ruptures[0]["crack_before_mm"])
         * crack_area_per_mm if ruptures else None,
         "second_rupture_depth_mm": ruptures[1]["depth_mm"] if len(ruptures) > 1 else None,
-        "freed_energy_over_fracture_cost": freed_over_cost(rows),
+        "freed_energy_over_fracture_cost": freed_over_cost(rows) if run.crack is not None else None,
+        "fracture_model": fracture.model,
         # Over the steps where the tool has done at least 1 % of its final work: at first contact the work is
         # a few nano-joules and any ratio to it is noise.
         "energy_balance_max_rel_error": float(max(r["energy_balance_rel_error"] for r in rows
@@ -220,7 +242,7 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         "time_shares": {"assembly": (solver.residual_assembly + solver.jacobian_assembly) / wall,
                         "linear_solve_and_overhead": solver.linear_solve_and_overhead / wall,
                         "crack_loop": run.timings["crack_loop_s"] / wall},
-        "penalty_N_mm3": run.penalty_N_mm3, "penalty_factor": scenario.solver.contact.penalty_scale,
+        "penalty_N_mm3": run.penalty_N_mm3, "penalty_factor": scenario.solver.contact.penalty_scale if run.crack is not None else None,
         # The model's own artefact: the energy per mm stored by opening the channel from r0 to R (closed form),
         # against the fracture energy per mm J pi d that the crack pays.
         "channel_opening_energy_N": channel_energy_N,

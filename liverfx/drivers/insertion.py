@@ -30,6 +30,7 @@ from mpi4py import MPI
 import ufl
 
 from liverfx._settings import check_choice, check_integer, check_names, check_real, reject
+from liverfx.cohesive import MAX_UPDATES, CohesiveSpec, CohesiveWall
 from liverfx.contact import RigidToolContact
 from liverfx.energy import EnergyLedger
 from liverfx.fracture import CrackPath
@@ -250,7 +251,7 @@ class ContactInsertion:
     by ``layout``; a crack along ``crack`` when given."""
 
     def __init__(self, tagged, law, tool, layout: InsertionLayout, *, crack: CrackSpec | None = None,
-                 discretisation: Discretisation = Discretisation(), contact: ContactSettings = ContactSettings(),
+                 cohesive: CohesiveSpec | None = None, discretisation: Discretisation = Discretisation(), contact: ContactSettings = ContactSettings(),
                  solver: SolverSettings = SolverSettings(), release: ReleaseSettings = ReleaseSettings()):
         self.tagged, self.law, self.tool, self.layout = tagged, law, tool, layout
         self.problem = problem = SolidProblem(tagged, layout.mode, law, thickness_mm=layout.thickness_mm,
@@ -258,7 +259,20 @@ class ContactInsertion:
                                               quadrature_degree=discretisation.quadrature_degree)
         for group, component in layout.fixed:
             problem.fix(group, component)
+        if crack is not None and cohesive is not None:
+            raise ValueError("insertion: a crack path is either released node by node (crack) or held by a "
+                             "cohesive law (cohesive), not both")
         self.crack = None
+        #: the crack path held by a cohesive law (liverfx.cohesive), or None
+        self.cohesive = None if cohesive is None else CohesiveWall(
+            problem, cohesive.group, toughness_J_m2=cohesive.toughness_J_m2,
+            area_per_length_mm=cohesive.area_per_length_mm, critical_opening_mm=cohesive.critical_opening_mm,
+            elastic_opening_fraction=cohesive.elastic_opening_fraction, symmetry_factor=layout.symmetry_factor,
+            component=cohesive.component, precut_mm=cohesive.precut_mm)
+        #: with a cohesive path the penalty is this many times the law's initial stiffness (on the free surface too:
+        #: with the file's softer penalty there, the main demo's solves stalled at 3.9 mm where the cone meets the
+        #: channel's mouth)
+        self.cohesive_stiffness_ratio = None if cohesive is None else float(cohesive.contact_stiffness_ratio)
         if crack is not None:
             self.crack = CrackPath(problem, crack.group, toughness_J_m2=crack.toughness_J_m2,
                                    area_per_length_mm=crack.area_per_length_mm, component=crack.component,
@@ -271,14 +285,20 @@ class ContactInsertion:
         self.penalty_factor = None if contact.penalty_N_mm3 is not None else contact.penalty_factor
         self.penalty_N_mm3 = float(contact.penalty_N_mm3 if self.penalty_factor is None
                                    else self.penalty_factor * law.shear_modulus_MPa / self.penalty_length_mm)
+        if self.cohesive is not None:
+            self.penalty_N_mm3 = self._cohesive_penalty_N_mm3()
         # Shaft friction on the crack path acts on its released part only: the faces the tool slides along.
-        friction_on_crack_only = self.crack is not None and contact.friction_groups == (crack.group,)
+        path = crack if crack is not None else cohesive
+        friction_on_crack_only = path is not None and contact.friction_groups == (path.group,)
+        friction_mask = None
+        if friction_on_crack_only:
+            friction_mask = self.crack.released_indicator if self.crack is not None else self.cohesive.opened_indicator
         self.contact = RigidToolContact(
             problem, tool, layout.contact_groups, penalty_N_mm3=self.penalty_N_mm3,
             initial_offset_mm=(layout.tool_axis_x_mm, 0.0),
             friction_groups=None if contact.friction_groups is None else list(contact.friction_groups),
             penalty_smoothing_mm=contact.penalty_smoothing_mm,
-            friction_mask=self.crack.released_indicator if friction_on_crack_only else None,
+            friction_mask=friction_mask,
             friction_coefficient=contact.friction_coefficient,
             slip_regularisation_mm=(1e-3 * size if contact.slip_regularisation_mm is None
                                     else contact.slip_regularisation_mm),
@@ -288,11 +308,14 @@ class ContactInsertion:
         self.ledger = EnergyLedger(problem, contact=self.contact, tool_force_N=self._model_force_N,
                                    tool_depth_mm=self._depth_mm, symmetry_factor=layout.symmetry_factor)
         self.path: ToolPath | None = None
+        updated = ([self.contact] if self.contact.augmented else []) + ([self.cohesive] if self.cohesive else [])
         self.stepper = Stepper(problem, update_loads=self._move_tool, solver_options=solver.options_with_defaults(),
                                max_cutbacks=solver.max_cutbacks, fallback_line_search=solver.fallback_line_search,
                                on_commit=[self.ledger.commit],
-                               states=[self.contact], augmented=[self.contact] if self.contact.augmented else None,
-                               max_augmentations=contact.augmentations)
+                               states=[self.contact] + ([self.cohesive] if self.cohesive else []),
+                               augmented=updated or None,
+                               max_augmentations=max(contact.augmentations, MAX_UPDATES if self.cohesive else 0),
+                               update_observers=[self.ledger] if self.cohesive else None)
         if self.crack is None:  # with a crack, released wall nodes start inside the tool by design (r0 < R)
             self.stepper.acceptance_checks.append(self._tissue_outside_the_tool)
         if self.crack is not None:
@@ -331,10 +354,17 @@ class ContactInsertion:
         """The length the penalty divides the shear modulus by: the fixed one, or the smallest cell."""
         return self.cell_size_mm if self.fixed_penalty_length_mm is None else float(self.fixed_penalty_length_mm)
 
+    def _cohesive_penalty_N_mm3(self) -> float:
+        return self.cohesive_stiffness_ratio * self.cohesive.law.initial_stiffness_N_mm3
+
     def update_penalty(self) -> None:
         """Penalty stiffness = penalty_factor x the law's current shear modulus / penalty_length_mm: a derived
-        quantity that follows new material parameters (a penalty given in N/mm^3 stays as it is)."""
-        if self.penalty_factor is not None:
+        quantity that follows new material parameters (a penalty given in N/mm^3 stays as it is). With a cohesive
+        path it is the cohesive law's initial stiffness x cohesive_stiffness_ratio, which follows the toughness."""
+        if self.cohesive is not None:
+            self.penalty_N_mm3 = self._cohesive_penalty_N_mm3()
+            self.contact.penalty.value = self.penalty_N_mm3
+        elif self.penalty_factor is not None:
             self.penalty_N_mm3 = self.penalty_factor * self.law.shear_modulus_MPa / self.penalty_length_mm
             self.contact.penalty.value = self.penalty_N_mm3
 
@@ -360,6 +390,8 @@ class ContactInsertion:
     def checkpoint_functions(self) -> dict:
         """The fields of the insertion's own that a checkpoint saves beside the problem's."""
         functions = {"contact_committed_state": self.contact.previous_state}
+        if self.cohesive is not None:
+            functions["cohesive_max_opening"] = self.cohesive.max_opening
         if self.contact.augmented:
             functions["contact_multiplier"] = self.contact.multiplier
         return functions
@@ -384,6 +416,8 @@ class ContactInsertion:
         if (state["crack"] is None) != (self.crack is None):
             raise ValueError("insertion: the checkpoint's crack and this insertion's differ (one has none)")
         self.contact.restore_checkpoint_state(state["contact"])
+        if self.cohesive is not None:
+            self.cohesive.history_restored()
         if self.crack is not None:
             self.crack.restore_checkpoint_state(state["crack"])
         self.ledger.restore_checkpoint_state(state["ledger"])  # measured with the tool and crack restored
@@ -423,17 +457,23 @@ class ContactInsertion:
 
     def row(self, t_s: float, newton_iterations: int) -> dict:
         energies = self.ledger.scaled()
-        crack = self.crack
+        crack, cohesive = self.crack, self.cohesive
+        length_mm, released, fracture_Nmm = 0.0, 0, 0.0
+        if crack is not None:
+            length_mm, released, fracture_Nmm = crack.crack_length_mm, crack.released_nodes, crack.fracture_energy_Nmm
+        elif cohesive is not None:
+            length_mm, released = cohesive.opened_length_mm(), cohesive.opened_stations()
+            fracture_Nmm = cohesive.dissipated_Nmm()
         return {
             "time_s": t_s,
             "depth_mm": self._depth_mm(),
             "force_N": self.layout.symmetry_factor * self._model_force_N(),
-            "crack_length_mm": crack.crack_length_mm if crack else 0.0,
-            "released_nodes": crack.released_nodes if crack else 0,
+            "crack_length_mm": length_mm,
+            "released_nodes": released,
             "newton_iterations": newton_iterations,
             "max_penetration_mm": self.contact.max_penetration_mm(),
             **energies,
-            "fracture_energy_Nmm": crack.fracture_energy_Nmm if crack else 0.0,
+            "fracture_energy_Nmm": fracture_Nmm,
             "trial_release_ratio": self.release_controller.last_trial.ratio,
             # Relative to the tool's work, as the acceptance criterion states it.
             "energy_balance_rel_error": abs(energies["balance_error_Nmm"]) / abs(energies["tool_work_Nmm"])

@@ -69,6 +69,7 @@ from mpi4py import MPI
 from liverfx import _compat
 from liverfx.boundary import constant
 from liverfx.contact import KarnoppShaftFriction, ToolFormChanged
+from liverfx.cohesive import CohesiveSpec
 from liverfx.drivers.insertion import (FIRST_INTERVAL_SUBSTEPS, MAX_RELEASE_HALVINGS, ContactInsertion,
                                        ContactSettings, CrackSpec, Discretisation, InsertionLayout, SolverSettings,
                                        ToolPath)
@@ -361,9 +362,10 @@ class _ContactDriver:
         self.scenario, self.layout = s, layout
         tool = self._tool(s, layout)
         axis_x = layout.channel_radius_mm if isinstance(tool, ChannelNeedle) else 0.0
-        crack = self._crack_spec(s, layout)
-        crack_numerics = {} if crack is None else dict(release_substeps=s.fracture.release_substeps,
-                                                       ratio_step=s.fracture.release_ratio_step)
+        crack = self._crack_spec(s, layout)  # a node-release path (CrackSpec) or a cohesive one, or None
+        node_release = isinstance(crack, CrackSpec)
+        crack_numerics = {} if not node_release else dict(release_substeps=s.fracture.release_substeps,
+                                                           ratio_step=s.fracture.release_ratio_step)
         fixed = list(layout.fixed)
         if crack is None and layout.axis_line is not None:
             fixed.append((layout.axis_line, 0))
@@ -374,7 +376,8 @@ class _ContactDriver:
             InsertionLayout(s.geometry.mode, layout.surface_y_mm, contact_groups, fixed,
                             thickness_mm=layout.thickness_mm, symmetry_factor=layout.symmetry_factor,
                             tool_axis_x_mm=axis_x),
-            crack=crack, discretisation=Discretisation(s.solver.degree, s.solver.formulation,
+            crack=crack if node_release else None, cohesive=None if node_release else crack,
+            discretisation=Discretisation(s.solver.degree, s.solver.formulation,
                                                        s.solver.quadrature_degree),
             contact=ContactSettings(
                 penalty_factor=c.penalty_scale, penalty_smoothing_mm=c.penalty_smoothing_mm,
@@ -404,12 +407,25 @@ class _ContactDriver:
         return make_tool("round_probe", diameter_mm=spec.diameter_mm)
 
     @staticmethod
-    def _crack_spec(scenario: Scenario, layout: _Layout) -> CrackSpec | None:
+    def _crack_spec(scenario: Scenario, layout: _Layout) -> CrackSpec | CohesiveSpec | None:
         """The crack along the axis line, or None. Gokgol's crack area per mm: the needle's circumference, or the
         plane slit's depth (the thickness)."""
         if not scenario.has_crack:
             return None
         area_per_length = math.pi * scenario.tool.diameter_mm if layout.block else layout.thickness_mm
+        f = scenario.fracture
+        if f.model == "cohesive":
+            # the needle opens the face by at most its radius less the channel's: a face it cannot open fully
+            # would never be cut
+            reach = 0.5 * scenario.tool.diameter_mm - layout.channel_radius_mm
+            if not f.critical_opening_mm < reach:
+                raise _error(scenario, "[fracture] critical_opening_mm", f"must be below the needle radius minus the "
+                             f"channel radius ({reach:g} mm): the needle could not open the face fully",
+                             f.critical_opening_mm)
+            return CohesiveSpec(layout.axis_line, f.toughness_J_m2, area_per_length,
+                                critical_opening_mm=f.critical_opening_mm,
+                                elastic_opening_fraction=f.elastic_opening_fraction,
+                                contact_stiffness_ratio=f.contact_stiffness_ratio, precut_mm=f.precut_mm)
         return CrackSpec(layout.axis_line, scenario.fracture.toughness_J_m2, area_per_length,
                          increment_mm=scenario.fracture.increment_mm, precut_mm=scenario.fracture.precut_mm,
                          tip_cuts=scenario.fracture.tip_cuts)
@@ -447,9 +463,23 @@ class _ContactDriver:
         if insertion.penalty_factor is not None:
             insertion.penalty_factor = c.penalty_scale
         insertion.fixed_penalty_length_mm = c.penalty_length_mm
+        if insertion.cohesive is not None:
+            self.crack = self._crack_spec(scenario, layout)
+            if not isinstance(self.crack, CohesiveSpec):
+                raise RebuildNeeded(f"{scenario.source}: [fracture] model {scenario.fracture.model}: the forms were "
+                                    "built for a cohesive path")
+            insertion.cohesive.set_parameters(self.crack.toughness_J_m2, self.crack.critical_opening_mm,
+                                              self.crack.elastic_opening_fraction)
+            insertion.cohesive.precut_mm = self.crack.precut_mm  # from the next reset on
+            insertion.cohesive_stiffness_ratio = self.crack.contact_stiffness_ratio
+        elif scenario.fracture is not None and scenario.fracture.enabled and scenario.fracture.model == "cohesive":
+            raise RebuildNeeded(f"{scenario.source}: [fracture] model cohesive: the forms were built without one")
         insertion.update_penalty()
         if insertion.crack is not None:
             self.crack = self._crack_spec(scenario, layout)
+            if not isinstance(self.crack, CrackSpec):
+                raise RebuildNeeded(f"{scenario.source}: [fracture] model {scenario.fracture.model}: the forms were "
+                                    "built for a node-release path")
             insertion.crack.toughness_J_m2 = float(self.crack.toughness_J_m2)
             insertion.crack.area_per_length_mm = self.crack.area_per_length_mm
             insertion.crack.precut_mm = self.crack.precut_mm  # the path's cut from the next reset on

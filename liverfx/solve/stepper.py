@@ -78,7 +78,7 @@ class Stepper:
                  solver_options: dict | None = None, max_cutbacks: int = 6, check_inversion: bool | None = None,
                  prefix: str | None = None, on_commit: list[Callable[[float], None]] | None = None,
                  states: list | None = None, augmented: list | None = None, max_augmentations: int = 0,
-                 fallback_line_search: str | None = None):
+                 fallback_line_search: str | None = None, update_observers: list | None = None):
         self.problem = problem
         self.update_loads = update_loads or (lambda t_s: None)
         #: Called with the time after each converged (sub)step, after the law's own commit: contact slip
@@ -104,11 +104,16 @@ class Stepper:
         #: Checks of a converged solve, each returning None or what is wrong with it: a solve that fails one is
         #: treated as one that did not converge (cut back, then raised), as an inverted element is.
         self.acceptance_checks: list[Callable[[], str | None]] = []
-        #: Constraints enforced by multiplier updates between Newton solves (augmented Lagrangian contact): each
+        #: Constraints enforced by updates between Newton solves (augmented Lagrangian contact, a cohesive law's
+        #: damage): each
         #: has augmentation_needed() -> None or what is violated, augment(), multiplier_values() and
         #: restore_multiplier(values). A solve is repeated after an update up to ``max_augmentations`` times; a
         #: constraint still violated then fails the solve, which is cut back like one that did not converge.
         self.augmented = list(augmented or [])
+        #: Told of each update between the solves of one attempt: before_update() after a converged solve and
+        #: before the update, after_update() after it, updates_abandoned() when the attempt fails. The energy
+        #: ledger integrates the work along the solves (a cohesive crack's run at fixed tool position).
+        self.update_observers = list(update_observers or [])
         self.max_augmentations = int(max_augmentations)
         if self.max_augmentations < 0:
             raise ValueError(f"stepper: max_augmentations must be >= 0, got {max_augmentations}")
@@ -162,8 +167,12 @@ class Stepper:
             for update in range(1, self.max_augmentations + 1):
                 if not violated:
                     break
+                for observer in self.update_observers:
+                    observer.before_update()
                 for constraint in self.augmented:
                     constraint.augment()
+                for observer in self.update_observers:
+                    observer.after_update()
                 iterations += self._solve_and_check(f"{label}, augmentation {update}", step_accuracy, line_search)
                 self.augmentations_done += 1
                 violated = self._violated_constraints()
@@ -177,6 +186,8 @@ class Stepper:
             problem.unknown.x.array[:] = saved
             for constraint, values in zip(self.augmented, multipliers):
                 constraint.restore_multiplier(values)
+            for observer in self.update_observers:
+                observer.updates_abandoned()
             raise
         return iterations
 

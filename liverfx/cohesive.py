@@ -1,0 +1,299 @@
+"""A cohesive crack along a straight path: the path's face held by a traction-separation law that the tool opens.
+
+The node-release crack (:mod:`liverfx.fracture`) holds the path rigidly until a release, and a sharp tip wedged
+against that rigid line carries a ring load whose energy the contact penalty sets: the main demo's peak force
+moved +37 % with the penalty x 4 (issue 15). Here the path's dofs are free and the face is held by a bilinear
+cohesive law in its normal opening :math:`\\delta` (the face's displacement normal to the path, mm): the traction
+rises linearly to :math:`\\sigma_c` at :math:`\\delta_0`, falls linearly to zero at the critical opening
+:math:`\\delta_c`, and unloads towards the origin along the secant; closing (:math:`\\delta<0`) meets the
+initial stiffness, undamaged. Opening a unit of face area to :math:`\\delta_c` dissipates the area under the
+curve, :math:`G_{\\text{face}}=\\sigma_c\\delta_c/2`, chosen so that the whole body dissipates
+:math:`\\mathcal J` times Gokgol's crack area: :math:`G_{\\text{face}}=\\mathcal J A'/(s_f\\,a')` with
+:math:`A'` the crack area per mm (pi d, or the thickness), :math:`a'` the modelled face's area per mm
+(:math:`2\\pi r_0` on the channel wall, the thickness on the half slab's symmetry line) and :math:`s_f` the
+symmetry factor. A cone sliding past the wall opens it by its own radius, so the process zone spans
+:math:`\\delta_c/\\tan(\\text{half angle})` of path, which a mesh resolves; the contact penalty is set from the
+cohesive stiffness, so its penetration is a fixed small share of :math:`\\delta_0` on every mesh.
+
+The damage (the largest opening so far, :attr:`CohesiveWall.max_opening`, nodal on the path) is irreversible.
+Within a solve it is held fixed and the traction is the secant's, :math:`T=s(h)\\,\\delta`, linear in
+:math:`\\delta` with a positive stiffness; after the solve the history takes the new openings and the solve is
+repeated until no opening passes the history by more than ``update_tolerance`` x :math:`\\delta_c` (a staggered
+fixed point, through :class:`liverfx.solve.stepper.Stepper`'s update loop). A monolithic Newton on the softening
+law fails where the crack runs unstably (the 4 mm needle's first rupture, every cut-back); the fixed point walks
+through the run at fixed tool position and ends in an equilibrium of the softening law with the damage
+irreversible. Only a converged step commits the history.
+
+The law's numbers are written once for numpy and UFL (:func:`secant_stiffness_N_mm3`, ``ops`` as in
+:mod:`liverfx.geometry.tools`); its parameters are Constants, so a new toughness or opening needs no new forms.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import dolfinx.fem
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+from liverfx import _compat
+from liverfx.forms import compile_form
+from liverfx.fracture import J_M2_TO_N_MM, STATION_DECIMALS
+from liverfx.geometry.tools import NUMPY_OPS, UFL_OPS
+
+#: the default share of the critical opening at which the traction peaks (delta_0 / delta_c): the initial
+#: stiffness is then 2 G / (delta_0 delta_c). Measured on the main demo (refine 0.5 mm): 0.05 against 0.1 moves
+#: the force at 16 and 20 mm by -0.1 and +0.0 %.
+ELASTIC_OPENING_FRACTION = 0.1
+#: the staggered update stops when no opening passes the history by more than this share of delta_c
+UPDATE_TOLERANCE = 1e-3
+#: most history updates of one solve: a crack's unstable run at fixed tool position takes hundreds
+MAX_UPDATES = 400
+#: one update moves a softening point's history by at most this share of delta_c: a run then proceeds in small
+#: jumps, each solve starting near its solution (unlimited, a solve of the 4 mm needle's first run on the 0.25 mm
+#: mesh stalled at its 219th update)
+UPDATE_STEP_FRACTION = 0.1
+
+
+@dataclass(frozen=True)
+class BilinearCohesiveLaw:
+    """The traction-separation law of the path's face: ``fracture_energy_N_mm`` dissipated per mm^2 of face
+    opened to ``critical_opening_mm``; the traction peaks at ``elastic_opening_fraction`` of it."""
+
+    fracture_energy_N_mm: float
+    critical_opening_mm: float
+    elastic_opening_fraction: float = ELASTIC_OPENING_FRACTION
+
+    def __post_init__(self):
+        for name in ("fracture_energy_N_mm", "critical_opening_mm"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"cohesive law: {name} must be a positive number, got {value!r}")
+        f = self.elastic_opening_fraction
+        if not (isinstance(f, (int, float)) and 0.0 < f < 1.0):
+            raise ValueError(f"cohesive law: elastic_opening_fraction must lie in (0, 1), got {f!r}")
+
+    @property
+    def peak_traction_MPa(self) -> float:
+        return 2.0 * self.fracture_energy_N_mm / self.critical_opening_mm
+
+    @property
+    def elastic_opening_mm(self) -> float:
+        return self.elastic_opening_fraction * self.critical_opening_mm
+
+    @property
+    def initial_stiffness_N_mm3(self) -> float:
+        return self.peak_traction_MPa / self.elastic_opening_mm
+
+
+def secant_stiffness_N_mm3(max_opening, peak_MPa, elastic_mm, critical_mm, ops=NUMPY_OPS):
+    """The secant s(h) = envelope(h) / h at the largest opening ``max_opening`` = h so far: the initial stiffness
+    up to delta_0, then the softening branch's, zero from delta_c on."""
+    h = ops.max(max_opening, elastic_mm)  # the softening branch is only evaluated where h >= delta_0
+    envelope = ops.where(ops.lt(h, critical_mm), peak_MPa * (critical_mm - h) / (critical_mm - elastic_mm), 0.0)
+    return ops.where(ops.le(max_opening, elastic_mm), peak_MPa / elastic_mm, envelope / h)
+
+
+def traction_MPa(opening, max_opening, peak_MPa, elastic_mm, critical_mm, ops=NUMPY_OPS):
+    """Normal traction resisting ``opening`` (mm) with the history ``max_opening`` >= opening: the secant's on
+    opening, the initial stiffness's on closing."""
+    opening_stiffness = secant_stiffness_N_mm3(max_opening, peak_MPa, elastic_mm, critical_mm, ops)
+    return ops.where(ops.gt(opening, 0.0), opening_stiffness * opening, peak_MPa / elastic_mm * opening)
+
+
+def dissipated_energy_N_mm(max_opening, peak_MPa, elastic_mm, critical_mm, ops=NUMPY_OPS):
+    """Energy dissipated per mm^2 of face by the history ``max_opening``: the area under the envelope up to it
+    minus what the secant would give back, sigma_c (h - delta_0) / 2 on the softening branch, sigma_c delta_c / 2
+    once opened."""
+    h = ops.min(ops.max(max_opening, elastic_mm), critical_mm)
+    return 0.5 * peak_MPa * (h - elastic_mm) / (critical_mm - elastic_mm) * critical_mm
+
+
+@dataclass(frozen=True)
+class CohesiveSpec:
+    """What the insertion needs to hold its crack path by a cohesive law: the facet ``group`` and the held
+    component (its normal), the toughness and Gokgol's crack area per mm (whole body), the critical opening, and
+    how stiff the contact is made relative to the law's initial stiffness."""
+
+    group: str
+    toughness_J_m2: float
+    area_per_length_mm: float
+    critical_opening_mm: float
+    elastic_opening_fraction: float = ELASTIC_OPENING_FRACTION
+    contact_stiffness_ratio: float = 10.0
+    precut_mm: float = 0.0
+    component: int = 0
+
+
+class CohesiveWall:
+    """The cohesive law on facet group ``group`` of ``problem``: an interface term of its internal virtual work
+    (so the ledger books its work as internal work: stored plus dissipated), the history, and the crack's
+    measures. An internal-variable holder for the Stepper (commit, reset) and one of its update loop's members
+    (augmentation_needed, augment, multiplier_values, restore_multiplier)."""
+
+    def __init__(self, problem, group: str, *, toughness_J_m2: float, area_per_length_mm: float,
+                 critical_opening_mm: float, elastic_opening_fraction: float = ELASTIC_OPENING_FRACTION,
+                 symmetry_factor: float = 1.0, component: int = 0, precut_mm: float = 0.0,
+                 update_tolerance: float = UPDATE_TOLERANCE):
+        self.problem, self.group, self.component = problem, group, component
+        self.symmetry_factor = float(symmetry_factor)
+        self.update_tolerance = float(update_tolerance)
+        mesh = problem.mesh
+        tag = problem.tagged.facet_tag(group)
+        self.ds = problem.ds(tag)
+        weight = problem.kinematics.weight
+
+        def measure(form):
+            return mesh.comm.allreduce(dolfinx.fem.assemble_scalar(compile_form(form, label="cohesive_measure")),
+                                       op=MPI.SUM)
+
+        one = dolfinx.fem.Constant(mesh, _compat.ScalarType(1.0))
+        length_mm = measure(one * self.ds)
+        if not length_mm > 0.0:
+            raise ValueError(f"cohesive wall: facet group {group!r} is empty")
+        #: the modelled face's reference area per mm of path (2 pi r0 on the channel wall, the thickness)
+        self.face_area_per_length_mm = measure(weight * self.ds) / length_mm
+        self.J_to_face = J_M2_TO_N_MM * float(area_per_length_mm) / (self.symmetry_factor *
+                                                                    self.face_area_per_length_mm)
+        self.area_per_length_mm = float(area_per_length_mm)
+        self._constants = {name: dolfinx.fem.Constant(mesh, _compat.ScalarType(1.0))
+                           for name in ("peak_MPa", "elastic_mm", "critical_mm")}
+        self.set_parameters(toughness_J_m2, critical_opening_mm, elastic_opening_fraction)
+
+        sub = problem.displacement_space.sub(component)
+        collapsed, parent_of_collapsed = sub.collapse()
+        self._parent = np.asarray(parent_of_collapsed)
+        fdim = mesh.topology.dim - 1
+        self._path_dofs = np.asarray(dolfinx.fem.locate_dofs_topological(collapsed, fdim, problem.tagged.facets(group)))
+        self._path_y_mm = collapsed.tabulate_dof_coordinates()[self._path_dofs, 1]
+        vertex_space = _compat.function_space(mesh, "Lagrange", 1)
+        vertex_y = vertex_space.tabulate_dof_coordinates()[
+            dolfinx.fem.locate_dofs_topological(vertex_space, fdim, problem.tagged.facets(group)), 1]
+        all_vertex_y = np.concatenate(mesh.comm.allgather(np.round(vertex_y, STATION_DECIMALS)))
+        #: the path dofs at mesh vertices (the stations of liverfx.fracture.CrackPath), owned ones only
+        owned = self._path_dofs < collapsed.dofmap.index_map.size_local * collapsed.dofmap.index_map_bs
+        self._station_dofs = owned & np.isin(np.round(self._path_y_mm, STATION_DECIMALS), all_vertex_y)
+        self._top_y_mm = mesh.comm.allreduce(float(np.max(self._path_y_mm)) if self._path_y_mm.size else -math.inf,
+                                             op=MPI.MAX)
+        #: the largest normal opening of each path dof so far (mm): the damage, committed after convergence
+        self.max_opening = dolfinx.fem.Function(collapsed, name="max_opening")
+        #: 1 where the face is fully opened (the crack), 0 elsewhere: shaft friction acts there only
+        self.opened_indicator = dolfinx.fem.Function(collapsed, name="opened")
+        self.precut_mm = precut_mm
+        self._committed = None
+
+        u = ufl.split(problem.unknown)[0] if problem.displacement_space is not problem.space else problem.unknown
+        c = self._constants
+        opening = u[component]
+        numbers = (c["peak_MPa"], c["elastic_mm"], c["critical_mm"])
+        self.traction = traction_MPa(opening, self.max_opening, *numbers, ops=UFL_OPS)
+        problem.add_interface_term(self.traction * problem.test_displacement[component] * weight * self.ds)
+        h = ufl.max_value(self.max_opening, 0.0)
+        self._dissipated_form = compile_form(dissipated_energy_N_mm(h, *numbers, ops=UFL_OPS) * weight * self.ds,
+                                             label="cohesive_dissipated")
+        self._opened_form = compile_form(ufl.conditional(ufl.ge(h, c["critical_mm"]), 1.0, 0.0) * self.ds,
+                                         label="cohesive_opened")
+        self._zone_form = compile_form(ufl.conditional(ufl.And(ufl.gt(h, c["elastic_mm"]),
+                                                               ufl.lt(h, c["critical_mm"])), 1.0, 0.0) * self.ds,
+                                       label="cohesive_zone")
+        self.reset()
+
+    # -- parameters ------------------------------------------------------------------------------------------
+    def set_parameters(self, toughness_J_m2: float, critical_opening_mm: float,
+                       elastic_opening_fraction: float = ELASTIC_OPENING_FRACTION) -> None:
+        """The law for toughness ``toughness_J_m2`` (J/m^2 of Gokgol's crack area) and opening (no new forms)."""
+        if not (isinstance(toughness_J_m2, (int, float)) and math.isfinite(toughness_J_m2) and toughness_J_m2 > 0):
+            raise ValueError(f"cohesive wall: toughness_J_m2 must be positive, got {toughness_J_m2!r}")
+        self.toughness_J_m2 = float(toughness_J_m2)
+        self.law = BilinearCohesiveLaw(self.toughness_J_m2 * self.J_to_face, float(critical_opening_mm),
+                                       float(elastic_opening_fraction))
+        self._constants["peak_MPa"].value = self.law.peak_traction_MPa
+        self._constants["elastic_mm"].value = self.law.elastic_opening_mm
+        self._constants["critical_mm"].value = self.law.critical_opening_mm
+
+    # -- the history -----------------------------------------------------------------------------------------
+    def _openings_mm(self) -> np.ndarray:
+        return self.problem.unknown.x.array[self._parent[self._path_dofs]]
+
+    def _set_history(self, values: np.ndarray) -> None:
+        self.max_opening.x.array[self._path_dofs] = values
+        opened = self.opened_indicator.x.array
+        opened[:] = 0.0
+        opened[self._path_dofs[values >= self.law.critical_opening_mm]] = 1.0
+
+    def reset(self) -> None:
+        """Undamaged, except the ``precut_mm`` next to the surface, opened from the start."""
+        self.max_opening.x.array[:] = 0.0
+        precut = self._path_y_mm > self._top_y_mm - self.precut_mm - 1e-9 if self.precut_mm > 0 else \
+            np.zeros(len(self._path_dofs), dtype=bool)
+        self._set_history(np.where(precut, self.law.critical_opening_mm, 0.0))
+        self._committed = self.max_opening.x.array.copy()
+
+    def commit(self, t_s: float | None = None) -> None:
+        self.augment()
+        self._committed = self.max_opening.x.array.copy()
+
+    def rollback(self) -> None:
+        self.max_opening.x.array[:] = self._committed
+        self._set_history(self._committed[self._path_dofs])
+
+    # the Stepper's update loop: the staggered damage update
+    def augmentation_needed(self) -> str | None:
+        excess = self._openings_mm() - np.maximum(self.max_opening.x.array[self._path_dofs],
+                                                  self.law.elastic_opening_mm)
+        worst = self.problem.mesh.comm.allreduce(float(excess.max()) if excess.size else -math.inf, op=MPI.MAX)
+        if worst > self.update_tolerance * self.law.critical_opening_mm:
+            return f"the cohesive face opens {worst:.3g} mm past its history"
+        return None
+
+    def augment(self) -> None:
+        h = self.max_opening.x.array[self._path_dofs]
+        target = np.maximum(h, self._openings_mm())
+        law = self.law
+        limit = np.maximum(h, law.elastic_opening_mm) + UPDATE_STEP_FRACTION * law.critical_opening_mm
+        self._set_history(np.minimum(target, limit))
+
+    def multiplier_values(self) -> np.ndarray:
+        return self.max_opening.x.array.copy()
+
+    def restore_multiplier(self, values: np.ndarray) -> None:
+        self._set_history(values[self._path_dofs])
+
+    def history_restored(self) -> None:
+        """After :attr:`max_opening` was loaded from a checkpoint: take it as the committed history."""
+        self._set_history(self.max_opening.x.array[self._path_dofs].copy())
+        self._committed = self.max_opening.x.array.copy()
+
+    # -- measures (whole body) -------------------------------------------------------------------------------
+    def _total(self, form) -> float:
+        return self.problem.mesh.comm.allreduce(dolfinx.fem.assemble_scalar(form), op=MPI.SUM)
+
+    def dissipated_Nmm(self) -> float:
+        """Energy the face's damage has dissipated, whole body (N mm)."""
+        return self.symmetry_factor * self._total(self._dissipated_form)
+
+    def opened_length_mm(self) -> float:
+        """Reference length of path opened to the critical opening (the crack), precut included."""
+        return self._total(self._opened_form)
+
+    def opened_stations(self) -> int:
+        """Path vertices opened to the critical opening beyond the precut (CrackPath's released nodes)."""
+        h = self.max_opening.x.array[self._path_dofs]
+        beyond = self._path_y_mm <= self._top_y_mm - self.precut_mm + 1e-9 if self.precut_mm > 0 else True
+        local = int(np.count_nonzero(self._station_dofs & (h >= self.law.critical_opening_mm) & beyond))
+        return self.problem.mesh.comm.allreduce(local, op=MPI.SUM)
+
+    def process_zone_mm(self) -> float:
+        """Reference length of path softening: past the peak, not yet opened."""
+        return self._total(self._zone_form)
+
+    @property
+    def start_length_mm(self) -> float:
+        """The crack's length at the start: its precut."""
+        return float(self.precut_mm)
+
+    def crack_area_mm2(self) -> float:
+        """Gokgol's crack area of the opened length: the area per mm x the length."""
+        return self.area_per_length_mm * self.opened_length_mm()

@@ -1,0 +1,193 @@
+"""The cohesive crack path (liverfx.cohesive): the law against its closed form, and a needle wedging open the half
+slab's symmetry line: energy, irreversibility through a retraction, ranks, and the scenario's keys."""
+
+import math
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+from scipy.integrate import quad
+
+from liverfx.cohesive import (BilinearCohesiveLaw, CohesiveSpec, dissipated_energy_N_mm, secant_stiffness_N_mm3,
+                              traction_MPa)
+from liverfx.drivers.insertion import ContactInsertion, InsertionLayout, SolverSettings, ToolPath
+from liverfx.geometry.shapes import rectangle
+from liverfx.geometry.tools import Needle
+from liverfx.materials.hyperelastic import NeoHookean
+from liverfx.scenario import Scenario, ScenarioError
+
+LAW = BilinearCohesiveLaw(fracture_energy_N_mm=0.4, critical_opening_mm=0.25)
+NUMBERS = (LAW.peak_traction_MPa, LAW.elastic_opening_mm, LAW.critical_opening_mm)
+
+
+def test_the_law_peaks_at_the_elastic_opening_softens_to_zero_and_unloads_along_the_secant():
+    sigma, d0, dc = NUMBERS
+    assert sigma == pytest.approx(2 * 0.4 / 0.25) and d0 == pytest.approx(0.025)
+    assert traction_MPa(d0, d0, *NUMBERS) == pytest.approx(sigma)
+    middle = 0.5 * (d0 + dc)
+    assert traction_MPa(middle, middle, *NUMBERS) == pytest.approx(0.5 * sigma)
+    assert traction_MPa(dc, dc, *NUMBERS) == 0.0 and traction_MPa(0.3, 0.3, *NUMBERS) == 0.0
+    # unloading from the history h: back to the origin along envelope(h) / h
+    assert traction_MPa(0.5 * middle, middle, *NUMBERS) == pytest.approx(0.25 * sigma)
+    # closing meets the initial stiffness whatever the damage
+    assert traction_MPa(-0.01, 0.2, *NUMBERS) == pytest.approx(-0.01 * sigma / d0)
+    assert secant_stiffness_N_mm3(0.0, *NUMBERS) == pytest.approx(LAW.initial_stiffness_N_mm3)
+
+
+@pytest.mark.parametrize("history_mm", [0.01, 0.025, 0.05, 0.1375, 0.2, 0.2499, 0.25, 0.4])
+def test_the_dissipated_energy_is_the_work_to_the_history_less_what_the_secant_gives_back(history_mm):
+    work, _ = quad(lambda d: traction_MPa(d, d, *NUMBERS), 0.0, history_mm, points=[LAW.elastic_opening_mm],
+                   epsabs=1e-13)
+    given_back = 0.5 * traction_MPa(history_mm, history_mm, *NUMBERS) * history_mm
+    assert dissipated_energy_N_mm(history_mm, *NUMBERS) == pytest.approx(work - given_back, abs=1e-12)
+    if history_mm >= LAW.critical_opening_mm:
+        assert dissipated_energy_N_mm(history_mm, *NUMBERS) == pytest.approx(LAW.fracture_energy_N_mm)
+
+
+@pytest.mark.parametrize("field, value", [("fracture_energy_N_mm", 0.0), ("critical_opening_mm", -1.0),
+                                          ("elastic_opening_fraction", 1.0)])
+def test_a_bad_law_names_its_field(field, value):
+    numbers = {"fracture_energy_N_mm": 0.4, "critical_opening_mm": 0.25, field: value}
+    with pytest.raises(ValueError, match=rf"{field} must"):
+        BilinearCohesiveLaw(**numbers)
+
+
+THICKNESS_MM = 20.0
+J_J_M2 = 110.0
+
+
+def slit(comm, times_s, depths_mm, outputs_s, *, size_mm=1.0, progress=None):
+    """The half slab of tests/test_insertion.py, its symmetry line held by the cohesive law (J = 110 J/m^2,
+    critical opening 0.25 mm) and the 2 mm needle driven along (times_s, depths_mm)."""
+    width, height = 10.0, 16.0
+    tagged = rectangle(0.0, 0.0, width, height, size_mm, comm=comm,
+                       structured_cells=(int(width / size_mm), int(height / size_mm)))
+    run = ContactInsertion(tagged, NeoHookean(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2.0e6), Needle.gokgol(2.0),
+                           InsertionLayout("plane_strain", height, ["top", "left"], [("bottom", 0), ("bottom", 1)],
+                                           thickness_mm=THICKNESS_MM, symmetry_factor=2.0),
+                           cohesive=CohesiveSpec("left", J_J_M2, THICKNESS_MM, critical_opening_mm=0.25),
+                           solver=SolverSettings({"snes_linesearch_type": "bt"}))
+    rows = run.run(ToolPath(tuple(times_s), tuple(depths_mm)), outputs_s,
+                   progress=None if progress is None else (lambda row: progress(run, row)))
+    return run, rows
+
+
+@pytest.fixture(scope="module")
+def double_insertion():
+    """In to 9 mm, out, in again along the cut (36 output steps), the history after every row."""
+    histories = []
+    run, rows = slit(MPI.COMM_WORLD, (0.0, 9.0, 18.0, 27.0), (0.0, 9.0, 0.0, 9.0), np.linspace(0.0, 27.0, 55)[1:],
+                     progress=lambda run, row: histories.append(run.cohesive.max_opening.x.array.copy()))
+    return run, rows, histories
+
+
+def test_the_needle_wedges_the_slit_open_and_the_energy_balance_closes(double_insertion):
+    run, rows, _ = double_insertion
+    first = rows[:18]
+    force = np.array([r["force_N"] for r in first])
+    opened = [r["released_nodes"] for r in first]
+    rupture = next(i for i, n in enumerate(opened) if n > 0)
+    assert rupture > 4 and np.all(np.diff(force[:rupture]) > 0), "the slit first deforms without opening"
+    assert force[rupture] < force[rupture - 1], "the first opening drops the force"
+    assert first[-1]["crack_length_mm"] > 3.0
+    final_work = rows[-1]["tool_work_Nmm"]
+    assert max(r["energy_balance_rel_error"] for r in rows if r["tool_work_Nmm"] >= 0.01 * final_work) < 1e-2
+
+
+def test_the_slit_dissipates_J_per_area_opened(double_insertion):
+    run, rows, _ = double_insertion
+    cost_per_mm = J_J_M2 * 1e-3 * THICKNESS_MM
+    dissipated, opened, zone = rows[-1]["fracture_energy_Nmm"], rows[-1]["crack_length_mm"], run.cohesive.process_zone_mm()
+    assert dissipated == pytest.approx(run.cohesive.dissipated_Nmm())
+    assert cost_per_mm * opened <= dissipated <= cost_per_mm * (opened + zone) * (1 + 1e-9)
+
+
+def test_the_cut_survives_the_retraction_and_the_second_insertion_needs_less_force(double_insertion):
+    run, rows, histories = double_insertion
+    for before, after in zip(histories, histories[1:]):
+        assert np.all(after >= before - 1e-12), "the damage never heals"
+    first, out, second = rows[:18], rows[18:36], rows[36:]
+    assert out[-1]["depth_mm"] == pytest.approx(0.0) and abs(out[-1]["force_N"]) < 1e-3 * max(r["force_N"] for r in first)
+    assert second[-1]["crack_length_mm"] >= first[-1]["crack_length_mm"]
+    peak = max(r["force_N"] for r in first)
+    # along the cut the needle meets no cohesive resistance: below the first insertion's peak everywhere
+    assert max(r["force_N"] for r in second if r["depth_mm"] < first[-1]["depth_mm"] - 3.0) < 0.5 * peak
+
+
+def test_two_ranks_open_the_slit_where_one_does():
+    comm = MPI.COMM_WORLD
+    if comm.size == 1:
+        pytest.skip("compares COMM_WORLD with COMM_SELF: run under mpirun -n 2")
+    histories = [slit(c, (0.0, 7.0), (0.0, 7.0), np.linspace(0.0, 7.0, 15)[1:])[1] for c in (comm, MPI.COMM_SELF)]
+    parallel, serial = histories
+    assert parallel[-1]["released_nodes"] >= 2
+    assert [r["released_nodes"] for r in parallel] == [r["released_nodes"] for r in serial]
+    for key in ("force_N", "crack_length_mm", "fracture_energy_Nmm"):
+        assert np.allclose([r[key] for r in parallel], [r[key] for r in serial], rtol=1e-6, atol=1e-9), key
+
+
+# -- the scenario's keys -------------------------------------------------------------------------------------------
+
+def demo_file():
+    from liverfx.demos import insertion
+
+    return Scenario.from_toml(insertion.SCENARIO)
+
+
+COHESIVE = {"fracture.model": "cohesive", "solver.contact.penalty_scale": None,
+            **{f"fracture.{key}": None for key in ("increment_mm", "release_substeps", "release_ratio_step", "tip_cuts")}}
+
+
+def test_a_cohesive_scenario_reads_back_from_its_own_file():
+    scenario = demo_file().with_changes(COHESIVE)
+    assert scenario.fracture.model == "cohesive" and scenario.fracture.critical_opening_mm == 0.25
+    again = Scenario.from_dict(scenario.to_dict(), source="resolved")
+    assert again.fracture == scenario.fracture and again.solver.contact == scenario.solver.contact
+    assert "push_held_tissue" not in scenario.to_dict()["solver"].get("contact", {})
+    assert "increment_mm" not in scenario.to_dict()["fracture"]
+
+
+@pytest.mark.parametrize("changes, where", [
+    ({"fracture.increment_mm": 0.5}, "[fracture] increment_mm has no effect with model = \"cohesive\""),
+    ({"solver.contact.penalty_scale": 1000.0}, "[solver.contact] penalty_scale has no effect with [fracture] model"),
+    ({"solver.contact.augmentations": 30}, "[solver.contact] augmentations has no effect with [fracture] model"),
+    ({"solver.contact.push_held_tissue": True}, "[solver.contact] push_held_tissue has no effect"),
+    ({"fracture.model": "glue"}, "[fracture] model must be one of node_release, cohesive"),
+])
+def test_a_cohesive_scenario_refuses_the_node_release_keys(changes, where):
+    with pytest.raises(ScenarioError, match=re_escape(where)):
+        demo_file().with_changes({**COHESIVE, **changes})
+
+
+def test_the_node_release_model_refuses_the_cohesive_keys():
+    with pytest.raises(ScenarioError, match=re_escape("[fracture] critical_opening_mm has no effect with model = "
+                                                      "\"node_release\"")):
+        demo_file().with_changes({"fracture.critical_opening_mm": 0.2})
+
+
+def test_an_opening_the_needle_cannot_reach_is_refused_when_the_model_is_built():
+    from liverfx.model import Model
+
+    scenario = demo_file().with_changes({**COHESIVE, "fracture.critical_opening_mm": 0.9})
+    reach = 1.0 - scenario.geometry.channel_radius_mm
+    with pytest.raises(ScenarioError, match=re_escape(f"[fracture] critical_opening_mm must be below the needle radius "
+                                                      f"minus the channel radius ({reach:g} mm)")):
+        Model(scenario)
+
+
+def re_escape(text):
+    import re
+
+    return re.escape(text)
+
+
+def test_the_face_area_per_length_is_the_channel_walls_circumference():
+    """On the axisymmetric block the modelled face is the channel wall: 2 pi r0 of face per mm, so the law's G is
+    J x pi d / (2 pi r0) and a fully opened mm dissipates J pi d."""
+    from liverfx.model import Model
+
+    scenario = demo_file().with_changes({**COHESIVE, "geometry.refine_size_mm": 1.0, "geometry.mesh_size_mm": 6.0})
+    wall = Model(scenario).prepared.driver.insertion.cohesive
+    r0 = scenario.geometry.channel_radius_mm
+    assert wall.face_area_per_length_mm == pytest.approx(2 * math.pi * r0, rel=1e-9)
+    assert wall.law.fracture_energy_N_mm == pytest.approx(scenario.fracture.toughness_J_m2 * 1e-3 * 2.0 / (2 * r0))

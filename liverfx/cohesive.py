@@ -52,9 +52,10 @@ UPDATE_TOLERANCE = 1e-3
 #: most history updates of one solve: a crack's unstable run at fixed tool position takes hundreds
 MAX_UPDATES = 400
 #: one update moves a softening point's history by at most this share of delta_c: a run then proceeds in small
-#: jumps, each solve starting near its solution (unlimited, a solve of the 4 mm needle's first run on the 0.25 mm
-#: mesh stalled at its 219th update)
+#: jumps, each solve starting near its solution. A solve that fails after an update is solved again after one a
+#: quarter as long, down to MIN_UPDATE_STEP_FRACTION; each converged solve doubles it back towards this.
 UPDATE_STEP_FRACTION = 0.1
+MIN_UPDATE_STEP_FRACTION = 1e-4
 
 
 @dataclass(frozen=True)
@@ -183,6 +184,7 @@ class CohesiveWall:
         self.opened_indicator = dolfinx.fem.Function(collapsed, name="opened")
         self.precut_mm = precut_mm
         self._committed = None
+        self._step_fraction = UPDATE_STEP_FRACTION
 
         u = ufl.split(problem.unknown)[0] if problem.displacement_space is not problem.space else problem.unknown
         c = self._constants
@@ -232,10 +234,13 @@ class CohesiveWall:
         self._committed = self.max_opening.x.array.copy()
 
     def commit(self, t_s: float | None = None) -> None:
+        self._step_fraction = math.inf  # the converged openings, taken whole
         self.augment()
+        self._step_fraction = UPDATE_STEP_FRACTION
         self._committed = self.max_opening.x.array.copy()
 
     def rollback(self) -> None:
+        self._step_fraction = UPDATE_STEP_FRACTION
         self.max_opening.x.array[:] = self._committed
         self._set_history(self._committed[self._path_dofs])
 
@@ -252,8 +257,18 @@ class CohesiveWall:
         h = self.max_opening.x.array[self._path_dofs]
         target = np.maximum(h, self._openings_mm())
         law = self.law
-        limit = np.maximum(h, law.elastic_opening_mm) + UPDATE_STEP_FRACTION * law.critical_opening_mm
+        limit = np.maximum(h, law.elastic_opening_mm) + self._step_fraction * law.critical_opening_mm
         self._set_history(np.minimum(target, limit))
+
+    def shorten_update(self) -> bool:
+        """The next update a quarter as long (after a solve that failed); False when it is as short as allowed."""
+        if self._step_fraction <= MIN_UPDATE_STEP_FRACTION:
+            return False
+        self._step_fraction = max(0.25 * self._step_fraction, MIN_UPDATE_STEP_FRACTION)
+        return True
+
+    def update_converged(self) -> None:
+        self._step_fraction = min(2.0 * self._step_fraction, UPDATE_STEP_FRACTION)
 
     def multiplier_values(self) -> np.ndarray:
         return self.max_opening.x.array.copy()

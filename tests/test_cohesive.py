@@ -191,3 +191,25 @@ def test_the_face_area_per_length_is_the_channel_walls_circumference():
     r0 = scenario.geometry.channel_radius_mm
     assert wall.face_area_per_length_mm == pytest.approx(2 * math.pi * r0, rel=1e-9)
     assert wall.law.fracture_energy_N_mm == pytest.approx(scenario.fracture.toughness_J_m2 * 1e-3 * 2.0 / (2 * r0))
+
+
+def test_an_update_whose_solve_failed_is_taken_again_shorter_and_grows_back():
+    from liverfx.cohesive import MIN_UPDATE_STEP_FRACTION, UPDATE_STEP_FRACTION
+
+    run, _ = slit(MPI.COMM_WORLD, (0.0, 0.5), (0.0, 0.5), [0.5])
+    wall = run.cohesive
+    fractions = [wall._step_fraction]
+    while wall.shorten_update():
+        fractions.append(wall._step_fraction)
+    assert fractions[0] == UPDATE_STEP_FRACTION and fractions[-1] == MIN_UPDATE_STEP_FRACTION
+    assert all(b == pytest.approx(max(a / 4, MIN_UPDATE_STEP_FRACTION)) for a, b in zip(fractions, fractions[1:]))
+    wall.update_converged()
+    assert wall._step_fraction == pytest.approx(2 * MIN_UPDATE_STEP_FRACTION)
+    wall.rollback()  # a failed attempt starts the next with whole updates
+    assert wall._step_fraction == UPDATE_STEP_FRACTION
+    # the next update moves a softening history by at most that share of delta_c
+    h = wall.max_opening.x.array[wall._path_dofs].copy()
+    wall.problem.unknown.x.array[wall._parent[wall._path_dofs]] = 0.2  # every face opened 0.2 mm
+    wall.augment()
+    moved = wall.max_opening.x.array[wall._path_dofs] - np.maximum(h, wall.law.elastic_opening_mm)
+    assert moved.max() <= UPDATE_STEP_FRACTION * wall.law.critical_opening_mm * (1 + 1e-12)

@@ -41,7 +41,7 @@ def test_the_preset_is_table_one_in_liverfx_units():
     ({"tool.shaft_friction": {**OKAMURA, "C_p": 0.01}}, r"\[tool.shaft_friction\] C_p is not a known key"),
     ({"tool.shaft_friction": OKAMURA, "fracture.enabled": False, "fracture.toughness_J_m2": None,
       "fracture.increment_mm": None, "fracture.release_substeps": None, "fracture.release_ratio_step": None,
-      "fracture.precut_mm": None, "fracture.tip_cuts": None},
+      "fracture.precut_mm": None, "fracture.tip_cuts": None, "fracture.model": None},
      r"\[tool.shaft_friction\] acts along the opened crack faces"),
 ])
 def test_what_the_shaft_friction_cannot_take_is_refused_when_read(changes, message):

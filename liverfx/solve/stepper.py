@@ -169,11 +169,7 @@ class Stepper:
                     break
                 for observer in self.update_observers:
                     observer.before_update()
-                for constraint in self.augmented:
-                    constraint.augment()
-                for observer in self.update_observers:
-                    observer.after_update()
-                iterations += self._solve_and_check(f"{label}, augmentation {update}", step_accuracy, line_search)
+                iterations += self._update_and_solve(f"{label}, augmentation {update}", step_accuracy, line_search)
                 self.augmentations_done += 1
                 violated = self._violated_constraints()
             if violated:
@@ -190,6 +186,35 @@ class Stepper:
                 observer.updates_abandoned()
             raise
         return iterations
+
+    def _update_and_solve(self, label: str, step_accuracy: float, line_search: str | None) -> int:
+        """Update every constraint and solve again. A constraint whose update can be taken in smaller parts (a
+        cohesive law's damage: ``shorten_update()`` True) is, when the solve fails: the state and every multiplier
+        go back to before the update, which is taken again shorter."""
+        start = self.problem.unknown.x.array.copy()
+        values = [constraint.multiplier_values() for constraint in self.augmented]
+        iterations = 0
+        while True:
+            for constraint in self.augmented:
+                constraint.augment()
+            for observer in self.update_observers:
+                observer.after_update()
+            try:
+                iterations += self._solve_and_check(label, step_accuracy, line_search)
+            except SolverDivergedError as failure:
+                shortened = [c.shorten_update() for c in self.augmented if hasattr(c, "shorten_update")]
+                if not any(shortened):
+                    failure.iterations += iterations
+                    raise
+                iterations += failure.iterations
+                self.problem.unknown.x.array[:] = start
+                for constraint, value in zip(self.augmented, values):
+                    constraint.restore_multiplier(value)
+                continue
+            for constraint in self.augmented:
+                if hasattr(constraint, "update_converged"):
+                    constraint.update_converged()
+            return iterations
 
     def _violated_constraints(self) -> list[str]:
         return [found for found in (c.augmentation_needed() for c in self.augmented) if found]

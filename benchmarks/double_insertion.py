@@ -163,7 +163,8 @@ def main(argv=None) -> None:
     parser.add_argument("--penalty-length-mm", type=float, default=0.5,
                         help="with --tip-cuts: [solver.contact] penalty_length_mm")
     parser.add_argument("--cohesive", action="store_true",
-                        help="[fracture] model = \"cohesive\": the path held by the cohesive law (the demo's --cohesive)")
+                        help="[fracture] model = \"cohesive\": the path held by the cohesive law (the demo's "
+                        "--cohesive)")
     parser.add_argument("--out", type=Path, help="STEM: keeps STEM.txt and STEM.json")
     args = parser.parse_args(argv)
     if args.cohesive and (args.tip_cuts or args.push_held_tissue):

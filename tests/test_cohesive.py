@@ -29,7 +29,7 @@ def test_the_law_peaks_at_the_elastic_opening_softens_to_zero_and_unloads_along_
     assert traction_MPa(dc, dc, *NUMBERS) == 0.0 and traction_MPa(0.3, 0.3, *NUMBERS) == 0.0
     # unloading from the history h: back to the origin along envelope(h) / h
     assert traction_MPa(0.5 * middle, middle, *NUMBERS) == pytest.approx(0.25 * sigma)
-    # closing meets the initial stiffness whatever the damage
+    # closing meets the initial stiffness whatever the damage (a cut face's contact)
     assert traction_MPa(-0.01, 0.2, *NUMBERS) == pytest.approx(-0.01 * sigma / d0)
     assert secant_stiffness_N_mm3(0.0, *NUMBERS) == pytest.approx(LAW.initial_stiffness_N_mm3)
 
@@ -97,7 +97,8 @@ def test_the_needle_wedges_the_slit_open_and_the_energy_balance_closes(double_in
 def test_the_slit_dissipates_J_per_area_opened(double_insertion):
     run, rows, _ = double_insertion
     cost_per_mm = J_J_M2 * 1e-3 * THICKNESS_MM
-    dissipated, opened, zone = rows[-1]["fracture_energy_Nmm"], rows[-1]["crack_length_mm"], run.cohesive.process_zone_mm()
+    dissipated, opened = rows[-1]["fracture_energy_Nmm"], rows[-1]["crack_length_mm"]
+    zone = run.cohesive.process_zone_mm()
     assert dissipated == pytest.approx(run.cohesive.dissipated_Nmm())
     assert cost_per_mm * opened <= dissipated <= cost_per_mm * (opened + zone) * (1 + 1e-9)
 
@@ -107,7 +108,8 @@ def test_the_cut_survives_the_retraction_and_the_second_insertion_needs_less_for
     for before, after in zip(histories, histories[1:]):
         assert np.all(after >= before - 1e-12), "the damage never heals"
     first, out, second = rows[:18], rows[18:36], rows[36:]
-    assert out[-1]["depth_mm"] == pytest.approx(0.0) and abs(out[-1]["force_N"]) < 1e-3 * max(r["force_N"] for r in first)
+    assert out[-1]["depth_mm"] == pytest.approx(0.0)
+    assert abs(out[-1]["force_N"]) < 1e-3 * max(r["force_N"] for r in first)
     assert second[-1]["crack_length_mm"] >= first[-1]["crack_length_mm"]
     peak = max(r["force_N"] for r in first)
     # along the cut the needle meets no cohesive resistance: below the first insertion's peak everywhere
@@ -135,7 +137,8 @@ def demo_file():
 
 
 COHESIVE = {"fracture.model": "cohesive", "solver.contact.penalty_scale": None,
-            **{f"fracture.{key}": None for key in ("increment_mm", "release_substeps", "release_ratio_step", "tip_cuts")}}
+            **{f"fracture.{key}": None for key in ("increment_mm", "release_substeps", "release_ratio_step",
+                                                   "tip_cuts")}}
 
 
 def test_a_cohesive_scenario_reads_back_from_its_own_file():

@@ -216,3 +216,20 @@ def test_an_update_whose_solve_failed_is_taken_again_shorter_and_grows_back():
     wall.augment()
     moved = wall.max_opening.x.array[wall._path_dofs] - np.maximum(h, wall.law.elastic_opening_mm)
     assert moved.max() <= UPDATE_STEP_FRACTION * wall.law.critical_opening_mm * (1 + 1e-12)
+
+
+def test_a_new_toughness_or_opening_reaches_the_built_law_and_its_penalty():
+    """A fit changes J or the opening: the Constants of the prepared forms follow, nothing is built again."""
+    from liverfx.model import Model
+
+    model = Model(demo_file().with_changes({**COHESIVE, "geometry.refine_size_mm": 1.0, "geometry.mesh_size_mm": 6.0}))
+    insertion = model.prepared.driver.insertion
+    wall, forms = insertion.cohesive, insertion.stepper.solver
+    assert {"fracture.critical_opening_mm", "fracture.contact_stiffness_ratio"} <= set(model.values)
+    assert "solver.contact.penalty_scale" not in model.values  # unused: the penalty follows the cohesive law
+    model.set_parameters({"fracture.toughness_J_m2": 90.0, "fracture.critical_opening_mm": 0.2})
+    assert model.prepared.driver.insertion is insertion and insertion.stepper.solver is forms
+    r0 = model.scenario.geometry.channel_radius_mm
+    assert wall.law.fracture_energy_N_mm == pytest.approx(90.0 * 1e-3 * 1.0 / r0)
+    assert wall.law.critical_opening_mm == 0.2
+    assert float(insertion.contact.penalty.value) == pytest.approx(10.0 * wall.law.initial_stiffness_N_mm3)

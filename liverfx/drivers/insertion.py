@@ -248,10 +248,12 @@ MAX_ESTIMATE_HALVINGS = 3
 
 class ContactInsertion:
     """Tool ``tool`` (signed distance in the reference frame) pushed into ``tagged`` along -y, the body laid out
-    by ``layout``; a crack along ``crack`` when given."""
+    by ``layout``; a crack along ``crack`` (released node by node) or ``cohesive`` (held by a cohesive law) when
+    given."""
 
     def __init__(self, tagged, law, tool, layout: InsertionLayout, *, crack: CrackSpec | None = None,
-                 cohesive: CohesiveSpec | None = None, discretisation: Discretisation = Discretisation(), contact: ContactSettings = ContactSettings(),
+                 cohesive: CohesiveSpec | None = None, discretisation: Discretisation = Discretisation(),
+                 contact: ContactSettings = ContactSettings(),
                  solver: SolverSettings = SolverSettings(), release: ReleaseSettings = ReleaseSettings()):
         self.tagged, self.law, self.tool, self.layout = tagged, law, tool, layout
         self.problem = problem = SolidProblem(tagged, layout.mode, law, thickness_mm=layout.thickness_mm,

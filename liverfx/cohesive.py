@@ -134,6 +134,9 @@ class CohesiveWall:
     measures. An internal-variable holder for the Stepper (commit, reset) and one of its update loop's members
     (augmentation_needed, augment, multiplier_values, restore_multiplier)."""
 
+    #: the updates are a fixed point: a solve between two of them may stop short (the Stepper's update loop)
+    accepts_inexact_solves = True
+
     def __init__(self, problem, group: str, *, toughness_J_m2: float, area_per_length_mm: float,
                  critical_opening_mm: float, elastic_opening_fraction: float = ELASTIC_OPENING_FRACTION,
                  symmetry_factor: float = 1.0, component: int = 0, precut_mm: float = 0.0,

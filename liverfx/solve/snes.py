@@ -172,6 +172,10 @@ class SNESSolver:
         self.symmetric_factorisation = False
 
     # -- callbacks -------------------------------------------------------------------------------------------
+    def take_last_iterate(self) -> None:
+        """Set ``u`` to the last solve's last Newton iterate (after a failed solve ``u`` is where it started)."""
+        self._update_u(self._x)
+
     def _update_u(self, x: PETSc.Vec) -> None:
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         x.copy(_compat.petsc_vec(self.u))

@@ -164,14 +164,19 @@ class Stepper:
             rtol = self.solver.snes.getTolerances()[0]
             step_accuracy = rtol * self.solver.initial_residual_norm
             violated = self._violated_constraints()
+            exact = True
             for update in range(1, self.max_augmentations + 1):
                 if not violated:
                     break
                 for observer in self.update_observers:
                     observer.before_update()
-                iterations += self._update_and_solve(f"{label}, augmentation {update}", step_accuracy, line_search)
+                solved, exact = self._update_and_solve(f"{label}, augmentation {update}", step_accuracy,
+                                                       line_search)
+                iterations += solved
                 self.augmentations_done += 1
                 violated = self._violated_constraints()
+            if not violated and not exact:  # the last update's solve was an inexact iterate: solve it exactly
+                iterations += self._solve_and_check(f"{label}, after the updates", step_accuracy, line_search)
             if violated:
                 exhausted = SolverDivergedError(f"{label}: {violated[0]} after {self.max_augmentations} "
                                                 "augmentations", 0, iterations, float("nan"))
@@ -187,10 +192,17 @@ class Stepper:
             raise
         return iterations
 
-    def _update_and_solve(self, label: str, step_accuracy: float, line_search: str | None) -> int:
-        """Update every constraint and solve again. A constraint whose update can be taken in smaller parts (a
-        cohesive law's damage: ``shorten_update()`` True) is, when the solve fails: the state and every multiplier
-        go back to before the update, which is taken again shorter."""
+    def _update_and_solve(self, label: str, step_accuracy: float, line_search: str | None) -> tuple[int, bool]:
+        """Update every constraint and solve again: (Newton iterations, whether the solve converged).
+
+        When every constraint takes inexact solves between its updates (``accepts_inexact_solves``, a cohesive
+        law's damage: a fixed point), a solve that ends at snes_max_it is kept as the next iterate, and the
+        attempt ends with an exact solve once no update is needed (the 4 mm needle's first run on the 0.25 mm path
+        stalled in one solve at 2.4e-4 N, however short its update). A constraint whose update can be taken in
+        smaller parts (``shorten_update()`` True) is, when the solve fails otherwise: the state and every
+        multiplier go back to before the update, which is taken again shorter."""
+        inexact_allowed = bool(self.augmented) and all(getattr(c, "accepts_inexact_solves", False)
+                                                       for c in self.augmented)
         start = self.problem.unknown.x.array.copy()
         values = [constraint.multiplier_values() for constraint in self.augmented]
         iterations = 0
@@ -202,6 +214,9 @@ class Stepper:
             try:
                 iterations += self._solve_and_check(label, step_accuracy, line_search)
             except SolverDivergedError as failure:
+                if inexact_allowed and failure.reason == PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT:
+                    self.solver.take_last_iterate()
+                    return iterations + failure.iterations, False
                 shortened = [c.shorten_update() for c in self.augmented if hasattr(c, "shorten_update")]
                 if not any(shortened):
                     failure.iterations += iterations
@@ -214,7 +229,7 @@ class Stepper:
             for constraint in self.augmented:
                 if hasattr(constraint, "update_converged"):
                     constraint.update_converged()
-            return iterations
+            return iterations, True
 
     def _violated_constraints(self) -> list[str]:
         return [found for found in (c.augmentation_needed() for c in self.augmented) if found]

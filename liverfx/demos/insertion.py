@@ -427,7 +427,8 @@ def main(argv=None) -> dict:
         write_json(out / "summary.json", result["summary"], comm)
         results[diameter] = result
         s = result["summary"]
-        say(f"peak {s['peak_force_N']:.4f} N, puncture at {s['puncture_depth_mm']} mm, force at max depth "
+        puncture = "no puncture" if s["puncture_depth_mm"] is None else f"puncture at {s['puncture_depth_mm']:.2f} mm"
+        say(f"peak {s['peak_force_N']:.4f} N, {puncture}, force at max depth "
             f"{s['force_at_max_depth_N']:.4f} N, crack {s['crack_length_mm']:.2f} mm, energy balance "
             f"{s['energy_balance_max_rel_error']:.2e}, {s['wall_time_s']:.1f} s, {s['dofs']} dofs, "
             f"{s['ranks']} rank(s) -> {out}")

@@ -24,12 +24,6 @@ law fails where the crack runs unstably (the 4 mm needle's first rupture, every 
 through the run at fixed tool position and ends in an equilibrium of the softening law with the damage
 irreversible. Only a converged step commits the history.
 
-The face is integrated at its nodes (Gauss-Lobatto points, Simpson's rule on a P2 face): the law is evaluated where
-the history is held, so the secant's premise, opening <= history, holds at every integration point once it holds
-at the nodes. At Gauss points the history is the interpolant of nodal maxima, which P2's negative lobes can put
-below the interpolated opening: the traction there passed the softening envelope, and the openings ahead of the
-front alternated in sign.
-
 The law's numbers are written once for numpy and UFL (:func:`secant_stiffness_N_mm3`, ``ops`` as in
 :mod:`liverfx.geometry.tools`); its parameters are Constants, so a new toughness or opening needs no new forms.
 """
@@ -152,10 +146,7 @@ class CohesiveWall:
         self.update_tolerance = float(update_tolerance)
         mesh = problem.mesh
         tag = problem.tagged.facet_tag(group)
-        # Gauss-Lobatto points on the face are the displacement's nodes on it: the law (the traction, the damage,
-        # its energy) is evaluated where the history is stored, so the damage a solve sees is the nodal history
-        self.ds = problem.ds(tag).reconstruct(metadata={"quadrature_rule": "GLL",
-                                                         "quadrature_degree": max(problem.degree, 1)})
+        self.ds = problem.ds(tag)
         weight = problem.kinematics.weight
 
         def measure(form):

@@ -3,7 +3,6 @@ slab's symmetry line: energy, irreversibility through a retraction, ranks, and t
 
 import math
 
-import dolfinx.fem
 import numpy as np
 import pytest
 from mpi4py import MPI
@@ -55,13 +54,12 @@ def test_a_bad_law_names_its_field(field, value):
 
 THICKNESS_MM = 20.0
 J_J_M2 = 110.0
-SLIT_HEIGHT_MM = 16.0
 
 
 def slit(comm, times_s, depths_mm, outputs_s, *, size_mm=1.0, progress=None):
     """The half slab of tests/test_insertion.py, its symmetry line held by the cohesive law (J = 110 J/m^2,
     critical opening 0.25 mm) and the 2 mm needle driven along (times_s, depths_mm)."""
-    width, height = 10.0, SLIT_HEIGHT_MM
+    width, height = 10.0, 16.0
     tagged = rectangle(0.0, 0.0, width, height, size_mm, comm=comm,
                        structured_cells=(int(width / size_mm), int(height / size_mm)))
     run = ContactInsertion(tagged, NeoHookean(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2.0e6), Needle.gokgol(2.0),
@@ -74,52 +72,17 @@ def slit(comm, times_s, depths_mm, outputs_s, *, size_mm=1.0, progress=None):
     return run, rows
 
 
-def envelope_excess(run, measure=None) -> float:
-    """How far the face's traction passes the law's envelope at the history max(h, opening), integrated with the
-    law's own rule (or ``measure``), over the peak traction times the path's length: 0 when the secant's premise,
-    opening <= history, holds at every integration point."""
-    import ufl
-
-    from liverfx.forms import compile_form
-
-    wall = run.cohesive
-    law = wall.law
-    peak, elastic, critical = law.peak_traction_MPa, law.elastic_opening_mm, law.critical_opening_mm
-    reached = ufl.max_value(wall.max_opening, run.problem.unknown[0])
-    envelope = ufl.conditional(ufl.le(reached, elastic), peak * reached / elastic,
-                               ufl.conditional(ufl.lt(reached, critical),
-                                               peak * (critical - reached) / (critical - elastic), 0.0))
-    form = compile_form(ufl.max_value(wall.traction - envelope, 0.0) * (measure or wall.ds), label="test_envelope")
-    return MPI.COMM_WORLD.allreduce(dolfinx.fem.assemble_scalar(form), op=MPI.SUM) / (peak * SLIT_HEIGHT_MM)
-
-
 @pytest.fixture(scope="module")
 def double_insertion():
-    """In to 9 mm, out, in again along the cut (36 output steps), the history after every row, and how far the
-    traction passed the envelope at the law's integration points and at Gauss points (the state's interpolants)."""
-    histories, excess = [], []
-
-    def keep(run, row):
-        histories.append(run.cohesive.max_opening.x.array.copy())
-        gauss = run.problem.ds(run.problem.tagged.facet_tag(run.cohesive.group))
-        excess.append((envelope_excess(run), envelope_excess(run, gauss)))
-
+    """In to 9 mm, out, in again along the cut (36 output steps), the history after every row."""
+    histories = []
     run, rows = slit(MPI.COMM_WORLD, (0.0, 9.0, 18.0, 27.0), (0.0, 9.0, 0.0, 9.0), np.linspace(0.0, 27.0, 55)[1:],
-                     progress=keep)
-    return run, rows, histories, np.array(excess)
-
-
-def test_the_traction_stays_on_the_envelope_at_every_integration_point(double_insertion):
-    """The law is integrated at the face's nodes, where the history is held: once no nodal opening passes the
-    history, no integration point does. The same states integrated at Gauss points pass it (the interpolant of
-    nodal maxima lies below the interpolated opening between nodes), as the law did when integrated there."""
-    *_, excess = double_insertion
-    assert excess[:, 0].max() < 1e-12
-    assert excess[:, 1].max() > 1e-6
+                     progress=lambda run, row: histories.append(run.cohesive.max_opening.x.array.copy()))
+    return run, rows, histories
 
 
 def test_the_needle_wedges_the_slit_open_and_the_energy_balance_closes(double_insertion):
-    run, rows, *_ = double_insertion
+    run, rows, _ = double_insertion
     first = rows[:18]
     force = np.array([r["force_N"] for r in first])
     opened = [r["released_nodes"] for r in first]
@@ -132,7 +95,7 @@ def test_the_needle_wedges_the_slit_open_and_the_energy_balance_closes(double_in
 
 
 def test_the_slit_dissipates_J_per_area_opened(double_insertion):
-    run, rows, *_ = double_insertion
+    run, rows, _ = double_insertion
     cost_per_mm = J_J_M2 * 1e-3 * THICKNESS_MM
     dissipated, opened = rows[-1]["fracture_energy_Nmm"], rows[-1]["crack_length_mm"]
     zone = run.cohesive.process_zone_mm()
@@ -141,7 +104,7 @@ def test_the_slit_dissipates_J_per_area_opened(double_insertion):
 
 
 def test_the_cut_survives_the_retraction_and_the_second_insertion_needs_less_force(double_insertion):
-    run, rows, histories, _ = double_insertion
+    run, rows, histories = double_insertion
     for before, after in zip(histories, histories[1:]):
         assert np.all(after >= before - 1e-12), "the damage never heals"
     first, out, second = rows[:18], rows[18:36], rows[36:]

@@ -233,11 +233,10 @@ class Model:
         if s.geometry.has_inclusion:
             add("material.inclusion_stiffness_ratio", m.inclusion_stiffness_ratio,
                 "inclusion stiffness / tissue stiffness", 0.0, 1.0)
-        cohesive = s.has_crack and s.fracture.model == "cohesive"
         if self._contact is not None:
             add("tool.friction_coefficient", s.tool.friction_coefficient, "Coulomb friction coefficient", 0.0)
             c = s.solver.contact
-            if not cohesive:  # a cohesive path's penalty follows its law (fracture.contact_stiffness_ratio)
+            if not s.has_cohesive_crack:  # a cohesive path's penalty follows its law (fracture.contact_stiffness_ratio)
                 add("solver.contact.penalty_scale", c.penalty_scale,
                     "penalty stiffness x smallest cell / initial shear modulus", 0.0)
             add("solver.contact.friction_slip_mm", c.friction_slip_mm, "regularisation slip of the friction", 0.0)
@@ -248,7 +247,7 @@ class Model:
                         s.tool.shaft_friction_preset or "scenario", after_solve=True)
         if s.has_crack:
             add("fracture.toughness_J_m2", s.fracture.toughness_J_m2, "fracture toughness J", 0.0)
-        if cohesive:
+        if s.has_cohesive_crack:
             add("fracture.critical_opening_mm", s.fracture.critical_opening_mm, "the cohesive face's opening at "
                 "which it is cut (its strength 2 G / this sets the first rupture's force)", 0.0)
             add("fracture.contact_stiffness_ratio", s.fracture.contact_stiffness_ratio,

@@ -1170,6 +1170,11 @@ class Scenario:
         return self.fracture is not None and self.fracture.enabled
 
     @property
+    def has_cohesive_crack(self) -> bool:
+        """A crack path held by a cohesive law ([fracture] model = "cohesive")."""
+        return self.has_crack and self.fracture.model == "cohesive"
+
+    @property
     def name(self) -> str:
         """The source file's stem (``<dict>`` -> ``scenario``)."""
         stem = Path(self.source).stem

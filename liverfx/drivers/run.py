@@ -472,7 +472,7 @@ class _ContactDriver:
                                               self.crack.elastic_opening_fraction)
             insertion.cohesive.precut_mm = self.crack.precut_mm  # from the next reset on
             insertion.cohesive_stiffness_ratio = self.crack.contact_stiffness_ratio
-        elif scenario.fracture is not None and scenario.fracture.enabled and scenario.fracture.model == "cohesive":
+        elif scenario.has_cohesive_crack:
             raise RebuildNeeded(f"{scenario.source}: [fracture] model cohesive: the forms were built without one")
         insertion.update_penalty()
         if insertion.crack is not None:

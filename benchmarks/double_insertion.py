@@ -55,9 +55,9 @@ GOAL_RELATIVE_ERROR = 0.10
 
 def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float,
                               push_held_tissue: bool = False, penalty_length_mm: float | None = None,
-                              cohesive: bool = False) -> Scenario:
+                              cohesive: bool = False, height_mm: float | None = None) -> Scenario:
     """The double insertion; with ``penalty_length_mm`` the tip cuts the held front (and pushes it); with
-    ``cohesive`` the path is held by the cohesive law."""
+    ``cohesive`` the path is held by the cohesive law; ``height_mm`` the block's height (the demo's if None)."""
     cuts = penalty_length_mm is not None
     if cohesive and (cuts or push_held_tissue):
         raise ValueError("double insertion: the cohesive path has no held line to push or cut")
@@ -68,6 +68,11 @@ def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float,
         if cuts:
             changes["solver.contact.penalty_length_mm"] = penalty_length_mm
         base = base.with_changes(changes)
+    if height_mm is not None:
+        base = base.with_changes({"geometry.height_mm": height_mm})
+    if depth_mm + 4.0 > base.geometry.height_mm:  # the refined path 2 mm past the top, 2 mm above the base
+        raise ValueError(f"double insertion: --depth-mm {depth_mm:g} needs a block at least 4 mm higher, "
+                         f"--height-mm is {base.geometry.height_mm:g}")
     rate_mm_s = base.loading.value[-1] / base.loading.time_s[-1]
     step_mm = base.loading.value[-1] / base.loading.steps
     travel_s = depth_mm / rate_mm_s
@@ -80,7 +85,7 @@ def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float,
         values.append(target)
     steps = int(round(times[-1] / (step_mm / rate_mm_s)))  # the demo's 0.5 mm per output step, holds included
     return base.with_changes({"loading.time_s": times, "loading.value": values, "loading.steps": steps,
-                              "geometry.refine_depth_mm": min(base.geometry.height_mm - 2.0, depth_mm + 2.0)})
+                              "geometry.refine_depth_mm": depth_mm + 2.0})
 
 
 def split_insertions(rows: list[dict], depth_mm: float) -> tuple[list[dict], list[dict]]:
@@ -145,6 +150,30 @@ def analyse(needle_mm: float, scenario: Scenario, crack, rows: list[dict], depth
         "gokgol_area_mm2": travel.value("crack_area_mm2"),
         "first_rupture_run_ahead_mm": ruptures[0]["crack_after_mm"] - ruptures[0]["crack_before_mm"],
         "second_insertion_released_nodes": second[-1]["released_nodes"] - second[0]["released_nodes"]}
+    # the stage from the bottom of the first drop (Gokgol's drop rule), where the first run has spent what the
+    # dimple stored and the tip sits in an open crack as in the second insertion, with the crack cut from there:
+    # the method's premise holds over it
+    result["error_after_run"] = None
+    try:
+        bottom = double_insertion_toughness(record(first), record(second), diameter_mm=needle_mm,
+                                            stage_start="drop_bottom")
+    except ValueError as refusal:  # no drop found, or the drop ends at the top
+        result["after_run_refusal"] = str(refusal)
+    else:
+        after = next(i for i, r in enumerate(first) if r["depth_mm"] == bottom.value("stage_start_mm"))
+        cut_after_mm = first[-1]["crack_length_mm"] - first[after]["crack_length_mm"]
+        result.update({"after_run_mm": first[after]["depth_mm"], "crack_cut_after_run_mm": cut_after_mm,
+                       "J_after_run_gokgol_area_J_m2": bottom.value("toughness_J_m2")})
+        if cut_after_mm > 0:
+            after_run = double_insertion_toughness(record(first), record(second), diameter_mm=needle_mm,
+                                                   rupture_displacement_mm=first[after]["depth_mm"],
+                                                   crack_area_mm2=cut_after_mm * crack.area_per_length_mm)
+            ledger = "fracture_energy_Nmm" if scenario.fracture.model == "cohesive" else "release_energy_Nmm"
+            result.update({"J_after_run_J_m2": after_run.value("toughness_J_m2"),
+                           "fracture_work_after_run_N_mm": after_run.value("fracture_work_N_mm"),
+                           "dissipated_after_run_J_m2": (first[-1][ledger] - first[after][ledger])
+                           / (cut_after_mm * crack.area_per_length_mm) / J_M2_TO_N_MM})
+            result["error_after_run"] = result["J_after_run_J_m2"] / given - 1.0
     result["error_with_simulated_area"] = result["J_with_simulated_area_J_m2"] / given - 1.0
     result["error_with_gokgol_area"] = result["J_with_gokgol_area_J_m2"] / given - 1.0
     result["simulated_area_against_dissipated"] = result["J_with_simulated_area_J_m2"] / dissipated - 1.0
@@ -155,6 +184,8 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--needles-mm", type=float, nargs="+", default=[2.0, 4.0])
     parser.add_argument("--depth-mm", type=float, default=20.0)
+    parser.add_argument("--height-mm", type=float, default=None,
+                        help="the block's height (the demo's 30 mm when not given); at least --depth-mm + 4")
     parser.add_argument("--hold-s", type=float, default=0.0, help="hold at the top of each insertion (s)")
     parser.add_argument("--push-held-tissue", action="store_true",
                         help="[solver.contact] push_held_tissue = true: the tip pushes held tissue along the path")
@@ -177,9 +208,13 @@ def main(argv=None) -> None:
     world = MPI.COMM_WORLD
     report = Report(ranks=world.size) if world.rank == 0 else None  # one process prints and writes
     say = report.say if report is not None else (lambda text="": None)
-    scenarios = {needle: double_insertion_scenario(needle, args.depth_mm, args.hold_s, args.push_held_tissue,
-                                                   args.penalty_length_mm if args.tip_cuts else None, args.cohesive)
-                 for needle in args.needles_mm}
+    try:
+        scenarios = {needle: double_insertion_scenario(needle, args.depth_mm, args.hold_s, args.push_held_tissue,
+                                                       args.penalty_length_mm if args.tip_cuts else None,
+                                                       args.cohesive, args.height_mm)
+                     for needle in args.needles_mm}
+    except ValueError as refusal:
+        parser.error(str(refusal))
     loading = scenarios[args.needles_mm[0]].loading
     rate_mm_s = loading.value[1] / loading.time_s[1]
     say(f"double insertion 0 -> {args.depth_mm:g} -> 0 -> {args.depth_mm:g} mm at {rate_mm_s:g} mm/s, hold "
@@ -213,7 +248,8 @@ def main(argv=None) -> None:
         def percent(error):
             return f"{100 * error:+.1f} %"
 
-        met = abs(result["error_with_simulated_area"]) < GOAL_RELATIVE_ERROR
+        after_run = result["error_after_run"]
+        met = after_run is not None and abs(after_run) < GOAL_RELATIVE_ERROR
         simulated = result["J_with_simulated_area_J_m2"]
         rule = result["gokgol_rule"]
         say(f"needle {needle:g} mm: J given {result['given_J_m2']:g} J/m^2; first release after the peak at "
@@ -229,9 +265,23 @@ def main(argv=None) -> None:
             f"{result['dissipated_J_m2'] / result['given_J_m2']:.2f} of the J given")
         say(f"  over the stage from the peak, work {result['fracture_work_N_mm']:.4f} N mm; with the simulation's "
             f"crack area ({result['crack_cut_over_stage_mm']:.2f} mm cut): J = {simulated:.2f} J/m^2 "
-            f"({percent(result['error_with_simulated_area'])} of the J given, goal within "
-            f"{100 * GOAL_RELATIVE_ERROR:g} %: {'met' if met else 'MISSED'}; "
+            f"({percent(result['error_with_simulated_area'])} of the J given; "
             f"{percent(result['simulated_area_against_dissipated'])} of the J dissipated)")
+        goal = f"goal within {100 * GOAL_RELATIVE_ERROR:g} %: {'met' if met else 'MISSED'}"
+        if "after_run_refusal" in result:
+            say(f"  from the bottom of the first drop: {result['after_run_refusal']}; {goal}")
+        elif after_run is None:
+            say(f"  from the bottom of the first drop at {result['after_run_mm']:.2f} mm the crack grows no more "
+                f"before the top: no stage where the method's premise holds (a deeper insertion: --depth-mm, "
+                f"--height-mm); {goal}")
+        else:
+            say(f"  from the bottom of the first drop at {result['after_run_mm']:.2f} mm (the run over, the tip in "
+                f"an open crack as in the second insertion), work {result['fracture_work_after_run_N_mm']:.4f} N mm "
+                f"over the {result['crack_cut_after_run_mm']:.2f} mm cut: J = {result['J_after_run_J_m2']:.2f} "
+                f"J/m^2 ({percent(after_run)} of the J given, {goal}; "
+                f"{result['dissipated_after_run_J_m2']:.2f} J/m^2 dissipated there); with Gokgol's area from there "
+                f"{result['J_after_run_gokgol_area_J_m2']:.2f} J/m^2 "
+                f"({percent(result['J_after_run_gokgol_area_J_m2'] / result['given_J_m2'] - 1.0)})")
         say(f"  with Gokgol's area ({result['gokgol_area_mm2']:.1f} mm^2, pi d x travel): J = "
             f"{result['J_with_gokgol_area_J_m2']:.2f} J/m^2 ({percent(result['error_with_gokgol_area'])})")
         say(f"  the first rupture runs the crack {result['first_rupture_run_ahead_mm']:.2f} mm ahead of the tip; "

@@ -147,11 +147,14 @@ def test_toughness_of_a_double_insertion_with_a_known_rupture_and_crack_area(fol
     assert measured["toughness_J_m2"]["value"] == pytest.approx(0.5 * 12.0 / 60.0 * 1e3, rel=1e-9)
     assert measured["rupture_displacement_mm"]["value"] == 8.0
     assert cli.main(["toughness", *records, "--rupture-mm", "25"]) == 2
+    assert cli.main(["toughness", *records, "--rupture-mm", "8", "--stage-start", "drop-bottom"]) == 2
     if MPI.COMM_WORLD.rank == 0:
         errors = capsys.readouterr().err.strip().splitlines()
         assert errors[0].startswith("liverfx toughness: first insertion: no rupture found")
         assert errors[1] == ("liverfx toughness: double insertion: rupture_displacement_mm must lie in the first "
                              "insertion's 0..20 mm, got 25.0")
+        assert errors[2].startswith("liverfx toughness: double insertion: rupture_displacement_mm starts the stage "
+                                    "where it is given; stage_start='drop_bottom'")
 
 
 def test_toughness_and_friction_refuse_bad_input_with_exit_code_2(folder, capsys):

@@ -87,6 +87,41 @@ def test_a_known_rupture_starts_the_stage_where_no_drop_shows_it():
             double_insertion_toughness(first, second, diameter_mm=DIAMETER_MM, rupture_displacement_mm=outside)
 
 
+def test_the_stage_from_the_bottom_of_an_unstable_drop_leaves_out_the_run():
+    """A rupture whose force falls over 1 mm (the crack running ahead of the tip, paid by the energy the
+    indentation stored): from the peak the fall's work difference counts as cutting and J comes out high; from
+    the bottom of the drop, where the tip sits in the open crack as in the second insertion, J comes back."""
+    first, second = double_insertion()
+    u1 = first["displacement_mm"]
+    cutting_N = TRUE_J_M2 * 1e-3 * math.pi * DIAMETER_MM
+    bottom_mm = RUPTURE_MM + 1.0
+    peak_N, after_N = 0.2 * RUPTURE_MM + 0.01 * RUPTURE_MM**2, second_force_N(bottom_mm) + cutting_N
+    falling = peak_N + (after_N - peak_N) * (u1 - RUPTURE_MM) / (bottom_mm - RUPTURE_MM)
+    clean = np.where(u1 <= RUPTURE_MM, 0.2 * u1 + 0.01 * u1**2,
+                     np.where(u1 <= bottom_mm, falling, second_force_N(u1) + cutting_N))
+    noise = first["force_N"] - np.where(u1 <= RUPTURE_MM, 0.2 * u1 + 0.01 * u1**2, second_force_N(u1) + cutting_N)
+    running = {**first, "force_N": clean + noise}
+    from_peak = double_insertion_toughness(running, second, diameter_mm=DIAMETER_MM)
+    from_bottom = double_insertion_toughness(running, second, diameter_mm=DIAMETER_MM, stage_start="drop_bottom")
+    assert from_peak.value("toughness_J_m2") > 1.1 * TRUE_J_M2
+    assert from_bottom.value("toughness_J_m2") == pytest.approx(TRUE_J_M2, rel=0.03)
+    assert from_bottom.value("rupture_displacement_mm") == pytest.approx(RUPTURE_MM, abs=0.02)
+    assert from_bottom.value("stage_start_mm") == pytest.approx(bottom_mm, abs=0.3)
+    assert from_peak.value("stage_start_mm") == from_peak.value("rupture_displacement_mm")
+    assert from_bottom.value("crack_area_mm2") == pytest.approx(
+        math.pi * DIAMETER_MM * (20.0 - from_bottom.value("stage_start_mm")), rel=1e-9)
+    with pytest.raises(ValueError, match=r"^double insertion: stage_start must be one of rupture, drop_bottom, "
+                                         r"got 'bottom'$"):
+        double_insertion_toughness(running, second, diameter_mm=DIAMETER_MM, stage_start="bottom")
+    with pytest.raises(ValueError, match=r"^double insertion: rupture_displacement_mm starts the stage where it "
+                                         r"is given; stage_start='drop_bottom' starts it at the first drop"):
+        double_insertion_toughness(running, second, diameter_mm=DIAMETER_MM, stage_start="drop_bottom",
+                                   rupture_displacement_mm=RUPTURE_MM)
+    ends_falling = {"displacement_mm": u1[u1 <= bottom_mm], "force_N": (clean + noise)[u1 <= bottom_mm]}
+    with pytest.raises(ValueError, match=r"^first insertion: its first drop ends at its last row \(10 mm\)"):
+        double_insertion_toughness(ends_falling, second, diameter_mm=DIAMETER_MM, stage_start="drop_bottom")
+
+
 def test_a_shifted_second_record_changes_the_toughness():
     """The difference of the two records is what counts: a second insertion 10 % stronger lowers J."""
     first, second = double_insertion()

@@ -8,7 +8,8 @@ strain energy, friction); the second insertion through the same cut does F2 du =
 
 the crack area being the needle circumference times the length cut (the total crack area is pi d times the
 current depth, section 2.1). The penetration stage starts at the first rupture of the first insertion (the peak
-before its first force drop larger than the noise) and ends where the shorter of the two records ends.
+before its first force drop larger than the noise), or at the bottom of that drop when the rupture runs ahead of
+the tip, and ends where the shorter of the two records ends.
 
 Gokgol fits J linearly against the needle diameter and takes the intercept as the diameter-free toughness
 (section 3, Fig. 8; Table 4 and Fig. 14 for the silicone sample): :func:`toughness_line`.
@@ -38,10 +39,16 @@ def _insertion(record, label: str) -> tuple[np.ndarray, np.ndarray]:
     return u[:end], f[:end]
 
 
+#: Where the penetration stage starts: Gokgol's rupture (the peak before the first drop), or the bottom of that
+#: drop, after an unstable first rupture has spent the energy stored before it.
+STAGE_STARTS = ("rupture", "drop_bottom")
+
+
 def double_insertion_toughness(first, second, *, diameter_mm: float,
                                drop_noise_factor: float = DROP_NOISE_FACTOR,
                                crack_area_mm2: float | None = None,
-                               rupture_displacement_mm: float | None = None) -> FitResult:
+                               rupture_displacement_mm: float | None = None,
+                               stage_start: str = "rupture") -> FitResult:
     """J (J/m^2, Gokgol eq. 4) from the first and second insertion of a needle of ``diameter_mm`` into one spot.
 
     ``first`` and ``second`` have columns ``displacement_mm`` (from the same origin) and ``force_N``; their
@@ -52,7 +59,20 @@ def double_insertion_toughness(first, second, *, diameter_mm: float,
     penetration stage starts when it is known (a simulation's first release), instead of the peak before the
     first insertion's first drop larger than ``drop_noise_factor`` times its noise; a record whose cuts make a
     sawtooth has a noise estimate as large as its drops.
+
+    ``stage_start="drop_bottom"`` starts the stage at the lowest force of that first drop instead. The method's
+    premise is that both insertions change their strain energy alike over the stage. When the first rupture runs
+    (the crack opens ahead of the tip faster than it moves), the energy the first insertion stored before the
+    peak pays for that run, and the work difference from the peak misses it; from the bottom of the drop the
+    tip sits in an open crack in both insertions (``docs/theory.md`` section 7). Give then the crack area cut
+    from the bottom on.
     """
+    if stage_start not in STAGE_STARTS:
+        raise ValueError(f"double insertion: stage_start must be one of {', '.join(STAGE_STARTS)}, "
+                         f"got {stage_start!r}")
+    if stage_start != "rupture" and rupture_displacement_mm is not None:
+        raise ValueError("double insertion: rupture_displacement_mm starts the stage where it is given; "
+                         f"stage_start={stage_start!r} starts it at the first drop: give one of them")
     if not (math.isfinite(diameter_mm) and diameter_mm > 0):
         raise ValueError(f"double insertion: diameter_mm must be positive, got {diameter_mm}")
     if crack_area_mm2 is not None and not (math.isfinite(crack_area_mm2) and crack_area_mm2 > 0):
@@ -65,12 +85,16 @@ def double_insertion_toughness(first, second, *, diameter_mm: float,
         if drop is None:
             raise ValueError(f"first insertion: no rupture found (no force drop larger than {threshold:.3g} N, "
                              f"{drop_noise_factor:g} x its noise)")
-        start = float(u1[drop.peak_index])
+        rupture = float(u1[drop.peak_index])
+        start = rupture if stage_start == "rupture" else float(u1[drop.bottom_index])
+        if start >= u1[-1]:
+            raise ValueError(f"first insertion: its first drop ends at its last row ({start:g} mm): no stage "
+                             f"after the drop")
     else:
         if not (math.isfinite(rupture_displacement_mm) and u1[0] <= rupture_displacement_mm < u1[-1]):
             raise ValueError(f"double insertion: rupture_displacement_mm must lie in the first insertion's "
                              f"{u1[0]:g}..{u1[-1]:g} mm, got {rupture_displacement_mm}")
-        start = float(rupture_displacement_mm)
+        start = rupture = float(rupture_displacement_mm)
     end = min(u1[-1], u2[-1])
     if not (end > start and u2[0] <= start):
         raise ValueError(f"second insertion: covers {u2[0]:g}..{u2[-1]:g} mm, not the penetration stage "
@@ -86,15 +110,18 @@ def double_insertion_toughness(first, second, *, diameter_mm: float,
         measured={"toughness_J_m2": (toughness_J_m2, "J/m^2"),
                   "fracture_work_N_mm": (work_N_mm, "N mm"),
                   "crack_area_mm2": (area_mm2, "mm^2"),
-                  "rupture_displacement_mm": (float(start), "mm"),
-                  "rupture_force_N": (float(np.interp(start, u1, f1)), "N"),
+                  "rupture_displacement_mm": (rupture, "mm"),
+                  "rupture_force_N": (float(np.interp(rupture, u1, f1)), "N"),
+                  "stage_start_mm": (start, "mm"),
                   "stage_end_mm": (float(end), "mm"),
                   "drop_threshold_N": (threshold, "N")},
         notes=("J is the integral of the records over the penetration stage, not a fit: no standard error",
                "crack area: pi d x the needle's travel over the stage (Gokgol)" if crack_area_mm2 is None else
                "crack area: as given (the crack cut over the stage)",
                "rupture: the first insertion's peak before its first drop larger than the threshold"
-               if rupture_displacement_mm is None else "rupture: as given"))
+               if rupture_displacement_mm is None else "rupture: as given",
+               "stage: from the rupture" if stage_start == "rupture" else
+               "stage: from the bottom of the first drop (after the rupture's run)"))
 
 
 def toughness_line(diameter_mm, toughness_J_m2) -> FitResult:

@@ -21,6 +21,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--rupture-mm", type=float, default=None,
                         help="where the penetration stage starts, when it is known (a simulation's first release); "
                              "otherwise the peak before the first insertion's first drop")
+    parser.add_argument("--stage-start", choices=("rupture", "drop-bottom"), default="rupture",
+                        help="where the penetration stage starts: Gokgol's rupture (the peak before the first "
+                             "drop), or the bottom of that drop, after a rupture that ran ahead of the tip")
     parser.add_argument("--crack-area-mm2", type=float, default=None,
                         help="the crack area cut over the stage, when it is known; otherwise pi d x the travel")
     parser.add_argument("--diameters-mm", type=float, nargs="+", default=None, help="needle diameters (the line)")
@@ -36,8 +39,9 @@ def handle(args) -> int:
     try:
         if line:
             if args.records or args.diameter_mm is not None or args.rupture_mm is not None \
-                    or args.crack_area_mm2 is not None:
-                raise ValueError("give either two records with --diameter-mm (and --rupture-mm, --crack-area-mm2), "
+                    or args.crack_area_mm2 is not None or args.stage_start != "rupture":
+                raise ValueError("give either two records with --diameter-mm (and --rupture-mm or --stage-start, "
+                                 "--crack-area-mm2), "
                                  "or --diameters-mm with --toughness-J-m2, not both")
             if args.diameters_mm is None or args.toughness_J_m2 is None:
                 raise ValueError("the J(d) line needs both --diameters-mm and --toughness-J-m2")
@@ -50,7 +54,8 @@ def handle(args) -> int:
             first, second = (read_record(path) for path in args.records)
             result = double_insertion_toughness(first, second, diameter_mm=args.diameter_mm,
                                                 rupture_displacement_mm=args.rupture_mm,
-                                                crack_area_mm2=args.crack_area_mm2)
+                                                crack_area_mm2=args.crack_area_mm2,
+                                                stage_start=args.stage_start.replace("-", "_"))
             pictured = (first, second)
     except (DataError, ValueError) as error:
         say(f"liverfx toughness: {error}", sys.stderr)
@@ -68,7 +73,7 @@ def handle(args) -> int:
                          xlabel="needle diameter (mm)", ylabel="toughness J (J/m^2)")
             return
         first, second = pictured
-        stage = (result.value("rupture_displacement_mm"), result.value("stage_end_mm"))
+        stage = (result.value("stage_start_mm"), result.value("stage_end_mm"))
         viz.plot_force_depth({"first insertion": {"displacement_mm": first.displacement_mm,
                                                   "force_N": first.force_N},
                               "second insertion": {"displacement_mm": second.displacement_mm,

@@ -4,8 +4,8 @@
         [--contact augmented|cutting|held|cohesive] [--steps N] [--tolerance-mm 0.01] [--penalty-scale 4000] [--penalty-length-mm 0.5]
         [--refine-sizes-mm 0.5 0.25 0.125] [--tip-radius-mm 0] [--out benchmarks/results/axisymmetric-convergence-DATE]
 
-For each needle, the main demo's scenario (``liverfx/demos/insertion.toml`` through the demo's own
-``demo_scenario``: animal #1's liver at 3 mm/s, Gokgol's tip angle and Table 2 toughness for the diameter, r0 from
+For each needle, the main demo's scenario (``liverfx/demos/insertion.toml`` for ``cohesive``, its node-release
+twin ``insertion_node_release.toml`` for the others, through the demo's own ``demo_scenario``: animal #1's liver at 3 mm/s, Gokgol's tip angle and Table 2 toughness for the diameter, r0 from
 the channel-energy rule, cut to ``--depth-mm`` at the file's 0.5 mm per output step), run through
 ``liverfx.model.Model`` with one of two contacts:
 
@@ -15,7 +15,7 @@ the channel-energy rule, cut to ``--depth-mm`` at the file's 0.5 mm per output s
   reaches J pi d (``[fracture] tip_cuts``), the penalty ``--penalty-scale`` x the shear modulus over the fixed
   length ``--penalty-length-mm`` (``penalty_length_mm``), the same on every mesh;
 - ``held``: the same contact with the held tissue pushed along the path, the crack by the energy rule alone;
-- ``cohesive``: the path held by the cohesive law the needle wedges open (the demo's ``--cohesive``: ``[fracture]
+- ``cohesive``: the path held by the cohesive law the needle wedges open (the demo's default: ``[fracture]
   model = "cohesive"``), the penalty ``contact_stiffness_ratio`` x the law's initial stiffness (x 4 for the
   tighter contact);
 
@@ -46,27 +46,25 @@ from pathlib import Path
 from _report import Report
 
 import liverfx  # noqa: F401  (the package first: its _compat settles the dolfinx version)
-from liverfx.demos.insertion import (demo_scenario, first_release_index, freed_over_cost,
-                                     mean_force_after_puncture_N, parse_arguments, peak_row)
+from liverfx.demos.insertion import (NODE_RELEASE_SCENARIO, SCENARIO, demo_scenario, first_release_index,
+                                     freed_over_cost, mean_force_after_puncture_N, parse_arguments, peak_row)
 from liverfx.fracture import J_M2_TO_N_MM
 from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
 from liverfx.model import Model
 from liverfx.scenario import Scenario
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = ROOT / "liverfx" / "demos" / "insertion.toml"
 GOAL_RELATIVE_CHANGE = 0.05
 FIGURES = ("peak_force_N", "puncture_depth_mm", "mean_force_after_puncture_N")
 
 
 def cohesive_scenario_for(needle_mm: float, depth_mm: float, stiffness_ratio: float, refine_size_mm: float,
                           steps: int | None = None) -> Scenario:
-    """The demo's ``--cohesive`` scenario for the needle, on the path refined to ``refine_size_mm``, the contact
-    penalty ``stiffness_ratio`` x the cohesive law's initial stiffness."""
+    """The demo's scenario (the cohesive crack) for the needle, on the path refined to ``refine_size_mm``, the
+    contact penalty ``stiffness_ratio`` x the cohesive law's initial stiffness."""
     toml = Scenario.from_toml(SCENARIO)
     steps = steps or max(1, int(round(depth_mm / (toml.loading.value[-1] / toml.loading.steps))))
     base = demo_scenario(parse_arguments(["--scenario", str(SCENARIO), "--depth-mm", repr(depth_mm),
-                                          "--steps", str(steps), "--cohesive"]), needle_mm)
+                                          "--steps", str(steps)]), needle_mm)
     return base.with_changes({"geometry.refine_size_mm": refine_size_mm,
                               "fracture.contact_stiffness_ratio": stiffness_ratio})
 
@@ -76,13 +74,13 @@ def scenario_for(needle_mm: float, depth_mm: float, tolerance_mm: float, penalty
                  tip_cuts: bool = True) -> Scenario:
     """The study's scenario: the augmented contact to ``tolerance_mm``, or with ``penalty_length_mm`` the held
     tissue pushed along the path (``tolerance_mm`` unused), cut by the tip at J pi d with ``tip_cuts``."""
-    toml = Scenario.from_toml(SCENARIO)
+    toml = Scenario.from_toml(NODE_RELEASE_SCENARIO)
     steps = max(1, int(round(depth_mm / (toml.loading.value[-1] / toml.loading.steps))))  # the file's mm per step
     # the demo's own scenario for the needle: Gokgol's tip angle and Table 2's J for the diameter, r0 from the
     # channel-energy rule for that J, the path refined to 2 mm past the depth
     # the cutting tip as the demo's --tip-cuts sets it (its penalty length then replaced by the study's)
     cuts = ["--tip-cuts"] if penalty_length_mm is not None and tip_cuts else []
-    base = demo_scenario(parse_arguments(["--scenario", str(SCENARIO), "--depth-mm", repr(depth_mm),
+    base = demo_scenario(parse_arguments(["--scenario", str(NODE_RELEASE_SCENARIO), "--depth-mm", repr(depth_mm),
                                           "--steps", str(steps), *cuts]), needle_mm)
     changes = {
         "tool.tip_radius_mm": tip_radius_mm,

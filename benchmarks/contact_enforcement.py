@@ -3,8 +3,8 @@
     .venv/bin/python benchmarks/contact_enforcement.py [--depth-mm 2] [--steps 4]
         [--variant NAME:KEY=VALUE,KEY=VALUE ...] [--out DIR]
 
-Each variant is the main demo's scenario (``liverfx/demos/insertion.toml``: Gokgol's 2 mm needle into animal #1's
-liver at 3 mm/s) cut to ``--depth-mm`` in ``--steps`` output steps, with ``[solver.contact]`` keys changed
+Each variant is the main demo's node-release scenario (``liverfx/demos/insertion_node_release.toml``: Gokgol's
+2 mm needle into animal #1's liver at 3 mm/s) cut to ``--depth-mm`` in ``--steps`` output steps, with ``[solver.contact]`` keys changed
 (``penalty:`` keeps the file's; the default variants are the penalty at scale 1000 and 4000 and the augmented
 Lagrangian at tolerance 0.01 mm with penalty scale 1000 and 100). Every variant runs in this process, one after
 the other, through ``liverfx.model.Model``. For each output step it prints the depth, the force, the largest
@@ -32,7 +32,7 @@ from liverfx.scenario import Scenario
 from liverfx.solve.snes import SolverDivergedError
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = ROOT / "liverfx" / "demos" / "insertion.toml"
+SCENARIO = ROOT / "liverfx" / "demos" / "insertion_node_release.toml"  # the penalty's variants: node release
 DEFAULT_VARIANTS = ("penalty:", "penalty x4:penalty_scale=4000",
                     "augmented:augmentations=30,penetration_tolerance_mm=0.01",
                     "augmented, penalty / 10:penalty_scale=100,augmentations=30,penetration_tolerance_mm=0.01,"

@@ -1,16 +1,18 @@
 """Gokgol's toughness method on the simulation's own double insertion (issue 15): does it give back the J it was given?
 
-    .venv/bin/python benchmarks/double_insertion.py [--needles-mm 2 4] [--depth-mm 20] [--hold-s 0]
-        [--push-held-tissue] [--tip-cuts [--penalty-length-mm 0.5]] [--cohesive] [--out benchmarks/results/double-insertion-DATE]
+    .venv/bin/python benchmarks/double_insertion.py [--needles-mm 2 4] [--depth-mm 20] [--height-mm 30] [--hold-s 0]
+        [--node-release [--push-held-tissue] [--tip-cuts [--penalty-length-mm 0.5]]]
+        [--out benchmarks/results/double-insertion-DATE]
 
-For each needle, the main demo's scenario (``liverfx/demos/insertion.toml`` through the demo's own
-``demo_scenario``: animal #1's liver, Gokgol's tip angle and Table 2 toughness for the diameter, r0 from the
-channel-energy rule) driven 0 -> ``--depth-mm`` -> 0 -> ``--depth-mm`` at 3 mm/s, optionally held ``--hold-s``
-at the top of each insertion, at the demo's 0.5 mm per output step; ``--push-held-tissue`` sets
-``[solver.contact] push_held_tissue``; ``--tip-cuts`` that and ``[fracture] tip_cuts`` (the tip cuts the held front
-at J pi d), with the penalty over ``--penalty-length-mm`` (``penalty_length_mm``); ``--cohesive`` the path held by the
-cohesive law instead (the demo's ``--cohesive``). The crack released (or opened, and the cohesive damage) in the first
-insertion stays so through the retraction and the second insertion goes through it.
+For each needle, the main demo's scenario (through the demo's own ``demo_scenario``: animal #1's liver, Gokgol's tip
+angle and Table 2 toughness for the diameter, r0 from the channel-energy rule, the path held by the cohesive law)
+driven 0 -> ``--depth-mm`` -> 0 -> ``--depth-mm`` at 3 mm/s in a block ``--height-mm`` high (the file's 30 mm),
+optionally held ``--hold-s`` at the top of each insertion, at the demo's 0.5 mm per output step. ``--node-release``
+takes the demo's ``--node-release`` file (Gokgol's own rule); with it ``--push-held-tissue`` sets
+``[solver.contact] push_held_tissue``, and ``--tip-cuts`` that and ``[fracture] tip_cuts`` (the tip cuts the held
+front at J pi d), with the penalty over ``--penalty-length-mm`` (``penalty_length_mm``). The crack opened (and the
+cohesive damage) or released in the first insertion stays so through the retraction, and the second insertion goes
+through it.
 
 The first and second insertions (the rows up to the first top, and from the bottom of the retraction on) go to
 ``liverfx.analysis.toughness.double_insertion_toughness``:
@@ -19,17 +21,23 @@ The first and second insertions (the rows up to the first top, and from the bott
   (a cutting tip's sawtooth is its own noise, and then no drop is large enough: the report says so);
 - with the stage the simulation knows, from the peak before its first release to the end of the first insertion,
   and the crack area the simulation reports: pi d times the crack it cut over the stage;
-- with that stage and Gokgol's area, pi d times the needle's travel, which assumes the crack grows with the tip.
+- with that stage and Gokgol's area, pi d times the needle's travel, which assumes the crack grows with the tip;
+- from the bottom of the first drop (``stage_start="drop_bottom"``) with the crack cut from there, and with
+  Gokgol's area from there.
 
 Beside them the toughness the simulation dissipated: the energy its releases freed (which its energy ledger
 books as fracture), or what the cohesive damage dissipated over the stage, over the area they cut (a cohesive
-path's process zone, softened but not yet opened, dissipates too: above J). A release rule that frees less than J per area (the cutting tip's
-force rule does) dissipates less than the J it was given, and an energy method measures what was dissipated.
+path's process zone, softened but not yet opened, dissipates too: above J). A release rule that frees less than J
+per area (the cutting tip's force rule does) dissipates less than the J it was given, and an energy method measures
+what was dissipated.
 
 The issue's goal: the estimate with the simulated area within 10 % of the J given, for the 2 and 4 mm needles.
-Beside them, how far the first rupture runs the crack ahead of the tip: the crack length it adds, in the
-reference configuration (before it the front is the tissue the tip pushes). ``--out STEM`` keeps STEM.txt and
-STEM.json. Run it alone on the machine for the wall times.
+It is checked from the bottom of the first drop: the method's premise is that both insertions change their strain
+energy alike over the stage, and from the peak it cannot hold after an unstable rupture, whose run the energy
+stored before the peak pays for (``docs/theory.md`` section 7). From the bottom it holds where the run leaves the
+tip in an open crack, as in the second insertion. Beside them, how far the first rupture runs the crack ahead of
+the tip: the crack length it adds, in the reference configuration (before it the front is the tissue the tip
+pushes). ``--out STEM`` keeps STEM.txt and STEM.json. Run it alone on the machine for the wall times.
 """
 
 from __future__ import annotations
@@ -55,15 +63,17 @@ GOAL_RELATIVE_ERROR = 0.10
 
 def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float,
                               push_held_tissue: bool = False, penalty_length_mm: float | None = None,
-                              cohesive: bool = False, height_mm: float | None = None) -> Scenario:
-    """The double insertion; with ``penalty_length_mm`` the tip cuts the held front (and pushes it); with
-    ``cohesive`` the path is held by the cohesive law; ``height_mm`` the block's height (the demo's if None)."""
+                              node_release: bool = False, height_mm: float | None = None) -> Scenario:
+    """The double insertion, the path held by the cohesive law or with ``node_release`` released node by node;
+    with ``penalty_length_mm`` the tip cuts the held front (and pushes it); ``height_mm`` the block's height (the
+    demo's if None)."""
     cuts = penalty_length_mm is not None
-    if cohesive and (cuts or push_held_tissue):
-        raise ValueError("double insertion: the cohesive path has no held line to push or cut")
+    if not node_release and (cuts or push_held_tissue):
+        raise ValueError("double insertion: the cohesive path has no held line to push or cut: add --node-release")
     # the cutting tip as the demo's --tip-cuts sets it, its penalty length the study's
-    base = demo_scenario(parse_arguments(["--tip-cuts"] if cuts else ["--cohesive"] if cohesive else []), needle_mm)
-    if not cohesive:
+    base = demo_scenario(parse_arguments(["--tip-cuts"] if cuts else ["--node-release"] if node_release else []),
+                         needle_mm)
+    if node_release:
         changes = {"solver.contact.push_held_tissue": push_held_tissue or cuts}
         if cuts:
             changes["solver.contact.penalty_length_mm"] = penalty_length_mm
@@ -193,13 +203,12 @@ def main(argv=None) -> None:
                         help="[fracture] tip_cuts = true (and push_held_tissue): the tip cuts the held front at J pi d")
     parser.add_argument("--penalty-length-mm", type=float, default=0.5,
                         help="with --tip-cuts: [solver.contact] penalty_length_mm")
-    parser.add_argument("--cohesive", action="store_true",
-                        help="[fracture] model = \"cohesive\": the path held by the cohesive law (the demo's "
-                        "--cohesive)")
+    parser.add_argument("--node-release", action="store_true",
+                        help="the demo's --node-release: the axis released node by node (Gokgol's rule)")
     parser.add_argument("--out", type=Path, help="STEM: keeps STEM.txt and STEM.json")
     args = parser.parse_args(argv)
-    if args.cohesive and (args.tip_cuts or args.push_held_tissue):
-        parser.error("--cohesive has no held line: not with --tip-cuts or --push-held-tissue")
+    if not args.node_release and (args.tip_cuts or args.push_held_tissue):
+        parser.error("--tip-cuts and --push-held-tissue act on the held line of --node-release: add it")
     for needle in args.needles_mm:
         if needle not in GOKGOL_TIP_ANGLE_DEG:
             parser.error(f"--needles-mm: {needle:g} is not one of Gokgol's needles {sorted(GOKGOL_TIP_ANGLE_DEG)}")
@@ -211,7 +220,7 @@ def main(argv=None) -> None:
     try:
         scenarios = {needle: double_insertion_scenario(needle, args.depth_mm, args.hold_s, args.push_held_tissue,
                                                        args.penalty_length_mm if args.tip_cuts else None,
-                                                       args.cohesive, args.height_mm)
+                                                       args.node_release, args.height_mm)
                      for needle in args.needles_mm}
     except ValueError as refusal:
         parser.error(str(refusal))
@@ -221,7 +230,8 @@ def main(argv=None) -> None:
         f"{args.hold_s:g} s, held tissue pushed along the path: "
         f"{'yes' if args.push_held_tissue or args.tip_cuts else 'no'}, the tip cuts it: "
         f"{f'yes (penalty length {args.penalty_length_mm:g} mm)' if args.tip_cuts else 'no'}"
-        + ("; the path held by the cohesive law" if args.cohesive else ""))
+        + (f"; block {scenarios[args.needles_mm[0]].geometry.height_mm:g} mm high; the path "
+           + ("released node by node" if args.node_release else "held by the cohesive law")))
     figures = {"arguments": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
                "needles": {}}
     for needle, scenario in scenarios.items():
@@ -275,8 +285,8 @@ def main(argv=None) -> None:
                 f"before the top: no stage where the method's premise holds (a deeper insertion: --depth-mm, "
                 f"--height-mm); {goal}")
         else:
-            say(f"  from the bottom of the first drop at {result['after_run_mm']:.2f} mm (the run over, the tip in "
-                f"an open crack as in the second insertion), work {result['fracture_work_after_run_N_mm']:.4f} N mm "
+            say(f"  from the bottom of the first drop at {result['after_run_mm']:.2f} mm (the first run over), "
+                f"work {result['fracture_work_after_run_N_mm']:.4f} N mm "
                 f"over the {result['crack_cut_after_run_mm']:.2f} mm cut: J = {result['J_after_run_J_m2']:.2f} "
                 f"J/m^2 ({percent(after_run)} of the J given, {goal}; "
                 f"{result['dissipated_after_run_J_m2']:.2f} J/m^2 dissipated there); with Gokgol's area from there "

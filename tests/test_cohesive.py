@@ -131,14 +131,24 @@ def test_two_ranks_open_the_slit_where_one_does():
 # -- the scenario's keys -------------------------------------------------------------------------------------------
 
 def demo_file():
+    """The main demo's insertion with node release (the cohesive tests below change it to the cohesive law)."""
     from liverfx.demos import insertion
 
-    return Scenario.from_toml(insertion.SCENARIO)
+    return Scenario.from_toml(insertion.NODE_RELEASE_SCENARIO)
 
 
 COHESIVE = {"fracture.model": "cohesive", "solver.contact.penalty_scale": None,
             **{f"fracture.{key}": None for key in ("increment_mm", "release_substeps", "release_ratio_step",
                                                    "tip_cuts")}}
+
+
+def test_the_main_demo_is_its_node_release_file_with_the_cohesive_law():
+    """The two shipped insertions differ in their crack model only: the same tissue, needle, mesh and loading."""
+    from liverfx.demos import insertion
+
+    main = Scenario.from_toml(insertion.SCENARIO)
+    assert main.has_cohesive_crack and not demo_file().has_cohesive_crack
+    assert main == demo_file().with_changes({**COHESIVE, "title": main.title, "output.dir": main.output.dir})
 
 
 def test_a_cohesive_scenario_reads_back_from_its_own_file():

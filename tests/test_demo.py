@@ -102,17 +102,51 @@ def test_rupture_events_are_the_rows_where_the_crack_grew():
     assert insertion.gokgol_crack_area_range_mm2(2.5) is None
 
 
+def _rows(folder):
+    with open(folder / "insertion.csv") as handle:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+
+
 @pytest.mark.serial
 @pytest.mark.slow
 def test_default_demo_shows_deformation_rupture_and_penetration(tmp_path):
     """The main job at its defaults (Gokgol animal #1 + Prony, 2 mm needle, 20 mm at 3 mm/s, axisymmetric, r0 from
-    the 5 % channel-energy rule). Measured: peak 2.10 N at 19.36 mm, drop to 0.73 N, then rising to 0.85 N."""
+    the 5 % channel-energy rule, the path held by the cohesive law). Measured: peak 1.87 N at 16 mm, the crack
+    running 3.1 mm at 16.5 mm and the force falling to 1.36 N, then cutting on at 1.22-1.31 N to 8.9 mm."""
     summary = insertion.main(["--out", str(tmp_path)])
-    with open(tmp_path / "insertion.csv") as handle:
-        rows = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+    rows = _rows(tmp_path)
     force = [r["force_N"] for r in rows]
     first = next(i for i, r in enumerate(rows) if r["released_nodes"] > 0)
-    # deformation: the force grows with depth until the first release
+    assert summary["fracture_model"] == "cohesive"
+    # deformation: the force grows with depth until the face first opens
+    assert all(b > a for a, b in zip(force[1:first], force[2:first]))
+    assert summary["puncture_depth_mm"] == pytest.approx(rows[first]["displacement_mm"])
+    assert rows[first]["displacement_mm"] < 20.0
+    assert summary["peak_force_N"] == pytest.approx(max(force), rel=1e-9)
+    # rupture: the force falls by more than a fifth and the crack runs ahead of the tip
+    assert force[first] < 0.8 * summary["peak_force_N"]
+    assert rows[first]["crack_length_mm"] >= 2.0
+    # penetration: the crack grows with the needle and the force stays near the cutting force
+    after = rows[first:]
+    assert len(after) >= 6 and all(b["crack_length_mm"] > a["crack_length_mm"] for a, b in zip(after, after[1:]))
+    assert all(0.5 * summary["peak_force_N"] < r["force_N"] < 0.8 * summary["peak_force_N"] for r in after)
+    assert summary["energy_balance_max_rel_error"] < 0.01
+    assert summary["channel_opening_energy_over_fracture_energy"] == pytest.approx(0.05, rel=1e-6)
+    assert summary["channel_radius_mm"] == pytest.approx(0.2858, abs=1e-4)
+    assert summary["contact_stiffness_ratio"] == 10.0 and summary["penalty_factor"] is None
+
+
+@pytest.mark.serial
+@pytest.mark.slow
+def test_the_node_release_demo_ruptures_by_gokgols_rule(tmp_path):
+    """``--node-release``: the axis released node by node (Gokgol's W_f > W_v). Measured: peak 2.10 N at 19.36 mm,
+    drop to 0.73 N, then rising to 0.85 N."""
+    summary = insertion.main(["--node-release", "--out", str(tmp_path)])
+    rows = _rows(tmp_path)
+    force = [r["force_N"] for r in rows]
+    first = next(i for i, r in enumerate(rows) if r["released_nodes"] > 0)
+    assert summary["fracture_model"] == "node_release" and summary["scenario_file"].endswith(
+        "insertion_node_release.toml")
     assert all(b > a for a, b in zip(force[1:first], force[2:first]))
     assert summary["puncture_depth_mm"] == pytest.approx(rows[first]["displacement_mm"])
     assert rows[first]["displacement_mm"] < 20.0
@@ -126,8 +160,6 @@ def test_default_demo_shows_deformation_rupture_and_penetration(tmp_path):
     trials = summary["release_trials"]  # the shortcuts were used: most trials are estimates, most paths coarse
     assert trials["paths_4_substeps"] + trials["paths_16_substeps"] < trials["estimates"]
     assert trials["paths_4_substeps"] > trials["paths_16_substeps"]
-    assert summary["channel_opening_energy_over_fracture_energy"] == pytest.approx(0.05, rel=1e-6)
-    assert summary["channel_radius_mm"] == pytest.approx(0.2858, abs=1e-4)
 
 
 @pytest.mark.serial
@@ -157,13 +189,31 @@ def test_a_new_depth_keeps_the_files_rate_and_a_new_diameter_takes_gokgols_tip_a
 
 
 def test_tip_cuts_cut_the_held_front_with_the_files_penalty_on_every_mesh():
-    base = Scenario.from_toml(insertion.SCENARIO)
+    base = Scenario.from_toml(insertion.NODE_RELEASE_SCENARIO)
     cutting = insertion.demo_scenario(insertion.parse_arguments(["--tip-cuts", "--refine-size-mm", "0.25"]))
     assert cutting.fracture.tip_cuts and cutting.solver.contact.push_held_tissue
     assert cutting.solver.contact.penalty_length_mm == base.geometry.refine_size_mm
     assert cutting.geometry.refine_size_mm == 0.25
-    plain = insertion.demo_scenario(insertion.parse_arguments([]))
+    assert not cutting.has_cohesive_crack  # --tip-cuts takes the node-release file
+    plain = insertion.demo_scenario(insertion.parse_arguments(["--node-release"]))
     assert not plain.fracture.tip_cuts and plain.solver.contact.penalty_length_mm is None
+
+
+def test_the_crack_model_options_go_with_their_model():
+    """The default is the cohesive file; --node-release the other; each model's options are refused with the
+    other, naming the option."""
+    cohesive = insertion.demo_scenario(insertion.parse_arguments(["--critical-opening-mm", "0.2",
+                                                                  "--contact-stiffness-ratio", "40"]))
+    assert cohesive.has_cohesive_crack
+    assert (cohesive.fracture.critical_opening_mm, cohesive.fracture.contact_stiffness_ratio) == (0.2, 40.0)
+    released = insertion.demo_scenario(insertion.parse_arguments(["--node-release", "--crack-increment-mm", "0.5"]))
+    assert not released.has_cohesive_crack and released.fracture.increment_mm == 0.5
+    for options, named in ((["--penalty-factor", "100"], "--penalty-factor"),
+                           (["--crack-increment-mm", "0.5"], "--crack-increment-mm"),
+                           (["--node-release", "--critical-opening-mm", "0.2"], "--critical-opening-mm"),
+                           (["--node-release", "--contact-stiffness-ratio", "4"], "--contact-stiffness-ratio")):
+        with pytest.raises(ValueError, match=f"^{named} is the "):
+            insertion.demo_scenario(insertion.parse_arguments(options))
 
 
 def test_channel_radius_must_be_inside_the_needle():
@@ -172,8 +222,9 @@ def test_channel_radius_must_be_inside_the_needle():
         insertion.insert(args, 2.0, MPI.COMM_WORLD, lambda *a, **k: None)
 
 
-@pytest.mark.parametrize("option", ["--channel-energy-fraction=1.5", "--penalty-factor=0", "--channel-radius-mm=-1"])
+@pytest.mark.parametrize("option", ["--channel-energy-fraction=1.5", "--penalty-factor=0", "--channel-radius-mm=-1",
+                                    "--critical-opening-mm=0", "--node-release --scenario=x.toml"])
 def test_bad_demo_options_name_the_option(option, capsys):
     with pytest.raises(SystemExit):
-        insertion.parse_arguments([option])
-    assert option.split("=")[0] in capsys.readouterr().err
+        insertion.parse_arguments(option.split())
+    assert option.split()[-1].split("=")[0] in capsys.readouterr().err

@@ -385,7 +385,7 @@ def test_base_cases_are_valid():
 def test_channel_energy_fraction_and_penalty_smoothing_keys():
     from liverfx.fracture import channel_opening_energy_N, J_M2_TO_N_MM
 
-    path = Path(__file__).parents[1] / "liverfx" / "demos" / "insertion.toml"
+    path = Path(__file__).parents[1] / "liverfx" / "demos" / "insertion_node_release.toml"
     s = Scenario.from_toml(path)
     r0 = s.geometry.channel_radius_mm
     stored = channel_opening_energy_N(s.material.build(), r0, s.tool.radius_mm)
@@ -485,7 +485,7 @@ def test_reading_every_shipped_scenario_builds_no_law(monkeypatch):
     for law_class in (ParametrisedMaterial, Prony, *presets.MODELS.values()):
         monkeypatch.setattr(law_class, "__init__", refuse)
     insertion = Path(__file__).resolve().parents[1] / "liverfx" / "demos" / "insertion.toml"
-    for path in [*DEMO_FILES, insertion]:
+    for path in [*DEMO_FILES, insertion, insertion.with_name("insertion_node_release.toml")]:
         scenario = Scenario.from_toml(path)
         assert Scenario.from_dict(scenario.to_dict(), source=str(path)) == scenario
         scenario.material.inclusion()

@@ -63,8 +63,9 @@ def experiment(ramp_s: float = 2.0, depth_mm: float = 5.0, **changes) -> Scenari
                                   "loading.value": [0.0, depth_mm, depth_mm], **changes})
 
 
-NEEDLE_SCENARIO = Path(__file__).with_name("insertion.toml")
-#: The needle effects' experiment: the main demo's 2 mm needle 6 mm into a 10 x 12 mm block at 4 mm/s, held for
+NEEDLE_SCENARIO = Path(__file__).with_name("insertion_node_release.toml")
+#: The needle effects' experiment: the main demo's 2 mm needle, with Gokgol's node release (16 steps, where the
+#: cohesive crack takes several solves a step), 6 mm into a 10 x 12 mm block at 4 mm/s, held for
 #: 0.5 s, with a low toughness (3 J/m^2: the intact tissue first ruptures at about 4.5 mm), the channel radius
 #: held at the demo's 0.286 mm, no friction on the crack faces, and a coarse mesh: 1,104 dofs, 6 to 7 s a run of
 #: 16 steps that cuts, 1.3 s one along a cut path.

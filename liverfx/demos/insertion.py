@@ -5,8 +5,11 @@ Run with ``python -m liverfx.demos.insertion [options]`` serially or under ``mpi
 What it illustrates: Gokgol's axisymmetric model of a needle pushed 20 mm into bovine liver at 3 mm/s. The
 tissue is the 5-term Mooney-Rivlin + 2-term Prony law of animal #1 (Table 3), the needle a rigid shaft with a
 sharp conical tip (Fig. 4, Table 2) in penalty contact with the tissue surface and the crack faces, and the crack
-runs along the axis: nodes on the axis are held until the energy their release frees pays for J x (pi d) x (the
-length they add), with J from Table 2 for the needle's diameter.
+runs along the axis: its path is held by a cohesive law that the cone wedges open, which dissipates J x (pi d)
+per mm of path opened, with J from Table 2 for the needle's diameter. Its figures converge in the mesh and the
+contact penalty (``benchmarks/axisymmetric_convergence.py --contact cohesive``). ``--node-release`` runs
+Gokgol's own rule instead: nodes on the axis held until the energy their release frees pays for J x (pi d) x
+(the length they add), whose peak moves with the penalty.
 
 The axis needs a regularisation: a material point on it cannot move off it without an infinite hoop strain.
 liverfx uses a thin pre-cut channel of radius r0 whose wall is the crack path, with the needle's tip on the wall
@@ -55,6 +58,8 @@ from liverfx.release import COARSE_RELEASE_SUBSTEPS
 from liverfx.scenario import Scenario
 
 SCENARIO = Path(__file__).with_name("insertion.toml")
+#: --node-release (and --tip-cuts): Gokgol's own crack model, the axis released node by node
+NODE_RELEASE_SCENARIO = Path(__file__).with_name("insertion_node_release.toml")
 COLUMNS = ["time_s", "displacement_mm", "force_N", "crack_length_mm", "released_nodes", "newton_iterations",
            "max_penetration_mm", "tool_work_Nmm", "internal_work_Nmm", "penalty_energy_Nmm", "friction_work_Nmm",
            "fracture_energy_Nmm", "energy_balance_rel_error"]
@@ -66,7 +71,9 @@ def parse_arguments(argv=None):
     parser = argparse.ArgumentParser(prog="python -m liverfx.demos.insertion",
                                      description="Needle insertion into liver (Gokgol 2012, animal #1). Options "
                                      "without a value given keep the scenario file's.")
-    parser.add_argument("--scenario", type=Path, default=SCENARIO, help=f"scenario file (default {SCENARIO.name})")
+    parser.add_argument("--scenario", type=Path, default=None,
+                        help=f"scenario file (default {SCENARIO.name}, or {NODE_RELEASE_SCENARIO.name} with "
+                        "--node-release or --tip-cuts)")
     parser.add_argument("--needle-diameter-mm", type=float, default=None,
                         help="2, 3, 4 or 5 (Gokgol's needles, with his tip angles; default 2)")
     parser.add_argument("--depth-mm", type=float, default=None, help="insertion depth (default 20)")
@@ -89,15 +96,17 @@ def parse_arguments(argv=None):
                         help="contact stiffness in units of (shear modulus / element size) (default 1000)")
     parser.add_argument("--penalty-smoothing-mm", type=float, default=None,
                         help="penetration over which the contact pressure is C1-smoothed (default 0: plain penalty)")
+    parser.add_argument("--node-release", action="store_true",
+                        help=f"Gokgol's crack model instead of the cohesive law: the axis held and released node by "
+                        f"node ({NODE_RELEASE_SCENARIO.name}; its peak is not converged in the contact penalty)")
     parser.add_argument("--tip-cuts", action="store_true",
-                        help="the tip cuts the held front when its push reaches J pi d ([fracture] tip_cuts, with "
-                        "[solver.contact] push_held_tissue), the penalty over the file's refine size on every mesh "
-                        "(penalty_length_mm)")
-    parser.add_argument("--cohesive", action="store_true",
-                        help="the crack path held by a cohesive law that the needle wedges open ([fracture] model = "
-                        "\"cohesive\", critical_opening_mm 0.25 by default) instead of node release")
+                        help="with node release: the tip cuts the held front when its push reaches J pi d "
+                        "([fracture] tip_cuts, with [solver.contact] push_held_tissue), the penalty over the file's "
+                        "refine size on every mesh (penalty_length_mm)")
     parser.add_argument("--critical-opening-mm", type=float, default=None,
-                        help="with --cohesive: the face's opening at which it is cut (default 0.25 mm)")
+                        help="the cohesive face's opening at which it is cut (default: the file's, 0.25 mm)")
+    parser.add_argument("--contact-stiffness-ratio", type=float, default=None,
+                        help="the cohesive crack's contact penalty over the law's initial stiffness (default 10)")
     parser.add_argument("--steps", type=int, default=None, help="output steps (default 40)")
     parser.add_argument("--all-needles", action="store_true", help="run the four needles one after another")
     parser.add_argument("--regularisation-study", action="store_true",
@@ -107,7 +116,8 @@ def parse_arguments(argv=None):
     parser.add_argument("--quick", action="store_true", help="coarse and short (for tests)")
     args = parser.parse_args(argv)
     for key in ("depth_mm", "rate_mm_s", "mesh_size_mm", "refine_size_mm", "channel_radius_mm", "crack_increment_mm",
-                "penalty_factor", "channel_energy_fraction", "toughness_J_m2", "steps"):
+                "penalty_factor", "channel_energy_fraction", "toughness_J_m2", "steps", "critical_opening_mm",
+                "contact_stiffness_ratio"):
         value = getattr(args, key)
         if value is not None and not value > 0:
             parser.error(f"--{key.replace('_', '-')} must be positive, got {value}")
@@ -119,6 +129,10 @@ def parse_arguments(argv=None):
         parser.error(f"--channel-energy-fraction must be below 1, got {args.channel_energy_fraction}")
     if args.channel_energy_fraction is not None and args.channel_radius_mm is not None:
         parser.error("--channel-radius-mm and --channel-energy-fraction are both given: give one")
+    if args.scenario is not None and args.node_release:
+        parser.error("--scenario and --node-release both choose the scenario file: give one")
+    if args.scenario is None:
+        args.scenario = NODE_RELEASE_SCENARIO if args.node_release or args.tip_cuts else SCENARIO
     if args.needle_diameter_mm is not None and args.needle_diameter_mm not in GOKGOL_TIP_ANGLE_DEG:
         parser.error(f"--needle-diameter-mm must be one of {sorted(GOKGOL_TIP_ANGLE_DEG)}, "
                      f"got {args.needle_diameter_mm}")
@@ -153,26 +167,26 @@ def demo_scenario(args, diameter_mm: float | None = None) -> Scenario:
                "solver.contact.penalty_scale": args.penalty_factor,
                "solver.contact.penalty_smoothing_mm": args.penalty_smoothing_mm}
     changes.update({key: value for key, value in options.items() if value is not None})
+    if base.has_cohesive_crack:
+        for given, option in ((args.tip_cuts, "--tip-cuts"), (args.crack_increment_mm, "--crack-increment-mm"),
+                              (args.penalty_factor, "--penalty-factor")):
+            if given:
+                raise ValueError(f"{option} is the node-release crack's, and {args.scenario} holds the path by a "
+                                 f"cohesive law (its penalty follows the law): add --node-release")
+        for value, key in ((args.critical_opening_mm, "critical_opening_mm"),
+                           (args.contact_stiffness_ratio, "contact_stiffness_ratio")):
+            if value is not None:
+                changes[f"fracture.{key}"] = value
+    else:
+        for value, option in ((args.critical_opening_mm, "--critical-opening-mm"),
+                              (args.contact_stiffness_ratio, "--contact-stiffness-ratio")):
+            if value is not None:
+                raise ValueError(f"{option} is the cohesive crack's, and {args.scenario} releases nodes")
     if args.tip_cuts:
         # the penalty the file's own mesh has (scale x shear modulus / its refine size), kept on every mesh: the
         # sharp tip's push on the held path is a ring load that a penalty stiffening with the mesh concentrates
         changes.update({"fracture.tip_cuts": True, "solver.contact.push_held_tissue": True,
                         "solver.contact.penalty_length_mm": base.geometry.refine_size_mm})
-    if args.tip_cuts and args.cohesive:
-        raise ValueError("--tip-cuts and --cohesive are two crack models: give one")
-    if args.critical_opening_mm is not None and not args.cohesive:
-        raise ValueError("--critical-opening-mm is the cohesive crack's: it needs --cohesive")
-    if args.cohesive:
-        # the node-release keys and the penalty's own leave the file's table: the penalty follows the cohesive law
-        changes.update({"fracture.model": "cohesive", "fracture.increment_mm": None, "fracture.release_substeps": None,
-                        "fracture.release_ratio_step": None, "fracture.tip_cuts": None,
-                        "solver.contact.penalty_scale": None, "solver.contact.penalty_length_mm": None,
-                        "solver.contact.push_held_tissue": None})
-        if args.critical_opening_mm is not None:
-            changes["fracture.critical_opening_mm"] = args.critical_opening_mm
-        if args.crack_increment_mm is not None or args.penalty_factor is not None:
-            raise ValueError("--crack-increment-mm and --penalty-factor are the node-release crack's: with "
-                             "--cohesive the crack has no increment and the penalty follows the cohesive law")
     if args.channel_radius_mm is not None:
         changes.update({"fracture.channel_energy_fraction": None, "geometry.channel_radius_mm": args.channel_radius_mm})
     elif args.channel_energy_fraction is not None:
@@ -245,6 +259,7 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
                         "crack_loop": run.timings["crack_loop_s"] / wall},
         "penalty_N_mm3": run.penalty_N_mm3,
         "penalty_factor": scenario.solver.contact.penalty_scale if run.crack is not None else None,
+        "contact_stiffness_ratio": fracture.contact_stiffness_ratio if run.crack is None else None,
         # The model's own artefact: the energy per mm stored by opening the channel from r0 to R (closed form),
         # against the fracture energy per mm J pi d that the crack pays.
         "channel_opening_energy_N": channel_energy_N,
@@ -391,15 +406,18 @@ def write_needle_comparison(results: dict, out: Path, comm, say) -> None:
 
 def regularisation_study(args, diameter_mm: float | None, base: dict, comm, say) -> dict:
     """Peak force, force at the final depth and puncture depth with r0 halved, with the mesh halved (both element
-    sizes) and with the contact stiffness quadrupled (the sharp tip on the channel's rim carries a concentrated
-    load, so the penalty is a regularisation of its own)."""
+    sizes) and with the contact stiffness quadrupled (the node-release penalty's factor, or the cohesive crack's
+    contact stiffness ratio: with node release the sharp tip on the channel's rim carries a concentrated load, so
+    the penalty is a regularisation of its own)."""
     keys = ("peak_force_N", "force_at_max_depth_N", "puncture_depth_mm", "crack_length_mm", "dofs",
             "max_penetration_mm")
     study = {"base": {k: base[k] for k in keys}}
     variants = (("channel_radius_halved", {"channel_radius_mm": base["channel_radius_mm"] / 2,
                                            "channel_energy_fraction": None}),
                 ("mesh_halved", {"mesh_size_mm": base["mesh_size_mm"] / 2, "refine_size_mm": base["refine_size_mm"] / 2}),
-                ("penalty_quadrupled", {"penalty_factor": base["penalty_factor"] * 4}))
+                ("penalty_quadrupled", {"penalty_factor": base["penalty_factor"] * 4}
+                 if base["penalty_factor"] is not None else
+                 {"contact_stiffness_ratio": base["contact_stiffness_ratio"] * 4}))
     for label, change in variants:
         variant = argparse.Namespace(**{**vars(args), **change})
         say(f"\nregularisation study: {label} ({change})")

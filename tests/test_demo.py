@@ -199,7 +199,7 @@ def test_tip_cuts_cut_the_held_front_with_the_files_penalty_on_every_mesh():
     assert not plain.fracture.tip_cuts and plain.solver.contact.penalty_length_mm is None
 
 
-def test_the_crack_model_options_go_with_their_model():
+def test_the_crack_model_options_go_with_their_model(capsys):
     """The default is the cohesive file; --node-release the other; each model's options are refused with the
     other, naming the option."""
     cohesive = insertion.demo_scenario(insertion.parse_arguments(["--critical-opening-mm", "0.2",
@@ -212,13 +212,22 @@ def test_the_crack_model_options_go_with_their_model():
                            (["--crack-increment-mm", "0.5"], "--crack-increment-mm"),
                            (["--node-release", "--critical-opening-mm", "0.2"], "--critical-opening-mm"),
                            (["--node-release", "--contact-stiffness-ratio", "4"], "--contact-stiffness-ratio")):
+        with pytest.raises(SystemExit):
+            insertion.parse_arguments(options)
+        assert f"error: {named} is the " in capsys.readouterr().err
+        args = insertion.parse_arguments([])  # and demo_scenario itself refuses it, as the benchmarks call it
+        args.scenario = insertion.NODE_RELEASE_SCENARIO if "--node-release" in options else insertion.SCENARIO
+        setattr(args, named.lstrip("-").replace("-", "_"), float(options[-1]))
         with pytest.raises(ValueError, match=f"^{named} is the "):
-            insertion.demo_scenario(insertion.parse_arguments(options))
+            insertion.demo_scenario(args)
 
 
-def test_channel_radius_must_be_inside_the_needle():
-    args = insertion.parse_arguments(["--quick", "--channel-radius-mm", "1.0"])
-    with pytest.raises(ValueError, match="channel-radius-mm"):
+def test_channel_radius_must_be_inside_the_needle(capsys):
+    with pytest.raises(SystemExit):
+        insertion.parse_arguments(["--quick", "--channel-radius-mm", "1.0"])
+    assert "--channel-radius-mm = 1 must be below the needle radius 1 mm" in capsys.readouterr().err
+    args = insertion.parse_arguments(["--quick", "--channel-radius-mm", "1.2", "--needle-diameter-mm", "3"])
+    with pytest.raises(ValueError, match="channel-radius-mm"):  # the check stands in demo_scenario too
         insertion.insert(args, 2.0, MPI.COMM_WORLD, lambda *a, **k: None)
 
 

@@ -136,6 +136,12 @@ def parse_arguments(argv=None):
     if args.needle_diameter_mm is not None and args.needle_diameter_mm not in GOKGOL_TIP_ANGLE_DEG:
         parser.error(f"--needle-diameter-mm must be one of {sorted(GOKGOL_TIP_ANGLE_DEG)}, "
                      f"got {args.needle_diameter_mm}")
+    diameters = sorted(GOKGOL_TIP_ANGLE_DEG) if args.all_needles else [args.needle_diameter_mm]
+    try:  # the options against the file and each other, before any mesh: a scenario is cheap to build
+        for diameter in diameters:
+            demo_scenario(args, diameter)
+    except ValueError as refusal:  # ScenarioError names the file and key
+        parser.error(str(refusal))
     return args
 
 

@@ -170,13 +170,13 @@ def analyse(needle_mm: float, scenario: Scenario, crack, rows: list[dict], depth
     except ValueError as refusal:  # no drop found, or the drop ends at the top
         result["after_run_refusal"] = str(refusal)
     else:
-        after = next(i for i, r in enumerate(first) if r["depth_mm"] == bottom.value("stage_start_mm"))
+        after = min(range(len(first)), key=lambda i: abs(first[i]["depth_mm"] - bottom.value("stage_start_mm")))
         cut_after_mm = first[-1]["crack_length_mm"] - first[after]["crack_length_mm"]
         result.update({"after_run_mm": first[after]["depth_mm"], "crack_cut_after_run_mm": cut_after_mm,
                        "J_after_run_gokgol_area_J_m2": bottom.value("toughness_J_m2")})
         if cut_after_mm > 0:
             after_run = double_insertion_toughness(record(first), record(second), diameter_mm=needle_mm,
-                                                   rupture_displacement_mm=first[after]["depth_mm"],
+                                                   stage_start="drop_bottom",
                                                    crack_area_mm2=cut_after_mm * crack.area_per_length_mm)
             ledger = "fracture_energy_Nmm" if scenario.fracture.model == "cohesive" else "release_energy_Nmm"
             result.update({"J_after_run_J_m2": after_run.value("toughness_J_m2"),

@@ -1,8 +1,8 @@
 """A cohesive crack along a straight path: the path's face held by a traction-separation law that the tool opens.
 
 The node-release crack (:mod:`liverfx.fracture`) holds the path rigidly until a release, and a sharp tip wedged
-against that rigid line carries a ring load whose energy the contact penalty sets: the main demo's peak force
-moved +37 % with the penalty x 4 (issue 15). Here the path's dofs are free and the face is held by a bilinear
+against that rigid line carries a ring load whose energy the contact penalty sets: the node-release demo's peak
+force moves +37 % with the penalty x 4 (issue 15). Here the path's dofs are free and the face is held by a bilinear
 cohesive law in its normal opening :math:`\\delta` (the face's displacement normal to the path, mm): the traction
 rises linearly to :math:`\\sigma_c` at :math:`\\delta_0`, falls linearly to zero at the critical opening
 :math:`\\delta_c`, and unloads towards the origin along the secant; closing (:math:`\\delta<0`) meets the

@@ -299,7 +299,7 @@ class RigidToolContact:
     @property
     def tangent_is_symmetric(self) -> bool:
         """Friction's tangent is not symmetric; the normal penalty's is (the Hessian of its energy, as long as the
-        tool's normal is the gradient of its signed distance: measured on the default demo, every Jacobian
+        tool's normal is the gradient of its signed distance: measured on the node-release demo, every Jacobian
         symmetric to 5e-16 of its norm). Inside a pre-cut channel the distance is the wall's and the normal the
         cone's, which is not: the solver checks each Jacobian it factorises as symmetric. A friction mask that is 0
         everywhere (no crack face released yet) leaves no friction in the form either. Collective."""

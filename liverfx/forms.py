@@ -89,7 +89,7 @@ def with_quadrature_degree(ufl_form: ufl.Form, quadrature_degree: int | None) ->
 def with_integrals_merged(ufl_form: ufl.Form) -> ufl.Form:
     """``ufl_form`` with the integrals that share a domain, a subdomain and metadata summed into one. The same
     form, but faster to assemble: with two separate contact integrals on one facet group beside the cell integral,
-    dolfinx 0.5's Jacobian of the default demo assembled in 7.6 ms, merged in 4.4 ms, as fast as its cell integral
+    dolfinx 0.5's Jacobian of the node-release demo assembled in 7.6 ms, merged in 4.4 ms, as fast as its cell integral
     alone (the same matrix to the last bit)."""
     groups: dict[tuple, list] = {}
     for integral in ufl_form.integrals():

@@ -23,7 +23,7 @@ from liverfx._settings import check_integer, check_real
 #: reaches this share of the cost, or 1 - CALIBRATION_SPREAD_FACTOR x the spread of the calibration's ratios
 #: ((largest - smallest) / largest) where that is higher: the margin covers a path that frees more, relative to
 #: its estimate, than any before it, and is made as wide as five times the ratios' own scatter. Measured on the
-#: default demo: ratios 1.0050 to 1.0059 before rupture, so paths are solved from 0.9954 of the cost, not 0.9.
+#: node-release demo: ratios 1.0050 to 1.0059 before rupture, so paths are solved from 0.9954 of the cost, not 0.9.
 CALIBRATED_PRESCREEN = 0.9
 CALIBRATION_SPREAD_FACTOR = 5.0
 #: Trials solved both ways before the estimate's calibration is used.

@@ -148,6 +148,18 @@ def test_toughness_of_a_double_insertion_with_a_known_rupture_and_crack_area(fol
     assert measured["rupture_displacement_mm"]["value"] == 8.0
     assert cli.main(["toughness", *records, "--rupture-mm", "25"]) == 2
     assert cli.main(["toughness", *records, "--rupture-mm", "8", "--stage-start", "drop-bottom"]) == 2
+    # a first insertion whose rupture falls over 1 mm to the cutting force: the stage from the drop's bottom
+    falling = np.where(u <= 8.0, 0.3 * u, np.where(u <= 9.0, 2.4 - 1.72 * (u - 8.0), free + 0.5))
+    if MPI.COMM_WORLD.rank == 0:
+        np.savetxt(folder / "falling.csv", np.c_[u / 3.0, u, falling], delimiter=",", comments="",
+                   header="time_s,displacement_mm,force_N")
+    MPI.COMM_WORLD.barrier()
+    assert cli.main(["toughness", str(folder / "falling.csv"), str(folder / "second.csv"), "--diameter-mm", "2",
+                     "--stage-start", "drop-bottom", "--json", str(folder / "bottom.json")]) == 0
+    MPI.COMM_WORLD.barrier()
+    bottom = json.loads((folder / "bottom.json").read_text())["measured"]
+    assert bottom["rupture_displacement_mm"]["value"] == 8.0 and bottom["stage_start_mm"]["value"] == 9.0
+    assert bottom["fracture_work_N_mm"]["value"] == pytest.approx(0.5 * 11.0, rel=1e-9)
     if MPI.COMM_WORLD.rank == 0:
         errors = capsys.readouterr().err.strip().splitlines()
         assert errors[0].startswith("liverfx toughness: first insertion: no rupture found")

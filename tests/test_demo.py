@@ -163,8 +163,10 @@ def test_the_node_release_demo_ruptures_by_gokgols_rule(tmp_path):
 
 
 @pytest.mark.serial
-def test_regularisation_study_reports_each_variant(tmp_path):
-    args = insertion.parse_arguments(["--quick", "--depth-mm", "3", "--steps", "4"])
+@pytest.mark.parametrize("crack", [[], ["--node-release"]], ids=["cohesive", "node-release"])
+def test_regularisation_study_reports_each_variant(tmp_path, crack):
+    """The stiffer contact is the cohesive crack's contact stiffness ratio x 4, or node release's penalty x 4."""
+    args = insertion.parse_arguments(["--quick", "--depth-mm", "3", "--steps", "4", *crack])
     base = insertion.insert(args, 2.0, MPI.COMM_WORLD, lambda *a, **k: None)["summary"]
     study = insertion.regularisation_study(args, 2.0, base, MPI.COMM_WORLD, lambda *a, **k: None)
     assert set(study) == {"base", "channel_radius_halved", "mesh_halved", "penalty_quadrupled"}
@@ -236,4 +238,5 @@ def test_channel_radius_must_be_inside_the_needle(capsys):
 def test_bad_demo_options_name_the_option(option, capsys):
     with pytest.raises(SystemExit):
         insertion.parse_arguments(option.split())
-    assert option.split()[-1].split("=")[0] in capsys.readouterr().err
+    error = capsys.readouterr().err.strip().splitlines()[-1]  # the usage line above it names every option
+    assert "error: " in error and option.split()[-1].split("=")[0] in error.partition("error: ")[2]

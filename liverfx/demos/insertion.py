@@ -178,7 +178,8 @@ def demo_scenario(args, diameter_mm: float | None = None) -> Scenario:
                               (args.penalty_factor, "--penalty-factor")):
             if given:
                 raise ValueError(f"{option} is the node-release crack's, and {args.scenario} holds the path by a "
-                                 f"cohesive law (its penalty follows the law): add --node-release")
+                                 f"cohesive law (its penalty follows the law): add --node-release, or give a "
+                                 f"node-release --scenario")
         for value, key in ((args.critical_opening_mm, "critical_opening_mm"),
                            (args.contact_stiffness_ratio, "contact_stiffness_ratio")):
             if value is not None:

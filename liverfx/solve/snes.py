@@ -41,7 +41,7 @@ _instance_counter = itertools.count()
 #: Seed of the random state at which :meth:`SNESSolver.jacobian_is_symmetric` assembles (plus the rank).
 SYMMETRY_PROBE_SEED = 20261223
 #: |J_ij - J_ji| / ||J||_inf below which a Jacobian counts as symmetric: round-off is about 1e-16 (measured on the
-#: default demo's 1124 Jacobians: ||J - J^T|| / ||J|| at most 4.7e-16, Frobenius).
+#: node-release demo's 1124 Jacobians: ||J - J^T|| / ||J|| at most 4.7e-16, Frobenius).
 SYMMETRY_TOLERANCE = 1e-10
 
 #: The reasons for which SNES stops because it cannot reduce the residual further, not because the iteration
@@ -319,7 +319,7 @@ class SNESSolver:
     @staticmethod
     def _symmetric(A: PETSc.Mat, tolerance: float = SYMMETRY_TOLERANCE) -> bool:
         """|A_ij - A_ji| <= tolerance ||A||_inf for every entry (False when A is not finite), the same on every
-        rank (PETSc leaves the off-process blocks' verdict unreduced). About 0.5 ms for the default demo's
+        rank (PETSc leaves the off-process blocks' verdict unreduced). About 0.5 ms for the node-release demo's
         Jacobian (3902 dofs, one rank), against the 3 ms Cholesky saves on it."""
         finite = np.isfinite(A.norm(PETSc.NormType.NORM_FROBENIUS))  # NaN survives this norm, not NORM_INFINITY
         local = bool(finite and A.isSymmetric(tolerance * A.norm(PETSc.NormType.NORM_INFINITY)))
@@ -346,7 +346,7 @@ class SNESSolver:
     def factorise_symmetric(self, symmetric: bool) -> None:
         """Factorise the Jacobian by Cholesky (MUMPS's LDL^T, symmetric indefinite: it reads one triangle) when
         the caller vouches that it is ``symmetric``, by LU otherwise. Cholesky halves the factorisation's work:
-        on the default demo's Jacobian (3902 dofs) a factorisation and solve took 6.7 ms against 9.8 ms for LU
+        on the node-release demo's Jacobian (3902 dofs) a factorisation and solve took 6.7 ms against 9.8 ms for LU
         on one rank, 5.1 ms against 10.8 ms on two. Each Jacobian factorised so is checked; one found
         unsymmetric is factorised by LU, and so is every one after it until the next call. Only liverfx's default
         factorisation is changed: with a pc_ or mat_mumps_ option given here, or a pc_type or factor package in

@@ -140,10 +140,10 @@ def analyse(needle_mm: float, scenario: Scenario, crack, rows: list[dict], depth
     # what the releases freed is what the fracture took out of the model's energy (the ledger books it); the cost
     # J x area is what the release rules compare it with
     peak = next(i for i, r in enumerate(first) if r["depth_mm"] == start_mm)
-    if scenario.fracture.model == "cohesive":  # what the damage dissipated over the stage
-        freed_N_mm = first[-1]["fracture_energy_Nmm"] - first[peak]["fracture_energy_Nmm"]
-    else:
-        freed_N_mm = first[-1]["release_energy_Nmm"] - first[0]["release_energy_Nmm"]
+    cohesive = scenario.fracture.model == "cohesive"
+    # the fracture's column of the ledger: what the cohesive damage dissipated, or what the releases freed
+    ledger = "fracture_energy_Nmm" if cohesive else "release_energy_Nmm"
+    freed_N_mm = first[-1][ledger] - first[peak if cohesive else 0][ledger]  # the damage's over the stage
     dissipated = freed_N_mm / area_mm2 / J_M2_TO_N_MM
     result = {
         "needle_mm": needle_mm, "given_J_m2": given, "rupture_mm": start_mm,
@@ -178,7 +178,6 @@ def analyse(needle_mm: float, scenario: Scenario, crack, rows: list[dict], depth
             after_run = double_insertion_toughness(record(first), record(second), diameter_mm=needle_mm,
                                                    stage_start="drop_bottom",
                                                    crack_area_mm2=cut_after_mm * crack.area_per_length_mm)
-            ledger = "fracture_energy_Nmm" if scenario.fracture.model == "cohesive" else "release_energy_Nmm"
             result.update({"J_after_run_J_m2": after_run.value("toughness_J_m2"),
                            "fracture_work_after_run_N_mm": after_run.value("fracture_work_N_mm"),
                            "dissipated_after_run_J_m2": (first[-1][ledger] - first[after][ledger])

@@ -171,7 +171,8 @@ class CohesiveWall:
         self._parent = np.asarray(parent_of_collapsed)
         fdim = mesh.topology.dim - 1
         self._path_dofs = np.asarray(dolfinx.fem.locate_dofs_topological(collapsed, fdim, problem.tagged.facets(group)))
-        self._path_y_mm = collapsed.tabulate_dof_coordinates()[self._path_dofs, 1]
+        path_xy_mm = collapsed.tabulate_dof_coordinates()[self._path_dofs, :2]
+        self._path_x_mm, self._path_y_mm = path_xy_mm[:, 0], path_xy_mm[:, 1]
         vertex_space = _compat.function_space(mesh, "Lagrange", 1)
         vertex_y = vertex_space.tabulate_dof_coordinates()[
             dolfinx.fem.locate_dofs_topological(vertex_space, fdim, problem.tagged.facets(group)), 1]
@@ -302,6 +303,15 @@ class CohesiveWall:
         beyond = self._path_y_mm <= self._top_y_mm - self.precut_mm + 1e-9 if self.precut_mm > 0 else True
         local = int(np.count_nonzero(self._station_dofs & (h >= self.law.critical_opening_mm) & beyond))
         return self.problem.mesh.comm.allreduce(local, op=MPI.SUM)
+
+    def opened_points_mm(self) -> np.ndarray:
+        """Reference positions (x, y) of the path's vertices opened to the critical opening, precut included,
+        from the mouth inwards (largest y first), the same on every rank: the crack to draw."""
+        opened = self._station_dofs & (self.max_opening.x.array[self._path_dofs] >= self.law.critical_opening_mm)
+        local = np.column_stack([self._path_x_mm[opened], self._path_y_mm[opened]])
+        points = np.concatenate(self.problem.mesh.comm.allgather(local)).reshape(-1, 2)
+        points = np.round(points, STATION_DECIMALS) + 0.0  # + 0.0: no -0.0
+        return points[np.argsort(-points[:, 1], kind="stable")]
 
     def process_zone_mm(self) -> float:
         """Reference length of path softening: past the peak, not yet opened."""

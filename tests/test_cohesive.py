@@ -103,6 +103,15 @@ def test_the_slit_dissipates_J_per_area_opened(double_insertion):
     assert cost_per_mm * opened <= dissipated <= cost_per_mm * (opened + zone) * (1 + 1e-9)
 
 
+def test_the_crack_to_draw_is_the_opened_vertices_from_the_mouth_down(double_insertion):
+    run, rows, _ = double_insertion
+    points = run.cohesive.opened_points_mm()
+    assert len(points) == rows[-1]["released_nodes"] > 3
+    assert np.all(points[:, 0] == 0.0) and points[0, 1] == pytest.approx(16.0)
+    assert np.allclose(np.diff(points[:, 1]), -1.0), "the opened vertices are one element apart, none missing"
+    assert 16.0 - points[-1, 1] == pytest.approx(rows[-1]["crack_length_mm"], abs=1.0)
+
+
 def test_the_cut_survives_the_retraction_and_the_second_insertion_needs_less_force(double_insertion):
     run, rows, histories = double_insertion
     for before, after in zip(histories, histories[1:]):
@@ -120,8 +129,9 @@ def test_two_ranks_open_the_slit_where_one_does():
     comm = MPI.COMM_WORLD
     if comm.size == 1:
         pytest.skip("compares COMM_WORLD with COMM_SELF: run under mpirun -n 2")
-    histories = [slit(c, (0.0, 7.0), (0.0, 7.0), np.linspace(0.0, 7.0, 15)[1:])[1] for c in (comm, MPI.COMM_SELF)]
-    parallel, serial = histories
+    runs = [slit(c, (0.0, 7.0), (0.0, 7.0), np.linspace(0.0, 7.0, 15)[1:]) for c in (comm, MPI.COMM_SELF)]
+    parallel, serial = (rows for _, rows in runs)
+    assert np.array_equal(runs[0][0].cohesive.opened_points_mm(), runs[1][0].cohesive.opened_points_mm())
     assert parallel[-1]["released_nodes"] >= 2
     assert [r["released_nodes"] for r in parallel] == [r["released_nodes"] for r in serial]
     for key in ("force_N", "crack_length_mm", "fracture_energy_Nmm"):

@@ -47,8 +47,20 @@ from liverfx.geometry.tools import NUMPY_OPS, UFL_OPS
 #: stiffness is then 2 G / (delta_0 delta_c). Measured on the main demo (refine 0.5 mm): 0.05 against 0.1 moves
 #: the force at 16 and 20 mm by -0.1 and +0.0 %.
 ELASTIC_OPENING_FRACTION = 0.1
-#: the staggered update stops when no opening passes the history by more than this share of delta_c
-UPDATE_TOLERANCE = 1e-3
+#: the staggered update stops when no softening point's history lies further than this share of delta_c from
+#: max(committed history, opening) (its fixed point; ``CohesiveWall._history_change_mm``)
+UPDATE_TOLERANCE = 1e-4
+#: The updates converge linearly: the largest change shrinks by a ratio rho (0.85-0.88 while the demo's needle
+#: cuts: 30 plain updates a step). An update therefore moves each history by 1 + share x rho / (1 - rho) times
+#: its change, rho from the attempt's last two updates: at share 1, Aitken's extrapolation to the limit. A
+#: history extrapolated past its opening comes back in the next update (never below the committed one), and a
+#: point reaches delta_c by its own opening only. Measured on the main demo against plain updates to 1e-5 of
+#: delta_c (peak 1.8602 N, mean force after puncture 1.2737 N, 1956 Newton iterations): within 0.03 % of both in
+#: 1070 iterations; plain updates to 1e-3 were 0.3 % above them in 1274. Without the way back, share 0.5
+#: damaged the slit of tests/test_cohesive.py 2 % too much at one row, and share 0.8 the demo's peak 0.8 %.
+UPDATE_EXTRAPOLATION_SHARE = 1.0
+#: the most an update multiplies the change by (rho near 1: the fixed point hardly contracts)
+MAX_UPDATE_EXTRAPOLATION = 10.0
 #: most history updates of one solve: a crack's unstable run at fixed tool position takes hundreds
 MAX_UPDATES = 400
 #: one update moves a softening point's history by at most this share of delta_c: a run then proceeds in small
@@ -140,10 +152,10 @@ class CohesiveWall:
     def __init__(self, problem, group: str, *, toughness_J_m2: float, area_per_length_mm: float,
                  critical_opening_mm: float, elastic_opening_fraction: float = ELASTIC_OPENING_FRACTION,
                  symmetry_factor: float = 1.0, component: int = 0, precut_mm: float = 0.0,
-                 update_tolerance: float = UPDATE_TOLERANCE):
+                 update_tolerance: float | None = None):
         self.problem, self.group, self.component = problem, group, component
         self.symmetry_factor = float(symmetry_factor)
-        self.update_tolerance = float(update_tolerance)
+        self.update_tolerance = float(UPDATE_TOLERANCE if update_tolerance is None else update_tolerance)
         mesh = problem.mesh
         tag = problem.tagged.facet_tag(group)
         self.ds = problem.ds(tag)
@@ -189,6 +201,7 @@ class CohesiveWall:
         self.precut_mm = precut_mm
         self._committed = None
         self._step_fraction = UPDATE_STEP_FRACTION
+        self._last_change_mm = None  # the largest change at the attempt's last update (extrapolation)
 
         u = ufl.split(problem.unknown)[0] if problem.displacement_space is not problem.space else problem.unknown
         c = self._constants
@@ -236,33 +249,68 @@ class CohesiveWall:
             np.zeros(len(self._path_dofs), dtype=bool)
         self._set_history(np.where(precut, self.law.critical_opening_mm, 0.0))
         self._committed = self.max_opening.x.array.copy()
+        self._last_change_mm = None
 
     def commit(self, t_s: float | None = None) -> None:
         self._step_fraction = math.inf  # the converged openings, taken whole
         self.augment()
         self._step_fraction = UPDATE_STEP_FRACTION
+        self._last_change_mm = None
         self._committed = self.max_opening.x.array.copy()
 
     def rollback(self) -> None:
         self._step_fraction = UPDATE_STEP_FRACTION
+        self._last_change_mm = None
         self.max_opening.x.array[:] = self._committed
         self._set_history(self._committed[self._path_dofs])
 
     # the Stepper's update loop: the staggered damage update
+    def _history_change_mm(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """The path dofs' openings; the change each softening point's history needs to reach the fixed point of
+        this attempt, max(committed history, opening), both floored at delta_0 (negative where an extrapolated
+        update went past the opening: within an attempt the history comes back, never below the committed one;
+        zero on the fully opened face, which carries no traction); and the largest size of a change over the
+        whole body."""
+        openings = self._openings_mm()
+        h = self.max_opening.x.array[self._path_dofs]
+        law = self.law
+        change = np.maximum(np.maximum(self._committed[self._path_dofs], openings), law.elastic_opening_mm) \
+            - np.maximum(h, law.elastic_opening_mm)
+        change[h >= law.critical_opening_mm] = 0.0
+        worst = self.problem.mesh.comm.allreduce(float(np.abs(change).max()) if change.size else 0.0, op=MPI.MAX)
+        return openings, change, worst
+
     def augmentation_needed(self) -> str | None:
-        excess = self._openings_mm() - np.maximum(self.max_opening.x.array[self._path_dofs],
-                                                  self.law.elastic_opening_mm)
-        worst = self.problem.mesh.comm.allreduce(float(excess.max()) if excess.size else -math.inf, op=MPI.MAX)
+        *_, worst = self._history_change_mm()
         if worst > self.update_tolerance * self.law.critical_opening_mm:
-            return f"the cohesive face opens {worst:.3g} mm past its history"
+            return f"the cohesive face's history is {worst:.3g} mm from its opening"
         return None
+
+    def update_extrapolation(self, worst_mm: float) -> float:
+        """What the next update multiplies the history's changes by, from the largest change now and at the
+        attempt's last update (:data:`UPDATE_EXTRAPOLATION_SHARE`)."""
+        previous = self._last_change_mm
+        if previous is None or not 0.0 < worst_mm < previous:
+            return 1.0
+        rho = worst_mm / previous
+        return min(1.0 + UPDATE_EXTRAPOLATION_SHARE * rho / (1.0 - rho), MAX_UPDATE_EXTRAPOLATION)
 
     def augment(self) -> None:
         h = self.max_opening.x.array[self._path_dofs]
-        target = np.maximum(h, self._openings_mm())
         law = self.law
-        limit = np.maximum(h, law.elastic_opening_mm) + self._step_fraction * law.critical_opening_mm
-        self._set_history(np.minimum(target, limit))
+        openings, change, worst = self._history_change_mm()
+        if self._step_fraction == math.inf:  # the converged state: its openings taken whole, nothing comes back
+            self._last_change_mm = None
+            self._set_history(np.maximum(h, openings))
+            return
+        factor, self._last_change_mm = self.update_extrapolation(worst), worst
+        floor = np.maximum(h, law.elastic_opening_mm)
+        target = floor + factor * change
+        # only a point's own opening opens it fully: an extrapolation to delta_c is the plain update
+        target = np.where(target < law.critical_opening_mm, target, floor + change)
+        target = np.where(change != 0.0, np.minimum(target, floor + self._step_fraction * law.critical_opening_mm),
+                          np.maximum(h, openings))
+        self._set_history(np.maximum(target, self._committed[self._path_dofs]))
 
     def shorten_update(self) -> bool:
         """The next update a quarter as long (after a solve that failed); False when it is as short as allowed."""
@@ -278,6 +326,7 @@ class CohesiveWall:
         return self.max_opening.x.array.copy()
 
     def restore_multiplier(self, values: np.ndarray) -> None:
+        self._last_change_mm = None
         self._set_history(values[self._path_dofs])
 
     def history_restored(self) -> None:

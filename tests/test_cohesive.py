@@ -1,6 +1,7 @@
 """The cohesive crack path (liverfx.cohesive): the law against its closed form, and a needle wedging open the half
 slab's symmetry line: energy, irreversibility through a retraction, ranks, and the scenario's keys."""
 
+import importlib
 import math
 
 import numpy as np
@@ -8,8 +9,8 @@ import pytest
 from mpi4py import MPI
 from scipy.integrate import quad
 
-from liverfx.cohesive import (BilinearCohesiveLaw, CohesiveSpec, dissipated_energy_N_mm, secant_stiffness_N_mm3,
-                              traction_MPa)
+from liverfx.cohesive import (MAX_UPDATE_EXTRAPOLATION, UPDATE_EXTRAPOLATION_SHARE, BilinearCohesiveLaw,
+                              CohesiveSpec, dissipated_energy_N_mm, secant_stiffness_N_mm3, traction_MPa)
 from liverfx.drivers.insertion import ContactInsertion, InsertionLayout, SolverSettings, ToolPath
 from liverfx.geometry.shapes import rectangle
 from liverfx.geometry.tools import Needle
@@ -236,6 +237,81 @@ def test_an_update_whose_solve_failed_is_taken_again_shorter_and_grows_back():
     wall.augment()
     moved = wall.max_opening.x.array[wall._path_dofs] - np.maximum(h, wall.law.elastic_opening_mm)
     assert moved.max() <= UPDATE_STEP_FRACTION * wall.law.critical_opening_mm * (1 + 1e-12)
+
+
+def slit_to_6mm(monkeypatch, **module_values):
+    """The slit driven to 6 mm in 12 rows with the module constants ``{module.NAME: value}`` changed, and
+    whether each row ended with no opening past its history."""
+    with monkeypatch.context() as patch:
+        for name, value in module_values.items():
+            module, constant = name.rsplit(".", 1)
+            patch.setattr(importlib.import_module(module), constant, value)
+        ended = []
+        rows = slit(MPI.COMM_WORLD, (0.0, 6.0), (0.0, 6.0), np.linspace(0.0, 6.0, 13)[1:],
+                    progress=lambda run, row: ended.append(run.cohesive.augmentation_needed() is None))[1]
+    return rows, ended
+
+
+def largest_force_difference(rows, reference):
+    return max(abs(r["force_N"] - q["force_N"]) / abs(q["force_N"]) for r, q in zip(rows, reference))
+
+
+def test_the_update_extrapolation_follows_the_change_ratio_and_an_overshoot_comes_back():
+    run, _ = slit(MPI.COMM_WORLD, (0.0, 0.5), (0.0, 0.5), [0.5])
+    wall = run.cohesive
+    law = wall.law
+    assert wall.update_extrapolation(1e-3) == 1.0, "no earlier update in the attempt"
+    wall._last_change_mm = 2e-3
+    assert wall.update_extrapolation(1e-3) == pytest.approx(1.0 + UPDATE_EXTRAPOLATION_SHARE * 0.5 / 0.5)
+    assert wall.update_extrapolation(1.999e-3) == MAX_UPDATE_EXTRAPOLATION, "capped as the ratio nears one"
+    assert wall.update_extrapolation(3e-3) == 1.0, "a growing change (a run) is not extrapolated"
+    wall.rollback()
+    assert wall.update_extrapolation(1e-3) == 1.0, "a new attempt starts without a ratio"
+    assert law.elastic_opening_mm < 0.05 < law.critical_opening_mm
+    # every face opened 0.1 mm, its history at 0.15 (an update went past), committed at 0.05: back to 0.1
+    openings = wall.problem.unknown.x.array[wall._parent[wall._path_dofs]]
+    openings[:] = 0.1
+    wall.problem.unknown.x.array[wall._parent[wall._path_dofs]] = openings
+    wall._set_history(np.full(len(wall._path_dofs), 0.05))
+    wall._committed = wall.max_opening.x.array.copy()
+    wall._set_history(np.full(len(wall._path_dofs), 0.15))
+    assert "0.05 mm from its opening" in wall.augmentation_needed()
+    wall.augment()
+    assert np.allclose(wall.max_opening.x.array[wall._path_dofs], 0.1)
+    assert wall.augmentation_needed() is None
+    wall.problem.unknown.x.array[wall._parent[wall._path_dofs]] = 0.0  # closed again: back to the committed
+    wall.augment()
+    assert np.allclose(wall.max_opening.x.array[wall._path_dofs], 0.05)
+
+
+def test_the_extrapolated_updates_end_at_the_converged_fixed_point_in_fewer_iterations(monkeypatch):
+    """Against plain updates to 1e-5 of delta_c: the shipped extrapolation and tolerance keep every row's force
+    within 0.1 % and the dissipation within 0.5 %, in fewer iterations than plain updates to 3e-4 (0.3 %)."""
+    reference, _ = slit_to_6mm(monkeypatch, **{"liverfx.cohesive.UPDATE_EXTRAPOLATION_SHARE": 0.0,
+                                               "liverfx.cohesive.UPDATE_TOLERANCE": 1e-5})
+    shipped, ended = slit_to_6mm(monkeypatch)
+    plain, _ = slit_to_6mm(monkeypatch, **{"liverfx.cohesive.UPDATE_EXTRAPOLATION_SHARE": 0.0,
+                                           "liverfx.cohesive.UPDATE_TOLERANCE": 3e-4})
+    assert all(ended) and reference[-1]["released_nodes"] >= 2
+    assert [r["released_nodes"] for r in shipped] == [r["released_nodes"] for r in reference]
+    assert largest_force_difference(shipped, reference) < 1e-3
+    assert largest_force_difference(plain, reference) < 3e-3
+    assert shipped[-1]["fracture_energy_Nmm"] == pytest.approx(reference[-1]["fracture_energy_Nmm"], rel=5e-3)
+    assert sum(r["newton_iterations"] for r in shipped) < 0.8 * sum(r["newton_iterations"] for r in plain)
+
+
+def test_the_updates_loosely_solved_end_where_exactly_solved_ones_do(monkeypatch):
+    """Between two damage updates a solve stops at INEXACT_UPDATE_RTOL of the step's residual; the attempt ends
+    with an exact solve, where no opening passes its history: with plain updates (the extrapolation follows the
+    iterates' path) the rows are those of exact solves throughout."""
+    plain = {"liverfx.cohesive.UPDATE_EXTRAPOLATION_SHARE": 0.0}
+    loose, ended = slit_to_6mm(monkeypatch, **plain)
+    exact, _ = slit_to_6mm(monkeypatch, **plain, **{"liverfx.solve.stepper.INEXACT_UPDATE_RTOL": 0.0})
+    assert all(ended) and exact[-1]["released_nodes"] >= 2
+    assert [r["released_nodes"] for r in loose] == [r["released_nodes"] for r in exact]
+    for key in ("force_N", "fracture_energy_Nmm"):
+        assert np.allclose([r[key] for r in loose], [r[key] for r in exact], rtol=1e-5, atol=1e-9), key
+    assert sum(r["newton_iterations"] for r in loose) < sum(r["newton_iterations"] for r in exact)
 
 
 def test_a_new_toughness_or_opening_reaches_the_built_law_and_its_penalty():

@@ -30,8 +30,9 @@ SYMMETRY_PROBE_SCALE = 1e-5
 #: Between two updates of a fixed point (every constraint ``accepts_inexact_solves``: a cohesive law's damage) a
 #: solve stops at this fraction of the step's first residual: the next update moves the solution by more than
 #: the rest of the iterations would. The attempt ends with a solve to the step's own accuracy and checks the
-#: constraints again there. On the main demo this keeps the peak and the final force to 1e-4 of their values and
-#: saves 29 % of the Newton iterations (1784 -> 1274); at 1e-4 the figures moved by 0.2-0.4 %.
+#: constraints again there. On the main demo, with plain damage updates, this kept the peak and the final force to
+#: 1e-4 of their values and saved 29 % of the Newton iterations (1784 -> 1274); stopping at 1e-4 of the first
+#: residual instead moved them by 0.2-0.4 %.
 INEXACT_UPDATE_RTOL = 1e-6
 
 
@@ -205,7 +206,8 @@ class Stepper:
         return iterations
 
     def _update_and_solve(self, label: str, step_accuracy: float, line_search: str | None) -> tuple[int, bool]:
-        """Update every constraint and solve again: (Newton iterations, whether the solve converged).
+        """Update every constraint and solve again: (Newton iterations, whether the solve reached the step's own
+        accuracy; between a fixed point's updates it is asked for :data:`INEXACT_UPDATE_RTOL` only).
 
         When every constraint takes inexact solves between its updates (``accepts_inexact_solves``, a cohesive
         law's damage: a fixed point), a solve that ends at snes_max_it is kept as the next iterate, and the

@@ -111,8 +111,8 @@ def _rows(folder):
 @pytest.mark.slow
 def test_default_demo_shows_deformation_rupture_and_penetration(tmp_path):
     """The main job at its defaults (Gokgol animal #1 + Prony, 2 mm needle, 20 mm at 3 mm/s, axisymmetric, r0 from
-    the 5 % channel-energy rule, the path held by the cohesive law). Measured: peak 1.87 N at 16 mm, the crack
-    running 3.1 mm at 16.5 mm and the force falling to 1.36 N, then cutting on at 1.22-1.31 N to 8.9 mm."""
+    the 5 % channel-energy rule, the path held by the cohesive law). Measured: peak 1.86 N at 16 mm, the crack
+    running 3.1 mm at 16.5 mm and the force falling to 1.34 N, then cutting on at 1.22-1.31 N to 8.9 mm."""
     summary = insertion.main(["--out", str(tmp_path)])
     rows = _rows(tmp_path)
     force = [r["force_N"] for r in rows]

@@ -61,7 +61,8 @@ UPDATE_TOLERANCE = 1e-4
 UPDATE_EXTRAPOLATION_SHARE = 1.0
 #: the most an update multiplies the change by (rho near 1: the fixed point hardly contracts)
 MAX_UPDATE_EXTRAPOLATION = 10.0
-#: most history updates of one solve: a crack's unstable run at fixed tool position takes hundreds
+#: most history updates of one solve: a crack's unstable run at fixed tool position takes about a hundred (the
+#: main demo's rupture step: 65 extrapolated updates, 161 plain ones)
 MAX_UPDATES = 400
 #: one update moves a softening point's history by at most this share of delta_c: a run then proceeds in small
 #: jumps, each solve starting near its solution. A solve that fails after an update is solved again after one a

@@ -59,6 +59,9 @@ from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
 from liverfx.scenario import Scenario
 
 GOAL_RELATIVE_ERROR = 0.10
+#: the energy ledger's columns kept with each row (the rows' own names)
+LEDGER_COLUMNS = ("tool_work_Nmm", "internal_work_Nmm", "friction_work_Nmm", "penalty_energy_Nmm",
+                  "fracture_energy_Nmm")
 
 
 def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float,
@@ -174,6 +177,12 @@ def analyse(needle_mm: float, scenario: Scenario, crack, rows: list[dict], depth
         cut_after_mm = first[-1]["crack_length_mm"] - first[after]["crack_length_mm"]
         result.update({"after_run_mm": first[after]["depth_mm"], "crack_cut_after_run_mm": cut_after_mm,
                        "J_after_run_gokgol_area_J_m2": bottom.value("toughness_J_m2")})
+        # the ledger over the same stage, the first insertion's change less the second's: which energy the force
+        # difference holds beside the damage
+        start_second = min(range(len(second)), key=lambda i: abs(second[i]["depth_mm"] - first[after]["depth_mm"]))
+        result["ledger_difference_after_run_Nmm"] = {
+            key: (first[-1][key] - first[after][key]) - (second[-1][key] - second[start_second][key])
+            for key in LEDGER_COLUMNS}
         if cut_after_mm > 0:
             after_run = double_insertion_toughness(record(first), record(second), diameter_mm=needle_mm,
                                                    stage_start="drop_bottom",
@@ -248,7 +257,7 @@ def main(argv=None) -> None:
                       "reached_time_s": rows[-1]["time_s"] if rows else 0.0}
         result["wall_time_s"] = time.perf_counter() - start
         result["rows"] = [{k: r[k] for k in ("time_s", "depth_mm", "force_N", "crack_length_mm", "released_nodes",
-                                             "release_energy_Nmm", "fracture_energy_Nmm")} for r in rows]
+                                             "release_energy_Nmm", *LEDGER_COLUMNS)} for r in rows]
         figures["needles"][f"{needle:g}"] = result
         if result["status"] != "completed":
             say(f"needle {needle:g} mm: failed at t = {result['reached_time_s']:.3f} s: {result['error']}")
@@ -291,6 +300,13 @@ def main(argv=None) -> None:
                 f"{result['dissipated_after_run_J_m2']:.2f} J/m^2 dissipated there); with Gokgol's area from there "
                 f"{result['J_after_run_gokgol_area_J_m2']:.2f} J/m^2 "
                 f"({percent(result['J_after_run_gokgol_area_J_m2'] / result['given_J_m2'] - 1.0)})")
+        if "ledger_difference_after_run_Nmm" in result:
+            change = result["ledger_difference_after_run_Nmm"]
+            say(f"  the ledger over that stage, the first insertion's change less the second's: tool work "
+                f"{change['tool_work_Nmm']:.4f} N mm, of it the damage {change['fracture_energy_Nmm']:.4f}, the "
+                f"rest of the internal work (stored and viscous) "
+                f"{change['internal_work_Nmm'] - change['fracture_energy_Nmm']:.4f}, friction "
+                f"{change['friction_work_Nmm']:.4f}, the penalty's energy {change['penalty_energy_Nmm']:.4f}")
         say(f"  with Gokgol's area ({result['gokgol_area_mm2']:.1f} mm^2, pi d x travel): J = "
             f"{result['J_with_gokgol_area_J_m2']:.2f} J/m^2 ({percent(result['error_with_gokgol_area'])})")
         say(f"  the first rupture runs the crack {result['first_rupture_run_ahead_mm']:.2f} mm ahead of the tip; "

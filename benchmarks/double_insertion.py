@@ -248,8 +248,7 @@ def main(argv=None) -> None:
             model = Model(scenario)
             model.evaluate(progress=rows.append)
             insertion = model.prepared.driver.insertion
-            path = insertion.crack if insertion.crack is not None else insertion.cohesive
-            result = analyse(needle, scenario, path, rows, args.depth_mm)
+            result = analyse(needle, scenario, insertion.crack_path, rows, args.depth_mm)
             result["status"] = "completed"
         except Exception as failure:  # a failed step or a record without a rupture: say so, keep the others
             traceback.print_exc()

@@ -256,7 +256,6 @@ class CohesiveWall:
         self._step_fraction = math.inf  # the converged openings, taken whole
         self.augment()
         self._step_fraction = UPDATE_STEP_FRACTION
-        self._last_change_mm = None
         self._committed = self.max_opening.x.array.copy()
 
     def rollback(self) -> None:

@@ -213,7 +213,7 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
     run = model.prepared.driver.insertion
     law = model.prepared.law
     channel_energy_N = channel_opening_energy_N(law, r0, tool.radius_mm)
-    path = run.crack if run.crack is not None else run.cohesive  # node release, or a cohesive law
+    path = run.crack_path  # node release, or a cohesive law
     crack_area_per_mm = path.area_per_length_mm  # pi d
     say(f"\nneedle {tool.diameter_mm:g} mm ({tool.tip_angle_deg:g} deg tip), J = {fracture.toughness_J_m2:g} J/m^2, "
         f"r0 = {r0:g} mm, {scenario.loading.value[-1]:g} mm at "

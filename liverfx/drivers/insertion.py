@@ -290,7 +290,7 @@ class ContactInsertion:
         if self.cohesive is not None:
             self.penalty_N_mm3 = self._cohesive_penalty_N_mm3()
         # Shaft friction on the crack path acts on its released part only: the faces the tool slides along.
-        path = crack if crack is not None else cohesive
+        path = self.crack_path
         friction_on_crack_only = path is not None and contact.friction_groups == (path.group,)
         friction_mask = None
         if friction_on_crack_only:
@@ -350,6 +350,12 @@ class ContactInsertion:
                     "around the tool instead of being pushed by it (refine the mesh where the tool enters, or "
                     "shorten the steps)")
         return None
+
+    @property
+    def crack_path(self):
+        """The crack path's model: released node by node (:attr:`crack`) or held by a cohesive law
+        (:attr:`cohesive`); None without a crack path."""
+        return self.crack if self.crack is not None else self.cohesive
 
     @property
     def penalty_length_mm(self) -> float:

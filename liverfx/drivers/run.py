@@ -919,8 +919,8 @@ def render_stress_picture(prepared: PreparedRun, path, *, title: str) -> Path:
         middle = x_low < x_axis - 1e-9  # the tool in the middle of a full slab, not at an axis or symmetry line
         options["tool_outline_mm"] = insertion.contact.tool_outline_mm(
             (x_axis - 2.0 * radius_mm if middle else 0.0, x_axis + 2.0 * radius_mm), 1.1 * g.height_mm)
-        crack_model = insertion.crack if insertion.crack is not None else insertion.cohesive
-        crack = crack_model.opened_points_mm() if crack_model is not None else np.zeros((0, 2))
+        crack_path = insertion.crack_path
+        crack = crack_path.opened_points_mm() if crack_path is not None else np.zeros((0, 2))
         options["crack_points_mm"] = crack
         tip_y_mm = insertion.contact.tip_y_mm + y_offset
         bottom = min([tip_y_mm, *crack[:, 1]]) - 2.0 * radius_mm

@@ -171,6 +171,9 @@ class Stepper:
             # update start next to it and are held to the same, not to rtol times their own start
             rtol = self.solver.snes.getTolerances()[0]
             step_accuracy = rtol * self.solver.initial_residual_norm
+            # a fixed point's solves between its updates stop earlier (INEXACT_UPDATE_RTOL), the last one does not
+            update_accuracy = max(step_accuracy, INEXACT_UPDATE_RTOL * self.solver.initial_residual_norm) \
+                if self._inexact_solves_allowed() else step_accuracy
             violated = self._violated_constraints()
             exact = True
             update = 0
@@ -185,8 +188,9 @@ class Stepper:
                 update += 1
                 for observer in self.update_observers:
                     observer.before_update()
-                solved, exact = self._update_and_solve(f"{label}, augmentation {update}", step_accuracy,
-                                                       line_search)
+                solved, converged = self._update_and_solve(f"{label}, augmentation {update}", update_accuracy,
+                                                           line_search)
+                exact = converged and update_accuracy == step_accuracy
                 iterations += solved
                 self.augmentations_done += 1
                 violated = self._violated_constraints()
@@ -205,9 +209,12 @@ class Stepper:
             raise
         return iterations
 
-    def _update_and_solve(self, label: str, step_accuracy: float, line_search: str | None) -> tuple[int, bool]:
-        """Update every constraint and solve again: (Newton iterations, whether the solve reached the step's own
-        accuracy; between a fixed point's updates it is asked for :data:`INEXACT_UPDATE_RTOL` only).
+    def _inexact_solves_allowed(self) -> bool:
+        return bool(self.augmented) and all(getattr(c, "accepts_inexact_solves", False) for c in self.augmented)
+
+    def _update_and_solve(self, label: str, accuracy: float, line_search: str | None) -> tuple[int, bool]:
+        """Update every constraint and solve again to the absolute residual ``accuracy``: (Newton iterations,
+        whether the solve converged).
 
         When every constraint takes inexact solves between its updates (``accepts_inexact_solves``, a cohesive
         law's damage: a fixed point), a solve that ends at snes_max_it is kept as the next iterate, and the
@@ -215,11 +222,7 @@ class Stepper:
         stalled in one solve at 2.4e-4 N, however short its update). A constraint whose update can be taken in
         smaller parts (``shorten_update()`` True) is, when the solve fails otherwise: the state and every
         multiplier go back to before the update, which is taken again shorter."""
-        inexact_allowed = bool(self.augmented) and all(getattr(c, "accepts_inexact_solves", False)
-                                                       for c in self.augmented)
-        rtol = self.solver.snes.getTolerances()[0]
-        update_accuracy = max(step_accuracy, INEXACT_UPDATE_RTOL / rtol * step_accuracy) \
-            if inexact_allowed and 0.0 < rtol < INEXACT_UPDATE_RTOL else step_accuracy
+        inexact_allowed = self._inexact_solves_allowed()
         start = self.problem.unknown.x.array.copy()
         values = [constraint.multiplier_values() for constraint in self.augmented]
         iterations = 0
@@ -229,7 +232,7 @@ class Stepper:
             for observer in self.update_observers:
                 observer.after_update()
             try:
-                iterations += self._solve_and_check(label, update_accuracy, line_search)
+                iterations += self._solve_and_check(label, accuracy, line_search)
             except SolverDivergedError as failure:
                 if inexact_allowed and failure.reason == PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT:
                     self.solver.take_last_iterate()
@@ -246,7 +249,7 @@ class Stepper:
             for constraint in self.augmented:
                 if hasattr(constraint, "update_converged"):
                     constraint.update_converged()
-            return iterations, update_accuracy == step_accuracy
+            return iterations, True
 
     def _violated_constraints(self) -> list[str]:
         return [found for found in (c.augmentation_needed() for c in self.augmented) if found]

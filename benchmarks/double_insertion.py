@@ -1,7 +1,7 @@
 """Gokgol's toughness method on the simulation's own double insertion (issue 15): does it give back the J it was given?
 
     .venv/bin/python benchmarks/double_insertion.py [--needles-mm 2 4] [--depth-mm 20] [--height-mm 30] [--hold-s 0]
-        [--node-release [--push-held-tissue] [--tip-cuts [--penalty-length-mm 0.5]]]
+        [--node-release [--push-held-tissue] [--tip-cuts [--penalty-length-mm 0.5]]] [--elastic]
         [--out benchmarks/results/double-insertion-DATE]
 
 For each needle, the main demo's scenario (through the demo's own ``demo_scenario``: animal #1's liver, Gokgol's tip
@@ -10,7 +10,9 @@ driven 0 -> ``--depth-mm`` -> 0 -> ``--depth-mm`` at 3 mm/s in a block ``--heigh
 optionally held ``--hold-s`` at the top of each insertion, at the demo's 0.5 mm per output step. ``--node-release``
 takes the demo's ``--node-release`` file (Gokgol's own rule); with it ``--push-held-tissue`` sets
 ``[solver.contact] push_held_tissue``, and ``--tip-cuts`` that and ``[fracture] tip_cuts`` (the tip cuts the held
-front at J pi d), with the penalty over ``--penalty-length-mm`` (``penalty_length_mm``). The crack opened (and the
+front at J pi d), with the penalty over ``--penalty-length-mm`` (``penalty_length_mm``). ``--elastic`` takes
+the tissue without its Prony series (``[material] viscous = false``): the ledger's rest of the internal work is then
+stored energy alone, with no viscous dissipation in it. The crack opened (and the
 cohesive damage) or released in the first insertion stays so through the retraction, and the second insertion goes
 through it.
 
@@ -66,10 +68,11 @@ LEDGER_COLUMNS = ("tool_work_Nmm", "internal_work_Nmm", "friction_work_Nmm", "pe
 
 def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float,
                               push_held_tissue: bool = False, penalty_length_mm: float | None = None,
-                              node_release: bool = False, height_mm: float | None = None) -> Scenario:
+                              node_release: bool = False, height_mm: float | None = None,
+                              elastic: bool = False) -> Scenario:
     """The double insertion, the path held by the cohesive law or with ``node_release`` released node by node;
     with ``penalty_length_mm`` the tip cuts the held front (and pushes it); ``height_mm`` the block's height (the
-    demo's if None)."""
+    demo's if None); ``elastic``: the tissue without its Prony series (no viscous dissipation)."""
     cuts = penalty_length_mm is not None
     if not node_release and (cuts or push_held_tissue):
         raise ValueError("double insertion: the cohesive path has no held line to push or cut: add --node-release")
@@ -83,6 +86,8 @@ def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float,
         base = base.with_changes(changes)
     if height_mm is not None:
         base = base.with_changes({"geometry.height_mm": height_mm})
+    if elastic:
+        base = base.with_changes({"material.viscous": False, "material.prony": None})
     if depth_mm + 4.0 > base.geometry.height_mm:  # the refined path 2 mm past the top, 2 mm above the base
         raise ValueError(f"double insertion: --depth-mm {depth_mm:g} needs a block at least 4 mm higher, "
                          f"--height-mm is {base.geometry.height_mm:g}")
@@ -213,6 +218,8 @@ def main(argv=None) -> None:
                         help="with --tip-cuts: [solver.contact] penalty_length_mm")
     parser.add_argument("--node-release", action="store_true",
                         help="the demo's --node-release: the axis released node by node (Gokgol's rule)")
+    parser.add_argument("--elastic", action="store_true",
+                        help="the tissue without its Prony series: what the viscous dissipation adds to the work")
     parser.add_argument("--out", type=Path, help="STEM: keeps STEM.txt and STEM.json")
     args = parser.parse_args(argv)
     if not args.node_release and (args.tip_cuts or args.push_held_tissue):
@@ -228,7 +235,7 @@ def main(argv=None) -> None:
     try:
         scenarios = {needle: double_insertion_scenario(needle, args.depth_mm, args.hold_s, args.push_held_tissue,
                                                        args.penalty_length_mm if args.tip_cuts else None,
-                                                       args.node_release, args.height_mm)
+                                                       args.node_release, args.height_mm, args.elastic)
                      for needle in args.needles_mm}
     except ValueError as refusal:
         parser.error(str(refusal))
@@ -239,7 +246,8 @@ def main(argv=None) -> None:
         f"{'yes' if args.push_held_tissue or args.tip_cuts else 'no'}, the tip cuts it: "
         f"{f'yes (penalty length {args.penalty_length_mm:g} mm)' if args.tip_cuts else 'no'}"
         + (f"; block {scenarios[args.needles_mm[0]].geometry.height_mm:g} mm high; the path "
-           + ("released node by node" if args.node_release else "held by the cohesive law")))
+           + ("released node by node" if args.node_release else "held by the cohesive law"))
+        + ("; the tissue elastic (no Prony series)" if args.elastic else ""))
     figures = {"arguments": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
                "needles": {}}
     for needle, scenario in scenarios.items():

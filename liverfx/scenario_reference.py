@@ -102,7 +102,9 @@ KEYS: tuple[Key, ...] = (
     _k("tool", "radius_mm, diameter_mm", REQUIRED, "one of the two; smaller than the block radius or half width"),
     _k("tool", "tip_angle_deg", Rule("Gokgol's angle: 12/18/24/30 degrees for the 2/3/4/5 mm needles"), "in (0, "
        "180); required for other diameters", "needle"),
-    _k("tool", "tip_radius_mm", 0.0, "in [0, diameter/2): the tip rounded with this radius (0: sharp)", "needle"),
+    _k("tool", "tip_radius_mm", 0.0, "in [0, diameter/2): the tip rounded with this radius (0: sharp, as Gokgol's "
+       "needles, his Fig. 4); 0 with the cohesive crack in a channel, where the real needle's rounded apex lies "
+       "inside the channel", "needle"),
     _k("tool", "friction_coefficient", 0.0, ">= 0; 0 for flat_punch (bonded) and smooth_punch (free)"),
     _k("tool", "shaft_friction", None, "the table [tool.shaft_friction]", "crack"),
     _k("tool.shaft_friction", "preset", None, "\"okamura2004.bovine_liver\" (Okamura 2004 Table I, the means): "

@@ -329,3 +329,15 @@ def test_a_new_toughness_or_opening_reaches_the_built_law_and_its_penalty():
     assert wall.law.fracture_energy_N_mm == pytest.approx(90.0 * 1e-3 * 1.0 / r0)
     assert wall.law.critical_opening_mm == 0.2
     assert float(insertion.contact.penalty.value) == pytest.approx(10.0 * wall.law.initial_stiffness_N_mm3)
+
+
+def test_a_rounded_tip_in_the_channel_is_refused_with_the_cohesive_crack():
+    """The channel model rounds the shifted cone's apex on the wall: there it presses the face along the path
+    (measured with 0.05 mm on the main demo: 22906 Newton iterations, the tissue 7.6 mm inside the tool at
+    2.5 mm, the balance open by 13 %), while the real needle's rounded apex lies inside the channel."""
+    from liverfx.model import Model
+
+    scenario = demo_file().with_changes({**COHESIVE, "tool.tip_radius_mm": 0.05})
+    with pytest.raises(ScenarioError, match=re_escape("[tool] tip_radius_mm must be 0 with the cohesive crack in a "
+                                                      "channel")):
+        Model(scenario)

@@ -399,6 +399,12 @@ class _ContactDriver:
         spec, r0 = scenario.tool, layout.channel_radius_mm
         if spec.kind == "needle":
             needle = Needle(spec.diameter_mm, spec.tip_angle_deg, tip_radius_mm=spec.tip_radius_mm)
+            if r0 > 0.0 and needle.rounded_tip and scenario.fracture.model == "cohesive":
+                raise _error(scenario, "[tool] tip_radius_mm", f"must be 0 with the cohesive crack in a channel "
+                             f"(radius {r0:g} mm): the channel model rounds the cone's apex on the channel wall, "
+                             f"where it presses the face along the path instead of wedging it open (the real "
+                             f"needle's rounded apex lies inside the channel, where there is no tissue)",
+                             needle.tip_radius_mm)
             if r0 > 0.0 and needle.tip_radius_mm >= needle.shaft_radius_mm - r0:
                 raise _error(scenario, "[tool] tip_radius_mm", f"must be below the needle radius minus the channel "
                              f"radius ({needle.shaft_radius_mm - r0:g} mm): the tip sits on the channel wall",

@@ -4,6 +4,7 @@ import csv
 import json
 import math
 
+import numpy as np
 import pytest
 from mpi4py import MPI
 
@@ -61,7 +62,7 @@ def test_the_needle_comparison_overlays_the_curves_and_tabulates_each_needle(tmp
                    "channel_radius_mm": 0.1 * diameter, "peak_force_N": peak, "puncture_depth_mm": puncture,
                    "mean_force_after_puncture_N": insertion.mean_force_after_puncture_N(needle_rows),
                    "force_at_max_depth_N": peak / 3, "crack_length_mm": 4.0,
-                   "first_rupture_crack_area_mm2": 12.5 * diameter, "second_rupture_depth_mm": None,
+                   "first_drop_crack_area_mm2": 12.5 * diameter, "first_drop_bottom_depth_mm": None,
                    "freed_energy_over_fracture_cost": 1.25 if diameter == 2.0 else None}
         results[diameter] = {"rows": needle_rows, "summary": summary}
     printed = []
@@ -72,11 +73,11 @@ def test_the_needle_comparison_overlays_the_curves_and_tabulates_each_needle(tmp
     assert [float(r["needle_diameter_mm"]) for r in table] == [2.0, 4.0]
     assert [float(r["mean_force_after_puncture_N"]) for r in table] == pytest.approx([2 / 3, 1.0])
     assert [float(r["puncture_depth_mm"]) for r in table] == [5.0, 7.0]
-    # the crack the first rupture opens, beside Gokgol's Table 1 (three animals) for that needle
-    assert [float(r["first_rupture_crack_area_mm2"]) for r in table] == [25.0, 50.0]
+    # the crack the first drop opens, beside Gokgol's Table 1 (three animals) for that needle
+    assert [float(r["first_drop_crack_area_mm2"]) for r in table] == [25.0, 50.0]
     assert [(float(r["gokgol_table1_dA_min_mm2"]), float(r["gokgol_table1_dA_max_mm2"])) for r in table] == \
         [(8.07, 11.42), (54.39, 78.74)]
-    assert all(math.isnan(float(r["second_rupture_depth_mm"])) for r in table)
+    assert all(math.isnan(float(r["first_drop_bottom_depth_mm"])) for r in table)
     assert float(table[0]["freed_energy_over_fracture_cost"]) == 1.25
     assert math.isnan(float(table[1]["freed_energy_over_fracture_cost"]))
     assert (out / "needles.png").stat().st_size > 10_000
@@ -89,6 +90,24 @@ def test_freed_over_cost_is_the_last_rows_freed_energy_over_the_cracks_cost():
             {"release_energy_Nmm": 0.3, "fracture_energy_Nmm": 0.6}]
     assert insertion.freed_over_cost(rows) == 0.5
     assert insertion.freed_over_cost(rows[:1]) is None
+
+
+def test_the_first_drops_crack_is_what_opens_from_its_peak_to_its_bottom_however_finely_sampled():
+    """A peak at 5 mm, the force falling to a third by 6.5 mm while the crack opens 1 mm at once and runs on to
+    5 mm, then the needle cutting on: the drop's crack is 5 mm on a coarse and on a fine sampling of the same
+    curve, where the first row that opens any crack holds the less of it the finer the sampling."""
+    def curve(depth):
+        force = depth / 5.0 if depth <= 5.0 else max(1.0 - (depth - 5.0) / 1.5 * (2.0 / 3.0), 1.0 / 3.0) + \
+            0.05 * max(depth - 6.5, 0.0)
+        crack = 1.0 + 4.0 * min(max((depth - 5.0) / 1.5, 0.0), 1.0) + max(depth - 6.5, 0.0) if depth > 5.0 else 0.0
+        return {"depth_mm": depth, "force_N": force, "crack_length_mm": crack, "released_nodes": int(crack)}
+
+    for step in (0.25, 0.0625):
+        rows = [curve(d) for d in np.arange(step, 10.0 + 1e-9, step)]
+        drop = insertion.first_drop_crack(rows)
+        assert drop["peak_depth_mm"] == pytest.approx(5.0) and drop["bottom_depth_mm"] == pytest.approx(6.5)
+        assert drop["crack_mm"] == pytest.approx(5.0)
+    assert insertion.first_drop_crack([curve(d) for d in (1.0, 2.0, 3.0)]) is None
 
 
 def test_rupture_events_are_the_rows_where_the_crack_grew():

@@ -46,6 +46,8 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
+from liverfx.analysis.records import drop_threshold_N, first_drop
+from liverfx.analysis.toughness import DROP_NOISE_FACTOR
 from liverfx.forms import compile_seconds
 from liverfx.fracture import J_M2_TO_N_MM, channel_opening_energy_N
 from liverfx.io import atomic_write_text, write_csv, write_json
@@ -232,7 +234,7 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         rows = model.evaluate(progress=progress).rows
         wall = time.perf_counter() - start
     first = first_release_index(rows)
-    ruptures = rupture_events(rows, path.start_length_mm)
+    drop = first_drop_crack(rows)
     solver = run.stepper.solver.timings
     release = run.release_controller
     trials = release.trial_log
@@ -247,11 +249,10 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
         "force_at_max_depth_N": float(rows[-1]["force_N"]),
         "mean_force_after_puncture_N": mean_force_after_puncture_N(rows),
         "crack_length_mm": rows[-1]["crack_length_mm"],
-        # The crack the first rupture opens stands until the second: Gokgol's dA (Table 1), the area over which a
-        # double insertion's force difference is integrated.
-        "first_rupture_crack_area_mm2": (ruptures[0]["crack_after_mm"] - ruptures[0]["crack_before_mm"])
-        * crack_area_per_mm if ruptures else None,
-        "second_rupture_depth_mm": ruptures[1]["depth_mm"] if len(ruptures) > 1 else None,
+        # The crack the first rupture opens, beside Gokgol's dA (Table 1), over the first force drop: the rows
+        # where the crack first grew depend on the output step, the drop does not (first_drop_crack).
+        "first_drop_crack_area_mm2": None if drop is None else drop["crack_mm"] * crack_area_per_mm,
+        "first_drop_bottom_depth_mm": None if drop is None else drop["bottom_depth_mm"],
         "freed_energy_over_fracture_cost": freed_over_cost(rows) if run.crack is not None else None,
         "fracture_model": fracture.model,
         # Over the steps where the tool has done at least 1 % of its final work: at first contact the work is
@@ -288,6 +289,21 @@ def insert(args, diameter_mm: float | None, comm, say) -> dict:
 def first_release_index(rows) -> int | None:
     """The row of the first rupture (the first with a released node), or None."""
     return next((i for i, r in enumerate(rows) if r["released_nodes"] > 0), None)
+
+
+def first_drop_crack(rows) -> dict | None:
+    """The first force drop by Gokgol's rule (:func:`liverfx.analysis.records.first_drop`, larger than
+    ``DROP_NOISE_FACTOR`` times the record's noise): its peak's and bottom's depths and the crack length it opens
+    from the one to the other (mm), or None without a drop. On the main demo this area is 32.3, 29.1, 30.5 and
+    30.5 mm^2 at 20, 40, 80 and 160 output steps, where the crack opened in the first row that opens any is
+    32.3, 19.7, 14.8 and 6.3 mm^2: with finer steps that row holds less of the drop."""
+    force = np.array([r["force_N"] for r in rows])
+    drop = first_drop(force, drop_threshold_N(force, DROP_NOISE_FACTOR))
+    if drop is None:
+        return None
+    peak, bottom = rows[drop.peak_index], rows[drop.bottom_index]
+    return {"peak_depth_mm": peak["depth_mm"], "bottom_depth_mm": bottom["depth_mm"],
+            "crack_mm": bottom["crack_length_mm"] - peak["crack_length_mm"]}
 
 
 def rupture_events(rows, start_crack_mm: float = 0.0) -> list[dict]:
@@ -358,7 +374,7 @@ def write_outputs(result, out: Path, comm, say) -> None:
 #: The per-needle comparison of --all-needles (needles.csv), from each needle's summary.
 NEEDLE_COLUMNS = ("needle_diameter_mm", "tip_angle_deg", "toughness_J_m2", "channel_radius_mm", "peak_force_N",
                   "puncture_depth_mm", "mean_force_after_puncture_N", "force_at_max_depth_N", "crack_length_mm",
-                  "first_rupture_crack_area_mm2", "second_rupture_depth_mm", "gokgol_table1_dA_min_mm2",
+                  "first_drop_crack_area_mm2", "first_drop_bottom_depth_mm", "gokgol_table1_dA_min_mm2",
                   "gokgol_table1_dA_max_mm2", "freed_energy_over_fracture_cost")
 
 
@@ -396,17 +412,17 @@ def write_needle_comparison(results: dict, out: Path, comm, say) -> None:
         return f"{value:{spec}}" if value is not None else f"{'none':>{spec.split('.')[0]}}"
 
     say(f"\n{'needle mm':>10}{'tip deg':>9}{'J J/m^2':>9}{'peak N':>9}{'puncture mm':>13}{'after N':>9}"
-        f"{'dA mm^2':>9}{'2nd mm':>8}{'Gokgol dA':>13}{'freed/cost':>12}")
+        f"{'dA mm^2':>9}{'bottom mm':>11}{'Gokgol dA':>13}{'freed/cost':>12}")
     for s in summaries:
         gokgol = (f"{s['gokgol_table1_dA_min_mm2']:.1f}-{s['gokgol_table1_dA_max_mm2']:.1f}"
                   if s["gokgol_table1_dA_min_mm2"] is not None else "-")
         say(f"{s['needle_diameter_mm']:10g}{s['tip_angle_deg']:9g}{s['toughness_J_m2']:9g}"
             f"{s['peak_force_N']:9.4f}{cell(s['puncture_depth_mm'], '13.2f')}"
-            f"{cell(s['mean_force_after_puncture_N'], '9.4f')}{cell(s['first_rupture_crack_area_mm2'], '9.1f')}"
-            f"{cell(s['second_rupture_depth_mm'], '8.2f')}{gokgol:>13}"
+            f"{cell(s['mean_force_after_puncture_N'], '9.4f')}{cell(s['first_drop_crack_area_mm2'], '9.1f')}"
+            f"{cell(s['first_drop_bottom_depth_mm'], '11.2f')}{gokgol:>13}"
             f"{cell(s['freed_energy_over_fracture_cost'], '12.3f')}")
-    say(f"(after: the force averaged over depth after the puncture; dA: the crack area the first rupture opens, "
-        f"which stands until the second (2nd: its depth), beside Gokgol's Table 1 over three animals; "
+    say(f"(after: the force averaged over depth after the puncture; dA: the crack area opened over the first "
+        f"force drop, from its peak to its bottom (bottom: its depth), beside Gokgol's Table 1 over three animals; "
         f"freed/cost: the energy the releases freed over J x the area they cut) -> "
         f"{out / 'needles.csv'}, {out / 'needles.png'}")
 

@@ -294,9 +294,8 @@ def first_release_index(rows) -> int | None:
 def first_drop_crack(rows) -> dict | None:
     """The first force drop by Gokgol's rule (:func:`liverfx.analysis.records.first_drop`, larger than
     ``DROP_NOISE_FACTOR`` times the record's noise): its peak's and bottom's depths and the crack length it opens
-    from the one to the other (mm), or None without a drop. On the main demo this area is 32.3, 29.1, 30.5 and
-    30.5 mm^2 at 20, 40, 80 and 160 output steps, where the crack opened in the first row that opens any is
-    32.3, 19.7, 14.8 and 6.3 mm^2: with finer steps that row holds less of the drop."""
+    from the one to the other (mm), or None without a drop. The first row that opens any crack holds less of the
+    drop the finer the output step; the drop's crack does not depend on it (README, the axisymmetric section)."""
     force = np.array([r["force_N"] for r in rows])
     drop = first_drop(force, drop_threshold_N(force, DROP_NOISE_FACTOR))
     if drop is None:

@@ -53,17 +53,42 @@ from _report import Report
 from mpi4py import MPI
 
 import liverfx  # noqa: F401  (the package first: its _compat settles the dolfinx version)
+import dolfinx.fem
 from liverfx.analysis.toughness import double_insertion_toughness
 from liverfx.demos.insertion import demo_scenario, parse_arguments, peak_row, rupture_events
+from liverfx.forms import compile_form
 from liverfx.fracture import J_M2_TO_N_MM
 from liverfx.model import Model
 from liverfx.papers import GOKGOL_TIP_ANGLE_DEG
 from liverfx.scenario import Scenario
 
 GOAL_RELATIVE_ERROR = 0.10
-#: the energy ledger's columns kept with each row (the rows' own names)
+#: the energy ledger's columns kept with each row (the rows' own names), and the stored energies beside them
+#: (:class:`StoredEnergies`)
 LEDGER_COLUMNS = ("tool_work_Nmm", "internal_work_Nmm", "friction_work_Nmm", "penalty_energy_Nmm",
-                  "fracture_energy_Nmm")
+                  "fracture_energy_Nmm", "equilibrium_energy_Nmm", "face_stored_energy_Nmm")
+
+
+class StoredEnergies:
+    """At a row, the whole body's stored energies that the ledger's internal work holds beside the damage: the
+    bulk's equilibrium branch (the law's strain energy; with a Prony series alpha_inf times its base law's, whose
+    stress alpha_inf S0 is that energy's derivative) and the cohesive face's elastic energy. What the internal work
+    holds beyond them and the damage is the Prony arms' work: their stored energy and their dissipation."""
+
+    def __init__(self, model):
+        self.model, self._form = model, None
+
+    def __call__(self) -> dict:
+        insertion = self.model.prepared.driver.insertion
+        problem = insertion.problem
+        if self._form is None:
+            law = problem.law
+            base, share = (law.base, law.alpha_infinity) if hasattr(law, "alpha_infinity") else (law, 1.0)
+            self._form = compile_form(share * base.strain_energy(problem.H) * problem.kinematics.weight * problem.dx,
+                                      label="equilibrium_energy")
+        bulk = problem.mesh.comm.allreduce(dolfinx.fem.assemble_scalar(self._form), op=MPI.SUM)
+        face = insertion.cohesive.stored_energy_Nmm() if insertion.cohesive is not None else 0.0
+        return {"equilibrium_energy_Nmm": insertion.ledger.symmetry_factor * bulk, "face_stored_energy_Nmm": face}
 
 
 def double_insertion_scenario(needle_mm: float, depth_mm: float, hold_s: float,
@@ -254,7 +279,8 @@ def main(argv=None) -> None:
         rows, start = [], time.perf_counter()
         try:
             model = Model(scenario)
-            model.evaluate(progress=rows.append)
+            stored = StoredEnergies(model)
+            model.evaluate(progress=lambda row: rows.append({**row, **stored()}))
             insertion = model.prepared.driver.insertion
             result = analyse(needle, scenario, insertion.crack_path, rows, args.depth_mm)
             result["status"] = "completed"
@@ -314,6 +340,11 @@ def main(argv=None) -> None:
                 f"rest of the internal work (stored and viscous) "
                 f"{change['internal_work_Nmm'] - change['fracture_energy_Nmm']:.4f}, friction "
                 f"{change['friction_work_Nmm']:.4f}, the penalty's energy {change['penalty_energy_Nmm']:.4f}")
+            arms = (change["internal_work_Nmm"] - change["fracture_energy_Nmm"] - change["equilibrium_energy_Nmm"]
+                    - change["face_stored_energy_Nmm"])
+            say(f"  the rest of the internal work: the bulk's equilibrium energy {change['equilibrium_energy_Nmm']:.4f}"
+                f" N mm, the face's elastic energy {change['face_stored_energy_Nmm']:.4f}, the Prony arms' work "
+                f"(their stored energy and dissipation) {arms:.4f}")
         say(f"  with Gokgol's area ({result['gokgol_area_mm2']:.1f} mm^2, pi d x travel): J = "
             f"{result['J_with_gokgol_area_J_m2']:.2f} J/m^2 ({percent(result['error_with_gokgol_area'])})")
         say(f"  the first rupture runs the crack {result['first_rupture_run_ahead_mm']:.2f} mm ahead of the tip; "

@@ -117,6 +117,15 @@ def traction_MPa(opening, max_opening, peak_MPa, elastic_mm, critical_mm, ops=NU
     return ops.where(ops.gt(opening, 0.0), opening_stiffness * opening, peak_MPa / elastic_mm * opening)
 
 
+def stored_energy_N_mm(opening, max_opening, peak_MPa, elastic_mm, critical_mm, ops=NUMPY_OPS):
+    """Elastic energy per mm^2 of face at ``opening`` with the history ``max_opening``: the secant spring's on
+    opening, the initial stiffness's on closing. With :func:`dissipated_energy_N_mm` it is the work the traction
+    has done along any path of the law."""
+    opening_stiffness = secant_stiffness_N_mm3(max_opening, peak_MPa, elastic_mm, critical_mm, ops)
+    return ops.where(ops.gt(opening, 0.0), 0.5 * opening_stiffness * opening * opening,
+                     0.5 * peak_MPa / elastic_mm * opening * opening)
+
+
 def dissipated_energy_N_mm(max_opening, peak_MPa, elastic_mm, critical_mm, ops=NUMPY_OPS):
     """Energy dissipated per mm^2 of face by the history ``max_opening``: the area under the envelope up to it
     minus what the secant would give back, sigma_c (h - delta_0) / 2 on the softening branch, sigma_c delta_c / 2
@@ -213,6 +222,8 @@ class CohesiveWall:
         h = ufl.max_value(self.max_opening, 0.0)
         self._dissipated_form = compile_form(dissipated_energy_N_mm(h, *numbers, ops=UFL_OPS) * weight * self.ds,
                                              label="cohesive_dissipated")
+        self._stored_form = compile_form(stored_energy_N_mm(opening, h, *numbers, ops=UFL_OPS) * weight * self.ds,
+                                         label="cohesive_stored")
         self._opened_form = compile_form(ufl.conditional(ufl.ge(h, c["critical_mm"]), 1.0, 0.0) * self.ds,
                                          label="cohesive_opened")
         self._zone_form = compile_form(ufl.conditional(ufl.And(ufl.gt(h, c["elastic_mm"]),
@@ -341,6 +352,10 @@ class CohesiveWall:
     def dissipated_Nmm(self) -> float:
         """Energy the face's damage has dissipated, whole body (N mm)."""
         return self.symmetry_factor * self._total(self._dissipated_form)
+
+    def stored_energy_Nmm(self) -> float:
+        """Elastic energy the face holds at the current opening and history, whole body (N mm)."""
+        return self.symmetry_factor * self._total(self._stored_form)
 
     def opened_length_mm(self) -> float:
         """Reference length of path opened to the critical opening (the crack), precut included."""

@@ -10,7 +10,8 @@ from mpi4py import MPI
 from scipy.integrate import quad
 
 from liverfx.cohesive import (MAX_UPDATE_EXTRAPOLATION, UPDATE_EXTRAPOLATION_SHARE, BilinearCohesiveLaw,
-                              CohesiveSpec, dissipated_energy_N_mm, secant_stiffness_N_mm3, traction_MPa)
+                              CohesiveSpec, dissipated_energy_N_mm, secant_stiffness_N_mm3, stored_energy_N_mm,
+                              traction_MPa)
 from liverfx.drivers.insertion import ContactInsertion, InsertionLayout, SolverSettings, ToolPath
 from liverfx.geometry.shapes import rectangle
 from liverfx.geometry.tools import Needle
@@ -43,6 +44,23 @@ def test_the_dissipated_energy_is_the_work_to_the_history_less_what_the_secant_g
     assert dissipated_energy_N_mm(history_mm, *NUMBERS) == pytest.approx(work - given_back, abs=1e-12)
     if history_mm >= LAW.critical_opening_mm:
         assert dissipated_energy_N_mm(history_mm, *NUMBERS) == pytest.approx(LAW.fracture_energy_N_mm)
+
+
+def test_the_stored_and_dissipated_energies_are_the_tractions_work_along_any_path_of_the_law():
+    """Open to 0.15 mm (softening), close to -0.01 mm (the initial stiffness), open again to 0.2 mm: at every
+    point of the path the traction's work so far is the stored energy at the opening and history there plus the
+    dissipated energy of the history."""
+    sigma, d0, dc = NUMBERS
+    path = np.concatenate([np.linspace(0.0, 0.15, 3001), np.linspace(0.15, -0.01, 3001)[1:],
+                           np.linspace(-0.01, 0.2, 3001)[1:]])
+    history = np.maximum.accumulate(np.maximum(path, 0.0))
+    traction = np.array([traction_MPa(d, h, *NUMBERS) for d, h in zip(path, history)])
+    work = np.concatenate([[0.0], np.cumsum(0.5 * (traction[1:] + traction[:-1]) * np.diff(path))])
+    energy = np.array([stored_energy_N_mm(d, h, *NUMBERS) + dissipated_energy_N_mm(h, *NUMBERS)
+                       for d, h in zip(path, history)])
+    assert np.max(np.abs(work - energy)) < 1e-6 * LAW.fracture_energy_N_mm
+    assert stored_energy_N_mm(0.15, 0.15, *NUMBERS) > 0.0 and stored_energy_N_mm(0.3, 0.3, *NUMBERS) == 0.0
+    assert stored_energy_N_mm(-0.01, 0.2, *NUMBERS) == pytest.approx(0.5 * sigma / d0 * 1e-4)
 
 
 @pytest.mark.parametrize("field, value", [("fracture_energy_N_mm", 0.0), ("critical_opening_mm", -1.0),

@@ -73,7 +73,8 @@ class StoredEnergies:
     """At a row, the whole body's stored energies that the ledger's internal work holds beside the damage: the
     bulk's equilibrium branch (the law's strain energy; with a Prony series alpha_inf times its base law's, whose
     stress alpha_inf S0 is that energy's derivative) and the cohesive face's elastic energy. What the internal work
-    holds beyond them and the damage is the Prony arms' work: their stored energy and their dissipation."""
+    holds beyond them and the damage is the Prony arms' work (their stored energy and their dissipation), with the
+    ledger's integration error: its trapezoids, and the face's work booked along the update loop's solves."""
 
     def __init__(self, model):
         self.model, self._form = model, None
@@ -343,8 +344,8 @@ def main(argv=None) -> None:
             arms = (change["internal_work_Nmm"] - change["fracture_energy_Nmm"] - change["equilibrium_energy_Nmm"]
                     - change["face_stored_energy_Nmm"])
             say(f"  the rest of the internal work: the bulk's equilibrium energy {change['equilibrium_energy_Nmm']:.4f}"
-                f" N mm, the face's elastic energy {change['face_stored_energy_Nmm']:.4f}, the Prony arms' work "
-                f"(their stored energy and dissipation) {arms:.4f}")
+                f" N mm, the face's elastic energy {change['face_stored_energy_Nmm']:.4f}, what is left {arms:.4f} (the "
+                f"Prony arms' stored energy and dissipation, with the ledger's integration error)")
         say(f"  with Gokgol's area ({result['gokgol_area_mm2']:.1f} mm^2, pi d x travel): J = "
             f"{result['J_with_gokgol_area_J_m2']:.2f} J/m^2 ({percent(result['error_with_gokgol_area'])})")
         say(f"  the first rupture runs the crack {result['first_rupture_run_ahead_mm']:.2f} mm ahead of the tip; "

@@ -84,7 +84,9 @@ class StoredEnergies:
         problem = insertion.problem
         if self._form is None:
             law = problem.law
-            base, share = (law.base, law.alpha_infinity) if hasattr(law, "alpha_infinity") else (law, 1.0)
+            # alpha_inf from the arms' symbols, as the Prony state takes them: the law's Constants once it has them
+            base, share = (law.base, 1.0 - sum(alpha for alpha, _ in law.arm_symbols(problem.H))) \
+                if hasattr(law, "arm_symbols") else (law, 1.0)
             self._form = compile_form(share * base.strain_energy(problem.H) * problem.kinematics.weight * problem.dx,
                                       label="equilibrium_energy")
         bulk = problem.mesh.comm.allreduce(dolfinx.fem.assemble_scalar(self._form), op=MPI.SUM)

@@ -122,6 +122,22 @@ def test_the_slit_dissipates_J_per_area_opened(double_insertion):
     assert cost_per_mm * opened <= dissipated <= cost_per_mm * (opened + zone) * (1 + 1e-9)
 
 
+def test_the_faces_stored_energy_is_half_its_traction_times_its_opening(double_insertion):
+    """The law is secant-linear on opening and linear on closing, so at any opening and history the face's elastic
+    energy is T delta / 2: the assembled energy against the traction form the residual uses, after the slit was
+    cut, retracted and cut again (softened, opened and closed points)."""
+    import dolfinx.fem
+
+    from liverfx.forms import compile_form
+
+    wall = double_insertion[0].cohesive
+    opening = wall.problem.unknown[wall.component]
+    half_work = compile_form(0.5 * wall.traction * opening * wall.problem.kinematics.weight * wall.ds)
+    expected = wall.symmetry_factor * MPI.COMM_WORLD.allreduce(dolfinx.fem.assemble_scalar(half_work), op=MPI.SUM)
+    assert expected > 0.0
+    assert wall.stored_energy_Nmm() == pytest.approx(expected, rel=1e-10)
+
+
 def test_the_crack_to_draw_is_the_opened_vertices_from_the_mouth_down(double_insertion):
     run, rows, _ = double_insertion
     points = run.cohesive.opened_points_mm()

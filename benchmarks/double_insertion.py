@@ -12,7 +12,8 @@ takes the demo's ``--node-release`` file (Gokgol's own rule); with it ``--push-h
 ``[solver.contact] push_held_tissue``, and ``--tip-cuts`` that and ``[fracture] tip_cuts`` (the tip cuts the held
 front at J pi d), with the penalty over ``--penalty-length-mm`` (``penalty_length_mm``). ``--elastic`` takes
 the tissue without its Prony series (``[material] viscous = false``): the ledger's rest of the internal work is then
-stored energy alone, with no viscous dissipation in it. The crack opened (and the
+stored energy alone, with no viscous dissipation in it, and what it holds beyond the stored energies is the
+ledger's integration error. The crack opened (and the
 cohesive damage) or released in the first insertion stays so through the retraction, and the second insertion goes
 through it.
 
@@ -345,9 +346,11 @@ def main(argv=None) -> None:
                 f"{change['friction_work_Nmm']:.4f}, the penalty's energy {change['penalty_energy_Nmm']:.4f}")
             arms = (change["internal_work_Nmm"] - change["fracture_energy_Nmm"] - change["equilibrium_energy_Nmm"]
                     - change["face_stored_energy_Nmm"])
+            left = ("no Prony arms: the ledger's integration error" if args.elastic else
+                    "the Prony arms' stored energy and dissipation, with the ledger's integration error")
             say(f"  the rest of the internal work: the bulk's equilibrium energy {change['equilibrium_energy_Nmm']:.4f}"
-                f" N mm, the face's elastic energy {change['face_stored_energy_Nmm']:.4f}, what is left {arms:.4f} (the "
-                f"Prony arms' stored energy and dissipation, with the ledger's integration error)")
+                f" N mm, the face's elastic energy {change['face_stored_energy_Nmm']:.4f}, what is left {arms:.4f} "
+                f"({left})")
         say(f"  with Gokgol's area ({result['gokgol_area_mm2']:.1f} mm^2, pi d x travel): J = "
             f"{result['J_with_gokgol_area_J_m2']:.2f} J/m^2 ({percent(result['error_with_gokgol_area'])})")
         say(f"  the first rupture runs the crack {result['first_rupture_run_ahead_mm']:.2f} mm ahead of the tip; "

@@ -193,7 +193,9 @@ KEYS: tuple[Key, ...] = (
        "penetration"),
     _k("solver.contact", "friction_slip_mm", 0.01, "regularisation slip of Coulomb friction"),
     _k("solver.contact", "penalty_smoothing_mm", 0.0, "penetration over which the pressure is C1-smoothed; 0: the "
-       "plain penalty; with augmentations at most twice the tolerance"),
+       "plain penalty; with augmentations at most twice the tolerance. The main demo's file sets 0.002: an elastic "
+       "tissue withdrawn from closes onto the receding cone, every cut face node just touching it, where the plain "
+       "penalty's kink stalls Newton"),
     _k("solver.contact", "push_held_tissue", False, "tissue still held on the crack path ahead of its front is "
        "pushed by the tip along the path, as exact contact would, not through the tool's distance (which pushes it "
        "sideways into its constraint, so that only the penalty keeps the tip from passing); needs [fracture] "

@@ -188,12 +188,48 @@ COHESIVE = {"fracture.model": "cohesive", "solver.contact.penalty_scale": None,
 
 
 def test_the_main_demo_is_its_node_release_file_with_the_cohesive_law():
-    """The two shipped insertions differ in their crack model only: the same tissue, needle, mesh and loading."""
+    """The two shipped insertions differ in their crack model (and the contact's smoothing, which the cohesive
+    crack's elastic retraction needs) only: the same tissue, needle, mesh and loading."""
     from liverfx.demos import insertion
 
     main = Scenario.from_toml(insertion.SCENARIO)
     assert main.has_cohesive_crack and not demo_file().has_cohesive_crack
-    assert main == demo_file().with_changes({**COHESIVE, "title": main.title, "output.dir": main.output.dir})
+    assert main.solver.contact.penalty_smoothing_mm > 0.0 == demo_file().solver.contact.penalty_smoothing_mm
+    assert main == demo_file().with_changes({**COHESIVE, "title": main.title, "output.dir": main.output.dir,
+                                             "solver.contact.penalty_smoothing_mm":
+                                                 main.solver.contact.penalty_smoothing_mm})
+
+
+def elastic_withdrawal(smoothing_mm: float):
+    """The main demo's tissue without its Prony series, a cut of 8 mm opened by the cohesive law's precut, the
+    needle driven 8 mm in along it and out again (coarse: refine 1 mm, 32 output steps)."""
+    from liverfx.demos import insertion
+    from liverfx.model import Model
+
+    scenario = Scenario.from_toml(insertion.SCENARIO).with_changes({
+        "material.viscous": False, "material.prony": None, "fracture.precut_mm": 8.0,
+        "geometry.refine_size_mm": 1.0, "geometry.refine_depth_mm": 10.0,
+        "loading.time_s": [0.0, 8.0 / 3.0, 16.0 / 3.0], "loading.value": [0.0, 8.0, 0.0], "loading.steps": 32,
+        "solver.contact.penalty_smoothing_mm": smoothing_mm})
+    return Model(scenario).evaluate().rows
+
+
+def test_an_elastic_tissue_closes_onto_the_withdrawn_cone_in_few_newton_iterations():
+    """Withdrawn, an elastic tissue closes onto the receding cone with every cut face node just touching it: on
+    the plain penalty's kink there this retraction took 19937 Newton iterations (124 s), with the demo's smoothing
+    1226 (6 s). The tissue returns to rest, giving back the tool's work, and the energy balance closes."""
+    from liverfx.demos import insertion
+
+    smoothing = Scenario.from_toml(insertion.SCENARIO).solver.contact.penalty_smoothing_mm
+    rows = elastic_withdrawal(smoothing)
+    assert rows[-1]["depth_mm"] == pytest.approx(0.0)
+    assert sum(r["newton_iterations"] for r in rows) < 3000
+    peak = max(abs(r["force_N"]) for r in rows)
+    assert abs(rows[-1]["force_N"]) < 1e-3 * peak
+    # the balance against the most work the tool did: withdrawn, the tool takes most of it back
+    top_work = max(r["tool_work_Nmm"] for r in rows)
+    assert rows[-1]["tool_work_Nmm"] < 0.1 * top_work
+    assert max(abs(r["balance_error_Nmm"]) for r in rows) < 0.02 * top_work
 
 
 def test_a_cohesive_scenario_reads_back_from_its_own_file():

@@ -194,7 +194,8 @@ def test_the_main_demo_is_its_node_release_file_with_the_cohesive_law():
 
     main = Scenario.from_toml(insertion.SCENARIO)
     assert main.has_cohesive_crack and not demo_file().has_cohesive_crack
-    assert main.solver.contact.penalty_smoothing_mm > 0.0 == demo_file().solver.contact.penalty_smoothing_mm
+    assert main.solver.contact.penalty_smoothing_mm > 0.0
+    assert demo_file().solver.contact.penalty_smoothing_mm == 0.0
     assert main == demo_file().with_changes({**COHESIVE, "title": main.title, "output.dir": main.output.dir,
                                              "solver.contact.penalty_smoothing_mm":
                                                  main.solver.contact.penalty_smoothing_mm})
@@ -202,7 +203,8 @@ def test_the_main_demo_is_its_node_release_file_with_the_cohesive_law():
 
 def elastic_withdrawal(smoothing_mm: float):
     """The main demo's tissue without its Prony series, a cut of 8 mm opened by the cohesive law's precut, the
-    needle driven 8 mm in along it and out again (coarse: refine 1 mm, 32 output steps)."""
+    needle driven 8 mm in along it and out again (coarse: refine 1 mm, 32 output steps), the contact smoothed over
+    ``smoothing_mm`` (0: the plain penalty)."""
     from liverfx.demos import insertion
     from liverfx.model import Model
 

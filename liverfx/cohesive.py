@@ -54,10 +54,10 @@ UPDATE_TOLERANCE = 1e-4
 #: cuts: 30 plain updates a step). An update therefore moves each history by 1 + share x rho / (1 - rho) times
 #: its change, rho from the attempt's last two updates: at share 1, Aitken's extrapolation to the limit. A
 #: history extrapolated past its opening comes back in the next update (never below the committed one), and a
-#: point reaches delta_c by its own opening only. Measured on the main demo (plain penalty) against plain updates to 1e-5 of
-#: delta_c (peak 1.8602 N, mean force after puncture 1.2737 N, 1956 Newton iterations): within 0.03 % of both in
-#: 1070 iterations; plain updates to 1e-3 were 0.3 % above them in 1274. Without the way back, share 0.5
-#: damaged the slit of tests/test_cohesive.py 2 % too much at one row, and share 0.8 the demo's peak 0.8 %.
+#: point reaches delta_c by its own opening only. Measured on the main demo (the plain penalty) against plain
+#: updates to 1e-5 of delta_c (peak 1.8602 N, mean force after puncture 1.2737 N, 1956 Newton iterations): within
+#: 0.03 % of both in 1070 iterations; plain updates to 1e-3 were 0.3 % above them in 1274. Without the way back,
+#: share 0.5 damaged the slit of tests/test_cohesive.py 2 % too much at one row, and share 0.8 the demo's peak 0.8 %.
 UPDATE_EXTRAPOLATION_SHARE = 1.0
 #: the most an update multiplies the change by (rho near 1: the fixed point hardly contracts)
 MAX_UPDATE_EXTRAPOLATION = 10.0

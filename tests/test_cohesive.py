@@ -201,29 +201,26 @@ def test_the_main_demo_is_its_node_release_file_with_the_cohesive_law():
                                                  main.solver.contact.penalty_smoothing_mm})
 
 
-def elastic_withdrawal(smoothing_mm: float):
+def elastic_withdrawal(smoothing_mm: float | None = None):
     """The main demo's tissue without its Prony series, a cut of 8 mm opened by the cohesive law's precut, the
     needle driven 8 mm in along it and out again (coarse: refine 1 mm, 32 output steps), the contact smoothed over
-    ``smoothing_mm`` (0: the plain penalty)."""
+    ``smoothing_mm`` (None: the demo file's; 0: the plain penalty)."""
     from liverfx.demos import insertion
     from liverfx.model import Model
 
-    scenario = Scenario.from_toml(insertion.SCENARIO).with_changes({
-        "material.viscous": False, "material.prony": None, "fracture.precut_mm": 8.0,
-        "geometry.refine_size_mm": 1.0, "geometry.refine_depth_mm": 10.0,
-        "loading.time_s": [0.0, 8.0 / 3.0, 16.0 / 3.0], "loading.value": [0.0, 8.0, 0.0], "loading.steps": 32,
-        "solver.contact.penalty_smoothing_mm": smoothing_mm})
-    return Model(scenario).evaluate().rows
+    changes = {"material.viscous": False, "material.prony": None, "fracture.precut_mm": 8.0,
+               "geometry.refine_size_mm": 1.0, "geometry.refine_depth_mm": 10.0,
+               "loading.time_s": [0.0, 8.0 / 3.0, 16.0 / 3.0], "loading.value": [0.0, 8.0, 0.0], "loading.steps": 32}
+    if smoothing_mm is not None:
+        changes["solver.contact.penalty_smoothing_mm"] = smoothing_mm
+    return Model(Scenario.from_toml(insertion.SCENARIO).with_changes(changes)).evaluate().rows
 
 
 def test_an_elastic_tissue_closes_onto_the_withdrawn_cone_in_few_newton_iterations():
     """Withdrawn, an elastic tissue closes onto the receding cone with every cut face node just touching it: on
     the plain penalty's kink there this retraction took 19937 Newton iterations (124 s), with the demo's smoothing
     1226 (6 s). The tissue returns to rest, giving back the tool's work, and the energy balance closes."""
-    from liverfx.demos import insertion
-
-    smoothing = Scenario.from_toml(insertion.SCENARIO).solver.contact.penalty_smoothing_mm
-    rows = elastic_withdrawal(smoothing)
+    rows = elastic_withdrawal()
     assert rows[-1]["depth_mm"] == pytest.approx(0.0)
     assert sum(r["newton_iterations"] for r in rows) < 3000
     peak = max(abs(r["force_N"]) for r in rows)

@@ -78,14 +78,15 @@ SHAFT_FRICTION_SOURCES = {"okamura2004.bovine_liver": "Okamura et al. 2004, Tabl
                                                       "contact length; the dead band dv/2 of section III-C"}
 FRACTURE_KEYS = ("enabled", "toughness_J_m2", "model", "increment_mm", "release_substeps", "release_ratio_step",
                  "channel_energy_fraction", "precut_mm", "tip_cuts", "critical_opening_mm", "elastic_opening_fraction",
-                 "contact_stiffness_ratio")
+                 "contact_stiffness_ratio", "contact_smoothing_fraction")
 #: how a crack path grows: released node by node (liverfx.fracture) or opened through a cohesive law
 #: (liverfx.cohesive)
 FRACTURE_MODELS = ("node_release", "cohesive")
 #: the node-release crack's keys ([fracture] model = "node_release")
 NODE_RELEASE_KEYS = ("increment_mm", "release_substeps", "release_ratio_step", "tip_cuts")
 #: the cohesive crack's keys ([fracture] model = "cohesive")
-COHESIVE_KEYS = ("critical_opening_mm", "elastic_opening_fraction", "contact_stiffness_ratio")
+COHESIVE_KEYS = ("critical_opening_mm", "elastic_opening_fraction", "contact_stiffness_ratio",
+                 "contact_smoothing_fraction")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s", "onset_mm")
 OUTPUT_KEYS = ("dir", "track_points_mm")
 SOLVER_KEYS = ("formulation", "degree", "quadrature_degree", "max_cutbacks", "fallback_line_search", "snes",
@@ -864,6 +865,9 @@ class FractureSpec:
     #: the contact penalty over the cohesive law's initial stiffness
     contact_stiffness_ratio: float = field(default=reference_default("fracture", "contact_stiffness_ratio"),
                                            metadata=_stated_when(_when_cohesive))
+    #: the contact pressure's smoothing length over the cohesive law's elastic opening
+    contact_smoothing_fraction: float = field(default=reference_default("fracture", "contact_smoothing_fraction"),
+                                              metadata=_stated_when(_when_cohesive))
 
     def __post_init__(self):
         check = _Table("fracture")
@@ -882,6 +886,8 @@ class FractureSpec:
         check.check_number("elastic_opening_fraction", self.elastic_opening_fraction, low=0.0, high=1.0,
                            low_open=True, high_open=True)
         check.check_number("contact_stiffness_ratio", self.contact_stiffness_ratio, low=0.0, low_open=True)
+        check.check_number("contact_smoothing_fraction", self.contact_smoothing_fraction, low=0.0, high=1.0,
+                           high_open=True)
         if self.model == "cohesive" and self.tip_cuts:
             raise check.error("tip_cuts", "cuts a node-release path: it has no effect with model = \"cohesive\"",
                               True)
@@ -993,7 +999,8 @@ class ContactSpec:
                                             metadata=_stated_when(_contact_when_penalty_is_stated))
     friction_slip_mm: float = reference_default("solver.contact", "friction_slip_mm")
     # penetration over which the pressure is C1-smoothed (0: plain penalty)
-    penalty_smoothing_mm: float = reference_default("solver.contact", "penalty_smoothing_mm")
+    penalty_smoothing_mm: float = field(default=reference_default("solver.contact", "penalty_smoothing_mm"),
+                                        metadata=_stated_when(_contact_when_penalty_is_stated))
     push_held_tissue: bool = field(default=reference_default("solver.contact", "push_held_tissue"),
                                    metadata=_stated_when(_contact_when_penalty_is_stated))
     # the length the penalty divides the shear modulus by (None: the mesh's smallest cell diameter)
@@ -1090,15 +1097,16 @@ def _check_held_tissue_has_crack(solver: SolverSpec, fracture: FractureSpec | No
         raise ScenarioError.at("solver.contact", "push_held_tissue", "pushes the tissue held on a crack path: it "
                                "needs [fracture] enabled = true", True)
     if fracture is not None and _when_cohesive(fracture):
-        # the penalty follows the cohesive law; the held line and the augmented contact are the node-release
-        # path's (compared with the defaults: a value that differs was given)
+        # the penalty and its smoothing follow the cohesive law; the held line and the augmented contact are the
+        # node-release path's (compared with the defaults: a value that differs was given)
         for key in ("penalty_scale", "augmentations", "penetration_tolerance_mm", "push_held_tissue",
-                    "penalty_length_mm"):
+                    "penalty_length_mm", "penalty_smoothing_mm"):
             value = getattr(solver.contact, key)
             if value != reference_default("solver.contact", key):
                 raise ScenarioError.at("solver.contact", key, "has no effect with [fracture] model = \"cohesive\": "
                                        "the penalty is [fracture] contact_stiffness_ratio x the cohesive law's "
-                                       "initial stiffness, and the path has no held line", value)
+                                       "initial stiffness, smoothed over [fracture] contact_smoothing_fraction x "
+                                       "its elastic opening, and the path has no held line", value)
     if fracture is not None and fracture.enabled and fracture.tip_cuts and not solver.contact.push_held_tissue:
         raise ScenarioError.at("fracture", "tip_cuts", "cuts the held front when the tip's push on it reaches J x "
                                "the crack area per mm: it needs [solver.contact] push_held_tissue = true", True)

@@ -75,16 +75,19 @@ THICKNESS_MM = 20.0
 J_J_M2 = 110.0
 
 
-def slit(comm, times_s, depths_mm, outputs_s, *, size_mm=1.0, progress=None):
+def slit(comm, times_s, depths_mm, outputs_s, *, size_mm=1.0, progress=None, smoothing_fraction=None):
     """The half slab of tests/test_insertion.py, its symmetry line held by the cohesive law (J = 110 J/m^2,
-    critical opening 0.25 mm) and the 2 mm needle driven along (times_s, depths_mm)."""
+    critical opening 0.25 mm) and the 2 mm needle driven along (times_s, depths_mm); the contact smoothed over
+    ``smoothing_fraction`` of the law's elastic opening (None: CohesiveSpec's default)."""
+    smoothing = {} if smoothing_fraction is None else {"contact_smoothing_fraction": smoothing_fraction}
     width, height = 10.0, 16.0
     tagged = rectangle(0.0, 0.0, width, height, size_mm, comm=comm,
                        structured_cells=(int(width / size_mm), int(height / size_mm)))
     run = ContactInsertion(tagged, NeoHookean(shear_modulus_Pa=20000.0, bulk_modulus_Pa=2.0e6), Needle.gokgol(2.0),
                            InsertionLayout("plane_strain", height, ["top", "left"], [("bottom", 0), ("bottom", 1)],
                                            thickness_mm=THICKNESS_MM, symmetry_factor=2.0),
-                           cohesive=CohesiveSpec("left", J_J_M2, THICKNESS_MM, critical_opening_mm=0.25),
+                           cohesive=CohesiveSpec("left", J_J_M2, THICKNESS_MM, critical_opening_mm=0.25,
+                                                 **smoothing),
                            solver=SolverSettings({"snes_linesearch_type": "bt"}))
     rows = run.run(ToolPath(tuple(times_s), tuple(depths_mm)), outputs_s,
                    progress=None if progress is None else (lambda row: progress(run, row)))
@@ -188,38 +191,33 @@ COHESIVE = {"fracture.model": "cohesive", "solver.contact.penalty_scale": None,
 
 
 def test_the_main_demo_is_its_node_release_file_with_the_cohesive_law():
-    """The two shipped insertions differ in their crack model (and the contact's smoothing, which the cohesive
-    crack's elastic retraction needs) only: the same tissue, needle, mesh and loading."""
+    """The two shipped insertions differ in their crack model only: the same tissue, needle, mesh and loading."""
     from liverfx.demos import insertion
 
     main = Scenario.from_toml(insertion.SCENARIO)
     assert main.has_cohesive_crack and not demo_file().has_cohesive_crack
-    assert main.solver.contact.penalty_smoothing_mm > 0.0
-    assert demo_file().solver.contact.penalty_smoothing_mm == 0.0
-    assert main == demo_file().with_changes({**COHESIVE, "title": main.title, "output.dir": main.output.dir,
-                                             "solver.contact.penalty_smoothing_mm":
-                                                 main.solver.contact.penalty_smoothing_mm})
+    assert main == demo_file().with_changes({**COHESIVE, "title": main.title, "output.dir": main.output.dir})
 
 
-def elastic_withdrawal(smoothing_mm: float | None = None):
+def elastic_withdrawal(smoothing_fraction: float | None = None):
     """The main demo's tissue without its Prony series, a cut of 8 mm opened by the cohesive law's precut, the
     needle driven 8 mm in along it and out again (coarse: refine 1 mm, 32 output steps), the contact smoothed over
-    ``smoothing_mm`` (None: the demo file's; 0: the plain penalty)."""
+    ``smoothing_fraction`` of the law's elastic opening (None: the default; 0: the plain penalty)."""
     from liverfx.demos import insertion
     from liverfx.model import Model
 
     changes = {"material.viscous": False, "material.prony": None, "fracture.precut_mm": 8.0,
                "geometry.refine_size_mm": 1.0, "geometry.refine_depth_mm": 10.0,
                "loading.time_s": [0.0, 8.0 / 3.0, 16.0 / 3.0], "loading.value": [0.0, 8.0, 0.0], "loading.steps": 32}
-    if smoothing_mm is not None:
-        changes["solver.contact.penalty_smoothing_mm"] = smoothing_mm
+    if smoothing_fraction is not None:
+        changes["fracture.contact_smoothing_fraction"] = smoothing_fraction
     return Model(Scenario.from_toml(insertion.SCENARIO).with_changes(changes)).evaluate().rows
 
 
 def test_an_elastic_tissue_closes_onto_the_withdrawn_cone_in_few_newton_iterations():
     """Withdrawn, an elastic tissue closes onto the receding cone with every cut face node just touching it: on
-    the plain penalty's kink there this retraction took 19937 Newton iterations (124 s), with the demo's smoothing
-    1226 (6 s). The tissue returns to rest, giving back the tool's work, and the energy balance closes."""
+    the plain penalty's kink there this retraction took 19937 Newton iterations (124 s), with the default smoothing
+    1059 (8 s). The tissue returns to rest, giving back the tool's work, and the energy balance closes."""
     rows = elastic_withdrawal()
     assert rows[-1]["depth_mm"] == pytest.approx(0.0)
     assert sum(r["newton_iterations"] for r in rows) < 3000
@@ -245,6 +243,11 @@ def test_a_cohesive_scenario_reads_back_from_its_own_file():
     ({"solver.contact.penalty_scale": 1000.0}, "[solver.contact] penalty_scale has no effect with [fracture] model"),
     ({"solver.contact.augmentations": 30}, "[solver.contact] augmentations has no effect with [fracture] model"),
     ({"solver.contact.push_held_tissue": True}, "[solver.contact] push_held_tissue has no effect"),
+    ({"solver.contact.penalty_smoothing_mm": 0.002}, "[solver.contact] penalty_smoothing_mm has no effect with "
+                                                     "[fracture] model = \"cohesive\": the penalty is [fracture] "
+                                                     "contact_stiffness_ratio x the cohesive law's initial stiffness, "
+                                                     "smoothed over [fracture] contact_smoothing_fraction"),
+    ({"fracture.contact_smoothing_fraction": 1.0}, "[fracture] contact_smoothing_fraction must be"),
     ({"fracture.model": "glue"}, "[fracture] model must be one of node_release, cohesive"),
 ])
 def test_a_cohesive_scenario_refuses_the_node_release_keys(changes, where):
@@ -310,13 +313,15 @@ def test_an_update_whose_solve_failed_is_taken_again_shorter_and_grows_back():
 
 def slit_to_6mm(monkeypatch, **module_values):
     """The slit driven to 6 mm in 12 rows with the module constants ``{module.NAME: value}`` changed, and
-    whether each row ended with no opening past its history."""
+    whether each row ended with no opening past its history. On the plain penalty, where the update loop's
+    constants were measured: with the default smoothing the extrapolated updates end 0.20 % below the reference
+    at 2 mm (0.02 % on the plain penalty), where the plain ones to 3e-4 of delta_c end 0.02 % above it."""
     with monkeypatch.context() as patch:
         for name, value in module_values.items():
             module, constant = name.rsplit(".", 1)
             patch.setattr(importlib.import_module(module), constant, value)
         ended = []
-        rows = slit(MPI.COMM_WORLD, (0.0, 6.0), (0.0, 6.0), np.linspace(0.0, 6.0, 13)[1:],
+        rows = slit(MPI.COMM_WORLD, (0.0, 6.0), (0.0, 6.0), np.linspace(0.0, 6.0, 13)[1:], smoothing_fraction=0.0,
                     progress=lambda run, row: ended.append(run.cohesive.augmentation_needed() is None))[1]
     return rows, ended
 
@@ -384,12 +389,15 @@ def test_the_updates_loosely_solved_end_where_exactly_solved_ones_do(monkeypatch
 
 
 def test_a_new_toughness_or_opening_reaches_the_built_law_and_its_penalty():
-    """A fit changes J or the opening: the Constants of the prepared forms follow, nothing is built again."""
+    """A fit changes J or the opening: the Constants of the prepared forms follow, nothing is built again. A
+    scenario written without the contact's keys gets its smoothing from the law as well."""
+    from liverfx.drivers.run import RebuildNeeded
     from liverfx.model import Model
 
     model = Model(demo_file().with_changes({**COHESIVE, "geometry.refine_size_mm": 1.0, "geometry.mesh_size_mm": 6.0}))
     insertion = model.prepared.driver.insertion
     wall, forms = insertion.cohesive, insertion.stepper.solver
+    assert float(insertion.contact.penalty_smoothing_mm.value) == pytest.approx(0.2 * 0.1 * 0.25)
     assert {"fracture.critical_opening_mm", "fracture.contact_stiffness_ratio"} <= set(model.values)
     assert "solver.contact.penalty_scale" not in model.values  # unused: the penalty follows the cohesive law
     model.set_parameters({"fracture.toughness_J_m2": 90.0, "fracture.critical_opening_mm": 0.2})
@@ -398,6 +406,12 @@ def test_a_new_toughness_or_opening_reaches_the_built_law_and_its_penalty():
     assert wall.law.fracture_energy_N_mm == pytest.approx(90.0 * 1e-3 * 1.0 / r0)
     assert wall.law.critical_opening_mm == 0.2
     assert float(insertion.contact.penalty.value) == pytest.approx(10.0 * wall.law.initial_stiffness_N_mm3)
+    assert float(insertion.contact.penalty_smoothing_mm.value) == pytest.approx(0.2 * wall.law.elastic_opening_mm)
+    assert wall.law.elastic_opening_mm == pytest.approx(0.1 * 0.2)
+    with pytest.raises(RebuildNeeded, match="contact_smoothing_fraction 0: the contact forms were built with a "
+                                            "smoothing"):
+        model.prepared.driver.update(model.scenario.with_changes({"fracture.contact_smoothing_fraction": 0.0}),
+                                     model.prepared.layout)
 
 
 def test_a_rounded_tip_in_the_channel_is_refused_with_the_cohesive_crack():

@@ -123,8 +123,10 @@ NOT_UNDER_THEIR_OWN_NAMES = {
     "FractureSpec.critical_opening_mm": "only with a cohesive crack",
     "FractureSpec.elastic_opening_fraction": "only with a cohesive crack",
     "FractureSpec.contact_stiffness_ratio": "only with a cohesive crack",
+    "FractureSpec.contact_smoothing_fraction": "only with a cohesive crack",
     **{f"ContactSpec.{key}": "not with a cohesive crack (its penalty follows the cohesive law)" for key in (
-        "penalty_scale", "augmentations", "penetration_tolerance_mm", "push_held_tissue", "penalty_length_mm")},
+        "penalty_scale", "augmentations", "penetration_tolerance_mm", "push_held_tissue", "penalty_length_mm",
+        "penalty_smoothing_mm")},
     "Scenario.title": "left out when empty", "Scenario.description": "left out when empty",
 }
 SHAFT_AND_INCLUSION = {"tool.friction_coefficient": 0.0, "tool.shaft_friction": {"preset": "okamura2004.bovine_liver"},

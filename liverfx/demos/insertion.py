@@ -97,7 +97,8 @@ def parse_arguments(argv=None):
     parser.add_argument("--penalty-factor", type=float, default=None,
                         help="contact stiffness in units of (shear modulus / element size) (default 1000)")
     parser.add_argument("--penalty-smoothing-mm", type=float, default=None,
-                        help="penetration over which the contact pressure is C1-smoothed (default 0: plain penalty)")
+                        help="with node release: penetration over which the contact pressure is C1-smoothed "
+                        "(default 0: plain penalty)")
     parser.add_argument("--node-release", action="store_true",
                         help=f"Gokgol's crack model instead of the cohesive law: the axis held and released node by "
                         f"node ({NODE_RELEASE_SCENARIO.name}; its peak is not converged in the contact penalty)")
@@ -109,6 +110,9 @@ def parse_arguments(argv=None):
                         help="the cohesive face's opening at which it is cut (default: the file's, 0.25 mm)")
     parser.add_argument("--contact-stiffness-ratio", type=float, default=None,
                         help="the cohesive crack's contact penalty over the law's initial stiffness (default 10)")
+    parser.add_argument("--contact-smoothing-fraction", type=float, default=None,
+                        help="the share of the cohesive law's elastic opening over which the contact pressure is "
+                        "C1-smoothed (default 0.2; 0: the plain penalty)")
     parser.add_argument("--steps", type=int, default=None, help="output steps (default 40)")
     parser.add_argument("--all-needles", action="store_true", help="run the four needles one after another")
     parser.add_argument("--regularisation-study", action="store_true",
@@ -123,7 +127,7 @@ def parse_arguments(argv=None):
         value = getattr(args, key)
         if value is not None and not value > 0:
             parser.error(f"--{key.replace('_', '-')} must be positive, got {value}")
-    for key in ("friction", "penalty_smoothing_mm"):
+    for key in ("friction", "penalty_smoothing_mm", "contact_smoothing_fraction"):
         value = getattr(args, key)
         if value is not None and not value >= 0:
             parser.error(f"--{key.replace('_', '-')} must be >= 0, got {value}")
@@ -177,18 +181,21 @@ def demo_scenario(args, diameter_mm: float | None = None) -> Scenario:
     changes.update({key: value for key, value in options.items() if value is not None})
     if base.has_cohesive_crack:
         for given, option in ((args.tip_cuts, "--tip-cuts"), (args.crack_increment_mm, "--crack-increment-mm"),
-                              (args.penalty_factor, "--penalty-factor")):
+                              (args.penalty_factor, "--penalty-factor"),
+                              (args.penalty_smoothing_mm is not None, "--penalty-smoothing-mm")):
             if given:
                 raise ValueError(f"{option} is the node-release crack's, and {args.scenario} holds the path by a "
-                                 f"cohesive law (its penalty follows the law): add --node-release, or give a "
+                                 f"cohesive law (its penalty and smoothing follow the law): add --node-release, or give a "
                                  f"node-release --scenario")
         for value, key in ((args.critical_opening_mm, "critical_opening_mm"),
-                           (args.contact_stiffness_ratio, "contact_stiffness_ratio")):
+                           (args.contact_stiffness_ratio, "contact_stiffness_ratio"),
+                           (args.contact_smoothing_fraction, "contact_smoothing_fraction")):
             if value is not None:
                 changes[f"fracture.{key}"] = value
     else:
         for value, option in ((args.critical_opening_mm, "--critical-opening-mm"),
-                              (args.contact_stiffness_ratio, "--contact-stiffness-ratio")):
+                              (args.contact_stiffness_ratio, "--contact-stiffness-ratio"),
+                              (args.contact_smoothing_fraction, "--contact-smoothing-fraction")):
             if value is not None:
                 raise ValueError(f"{option} is the cohesive crack's, and {args.scenario} releases nodes")
     if args.tip_cuts:

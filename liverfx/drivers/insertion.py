@@ -275,6 +275,12 @@ class ContactInsertion:
         #: with the file's softer penalty there, the main demo's solves stalled at 3.9 mm where the cone meets the
         #: channel's mouth)
         self.cohesive_stiffness_ratio = None if cohesive is None else float(cohesive.contact_stiffness_ratio)
+        #: and its pressure is smoothed over this share of the law's elastic opening
+        self.cohesive_smoothing_fraction = None if cohesive is None else float(cohesive.contact_smoothing_fraction)
+        if cohesive is not None and contact.penalty_smoothing_mm > 0:
+            raise ValueError("insertion: with a cohesive path the contact's smoothing is "
+                             "CohesiveSpec.contact_smoothing_fraction x the law's elastic opening; "
+                             f"ContactSettings.penalty_smoothing_mm = {contact.penalty_smoothing_mm:g} is not used")
         if crack is not None:
             self.crack = CrackPath(problem, crack.group, toughness_J_m2=crack.toughness_J_m2,
                                    area_per_length_mm=crack.area_per_length_mm, component=crack.component,
@@ -299,7 +305,8 @@ class ContactInsertion:
             problem, tool, layout.contact_groups, penalty_N_mm3=self.penalty_N_mm3,
             initial_offset_mm=(layout.tool_axis_x_mm, 0.0),
             friction_groups=None if contact.friction_groups is None else list(contact.friction_groups),
-            penalty_smoothing_mm=contact.penalty_smoothing_mm,
+            penalty_smoothing_mm=(contact.penalty_smoothing_mm if self.cohesive is None
+                                  else self._cohesive_smoothing_mm()),
             friction_mask=friction_mask,
             friction_coefficient=contact.friction_coefficient,
             slip_regularisation_mm=(1e-3 * size if contact.slip_regularisation_mm is None
@@ -365,13 +372,23 @@ class ContactInsertion:
     def _cohesive_penalty_N_mm3(self) -> float:
         return self.cohesive_stiffness_ratio * self.cohesive.law.initial_stiffness_N_mm3
 
+    def _cohesive_smoothing_mm(self) -> float:
+        return self.cohesive_smoothing_fraction * self.cohesive.law.elastic_opening_mm
+
     def update_penalty(self) -> None:
         """Penalty stiffness = penalty_factor x the law's current shear modulus / penalty_length_mm: a derived
         quantity that follows new material parameters (a penalty given in N/mm^3 stays as it is). With a cohesive
-        path it is the cohesive law's initial stiffness x cohesive_stiffness_ratio, which follows the toughness."""
+        path it is the cohesive law's initial stiffness x cohesive_stiffness_ratio, which follows the toughness,
+        smoothed over cohesive_smoothing_fraction x the law's elastic opening."""
         if self.cohesive is not None:
             self.penalty_N_mm3 = self._cohesive_penalty_N_mm3()
             self.contact.penalty.value = self.penalty_N_mm3
+            if (self.contact.penalty_smoothing_mm is None) != (self.cohesive_smoothing_fraction == 0):
+                raise ValueError(f"insertion: contact smoothing fraction {self.cohesive_smoothing_fraction:g}: the "
+                                 "contact forms were built " + ("without" if self.contact.penalty_smoothing_mm is
+                                                                None else "with") + " a smoothing")
+            if self.contact.penalty_smoothing_mm is not None:
+                self.contact.penalty_smoothing_mm.value = self._cohesive_smoothing_mm()
         elif self.penalty_factor is not None:
             self.penalty_N_mm3 = self.penalty_factor * self.law.shear_modulus_MPa / self.penalty_length_mm
             self.contact.penalty.value = self.penalty_N_mm3

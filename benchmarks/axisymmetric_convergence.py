@@ -17,7 +17,8 @@ the channel-energy rule, cut to ``--depth-mm`` at the file's 0.5 mm per output s
 - ``held``: the same contact with the held tissue pushed along the path, the crack by the energy rule alone;
 - ``cohesive``: the path held by the cohesive law the needle wedges open (the demo's default: ``[fracture]
   model = "cohesive"``), the penalty ``contact_stiffness_ratio`` x the law's initial stiffness (x 4 for the
-  tighter contact);
+  tighter contact, whose smoothing, ``contact_smoothing_ratio`` x its penetration at the law's strength, is then a
+  quarter as long);
 
 as:
 
@@ -176,7 +177,7 @@ def main(argv=None) -> None:
     if args.contact == "cohesive":
         say(f"crack: the cohesive path (critical opening {Scenario.from_toml(SCENARIO).fracture.critical_opening_mm:g} "
             f"mm), contact penalty {args.stiffness_ratio:g} x the cohesive law's initial stiffness (x 4 for the "
-            f"tighter contact); depth "
+            f"tighter contact, its smoothing then a quarter as long); depth "
             f"{args.depth_mm:g} mm, " + (f"{args.steps} steps" if args.steps else "the file's 0.5 mm per step"))
     elif args.contact == "held":
         say(f"contact: the held tissue pushed along the path (push_held_tissue), the crack by the energy rule, "

@@ -47,12 +47,13 @@ from liverfx.geometry.tools import NUMPY_OPS, UFL_OPS
 #: stiffness is then 2 G / (delta_0 delta_c). Measured on the main demo (refine 0.5 mm): 0.05 against 0.1 moves
 #: the force at 16 and 20 mm by -0.1 and +0.0 %.
 ELASTIC_OPENING_FRACTION = 0.1
-#: the default share of delta_0 over which the tool's contact pressure is C1-smoothed on a cohesive path: withdrawn,
-#: an elastic tissue closes onto the receding cone with every cut face node just touching it, and on the plain
-#: penalty's kink there Newton's line search stalls (the retraction of tests/test_cohesive.py: 19937 Newton
-#: iterations at 0, 1226 at 0.08, 1059 at 0.2, 1044 at 0.4; the main demo 1070, 1150, 1088 and 1073, its forces
-#: within 0.3 % of the plain penalty's at 0.2, the final one +0.4 % at 0.4)
-CONTACT_SMOOTHING_FRACTION = 0.2
+#: the default length over which the tool's contact pressure is C1-smoothed on a cohesive path, in units of the
+#: penetration at which the penalty presses with the cohesive strength (delta_0 / the contact stiffness ratio), so
+#: that a stiffer contact is a tighter one in both. Withdrawn, an elastic tissue closes onto the receding cone with
+#: every cut face node just touching it, and on the plain penalty's kink there Newton's line search stalls (the
+#: retraction of tests/test_cohesive.py: 19937 Newton iterations at 0, 1226 at 0.8, 1059 at 2, 1044 at 4; the main
+#: demo 1070, 1150, 1088 and 1073, its forces within 0.3 % of the plain penalty's at 2, the final one +0.4 % at 4)
+CONTACT_SMOOTHING_RATIO = 2.0
 #: the staggered update stops when no softening point's history lies further than this share of delta_c from
 #: max(committed history, opening) (its fixed point; ``CohesiveWall._history_change_mm``)
 UPDATE_TOLERANCE = 1e-4
@@ -144,8 +145,8 @@ def dissipated_energy_N_mm(max_opening, peak_MPa, elastic_mm, critical_mm, ops=N
 class CohesiveSpec:
     """What the insertion needs to hold its crack path by a cohesive law: the facet ``group`` and the held
     component (its normal), the toughness and Gokgol's crack area per mm (whole body), the critical opening, how
-    stiff the contact is made relative to the law's initial stiffness and over what share of its elastic opening
-    the contact pressure is smoothed."""
+    stiff the contact is made relative to the law's initial stiffness and over how many times the penetration at
+    which it presses with the law's strength its pressure is smoothed."""
 
     group: str
     toughness_J_m2: float
@@ -153,7 +154,7 @@ class CohesiveSpec:
     critical_opening_mm: float
     elastic_opening_fraction: float = ELASTIC_OPENING_FRACTION
     contact_stiffness_ratio: float = 10.0
-    contact_smoothing_fraction: float = CONTACT_SMOOTHING_FRACTION
+    contact_smoothing_ratio: float = CONTACT_SMOOTHING_RATIO
     precut_mm: float = 0.0
     component: int = 0
 

@@ -78,7 +78,7 @@ SHAFT_FRICTION_SOURCES = {"okamura2004.bovine_liver": "Okamura et al. 2004, Tabl
                                                       "contact length; the dead band dv/2 of section III-C"}
 FRACTURE_KEYS = ("enabled", "toughness_J_m2", "model", "increment_mm", "release_substeps", "release_ratio_step",
                  "channel_energy_fraction", "precut_mm", "tip_cuts", "critical_opening_mm", "elastic_opening_fraction",
-                 "contact_stiffness_ratio", "contact_smoothing_fraction")
+                 "contact_stiffness_ratio", "contact_smoothing_ratio")
 #: how a crack path grows: released node by node (liverfx.fracture) or opened through a cohesive law
 #: (liverfx.cohesive)
 FRACTURE_MODELS = ("node_release", "cohesive")
@@ -86,7 +86,7 @@ FRACTURE_MODELS = ("node_release", "cohesive")
 NODE_RELEASE_KEYS = ("increment_mm", "release_substeps", "release_ratio_step", "tip_cuts")
 #: the cohesive crack's keys ([fracture] model = "cohesive")
 COHESIVE_KEYS = ("critical_opening_mm", "elastic_opening_fraction", "contact_stiffness_ratio",
-                 "contact_smoothing_fraction")
+                 "contact_smoothing_ratio")
 LOADING_KEYS = ("control", "time_s", "value", "steps", "max_step_s", "onset_mm")
 OUTPUT_KEYS = ("dir", "track_points_mm")
 SOLVER_KEYS = ("formulation", "degree", "quadrature_degree", "max_cutbacks", "fallback_line_search", "snes",
@@ -865,8 +865,8 @@ class FractureSpec:
     #: the contact penalty over the cohesive law's initial stiffness
     contact_stiffness_ratio: float = field(default=reference_default("fracture", "contact_stiffness_ratio"),
                                            metadata=_stated_when(_when_cohesive))
-    #: the contact pressure's smoothing length over the cohesive law's elastic opening
-    contact_smoothing_fraction: float = field(default=reference_default("fracture", "contact_smoothing_fraction"),
+    #: the contact pressure's smoothing length over its penetration at the cohesive strength
+    contact_smoothing_ratio: float = field(default=reference_default("fracture", "contact_smoothing_ratio"),
                                               metadata=_stated_when(_when_cohesive))
 
     def __post_init__(self):
@@ -886,8 +886,7 @@ class FractureSpec:
         check.check_number("elastic_opening_fraction", self.elastic_opening_fraction, low=0.0, high=1.0,
                            low_open=True, high_open=True)
         check.check_number("contact_stiffness_ratio", self.contact_stiffness_ratio, low=0.0, low_open=True)
-        check.check_number("contact_smoothing_fraction", self.contact_smoothing_fraction, low=0.0, high=1.0,
-                           high_open=True)
+        check.check_number("contact_smoothing_ratio", self.contact_smoothing_ratio, low=0.0)
         if self.model == "cohesive" and self.tip_cuts:
             raise check.error("tip_cuts", "cuts a node-release path: it has no effect with model = \"cohesive\"",
                               True)
@@ -1105,8 +1104,8 @@ def _check_held_tissue_has_crack(solver: SolverSpec, fracture: FractureSpec | No
             if value != reference_default("solver.contact", key):
                 raise ScenarioError.at("solver.contact", key, "has no effect with [fracture] model = \"cohesive\": "
                                        "the penalty is [fracture] contact_stiffness_ratio x the cohesive law's "
-                                       "initial stiffness, smoothed over [fracture] contact_smoothing_fraction x "
-                                       "its elastic opening, and the path has no held line", value)
+                                       "initial stiffness, smoothed over [fracture] contact_smoothing_ratio x "
+                                       "its penetration at the law's strength, and the path has no held line", value)
     if fracture is not None and fracture.enabled and fracture.tip_cuts and not solver.contact.push_held_tissue:
         raise ScenarioError.at("fracture", "tip_cuts", "cuts the held front when the tip's push on it reaches J x "
                                "the crack area per mm: it needs [solver.contact] push_held_tissue = true", True)

@@ -149,11 +149,12 @@ KEYS: tuple[Key, ...] = (
     _k("fracture", "contact_stiffness_ratio", 10.0, "> 0, model = cohesive: the contact penalty is this x the "
        "cohesive law's initial stiffness ([solver.contact] penalty_scale and penalty_length_mm are not used), so "
        "that the tool's penetration is a fixed share of the elastic opening on every mesh", "crack"),
-    _k("fracture", "contact_smoothing_fraction", 0.2, "in [0, 1), model = cohesive: the contact pressure rises "
-       "quadratically over this share of the elastic opening (elastic_opening_fraction x critical_opening_mm) of "
-       "penetration ([solver.contact] penalty_smoothing_mm is not used). Withdrawn, an elastic tissue closes onto "
-       "the receding cone with every cut face node just touching it, where the plain penalty's kink (0) stalls "
-       "Newton's line search (docs/theory.md, section 5)", "crack"),
+    _k("fracture", "contact_smoothing_ratio", 2.0, ">= 0, model = cohesive: the contact pressure rises quadratically "
+       "over this many times the penetration at which it presses with the cohesive strength (elastic_opening_fraction "
+       "x critical_opening_mm / contact_stiffness_ratio), so that a stiffer contact is tighter in both "
+       "([solver.contact] penalty_smoothing_mm is not used). Withdrawn, an elastic tissue closes onto the receding "
+       "cone with every cut face node just touching it, where the plain penalty's kink (0) stalls Newton's line "
+       "search (docs/theory.md, section 5)", "crack"),
     # -- [loading]
     _k("loading", "control", "displacement", "`displacement` (value in mm) | `force` (value in N)"),
     _k("loading", "time_s", REQUIRED, "breakpoints, from 0, strictly increasing"),
@@ -199,7 +200,7 @@ KEYS: tuple[Key, ...] = (
     _k("solver.contact", "friction_slip_mm", 0.01, "regularisation slip of Coulomb friction"),
     _k("solver.contact", "penalty_smoothing_mm", 0.0, "penetration over which the pressure is C1-smoothed; 0: the "
        "plain penalty; with augmentations at most twice the tolerance; with a cohesive crack [fracture] "
-       "contact_smoothing_fraction sets it"),
+       "contact_smoothing_ratio sets it"),
     _k("solver.contact", "push_held_tissue", False, "tissue still held on the crack path ahead of its front is "
        "pushed by the tip along the path, as exact contact would, not through the tool's distance (which pushes it "
        "sideways into its constraint, so that only the penalty keeps the tip from passing); needs [fracture] "

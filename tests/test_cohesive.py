@@ -75,11 +75,11 @@ THICKNESS_MM = 20.0
 J_J_M2 = 110.0
 
 
-def slit(comm, times_s, depths_mm, outputs_s, *, size_mm=1.0, progress=None, smoothing_fraction=None):
+def slit(comm, times_s, depths_mm, outputs_s, *, size_mm=1.0, progress=None, smoothing_ratio=None):
     """The half slab of tests/test_insertion.py, its symmetry line held by the cohesive law (J = 110 J/m^2,
     critical opening 0.25 mm) and the 2 mm needle driven along (times_s, depths_mm); the contact smoothed over
-    ``smoothing_fraction`` of the law's elastic opening (None: CohesiveSpec's default)."""
-    smoothing = {} if smoothing_fraction is None else {"contact_smoothing_fraction": smoothing_fraction}
+    ``smoothing_ratio`` times its penetration at the law's strength (None: CohesiveSpec's default)."""
+    smoothing = {} if smoothing_ratio is None else {"contact_smoothing_ratio": smoothing_ratio}
     width, height = 10.0, 16.0
     tagged = rectangle(0.0, 0.0, width, height, size_mm, comm=comm,
                        structured_cells=(int(width / size_mm), int(height / size_mm)))
@@ -199,18 +199,18 @@ def test_the_main_demo_is_its_node_release_file_with_the_cohesive_law():
     assert main == demo_file().with_changes({**COHESIVE, "title": main.title, "output.dir": main.output.dir})
 
 
-def elastic_withdrawal(smoothing_fraction: float | None = None):
+def elastic_withdrawal(smoothing_ratio: float | None = None):
     """The main demo's tissue without its Prony series, a cut of 8 mm opened by the cohesive law's precut, the
     needle driven 8 mm in along it and out again (coarse: refine 1 mm, 32 output steps), the contact smoothed over
-    ``smoothing_fraction`` of the law's elastic opening (None: the default; 0: the plain penalty)."""
+    ``smoothing_ratio`` times its penetration at the law's strength (None: the default; 0: the plain penalty)."""
     from liverfx.demos import insertion
     from liverfx.model import Model
 
     changes = {"material.viscous": False, "material.prony": None, "fracture.precut_mm": 8.0,
                "geometry.refine_size_mm": 1.0, "geometry.refine_depth_mm": 10.0,
                "loading.time_s": [0.0, 8.0 / 3.0, 16.0 / 3.0], "loading.value": [0.0, 8.0, 0.0], "loading.steps": 32}
-    if smoothing_fraction is not None:
-        changes["fracture.contact_smoothing_fraction"] = smoothing_fraction
+    if smoothing_ratio is not None:
+        changes["fracture.contact_smoothing_ratio"] = smoothing_ratio
     return Model(Scenario.from_toml(insertion.SCENARIO).with_changes(changes)).evaluate().rows
 
 
@@ -246,8 +246,8 @@ def test_a_cohesive_scenario_reads_back_from_its_own_file():
     ({"solver.contact.penalty_smoothing_mm": 0.002}, "[solver.contact] penalty_smoothing_mm has no effect with "
                                                      "[fracture] model = \"cohesive\": the penalty is [fracture] "
                                                      "contact_stiffness_ratio x the cohesive law's initial stiffness, "
-                                                     "smoothed over [fracture] contact_smoothing_fraction"),
-    ({"fracture.contact_smoothing_fraction": 1.0}, "[fracture] contact_smoothing_fraction must be"),
+                                                     "smoothed over [fracture] contact_smoothing_ratio"),
+    ({"fracture.contact_smoothing_ratio": -1.0}, "[fracture] contact_smoothing_ratio must be"),
     ({"fracture.model": "glue"}, "[fracture] model must be one of node_release, cohesive"),
 ])
 def test_a_cohesive_scenario_refuses_the_node_release_keys(changes, where):
@@ -321,7 +321,7 @@ def slit_to_6mm(monkeypatch, **module_values):
             module, constant = name.rsplit(".", 1)
             patch.setattr(importlib.import_module(module), constant, value)
         ended = []
-        rows = slit(MPI.COMM_WORLD, (0.0, 6.0), (0.0, 6.0), np.linspace(0.0, 6.0, 13)[1:], smoothing_fraction=0.0,
+        rows = slit(MPI.COMM_WORLD, (0.0, 6.0), (0.0, 6.0), np.linspace(0.0, 6.0, 13)[1:], smoothing_ratio=0.0,
                     progress=lambda run, row: ended.append(run.cohesive.augmentation_needed() is None))[1]
     return rows, ended
 
@@ -397,7 +397,8 @@ def test_a_new_toughness_or_opening_reaches_the_built_law_and_its_penalty():
     model = Model(demo_file().with_changes({**COHESIVE, "geometry.refine_size_mm": 1.0, "geometry.mesh_size_mm": 6.0}))
     insertion = model.prepared.driver.insertion
     wall, forms = insertion.cohesive, insertion.stepper.solver
-    assert float(insertion.contact.penalty_smoothing_mm.value) == pytest.approx(0.2 * 0.1 * 0.25)
+    # the default ratio 2 x the penetration at the law's strength, delta_0 / the stiffness ratio 10
+    assert float(insertion.contact.penalty_smoothing_mm.value) == pytest.approx(2.0 * 0.1 * 0.25 / 10.0)
     assert {"fracture.critical_opening_mm", "fracture.contact_stiffness_ratio"} <= set(model.values)
     assert "solver.contact.penalty_scale" not in model.values  # unused: the penalty follows the cohesive law
     model.set_parameters({"fracture.toughness_J_m2": 90.0, "fracture.critical_opening_mm": 0.2})
@@ -406,11 +407,13 @@ def test_a_new_toughness_or_opening_reaches_the_built_law_and_its_penalty():
     assert wall.law.fracture_energy_N_mm == pytest.approx(90.0 * 1e-3 * 1.0 / r0)
     assert wall.law.critical_opening_mm == 0.2
     assert float(insertion.contact.penalty.value) == pytest.approx(10.0 * wall.law.initial_stiffness_N_mm3)
-    assert float(insertion.contact.penalty_smoothing_mm.value) == pytest.approx(0.2 * wall.law.elastic_opening_mm)
-    assert wall.law.elastic_opening_mm == pytest.approx(0.1 * 0.2)
-    with pytest.raises(RebuildNeeded, match="contact_smoothing_fraction 0: the contact forms were built with a "
+    assert float(insertion.contact.penalty_smoothing_mm.value) == pytest.approx(2.0 * 0.1 * 0.2 / 10.0)
+    model.set_parameters({"fracture.contact_stiffness_ratio": 40.0})  # a tighter contact, in both
+    assert float(insertion.contact.penalty.value) == pytest.approx(40.0 * wall.law.initial_stiffness_N_mm3)
+    assert float(insertion.contact.penalty_smoothing_mm.value) == pytest.approx(2.0 * 0.1 * 0.2 / 40.0)
+    with pytest.raises(RebuildNeeded, match="contact_smoothing_ratio 0: the contact forms were built with a "
                                             "smoothing"):
-        model.prepared.driver.update(model.scenario.with_changes({"fracture.contact_smoothing_fraction": 0.0}),
+        model.prepared.driver.update(model.scenario.with_changes({"fracture.contact_smoothing_ratio": 0.0}),
                                      model.prepared.layout)
 
 

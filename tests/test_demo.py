@@ -225,16 +225,16 @@ def test_the_crack_model_options_go_with_their_model(capsys):
     other, naming the option."""
     cohesive = insertion.demo_scenario(insertion.parse_arguments(["--critical-opening-mm", "0.2",
                                                                   "--contact-stiffness-ratio", "40",
-                                                                  "--contact-smoothing-fraction", "0.4"]))
+                                                                  "--contact-smoothing-ratio", "0.4"]))
     assert cohesive.has_cohesive_crack
     assert (cohesive.fracture.critical_opening_mm, cohesive.fracture.contact_stiffness_ratio,
-            cohesive.fracture.contact_smoothing_fraction) == (0.2, 40.0, 0.4)
+            cohesive.fracture.contact_smoothing_ratio) == (0.2, 40.0, 0.4)
     released = insertion.demo_scenario(insertion.parse_arguments(["--node-release", "--crack-increment-mm", "0.5"]))
     assert not released.has_cohesive_crack and released.fracture.increment_mm == 0.5
     for options, named in ((["--penalty-factor", "100"], "--penalty-factor"),
                            (["--crack-increment-mm", "0.5"], "--crack-increment-mm"),
                            (["--penalty-smoothing-mm", "0.002"], "--penalty-smoothing-mm"),
-                           (["--node-release", "--contact-smoothing-fraction", "0.2"], "--contact-smoothing-fraction"),
+                           (["--node-release", "--contact-smoothing-ratio", "0.2"], "--contact-smoothing-ratio"),
                            (["--node-release", "--critical-opening-mm", "0.2"], "--critical-opening-mm"),
                            (["--node-release", "--contact-stiffness-ratio", "4"], "--contact-stiffness-ratio")):
         with pytest.raises(SystemExit):

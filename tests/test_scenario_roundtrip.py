@@ -123,7 +123,7 @@ NOT_UNDER_THEIR_OWN_NAMES = {
     "FractureSpec.critical_opening_mm": "only with a cohesive crack",
     "FractureSpec.elastic_opening_fraction": "only with a cohesive crack",
     "FractureSpec.contact_stiffness_ratio": "only with a cohesive crack",
-    "FractureSpec.contact_smoothing_fraction": "only with a cohesive crack",
+    "FractureSpec.contact_smoothing_ratio": "only with a cohesive crack",
     **{f"ContactSpec.{key}": "not with a cohesive crack (its penalty follows the cohesive law)" for key in (
         "penalty_scale", "augmentations", "penetration_tolerance_mm", "push_held_tissue", "penalty_length_mm",
         "penalty_smoothing_mm")},

@@ -34,7 +34,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import statsmodels.api as sm
 from scipy.ndimage import maximum_filter1d, minimum_filter1d
 from scipy.signal import savgol_filter
 from scipy.stats import sem
@@ -156,6 +155,8 @@ def fit_karnopp_friction(record, *, needle_mass_kg: float, contact_length_mm: fl
     speed = np.abs(v)
     design = l[:, None] * np.column_stack([forward, forward * speed, backward, backward * speed])
     moving = forward | backward
+    import statsmodels.api as sm  # here: importing it takes 1.7 s, which the main demo does not need
+
     ols = sm.OLS(friction_N[moving], design[moving]).fit()  # eqs. (8)-(10)
     parameters = {name: Parameter(float(x), float(se), unit) for (name, unit), x, se
                   in zip(_DYNAMIC, ols.params, ols.bse)}
@@ -209,6 +210,8 @@ def fit_insertion(record, *, friction: KarnoppShaftFriction | None = None, needl
     if before.sum() < MIN_ROWS:
         raise ValueError(f"{label}: {before.sum()} rows between contact (displacement_mm >= 0) and the puncture at row "
                          f"{drop.peak_index}; the stiffness fit needs at least {MIN_ROWS}")
+    import statsmodels.api as sm
+
     ols = sm.OLS(f[before], np.column_stack([z, z**2])[before]).fit()
     parameters = {"a1_N_mm": Parameter(float(ols.params[0]), float(ols.bse[0]), "N/mm"),
                   "a2_N_mm2": Parameter(float(ols.params[1]), float(ols.bse[1]), "N/mm^2")}

@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import statsmodels.api as sm
 from scipy.integrate import trapezoid
 
 from liverfx.analysis.records import drop_threshold_N, first_drop, read_columns, require_increasing
@@ -142,6 +141,8 @@ def toughness_line(diameter_mm, toughness_J_m2) -> FitResult:
     if np.unique(d).size < 3:
         raise ValueError(f"toughness line: needs at least 3 different diameters for a line with standard "
                          f"errors, got {np.unique(d).tolist()}")
+    import statsmodels.api as sm  # here: importing it takes 1.7 s, which the main demo does not need
+
     fit = sm.OLS(J, sm.add_constant(d)).fit()
     (intercept, slope), (intercept_se, slope_se) = fit.params, fit.bse
     return FitResult(

@@ -110,9 +110,9 @@ def parse_arguments(argv=None):
                         help="the cohesive face's opening at which it is cut (default: the file's, 0.25 mm)")
     parser.add_argument("--contact-stiffness-ratio", type=float, default=None,
                         help="the cohesive crack's contact penalty over the law's initial stiffness (default 10)")
-    parser.add_argument("--contact-smoothing-fraction", type=float, default=None,
-                        help="the share of the cohesive law's elastic opening over which the contact pressure is "
-                        "C1-smoothed (default 0.2; 0: the plain penalty)")
+    parser.add_argument("--contact-smoothing-ratio", type=float, default=None,
+                        help="the cohesive crack's contact smoothing length over the penetration at which the "
+                        "contact presses with the cohesive strength (default 2; 0: the plain penalty)")
     parser.add_argument("--steps", type=int, default=None, help="output steps (default 40)")
     parser.add_argument("--all-needles", action="store_true", help="run the four needles one after another")
     parser.add_argument("--regularisation-study", action="store_true",
@@ -127,7 +127,7 @@ def parse_arguments(argv=None):
         value = getattr(args, key)
         if value is not None and not value > 0:
             parser.error(f"--{key.replace('_', '-')} must be positive, got {value}")
-    for key in ("friction", "penalty_smoothing_mm", "contact_smoothing_fraction"):
+    for key in ("friction", "penalty_smoothing_mm", "contact_smoothing_ratio"):
         value = getattr(args, key)
         if value is not None and not value >= 0:
             parser.error(f"--{key.replace('_', '-')} must be >= 0, got {value}")
@@ -189,13 +189,13 @@ def demo_scenario(args, diameter_mm: float | None = None) -> Scenario:
                                  f"node-release --scenario")
         for value, key in ((args.critical_opening_mm, "critical_opening_mm"),
                            (args.contact_stiffness_ratio, "contact_stiffness_ratio"),
-                           (args.contact_smoothing_fraction, "contact_smoothing_fraction")):
+                           (args.contact_smoothing_ratio, "contact_smoothing_ratio")):
             if value is not None:
                 changes[f"fracture.{key}"] = value
     else:
         for value, option in ((args.critical_opening_mm, "--critical-opening-mm"),
                               (args.contact_stiffness_ratio, "--contact-stiffness-ratio"),
-                              (args.contact_smoothing_fraction, "--contact-smoothing-fraction")):
+                              (args.contact_smoothing_ratio, "--contact-smoothing-ratio")):
             if value is not None:
                 raise ValueError(f"{option} is the cohesive crack's, and {args.scenario} releases nodes")
     if args.tip_cuts:

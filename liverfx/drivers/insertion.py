@@ -275,11 +275,11 @@ class ContactInsertion:
         #: with the file's softer penalty there, the main demo's solves stalled at 3.9 mm where the cone meets the
         #: channel's mouth)
         self.cohesive_stiffness_ratio = None if cohesive is None else float(cohesive.contact_stiffness_ratio)
-        #: and its pressure is smoothed over this share of the law's elastic opening
-        self.cohesive_smoothing_fraction = None if cohesive is None else float(cohesive.contact_smoothing_fraction)
+        #: and its pressure is smoothed over this many times its penetration at the law's strength
+        self.cohesive_smoothing_ratio = None if cohesive is None else float(cohesive.contact_smoothing_ratio)
         if cohesive is not None and contact.penalty_smoothing_mm > 0:
             raise ValueError("insertion: with a cohesive path the contact's smoothing is "
-                             "CohesiveSpec.contact_smoothing_fraction x the law's elastic opening; "
+                             "CohesiveSpec.contact_smoothing_ratio x its penetration at the law's strength; "
                              f"ContactSettings.penalty_smoothing_mm = {contact.penalty_smoothing_mm:g} is not used")
         if crack is not None:
             self.crack = CrackPath(problem, crack.group, toughness_J_m2=crack.toughness_J_m2,
@@ -373,18 +373,20 @@ class ContactInsertion:
         return self.cohesive_stiffness_ratio * self.cohesive.law.initial_stiffness_N_mm3
 
     def _cohesive_smoothing_mm(self) -> float:
-        return self.cohesive_smoothing_fraction * self.cohesive.law.elastic_opening_mm
+        """The smoothing length: cohesive_smoothing_ratio x the penetration at which the penalty presses with the
+        law's strength (delta_0 / cohesive_stiffness_ratio)."""
+        return self.cohesive_smoothing_ratio * self.cohesive.law.elastic_opening_mm / self.cohesive_stiffness_ratio
 
     def update_penalty(self) -> None:
         """Penalty stiffness = penalty_factor x the law's current shear modulus / penalty_length_mm: a derived
         quantity that follows new material parameters (a penalty given in N/mm^3 stays as it is). With a cohesive
         path it is the cohesive law's initial stiffness x cohesive_stiffness_ratio, which follows the toughness,
-        smoothed over cohesive_smoothing_fraction x the law's elastic opening."""
+        smoothed over cohesive_smoothing_ratio x its penetration at the law's strength."""
         if self.cohesive is not None:
             self.penalty_N_mm3 = self._cohesive_penalty_N_mm3()
             self.contact.penalty.value = self.penalty_N_mm3
-            if (self.contact.penalty_smoothing_mm is None) != (self.cohesive_smoothing_fraction == 0):
-                raise ValueError(f"insertion: contact smoothing fraction {self.cohesive_smoothing_fraction:g}: the "
+            if (self.contact.penalty_smoothing_mm is None) != (self.cohesive_smoothing_ratio == 0):
+                raise ValueError(f"insertion: contact smoothing ratio {self.cohesive_smoothing_ratio:g}: the "
                                  "contact forms were built " + ("without" if self.contact.penalty_smoothing_mm is
                                                                 None else "with") + " a smoothing")
             if self.contact.penalty_smoothing_mm is not None:

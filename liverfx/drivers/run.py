@@ -432,7 +432,7 @@ class _ContactDriver:
                                 critical_opening_mm=f.critical_opening_mm,
                                 elastic_opening_fraction=f.elastic_opening_fraction,
                                 contact_stiffness_ratio=f.contact_stiffness_ratio,
-                                contact_smoothing_fraction=f.contact_smoothing_fraction, precut_mm=f.precut_mm)
+                                contact_smoothing_ratio=f.contact_smoothing_ratio, precut_mm=f.precut_mm)
         return CrackSpec(layout.axis_line, scenario.fracture.toughness_J_m2, area_per_length,
                          increment_mm=scenario.fracture.increment_mm, precut_mm=scenario.fracture.precut_mm,
                          tip_cuts=scenario.fracture.tip_cuts)
@@ -478,13 +478,13 @@ class _ContactDriver:
             insertion.cohesive.set_parameters(self.crack.toughness_J_m2, self.crack.critical_opening_mm,
                                               self.crack.elastic_opening_fraction)
             insertion.cohesive.precut_mm = self.crack.precut_mm  # from the next reset on
-            if (self.crack.contact_smoothing_fraction > 0) != (insertion.contact.penalty_smoothing_mm is not None):
-                raise RebuildNeeded(f"{scenario.source}: [fracture] contact_smoothing_fraction "
-                                    f"{self.crack.contact_smoothing_fraction:g}: the contact forms were built " +
+            if (self.crack.contact_smoothing_ratio > 0) != (insertion.contact.penalty_smoothing_mm is not None):
+                raise RebuildNeeded(f"{scenario.source}: [fracture] contact_smoothing_ratio "
+                                    f"{self.crack.contact_smoothing_ratio:g}: the contact forms were built " +
                                     ("with" if insertion.contact.penalty_smoothing_mm is not None else "without") +
                                     " a smoothing")
             insertion.cohesive_stiffness_ratio = self.crack.contact_stiffness_ratio
-            insertion.cohesive_smoothing_fraction = self.crack.contact_smoothing_fraction
+            insertion.cohesive_smoothing_ratio = self.crack.contact_smoothing_ratio
         elif scenario.has_cohesive_crack:
             raise RebuildNeeded(f"{scenario.source}: [fracture] model cohesive: the forms were built without one")
         insertion.update_penalty()

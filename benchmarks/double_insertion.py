@@ -26,7 +26,10 @@ The first and second insertions (the rows up to the first top, and from the bott
   and the crack area the simulation reports: pi d times the crack it cut over the stage;
 - with that stage and Gokgol's area, pi d times the needle's travel, which assumes the crack grows with the tip;
 - from the bottom of the first drop (``stage_start="drop_bottom"``) with the crack cut from there, and with
-  Gokgol's area from there.
+  Gokgol's area from there;
+- over the whole strokes, from rest to the top, with the whole crack: the wedge the tip holds open is in both
+  insertions at the top and in neither at rest, so it cancels; what the Prony arms dissipate in the first
+  insertion's deformation before the rupture, which the second does not repeat, does not.
 
 Beside them the toughness the simulation dissipated: the energy its releases freed (which its energy ledger
 books as fracture), or what the cohesive damage dissipated over the stage, over the area they cut (a cohesive
@@ -226,6 +229,19 @@ def analyse(needle_mm: float, scenario: Scenario, crack, rows: list[dict], depth
                            "dissipated_after_run_J_m2": (first[-1][ledger] - first[after][ledger])
                            / (cut_after_mm * crack.area_per_length_mm) / J_M2_TO_N_MM})
             result["error_after_run"] = result["J_after_run_J_m2"] / given - 1.0
+    # over the whole strokes: both insertions start at rest and end at the top in about the same crack, so the
+    # energy the tip holds open there cancels, while the Prony arms' dissipation in the first insertion's
+    # deformation before the rupture stays in (the first record starts at rest, depth 0, force 0). The area is
+    # the crack the first cut less what the second cuts further: its work pays for that.
+    from_rest = {"displacement_mm": [0.0] + record(first)["displacement_mm"],
+                 "force_N": [0.0] + record(first)["force_N"]}
+    whole_mm = (first[-1]["crack_length_mm"] - crack.start_length_mm) - (second[-1]["crack_length_mm"]
+                                                                         - second[0]["crack_length_mm"])
+    whole = double_insertion_toughness(from_rest, record(second), diameter_mm=needle_mm, rupture_displacement_mm=0.0,
+                                       crack_area_mm2=whole_mm * crack.area_per_length_mm)
+    result.update({"whole_stroke_work_N_mm": whole.value("fracture_work_N_mm"), "whole_crack_mm": whole_mm,
+                   "J_whole_stroke_J_m2": whole.value("toughness_J_m2"),
+                   "error_whole_stroke": whole.value("toughness_J_m2") / given - 1.0})
     result["error_with_simulated_area"] = result["J_with_simulated_area_J_m2"] / given - 1.0
     result["error_with_gokgol_area"] = result["J_with_gokgol_area_J_m2"] / given - 1.0
     result["simulated_area_against_dissipated"] = result["J_with_simulated_area_J_m2"] / dissipated - 1.0
@@ -351,6 +367,11 @@ def main(argv=None) -> None:
             say(f"  the rest of the internal work: the bulk's equilibrium energy {change['equilibrium_energy_Nmm']:.4f}"
                 f" N mm, the face's elastic energy {change['face_stored_energy_Nmm']:.4f}, what is left {arms:.4f} "
                 f"({left})")
+        say(f"  over the whole strokes (0 to the top), work {result['whole_stroke_work_N_mm']:.4f} N mm over the "
+            f"{result['whole_crack_mm']:.2f} mm the first cuts beyond the second: J = "
+            f"{result['J_whole_stroke_J_m2']:.2f} J/m^2 "
+            f"({percent(result['error_whole_stroke'])}; the tip's open wedge cancels, the Prony arms' work before "
+            f"the rupture does not)")
         say(f"  with Gokgol's area ({result['gokgol_area_mm2']:.1f} mm^2, pi d x travel): J = "
             f"{result['J_with_gokgol_area_J_m2']:.2f} J/m^2 ({percent(result['error_with_gokgol_area'])})")
         say(f"  the first rupture runs the crack {result['first_rupture_run_ahead_mm']:.2f} mm ahead of the tip; "

@@ -49,10 +49,10 @@ from liverfx.geometry.tools import NUMPY_OPS, UFL_OPS
 ELASTIC_OPENING_FRACTION = 0.1
 #: the default length over which the tool's contact pressure is C1-smoothed on a cohesive path, in units of the
 #: penetration at which the penalty presses with the cohesive strength (delta_0 / the contact stiffness ratio), so
-#: that a stiffer contact is a tighter one in both. Withdrawn, an elastic tissue closes onto the receding cone with
+#: that a stiffer contact is tighter in its penetration and in its smoothing alike. Withdrawn, an elastic tissue closes onto the receding cone with
 #: every cut face node just touching it, and on the plain penalty's kink there Newton's line search stalls (the
 #: retraction of tests/test_cohesive.py: 19937 Newton iterations at 0, 1226 at 0.8, 1059 at 2, 1044 at 4; the main
-#: demo 1070, 1150, 1088 and 1073, its forces within 0.3 % of the plain penalty's at 2, the final one +0.4 % at 4)
+#: demo 1070, 1152, 1088 and 1073, its forces within 0.3 % of the plain penalty's at 2, the final one +0.4 % at 4)
 CONTACT_SMOOTHING_RATIO = 2.0
 #: the staggered update stops when no softening point's history lies further than this share of delta_c from
 #: max(committed history, opening) (its fixed point; ``CohesiveWall._history_change_mm``)
@@ -145,8 +145,8 @@ def dissipated_energy_N_mm(max_opening, peak_MPa, elastic_mm, critical_mm, ops=N
 class CohesiveSpec:
     """What the insertion needs to hold its crack path by a cohesive law: the facet ``group`` and the held
     component (its normal), the toughness and Gokgol's crack area per mm (whole body), the critical opening, how
-    stiff the contact is made relative to the law's initial stiffness and over how many times the penetration at
-    which it presses with the law's strength its pressure is smoothed."""
+    stiff the contact is made relative to the law's initial stiffness, and how long the ramp its pressure is
+    smoothed over is, in units of the penetration at which the contact presses with the law's strength."""
 
     group: str
     toughness_J_m2: float

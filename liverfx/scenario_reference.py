@@ -151,10 +151,10 @@ KEYS: tuple[Key, ...] = (
        "that the tool's penetration is a fixed share of the elastic opening on every mesh", "crack"),
     _k("fracture", "contact_smoothing_ratio", 2.0, ">= 0, model = cohesive: the contact pressure rises quadratically "
        "over this many times the penetration at which it presses with the cohesive strength (elastic_opening_fraction "
-       "x critical_opening_mm / contact_stiffness_ratio), so that a stiffer contact is tighter in both "
-       "([solver.contact] penalty_smoothing_mm is not used). Withdrawn, an elastic tissue closes onto the receding "
+       "x critical_opening_mm / contact_stiffness_ratio), so that a stiffer contact is tighter in its penetration "
+       "and its smoothing alike ([solver.contact] penalty_smoothing_mm is refused beside it). Withdrawn, an elastic tissue closes onto the receding "
        "cone with every cut face node just touching it, where the plain penalty's kink (0) stalls Newton's line "
-       "search (docs/theory.md, section 5)", "crack"),
+       "search (docs/theory.md, section 4)", "crack"),
     # -- [loading]
     _k("loading", "control", "displacement", "`displacement` (value in mm) | `force` (value in N)"),
     _k("loading", "time_s", REQUIRED, "breakpoints, from 0, strictly increasing"),

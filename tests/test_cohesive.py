@@ -12,7 +12,7 @@ from scipy.integrate import quad
 from liverfx.cohesive import (MAX_UPDATE_EXTRAPOLATION, UPDATE_EXTRAPOLATION_SHARE, BilinearCohesiveLaw,
                               CohesiveSpec, dissipated_energy_N_mm, secant_stiffness_N_mm3, stored_energy_N_mm,
                               traction_MPa)
-from liverfx.drivers.insertion import ContactInsertion, InsertionLayout, SolverSettings, ToolPath
+from liverfx.drivers.insertion import ContactInsertion, ContactSettings, InsertionLayout, SolverSettings, ToolPath
 from liverfx.geometry.shapes import rectangle
 from liverfx.geometry.tools import Needle
 from liverfx.materials.hyperelastic import NeoHookean
@@ -75,7 +75,8 @@ THICKNESS_MM = 20.0
 J_J_M2 = 110.0
 
 
-def slit(comm, times_s, depths_mm, outputs_s, *, size_mm=1.0, progress=None, smoothing_ratio=None):
+def slit(comm, times_s, depths_mm, outputs_s, *, size_mm=1.0, progress=None, smoothing_ratio=None,
+         contact=None):
     """The half slab of tests/test_insertion.py, its symmetry line held by the cohesive law (J = 110 J/m^2,
     critical opening 0.25 mm) and the 2 mm needle driven along (times_s, depths_mm); the contact smoothed over
     ``smoothing_ratio`` times its penetration at the law's strength (None: CohesiveSpec's default)."""
@@ -88,6 +89,7 @@ def slit(comm, times_s, depths_mm, outputs_s, *, size_mm=1.0, progress=None, smo
                                            thickness_mm=THICKNESS_MM, symmetry_factor=2.0),
                            cohesive=CohesiveSpec("left", J_J_M2, THICKNESS_MM, critical_opening_mm=0.25,
                                                  **smoothing),
+                           contact=contact if contact is not None else ContactSettings(),
                            solver=SolverSettings({"snes_linesearch_type": "bt"}))
     rows = run.run(ToolPath(tuple(times_s), tuple(depths_mm)), outputs_s,
                    progress=None if progress is None else (lambda row: progress(run, row)))
@@ -386,6 +388,14 @@ def test_the_updates_loosely_solved_end_where_exactly_solved_ones_do(monkeypatch
     for key in ("force_N", "fracture_energy_Nmm"):
         assert np.allclose([r[key] for r in loose], [r[key] for r in exact], rtol=1e-5, atol=1e-9), key
     assert sum(r["newton_iterations"] for r in loose) < sum(r["newton_iterations"] for r in exact)
+
+
+def test_a_cohesive_path_refuses_a_smoothing_of_its_own_for_the_contact():
+    """The law sets the contact's smoothing: one given in ContactSettings as well is refused, not ignored."""
+    with pytest.raises(ValueError, match=r"with a cohesive path the contact's smoothing is "
+                                         r"CohesiveSpec.contact_smoothing_ratio x .*: leave "
+                                         r"ContactSettings.penalty_smoothing_mm at 0 \(got 0.01\)"):
+        slit(MPI.COMM_WORLD, (0.0, 1.0), (0.0, 1.0), [1.0], contact=ContactSettings(penalty_smoothing_mm=0.01))
 
 
 def test_a_new_toughness_or_opening_reaches_the_built_law_and_its_penalty():

@@ -279,8 +279,8 @@ class ContactInsertion:
         self.cohesive_smoothing_ratio = None if cohesive is None else float(cohesive.contact_smoothing_ratio)
         if cohesive is not None and contact.penalty_smoothing_mm > 0:
             raise ValueError("insertion: with a cohesive path the contact's smoothing is "
-                             "CohesiveSpec.contact_smoothing_ratio x its penetration at the law's strength; "
-                             f"ContactSettings.penalty_smoothing_mm = {contact.penalty_smoothing_mm:g} is not used")
+                             "CohesiveSpec.contact_smoothing_ratio x its penetration at the law's strength: leave "
+                             f"ContactSettings.penalty_smoothing_mm at 0 (got {contact.penalty_smoothing_mm:g})")
         if crack is not None:
             self.crack = CrackPath(problem, crack.group, toughness_J_m2=crack.toughness_J_m2,
                                    area_per_length_mm=crack.area_per_length_mm, component=crack.component,

@@ -115,15 +115,29 @@ class EnergyLedger:
 
     def snapshot(self) -> None:
         """Take the current (converged, committed) state as the reference of the next increment."""
+        self._take_as_reference(self._measure())
+
+    def _take_as_reference(self, measured) -> None:
         if self._previous is not None:  # begin_path keeps its own copies
             for v in self._previous[:3]:
                 v.destroy()
-        self._previous = self._measure()
+        self._previous = measured
 
     def increment(self) -> dict:
         """Energy increments from the reference state to the current one (nothing is stored)."""
+        result, measured = self._measured_increment()
+        for v in measured[:3]:
+            v.destroy()
+        if measured[5] is not None:
+            measured[5][0].destroy()
+        return result
+
+    def _measured_increment(self):
+        """:meth:`increment` and the current state's measurement, which a caller that moves the reference to
+        this state takes as it is (measuring it again, a bulk assembly, would give the same vectors)."""
         internal0, residual0, state0, force0, depth0, friction0, interface0 = self._previous
-        internal1, residual1, state1, force1, depth1, friction1, interface1 = self._measure()
+        measured = self._measure()
+        internal1, residual1, state1, force1, depth1, friction1, interface1 = measured
         change = state1.copy()
         change.axpy(-1.0, state0)
         result = {
@@ -136,11 +150,8 @@ class EnergyLedger:
             "tool_force_N": force1,
             "depth_mm": depth1,
         }
-        for v in (internal1, residual1, state1, change):
-            v.destroy()
-        if friction1 is not None:
-            friction1[0].destroy()
-        return result
+        change.destroy()
+        return result, measured
 
     @staticmethod
     def _trapezoid(force0: PETSc.Vec, force1: PETSc.Vec, change: PETSc.Vec) -> float:
@@ -229,12 +240,12 @@ class EnergyLedger:
         """Book the increment since the last path step as pending and move the reference to the current state."""
         if self._pending["first_reference"] is None:  # the residual and state the path starts from
             self._pending["first_reference"] = (self._previous[1].copy(), self._previous[2].copy())
-        step = self.increment()
+        step, measured = self._measured_increment()
         total = self._pending["sum"]
         for key in ("tool_work_Nmm", "internal_work_Nmm", "constraint_work_Nmm", "friction_work_Nmm") + \
                 (("penalty_energy_Nmm",) if self._integrates_contact else ()):
             total[key] = total.get(key, 0.0) + step[key]
-        self.snapshot()
+        self._take_as_reference(measured)
         return dict(total)
 
     def path_release_energy_Nmm(self) -> float:
@@ -280,7 +291,7 @@ class EnergyLedger:
 
     def commit(self, t_s: float | None = None) -> dict:
         """Add the increment since the last commit (and any pending path) to the totals; move the reference."""
-        step = self.increment()
+        step, measured = self._measured_increment()
         if self._pending is not None:
             for key, value in self._pending["sum"].items():
                 step[key] += value
@@ -295,7 +306,7 @@ class EnergyLedger:
             totals.penalty_energy_Nmm = step["penalty_energy_Nmm"]
         totals.friction_work_Nmm += step["friction_work_Nmm"]
         totals.history.append({"time_s": t_s, **step})
-        self.snapshot()
+        self._take_as_reference(measured)
         return step
 
     def checkpoint_state(self) -> dict:

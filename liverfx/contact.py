@@ -55,7 +55,11 @@ def nodal_facet_quadrature(degree: int) -> dict:
     return {"quadrature_degree": 2 * degree - 1, "quadrature_rule": "GLL"}
 
 
-class ToolFormChanged(ValueError):
+class ContactFormChanged(ValueError):
+    """A change the prepared contact forms cannot take: the model must be built again."""
+
+
+class ToolFormChanged(ContactFormChanged):
     """A tool whose distance has another form than the one the contact forms were built with."""
 
 
@@ -295,6 +299,18 @@ class RigidToolContact:
         for name, value in numbers.items():
             self.shape[name].value = value
         self.tool = tool
+
+    def set_penalty_smoothing_mm(self, delta_mm: float) -> None:
+        """A new smoothing length for the prepared forms: > 0 if and only if they were built with one (the ramp
+        divides by its length); otherwise ContactFormChanged, and the model must be built again."""
+        delta = float(delta_mm)
+        if not (np.isfinite(delta) and delta >= 0.0):
+            raise ValueError(f"contact: penalty_smoothing_mm must be >= 0, got {delta}")
+        if (self.penalty_smoothing_mm is None) != (delta == 0.0):
+            raise ContactFormChanged("the contact forms were built " +
+                                     ("without" if self.penalty_smoothing_mm is None else "with") + " a smoothing")
+        if self.penalty_smoothing_mm is not None:
+            self.penalty_smoothing_mm.value = delta
 
     @property
     def tangent_is_symmetric(self) -> bool:

@@ -385,12 +385,7 @@ class ContactInsertion:
         if self.cohesive is not None:
             self.penalty_N_mm3 = self._cohesive_penalty_N_mm3()
             self.contact.penalty.value = self.penalty_N_mm3
-            if (self.contact.penalty_smoothing_mm is None) != (self.cohesive_smoothing_ratio == 0):
-                raise ValueError(f"insertion: contact smoothing ratio {self.cohesive_smoothing_ratio:g}: the "
-                                 "contact forms were built " + ("without" if self.contact.penalty_smoothing_mm is
-                                                                None else "with") + " a smoothing")
-            if self.contact.penalty_smoothing_mm is not None:
-                self.contact.penalty_smoothing_mm.value = self._cohesive_smoothing_mm()
+            self.contact.set_penalty_smoothing_mm(self._cohesive_smoothing_mm())
         elif self.penalty_factor is not None:
             self.penalty_N_mm3 = self.penalty_factor * self.law.shear_modulus_MPa / self.penalty_length_mm
             self.contact.penalty.value = self.penalty_N_mm3

@@ -68,7 +68,7 @@ from mpi4py import MPI
 
 from liverfx import _compat
 from liverfx.boundary import constant
-from liverfx.contact import KarnoppShaftFriction, ToolFormChanged
+from liverfx.contact import ContactFormChanged, KarnoppShaftFriction, ToolFormChanged
 from liverfx.cohesive import CohesiveSpec
 from liverfx.drivers.insertion import (FIRST_INTERVAL_SUBSTEPS, MAX_RELEASE_HALVINGS, ContactInsertion,
                                        ContactSettings, CrackSpec, Discretisation, InsertionLayout, SolverSettings,
@@ -478,16 +478,15 @@ class _ContactDriver:
             insertion.cohesive.set_parameters(self.crack.toughness_J_m2, self.crack.critical_opening_mm,
                                               self.crack.elastic_opening_fraction)
             insertion.cohesive.precut_mm = self.crack.precut_mm  # from the next reset on
-            if (self.crack.contact_smoothing_ratio > 0) != (insertion.contact.penalty_smoothing_mm is not None):
-                raise RebuildNeeded(f"{scenario.source}: [fracture] contact_smoothing_ratio "
-                                    f"{self.crack.contact_smoothing_ratio:g}: the contact forms were built " +
-                                    ("with" if insertion.contact.penalty_smoothing_mm is not None else "without") +
-                                    " a smoothing")
             insertion.cohesive_stiffness_ratio = self.crack.contact_stiffness_ratio
             insertion.cohesive_smoothing_ratio = self.crack.contact_smoothing_ratio
         elif scenario.has_cohesive_crack:
             raise RebuildNeeded(f"{scenario.source}: [fracture] model cohesive: the forms were built without one")
-        insertion.update_penalty()
+        try:
+            insertion.update_penalty()
+        except ContactFormChanged as error:  # the cohesive law's smoothing switched on or off
+            raise RebuildNeeded(f"{scenario.source}: [fracture] contact_smoothing_ratio "
+                                f"{scenario.fracture.contact_smoothing_ratio:g}: {error}") from None
         if insertion.crack is not None:
             self.crack = self._crack_spec(scenario, layout)
             if not isinstance(self.crack, CrackSpec):
